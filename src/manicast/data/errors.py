@@ -1,0 +1,30 @@
+"""One error type for bad input: it always names the file, the field and the offending value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+
+class DataError(ValueError):
+    """Bad input data.
+
+    The message has the shape ``"<file>: <field>: <problem> (got <value>)"`` so a user can find the
+    offending place at once.
+
+    Attributes:
+        path: the file (or directory) being read, or ``None`` for in-memory data.
+        field: where in the file: a key, a ``frame 12 marker 3`` locator, a column name.
+        value: the offending value (shortened in the message when long).
+    """
+
+    def __init__(self, path: str | Path | None, field: str, problem: str, value: Any = None):
+        self.path = None if path is None else str(path)
+        self.field = field
+        self.problem = problem
+        self.value = value
+        where = self.path if self.path is not None else "<memory>"
+        shown = repr(value)
+        if len(shown) > 120:
+            shown = shown[:117] + "..."
+        super().__init__(f"{where}: {field}: {problem} (got {shown})")
