@@ -35,9 +35,7 @@ class TransitionWindow:
         if not (math.isfinite(self.start_s) and math.isfinite(self.end_s)):
             raise DataError(None, "transition window", "times must be finite", (self.start_s, self.end_s))
         if self.start_s < 0 or self.end_s < self.start_s:
-            raise DataError(
-                None, "transition window", "needs 0 <= start <= end", (self.start_s, self.end_s)
-            )
+            raise DataError(None, "transition window", "needs 0 <= start <= end", (self.start_s, self.end_s))
 
     @property
     def duration_s(self) -> float:
@@ -64,9 +62,7 @@ class PersonTrack:
         if self.positions.ndim != 3 or self.positions.shape[2] != 3:
             raise DataError(None, "positions", "expected shape (frames, joints, 3)", self.positions.shape)
         if self.missing.shape != self.positions.shape[:2]:
-            raise DataError(
-                None, "missing", f"expected shape {self.positions.shape[:2]}", self.missing.shape
-            )
+            raise DataError(None, "missing", f"expected shape {self.positions.shape[:2]}", self.missing.shape)
 
     @property
     def num_frames(self) -> int:
