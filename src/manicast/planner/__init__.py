@@ -1,0 +1,1 @@
+"""Sampling-based MPC (STORM-style MPPI) for a 7-DoF arm around forecast humans."""

@@ -1,0 +1,214 @@
+"""Model Predictive Path Integral control (MPPI), STORM-style, knowing nothing about robots.
+
+The controller keeps a Gaussian over action sequences: a mean ``(H, D)`` and a diagonal
+standard deviation ``(D,)``. Every iteration it samples particles (noisy sequences from
+:class:`~manicast.planner.sampling.NoiseSampler`, plus the mean itself, the previous best and a
+few zero-action sequences), asks an injected rollout for their per-step costs, and moves the mean
+to the softmax-weighted average of the particles (temperature ``beta``, step size
+``step_size_mean``); the variance follows the weighted spread. Between control steps the mean is
+shifted one step ahead (warm start), the last step repeated.
+
+The rollout is any callable ``rollout(state, actions (K, H, D)) -> costs (K, H)``. It may also
+return ``(costs, actions)`` with the actions it actually applied (after clamping to state limits);
+the update then averages those, so the mean stays feasible.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from manicast.planner.config import MPPIConfig, SamplingConfig
+from manicast.planner.sampling import NoiseSampler
+
+logger = logging.getLogger(__name__)
+
+#: ``rollout(state, actions (K, H, D)) -> costs (K, H)`` or ``(costs, applied actions)``.
+RolloutFn = Callable[[Any, torch.Tensor], "torch.Tensor | tuple[torch.Tensor, torch.Tensor]"]
+
+
+@dataclass(frozen=True)
+class MPPIStep:
+    """What one :meth:`MPPI.optimize` call found (last iteration).
+
+    Attributes:
+        actions: ``(H, D)`` the new mean action sequence, within the action bounds.
+        best_actions: ``(H, D)`` the lowest-cost particle.
+        best_cost: discounted cost of the best particle (inf when every particle was invalid).
+        mean_cost: discounted cost of the mean particle of the last iteration.
+        costs: ``(K,)`` discounted cost of every particle (non-finite ones as inf).
+        updated: False when every particle cost was non-finite and the mean was kept.
+    """
+
+    actions: torch.Tensor
+    best_actions: torch.Tensor
+    best_cost: float
+    mean_cost: float
+    costs: torch.Tensor
+    updated: bool
+
+
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """``"auto"`` or None: the GPU when there is one, else the CPU."""
+    if device is None or device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+class MPPI:
+    """Sampling-based MPC over open-loop action sequences (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: MPPIConfig,
+        action_low: torch.Tensor,
+        action_high: torch.Tensor,
+        rollout: RolloutFn,
+        sampling: SamplingConfig | None = None,
+        device: str | torch.device | None = "auto",
+        dtype: torch.dtype = torch.float32,
+    ):
+        """Build the controller.
+
+        Args:
+            config: controller options.
+            action_low: ``(D,)`` lower bound of every action.
+            action_high: ``(D,)`` upper bound, > ``action_low``.
+            rollout: the injected rollout (see the module docstring).
+            sampling: noise options (default :class:`SamplingConfig`).
+            device: ``"auto"`` (GPU if present), ``"cpu"``, ``"cuda"``, ...
+            dtype: float dtype of every tensor.
+        """
+        self.config = config
+        self.device = resolve_device(device)
+        self.dtype = dtype
+        low = torch.as_tensor(action_low, dtype=dtype, device=self.device).reshape(-1)
+        high = torch.as_tensor(action_high, dtype=dtype, device=self.device).reshape(-1)
+        if low.shape != high.shape or not bool(torch.all(high > low)):
+            raise ValueError(
+                f"MPPI: action_high must exceed action_low element-wise, with the same shape "
+                f"(got low={low.tolist()}, high={high.tolist()})"
+            )
+        if not bool(torch.all(torch.isfinite(low) & torch.isfinite(high))):
+            raise ValueError(f"MPPI: action bounds must be finite (low={low.tolist()}, high={high.tolist()})")
+        self.action_low, self.action_high = low, high
+        self.dof = low.numel()
+        self.horizon = config.horizon
+        self._half_range = 0.5 * (high - low)
+        self._rollout = rollout
+        self.sampler = NoiseSampler(
+            sampling or SamplingConfig(),
+            config.num_noisy,
+            config.horizon,
+            self.dof,
+            config.seed,
+            self.device,
+            dtype,
+        )
+        steps = torch.arange(config.horizon, dtype=dtype, device=self.device)
+        self._discount = torch.pow(torch.as_tensor(config.gamma, dtype=dtype), steps.cpu()).to(self.device)
+        self._zero_seq = torch.zeros(
+            config.num_null, config.horizon, self.dof, dtype=dtype, device=self.device
+        ).clamp(low, high)
+        self.reset()
+
+    # ------------------------------------------------------------------ distribution state
+    def reset(self) -> None:
+        """Forget the warm start: zero mean (clamped into bounds), initial variance, step 0."""
+        zero = torch.zeros(self.horizon, self.dof, dtype=self.dtype, device=self.device)
+        self.mean_actions = zero.clamp(self.action_low, self.action_high)
+        self.best_actions = self.mean_actions.clone()
+        self.std = self.config.init_std * self._half_range.clone()
+        self.num_steps = 0
+        self.sampler.reset()
+        self.last: MPPIStep | None = None
+
+    def shift(self, steps: int = 1) -> None:
+        """Move the plan ``steps`` control steps ahead (warm start of the next step)."""
+        if steps <= 0:
+            return
+        steps = min(steps, self.horizon)
+        for name in ("mean_actions", "best_actions"):
+            seq = getattr(self, name).roll(-steps, dims=0)
+            if self.config.base_action == "repeat":
+                seq[-steps:] = seq[-steps - 1] if steps < self.horizon else seq[-1]
+            else:
+                seq[-steps:] = 0.0
+            setattr(self, name, seq.clamp(self.action_low, self.action_high))
+        if self.config.update_cov and self.config.kappa > 0.0:
+            var = self.std.square() + self.config.kappa * self._half_range.square()
+            self.std = var.sqrt()
+
+    # ------------------------------------------------------------------ one control step
+    def sample(self) -> torch.Tensor:
+        """Particles ``(K, H, D)``: noisy ones, then the mean, the previous best, zero actions."""
+        noise = self.sampler.sample()
+        noisy = self.mean_actions.unsqueeze(0) + noise * self.std
+        special = [self.mean_actions.unsqueeze(0), self.best_actions.unsqueeze(0), self._zero_seq]
+        particles = torch.cat([noisy, *special], dim=0)
+        return torch.maximum(torch.minimum(particles, self.action_high), self.action_low)
+
+    def optimize(self, state: Any, shift_steps: int = 1) -> MPPIStep:
+        """Improve the plan from ``state`` and return it.
+
+        Args:
+            state: passed unchanged to the rollout.
+            shift_steps: control steps since the previous call (0: refine the same plan). The
+                first call after :meth:`reset` never shifts.
+
+        Returns:
+            The :class:`MPPIStep`; its ``actions[0]`` is the action to apply now.
+        """
+        if self.num_steps > 0:
+            self.shift(shift_steps)
+        step = None
+        for _ in range(self.config.n_iters):
+            step = self._iterate(state)
+        self.num_steps += 1
+        self.last = step
+        return step
+
+    def _iterate(self, state: Any) -> MPPIStep:
+        particles = self.sample()
+        out = self._rollout(state, particles)
+        costs, applied = out if isinstance(out, tuple) else (out, particles)
+        k, h = particles.shape[:2]
+        if costs.shape != (k, h):
+            raise ValueError(
+                f"MPPI: rollout returned costs of shape {tuple(costs.shape)}, expected (K, H) = ({k}, {h})"
+            )
+        total = (costs * self._discount).sum(dim=1)
+        total = torch.where(torch.isfinite(total), total, torch.full_like(total, float("inf")))
+        best = int(torch.argmin(total))
+        best_cost = float(total[best])
+        mean_cost = float(total[self.config.num_noisy])
+        if best_cost == float("inf"):
+            logger.warning("MPPI: every particle cost is non-finite; keeping the previous plan")
+            return MPPIStep(
+                self.mean_actions.clone(),
+                self.best_actions.clone(),
+                best_cost,
+                mean_cost,
+                total,
+                updated=False,
+            )
+        weights = torch.softmax(-(total - best_cost) / self.config.beta, dim=0)
+        applied = torch.where(torch.isfinite(applied), applied, particles)
+        weighted_mean = torch.einsum("k,khd->hd", weights, applied)
+        alpha = self.config.step_size_mean
+        mean = (1.0 - alpha) * self.mean_actions + alpha * weighted_mean
+        self.mean_actions = mean.clamp(self.action_low, self.action_high)
+        self.best_actions = applied[best].clone()
+        if self.config.update_cov:
+            spread = torch.einsum("k,khd->d", weights, (applied - self.mean_actions).square())
+            beta_c = self.config.step_size_cov
+            var = (1.0 - beta_c) * self.std.square() + beta_c * spread / self.horizon
+            floor = (self.config.min_std * self._half_range).square()
+            self.std = torch.maximum(var, floor).sqrt()
+        return MPPIStep(
+            self.mean_actions.clone(), self.best_actions.clone(), best_cost, mean_cost, total, updated=True
+        )
