@@ -1,0 +1,192 @@
+"""STS-GCN as ManiCast uses it: space-time separable graph convolutions, then a temporal CNN.
+
+Sofianos et al. (ICCV 2021) factor the space-time graph of a pose sequence into a learnable
+temporal adjacency per joint ``(J, T, T)`` and a learnable spatial adjacency per frame ``(T, J, J)``.
+ManiCast stacks four such layers with coordinate channels 3 -> 64 -> 32 -> 64 -> 3 (each: graph
+convolution, 1x1 convolution, BatchNorm, dropout, a residual branch and PReLU), then extrapolates
+in time with four 3x3 convolutions that treat the frames as channels (10 -> 25 -> 25 -> 25 -> 25,
+PReLU, residuals after the first). About 34k parameters for 7 joints.
+
+Inside, tensors are ``(B, C, T, J)`` (coordinates as channels), as in the original code; the public
+interface is the project's ``(B, T, J, 3)`` in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class STSGCNConfig:
+    """Architecture of the forecaster (defaults: ManiCast's release).
+
+    Attributes:
+        joints: joints ``J`` per pose (7 upper-body joints).
+        history: observed frames ``T_hist`` (10 = 0.4 s at 25 Hz).
+        horizon: forecast frames ``T_fut`` (25 = 1 s at 25 Hz).
+        channels: coordinate channels through the ST-GCN layers; starts and ends at 3 (x, y, z).
+        tcn_layers: temporal CNN layers (the first maps ``history`` to ``horizon`` frames).
+        tcn_kernel: odd square kernel size of the temporal CNN.
+        dropout: dropout of the ST-GCN layers (the release's ``st_gcnn_dropout``).
+        tcn_dropout: dropout of the temporal CNN layers (the release's ``tcnn_dropout``).
+    """
+
+    joints: int = 7
+    history: int = 10
+    horizon: int = 25
+    channels: tuple[int, ...] = (3, 64, 32, 64, 3)
+    tcn_layers: int = 4
+    tcn_kernel: int = 3
+    dropout: float = 0.1
+    tcn_dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
+        for name in ("joints", "history", "horizon", "tcn_layers", "tcn_kernel"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"STSGCNConfig.{name} must be a positive int (got {value!r})")
+        if len(self.channels) < 2 or self.channels[0] != 3 or self.channels[-1] != 3:
+            raise ValueError(f"STSGCNConfig.channels must start and end with 3 (got {self.channels!r})")
+        if any(c < 1 for c in self.channels):
+            raise ValueError(f"STSGCNConfig.channels must be positive (got {self.channels!r})")
+        if self.tcn_kernel % 2 != 1:
+            raise ValueError(f"STSGCNConfig.tcn_kernel must be odd (got {self.tcn_kernel!r})")
+        for name in ("dropout", "tcn_dropout"):
+            value = getattr(self, name)
+            if not 0.0 <= value < 1.0:
+                raise ValueError(f"STSGCNConfig.{name} must be in [0, 1) (got {value!r})")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``channels`` as a list), for checkpoints."""
+        out = asdict(self)
+        out["channels"] = list(self.channels)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> STSGCNConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise a ``ValueError`` naming them."""
+        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"STSGCNConfig: unknown field(s) {unknown} in {data!r}")
+        return cls(**data)
+
+
+class SpaceTimeGraphConv(nn.Module):
+    """Separable graph convolution: mix frames per joint, then joints per frame.
+
+    Input and output ``(B, C, T, J)``.
+    """
+
+    def __init__(self, frames: int, joints: int) -> None:
+        super().__init__()
+        self.temporal = nn.Parameter(torch.empty(joints, frames, frames))  # (J, T_in, T_out)
+        self.spatial = nn.Parameter(torch.empty(frames, joints, joints))  # (T, J_in, J_out)
+        nn.init.uniform_(self.temporal, -1.0 / math.sqrt(frames), 1.0 / math.sqrt(frames))
+        nn.init.uniform_(self.spatial, -1.0 / math.sqrt(joints), 1.0 / math.sqrt(joints))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, C, T, J)`` -> ``(B, C, T, J)``."""
+        x = torch.einsum("bctj,jts->bcsj", x, self.temporal)
+        return torch.einsum("bctj,tjk->bctk", x, self.spatial)
+
+
+class STGCNLayer(nn.Module):
+    """Graph convolution, 1x1 channel convolution, BatchNorm, dropout, residual, PReLU.
+
+    Input ``(B, C_in, T, J)``, output ``(B, C_out, T, J)``.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, frames: int, joints: int, dropout: float) -> None:
+        super().__init__()
+        self.graph = SpaceTimeGraphConv(frames, joints)
+        self.mix = nn.Sequential(
+            nn.Conv2d(in_channels, out_channels, kernel_size=1),
+            nn.BatchNorm2d(out_channels),
+            nn.Dropout(dropout),
+        )
+        if in_channels == out_channels:
+            self.residual: nn.Module = nn.Identity()
+        else:
+            self.residual = nn.Sequential(
+                nn.Conv2d(in_channels, out_channels, kernel_size=1), nn.BatchNorm2d(out_channels)
+            )
+        self.act = nn.PReLU()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, C_in, T, J)`` -> ``(B, C_out, T, J)``."""
+        return self.act(self.mix(self.graph(x)) + self.residual(x))
+
+
+class TemporalCNNLayer(nn.Module):
+    """A same-size 2-D convolution over ``(C, J)`` with the frames as channels, BatchNorm, dropout, PReLU.
+
+    Input ``(B, T_in, C, J)``, output ``(B, T_out, C, J)``.
+    """
+
+    def __init__(self, in_frames: int, out_frames: int, kernel: int, dropout: float) -> None:
+        super().__init__()
+        self.block = nn.Sequential(
+            nn.Conv2d(in_frames, out_frames, kernel_size=kernel, padding=kernel // 2),
+            nn.BatchNorm2d(out_frames),
+            nn.Dropout(dropout),
+        )
+        self.act = nn.PReLU()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, T_in, C, J)`` -> ``(B, T_out, C, J)``."""
+        return self.act(self.block(x))
+
+
+class STSGCN(nn.Module):
+    """The ManiCast forecaster: observed history ``(B, T_hist, J, 3)`` -> future ``(B, T_fut, J, 3)``.
+
+    Positions are waist-relative metres (see :func:`manicast.data.windows.to_local`).
+    """
+
+    def __init__(self, config: STSGCNConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or STSGCNConfig()
+        c = self.config
+        pairs = zip(c.channels[:-1], c.channels[1:], strict=True)
+        self.encoder = nn.ModuleList(
+            STGCNLayer(cin, cout, c.history, c.joints, c.dropout) for cin, cout in pairs
+        )
+        frames = [c.history] + [c.horizon] * c.tcn_layers
+        self.decoder = nn.ModuleList(
+            TemporalCNNLayer(frames[i], frames[i + 1], c.tcn_kernel, c.tcn_dropout)
+            for i in range(c.tcn_layers)
+        )
+
+    def forward(self, history: torch.Tensor) -> torch.Tensor:
+        """Forecast the future.
+
+        Args:
+            history: ``(B, T_hist, J, 3)`` observed positions in metres.
+
+        Returns:
+            ``(B, T_fut, J, 3)`` forecast positions in metres.
+        """
+        c = self.config
+        if history.dim() != 4 or tuple(history.shape[1:]) != (c.history, c.joints, 3):
+            raise ValueError(
+                f"STSGCN input must be (B, {c.history}, {c.joints}, 3) metres (got {tuple(history.shape)})"
+            )
+        x = history.permute(0, 3, 1, 2)  # (B, T, J, C) -> (B, C, T, J): coordinates as channels
+        for layer in self.encoder:
+            x = layer(x)
+        x = x.permute(0, 2, 1, 3)  # (B, C, T, J) -> (B, T, C, J): frames as channels
+        x = self.decoder[0](x)
+        for layer in self.decoder[1:]:
+            x = layer(x) + x
+        return x.permute(0, 1, 3, 2)  # (B, T_fut, C, J) -> (B, T_fut, J, C)
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)

@@ -1,0 +1,96 @@
+import numpy as np
+import pytest
+import torch
+
+from manicast.forecast import STSGCN, STSGCNConfig, WorldForecaster, count_parameters
+from manicast.forecast.protocol import Forecaster, check_history
+
+
+def test_parameter_count_matches_manicast_within_ten_percent():
+    # The release's STS-GCN for 7 joints has about 34k parameters.
+    n = count_parameters(STSGCN())
+    assert abs(n - 34_000) / 34_000 < 0.10
+    assert n == 34_131  # the exact count of the layer recipe (guards accidental changes)
+
+
+def test_forward_shapes_and_batch_independence_in_eval():
+    torch.manual_seed(0)
+    model = STSGCN().eval()
+    x = torch.randn(5, 10, 7, 3)
+    with torch.no_grad():
+        y = model(x)
+        y0 = model(x[:1])
+    assert y.shape == (5, 25, 7, 3)
+    assert torch.allclose(y[:1], y0, atol=1e-6)
+
+
+def test_wrong_input_shape_names_expected_shape():
+    with pytest.raises(ValueError, match=r"\(B, 10, 7, 3\)"):
+        STSGCN()(torch.zeros(2, 7, 10, 3))
+
+
+def test_other_sizes_follow_the_config():
+    cfg = STSGCNConfig(joints=5, history=8, horizon=12)
+    y = STSGCN(cfg).eval()(torch.zeros(3, 8, 5, 3))
+    assert y.shape == (3, 12, 5, 3)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"channels": (2, 64, 3)}, {"tcn_kernel": 2}, {"dropout": 1.0}, {"joints": 0}, {"channels": (3,)}],
+)
+def test_config_rejects_bad_values(kwargs):
+    with pytest.raises(ValueError, match="STSGCNConfig"):
+        STSGCNConfig(**kwargs)
+
+
+def test_config_round_trips_through_dict():
+    cfg = STSGCNConfig(dropout=0.2)
+    assert STSGCNConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown"):
+        STSGCNConfig.from_dict({**cfg.to_dict(), "layers": 9})
+
+
+def test_model_can_fit_a_small_batch():
+    # Behavioural check that gradients reach every part: the loss falls when fitting 8 windows.
+    torch.manual_seed(0)
+    model = STSGCN()
+    x = torch.randn(8, 10, 7, 3) * 0.1
+    y = x[:, -1:].repeat(1, 25, 1, 1)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    losses = []
+    for _ in range(60):
+        opt.zero_grad()
+        loss = torch.linalg.norm(model(x) - y, dim=-1).mean()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.3 * losses[0]
+    assert all(p.grad is not None for p in model.parameters())
+
+
+class _HoldLast:
+    name = "hold"
+    heading = "canonical"
+
+    def forecast(self, history):
+        return np.repeat(history[:, -1:], 25, axis=1)
+
+
+def test_world_forecaster_maps_frames_back():
+    rng = np.random.default_rng(0)
+    hist = rng.normal(size=(3, 10, 7, 3)).astype(np.float32)
+    waist = rng.normal(size=(3, 3)).astype(np.float32)
+    assert isinstance(_HoldLast(), Forecaster)
+    world = WorldForecaster(_HoldLast()).forecast(hist, waist)
+    # Holding the last pose is frame-independent: the world forecast is the last world pose.
+    np.testing.assert_allclose(world, np.repeat(hist[:, -1:], 25, axis=1), atol=1e-5)
+
+
+def test_check_history_rejects_nan_and_bad_shapes():
+    h = np.zeros((1, 10, 7, 3), np.float32)
+    h[0, 2, 3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"\(0, 2, 3, 1\)"):
+        check_history(h)
+    with pytest.raises(ValueError, match="10 frames"):
+        check_history(np.zeros((1, 9, 7, 3)), frames=10)
