@@ -15,8 +15,9 @@ was not seen is written ``[0, 0, 0]`` and read as ``missing=True``.
 Rules this module applies to the real files (each is logged where it matters):
 
 * **Up axis.** The JSON is taken as z-up, as the authors' robot stack consumed it. ``up_axis="y"`` reads
-  Motive's native y-up instead and maps ``(x, y, z) -> (-x, z, y)``, the proper rotation of the
-  authors' own ``transform_coords`` helper (it is its own inverse, so the writer applies it too).
+  Motive's native y-up instead and maps ``(x, y, z) -> (x, -z, y)`` (+90 degrees about x, the same
+  turn as :func:`manicast.data.rotations.up_axis_rotation` gives every other reader); the writer
+  applies the inverse ``(x, y, z) -> (x, z, -y)``.
 * **Timestamps** are ``"m:ss"``; the seconds may exceed 59 (``"0:61"`` in handover_2 means 61 s) and may
   carry a fraction (``"m:ss.s"``, written by :func:`format_timestamp` only when a time is fractional).
 * **Windows** are kept as annotated, overlaps included. A window must start inside the episode and may
@@ -368,7 +369,8 @@ def _person_positions(
             path, f"{person!r}", f"expected frames x {num_markers} x 3", getattr(arr, "shape", None)
         )
     arr = arr.astype(np.float64, copy=False)
-    finite = np.isfinite(arr.astype(np.float32))
+    with np.errstate(over="ignore"):  # beyond the float32 range becomes inf: reported below
+        finite = np.isfinite(arr.astype(np.float32))
     if not finite.all():
         f, m, c = (int(i) for i in np.argwhere(~finite)[0])
         where = f"{person!r} frame {f} marker {m} ({marker_order[m]}) coordinate {c}"
@@ -376,11 +378,18 @@ def _person_positions(
     return arr
 
 
-def _swap_up_axis(positions: np.ndarray, up_axis: str) -> np.ndarray:
-    """Motive y-up ``(x, y, z)`` <-> z-up ``(-x, z, y)`` (its own inverse); identity for ``"z"``."""
+def _to_z_up(positions: np.ndarray, up_axis: str) -> np.ndarray:
+    """File frame -> z-up: y-up ``(x, y, z)`` becomes ``(x, -z, y)``; identity for ``"z"``."""
     if up_axis == "z":
         return positions
-    return np.stack([-positions[..., 0], positions[..., 2], positions[..., 1]], axis=-1)
+    return np.stack([positions[..., 0], -positions[..., 2], positions[..., 1]], axis=-1)
+
+
+def _from_z_up(positions: np.ndarray, up_axis: str) -> np.ndarray:
+    """Inverse of :func:`_to_z_up`: z-up ``(x, y, z)`` becomes y-up ``(x, z, -y)``."""
+    if up_axis == "z":
+        return positions
+    return np.stack([positions[..., 0], positions[..., 2], -positions[..., 1]], axis=-1)
 
 
 def _check_up_axis(up_axis: str) -> None:
@@ -436,7 +445,7 @@ def read_comad_tracks(
         if reorder is not None:
             arr = arr[:, reorder]
         missing = (arr == 0.0).all(axis=-1)
-        positions = _swap_up_axis(arr, up_axis).astype(np.float32)
+        positions = _to_z_up(arr, up_axis).astype(np.float32)
         positions[missing] = 0.0  # the CoMaD convention, also after an axis change (no -0.0)
         tracks[person] = PersonTrack(positions=positions, missing=missing)
     lengths = {name: t.num_frames for name, t in tracks.items()}
@@ -897,7 +906,7 @@ def comad_frames(
                 "non-finite position",
                 track.positions[f, m].tolist(),
             )
-        local = _swap_up_axis(track.positions, up_axis)
+        local = _from_z_up(track.positions, up_axis)
         values = (
             shortest_float32_values(local)
             if decimals is None
