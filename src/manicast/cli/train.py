@@ -1,9 +1,170 @@
-"""CLI commands: placeholder module, filled in by its owner (registers nothing yet)."""
+"""``manicast train RECIPE``: train one forecaster of the paper's family.
+
+Usage::
+
+    manicast data generate-corpus --out data/corpus --hours 0.5      # a motion corpus for pre-training
+    manicast data generate --out data/comad                          # CoMaD-format task data
+    manicast train base --data data/corpus --out runs/base
+    manicast train manicast --data data/comad --init runs/base/best.pt --out runs/manicast
+    torchrun --nproc_per_node 2 --no-python manicast train base --data data/corpus   # the same, DDP
+
+``base`` reads any motion corpus the readers know (generated CoMaD-format episodes, CMU ASF/AMC, BVH,
+AMASS); the other recipes read CoMaD-format task data. Without ``--out`` a run goes to
+``runs/train-<recipe>/<timestamp>/``; a directory that holds a run is never overwritten.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
+
+from manicast.data.windows import HEADINGS
+from manicast.forecast.train import (
+    QUICK,
+    RECIPE_NAMES,
+    RECIPES,
+    TRANSITION_SOURCES,
+    recipe_config,
+    resolve_task,
+    train,
+)
+
+_HELP = {
+    "base": "pre-train on a motion corpus (MLE, lr 1e-2, MultiStepLR)",
+    "scratch": "train on CoMaD-format data only, from random weights",
+    "finetuned": "fine-tune a base checkpoint on CoMaD (MLE)",
+    "manicast": "fine-tune a base checkpoint with batches from Q = 1/2 P + 1/2 P_T",
+    "manicast-t": "fine-tune a base checkpoint on transition windows only",
+    "manicast-w": "ManiCast with the wrists weighted 5x",
+}
+
+
+def _tasks(text: str) -> tuple[str, ...]:
+    try:
+        return tuple(resolve_task(t) for t in text.split(",") if t.strip())
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _xyz(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres (got {text!r})")
+    return values  # type: ignore[return-value]
+
+
+def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:
+    defaults = RECIPES[recipe]
+    quick = QUICK[recipe]
+    p = sub.add_parser(
+        recipe,
+        help=_HELP[recipe],
+        description=f"{_HELP[recipe]}. Paper defaults: {defaults.epochs} epochs, lr {defaults.lr:g}, "
+        f"batch {defaults.batch_size}. --quick: {quick}.",
+    )
+    data_help = (
+        "motion corpus: a directory of CoMaD-format, CMU ASF/AMC, BVH or AMASS files "
+        "(make one with `manicast data generate-corpus`)"
+        if defaults.source == "corpus"
+        else "CoMaD-format data directory (e.g. from `manicast data generate`)"
+    )
+    p.add_argument("--data", required=True, metavar="DIR", help=data_help)
+    p.add_argument("--out", metavar="DIR", help="run directory (default runs/train-RECIPE/TIMESTAMP)")
+    if defaults.from_base:
+        p.add_argument("--init", required=True, metavar="CKPT", help="base checkpoint to fine-tune (best.pt)")
+    p.add_argument("--epochs", type=int, metavar="N", help=f"epochs (default {defaults.epochs})")
+    p.add_argument("--quick", action="store_true", help="the quick profile: a few epochs (tests, smoke runs)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of init, dropout and batches")
+    p.add_argument(
+        "--batch-size", type=int, metavar="B", help=f"global batch (default {defaults.batch_size})"
+    )
+    p.add_argument("--lr", type=float, help=f"learning rate (default {defaults.lr:g})")
+    p.add_argument(
+        "--heading",
+        choices=HEADINGS,
+        default="none",
+        help="window heading convention (recorded in checkpoints)",
+    )
+    p.add_argument(
+        "--stride", type=int, metavar="N", help="model frames between training windows (default 1)"
+    )
+    p.add_argument("--steps-per-epoch", type=int, metavar="N", help="optimizer steps per epoch")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="CUDA when present")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    if defaults.source == "comad":
+        p.add_argument(
+            "--tasks",
+            type=_tasks,
+            metavar="LIST",
+            help="tasks to train on, e.g. stirring,handover,table_setting (default all)",
+        )
+        p.add_argument(
+            "--transitions",
+            choices=TRANSITION_SOURCES,
+            default="annotated",
+            help="transition windows from annotations, or from the C_max >= delta-percentile rule",
+        )
+        p.add_argument(
+            "--delta", type=float, metavar="PCT", help="--transitions cost: %% of windows kept (10)"
+        )
+        p.add_argument(
+            "--pot",
+            type=_xyz,
+            metavar="X,Y,Z",
+            help="--transitions cost: pot position (default: generated scene)",
+        )
+        p.add_argument(
+            "--wrist-weight",
+            type=float,
+            metavar="W",
+            help=f"loss weight of each wrist ({defaults.wrist_weight:g})",
+        )
+    p.add_argument("--smpl-skeleton", metavar="FILE", help="AMASS: the SMPL skeleton file of the reader")
+    p.set_defaults(handler=_run, recipe=recipe)
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
-    """Add this module's commands to the group parsers (`groups["data"]`, ...)."""
+    """Add ``train base|scratch|finetuned|manicast|manicast-t|manicast-w`` to ``groups["train"]``."""
+    for recipe in RECIPE_NAMES:
+        _add_recipe(groups["train"], recipe)
+
+
+def _run(args: argparse.Namespace) -> int:
+    config = recipe_config(
+        args.recipe,
+        quick=args.quick,
+        epochs=args.epochs,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        heading=args.heading,
+        stride=args.stride,
+        steps_per_epoch=args.steps_per_epoch,
+        device=args.device,
+        tasks=getattr(args, "tasks", None),
+        transitions=getattr(args, "transitions", None),
+        delta_percent=getattr(args, "delta", None),
+        pot_position_m=getattr(args, "pot", None),
+        wrist_weight=getattr(args, "wrist_weight", None),
+    )
+    read_options = {"smpl_skeleton": args.smpl_skeleton} if args.smpl_skeleton else None
+    result = train(
+        config,
+        args.data,
+        args.out,
+        init=getattr(args, "init", None),
+        read_options=read_options,
+        progress=not args.no_progress,
+    )
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(
+            f"{config.recipe}: best epoch {result.best_epoch + 1}/{config.epochs}, "
+            f"val loss {result.best_val_loss_mm:.1f} mm, {result.num_train_windows} train windows, "
+            f"{result.seconds:.0f} s"
+        )
+        print(f"checkpoint: {result.best_checkpoint}")
+    return 0
