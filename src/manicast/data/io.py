@@ -1,0 +1,222 @@
+"""One entry point that reads any supported motion file or directory into episodes.
+
+Every command reads data through :func:`read_episodes`, so a new format is added here once. The
+format is detected from the path (or forced with ``format=``):
+
+============  =====================================================  ==============================
+format        file                                                   directory
+============  =====================================================  ==============================
+``comad``     an episode ``.json``                                   ``<task>/<split>/*.json``,
+                                                                     ``<split>/*.json`` or ``*.json``
+``cmu``       an ``.amc`` trial (its ``.asf`` beside it)             any ``.amc`` below it
+``bvh``       a ``.bvh``                                             any ``.bvh`` below it
+``amass``     an ``.npz`` (needs ``smpl_skeleton=``)                 any ``.npz`` below it
+``optitrack``                                                        ``*_pose_saved.csv`` segments
+============  =====================================================  ==============================
+
+A directory that matches several formats, or none, raises :class:`DataError`. Readers of the
+other formats are imported only when used.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+from manicast.data.episode import Episode
+from manicast.data.errors import DataError
+
+logger = logging.getLogger(__name__)
+
+#: Supported formats and what they are.
+FORMATS: dict[str, str] = {
+    "comad": "CoMaD episode JSON (ManiCast release), 120 Hz",
+    "cmu": "CMU Graphics Lab ASF/AMC",
+    "bvh": "Biovision Hierarchy",
+    "amass": "AMASS SMPL-family .npz with a SMPL skeleton",
+    "optitrack": "OptiTrack per-segment CSV (*_pose_saved.csv)",
+}
+
+_FILE_SUFFIXES = {".json": "comad", ".amc": "cmu", ".bvh": "bvh", ".npz": "amass"}
+_RECURSIVE_PATTERNS = (("cmu", "*.amc"), ("bvh", "*.bvh"), ("amass", "*.npz"))
+_OPTITRACK_SUFFIX = "_pose_saved.csv"
+#: Formats whose reader takes the source's up axis (the others have a fixed convention).
+_UP_AXIS_FORMATS = ("comad", "bvh", "optitrack")
+
+
+def detect_format(path: str | Path) -> str:
+    """The format of a motion file or directory (a key of :data:`FORMATS`).
+
+    Raises:
+        DataError: if the path does not exist, has no supported motion, or a directory holds
+            several formats.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DataError(path, "path", "does not exist", str(path))
+    if path.is_file():
+        return _detect_file(path)
+    found = []
+    children = list(path.iterdir())
+    if any(c.name.endswith(_OPTITRACK_SUFFIX) for c in children):
+        found.append("optitrack")
+    from manicast.data.comad import find_comad_layout
+
+    if find_comad_layout(path) is not None:
+        found.append("comad")
+    for name, pattern in _RECURSIVE_PATTERNS:
+        if next(path.rglob(pattern), None) is not None:
+            found.append(name)
+    if len(found) > 1:
+        raise DataError(path, "format", "the directory holds several formats; pass format=", found)
+    if not found:
+        raise DataError(
+            path,
+            "format",
+            "no supported motion (CoMaD .json, CMU .amc, .bvh, AMASS .npz, *_pose_saved.csv)",
+            sorted(c.name for c in children)[:8],
+        )
+    return found[0]
+
+
+def _detect_file(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith(_OPTITRACK_SUFFIX):
+        raise DataError(
+            path,
+            "format",
+            "an OptiTrack recording is a directory of segment CSVs; pass the directory",
+            path.name,
+        )
+    if path.suffix.lower() == ".asf":
+        raise DataError(
+            path, "format", "an ASF skeleton holds no motion; pass an .amc trial or its directory", path.name
+        )
+    fmt = _FILE_SUFFIXES.get(path.suffix.lower())
+    if fmt is None:
+        raise DataError(
+            path, "format", f"unknown file type (expected one of {sorted(_FILE_SUFFIXES)})", path.suffix
+        )
+    if fmt == "comad":
+        from manicast.data.comad import is_episode_file
+
+        if not is_episode_file(path):
+            raise DataError(
+                path,
+                "format",
+                "a CoMaD annotation file, not an episode; pass the episode or directory",
+                path.name,
+            )
+    return fmt
+
+
+def _asf_beside(amc: Path) -> Path:
+    """A CMU trial's skeleton: ``<subject>.asf`` beside it (``01_06.amc`` -> ``01.asf``) or the only one."""
+    named = amc.with_name(f"{amc.stem.split('_')[0]}.asf")
+    if named.is_file():
+        return named
+    candidates = sorted(amc.parent.glob("*.asf"))
+    if len(candidates) == 1:
+        return candidates[0]
+    raise DataError(
+        amc, "skeleton", f"no {named.name} and not exactly one .asf beside it", [c.name for c in candidates]
+    )
+
+
+def read_episodes(
+    path: str | Path,
+    *,
+    format: str | None = None,
+    up_axis: str | None = None,
+    smpl_skeleton: str | Path | None = None,
+    progress: bool = False,
+) -> list[Episode]:
+    """Read every episode of a supported file or directory.
+
+    Args:
+        path: a file or directory (see the module table).
+        format: force a format (a key of :data:`FORMATS`) instead of detecting it.
+        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH (default ``"y"``) and
+            OptiTrack (default: found from the data); CMU and AMASS have a fixed convention and
+            refuse it.
+        smpl_skeleton: the SMPL skeleton file AMASS motion needs (refused by other formats).
+        progress: show a progress bar when reading many files.
+
+    Returns:
+        Episodes in the canonical frame (metres, z up), in each reader's deterministic order.
+
+    Raises:
+        DataError: for an unknown or ambiguous format, a missing skeleton, or bad data.
+        ValueError: for an option that does not apply to the format.
+    """
+    path = Path(path)
+    fmt = detect_format(path) if format is None else format
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {sorted(FORMATS)} (got {fmt!r})")
+    if not path.exists():
+        raise DataError(path, "path", "does not exist", str(path))
+    if up_axis is not None and fmt not in _UP_AXIS_FORMATS:
+        raise ValueError(f"up_axis applies to {_UP_AXIS_FORMATS} only, not to {fmt!r} (got {up_axis!r})")
+    if smpl_skeleton is not None and fmt != "amass":
+        raise ValueError(f"smpl_skeleton applies to AMASS only, not to {fmt!r}")
+    if fmt == "amass" and smpl_skeleton is None:
+        raise DataError(
+            path, "smpl_skeleton", "AMASS motion needs a SMPL skeleton file (--smpl-skeleton)", None
+        )
+    episodes = _READERS[fmt](path, up_axis, smpl_skeleton, progress)
+    logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
+    return episodes
+
+
+def _read_comad(path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+    from manicast.data.comad import read_comad_directory, read_comad_episode
+
+    axis = up_axis or "z"
+    if path.is_dir():
+        return read_comad_directory(path, up_axis=axis, progress=progress)
+    return [read_comad_episode(path, up_axis=axis)]
+
+
+def _read_cmu(path: Path, _up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+    from manicast.data.cmu import read_cmu_directory, read_cmu_trial
+
+    if path.is_dir():
+        return read_cmu_directory(path, progress=progress)
+    return [read_cmu_trial(_asf_beside(path), path)]
+
+
+def _read_bvh(path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+    from manicast.data.bvh import read_bvh
+
+    options = {} if up_axis is None else {"up_axis": up_axis}
+    files = sorted(path.rglob("*.bvh")) if path.is_dir() else [path]
+    return [read_bvh(f, **options) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
+
+
+def _read_amass(path: Path, _up_axis: str | None, skeleton: Path | None, progress: bool) -> list[Episode]:
+    from manicast.data.amass import read_amass_directory, read_amass_npz
+
+    if path.is_dir():
+        return read_amass_directory(path, skeleton, progress=progress)
+    return [read_amass_npz(path, skeleton)]
+
+
+def _read_optitrack(
+    path: Path, _up_axis: str | None, _skeleton: Path | None, _progress: bool
+) -> list[Episode]:
+    from manicast.data.optitrack import read_optitrack_segments
+
+    if not path.is_dir():
+        raise DataError(path, "format", "an OptiTrack recording is a directory of segment CSVs", path.name)
+    return [read_optitrack_segments(path)]
+
+
+_READERS = {
+    "comad": _read_comad,
+    "cmu": _read_cmu,
+    "bvh": _read_bvh,
+    "amass": _read_amass,
+    "optitrack": _read_optitrack,
+}
