@@ -94,3 +94,16 @@ def test_check_history_rejects_nan_and_bad_shapes():
         check_history(h)
     with pytest.raises(ValueError, match="10 frames"):
         check_history(np.zeros((1, 9, 7, 3)), frames=10)
+
+
+def test_graph_operator_equals_temporal_then_spatial_einsums():
+    # The STS-GCN paper's separable form: mix frames per joint with (J, T, T), then joints per frame
+    # with (T, J, J). The module applies both as one (T*J, T*J) matrix; it must be the same map.
+    from manicast.forecast.stsgcn import SpaceTimeGraphConv
+
+    torch.manual_seed(1)
+    g = SpaceTimeGraphConv(frames=10, joints=7)
+    x = torch.randn(4, 5, 10, 7)
+    two_step = torch.einsum("bctj,jts->bcsj", x, g.temporal)
+    two_step = torch.einsum("bctj,tjk->bctk", two_step, g.spatial)
+    torch.testing.assert_close(g(x), two_step, atol=1e-5, rtol=1e-5)

@@ -90,10 +90,24 @@ class SpaceTimeGraphConv(nn.Module):
         nn.init.uniform_(self.temporal, -1.0 / math.sqrt(frames), 1.0 / math.sqrt(frames))
         nn.init.uniform_(self.spatial, -1.0 / math.sqrt(joints), 1.0 / math.sqrt(joints))
 
+    def operator(self) -> torch.Tensor:
+        """Both adjacencies as one ``(T*J, T*J)`` matrix.
+
+        ``M[(t, j), (s, k)] = temporal[j, t, s] * spatial[s, j, k]``.
+        """
+        frames, joints = self.spatial.shape[0], self.spatial.shape[1]
+        combined = torch.einsum("jts,sjk->tjsk", self.temporal, self.spatial)
+        return combined.reshape(frames * joints, frames * joints)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, C, T, J)`` -> ``(B, C, T, J)``."""
-        x = torch.einsum("bctj,jts->bcsj", x, self.temporal)
-        return torch.einsum("bctj,tjk->bctk", x, self.spatial)
+        """``(B, C, T, J)`` -> ``(B, C, T, J)``.
+
+        Applying the temporal then the spatial adjacency (the original two einsums) equals one product
+        with :meth:`operator`; one ``(T*J) x (T*J)`` matrix product is several times faster on a CPU
+        than two batched products of tiny matrices.
+        """
+        b, c, t, j = x.shape
+        return (x.reshape(b, c, t * j) @ self.operator()).reshape(b, c, t, j)
 
 
 class STGCNLayer(nn.Module):
@@ -173,7 +187,8 @@ class STSGCN(nn.Module):
             ``(B, T_fut, J, 3)`` forecast positions in metres.
         """
         c = self.config
-        if history.dim() != 4 or tuple(history.shape[1:]) != (c.history, c.joints, 3):
+        # The check is skipped while tracing (ONNX export, TorchScript): shapes are fixed there.
+        if not torch.jit.is_tracing() and tuple(history.shape[1:]) != (c.history, c.joints, 3):
             raise ValueError(
                 f"STSGCN input must be (B, {c.history}, {c.joints}, 3) metres (got {tuple(history.shape)})"
             )
