@@ -1,0 +1,400 @@
+"""Evaluate forecasters on windows and write the paper's Table 1: markdown, CSV, a horizon plot.
+
+Errors are rigid-motion invariant, so each forecaster is run in its own local frame (its
+``heading``) and compared in the frame of the windows. Groups are all windows together and, when the
+windows come from several tasks, each task; the ``t_`` metrics cover the transition windows of a
+group, and are left out of a group whose windows are all transition windows (table setting in the
+release counts whole episodes as transition, so its ``T-`` rows would repeat the plain ones).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from manicast.data.windows import HEADINGS, WindowConfig, WindowSet, make_window_set
+from manicast.forecast.metrics import (
+    METRIC_LABELS,
+    METRICS,
+    TRANSITION_PREFIX,
+    MetricValue,
+    displacement_errors,
+    horizon_curve,
+    summarize,
+)
+from manicast.forecast.protocol import Forecaster, WorldForecaster
+from manicast.skeleton import WRIST_INDICES
+
+logger = logging.getLogger(__name__)
+
+#: Group holding every window.
+ALL = "all"
+#: Task names accepted on the command line for the CoMaD task directories.
+TASK_ALIASES = {"stirring": "reactive_stirring", "handovers": "handover", "tableset": "table_setting"}
+
+
+def predict(forecaster: Forecaster, windows: WindowSet, batch_size: int = 4096) -> np.ndarray:
+    """Forecasts of every window, in the windows' local frame.
+
+    Args:
+        forecaster: any :class:`~manicast.forecast.protocol.Forecaster`; an oracle with
+            ``forecast_windows(windows)`` (FUT) is asked through that.
+        windows: the windows to forecast.
+        batch_size: windows per call.
+
+    Returns:
+        ``(N, T_fut, J, 3)`` float32 positions in metres.
+    """
+    if hasattr(forecaster, "forecast_windows"):
+        return np.asarray(forecaster.forecast_windows(windows), dtype=np.float32)
+    heading = getattr(forecaster, "heading", "none")
+    same_frame = heading == windows.config.heading
+    world = None if same_frame else WorldForecaster(forecaster, heading)
+    out = np.empty(windows.future.shape, np.float32)
+    for start in range(0, len(windows), batch_size):
+        part = slice(start, start + batch_size)
+        if world is None:
+            local = forecaster.forecast(windows.history[part])
+        else:
+            origin, rotation = windows.origin[part], windows.rotation[part]
+            hist_world = windows.subset(np.arange(len(windows))[part]).history_world()
+            world_future = world.forecast(hist_world, origin)
+            local = np.einsum("btjk,bkl->btjl", world_future - origin[:, None, None, :], rotation)
+        if local.shape != out[part].shape:
+            raise ValueError(
+                f"forecaster {forecaster.name!r} returned shape {local.shape}, expected {out[part].shape}"
+            )
+        out[part] = local
+    return out
+
+
+@dataclass
+class EvaluationResult:
+    """Metrics of several forecasters on one data set.
+
+    Attributes:
+        models: forecaster names, in column order.
+        groups: group names (``"all"`` first, then tasks), in section order.
+        metrics: group -> model -> metric name -> :class:`MetricValue` (mm).
+        horizon: group -> model -> curve (``"all_joints"``, ``"wrists"``, ``"t_..."``) ->
+            ``(mean_mm, se_mm)``, each ``(T_fut,)``.
+        counts: group -> ``{"windows": n, "transition_windows": n_t}``.
+        oracles: models that see the recorded future (FUT), never marked best.
+        rate_hz: model rate of the windows (for the horizon axis).
+        dataset: description of the data.
+    """
+
+    models: list[str]
+    groups: list[str]
+    metrics: dict[str, dict[str, dict[str, MetricValue]]]
+    horizon: dict[str, dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]]
+    counts: dict[str, dict[str, int]]
+    oracles: set[str] = field(default_factory=set)
+    rate_hz: float = 25.0
+    dataset: str = ""
+
+    def metric_names(self, group: str) -> list[str]:
+        """Metrics present for ``group``, in table order."""
+        have = set(next(iter(self.metrics[group].values())))
+        return [m for m in METRICS if m in have]
+
+    def summary(self, group: str = ALL) -> dict[str, dict[str, float]]:
+        """``{model: {metric: mean_mm}}`` of one group (what ``eval forecast --json`` prints)."""
+        return {
+            model: {m: round(v.mean_mm, 3) for m, v in self.metrics[group][model].items()}
+            for model in self.models
+        }
+
+    def best(self, group: str, metric: str) -> str | None:
+        """The non-oracle model with the lowest mean for a metric (``None`` if there is none)."""
+        candidates = [m for m in self.models if m not in self.oracles]
+        if not candidates:
+            return None
+        return min(candidates, key=lambda m: self.metrics[group][m][metric].mean_mm)
+
+    def to_markdown(self) -> str:
+        """The paper's Table 1 layout: metrics as rows, models as columns, best per row in bold."""
+        header = ["Data", "Metric (mm) ↓", *self.models]
+        lines = [
+            "| " + " | ".join(header) + " |",
+            "|" + "|".join(["---"] * 2 + ["---:"] * len(self.models)) + "|",
+        ]
+        for group in self.groups:
+            n = self.counts[group]
+            label = f"{group} (n={n['windows']}, T n={n['transition_windows']})"
+            for metric in self.metric_names(group):
+                best = self.best(group, metric)
+                cells = []
+                for model in self.models:
+                    v = self.metrics[group][model][metric]
+                    mean = f"**{v.mean_mm:.1f}**" if model == best else f"{v.mean_mm:.1f}"
+                    cells.append(f"{mean} (± {v.se_mm:.1f})")
+                lines.append(f"| {label} | {METRIC_LABELS[metric]} | " + " | ".join(cells) + " |")
+                label = ""
+        note = "Standard errors in parentheses; best per row in bold" + (
+            " (oracles excluded)." if self.oracles else "."
+        )
+        return "\n".join(lines) + "\n\n" + note + "\n"
+
+    def to_csv(self) -> str:
+        """Table 1 as CSV: one row per (group, metric), a mean and a standard-error column per model."""
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(
+            [
+                "group",
+                "metric",
+                "windows",
+                *[f"{m}{suffix}" for m in self.models for suffix in ("_mm", "_se_mm")],
+            ]
+        )
+        for group in self.groups:
+            for metric in self.metric_names(group):
+                values = [self.metrics[group][m][metric] for m in self.models]
+                row: list[Any] = [group, metric, values[0].count]
+                for v in values:
+                    row += [f"{v.mean_mm:.3f}", f"{v.se_mm:.3f}"]
+                writer.writerow(row)
+        return buffer.getvalue()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Everything, as plain data (means, standard errors, counts, horizon curves)."""
+        return {
+            "dataset": self.dataset,
+            "models": self.models,
+            "oracles": sorted(self.oracles),
+            "counts": self.counts,
+            "metrics": {
+                g: {
+                    m: {
+                        k: {"mean_mm": v.mean_mm, "se_mm": v.se_mm, "count": v.count} for k, v in vals.items()
+                    }
+                    for m, vals in by_model.items()
+                }
+                for g, by_model in self.metrics.items()
+            },
+            "horizon_s": [(k + 1) / self.rate_hz for k in range(self._horizon_len())],
+            "horizon_mm": {
+                g: {
+                    m: {c: {"mean": mean.tolist(), "se": se.tolist()} for c, (mean, se) in curves.items()}
+                    for m, curves in by_model.items()
+                }
+                for g, by_model in self.horizon.items()
+            },
+        }
+
+    def _horizon_len(self) -> int:
+        first = next(iter(self.horizon[self.groups[0]].values()))
+        return int(next(iter(first.values()))[0].shape[0])
+
+    def plot_horizon(self, path: str | Path, group: str = ALL) -> Path:
+        """Per-horizon error curves (PNG): all joints and wrists, all and transition windows."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        curves = [c for c in ("all_joints", "wrists", "t_all_joints", "t_wrists") if c in self._curves(group)]
+        cols = 2
+        rows = (len(curves) + 1) // 2
+        fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols, 3.6 * rows), squeeze=False, sharex=True)
+        t = np.arange(1, self._horizon_len() + 1) / self.rate_hz
+        titles = {
+            "all_joints": "All joints",
+            "wrists": "Wrists",
+            "t_all_joints": "All joints, transition windows",
+            "t_wrists": "Wrists, transition windows",
+        }
+        for ax, curve in zip(axes.flat, curves, strict=False):
+            for model in self.models:
+                mean, se = self.horizon[group][model][curve]
+                (line,) = ax.plot(t, mean, label=model, linestyle="--" if model in self.oracles else "-")
+                ax.fill_between(t, mean - se, mean + se, color=line.get_color(), alpha=0.2, linewidth=0)
+            ax.set_title(titles[curve])
+            ax.set_xlabel("forecast horizon (s)")
+            ax.set_ylabel("displacement error (mm)")
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(curves) :]:
+            ax.axis("off")
+        axes.flat[0].legend(fontsize=8)
+        fig.suptitle(f"Error by horizon ({group}; {self.dataset})", fontsize=10)
+        fig.tight_layout()
+        path = Path(path)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return path
+
+    def _curves(self, group: str) -> set[str]:
+        return set(next(iter(self.horizon[group].values())))
+
+
+def _unique(names: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    for name in names:
+        candidate, k = name, 2
+        while candidate in out:
+            candidate, k = f"{name}-{k}", k + 1
+        out.append(candidate)
+    return out
+
+
+def evaluate(
+    forecasters: Sequence[Forecaster],
+    windows: WindowSet,
+    *,
+    by_task: bool = True,
+    dataset: str = "",
+    batch_size: int = 4096,
+    progress: bool = False,
+) -> EvaluationResult:
+    """Table-1 metrics and horizon curves of forecasters on a window set.
+
+    Args:
+        forecasters: the forecasters; WORST (``pose_forecast = False``) has no pose errors and is
+            refused, as the paper leaves it out of its forecasting tables.
+        windows: the windows (``N >= 1``).
+        by_task: add one group per task when the windows come from two tasks or more.
+        dataset: description of the data, kept in the result.
+        batch_size: windows per forecaster call.
+        progress: show a progress bar over the forecasters.
+
+    Raises:
+        ValueError: if there are no windows or no forecasters, or a forecaster is not a pose forecast.
+    """
+    if len(windows) == 0:
+        raise ValueError(f"no windows to evaluate in {dataset or 'the given data'}")
+    if not forecasters:
+        raise ValueError("evaluate needs at least one forecaster")
+    for f in forecasters:
+        if getattr(f, "pose_forecast", True) is False:
+            raise ValueError(
+                f"forecaster {f.name!r} is an occupancy, not a pose forecast: it has no ADE/FDE "
+                "(the paper leaves WORST out of its forecasting tables)"
+            )
+    names = _unique([f.name for f in forecasters])
+    tasks = sorted({str(t) for t in windows.task if str(t)})
+    groups = {ALL: np.ones(len(windows), bool)}
+    if by_task and len(tasks) > 1:
+        groups.update({t: windows.task == t for t in tasks})
+    result = EvaluationResult(
+        models=names,
+        groups=list(groups),
+        metrics={g: {} for g in groups},
+        horizon={g: {} for g in groups},
+        counts={
+            g: {"windows": int(mask.sum()), "transition_windows": int(windows.is_transition[mask].sum())}
+            for g, mask in groups.items()
+        },
+        oracles={n for n, f in zip(names, forecasters, strict=True) if hasattr(f, "forecast_windows")},
+        rate_hz=windows.config.model_rate_hz,
+        dataset=dataset,
+    )
+    for name, forecaster in tqdm(
+        list(zip(names, forecasters, strict=True)), desc="forecasters", disable=not progress
+    ):
+        errors = displacement_errors(predict(forecaster, windows, batch_size), windows.future)
+        for group, mask in groups.items():
+            e, tr = errors[mask], windows.is_transition[mask]
+            use_t = bool(tr.any() and not tr.all())
+            result.metrics[group][name] = summarize(e, tr if use_t else None)
+            curves = {"all_joints": horizon_curve(e), "wrists": horizon_curve(e, WRIST_INDICES)}
+            if use_t:
+                curves[TRANSITION_PREFIX + "all_joints"] = horizon_curve(e[tr])
+                curves[TRANSITION_PREFIX + "wrists"] = horizon_curve(e[tr], WRIST_INDICES)
+            result.horizon[group][name] = curves
+        logger.info("%s: %s", name, {k: round(v.mean_mm, 1) for k, v in result.metrics[ALL][name].items()})
+    return result
+
+
+def resolve_tasks(tasks: Sequence[str] | None) -> list[str] | None:
+    """Task directory names from command-line names (``stirring`` -> ``reactive_stirring``)."""
+    if tasks is None:
+        return None
+    return [TASK_ALIASES.get(t.strip(), t.strip()) for t in tasks if t.strip()]
+
+
+def load_windows(
+    path: str | Path,
+    *,
+    heading: str = "none",
+    split: str = "test",
+    tasks: Sequence[str] | None = None,
+    stride: int = 1,
+) -> WindowSet:
+    """Evaluation windows of a data directory.
+
+    A CoMaD-format directory (episodes that carry ``metadata["split"]``) gives the windows of the
+    ``split`` episodes (``"test"`` by default, ``"all"`` for every split); a motion corpus without
+    splits (CMU ASF/AMC, AMASS, BVH) gives all its windows.
+
+    Args:
+        path: the directory (any format :func:`manicast.data.io.read_episodes` reads).
+        heading: ``"none"`` or ``"canonical"``; forecasters trained in the other convention are still
+            evaluated correctly (see :func:`predict`).
+        split: ``"train"``, ``"val"``, ``"test"`` or ``"all"``.
+        tasks: tasks to keep (CoMaD names or :data:`TASK_ALIASES`); default all.
+        stride: model frames between window starts.
+
+    Raises:
+        ValueError / DataError: for an unknown split or heading, a task that is not in the data, or no
+            windows left.
+    """
+    from manicast.data.io import read_episodes
+
+    if split not in ("train", "val", "test", "all"):
+        raise ValueError(f"split must be train, val, test or all (got {split!r})")
+    if heading not in HEADINGS:
+        raise ValueError(f"heading must be one of {HEADINGS} (got {heading!r})")
+    episodes = read_episodes(path)
+    has_splits = any(ep.metadata.get("split") is not None for ep in episodes)
+    if has_splits and split != "all":
+        episodes = [ep for ep in episodes if ep.metadata.get("split") == split]
+    wanted = resolve_tasks(tasks)
+    if wanted is not None:
+        present = sorted({ep.task or "" for ep in episodes})
+        missing = [t for t in wanted if t not in present]
+        if missing:
+            raise ValueError(f"{path}: tasks: {missing[0]!r} is not in the data (tasks present: {present})")
+        episodes = [ep for ep in episodes if ep.task in wanted]
+    if not episodes:
+        raise ValueError(f"{path}: split: no episodes in split {split!r}")
+    windows = make_window_set(episodes, WindowConfig(heading=heading, stride=stride))
+    if len(windows) == 0:
+        raise ValueError(f"{path}: no complete {WindowConfig().length}-frame window in the selected episodes")
+    logger.info(
+        "%s: %d windows (%d transition) from %d episodes%s",
+        path,
+        len(windows),
+        windows.num_transition,
+        len(episodes),
+        f", split {split}" if has_splits else "",
+    )
+    return windows
+
+
+def write_report(result: EvaluationResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``table.md``, ``table.csv``, ``results.json`` and ``horizon.png`` into ``out_dir``."""
+    import json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "markdown": out / "table.md",
+        "csv": out / "table.csv",
+        "json": out / "results.json",
+        "plot": out / "horizon.png",
+    }
+    title = f"# Forecasting metrics (mm)\n\nData: {result.dataset}\n\n"
+    paths["markdown"].write_text(title + result.to_markdown(), encoding="utf-8")
+    paths["csv"].write_text(result.to_csv(), encoding="utf-8")
+    paths["json"].write_text(json.dumps(result.to_dict(), indent=1), encoding="utf-8")
+    result.plot_horizon(paths["plot"])
+    return paths

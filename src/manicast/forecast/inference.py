@@ -1,0 +1,166 @@
+"""Trained networks as forecasters: eager PyTorch, and the fast path for 120 Hz closed loops.
+
+At batch 1 a forward of the 34k-parameter STS-GCN is dominated by per-operator overhead, not
+arithmetic. The fast path removes it: the network is exported once to ONNX and run by an ONNX
+Runtime session on one thread (default), or traced and frozen with TorchScript. Both are checked
+against the eager network when built (max abs difference below ``atol`` metres). NumPy in and out;
+the session is created once, so a call costs little beyond the network itself.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import logging
+import warnings
+
+import numpy as np
+import torch
+
+from manicast.forecast.protocol import check_history
+from manicast.forecast.stsgcn import STSGCN
+
+logger = logging.getLogger(__name__)
+
+#: Fast-path backends, in order of preference.
+BACKENDS = ("onnxruntime", "torchscript")
+
+
+def _frozen_copy(model: STSGCN) -> STSGCN:
+    """A CPU copy in eval mode with gradients off (the caller's module is left as it is)."""
+    out = copy.deepcopy(model).to("cpu").eval()
+    for p in out.parameters():
+        p.requires_grad_(False)
+    return out
+
+
+class ModelForecaster:
+    """An :class:`STSGCN` as a :class:`~manicast.forecast.protocol.Forecaster`, in eager PyTorch.
+
+    Args:
+        model: the trained network (copied; switched to eval mode on CPU).
+        name: name in tables and JSON (e.g. the checkpoint's recipe).
+        heading: local frame the network was trained in (``"none"`` or ``"canonical"``).
+        batch_size: windows per forward when forecasting many at once.
+    """
+
+    def __init__(self, model: STSGCN, name: str = "stsgcn", heading: str = "none", batch_size: int = 2048):
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1 (got {batch_size})")
+        self.model = _frozen_copy(model)
+        self.name = name
+        self.heading = heading
+        self.batch_size = batch_size
+
+    def forecast(self, history: np.ndarray) -> np.ndarray:
+        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
+        c = self.model.config
+        history = check_history(history, c.history, c.joints)
+        out = np.empty((history.shape[0], c.horizon, c.joints, 3), np.float32)
+        with torch.inference_mode():
+            for start in range(0, history.shape[0], self.batch_size):
+                chunk = torch.from_numpy(history[start : start + self.batch_size])
+                out[start : start + chunk.shape[0]] = self.model(chunk).numpy()
+        return out
+
+
+def export_onnx(model: STSGCN) -> bytes:
+    """The network as an ONNX model (opset 17) with a dynamic batch axis, in memory."""
+    model = _frozen_copy(model)
+    c = model.config
+    example = torch.zeros(1, c.history, c.joints, 3)
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
+        torch.onnx.export(
+            model,
+            (example,),
+            buffer,
+            dynamo=False,
+            input_names=["history"],
+            output_names=["future"],
+            dynamic_axes={"history": {0: "batch"}, "future": {0: "batch"}},
+            opset_version=17,
+        )
+    return buffer.getvalue()
+
+
+class FastForecaster:
+    """The project's inference path: an ONNX Runtime session (or a frozen TorchScript trace).
+
+    Args:
+        model: the trained network.
+        name: name in tables and JSON.
+        heading: local frame the network was trained in.
+        backend: ``"onnxruntime"`` or ``"torchscript"``.
+        threads: intra-op threads of the ONNX Runtime session (TorchScript uses torch's setting).
+        atol: largest allowed difference to the eager network, metres, checked when built.
+
+    Raises:
+        ValueError: for an unknown backend, or if the fast outputs differ from eager by more than
+            ``atol``.
+    """
+
+    def __init__(
+        self,
+        model: STSGCN,
+        name: str = "stsgcn",
+        heading: str = "none",
+        backend: str = "onnxruntime",
+        threads: int = 1,
+        atol: float = 1e-5,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS} (got {backend!r})")
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1 (got {threads})")
+        self.name = name
+        self.heading = heading
+        self.backend = backend
+        self.config = model.config
+        eager = _frozen_copy(model)
+        if backend == "onnxruntime":
+            import onnxruntime as ort
+
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = threads
+            options.inter_op_num_threads = 1
+            options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+            options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            self._session = ort.InferenceSession(
+                export_onnx(eager), options, providers=["CPUExecutionProvider"]
+            )
+            self._run = self._run_onnx
+        else:
+            example = torch.zeros(1, self.config.history, self.config.joints, 3)
+            with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self._module = torch.jit.freeze(torch.jit.trace(eager, (example,)))
+            self._run = self._run_torchscript
+        self.max_abs_diff_m = self._verify(eager, atol)
+        logger.debug("fast %s forecaster ready (max |fast - eager| = %.2e m)", backend, self.max_abs_diff_m)
+
+    def _run_onnx(self, history: np.ndarray) -> np.ndarray:
+        return self._session.run(None, {"history": history})[0]
+
+    def _run_torchscript(self, history: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self._module(torch.from_numpy(history)).numpy()
+
+    def _verify(self, eager: STSGCN, atol: float) -> float:
+        c = self.config
+        probe = np.random.default_rng(0).normal(0.0, 0.3, size=(3, c.history, c.joints, 3)).astype(np.float32)
+        with torch.inference_mode():
+            expected = eager(torch.from_numpy(probe)).numpy()
+        got = np.concatenate([self._run(probe[:1]), self._run(probe[1:])])
+        diff = float(np.abs(got - expected).max())
+        if not diff < atol:
+            raise ValueError(
+                f"fast {self.backend} forecaster differs from eager by {diff:.3g} m (atol {atol})"
+            )
+        return diff
+
+    def forecast(self, history: np.ndarray) -> np.ndarray:
+        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
+        history = check_history(history, self.config.history, self.config.joints)
+        return self._run(np.ascontiguousarray(history))
