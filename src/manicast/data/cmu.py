@@ -179,6 +179,135 @@ def _axis_order(path: Path, lineno: int, field: str, token: str) -> str:
     return order
 
 
+_Line = tuple[int, list[str]]  # (1-based line number, tokens)
+
+
+def _asf_sections(lines: list[str]) -> tuple[dict[str, list[_Line]], dict[str, list[str]]]:
+    """Lines grouped by ``:section`` keyword (comments dropped), and each keyword line's own tokens."""
+    sections: dict[str, list[_Line]] = {}
+    headers: dict[str, list[str]] = {}
+    current: list[_Line] = []
+    for lineno, raw in enumerate(lines, start=1):
+        tokens = raw.split("#", 1)[0].split()
+        if not tokens:
+            continue
+        if tokens[0].startswith(":"):
+            key = tokens[0][1:].lower()
+            headers[key] = tokens[1:]
+            current = sections.setdefault(key, [])
+        else:
+            current.append((lineno, tokens))
+    return sections, headers
+
+
+def _read_units(path: Path, lines: list[_Line]) -> tuple[float, bool]:
+    length_unit, degrees = 1.0, True
+    for lineno, tokens in lines:
+        key = tokens[0].lower()
+        if key == "length" and len(tokens) > 1:
+            length_unit = _asf_float(path, lineno, "units length", tokens[1])
+        elif key == "angle" and len(tokens) > 1:
+            unit = tokens[1].lower()
+            if unit not in ("deg", "rad"):
+                raise DataError(path, f"line {lineno}: units angle", "expected deg or rad", unit)
+            degrees = unit == "deg"
+    return length_unit, degrees
+
+
+def _read_root(path: Path, lines: list[_Line]) -> dict:
+    root = {"order": (), "position": np.zeros(3), "orientation": np.zeros(3), "axis": "XYZ"}
+    for lineno, tokens in lines:
+        key = tokens[0].lower()
+        if key == "order":
+            order = tuple(t.lower() for t in tokens[1:])
+            unknown = [t for t in order if t not in _ROTATION_DOFS + _TRANSLATION_DOFS]
+            if unknown or len(set(order)) != len(order):
+                raise DataError(path, f"line {lineno}: root order", "unknown or repeated channel", tokens[1:])
+            root["order"] = order
+        elif key == "axis":
+            root["axis"] = _axis_order(path, lineno, "root axis", tokens[1] if len(tokens) > 1 else "")
+        elif key in ("position", "orientation"):
+            root[key] = _asf_vector(path, lineno, f"root {key}", tokens[1:], 3)
+    if not root["order"]:
+        raise DataError(path, ":root order", "missing", None)
+    return root
+
+
+def _read_bonedata(path: Path, lines: list[_Line]) -> dict[str, dict]:
+    """Raw fields of each ``begin ... end`` block, by bone name."""
+    blocks: list[dict] = []
+    current: dict | None = None
+    for lineno, tokens in lines:
+        key = tokens[0].lower()
+        if key == "begin":
+            current = {"line": lineno, "dof": (), "axis": np.zeros(3), "axis_order": "XYZ"}
+            blocks.append(current)
+        elif key == "end":
+            current = None
+        elif current is None:
+            continue
+        elif key == "name":
+            current["name"] = tokens[1] if len(tokens) > 1 else ""
+        elif key == "direction":
+            current["direction"] = _asf_vector(path, lineno, "bone direction", tokens[1:], 3)
+        elif key == "length":
+            current["length"] = _asf_vector(path, lineno, "bone length", tokens[1:], 1)[0]
+        elif key == "axis":
+            current["axis"] = _asf_vector(path, lineno, "bone axis", tokens[1:], 3)
+            order = tokens[4] if len(tokens) > 4 else "XYZ"
+            current["axis_order"] = _axis_order(path, lineno, "bone axis order", order)
+        elif key == "dof":
+            dof = tuple(t.lower() for t in tokens[1:])
+            if any(d not in _ROTATION_DOFS for d in dof) or len(set(dof)) != len(dof):
+                where = f"line {lineno}: bone {current.get('name', '?')!r} dof"
+                raise DataError(
+                    path, where, "only distinct rotational dof rx/ry/rz are supported", tokens[1:]
+                )
+            current["dof"] = dof
+    bones: dict[str, dict] = {}
+    for block in blocks:
+        name = block.get("name")
+        if not name:
+            raise DataError(path, f"line {block['line']}: bone", "has no name", None)
+        for key in ("direction", "length"):
+            if key not in block:
+                raise DataError(path, f"bone {name!r}", f"has no {key}", None)
+        if name in bones or name == "root":
+            raise DataError(path, f"bone {name!r}", "defined twice", name)
+        bones[name] = block
+    return bones
+
+
+def _read_hierarchy(
+    path: Path, lines: list[_Line], bones: dict[str, dict]
+) -> tuple[list[str], dict[str, str]]:
+    """Bones in breadth-first order from the root, and each bone's parent."""
+    children: dict[str, list[str]] = {}
+    parent_of: dict[str, str] = {}
+    for _, tokens in lines:
+        if tokens[0].lower() in ("begin", "end"):
+            continue
+        parent = tokens[0]
+        if parent != "root" and parent not in bones:
+            raise DataError(path, ":hierarchy", "names a bone not in :bonedata", parent)
+        for kid in tokens[1:]:
+            if kid not in bones:
+                raise DataError(path, ":hierarchy", "names a bone not in :bonedata", kid)
+            if kid in parent_of:
+                raise DataError(path, ":hierarchy", "bone has two parents", kid)
+            parent_of[kid] = parent
+            children.setdefault(parent, []).append(kid)
+    order: list[str] = []
+    frontier = ["root"]
+    while frontier:
+        kids = children.get(frontier.pop(0), [])
+        order.extend(kids)
+        frontier.extend(kids)
+    if len(order) != len(bones):
+        raise DataError(path, ":hierarchy", "bones not reachable from root", sorted(set(bones) - set(order)))
+    return order, parent_of
+
+
 def parse_asf(path: str | Path) -> AsfSkeleton:
     """Parse an Acclaim ASF skeleton file.
 
@@ -197,142 +326,36 @@ def parse_asf(path: str | Path) -> AsfSkeleton:
         lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
     except OSError as err:
         raise DataError(path, "file", "cannot be read", str(err)) from None
-    section = ""
-    name = ""
-    length_unit = 1.0
-    degrees = True
-    root_order: tuple[str, ...] = ()
-    root_position = np.zeros(3)
-    root_axis = np.zeros(3)
-    root_axis_order = "XYZ"
-    raw_bones: list[dict] = []
-    current: dict | None = None
-    children: dict[str, list[str]] = {}
-    for lineno, raw in enumerate(lines, start=1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        tokens = line.split()
-        if tokens[0].startswith(":"):
-            section = tokens[0][1:].lower()
-            if section == "name" and len(tokens) > 1:
-                name = " ".join(tokens[1:])
-            continue
-        key = tokens[0].lower()
-        if section == "units":
-            if key == "length" and len(tokens) > 1:
-                length_unit = _asf_float(path, lineno, "units length", tokens[1])
-            elif key == "angle" and len(tokens) > 1:
-                unit = tokens[1].lower()
-                if unit not in ("deg", "rad"):
-                    raise DataError(path, f"line {lineno}: units angle", "expected deg or rad", unit)
-                degrees = unit == "deg"
-        elif section == "root":
-            if key == "order":
-                root_order = tuple(t.lower() for t in tokens[1:])
-                unknown = [t for t in root_order if t not in _ROTATION_DOFS + _TRANSLATION_DOFS]
-                if unknown or len(set(root_order)) != len(root_order):
-                    raise DataError(
-                        path, f"line {lineno}: root order", "unknown or repeated channel", tokens[1:]
-                    )
-            elif key == "axis":
-                root_axis_order = _axis_order(path, lineno, "root axis", tokens[1] if len(tokens) > 1 else "")
-            elif key == "position":
-                root_position = _asf_vector(path, lineno, "root position", tokens[1:], 3)
-            elif key == "orientation":
-                root_axis = _asf_vector(path, lineno, "root orientation", tokens[1:], 3)
-        elif section == "bonedata":
-            if key == "begin":
-                current = {"line": lineno, "dof": ()}
-                raw_bones.append(current)
-            elif key == "end":
-                current = None
-            elif current is None:
-                continue
-            elif key == "name":
-                current["name"] = tokens[1] if len(tokens) > 1 else ""
-            elif key == "direction":
-                current["direction"] = _asf_vector(path, lineno, "bone direction", tokens[1:], 3)
-            elif key == "length":
-                current["length"] = _asf_vector(path, lineno, "bone length", tokens[1:], 1)[0]
-            elif key == "axis":
-                current["axis"] = _asf_vector(path, lineno, "bone axis", tokens[1:], 3)
-                order = tokens[4] if len(tokens) > 4 else "XYZ"
-                current["axis_order"] = _axis_order(path, lineno, "bone axis order", order)
-            elif key == "dof":
-                dof = tuple(t.lower() for t in tokens[1:])
-                bad = [d for d in dof if d not in _ROTATION_DOFS]
-                if bad or len(set(dof)) != len(dof):
-                    raise DataError(
-                        path,
-                        f"line {lineno}: bone {current.get('name', '?')!r} dof",
-                        "only distinct rotational dof rx/ry/rz are supported",
-                        tokens[1:],
-                    )
-                current["dof"] = dof
-        elif section == "hierarchy":
-            if key in ("begin", "end"):
-                continue
-            children.setdefault(tokens[0], []).extend(tokens[1:])
-    if not root_order:
-        raise DataError(path, ":root order", "missing", None)
-    bones_raw: dict[str, dict] = {}
-    for bone in raw_bones:
-        bname = bone.get("name")
-        if not bname:
-            raise DataError(path, f"line {bone['line']}: bone", "has no name", None)
-        for key in ("direction", "length"):
-            if key not in bone:
-                raise DataError(path, f"bone {bname!r}", f"has no {key}", None)
-        if bname in bones_raw or bname == "root":
-            raise DataError(path, f"bone {bname!r}", "defined twice", bname)
-        bones_raw[bname] = bone
-    parent_of: dict[str, str] = {}
-    for parent, kids in children.items():
-        if parent != "root" and parent not in bones_raw:
-            raise DataError(path, ":hierarchy", "names a bone not in :bonedata", parent)
-        for kid in kids:
-            if kid not in bones_raw:
-                raise DataError(path, ":hierarchy", "names a bone not in :bonedata", kid)
-            if kid in parent_of:
-                raise DataError(path, ":hierarchy", "bone has two parents", kid)
-            parent_of[kid] = parent
-    order: list[str] = []
-    frontier = ["root"]
-    while frontier:
-        node = frontier.pop(0)
-        for kid in children.get(node, []):
-            order.append(kid)
-            frontier.append(kid)
-    orphans = [b for b in bones_raw if b not in parent_of]
-    if orphans or len(order) != len(bones_raw):
-        raise DataError(path, ":hierarchy", "bones not reachable from root", orphans or order)
+    sections, headers = _asf_sections(lines)
+    length_unit, degrees = _read_units(path, sections.get("units", []))
+    root = _read_root(path, sections.get("root", []))
+    raw_bones = _read_bonedata(path, sections.get("bonedata", []))
+    order, parent_of = _read_hierarchy(path, sections.get("hierarchy", []), raw_bones)
     scale = math.pi / 180.0 if degrees else 1.0
     bones: dict[str, AsfBone] = {}
     for bname in order:
-        raw_bone = bones_raw[bname]
-        direction = raw_bone["direction"]
-        norm = float(np.linalg.norm(direction))
-        if raw_bone["length"] > 0 and norm < 1e-12:
-            raise DataError(path, f"bone {bname!r} direction", "is zero", direction.tolist())
+        raw = raw_bones[bname]
+        norm = float(np.linalg.norm(raw["direction"]))
+        if raw["length"] > 0 and norm < 1e-12:
+            raise DataError(path, f"bone {bname!r} direction", "is zero", raw["direction"].tolist())
         bones[bname] = AsfBone(
             name=bname,
             parent=parent_of[bname],
-            direction=direction / norm if norm > 0 else direction,
-            length=float(raw_bone["length"]),
-            axis_rad=raw_bone.get("axis", np.zeros(3)) * scale,
-            axis_order=raw_bone.get("axis_order", "XYZ"),
-            dof=raw_bone["dof"],
+            direction=raw["direction"] / norm if norm > 0 else raw["direction"],
+            length=float(raw["length"]),
+            axis_rad=raw["axis"] * scale,
+            axis_order=raw["axis_order"],
+            dof=raw["dof"],
         )
     return AsfSkeleton(
-        name=name,
+        name=" ".join(headers.get("name", [])),
         source=str(path),
         length_unit=length_unit,
         degrees=degrees,
-        root_order=root_order,
-        root_position=root_position,
-        root_axis_rad=root_axis * scale,
-        root_axis_order=root_axis_order,
+        root_order=root["order"],
+        root_position=root["position"],
+        root_axis_rad=root["orientation"] * scale,
+        root_axis_order=root["axis"],
         bones=bones,
     )
 
@@ -629,8 +652,13 @@ def _read_trial(skeleton: AsfSkeleton, amc_path: Path, rate_hz: float, length_sc
     return _episode_from_pose(pose, skeleton, amc_path, rate_hz, length_scale_m, first)
 
 
-def _asf_for(amc_path: Path) -> Path:
-    """The trial's skeleton: ``<subject>.asf`` beside it, else the only ``.asf`` there."""
+def asf_for_trial(amc_path: str | Path) -> Path:
+    """The trial's skeleton: ``<subject>.asf`` beside it (``01_06.amc`` -> ``01.asf``), else the only one.
+
+    Raises:
+        DataError: if neither exists.
+    """
+    amc_path = Path(amc_path)
     named = amc_path.with_name(f"{_subject_of(amc_path)}.asf")
     if named.is_file():
         return named
@@ -678,7 +706,7 @@ def read_cmu_directory(
     skeletons: dict[Path, AsfSkeleton] = {}
     episodes = []
     for amc in tqdm(amc_files, desc="CMU trials", unit="trial", disable=not progress):
-        asf = _asf_for(amc)
+        asf = asf_for_trial(amc)
         if asf not in skeletons:
             skeletons[asf] = parse_asf(asf)
         episodes.append(_read_trial(skeletons[asf], amc, rate_hz, length_scale_m))
