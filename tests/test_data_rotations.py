@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -42,6 +44,14 @@ def test_matrix_to_euler_inverts_euler() -> None:
         np.testing.assert_allclose(back, angles, atol=1e-9)
     with pytest.raises(ValueError, match="distinct"):
         matrix_to_euler(np.eye(3), "ZYZ")
+
+
+def test_matrix_to_euler_at_gimbal_lock_rebuilds_the_matrix() -> None:
+    locked = euler_to_matrix(np.array([[0.3, HALF_PI, -0.2], [1.0, -HALF_PI, 0.5]]), "ZYX")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        back = matrix_to_euler(locked, "ZYX")
+    np.testing.assert_allclose(euler_to_matrix(back, "ZYX"), locked, atol=1e-9)
 
 
 def test_axis_angle_matches_axis_rotation_and_zero_is_identity() -> None:

@@ -14,6 +14,8 @@ Conventions, stated once:
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -72,14 +74,19 @@ def matrix_to_euler(matrices: np.ndarray, axes: str) -> np.ndarray:
         axes: three distinct axis letters, e.g. ``"ZYX"``.
 
     Returns:
-        ``(..., 3)`` float64 angles in radians; the middle angle lies in ``[-pi/2, pi/2]``.
+        ``(..., 3)`` float64 angles in radians; the middle angle lies in ``[-pi/2, pi/2]``. At gimbal
+        lock the split between the outer two angles is arbitrary, but the matrix is reproduced.
     """
     if len(axes) != 3 or len({a.lower() for a in axes}) != 3:
         raise ValueError(f"matrix_to_euler: needs three distinct axes (got {axes!r})")
     m = np.asarray(matrices, dtype=np.float64)
     flat = m.reshape(-1, 3, 3)
-    # scipy: upper-case letters are intrinsic rotations, R = R_a0 @ R_a1 @ R_a2.
-    angles = Rotation.from_matrix(flat).as_euler(axes.upper())
+    # scipy: upper-case letters are intrinsic rotations, R = R_a0 @ R_a1 @ R_a2. At gimbal lock
+    # (middle angle +-90 degrees) it warns and sets the last angle to 0; the angles it returns still
+    # rebuild the matrix exactly, so the warning carries nothing for us.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Gimbal lock detected")
+        angles = Rotation.from_matrix(flat).as_euler(axes.upper())
     return angles.reshape(*m.shape[:-2], 3)
 
 
