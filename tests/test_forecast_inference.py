@@ -1,0 +1,105 @@
+import numpy as np
+import pytest
+import torch
+
+from manicast.forecast.bench import BenchConfig, bench_forecast, train_throughput
+from manicast.forecast.checkpoint import save_checkpoint
+from manicast.forecast.inference import FastForecaster, ModelForecaster, export_onnx
+from manicast.forecast.protocol import Forecaster
+from manicast.forecast.registry import load_forecaster
+from manicast.forecast.stsgcn import STSGCN
+
+
+def _trained_like_model(seed=0):
+    """A model whose BatchNorm statistics and weights are not at their initial values."""
+    torch.manual_seed(seed)
+    model = STSGCN()
+    model.train()
+    with torch.no_grad():
+        for _ in range(3):
+            model(torch.randn(16, 10, 7, 3) * 0.3)  # moves the running statistics
+        for p in model.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return model
+
+
+@pytest.fixture(scope="module")
+def model():
+    return _trained_like_model()
+
+
+@pytest.fixture(scope="module", params=["onnxruntime", "torchscript"])
+def fast(request, model):
+    return FastForecaster(model, backend=request.param)
+
+
+def test_fast_path_equals_eager_within_1e5_m(model, fast):
+    eager = ModelForecaster(model)
+    rng = np.random.default_rng(1)
+    for batch in (1, 7):
+        x = rng.normal(0, 0.3, size=(batch, 10, 7, 3)).astype(np.float32)
+        out = fast.forecast(x)
+        assert out.shape == (batch, 25, 7, 3) and out.dtype == np.float32
+        assert np.abs(out - eager.forecast(x)).max() < 1e-5
+    assert fast.max_abs_diff_m < 1e-5
+    assert isinstance(fast, Forecaster)
+    with pytest.raises(ValueError, match="10 frames"):
+        fast.forecast(np.zeros((1, 9, 7, 3), np.float32))
+
+
+def test_wrappers_leave_the_callers_model_alone(model, fast):
+    # ``model`` is in training mode; building ``fast`` and an eager wrapper must not change that.
+    ModelForecaster(model)
+    assert model.training
+    assert all(p.requires_grad for p in model.parameters())
+
+
+def test_eager_forecaster_batches_large_inputs(model):
+    x = np.random.default_rng(2).normal(0, 0.3, size=(11, 10, 7, 3)).astype(np.float32)
+    whole = ModelForecaster(model, batch_size=4096).forecast(x)
+    chunked = ModelForecaster(model, batch_size=3).forecast(x)
+    np.testing.assert_allclose(whole, chunked, atol=1e-6)
+
+
+def test_unknown_backend_is_refused(model):
+    with pytest.raises(ValueError, match="backend"):
+        FastForecaster(model, backend="tensorrt")
+
+
+def test_onnx_export_is_a_valid_model(model):
+    import onnx
+
+    proto = onnx.load_from_string(export_onnx(model))
+    onnx.checker.check_model(proto)
+    assert [i.name for i in proto.graph.input] == ["history"]
+
+
+def test_checkpoint_loads_as_a_named_forecaster(model, tmp_path):
+    path = save_checkpoint(tmp_path / "m.pt", model, {"recipe": "manicast", "heading": "canonical"})
+    for fast in (False, True):
+        f = load_forecaster(path, fast=fast)
+        assert f.name == "manicast" and f.heading == "canonical"
+    assert load_forecaster(path, heading="none", name="mine").heading == "none"
+    x = np.random.default_rng(3).normal(0, 0.3, size=(2, 10, 7, 3)).astype(np.float32)
+    np.testing.assert_allclose(
+        load_forecaster(path).forecast(x), ModelForecaster(model).forecast(x), atol=1e-6
+    )
+    with pytest.raises(ValueError, match="horizon"):
+        load_forecaster(path, expected={"horizon": 50})
+
+
+def test_bench_reports_the_documented_fields(model):
+    result = bench_forecast(BenchConfig(iterations=20, warmup=2, train_steps=1, train_batch=8), model)
+    for key in ("eager_ms", "fast_ms"):
+        assert set(result[key]) == {"median", "p99"} and result[key]["median"] > 0
+    assert result["speedup"] == pytest.approx(result["eager_ms"]["median"] / result["fast_ms"]["median"])
+    assert result["max_abs_diff_m"] < 1e-5
+    assert result["train_windows_per_s"] > 0
+    assert result["parameters"] == 34_131
+
+
+def test_train_throughput_does_not_touch_the_model(model):
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    train_throughput(model, batch=4, steps=1)
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, before[k]), k
