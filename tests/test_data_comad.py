@@ -45,20 +45,21 @@ def make_episode(
     missing_rate: float = 0.02,
     transitions: list[TransitionWindow] | None = None,
     reaching: str | None = "Kushal",
+    persons: tuple[str, ...] = PERSONS,
 ) -> Episode:
-    """A random-walk two-person CoMaD episode at 120 Hz."""
+    """A random-walk CoMaD episode at 120 Hz (two persons by default)."""
     rng = np.random.default_rng(seed)
     frames = int(round(seconds * 120))
-    persons = {}
-    for i, person in enumerate(PERSONS):
+    tracks = {}
+    for i, person in enumerate(persons):
         walk = rng.normal(0, 0.003, (frames, 25, 3)).cumsum(0) + rng.normal([i, 0, 1.2], 0.3, (1, 25, 3))
         positions = walk.astype(np.float32)
         missing = rng.random((frames, 25)) < missing_rate
         positions[missing] = 0.0
-        persons[person] = PersonTrack(positions, missing)
+        tracks[person] = PersonTrack(positions, missing)
     metadata = {} if split is None else {"split": split}
     return Episode(
-        persons=persons,
+        persons=tracks,
         joint_names=COMAD_MARKERS,
         rate_hz=120.0,
         transitions=[TransitionWindow(0.5, 1.25)] if transitions is None else transitions,
@@ -178,16 +179,24 @@ def test_real_splits_and_mapping(comad_annotations):
     assert read_mapping_file(comad_annotations / "mapping.json") == COMAD_MARKERS
 
 
-def release_directory(tmp_path: Path, annotations: Path, *, at_root: bool = False) -> Path:
-    """A release-shaped directory: the real annotation files with a few synthetic episodes."""
-    root = tmp_path / "comad_data"
-    episodes = [
-        make_episode(60.5, name="handover_2", split="test", seed=1, transitions=[]),  # window "0:52"-"0:61"
+@pytest.fixture(scope="module")
+def release_episodes(tmp_path_factory) -> Path:
+    """Synthetic episodes named as in the release, written once: ``<root>/<task>/<split>/<name>.json``."""
+    root = tmp_path_factory.mktemp("release_episodes")
+    episodes = [  # handover_2 has the window "0:52"-"0:61"; reactive_stirring_9 the "Priwthish" entry
+        make_episode(60.5, name="handover_2", split="test", seed=1, transitions=[], persons=("Kushal",)),
         make_episode(32.0, name="reactive_stirring_9", task="reactive_stirring", seed=2, transitions=[]),
         make_episode(3.0, name="table_setting_3", task="table_setting", split="test", seed=3, transitions=[]),
     ]
     for ep in episodes:
         write_comad_episode(ep, root / ep.task / ep.metadata["split"] / f"{ep.name}.json")
+    return root
+
+
+def release_directory(tmp_path: Path, episodes: Path, annotations: Path, *, at_root: bool = False) -> Path:
+    """A release-shaped directory: the real annotation files beside the synthetic episodes."""
+    root = tmp_path / "comad_data"
+    shutil.copytree(episodes, root)
     shutil.copy(annotations / "splits.txt", root / "splits.txt")
     for name in ("handover_transitions", "reactive_stirring_transitions", "reactive_stirring_metadata"):
         task = name.rsplit("_", 1)[0]
@@ -197,8 +206,8 @@ def release_directory(tmp_path: Path, annotations: Path, *, at_root: bool = Fals
 
 
 @pytest.mark.parametrize("at_root", [False, True])
-def test_read_release_directory(tmp_path, comad_annotations, caplog, at_root):
-    root = release_directory(tmp_path, comad_annotations, at_root=at_root)
+def test_read_release_directory(tmp_path, release_episodes, comad_annotations, caplog, at_root):
+    root = release_directory(tmp_path, release_episodes, comad_annotations, at_root=at_root)
     with caplog.at_level(logging.WARNING, logger="manicast.data.comad"):
         episodes = read_comad_directory(root)
     assert [e.name for e in episodes] == ["handover_2", "reactive_stirring_9", "table_setting_3"]
@@ -218,8 +227,10 @@ def test_read_release_directory(tmp_path, comad_annotations, caplog, at_root):
     # one file read alone finds the same annotations
     single = read_comad_episode(root / "handover" / "test" / "handover_2.json")
     assert single.transitions == handover.transitions and single.metadata == handover.metadata
-    bare = read_comad_episode(root / "handover" / "test" / "handover_2.json", find_annotations=False)
-    assert bare.transitions == [] and bare.reaching_person is None
+    bare = read_comad_episode(
+        root / "table_setting" / "test" / "table_setting_3.json", find_annotations=False
+    )
+    assert bare.transitions == table.transitions and bare.metadata["all_transition"]  # a rule of the task
 
 
 def test_read_directory_filters_and_order(tmp_path):
