@@ -60,7 +60,7 @@ CMU_JOINT_BONES: dict[str, str] = {
 }
 
 _ROTATION_DOFS = ("rx", "ry", "rz")
-_NAME_AT_LINE_START = re.compile(r"^[ \t]*([A-Za-z_]\S*)", flags=re.MULTILINE)
+_NAME_AT_LINE_START = re.compile(r"\n[ \t]*([A-Za-z_][^ \t\n]*)")  # a bone name opening a line
 _TRANSLATION_DOFS = ("tx", "ty", "tz")
 
 
@@ -410,9 +410,10 @@ def parse_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
         if _is_frame_marker(tokens):
             break
         layout.append((tokens[0], len(tokens) - 1))
-    fast = _parse_amc_regular(path, skeleton, "\n".join(lines[start:]), layout, degrees)
+    fast = _parse_amc_regular(path, skeleton, "\n" + "\n".join(lines[start:]), layout, degrees)
     if fast is not None:
         return fast
+    logger.debug("%s: not a regular layout (or a bad value); parsing line by line", path)
     return _parse_amc_lines(path, skeleton, lines, start, degrees)
 
 
@@ -441,7 +442,7 @@ def _parse_amc_regular(
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:
-            numbers = np.fromstring(_NAME_AT_LINE_START.sub("", body), sep=" ")
+            numbers = np.fromstring(_NAME_AT_LINE_START.sub("\n", body), sep=" ")
         except (ValueError, DeprecationWarning):
             return None
     if numbers.size != frames * period:
