@@ -1,0 +1,100 @@
+import json
+
+import pytest
+import torch
+
+from _forecast_data import reaching_episode
+from manicast.cli import main
+from manicast.data.comad import write_comad_directory
+from manicast.forecast.checkpoint import save_checkpoint
+from manicast.forecast.stsgcn import STSGCN
+
+
+@pytest.fixture(scope="module")
+def comad_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("comad")
+    episodes = [
+        reaching_episode(i, task, split=split, name=f"{task}_{i}")
+        for i, (task, split) in enumerate(
+            [("handover", "train"), ("handover", "test"), ("reactive_stirring", "test"), ("handover", "val")]
+        )
+    ]
+    write_comad_directory(episodes, root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "best.pt"
+    return save_checkpoint(path, STSGCN(), {"recipe": "finetuned", "heading": "canonical"})
+
+
+def test_eval_forecast_json_and_report_files(comad_dir, checkpoint, tmp_path, capsys):
+    out = tmp_path / "eval"
+    code = main(
+        ["eval", "forecast", "--data", str(comad_dir), "--checkpoints", str(checkpoint), "--out", str(out)]
+        + ["--baselines", "cur,cvm", "--stride", "3", "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"cur", "cvm", "finetuned"}
+    assert {"all_joints_ade", "all_joints_fde", "wrists_ade", "wrists_fde", "t_wrists_fde"} <= set(
+        summary["cur"]
+    )
+    for name in ("table.md", "table.csv", "results.json", "horizon.png", "config.json"):
+        assert (out / name).is_file(), name
+    config = json.loads((out / "config.json").read_text())
+    assert config["headings"]["finetuned"] == "canonical"  # the checkpoint's own setting
+    # Only the test split (two episodes, two tasks) is evaluated, per task.
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["counts"]) == {"all", "handover", "reactive_stirring"}
+    header = next(line for line in (out / "table.md").read_text().splitlines() if line.startswith("| Data"))
+    assert [c.strip() for c in header.split("|")[3:-1]] == ["cur", "cvm", "finetuned"]
+
+
+def test_eval_forecast_heading_override_is_recorded(comad_dir, checkpoint, tmp_path, capsys):
+    out = tmp_path / "eval"
+    code = main(
+        ["eval", "forecast", "--data", str(comad_dir), "--checkpoints", str(checkpoint), "--out", str(out)]
+        + ["--baselines", "", "--heading", "none", "--tasks", "handover", "--stride", "5"]
+    )
+    assert code == 0
+    assert "Wrists FDE" in capsys.readouterr().out
+    config = json.loads((out / "config.json").read_text())
+    assert config["headings"] == {"finetuned": "none"}
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--baselines", "worst"], "occupancy"),
+        (["--baselines", "kalman"], "unknown forecaster"),
+        (["--checkpoints", "missing.pt"], "no such checkpoint"),
+        (["--tasks", "cooking"], "not in the data"),
+    ],
+)
+def test_eval_forecast_bad_arguments_give_one_clear_line(comad_dir, tmp_path, capsys, extra, message):
+    code = main(["eval", "forecast", "--data", str(comad_dir), "--out", str(tmp_path / "x"), *extra])
+    assert code == 1
+    assert message in capsys.readouterr().err
+
+
+def test_eval_forecast_on_a_real_cmu_trial(cmu_mocap, tmp_path, capsys):
+    trial = sorted(cmu_mocap.rglob("*.amc"))[0]
+    code = main(
+        ["eval", "forecast", "--data", str(trial), "--out", str(tmp_path / "cmu"), "--stride", "4", "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"cur", "cvm"}
+    assert "t_wrists_fde" not in summary["cur"]  # no transition windows in a motion corpus
+    assert 0 < summary["cur"]["all_joints_ade"] < summary["cur"]["all_joints_fde"]
+
+
+def test_bench_forecast_json(capsys):
+    code = main(["bench", "forecast", "--json", "--iterations", "5", "--warmup", "1", "--train-steps", "1"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert {"eager_ms", "fast_ms", "speedup", "train_windows_per_s"} <= set(result)
+    assert result["max_abs_diff_m"] < 1e-5
