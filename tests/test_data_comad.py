@@ -257,9 +257,11 @@ def test_read_directory_filters_and_order(tmp_path):
 
 def test_flat_directory_takes_split_from_splits_txt(tmp_path):
     write_comad_episode(make_episode(1.0, name="handover_4"), tmp_path / "handover_4.json")
-    (tmp_path / "splits.txt").write_text("data/comad_data/handover/val/handover_4.json\n")
-    (episode,) = read_comad_directory(tmp_path)
-    assert (episode.task, episode.metadata["split"]) == ("handover", "val")
+    write_comad_episode(make_episode(1.0, name="take_a"), tmp_path / "take_a.json")
+    lines = ["data/comad_data/handover/val/handover_4.json", "generated/pouring/test/take_a.json"]
+    (tmp_path / "splits.txt").write_text("\n".join(lines) + "\n")
+    got = [(e.name, e.task, e.metadata["split"]) for e in read_comad_directory(tmp_path)]
+    assert got == [("handover_4", "handover", "val"), ("take_a", "pouring", "test")]
 
 
 # -- round trips ------------------------------------------------------------------------------------

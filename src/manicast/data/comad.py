@@ -574,6 +574,8 @@ def _build_episode(
     if split is not None:
         metadata["split"] = split
     entry = annotations.transitions.get(path.name) if annotations.transitions is not None else None
+    if entry is not None and entry.direction is not None:
+        metadata["direction"] = entry.direction
     if transitions is not None:
         windows = list(transitions)
         _check_windows(windows, duration_s, path=path, field="transitions")
@@ -582,8 +584,6 @@ def _build_episode(
         _check_windows(
             windows, duration_s, path=annotations.transitions_path, field=f"{path.name}.timestamps"
         )
-        if entry.direction is not None:
-            metadata["direction"] = entry.direction
     elif task == ALL_TRANSITION_TASK:
         windows = [TransitionWindow(0.0, duration_s)]
         metadata["all_transition"] = True
@@ -782,9 +782,12 @@ def read_comad_directory(
             if (root / split).is_dir():
                 jobs += [(root.name, split, f, (root, root.parent)) for f in _episode_files(root / split)]
     else:
-        by_name = {f: infer_task(f) for f in _episode_files(root)}
-        for f, task in by_name.items():
-            split = next((s for (t, name), s in listed_split.items() if name == f.name and t == task), None)
+        for f in _episode_files(root):
+            task = infer_task(f)
+            listed_as = [(t, s) for (t, name), s in listed_split.items() if name == f.name]
+            if task is None and len(listed_as) == 1:
+                task = listed_as[0][0]  # splits.txt names the task of a file named otherwise
+            split = next((s for t, s in listed_as if t == task), None)
             jobs.append((task, split, f, (root,)))
         jobs.sort(
             key=lambda job: (job[0] or "", SPLITS.index(job[1]) if job[1] else -1, natural_key(job[2].name))
