@@ -1,0 +1,66 @@
+"""The robot: Franka Research 3 kinematics, collision spheres, and distances to the human.
+
+Public API (all tensors torch, world-frame metres and radians, any device):
+
+* :class:`FrankaConfig`, :class:`JointLimits`: base placement, rest / stir poses, FR3 limits.
+* :class:`FrankaKinematics`: batched ``forward(q (N, 7)) -> FKResult`` (TCP pose, sphere centres
+  ``(N, S, 3)``, optional link frames), ``jacobian`` ``(N, 6, 7)``, ``manipulability`` ``(N,)``,
+  ``sphere_radii`` ``(S,)``, ``limits`` (tensors).
+* :data:`FRANKA_SPHERES` (38, snug) and :data:`FRANKA_COARSE_SPHERES` (16, fast) sphere models.
+* :class:`HumanCapsules` (from a 25 Hz forecast resampled to the MPC clock, or the WORST-case
+  shoulder spheres), :class:`HumanBodyConfig` (radii).
+* :class:`SphereCapsuleDistance`: ``(K, H, S, 3)`` spheres x capsules -> ``(K, H)`` minimum signed
+  distance; fast (culled, exact below a margin) and reference paths.
+* :class:`SelfCollisionDistance`: ``(K, H, S, 3)`` -> ``(K, H)`` minimum signed distance between
+  spheres of non-adjacent links.
+"""
+
+from manicast.robot.config import (
+    LINK_NAMES,
+    NUM_JOINTS,
+    READY_POSE,
+    STIR_POSE,
+    FrankaConfig,
+    JointLimits,
+)
+from manicast.robot.kinematics import FKResult, FrankaKinematics, JointLimitTensors
+from manicast.robot.occupancy import (
+    CAPSULE_NAMES,
+    FORECAST_RATE,
+    HumanBodyConfig,
+    HumanCapsules,
+    SphereCapsuleDistance,
+    interpolate_to_horizon,
+    sphere_capsule_distance,
+)
+from manicast.robot.self_collision import SelfCollisionDistance
+from manicast.robot.spheres import (
+    FRANKA_COARSE_SPHERES,
+    FRANKA_SPHERES,
+    SPHERE_MODELS,
+    SphereModel,
+)
+
+__all__ = [
+    "CAPSULE_NAMES",
+    "FORECAST_RATE",
+    "FRANKA_COARSE_SPHERES",
+    "FRANKA_SPHERES",
+    "LINK_NAMES",
+    "NUM_JOINTS",
+    "READY_POSE",
+    "SPHERE_MODELS",
+    "STIR_POSE",
+    "FKResult",
+    "FrankaConfig",
+    "FrankaKinematics",
+    "HumanBodyConfig",
+    "HumanCapsules",
+    "JointLimitTensors",
+    "JointLimits",
+    "SelfCollisionDistance",
+    "SphereCapsuleDistance",
+    "SphereModel",
+    "interpolate_to_horizon",
+    "sphere_capsule_distance",
+]

@@ -1,0 +1,269 @@
+"""Batched forward kinematics, sphere centres and Jacobians of the Franka Research 3.
+
+The MPC evaluates ``K x H`` (500 x 30 = 15,000) configurations per control step, so forward
+kinematics must cost about a millisecond. The fast path never builds 4x4 matrices: every modified
+DH step ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)`` with ``alpha`` in ``{0, +-pi/2}`` is a
+signed swap of two frame axes followed by a planar rotation of the x/y axes, i.e. a handful of
+element-wise multiply-adds over the batch. Link poses, sphere centres and the geometric Jacobian
+all come out of that one sweep.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from manicast.robot.config import (
+    DH_A,
+    DH_ALPHA,
+    DH_D,
+    HAND_YAW,
+    LINK_NAMES,
+    NUM_JOINTS,
+    TCP_OFFSET,
+    FrankaConfig,
+)
+from manicast.robot.spheres import FRANKA_SPHERES, SphereModel
+
+
+@dataclass(frozen=True)
+class JointLimitTensors:
+    """Joint limits as tensors ``(D,)`` on the kinematics' device (radians, seconds)."""
+
+    q_min: torch.Tensor
+    q_max: torch.Tensor
+    v_max: torch.Tensor
+    a_max: torch.Tensor
+    j_max: torch.Tensor
+
+
+@dataclass(frozen=True)
+class FKResult:
+    """Forward kinematics of a batch of ``N`` configurations, world frame, metres.
+
+    Attributes:
+        ee_pos: tool centre point position ``(N, 3)``.
+        ee_rot: tool centre point orientation ``(N, 3, 3)`` (columns: the TCP axes in world).
+        spheres: collision sphere centres ``(N, S, 3)`` of the kinematics' sphere model.
+        link_pos: origins of the frames of :data:`~manicast.robot.config.LINK_NAMES`
+            ``(N, L, 3)``, or ``None`` unless asked for.
+        link_rot: orientations of those frames ``(N, L, 3, 3)``, or ``None`` unless asked for.
+    """
+
+    ee_pos: torch.Tensor
+    ee_rot: torch.Tensor
+    spheres: torch.Tensor
+    link_pos: torch.Tensor | None = None
+    link_rot: torch.Tensor | None = None
+
+
+class FrankaKinematics:
+    """Batched kinematics of a Franka Research 3 placed by a :class:`FrankaConfig`.
+
+    Args:
+        config: base placement, poses and limits.
+        spheres: the collision sphere model whose centres :meth:`forward` returns.
+        device: torch device of every tensor produced (CPU by default; CUDA works the same).
+        dtype: floating dtype (``torch.float32`` for the MPC, ``torch.float64`` for checks).
+    """
+
+    def __init__(
+        self,
+        config: FrankaConfig | None = None,
+        spheres: SphereModel = FRANKA_SPHERES,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ):
+        self.config = config if config is not None else FrankaConfig()
+        self.sphere_model = spheres
+        self.device = torch.device(device)
+        self.dtype = dtype
+        kw = {"device": self.device, "dtype": dtype}
+        lim = self.config.limits
+        self.limits = JointLimitTensors(
+            q_min=torch.tensor(lim.q_min, **kw),
+            q_max=torch.tensor(lim.q_max, **kw),
+            v_max=torch.tensor(lim.v_max, **kw),
+            a_max=torch.tensor(lim.a_max, **kw),
+            j_max=torch.tensor(lim.j_max, **kw),
+        )
+        self.base_position = torch.tensor(self.config.base_position, **kw)
+        self.base_rotation = torch.tensor(self.config.base_rotation, **kw).reshape(3, 3)
+        self.rest_pose = torch.tensor(self.config.rest_pose, **kw)
+        self.stir_pose = torch.tensor(self.config.stir_pose, **kw)
+        self.sphere_radii = torch.tensor(spheres.radii, **kw)
+        centres = torch.tensor(spheres.centres, **kw)  # (S, 3) in link frames
+        self._sphere_homog = torch.cat((centres, torch.ones_like(centres[:, :1])), dim=1)
+        # Contiguous runs of spheres per frame: (frame index, start, stop).
+        runs: list[tuple[int, int, int]] = []
+        for i, f in enumerate(spheres.frame_indices):
+            if runs and runs[-1][0] == f:
+                runs[-1] = (f, runs[-1][1], i + 1)
+            else:
+                runs.append((f, i, i + 1))
+        self._sphere_runs = tuple(runs)
+
+    @property
+    def num_spheres(self) -> int:
+        """Number of collision spheres ``S``."""
+        return self.sphere_model.num_spheres
+
+    def _check_q(self, q: torch.Tensor) -> torch.Tensor:
+        if not isinstance(q, torch.Tensor) or q.ndim < 1 or q.shape[-1] != NUM_JOINTS:
+            shape = tuple(q.shape) if isinstance(q, torch.Tensor) else type(q).__name__
+            raise ValueError(
+                f"FrankaKinematics: q: expected a tensor of shape (..., {NUM_JOINTS}) (got {shape})"
+            )
+        return q.to(device=self.device, dtype=self.dtype)
+
+    def _frames(self, q: torch.Tensor) -> list[tuple[torch.Tensor, ...]]:
+        """World frames ``(x, y, z, p)`` of every entry of ``LINK_NAMES``, each ``(3, N)``.
+
+        Batch-last layout: each axis component is a contiguous row over the batch, so every
+        update below is an element-wise multiply-add over ``N`` numbers.
+        """
+        n = q.shape[0]
+        qt = q.t()
+        cq, sq = torch.cos(qt), torch.sin(qt)  # (D, N)
+        rb = self.base_rotation
+        x = rb[:, 0:1].expand(3, n)
+        y = rb[:, 1:2].expand(3, n)
+        z = rb[:, 2:3].expand(3, n)
+        p = self.base_position.unsqueeze(1).expand(3, n)
+        frames = [(x, y, z, p)]
+        for i in range(NUM_JOINTS + 1):  # seven joints, then the fixed flange
+            alpha, a, d = DH_ALPHA[i], DH_A[i], DH_D[i]
+            if a != 0.0:
+                p = torch.add(p, x, alpha=a)
+            # RotX(alpha): a signed swap of y and z for alpha = +-pi/2.
+            if alpha > 0.5:
+                y, z = z, -y
+            elif alpha < -0.5:
+                y, z = -z, y
+            if i < NUM_JOINTS:
+                c, s = cq[i], sq[i]
+                x, y = torch.addcmul(c * x, s, y), torch.addcmul(c * y, s, x, value=-1.0)
+            if d != 0.0:
+                p = torch.add(p, z, alpha=d)
+            frames.append((x, y, z, p))
+        # Hand: a fixed yaw of the flange; TCP: along the hand's z axis.
+        ch, sh = math.cos(HAND_YAW), math.sin(HAND_YAW)
+        xh = torch.add(x * ch, y, alpha=sh)
+        yh = torch.add(y * ch, x, alpha=-sh)
+        frames.append((xh, yh, z, p))
+        frames.append((xh, yh, z, torch.add(p, z, alpha=TCP_OFFSET)))
+        return frames
+
+    def _spheres(self, frames: list[tuple[torch.Tensor, ...]], n: int) -> torch.Tensor:
+        """Sphere centres ``(S, 3, N)``: one small dense matmul per link, written in place."""
+        out = torch.empty(self.num_spheres, 3, n, device=self.device, dtype=self.dtype)
+        for f, start, stop in self._sphere_runs:
+            axes = torch.stack(frames[f]).reshape(4, 3 * n)  # rows: x, y, z, origin
+            torch.mm(self._sphere_homog[start:stop], axes, out=out[start:stop].view(-1, 3 * n))
+        return out
+
+    def forward(self, q: torch.Tensor, with_links: bool = False) -> FKResult:
+        """Forward kinematics of a batch.
+
+        Args:
+            q: joint angles ``(N, D)`` or ``(..., D)``, radians; leading axes are flattened and
+                restored in the outputs.
+            with_links: also return every frame of ``LINK_NAMES`` (costs memory).
+
+        Returns:
+            :class:`FKResult` with leading axes as ``q``'s. The tensors are views of batch-last
+            storage (e.g. ``spheres`` is a permuted ``(S, 3, N)`` block): index and reshape them
+            freely, call ``.contiguous()`` before handing them to code that needs it.
+        """
+        q = self._check_q(q)
+        lead = q.shape[:-1]
+        q2 = q.reshape(-1, NUM_JOINTS)
+        n = q2.shape[0]
+        frames = self._frames(q2)
+        xe, ye, ze, pe = frames[-1]
+        ee_rot = torch.stack((xe, ye, ze)).permute(2, 1, 0)  # (N, component, axis)
+        spheres = self._spheres(frames, n).permute(2, 0, 1)  # (N, S, 3)
+        link_pos = link_rot = None
+        if with_links:
+            link_pos = torch.stack([f[3] for f in frames]).permute(2, 0, 1)
+            link_rot = torch.stack([torch.stack(f[:3]) for f in frames]).permute(3, 0, 2, 1)
+            link_pos = link_pos.reshape(*lead, len(frames), 3)
+            link_rot = link_rot.reshape(*lead, len(frames), 3, 3)
+        return FKResult(
+            ee_pos=pe.t().reshape(*lead, 3),
+            ee_rot=ee_rot.reshape(*lead, 3, 3),
+            spheres=spheres.reshape(*lead, self.num_spheres, 3),
+            link_pos=link_pos,
+            link_rot=link_rot,
+        )
+
+    __call__ = forward
+
+    def link_poses(self, q: torch.Tensor) -> torch.Tensor:
+        """Homogeneous world poses of every frame of ``LINK_NAMES``: ``(..., L, 4, 4)``."""
+        fk = self.forward(q, with_links=True)
+        assert fk.link_pos is not None and fk.link_rot is not None
+        lead = fk.link_pos.shape[:-1]
+        out = torch.zeros(*lead, 4, 4, device=self.device, dtype=self.dtype)
+        out[..., :3, :3] = fk.link_rot
+        out[..., :3, 3] = fk.link_pos
+        out[..., 3, 3] = 1.0
+        return out
+
+    def _jacobian_soa(self, q2: torch.Tensor) -> torch.Tensor:
+        """Geometric TCP Jacobian in batch-last layout ``(6, D, N)``."""
+        frames = self._frames(q2)
+        pe = frames[-1][3]
+        out = torch.empty(6, NUM_JOINTS, q2.shape[0], device=self.device, dtype=self.dtype)
+        for j in range(NUM_JOINTS):
+            z, p = frames[j + 1][2], frames[j + 1][3]  # joint j+1 turns about z of frame j+1
+            r = pe - p
+            # linear part: z x r, written component by component
+            torch.sub(z[1] * r[2], z[2] * r[1], out=out[0, j])
+            torch.sub(z[2] * r[0], z[0] * r[2], out=out[1, j])
+            torch.sub(z[0] * r[1], z[1] * r[0], out=out[2, j])
+            out[3:, j] = z
+        return out
+
+    def jacobian(self, q: torch.Tensor) -> torch.Tensor:
+        """Geometric Jacobian of the tool centre point in the world frame.
+
+        Args:
+            q: joint angles ``(..., D)``, radians.
+
+        Returns:
+            ``(..., 6, D)``: rows 0-2 linear velocity (m/s per rad/s), rows 3-5 angular velocity
+            (rad/s per rad/s), both in world axes. A view of batch-last storage.
+        """
+        q = self._check_q(q)
+        lead = q.shape[:-1]
+        jac = self._jacobian_soa(q.reshape(-1, NUM_JOINTS)).permute(2, 0, 1)
+        return jac.reshape(*lead, 6, NUM_JOINTS)
+
+    def manipulability(self, q: torch.Tensor) -> torch.Tensor:
+        """Yoshikawa manipulability ``sqrt(det(J J^T))`` of the TCP, STORM's measure.
+
+        Computed as the product of the diagonal of the Cholesky factor of ``J J^T`` (6x6); where
+        the factorisation fails the arm is singular to working precision and the value is 0.
+
+        Args:
+            q: joint angles ``(..., D)``, radians.
+
+        Returns:
+            ``(...,)``, in m^3 (the linear rows carry metres).
+        """
+        q = self._check_q(q)
+        lead = q.shape[:-1]
+        jac = self._jacobian_soa(q.reshape(-1, NUM_JOINTS))  # (6, D, N)
+        jac = jac.permute(2, 0, 1)  # (N, 6, D)
+        jjt = torch.bmm(jac, jac.transpose(1, 2))
+        chol, info = torch.linalg.cholesky_ex(jjt)
+        value = torch.diagonal(chol, dim1=-2, dim2=-1).prod(dim=-1)
+        value = torch.where(info == 0, value, torch.zeros_like(value))
+        return value.reshape(lead)
+
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the frames in ``FKResult.link_pos`` order."""
+        return LINK_NAMES
