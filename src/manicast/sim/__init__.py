@@ -1,0 +1,9 @@
+"""Closed-loop playback: a recorded partner, a forecaster at 120 Hz, the MPC at 50 Hz, a kinematic arm.
+
+* :mod:`~manicast.sim.clock`: the two rates on one integer time base.
+* :mod:`~manicast.sim.playback`: the partner replayed, histories and futures at 25 Hz.
+* :mod:`~manicast.sim.forecasts`: the forecast stream of an episode (any forecaster, FUT, WORST).
+* :mod:`~manicast.sim.arm`: the kinematic arm and the start configuration.
+* :mod:`~manicast.sim.rollout`: :func:`run_episode`.
+* :mod:`~manicast.sim.recording`: what a run records.
+"""

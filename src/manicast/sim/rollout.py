@@ -1,0 +1,289 @@
+"""The closed loop: a replayed partner, a forecaster at 120 Hz, the MPC at 50 Hz, a kinematic arm.
+
+One run (:func:`run_episode`) follows the paper's playback protocol:
+
+1. The partner's recording is replayed at 120 Hz (:class:`~manicast.sim.playback.Playback`).
+2. The forecaster is queried at every human frame on the latest 0.4 s, resampled to 25 Hz
+   (:func:`~manicast.sim.forecasts.forecast_track`; the partner does not react to the robot, so
+   all forecasts are computed up front in batches: the same numbers, faster).
+3. At every MPC step (50 Hz, :class:`~manicast.sim.clock.SimClock`) the task decides its mode from
+   the newest forecast and the measured end effector, the planner
+   (:class:`~manicast.planner.mpc.ArmMPC`) plans with the task's cost, and the kinematic arm
+   (:class:`~manicast.sim.arm.KinematicArm`) applies the command's acceleration for 20 ms under
+   the FR3 limits.
+4. Everything the metrics need is recorded (:class:`~manicast.sim.recording.Recording`).
+
+The arm starts each run at rest at the task's start position (found by inverse kinematics). The
+run is deterministic for a seed: the MPPI sampling is seeded and nothing else is random.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from manicast.data.episode import Episode
+from manicast.planner.config import MPPIConfig
+from manicast.planner.costs import CostsConfig, HumanCollisionCostConfig
+from manicast.planner.human import HumanForecast, HumanHorizon
+from manicast.planner.mpc import ArmMPC, ArmMPCConfig
+from manicast.robot.config import FrankaConfig
+from manicast.sim.arm import KinematicArm, solve_ik
+from manicast.sim.clock import ClockConfig, SimClock
+from manicast.sim.forecasts import ForecastTrack, forecast_track
+from manicast.sim.playback import Playback
+from manicast.sim.recording import Recording
+from manicast.skeleton import WRIST_INDICES
+from manicast.tasks.base import CollaborativeTask, robot_base_rotation
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """How a closed-loop run is simulated (paper defaults).
+
+    Attributes:
+        clock: human/forecast and MPC rates (120 Hz, 50 Hz).
+        num_particles: MPPI particles K (500).
+        horizon: MPC horizon steps H (30 at 20 ms).
+        seed: seed of the MPPI sampling.
+        start_s: episode time the run starts at, seconds.
+        end_s: episode time it ends at (None: the end of the recording), seconds.
+        planner_human_collision: weight of the planner's own human-collision term (0: the task
+            terms decide, as in the paper; table setting brings its own beta term).
+        device: torch device of the planner (``"cpu"``, ``"cuda"``, ``"auto"``).
+        threads: torch intra-op threads during the run (None: leave torch's setting).
+    """
+
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    num_particles: int = 500
+    horizon: int = 30
+    seed: int = 0
+    start_s: float = 0.0
+    end_s: float | None = None
+    planner_human_collision: float = 0.0
+    device: str = "cpu"
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.num_particles < 8:
+            raise ValueError(f"ClosedLoopConfig.num_particles must be >= 8 (got {self.num_particles!r})")
+        if self.horizon < 2:
+            raise ValueError(f"ClosedLoopConfig.horizon must be >= 2 (got {self.horizon!r})")
+        if self.start_s < 0 or (self.end_s is not None and self.end_s <= self.start_s):
+            raise ValueError(
+                f"ClosedLoopConfig: need 0 <= start_s < end_s "
+                f"(got start_s={self.start_s!r}, end_s={self.end_s!r})"
+            )
+        if self.planner_human_collision < 0:
+            raise ValueError(
+                "ClosedLoopConfig.planner_human_collision must be >= 0 "
+                f"(got {self.planner_human_collision!r})"
+            )
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"ClosedLoopConfig.threads must be >= 1 or None (got {self.threads!r})")
+
+
+def robot_config(base_position: tuple[float, float, float]) -> FrankaConfig:
+    """The FR3 standing at ``base_position`` (world metres), facing the human side (-x)."""
+    return FrankaConfig(base_position=tuple(base_position), base_rotation=robot_base_rotation())
+
+
+def mpc_config(config: ClosedLoopConfig, robot: FrankaConfig) -> ArmMPCConfig:
+    """The planner's config for a closed-loop run."""
+    return ArmMPCConfig(
+        mppi=MPPIConfig(num_particles=config.num_particles, horizon=config.horizon, seed=config.seed),
+        costs=CostsConfig(human_collision=HumanCollisionCostConfig(weight=config.planner_human_collision)),
+        robot=robot,
+        device=config.device,
+    )
+
+
+def human_robot_distance(arm: KinematicArm, joints: np.ndarray, waist: np.ndarray) -> float:
+    """Smallest distance (metres) between the arm's fine spheres and the partner's capsules now.
+
+    Args:
+        arm: the arm (at its current joints).
+        joints: ``(7, 3)`` the partner's actual joints, metres.
+        waist: ``(3,)`` the partner's waist reference, metres.
+    """
+    centres, radii = arm.spheres()
+    horizon = HumanHorizon.from_input(
+        HumanForecast(joints[None], waist), np.zeros(1), torch.device("cpu"), torch.float64
+    )
+    clearance = horizon.clearance(torch.from_numpy(centres)[None, None], torch.from_numpy(radii))
+    return float(clearance.min())
+
+
+def _frame_signals(playback: Playback, track: ForecastTrack) -> dict[str, np.ndarray]:
+    """Per-frame arrays the offline (released) evaluation reads."""
+    parts = [playback.joints[..., 0], playback.waist[:, None, 0]]
+    if playback.waist_right is not None:
+        parts.append(playback.waist_right[:, None, 0])
+    return {
+        "frame_times": playback.frame_times(),
+        "frame_forecast_wrists": track.joints[:, -1][:, list(WRIST_INDICES)].astype(np.float64),
+        "frame_current_x_max": np.concatenate(parts, axis=1).max(axis=1).astype(np.float64),
+        "frame_wrists": playback.joints[:, list(WRIST_INDICES)].astype(np.float64),
+    }
+
+
+def run_episode(
+    episode: Episode,
+    partner: str,
+    task: CollaborativeTask,
+    forecaster: Any,
+    config: ClosedLoopConfig | None = None,
+    robot_base: tuple[float, float, float] | None = None,
+    progress: bool = False,
+    track: ForecastTrack | None = None,
+) -> Recording:
+    """Run one closed-loop episode (see the module docstring).
+
+    Args:
+        episode: the recording (120 Hz), with the partner's forecast joints and waist.
+        partner: the person replayed as the robot's partner.
+        task: the task (its scene gives the robot base unless ``robot_base`` is given).
+        forecaster: a :class:`~manicast.forecast.protocol.Forecaster`, the FUT oracle
+            (:class:`~manicast.sim.forecasts.PlaybackFuture`) or WORST.
+        config: simulation settings.
+        robot_base: override of the Franka base position, world metres.
+        progress: show a progress bar over the MPC steps.
+        track: precomputed forecasts of this partner (skips forecasting).
+
+    Returns:
+        The :class:`Recording`.
+    """
+    config = config or ClosedLoopConfig()
+    clock = SimClock(config.clock)
+    playback = Playback(episode, partner)
+    if playback.rate_hz != config.clock.human_rate_hz:
+        raise ValueError(
+            f"{episode.source or episode.name}: rate_hz: the clock replays at "
+            f"{config.clock.human_rate_hz} Hz "
+            f"(got an episode at {playback.rate_hz} Hz)"
+        )
+    old_threads = torch.get_num_threads()
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    try:
+        t0 = time.perf_counter()
+        if track is None:
+            track = forecast_track(playback, forecaster)
+        forecast_s = time.perf_counter() - t0
+        base = robot_base if robot_base is not None else task.scene.robot_base
+        robot = robot_config(base)
+        arm = KinematicArm(robot, clock.mpc_dt)
+        q0, ik_error = solve_ik(
+            arm.kinematics,
+            np.asarray(task.start_position()),
+            task.start_tool_axis(),
+            np.asarray(robot.stir_pose),
+        )
+        if ik_error > 0.01:
+            logger.warning("start position %s reached only to %.3f m", task.start_position(), ik_error)
+        arm.reset(q0)
+        mpc = ArmMPC(mpc_config(config, robot), task_costs=[task])
+        mpc.reset()
+        task.reset()
+        first = int(np.ceil(config.start_s * config.clock.mpc_rate_hz - 1e-9))
+        steps_total = clock.num_mpc_steps(playback.num_frames)
+        last = (
+            steps_total
+            if config.end_s is None
+            else min(steps_total, int(np.floor(config.end_s * config.clock.mpc_rate_hz + 1e-9)) + 1)
+        )
+        steps = range(first, last)
+        if len(steps) == 0:
+            raise ValueError(
+                f"{episode.source or episode.name}: no MPC step between start_s={config.start_s} and "
+                f"end_s={config.end_s} (episode of {playback.duration_s:.2f} s)"
+            )
+        rows: dict[str, list[Any]] = {
+            k: []
+            for k in (
+                "times",
+                "frame",
+                "q",
+                "qd",
+                "ee",
+                "mode",
+                "target",
+                "cost",
+                "stopped",
+                "distance",
+                "human",
+                "waist",
+                "forecast_final",
+                "forecast_wrists",
+                "compute_ms",
+            )
+        }
+        t_loop = time.perf_counter()
+        for step in tqdm(
+            steps, desc=f"{task.name}/{track.name}", unit="step", disable=not progress, leave=False
+        ):
+            t = clock.mpc_time(step)
+            frame = clock.latest_frame(step)
+            planner_input = track.planner_input(frame)
+            ee = arm.end_effector()
+            status = task.prepare(t, ee, planner_input)
+            start = time.perf_counter()
+            command = mpc.command(arm.state(), planner_input)
+            compute_ms = (time.perf_counter() - start) * 1000.0
+            human = playback.joints[frame].astype(np.float64)
+            waist = playback.waist[frame].astype(np.float64)
+            rows["times"].append(t)
+            rows["frame"].append(frame)
+            rows["q"].append(arm.q.copy())
+            rows["qd"].append(arm.qd.copy())
+            rows["ee"].append(ee)
+            rows["mode"].append(task.mode_index(status.mode))
+            rows["target"].append(np.full(3, np.nan) if status.target is None else np.asarray(status.target))
+            rows["cost"].append(command.cost)
+            rows["stopped"].append(int(command.stopped))
+            rows["distance"].append(human_robot_distance(arm, human, waist))
+            rows["human"].append(human)
+            rows["waist"].append(waist)
+            rows["forecast_final"].append(track.joints[frame, -1].astype(np.float64))
+            rows["forecast_wrists"].append(track.joints[frame][:, list(WRIST_INDICES)].astype(np.float64))
+            rows["compute_ms"].append(compute_ms)
+            arm.apply(command.acceleration)
+        loop_s = time.perf_counter() - t_loop
+    finally:
+        torch.set_num_threads(old_threads)
+    arrays = {k: np.asarray(v) for k, v in rows.items()}
+    sim_s = len(steps) / config.clock.mpc_rate_hz
+    meta = {
+        "task": task.name,
+        "modes": list(task.modes),
+        "forecaster": track.name,
+        "episode": episode.name,
+        "source": episode.source,
+        "partner": partner,
+        "seed": config.seed,
+        "config": asdict(config),
+        "robot_base": list(base),
+        "start_ik_error_m": ik_error,
+        "forecast_s": forecast_s,
+        "loop_s": loop_s,
+        "real_time_factor": sim_s / loop_s if loop_s > 0 else None,
+        "filled_fraction": playback.filled_fraction,
+    }
+    logger.info(
+        "%s %s with %s: %d steps (%.1f s simulated) in %.1f s",
+        task.name,
+        episode.name,
+        track.name,
+        len(steps),
+        sim_s,
+        loop_s,
+    )
+    return Recording(**arrays, **_frame_signals(playback, track), meta=meta)

@@ -1,0 +1,7 @@
+"""The paper's three collaborative tasks, in CoMaD's world frame, and their planning metrics.
+
+* :mod:`~manicast.tasks.stirring`: reactive stirring, eq. (8).
+* :mod:`~manicast.tasks.handover`: handover, eq. (9).
+* :mod:`~manicast.tasks.table_setting`: collaborative table setting, eq. (10).
+* :mod:`~manicast.tasks.metrics`: the planning metrics of Table 2 (and the release's offline ones).
+"""

@@ -1,0 +1,160 @@
+"""Handover: the robot receives an object from the partner at the forecast handover location (eq. 9).
+
+The task cost of the paper's appendix, eq. (9)::
+
+    T = sum_t 1[IsObjectInHand(s_H_0)] C_pose(X_ee_t, GraspPose(X_ee_0, X_wrist_T))
+
+* ``IsObjectInHand`` comes from the episode: the partner holds the object from the start of each
+  handover window until the exchange (:class:`~manicast.tasks.metrics.handover.HandoverEvent`,
+  located in the data). Outside those intervals the robot waits at ``home_position``.
+* ``GraspPose``: the forecast final wrist (the last forecast step of the wrist that holds the
+  object), moved ``standoff`` metres back horizontally towards the robot base (the authors' stack
+  aims 0.2 m short of the forecast wrist along its x axis, which points from the robot to the
+  human); its orientation points the tool along the straight line from the current end effector
+  to that location (held once the end effector is within ``min_approach`` of it).
+* ``C_pose``: distance to the grasp position (per metre) plus ``1 - cos`` of the angle between the
+  tool axis and the approach direction.
+
+WORST has no wrist forecast: the robot then has no grasp pose and keeps waiting, which is what the
+paper reports for it ("does not approach the human's wrist").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import torch
+
+from manicast.data.synth import scene as world
+from manicast.planner.costs.base import RolloutBatch
+from manicast.planner.human import WorstOccupancy
+from manicast.skeleton import WRIST_INDICES
+from manicast.tasks.base import (
+    CollaborativeTask,
+    Forecast,
+    TaskStatus,
+    axis_alignment,
+    check_point,
+    check_positive,
+)
+from manicast.tasks.metrics.handover import HandoverEvent
+
+#: Default approach direction of the tool while waiting: towards the human side (-x).
+TOWARDS_HUMAN = np.array([-1.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class HandoverScene:
+    """Geometry and weights of the handover (world frame, metres).
+
+    Attributes:
+        home_position: where the end effector waits between handovers.
+        standoff: how far short of the forecast wrist the grasp position lies, towards the base.
+        min_approach: below this distance to the grasp position the approach direction is held.
+        robot_base: the Franka base, on the table edge where the receiver stood.
+        position_weight: cost per metre of distance to the grasp (or home) position.
+        orientation_weight: cost of the tool axis leaving the approach direction (``1 - cos``).
+        detection_tolerance: radius of the "goal detected" test of the metrics, metres.
+        arrival_tolerance: radius of the end effector's arrival at the grasp position, metres.
+    """
+
+    home_position: tuple[float, float, float] = (0.75, 0.0, 1.15)
+    standoff: float = 0.20
+    min_approach: float = 0.05
+    robot_base: tuple[float, float, float] = world.ROBOT_BASE
+    position_weight: float = 100.0
+    orientation_weight: float = 10.0
+    detection_tolerance: float = 0.10
+    arrival_tolerance: float = 0.05
+
+    def __post_init__(self) -> None:
+        name = "HandoverScene"
+        for f in ("home_position", "robot_base"):
+            object.__setattr__(self, f, check_point(getattr(self, f), name, f))
+        for f in ("standoff", "min_approach", "position_weight", "orientation_weight"):
+            check_positive(getattr(self, f), name, f, allow_zero=True)
+        for f in ("detection_tolerance", "arrival_tolerance"):
+            check_positive(getattr(self, f), name, f)
+
+    def grasp_position(self, wrist: np.ndarray) -> np.ndarray:
+        """Grasp position ``(3,)``: ``wrist (3,)`` moved ``standoff`` back horizontally towards the base."""
+        w = np.asarray(wrist, dtype=np.float64)
+        away = w[:2] - np.asarray(self.robot_base[:2])
+        norm = float(np.linalg.norm(away))
+        if norm < 1e-9:
+            return w.copy()
+        out = w.copy()
+        out[:2] -= self.standoff * away / norm
+        return out
+
+
+def object_in_hand(events: Sequence[HandoverEvent], time_s: float) -> HandoverEvent | None:
+    """The handover whose object the partner holds at ``time_s`` (start <= t <= exchange), or None."""
+    return next((e for e in events if e.start_s <= time_s <= e.exchange_s), None)
+
+
+class HandoverTask(CollaborativeTask):
+    """Eq. (9): reach for the grasp pose of the forecast final wrist while the partner holds the object.
+
+    Args:
+        scene: geometry and weights.
+        events: the episode's handovers (when the object is in hand, which wrist holds it).
+    """
+
+    name: ClassVar[str] = "handover"
+    modes: ClassVar[tuple[str, ...]] = ("wait", "reach")
+
+    def __init__(self, scene: HandoverScene | None = None, events: Sequence[HandoverEvent] = ()) -> None:
+        super().__init__()
+        self.scene = scene if scene is not None else HandoverScene()
+        self.events = tuple(events)
+        self._target = np.asarray(self.scene.home_position)
+        self._direction = TOWARDS_HUMAN.copy()
+
+    def reset(self) -> None:
+        """Back to waiting at home."""
+        super().reset()
+        self._target = np.asarray(self.scene.home_position)
+        self._direction = TOWARDS_HUMAN.copy()
+
+    def start_position(self) -> tuple[float, float, float]:
+        """The robot starts at home."""
+        return self.scene.home_position
+
+    def start_tool_axis(self) -> np.ndarray:
+        """The tool points towards the human side while waiting."""
+        return TOWARDS_HUMAN.copy()
+
+    def prepare(self, time_s: float, ee_position: np.ndarray, forecast: Forecast | None) -> TaskStatus:
+        """Reach for the grasp pose while the object is in hand and a wrist forecast exists."""
+        s = self.scene
+        ee = np.asarray(ee_position, dtype=np.float64)
+        event = object_in_hand(self.events, time_s)
+        if event is not None and forecast is not None and not isinstance(forecast, WorstOccupancy):
+            wrist = np.asarray(forecast.joints)[-1, WRIST_INDICES[event.wrist]]
+            self._target = s.grasp_position(wrist)
+            mode = "reach"
+        else:
+            self._target = np.asarray(s.home_position)
+            mode = "wait"
+        line = self._target - ee
+        dist = float(np.linalg.norm(line))
+        if mode == "reach" and dist > s.min_approach:
+            self._direction = line / dist
+        elif mode == "wait":
+            self._direction = TOWARDS_HUMAN.copy()
+        self.status = TaskStatus(mode, tuple(float(v) for v in self._target), {"distance_m": dist})
+        return self.status
+
+    def cost(self, batch: RolloutBatch) -> torch.Tensor:
+        """``position_weight * ||ee_t - grasp|| + orientation_weight * (1 - cos(tool, approach))``."""
+        s = self.scene
+        cost = s.position_weight * (batch.ee_position - self.tensor(self._target, batch)).norm(dim=-1)
+        if s.orientation_weight > 0:
+            cost = cost + s.orientation_weight * axis_alignment(
+                batch.ee_rotation, self.tensor(self._direction, batch)
+            )
+        return cost
