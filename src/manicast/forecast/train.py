@@ -40,8 +40,9 @@ as in the release's reader); in reactive stirring only the reaching person's win
 
 **Distributed.** When ``WORLD_SIZE > 1`` in the environment (``torchrun --nproc_per_node N``) the same
 call trains with ``DistributedDataParallel`` (gloo on CPU, NCCL on GPU): every rank takes its slice of
-each global batch, gradients are averaged, BatchNorm buffers follow rank 0, and only rank 0 writes
-files. Validation is sharded and summed across ranks.
+each global batch, gradients are averaged, BatchNorm statistics are per rank within a step and
+follow rank 0 between steps and at the end of each epoch, and only rank 0 writes files. Validation
+is sharded and summed across ranks.
 """
 
 from __future__ import annotations
@@ -545,6 +546,18 @@ def _all_sum(values: list[float], ctx: _Dist) -> list[float]:
     return tensor.tolist()
 
 
+def _sync_buffers(model: nn.Module, ctx: _Dist) -> None:
+    """Rank 0's buffers (BatchNorm running statistics) on every rank.
+
+    DDP broadcasts them at the start of each forward, but the last training forward of an epoch then
+    updates them locally; validation and checkpoints need the same model on every rank.
+    """
+    if ctx.world_size == 1:
+        return
+    for buffer in model.buffers():
+        dist.broadcast(buffer, src=0)
+
+
 def _broadcast_object(value: Any, ctx: _Dist) -> Any:
     if ctx.world_size == 1:
         return value
@@ -649,6 +662,7 @@ class TrainResult:
         config: the resolved config.
         num_train_windows: training windows.
         num_val_windows: validation windows.
+        model: the trained network after the last epoch (bare module, eval mode, on the run's device).
     """
 
     out_dir: Path
@@ -661,6 +675,7 @@ class TrainResult:
     config: TrainConfig
     num_train_windows: int
     num_val_windows: int
+    model: nn.Module
 
 
 LOG_FIELDS = (
@@ -886,6 +901,7 @@ def _train(
             total += loss.to(torch.float64) * idx.numel()
             count += idx.numel()
         scheduler.step()
+        _sync_buffers(model, ctx)
         train_sum, train_n = _all_sum([float(total), float(count)], ctx)
         val = _validate(model, val_hist, val_fut, val_tr, weights, config.eval_batch_size, ctx)
         val_loss = _objective(val, config.transition_fraction)
@@ -939,6 +955,7 @@ def _train(
         config=config,
         num_train_windows=len(bundle.train),
         num_val_windows=len(bundle.val),
+        model=model.eval(),
     )
 
 

@@ -1,0 +1,321 @@
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from forecast_train_episodes import TINY_MODEL, comad_episodes, corpus_episodes, make_episode
+from manicast.data.windows import WindowConfig, make_window_set
+from manicast.forecast.checkpoint import load_checkpoint, read_metadata
+from manicast.forecast.train import (
+    PAPER_MILESTONES,
+    RECIPE_NAMES,
+    RECIPES,
+    TrainConfig,
+    default_run_dir,
+    joint_weights,
+    measure_train_throughput,
+    per_window_weighted_error,
+    prepare_data,
+    read_log,
+    recipe_config,
+    resolve_task,
+    scale_milestones,
+    train,
+    weighted_mpjpe,
+)
+from manicast.forecast.transition_costs import (
+    TransitionCostConfig,
+    cost_transitions,
+    handover_cmax,
+    stirring_cmax,
+    table_setting_cmax,
+)
+from manicast.skeleton import WRIST_INDICES
+
+FAST = {"model": TINY_MODEL, "batch_size": 64, "eval_batch_size": 512}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory):
+    """A tiny base model pre-trained on a one-person corpus (shared by the fine-tuning tests)."""
+    out = tmp_path_factory.mktemp("base") / "run"
+    return train(recipe_config("base", epochs=3, **FAST), corpus_episodes(), out)
+
+
+# ----------------------------------------------------------------------------------------------
+# Recipes and configs
+
+
+def test_recipes_carry_the_paper_hyper_parameters():
+    assert set(RECIPES) == set(RECIPE_NAMES)
+    for name, cfg in RECIPES.items():
+        assert (cfg.epochs, cfg.batch_size, cfg.weight_decay, cfg.clip_grad_norm) == (50, 256, 1e-5, None)
+        assert cfg.recipe == name and cfg.heading == "none" and cfg.transitions == "annotated"
+    for name in ("base", "scratch"):
+        assert (RECIPES[name].lr, RECIPES[name].milestones, RECIPES[name].gamma) == (
+            1e-2,
+            (15, 25, 35, 40),
+            0.1,
+        )
+        assert not RECIPES[name].from_base
+    assert RECIPES["base"].source == "corpus" and RECIPES["scratch"].source == "comad"
+    fractions = {"finetuned": 0.0, "manicast": 0.5, "manicast-t": 1.0, "manicast-w": 0.5}
+    for name, f in fractions.items():
+        cfg = RECIPES[name]
+        assert (cfg.lr, cfg.milestones, cfg.from_base, cfg.source) == (1e-4, (), True, "comad")
+        assert cfg.transition_fraction == f
+        assert cfg.wrist_weight == (5.0 if name == "manicast-w" else 1.0)
+
+
+def test_recipe_config_quick_profile_and_overrides():
+    quick = recipe_config("base", quick=True)
+    assert quick.quick and quick.epochs < 50
+    assert quick.milestones == scale_milestones(PAPER_MILESTONES, quick.epochs)
+    cfg = recipe_config("manicast-w", epochs=7, wrist_weight=3.0, seed=None)
+    assert (cfg.epochs, cfg.milestones, cfg.wrist_weight, cfg.seed) == (7, (), 3.0, 0)
+    assert recipe_config("base", epochs=100).milestones == (30, 50, 70, 80)
+    assert recipe_config("base", epochs=10, milestones=(5,)).milestones == (5,)
+    with pytest.raises(ValueError, match="unknown field 'colour'"):
+        recipe_config("base", colour="red")
+    with pytest.raises(ValueError, match="recipe: expected one of"):
+        recipe_config("bigger")
+
+
+def test_scale_milestones_keeps_the_shape():
+    assert scale_milestones((15, 25, 35, 40), 50) == (15, 25, 35, 40)
+    assert scale_milestones((15, 25, 35, 40), 6) == (2, 3, 4, 5)
+    assert scale_milestones((15, 25, 35, 40), 3) == (1, 2)  # milestones at or after the end are dropped
+    assert scale_milestones((15, 25, 35, 40), 1) == ()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("transition_fraction", 1.5, "transition_fraction must be in"),
+        ("epochs", 0, "epochs must be a positive int"),
+        ("milestones", (5, 3), "milestones must be increasing"),
+        ("heading", "sideways", "heading must be one of"),
+        ("transitions", "vibes", "transitions must be one of"),
+        ("tasks", ("cooking",), "task: expected one of"),
+        ("tasks", ("stirring", "reactive_stirring"), "must be distinct tasks"),
+        ("lr", -1.0, "lr must be > 0"),
+        ("delta_percent", 0.0, "delta_percent must be in"),
+    ],
+)
+def test_train_config_rejects_bad_values(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        dataclasses.replace(RECIPES["manicast"], **{field: value})
+
+
+def test_task_aliases():
+    assert resolve_task("stirring") == "reactive_stirring"
+    assert RECIPES["base"].tasks == ("reactive_stirring", "handover", "table_setting")
+    assert dataclasses.replace(RECIPES["scratch"], tasks=("stirring",)).tasks == ("reactive_stirring",)
+
+
+# ----------------------------------------------------------------------------------------------
+# Loss
+
+
+def test_weighted_loss_is_normalised_by_the_sum_of_weights():
+    target = torch.zeros(2, 25, 7, 3)
+    pred = torch.zeros(2, 25, 7, 3)
+    pred[..., 0] = torch.arange(7, dtype=torch.float32)  # joint j is j metres off
+    pred[1] *= 2.0  # second window twice as far
+    w = joint_weights(5.0)
+    assert w.tolist() == [1, 1, 1, 1, 1, 5, 5]
+    d = np.arange(7.0)
+    expected = (d[:5].sum() + 5 * (d[5] + d[6])) / 15.0
+    np.testing.assert_allclose(
+        per_window_weighted_error(pred, target, w).numpy(), [expected, 2 * expected], rtol=1e-6
+    )
+    np.testing.assert_allclose(float(weighted_mpjpe(pred, target, w)), 1.5 * expected, rtol=1e-6)
+    # Weights of 1 give the plain mean per-joint position error.
+    assert math.isclose(float(weighted_mpjpe(pred, target, joint_weights(1.0))), 1.5 * d.mean(), rel_tol=1e-6)
+
+
+# ----------------------------------------------------------------------------------------------
+# Runs
+
+
+def test_base_run_writes_config_log_and_checkpoints(base_run):
+    out = base_run.out_dir
+    assert {p.name for p in out.iterdir()} >= {"config.json", "log.csv", "best.pt", "last.pt"}
+    config = json.loads((out / "config.json").read_text())
+    assert config["recipe"] == "base" and config["train_config"]["epochs"] == 3
+    assert config["data"]["train_windows"] == base_run.num_train_windows > 0
+    log = read_log(out / "log.csv")
+    assert [row["epoch"] for row in log] == [0, 1, 2]
+    assert log[-1]["train_loss_mm"] < log[0]["train_loss_mm"]  # it learns
+    assert [row["lr"] for row in log] == pytest.approx([1e-2, 1e-3, 1e-4])  # milestones (1, 2) of 3 epochs
+    best = min(range(3), key=lambda e: log[e]["val_loss_mm"])
+    meta = read_metadata(out / "best.pt")
+    assert (base_run.best_epoch, meta.epoch) == (best, best)
+    assert meta.val_loss_mm == pytest.approx(log[best]["val_loss_mm"], rel=1e-5)
+    assert read_metadata(out / "last.pt").epoch == 2
+    assert (meta.recipe, meta.heading, meta.seed, meta.normalisation) == ("base", "none", 0, "none")
+    assert meta.train_config["lr"] == 1e-2 and len(meta.data_fingerprint) == 32
+    model, _ = load_checkpoint(out / "last.pt")
+    for key, value in base_run.model.state_dict().items():
+        assert torch.equal(model.state_dict()[key], value), key
+
+
+def test_a_directory_holding_a_run_is_not_overwritten(base_run):
+    with pytest.raises(ValueError, match="holds a run already"):
+        train(recipe_config("base", epochs=1, **FAST), corpus_episodes(), base_run.out_dir)
+
+
+def test_default_run_dirs_are_unique(tmp_path):
+    first = default_run_dir("manicast", tmp_path)
+    assert first.parent == tmp_path / "train-manicast"
+    first.mkdir(parents=True)
+    assert default_run_dir("manicast", tmp_path) != first
+
+
+def test_same_seed_same_weights_different_seed_different_weights(tmp_path):
+    cfg = recipe_config("scratch", epochs=1, steps_per_epoch=3, **FAST)
+    runs = [
+        train(cfg, comad_episodes(), tmp_path / "a"),
+        train(cfg, comad_episodes(), tmp_path / "b"),
+        train(dataclasses.replace(cfg, seed=1), comad_episodes(), tmp_path / "c"),
+    ]
+    weights = [torch.cat([p.flatten() for p in r.model.state_dict().values()]) for r in runs]
+    assert torch.equal(weights[0], weights[1])
+    assert not torch.equal(weights[0], weights[2])
+
+
+def test_fine_tuning_recipes_need_a_base_checkpoint(tmp_path, base_run):
+    with pytest.raises(ValueError, match="init: recipe manicast fine-tunes a base checkpoint"):
+        train(recipe_config("manicast", **FAST), comad_episodes(), tmp_path / "x")
+    with pytest.raises(ValueError, match="init: recipe scratch trains from random weights"):
+        train(
+            recipe_config("scratch", **FAST), comad_episodes(), tmp_path / "y", init=base_run.best_checkpoint
+        )
+
+
+def test_init_with_another_heading_is_refused(tmp_path, base_run):
+    cfg = recipe_config("finetuned", epochs=1, heading="canonical", **FAST)
+    with pytest.raises(
+        ValueError, match=r"best.pt: heading: checkpoint does not fit: expected 'canonical', found 'none'"
+    ):
+        train(cfg, comad_episodes(), tmp_path / "x", init=base_run.best_checkpoint)
+
+
+def test_manicast_w_fine_tunes_from_base(tmp_path, base_run):
+    cfg = recipe_config("manicast-w", epochs=2, **FAST)
+    result = train(cfg, comad_episodes(), tmp_path / "mw", init=base_run.best_checkpoint)
+    meta = read_metadata(result.best_checkpoint)
+    assert meta.recipe == "manicast-w" and meta.extra["init"] == str(base_run.best_checkpoint)
+    assert meta.train_config["wrist_weight"] == 5.0 and meta.tasks == ("handover",)
+    assert meta.model_config == read_metadata(base_run.best_checkpoint).model_config
+    log = read_log(result.out_dir / "log.csv")
+    assert all(row["lr"] == pytest.approx(1e-4) for row in log)
+    # The validation objective is the recipe's mixture of all and transition windows, wrist-weighted.
+    assert all(np.isfinite(row["val_transition_mpjpe_mm"]) for row in log)
+
+
+def test_tasks_select_the_episodes(tmp_path):
+    episodes = comad_episodes("handover") + comad_episodes("table_setting", first_seed=10)
+    cfg = recipe_config("scratch", epochs=1, steps_per_epoch=1, tasks=("table_setting",), **FAST)
+    result = train(cfg, episodes, tmp_path / "t")
+    config = json.loads((result.out_dir / "config.json").read_text())
+    assert config["data"]["tasks"] == ["table_setting"] and config["data"]["episodes"]["train"] == 3
+    cfg = dataclasses.replace(cfg, tasks=("stirring",))
+    with pytest.raises(ValueError, match=r"tasks: expected episodes of \['reactive_stirring'\]"):
+        train(cfg, episodes, tmp_path / "u")
+
+
+def test_transition_recipes_need_transition_windows(tmp_path):
+    episodes = comad_episodes(transitions=())
+    cfg = dataclasses.replace(recipe_config("scratch", epochs=1, **FAST), transition_fraction=1.0)
+    with pytest.raises(ValueError, match="samples transition windows .* but the training split has none"):
+        train(cfg, episodes, tmp_path / "x")
+
+
+def test_stirring_transitions_belong_to_the_reaching_person():
+    episodes = comad_episodes("reactive_stirring", reaching_person="A")
+    cfg = recipe_config("scratch", **FAST)
+    data = prepare_data(cfg, episodes)
+    assert data.train_transition.any()
+    assert set(data.train.person[data.train_transition]) == {"A"}
+    assert set(data.train.person[data.train.is_transition]) == {"A", "B"}  # the windowing marks both
+    everyone = prepare_data(dataclasses.replace(cfg, stirring_reaching_only=False), episodes)
+    assert set(everyone.train.person[everyone.train_transition]) == {"A", "B"}
+
+
+def test_cost_defined_transitions_keep_delta_percent_per_task(tmp_path):
+    episodes = comad_episodes("handover") + comad_episodes("table_setting", first_seed=10)
+    cfg = recipe_config("manicast-t", transitions="cost", delta_percent=20.0, **FAST)
+    data = prepare_data(cfg, episodes)
+    for task in ("handover", "table_setting"):
+        in_task = data.train.task == task
+        share = data.train_transition[in_task].mean()
+        assert 0.19 <= share <= 0.22, (task, share)
+    assert (
+        data.fingerprint
+        != prepare_data(dataclasses.replace(cfg, transitions="annotated"), episodes).fingerprint
+    )
+
+
+def test_cost_transitions_on_stirring_rank_the_reaching_wrist_near_the_pot():
+    episode = make_episode(3, task="reactive_stirring", persons=("A",), transitions=())
+    windows = make_window_set([episode], WindowConfig(stride=5))
+    wrists = windows.future_world()[:, :, list(WRIST_INDICES)]
+    pot = tuple(float(v) for v in wrists[0, -1, 0])  # the pot where one window's wrist ends up
+    cost = stirring_cmax(windows, pot, radius_m=0.05, softness_m=0.01)
+    distance = np.linalg.norm(wrists[..., :2] - np.asarray(pot[:2]), axis=-1).min(axis=(1, 2))
+    assert cost[0] > 0.99 and cost[distance > 0.15].max() < 1e-3
+    order = np.argsort(distance, kind="stable")
+    assert np.all(np.diff(cost[order]) <= 1e-12)  # closer never costs less
+    config = TransitionCostConfig(pot_position_m=pot, delta_percent=10.0)
+    mask = cost_transitions(windows, config)
+    ranked = stirring_cmax(windows, pot, config.pot_radius_m, config.pot_softness_m)
+    assert mask.mean() >= 0.1 and ranked[mask].min() > ranked[~mask].max()  # the top 10 % (ties kept)
+    assert mask[np.argmin(distance)] and not mask[np.argmax(distance)]
+    eligible = np.arange(len(windows)) % 2 == 0
+    masked = cost_transitions(windows, TransitionCostConfig(pot_position_m=pot), eligible)
+    assert not masked[~eligible].any() and masked.any()
+
+
+def test_handover_and_table_setting_costs_known_answers():
+    episode = make_episode(1, persons=("A",), transitions=())
+    windows = make_window_set([episode], WindowConfig(stride=10))
+    windows.history[:] = 0.0
+    windows.future[:] = 0.0
+    windows.future[0, 7, WRIST_INDICES[1]] = (0.3, 0.4, 0.0)  # 0.5 m away at one frame
+    np.testing.assert_allclose(handover_cmax(windows)[:2], [0.5, 0.0])
+    np.testing.assert_allclose(table_setting_cmax(windows)[:2], [0.5 * 25.0, 0.0])  # 0.5 m in 1/25 s
+
+
+def test_measure_train_throughput_runs_the_training_step():
+    torch.manual_seed(0)
+    from manicast.forecast.stsgcn import STSGCN
+
+    model = STSGCN(TINY_MODEL)
+    before = [p.detach().clone() for p in model.parameters()]
+    rate = measure_train_throughput(model, batch_size=32, steps=2, warmup=1, num_windows=128)
+    assert math.isfinite(rate) and rate > 0
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.parameters(), strict=True))
+    with pytest.raises(ValueError, match="steps and batch_size"):
+        measure_train_throughput(model, steps=0)
+
+
+def test_train_config_serialises_to_json():
+    cfg = recipe_config("manicast", pot_position_m=(0.6, 0.0, 0.85))
+    data = cfg.to_dict()
+    json.dumps(data)
+    again = TrainConfig(**{**data, "milestones": tuple(data["milestones"]), "tasks": tuple(data["tasks"])})
+    assert again == cfg
