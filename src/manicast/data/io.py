@@ -112,19 +112,6 @@ def _detect_file(path: Path) -> str:
     return fmt
 
 
-def _asf_beside(amc: Path) -> Path:
-    """A CMU trial's skeleton: ``<subject>.asf`` beside it (``01_06.amc`` -> ``01.asf``) or the only one."""
-    named = amc.with_name(f"{amc.stem.split('_')[0]}.asf")
-    if named.is_file():
-        return named
-    candidates = sorted(amc.parent.glob("*.asf"))
-    if len(candidates) == 1:
-        return candidates[0]
-    raise DataError(
-        amc, "skeleton", f"no {named.name} and not exactly one .asf beside it", [c.name for c in candidates]
-    )
-
-
 def read_episodes(
     path: str | Path,
     *,
@@ -180,11 +167,11 @@ def _read_comad(path: Path, up_axis: str | None, _skeleton: Path | None, progres
 
 
 def _read_cmu(path: Path, _up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
-    from manicast.data.cmu import read_cmu_directory, read_cmu_trial
+    from manicast.data.cmu import asf_for_trial, read_cmu_directory, read_cmu_trial
 
     if path.is_dir():
         return read_cmu_directory(path, progress=progress)
-    return [read_cmu_trial(_asf_beside(path), path)]
+    return [read_cmu_trial(asf_for_trial(path), path)]
 
 
 def _read_bvh(path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
@@ -204,13 +191,13 @@ def _read_amass(path: Path, _up_axis: str | None, skeleton: Path | None, progres
 
 
 def _read_optitrack(
-    path: Path, _up_axis: str | None, _skeleton: Path | None, _progress: bool
+    path: Path, up_axis: str | None, _skeleton: Path | None, _progress: bool
 ) -> list[Episode]:
     from manicast.data.optitrack import read_optitrack_segments
 
     if not path.is_dir():
         raise DataError(path, "format", "an OptiTrack recording is a directory of segment CSVs", path.name)
-    return [read_optitrack_segments(path)]
+    return [read_optitrack_segments(path, up_axis=up_axis)]
 
 
 _READERS = {
