@@ -55,6 +55,9 @@ FORECAST_JOINT_INDEX: Final[dict[str, int]] = {name: i for i, name in enumerate(
 #: The waist reference: positions are taken relative to it at the last observed frame.
 WAIST_JOINT: Final[str] = "WaistLBack"
 
+#: Base of the head: the extra joint the CMU, BVH, AMASS and OptiTrack readers add after the required ones.
+HEAD_JOINT: Final[str] = "Head"
+
 #: Joints every reader must provide: the forecast joints plus the waist reference.
 REQUIRED_JOINTS: Final[tuple[str, ...]] = (*FORECAST_JOINTS, WAIST_JOINT)
 
