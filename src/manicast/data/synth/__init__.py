@@ -1,0 +1,19 @@
+"""Embedded default data: generated two-person CoMaD-format episodes and a pre-training motion corpus.
+
+Modules:
+
+* :mod:`~manicast.data.synth.scene`: the world frame and the scene geometry;
+* :mod:`~manicast.data.synth.anthropometry`: bodies and motor styles;
+* :mod:`~manicast.data.synth.motion`: minimum-jerk sub-movements, Fitts timing, sway, periodic work;
+* :mod:`~manicast.data.synth.body`: posture, arm IK and the 25 markers;
+* :mod:`~manicast.data.synth.mocap`: marker noise and dropouts;
+* :mod:`~manicast.data.synth.actor`: scripted people;
+* :mod:`~manicast.data.synth.tasks`: the three CoMaD tasks;
+* :mod:`~manicast.data.synth.corpus`: the single-person pre-training corpus;
+* :mod:`~manicast.data.synth.generate`: the top-level generators;
+* :mod:`~manicast.data.synth.realism`: the statistics of ``manicast data compare``.
+"""
+
+from manicast.data.synth.generate import generate_corpus, generate_dataset, generate_episodes
+
+__all__ = ["generate_corpus", "generate_dataset", "generate_episodes"]

@@ -1,0 +1,374 @@
+"""Single-person upper-body motion for pre-training: the role AMASS plays in the paper.
+
+Each episode is a new person (stature 1.55-1.95 m, their own motor style) doing a random sequence of
+everyday upper-body activities for about a minute:
+
+* **reaches** to targets all over the workspace (any azimuth a hand can reach, low to overhead, near to
+  full arm's length with trunk lean), at speeds from slow and careful to fast, often as pick-and-place
+  pairs, sometimes with hesitations or aborted halfway;
+* **gestures**: waving, pointing (arm extended, held, lowered), talking beats in front of the chest,
+  touching the face or head, stretching both arms;
+* **periodic work** at a table: stirring, chopping, wiping;
+* **pauses** (arms hanging or resting on the table), **turns** in place and **side steps**.
+
+There are no transition windows. Episodes are written as one-person CoMaD-format files
+``OUT/corpus/{train,val,test}/corpus_<i>.json`` (120 Hz, 25 markers, mocap noise and dropouts as in
+the dataset), so every reader and ``manicast train base --data OUT`` take it like any corpus.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from manicast.data.comad import write_comad_episode
+from manicast.data.episode import Episode, PersonTrack
+from manicast.data.synth.actor import RATE_HZ, Actor
+from manicast.data.synth.anthropometry import Person
+from manicast.data.synth.body import SIDE_SIGN
+from manicast.data.synth.mocap import WRITE_DECIMALS, MocapNoise, apply_mocap_artifacts
+from manicast.data.synth.motion import chop_overlay, circle_overlay, wave_overlay, wipe_overlay
+from manicast.skeleton import COMAD_MARKERS
+
+logger = logging.getLogger(__name__)
+
+#: Task name of corpus episodes (their directory and file-name prefix).
+CORPUS_TASK: str = "corpus"
+#: Length of one corpus episode, seconds.
+EPISODE_S: float = 60.0
+#: Share of episodes in the validation and test splits.
+HELD_OUT_FRACTION: float = 0.05
+#: Activities and how often each is chosen.
+ACTIVITIES: dict[str, float] = {
+    "reach": 0.22,
+    "pick_place": 0.16,
+    "point": 0.07,
+    "wave": 0.04,
+    "talk": 0.07,
+    "touch_head": 0.04,
+    "stretch": 0.03,
+    "stir": 0.07,
+    "chop": 0.06,
+    "wipe": 0.06,
+    "pause": 0.10,
+    "turn": 0.05,
+    "step": 0.03,
+}
+
+
+class _Subject:
+    """An actor plus where its table and rest poses are (in its own frame)."""
+
+    def __init__(self, person: Person, rng: np.random.Generator):
+        self.rng = rng
+        self.person = person
+        body = person.body
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        self.table_height = float(rng.uniform(0.78, 0.95)) if rng.random() < 0.6 else None
+        rest = {s: self._hanging(s, (0.0, 0.0), yaw) for s in ("L", "R")}
+        self.actor = Actor(person, (0.0, 0.0), yaw, rest, rng)
+        self.arm = body.arm_length
+
+    # Frames: person-local offsets (forward, left, up) from the current planned pelvis and heading.
+    def world(self, forward: float, left: float, up: float) -> np.ndarray:
+        """World point of a person-frame offset from the (planned) pelvis, metres."""
+        p = self.actor.pelvis.planned
+        yaw = float(self.actor.yaw.planned[0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([p[0] + c * forward - s * left, p[1] + s * forward + c * left, p[2] + up])
+
+    def _hanging(self, side: str, xy: tuple[float, float], yaw: float) -> np.ndarray:
+        b = self.person.body
+        c, s = math.cos(yaw), math.sin(yaw)
+        fwd, left = 0.03, SIDE_SIGN[side] * (b.shoulder_half_width + 0.035)
+        return np.array(
+            [xy[0] + c * fwd - s * left, xy[1] + s * fwd + c * left, b.hip_height - 0.045 * b.height]
+        )
+
+    def rest(self, side: str) -> np.ndarray:
+        """A rest pose: hanging by the side, or on the table when there is one."""
+        b = self.person.body
+        if self.table_height is not None and self.rng.random() < 0.6:
+            return self.world(
+                0.28 + self.rng.uniform(-0.04, 0.06),
+                SIDE_SIGN[side] * self.rng.uniform(0.1, 0.22),
+                self.table_height + 0.04 - b.hip_height,
+            )
+        return self.world(0.03, SIDE_SIGN[side] * (b.shoulder_half_width + 0.035), -0.045 * b.height)
+
+    def shoulder_offset(self, side: str) -> np.ndarray:
+        """(forward, left, up) of a shoulder relative to the pelvis, metres."""
+        b = self.person.body
+        return np.array([0.0, SIDE_SIGN[side] * b.shoulder_half_width, b.trunk_length - b.shoulder_drop])
+
+    def workspace_target(self, side: str) -> np.ndarray:
+        """A random reachable wrist target anywhere around the person (world frame)."""
+        rng = self.rng
+        az = math.radians(rng.uniform(-35.0, 100.0)) * SIDE_SIGN[side]  # outward is positive for this side
+        el = math.radians(rng.uniform(-65.0, 70.0))
+        dist = self.arm * rng.uniform(0.35, 1.12)
+        fwd = dist * math.cos(el) * math.cos(az)
+        if fwd < 0.12:  # keep targets out of the torso: not behind the body
+            fwd = 0.12 + rng.uniform(0.0, 0.1)
+        off = self.shoulder_offset(side) + np.array(
+            [fwd, dist * math.cos(el) * math.sin(az), dist * math.sin(el)]
+        )
+        return self.world(*off)
+
+    def table_target(self, side: str) -> np.ndarray:
+        """A random wrist target on the table top (or at waist height in front when there is none)."""
+        rng = self.rng
+        height = self.table_height if self.table_height is not None else self.person.body.hip_height + 0.05
+        fwd = rng.uniform(0.2, 0.65)
+        left = SIDE_SIGN[side] * rng.uniform(-0.1, 0.45)
+        return self.world(fwd, left, height + 0.05 - self.person.body.hip_height)
+
+
+def _activity(subject: _Subject, kind: str, t: float) -> float:
+    """Schedule one activity starting at ``t`` seconds; returns its end time."""
+    a, rng = subject.actor, subject.rng
+    side = "R" if rng.random() < (0.65 if a.person.style.handedness > 0 else 0.35) else "L"
+    other = "L" if side == "R" else "R"
+    speed = math.exp(rng.normal(0.0, 0.3))
+    if kind == "reach":
+        target = subject.workspace_target(side)
+        if rng.random() < 0.1:
+            return a.aborted_reach(side, target, t, fraction=rng.uniform(0.3, 0.6), factor=speed)
+        if rng.random() < 0.1:
+            end = a.hesitant_reach(
+                side,
+                target,
+                t,
+                fraction=rng.uniform(0.3, 0.7),
+                pause=rng.uniform(0.15, 0.6),
+                factor=speed,
+                tolerance=0.04,
+            )
+        else:
+            end = a.reach(side, target, t, factor=speed, tolerance=rng.uniform(0.02, 0.08))
+        end += rng.uniform(0.1, 1.2)
+        if rng.random() < 0.5:
+            end = a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.06, look=False)
+        return end
+    if kind == "pick_place":
+        pick = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
+        place = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
+        at = a.reach(side, pick, t, factor=speed, tolerance=0.03, lift=rng.uniform(0.0, 0.06))
+        a.pitch_hand(side, 0.6, at - 0.2)
+        grasp = at + rng.uniform(0.15, 0.6)
+        a.pitch_hand(side, 0.1, grasp)
+        end = a.reach(side, place, grasp, factor=speed, tolerance=0.03, lift=rng.uniform(0.02, 0.08))
+        return end + rng.uniform(0.1, 0.6)
+    if kind == "point":
+        b = a.person.body
+        az = math.radians(rng.uniform(-20, 80)) * SIDE_SIGN[side]
+        el = math.radians(rng.uniform(-15, 35))
+        off = subject.shoulder_offset(side) + 0.97 * b.arm_length * np.array(
+            [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+        )
+        target = subject.world(*off)
+        end = a.reach(side, target, t, factor=speed * 0.9, tolerance=0.06)
+        a.pitch_hand(side, -0.1, end - 0.3)
+        end += rng.uniform(0.4, 1.6)
+        return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
+    if kind == "wave":
+        b = a.person.body
+        up = subject.world(0.25, SIDE_SIGN[side] * (b.shoulder_half_width + 0.15), b.trunk_length + 0.12)
+        end = a.reach(side, up, t, factor=speed, tolerance=0.08)
+        length = rng.uniform(1.0, 3.0)
+        lateral = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+        a.rotate_forearm(side, 1.4, end - 0.3)
+        a.overlay(
+            side,
+            end,
+            end + length,
+            wave_overlay(rng, rng.uniform(0.06, 0.12), rng.uniform(1.5, 3.0), lateral),
+            fade=0.2,
+        )
+        a.rotate_forearm(side, 0.0, end + length)
+        return a.reach(side, subject.rest(side), end + length, factor=speed, tolerance=0.08, look=False)
+    if kind == "talk":
+        b = a.person.body
+        end = t
+        for _ in range(int(rng.integers(2, 6))):
+            for hand in (side, other) if rng.random() < 0.4 else (side,):
+                target = subject.world(
+                    rng.uniform(0.25, 0.4),
+                    SIDE_SIGN[hand] * rng.uniform(0.05, 0.3),
+                    b.trunk_length * rng.uniform(0.3, 0.75),
+                )
+                end = max(end, a.reach(hand, target, t, factor=speed * 0.8, tolerance=0.1, look=False))
+            t = end + rng.uniform(0.05, 0.4)
+        return end + rng.uniform(0.2, 0.8)
+    if kind == "touch_head":
+        b = a.person.body
+        target = subject.world(0.1, SIDE_SIGN[side] * 0.08, b.trunk_length + 0.5 * b.neck)
+        end = a.reach(side, target, t, factor=speed, tolerance=0.04, look=False) + rng.uniform(0.3, 1.5)
+        return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
+    if kind == "stretch":
+        b = a.person.body
+        end = t
+        for hand in ("L", "R"):
+            target = subject.world(
+                rng.uniform(0.0, 0.2), SIDE_SIGN[hand] * rng.uniform(0.15, 0.5), b.trunk_length + 0.45
+            )
+            end = max(end, a.reach(hand, target, t, factor=1.2 * speed, tolerance=0.1, look=False))
+        end += rng.uniform(0.5, 1.5)
+        return max(
+            a.reach(h, subject.rest(h), end, factor=speed, tolerance=0.08, look=False) for h in ("L", "R")
+        )
+    if kind in ("stir", "chop", "wipe"):
+        base = subject.table_target(side)
+        if kind == "stir":
+            base = base + np.array([0.0, 0.0, rng.uniform(0.12, 0.25)])
+        start = a.reach(side, base, t, factor=speed, tolerance=0.04)
+        length = rng.uniform(2.0, 8.0)
+        if kind == "stir":
+            fn = circle_overlay(
+                rng, rng.uniform(0.03, 0.08), rng.uniform(0.5, 1.4), direction=1 if rng.random() < 0.6 else -1
+            )
+        elif kind == "chop":
+            fn = chop_overlay(rng, rng.uniform(0.02, 0.06), rng.uniform(1.8, 4.5), (0.0, 0.0, 0.0))
+            a.reach(
+                other,
+                base + (subject.world(0.0, SIDE_SIGN[other] * 0.1, 0.0) - subject.world(0, 0, 0)),
+                t,
+                factor=speed,
+                tolerance=0.05,
+                look=False,
+            )
+        else:
+            direction = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+            if rng.random() < 0.5:
+                direction = subject.world(1.0, 0.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+            fn = wipe_overlay(
+                rng, rng.uniform(0.05, 0.15), rng.uniform(0.8, 1.8), direction[:2].tolist() + [0.0]
+            )
+        a.overlay(side, start, start + length, fn, fade=0.3)
+        return start + length + rng.uniform(0.1, 0.6)
+    if kind == "turn":
+        yaw = float(a.yaw.planned[0]) + rng.choice([-1, 1]) * math.radians(rng.uniform(20, 120))
+        return a.turn_to(yaw, t) + rng.uniform(0.0, 0.5)
+    if kind == "step":
+        target = subject.world(rng.uniform(-0.25, 0.3), rng.uniform(-0.4, 0.4), 0.0)
+        return a.step_to(target[:2], t) + rng.uniform(0.0, 0.4)
+    # pause
+    end = t + rng.uniform(0.5, 3.0)
+    if rng.random() < 0.3:
+        for hand in ("L", "R"):
+            a.reach(hand, subject.rest(hand), t, tolerance=0.08, look=False)
+    return end
+
+
+def corpus_episode(
+    index: int, seed: int, duration_s: float = EPISODE_S, noise: MocapNoise | None = None
+) -> Episode:
+    """One corpus episode: a new person, ``duration_s`` seconds of random activities (120 Hz, 25 markers).
+
+    The episode's random stream is ``(seed, index)``.
+    """
+    rng = np.random.default_rng([seed, 104729, index])
+    person = Person.sample(f"S{index:04d}", rng)
+    subject = _Subject(person, rng)
+    kinds = list(ACTIVITIES)
+    weights = np.array([ACTIVITIES[k] for k in kinds])
+    if subject.table_height is None:  # no table: no table work
+        for k in ("stir", "chop", "wipe"):
+            weights[kinds.index(k)] *= 0.2
+    weights = weights / weights.sum()
+    t = rng.uniform(0.0, 0.5)
+    while t < duration_s - 0.5:
+        kind = str(rng.choice(kinds, p=weights))
+        t = max(t, _activity(subject, kind, t) - rng.uniform(0.0, 0.25))
+    num_frames = int(round(duration_s * RATE_HZ))
+    rendered = subject.actor.render(num_frames, RATE_HZ)
+    positions, missing = apply_mocap_artifacts(rendered.markers, rng, RATE_HZ, noise or MocapNoise())
+    return Episode(
+        persons={person.name: PersonTrack(positions=positions, missing=missing)},
+        joint_names=COMAD_MARKERS,
+        rate_hz=RATE_HZ,
+        task=CORPUS_TASK,
+        name=f"{CORPUS_TASK}_{index}",
+        metadata={"height_m": round(person.body.height, 4)},
+    )
+
+
+def corpus_splits(count: int) -> list[str]:
+    """Split of each of ``count`` episodes: the last ~5 % val, the ~5 % before them test, the rest train."""
+    held = max(1, int(round(HELD_OUT_FRACTION * count))) if count >= 3 else 0
+    splits = ["train"] * count
+    for i in range(held):
+        splits[count - 1 - i] = "val"
+        splits[count - 1 - held - i] = "test"
+    return splits
+
+
+def write_corpus(out: str | Path, hours: float, seed: int = 0, progress: bool = False) -> dict[str, Any]:
+    """Generate and write ``hours`` of corpus motion under ``OUT/corpus/{train,val,test}/``.
+
+    Args:
+        out: output directory.
+        hours: total duration in hours (> 0); episodes are :data:`EPISODE_S` long, the last one shorter.
+        seed: corpus seed.
+        progress: show a progress bar.
+
+    Returns:
+        Summary (episodes, hours, splits, timings in seconds), also written to ``OUT/synth/summary.json``.
+
+    Raises:
+        ValueError: for a non-positive or non-finite ``hours``.
+    """
+    if not (math.isfinite(hours) and hours > 0):
+        raise ValueError(f"hours must be a positive number (got {hours!r})")
+    out = Path(out)
+    total_s = hours * 3600.0
+    count = max(1, math.ceil(total_s / EPISODE_S - 1e-9))
+    lengths = [min(EPISODE_S, total_s - i * EPISODE_S) for i in range(count)]
+    lengths = [max(2.0, x) for x in lengths]
+    splits = corpus_splits(count)
+    t0 = time.perf_counter()
+    t_gen = t_write = 0.0
+    written = []
+    for i in tqdm(range(count), desc="generating corpus", unit="episode", disable=not progress):
+        g0 = time.perf_counter()
+        ep = corpus_episode(i, seed, lengths[i])
+        ep.metadata["split"] = splits[i]
+        g1 = time.perf_counter()
+        written.extend(_write_one(ep, out))
+        t_gen += g1 - g0
+        t_write += time.perf_counter() - g1
+    # The splits file of the whole corpus (the per-episode writes each saw one episode).
+    lines = "".join(
+        f"{CORPUS_TASK}/{s}/{CORPUS_TASK}_{i}.json\n"
+        for i, s in sorted(enumerate(splits), key=lambda x: (x[1], x[0]))
+    )
+    (out / "splits.txt").write_text(lines, encoding="utf-8")
+    summary = {
+        "generator": "manicast.data.synth.corpus",
+        "seed": seed,
+        "hours": hours,
+        "episodes": count,
+        "episode_s": EPISODE_S,
+        "splits": {s: splits.count(s) for s in ("train", "val", "test")},
+        "generate_s": round(t_gen, 3),
+        "write_s": round(t_write, 3),
+        "total_s": round(time.perf_counter() - t0, 3),
+    }
+    (out / "synth").mkdir(parents=True, exist_ok=True)
+    (out / "synth" / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    logger.info("wrote %d corpus episodes (%.2f h) to %s in %.1f s", count, hours, out, summary["total_s"])
+    return summary
+
+
+def _write_one(episode: Episode, out: Path) -> list[Path]:
+    """Write one corpus episode (no transitions file: the corpus has no annotations)."""
+    split = episode.metadata["split"]
+    path = out / CORPUS_TASK / split / f"{episode.name}.json"
+    return [write_comad_episode(episode, path, decimals=WRITE_DECIMALS)]
