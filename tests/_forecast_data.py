@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import torch
 
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
 from manicast.skeleton import REQUIRED_JOINTS
@@ -48,3 +50,12 @@ def reaching_episode(
         name=name or f"{task}_{seed}",
         metadata=metadata,
     )
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Run a test on one torch thread (small tensors; avoids thread contention on a busy machine)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

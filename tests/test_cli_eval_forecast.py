@@ -3,7 +3,7 @@ import json
 import pytest
 import torch
 
-from _forecast_data import reaching_episode
+from _forecast_data import one_torch_thread, reaching_episode  # noqa: F401 (autouse fixture)
 from manicast.cli import main
 from manicast.data.comad import write_comad_directory
 from manicast.forecast.checkpoint import save_checkpoint

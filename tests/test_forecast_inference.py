@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from _forecast_data import one_torch_thread  # noqa: F401 (autouse fixture)
 from manicast.forecast.bench import BenchConfig, bench_forecast, train_throughput
 from manicast.forecast.checkpoint import save_checkpoint
 from manicast.forecast.inference import FastForecaster, ModelForecaster, export_onnx

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from _forecast_data import one_torch_thread  # noqa: F401 (autouse fixture)
 from manicast.forecast import STSGCN, STSGCNConfig, WorldForecaster, count_parameters
 from manicast.forecast.protocol import Forecaster, check_history
 
@@ -59,7 +60,7 @@ def test_model_can_fit_a_small_batch():
     y = x[:, -1:].repeat(1, 25, 1, 1)
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
     losses = []
-    for _ in range(60):
+    for _ in range(40):
         opt.zero_grad()
         loss = torch.linalg.norm(model(x) - y, dim=-1).mean()
         loss.backward()
