@@ -164,37 +164,58 @@ class FrankaKinematics:
             torch.mm(self._sphere_homog[start:stop], axes, out=out[start:stop].view(-1, 3 * n))
         return out
 
+    @staticmethod
+    def _batch_order(q: torch.Tensor) -> tuple[torch.Tensor, tuple[int, ...], bool]:
+        """Flatten ``q`` to ``(N, D)`` in storage order.
+
+        A ``(K, H, D)`` batch (particles x steps) is stored step-major, ``(H, K)``, so that for each
+        step the particles are contiguous: the layout the distance kernels vectorise over.
+        """
+        lead = tuple(q.shape[:-1])
+        swap = q.ndim == 3
+        flat = (q.transpose(0, 1) if swap else q).reshape(-1, NUM_JOINTS)
+        return flat, lead, swap
+
+    @staticmethod
+    def _restore(t: torch.Tensor, lead: tuple[int, ...], swap: bool) -> torch.Tensor:
+        """View a batch-last tensor ``(*F, N)`` as ``(*lead, *F)`` (no copy)."""
+        nf = t.ndim - 1
+        if swap:
+            t = t.reshape(*t.shape[:-1], lead[1], lead[0])
+            order = [nf + 1, nf, *range(nf)]
+        else:
+            t = t.reshape(*t.shape[:-1], *lead)
+            order = [*range(nf, nf + len(lead)), *range(nf)]
+        return t.permute(*order)
+
     def forward(self, q: torch.Tensor, with_links: bool = False) -> FKResult:
         """Forward kinematics of a batch.
 
         Args:
-            q: joint angles ``(N, D)`` or ``(..., D)``, radians; leading axes are flattened and
-                restored in the outputs.
+            q: joint angles ``(N, D)``, ``(K, H, D)`` or ``(..., D)``, radians; the outputs keep the
+                leading axes.
             with_links: also return every frame of ``LINK_NAMES`` (costs memory).
 
         Returns:
             :class:`FKResult` with leading axes as ``q``'s. The tensors are views of batch-last
-            storage (e.g. ``spheres`` is a permuted ``(S, 3, N)`` block): index and reshape them
-            freely, call ``.contiguous()`` before handing them to code that needs it.
+            storage (``spheres`` of ``(K, H, D)`` input is a permuted ``(S, 3, H, K)`` block, the
+            layout the distance kernels read without a copy): index and reshape them freely, and
+            call ``.contiguous()`` before code that needs it.
         """
         q = self._check_q(q)
-        lead = q.shape[:-1]
-        q2 = q.reshape(-1, NUM_JOINTS)
+        q2, lead, swap = self._batch_order(q)
         n = q2.shape[0]
         frames = self._frames(q2)
         xe, ye, ze, pe = frames[-1]
-        ee_rot = torch.stack((xe, ye, ze)).permute(2, 1, 0)  # (N, component, axis)
-        spheres = self._spheres(frames, n).permute(2, 0, 1)  # (N, S, 3)
         link_pos = link_rot = None
         if with_links:
-            link_pos = torch.stack([f[3] for f in frames]).permute(2, 0, 1)
-            link_rot = torch.stack([torch.stack(f[:3]) for f in frames]).permute(3, 0, 2, 1)
-            link_pos = link_pos.reshape(*lead, len(frames), 3)
-            link_rot = link_rot.reshape(*lead, len(frames), 3, 3)
+            link_pos = self._restore(torch.stack([f[3] for f in frames]), lead, swap)
+            rot = torch.stack([torch.stack(f[:3]) for f in frames])  # (L, axis, comp, N)
+            link_rot = self._restore(rot.permute(0, 2, 1, 3), lead, swap)
         return FKResult(
-            ee_pos=pe.t().reshape(*lead, 3),
-            ee_rot=ee_rot.reshape(*lead, 3, 3),
-            spheres=spheres.reshape(*lead, self.num_spheres, 3),
+            ee_pos=self._restore(pe, lead, swap),
+            ee_rot=self._restore(torch.stack((xe, ye, ze), dim=1), lead, swap),
+            spheres=self._restore(self._spheres(frames, n), lead, swap),
             link_pos=link_pos,
             link_rot=link_rot,
         )
@@ -238,9 +259,8 @@ class FrankaKinematics:
             (rad/s per rad/s), both in world axes. A view of batch-last storage.
         """
         q = self._check_q(q)
-        lead = q.shape[:-1]
-        jac = self._jacobian_soa(q.reshape(-1, NUM_JOINTS)).permute(2, 0, 1)
-        return jac.reshape(*lead, 6, NUM_JOINTS)
+        q2, lead, swap = self._batch_order(q)
+        return self._restore(self._jacobian_soa(q2), lead, swap)
 
     def manipulability(self, q: torch.Tensor) -> torch.Tensor:
         """Yoshikawa manipulability ``sqrt(det(J J^T))`` of the TCP, STORM's measure.

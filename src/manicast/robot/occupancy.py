@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from manicast.robot import _kernels
 from manicast.robot.spheres import SphereModel
 from manicast.skeleton import (
     ELBOW_INDICES,
@@ -352,6 +353,23 @@ def _bundle_bounds(soa: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centre.permute(2, 0, 1), radius.t()
 
 
+#: Distance backends: ``"auto"`` (numba on CPU when installed, else torch), ``"numba"``, ``"torch"``.
+BACKENDS: tuple[str, ...] = ("auto", "numba", "torch")
+
+
+def resolve_backend(backend: str, device: torch.device, owner: str) -> str:
+    """The backend that runs for ``backend`` on ``device`` (``"numba"`` or ``"torch"``)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"{owner}: backend: expected one of {BACKENDS} (got {backend!r})")
+    if backend == "torch" or device.type != "cpu":
+        return "torch"
+    if not _kernels.AVAILABLE:
+        if backend == "numba":
+            raise ValueError(f"{owner}: backend: 'numba' asked for but numba is not installed")
+        return "torch"
+    return "numba"
+
+
 #: Slack added to the cut-off of the culling tests so float rounding never culls a pair that is
 #: closer than the margin (metres).
 CULL_SLACK: float = 1e-5
@@ -360,16 +378,20 @@ CULL_SLACK: float = 1e-5
 class SphereCapsuleDistance:
     """Minimum signed distance from a robot sphere model to human capsules, per particle and step.
 
-    Two implementations with one contract:
+    Implementations:
 
     * :meth:`reference`: every sphere against every capsule, plain torch, exact.
-    * :meth:`__call__` (fast): MPPI particles at one step are close to each other, so for each
-      step ``h`` and sphere ``s`` one ball bounds that sphere's centres over all ``K`` particles.
+    * :meth:`__call__` with the ``numba`` backend (CPU): one fused pass over every pair, exact
+      (the reference's formula; products by ``1 / |b - a|^2`` instead of divisions, so results
+      agree to float rounding).
+    * :meth:`__call__` with the ``torch`` backend (GPU, or CPU without numba): MPPI particles at
+      one step are close to each other, so for each step ``h`` and sphere ``s`` one ball bounds
+      that sphere's centres over all ``K`` particles.
       Ball-to-capsule distances (``H x S x C`` numbers, independent of ``K``) give lower bounds;
       only (step, sphere, capsule) triples whose bound is below ``margin`` get exact distances,
       for all ``K`` particles at once.
 
-    Guarantee of the fast path, with ``d*`` the exact minimum of a particle and step: if
+    Guarantee of the torch fast path, with ``d*`` the exact minimum of a particle and step: if
     ``d* < margin`` the result equals ``d*`` (the reference's arithmetic, up to float rounding);
     otherwise ``margin <= result <= d*``. So a cost that is flat beyond ``margin`` (a hinge, a
     barrier, a threshold) sees exact values. The fast path's time grows with the number of
@@ -380,9 +402,18 @@ class SphereCapsuleDistance:
         margin: cut-off distance, metres (at least the distance at which the cost starts).
         include_base: also use ``link0`` spheres (they never move; off by default so a human near
             the base does not mask the moving links).
+        backend: one of :data:`BACKENDS`.
     """
 
-    def __init__(self, model: SphereModel, margin: float = 0.3, include_base: bool = False):
+    def __init__(
+        self,
+        model: SphereModel,
+        margin: float = 0.3,
+        include_base: bool = False,
+        backend: str = "auto",
+    ):
+        resolve_backend(backend, torch.device("cpu"), "SphereCapsuleDistance")
+        self.backend = backend
         if not (math.isfinite(margin) and margin > 0):
             raise ValueError(f"SphereCapsuleDistance: margin: must be positive (got {margin!r})")
         self.model = model
@@ -445,10 +476,28 @@ class SphereCapsuleDistance:
             spheres: robot sphere centres ``(K, H, S, 3)``, world metres; the permuted view that
                 :meth:`FrankaKinematics.forward` returns is used without a copy.
             capsules: human capsules with horizon ``H``.
+
+        Returns:
+            ``(K, H)`` metres (a transposed view; not differentiable on the numba backend).
         """
         k, h = self._check(spheres, capsules)
         radii = self._radii(spheres.device, spheres.dtype)
         caps = capsules.to(spheres.device, spheres.dtype)
+        if resolve_backend(self.backend, spheres.device, "SphereCapsuleDistance") == "numba":
+            soa = spheres[:, :, self.used].detach().permute(2, 3, 1, 0).contiguous()  # (S, 3, H, K)
+            u = caps.b - caps.a
+            inv_uu = 1.0 / (u * u).sum(-1).clamp(min=1e-12)
+            out = torch.empty(h, k, dtype=spheres.dtype)
+            _kernels.capsule_min_distance(
+                soa.numpy(),
+                radii.numpy(),
+                caps.a.contiguous().numpy(),
+                u.contiguous().numpy(),
+                inv_uu.contiguous().numpy(),
+                caps.radii.contiguous().numpy(),
+                out.numpy(),
+            )
+            return out.t()
         soa = spheres[:, :, self.used].permute(2, 3, 0, 1)  # (S, 3, K, H)
         centre, spread = _bundle_bounds(soa)
         bound = sphere_capsule_distance(centre, radii, caps.a, caps.b, caps.radii)  # (H, S, C)

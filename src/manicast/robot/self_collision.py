@@ -11,25 +11,31 @@ import math
 
 import torch
 
-from manicast.robot.occupancy import CULL_SLACK
+from manicast.robot import _kernels
+from manicast.robot.occupancy import CULL_SLACK, resolve_backend
 from manicast.robot.spheres import SphereModel
 
 
 class SelfCollisionDistance:
     """Minimum over checked sphere pairs of ``|c_i - c_j| - r_i - r_j`` (metres, < 0 = overlap).
 
-    The fast path (:meth:`__call__`) bounds each sphere's centres over all ``K`` particles of a
-    step by one ball, so ``|m_i - m_j| - rho_i - rho_j - r_i - r_j`` lower-bounds the pair's
+    The fast path (:meth:`__call__`) runs a fused exact numba kernel on CPU when numba is installed
+    (backend ``"numba"``). The torch fast path (backend ``"torch"``, used on GPU) bounds each
+    sphere's centres over all ``K`` particles of a step by one ball, so
+    ``|m_i - m_j| - rho_i - rho_j - r_i - r_j`` lower-bounds the pair's
     distance for every particle; only (step, pair) combinations whose bound is below ``margin``
     get exact distances. Guarantee, with ``d*`` the exact minimum: ``result == d*`` when
     ``d* < margin`` (up to float rounding), else ``margin <= result <= d*``.
 
     Args:
         model: the robot's sphere model (must match the spheres passed in).
-        margin: cut-off distance, metres.
+        margin: cut-off distance of the torch fast path, metres.
+        backend: ``"auto"``, ``"numba"`` or ``"torch"`` (see :data:`~manicast.robot.occupancy.BACKENDS`).
     """
 
-    def __init__(self, model: SphereModel, margin: float = 0.1):
+    def __init__(self, model: SphereModel, margin: float = 0.1, backend: str = "auto"):
+        resolve_backend(backend, torch.device("cpu"), "SelfCollisionDistance")
+        self.backend = backend
         if not (math.isfinite(margin) and margin > 0):
             raise ValueError(f"SelfCollisionDistance: margin: must be positive (got {margin!r})")
         pairs = model.self_collision_pairs
@@ -103,8 +109,13 @@ class SelfCollisionDistance:
                 can be passed as ``(N, 1, S, 3)``).
         """
         self._check(spheres, batched=True)
-        k = spheres.shape[0]
+        k, h = spheres.shape[0], spheres.shape[1]
         pi, pj, rsum = self._constants(spheres.device, spheres.dtype)
+        if resolve_backend(self.backend, spheres.device, "SelfCollisionDistance") == "numba":
+            soa = spheres.detach().permute(2, 3, 1, 0).contiguous()  # (S, 3, H, K)
+            out = torch.empty(h, k, dtype=spheres.dtype)
+            _kernels.pair_min_distance(soa.numpy(), pi.numpy(), pj.numpy(), rsum.numpy(), out.numpy())
+            return out.t()
         soa = spheres.permute(2, 3, 0, 1)  # (S, 3, K, H)
         lo, hi = torch.aminmax(soa, dim=2)  # (S, 3, H)
         centre = (lo + hi) * 0.5
