@@ -59,7 +59,9 @@ class Actor:
         self.rng = rng
         body = person.body
         self.hands = {s: SuperposedPath(rest[s]) for s in SIDES}
-        self.pelvis = SuperposedPath([stance[0], stance[1], body.hip_height])
+        # Tall people lower their hips a little at a table (knees slightly bent, feet apart).
+        self.hip_drop = float(np.clip(0.45 * (body.shoulder_height - 1.42), 0.0, 0.05))
+        self.pelvis = SuperposedPath([stance[0], stance[1], body.hip_height - self.hip_drop])
         self.yaw = SuperposedPath([yaw])
         mid = 0.5 * (np.asarray(rest["L"], float) + np.asarray(rest["R"], float))
         self.gaze = SuperposedPath(mid + np.array([0.05 * math.cos(yaw), 0.05 * math.sin(yaw), 0.0]))

@@ -14,7 +14,7 @@ z = 0**. Two people stand on either side of one table and face each other along 
 Geometry (metres)::
 
         y ^                                          x: human side  ->  partner/robot side
-          |        table top z = 0.85, x in [0, 0.95], y in [-0.8, 0.8]
+          |        table top z = 0.90, x in [0, 0.95], y in [-0.8, 0.8]
      human pelvis (-0.13, 0)  |  board  .  pot (0.60, 0)  .  robot base (0.95, 0)  |  partner pelvis (1.10, 0)
           +--------------------------------------------------------------> x
 
@@ -41,7 +41,7 @@ from typing import Final
 #: Height of the floor, metres.
 FLOOR_Z: Final[float] = 0.0
 #: Height of the table top, metres (a Franka mounted on it sits at this height).
-TABLE_TOP_Z: Final[float] = 0.85
+TABLE_TOP_Z: Final[float] = 0.90
 #: Table extent along x (human edge, partner edge), metres.
 TABLE_X: Final[tuple[float, float]] = (0.0, 0.95)
 #: Table extent along y, metres.
@@ -66,31 +66,31 @@ POT_HEIGHT: Final[float] = 0.14
 #: A wrist at x >= this is "near the pot" (the paper's threshold, CoMaD frame), metres.
 NEAR_POT_X: Final[float] = 0.4
 #: Centre of the stirrer's wrist circle (hand on the ladle above the pot), metres.
-STIR_CENTER: Final[tuple[float, float, float]] = (0.63, 0.03, 1.15)
+STIR_CENTER: Final[tuple[float, float, float]] = (0.63, 0.03, 1.20)
 #: Radius range of the stirrer's wrist circle, metres.
 STIR_RADIUS_RANGE: Final[tuple[float, float]] = (0.035, 0.06)
 #: Where the stirrer pulls the hand back to while the other person is in the pot, metres.
-STIR_REST: Final[tuple[float, float, float]] = (0.86, 0.24, 1.15)
+STIR_REST: Final[tuple[float, float, float]] = (0.86, 0.24, 1.20)
 
 #: Where the reaching person's wrist goes when adding vegetables: box (low corner, high corner), metres.
 POT_DROP_ZONE: Final[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
-    (0.43, -0.08, 1.04),
-    (0.53, 0.08, 1.16),
+    (0.43, -0.08, 1.09),
+    (0.53, 0.08, 1.21),
 )
 #: Handover locations are drawn from this box (low corner, high corner), metres.
 HANDOVER_ZONE: Final[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
-    (0.38, -0.30, 1.00),
-    (0.56, 0.30, 1.28),
+    (0.38, -0.30, 1.05),
+    (0.56, 0.30, 1.32),
 )
 #: Where the giver picks objects up (box on their side of the table), metres.
 HANDOVER_PICK_ZONE: Final[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
-    (0.08, -0.50, 0.90),
-    (0.30, 0.50, 0.93),
+    (0.08, -0.50, 0.95),
+    (0.30, 0.50, 0.98),
 )
 #: Where the receiver puts received objects down (box on their side), metres.
 HANDOVER_PLACE_ZONE: Final[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
-    (0.70, -0.45, 0.90),
-    (0.84, 0.45, 0.93),
+    (0.70, -0.45, 0.95),
+    (0.84, 0.45, 0.98),
 )
 
 
@@ -114,28 +114,28 @@ class Station:
 #: Solo work places: ``"human"`` (x < 0 side) and ``"partner"`` (x > table side).
 STATIONS: Final[dict[str, Station]] = {
     "human": Station(
-        board=(0.20, -0.12, 0.93),
-        bowl=(0.20, -0.42, 0.91),
-        rest_left=(0.12, 0.17, 0.90),
-        rest_right=(0.12, -0.19, 0.90),
+        board=(0.13, -0.14, 0.98),
+        bowl=(0.16, -0.44, 0.96),
+        rest_left=(0.09, 0.17, 0.95),
+        rest_right=(0.09, -0.19, 0.95),
     ),
     "partner": Station(
-        board=(0.76, 0.22, 0.93),
-        bowl=(0.76, 0.48, 0.91),
-        rest_left=(0.82, -0.18, 0.90),
-        rest_right=(0.82, 0.19, 0.90),
+        board=(0.79, 0.22, 0.98),
+        bowl=(0.78, 0.48, 0.96),
+        rest_left=(0.86, -0.18, 0.95),
+        rest_right=(0.86, 0.19, 0.95),
     ),
 }
 
 #: Table-setting object spots are drawn from this box (the whole table top), metres.
 TABLE_SETTING_ZONE: Final[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
-    (0.10, -0.60, 0.90),
-    (0.85, 0.60, 0.95),
+    (0.10, -0.60, 0.95),
+    (0.85, 0.60, 1.00),
 )
 #: How far across the table (along x, from their own edge) each side reaches in table setting, metres.
 TABLE_SETTING_REACH_X: Final[dict[str, tuple[float, float]]] = {
-    "human": (0.05, 0.50),
-    "partner": (0.45, 0.90),
+    "human": (0.05, 0.46),
+    "partner": (0.49, 0.90),
 }
 
 

@@ -206,7 +206,10 @@ class SoloWork:
 
     def _fetch(self, t: float) -> float:
         a, rng = self.actor, self.rng
-        hand = self.knife if rng.random() < 0.7 else self.holder
+        # The hand on the bowl's side of the body fetches (the other one only now and then).
+        _, ly = _facing(self.side)
+        bowl_side = "L" if (self.station.bowl[1] - self.actor.pelvis.start[1]) * ly > 0 else "R"
+        hand = bowl_side if rng.random() < 0.85 else _other(bowl_side)
         bowl = np.asarray(self.station.bowl) + rng.normal(0.0, 0.02, 3) * np.array([1, 1, 0.3])
         arrive = a.reach(hand, bowl, t, tolerance=0.04, lift=rng.uniform(0.02, 0.06))
         a.pitch_hand(hand, 0.6, arrive - 0.2)
@@ -346,19 +349,35 @@ def _head_of(actor: Actor) -> np.ndarray:
     return np.array([p[0], p[1], actor.person.body.height * 0.93])
 
 
+def _clip_windows(windows: list[TransitionWindow], duration: float) -> list[TransitionWindow]:
+    """Windows cut to the episode's last whole second (a window that would start there is left out)."""
+    last = math.floor(duration)
+    return [TransitionWindow(w.start_s, min(w.end_s, last)) for w in windows if w.start_s + 1.0 <= last]
+
+
 def _event_times(
     rng: np.random.Generator,
     count: int,
     first: tuple[float, float],
     gap: tuple[float, float],
     lengths: Sequence[float],
+    latest: float,
 ) -> list[float]:
-    """Start times of ``count`` interactions of the given ``lengths`` (s), spaced by random gaps (s)."""
-    times, t = [], rng.uniform(*first)
-    for k in range(count):
-        times.append(t)
-        t += lengths[k] + rng.uniform(*gap)
-    return times
+    """Start times of ``count`` interactions of the given ``lengths`` (s), spaced by random gaps (s).
+
+    Gaps shrink (to no less than the smallest allowed gap) so that the last interaction starts by
+    ``latest`` seconds; interactions that still do not fit are left out.
+    """
+    t0 = rng.uniform(*first)
+    gaps = rng.uniform(*gap, size=max(count - 1, 0))
+    busy = float(np.sum(lengths[: count - 1]))
+    if count > 1 and t0 + busy + gaps.sum() > latest:
+        room = max(latest - t0 - busy, 0.0)
+        gaps = np.maximum(gaps * room / gaps.sum(), gap[0])
+    times = [t0]
+    for k in range(1, count):
+        times.append(times[-1] + lengths[k - 1] + gaps[k - 1])
+    return [t for t in times if t <= latest]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -403,11 +422,11 @@ def stirring_episode(
             if n_reach == 2
             else (int(rng.integers(n_reach)) if rng.random() < 0.15 else -1)
         )
-    dwell = [rng.uniform(2.6, 4.5) if k == long_reach else rng.uniform(0.3, 1.8) for k in range(n_reach)]
+    dwell = [rng.uniform(2.6, 4.5) if k == long_reach else rng.uniform(0.3, 1.3) for k in range(n_reach)]
     lengths = [2.2 + d for d in dwell]
     first = (2.0, 5.0) if quick else (2.0, 12.0)
-    gap = (2.5, 5.0) if quick else (2.5, 9.0)
-    starts = _event_times(rng, n_reach, first, gap, lengths)
+    gap = (2.5, 5.0) if quick else (3.0, 11.0)
+    starts = _event_times(rng, n_reach, first, gap, lengths, latest=(11.0 if quick else 50.0))
 
     # The stirrer starts stirring at once; its left hand holds the pot handle or rests.
     stirrer.start_at(stir_hand, stir_center)
@@ -442,84 +461,18 @@ def stirring_episode(
             [_dominant(reacher)] if u < 0.7 else ([_other(_dominant(reacher))] if u < 0.85 else ["L", "R"])
         )
         onset = max(onset, reacher.free_at["L"], reacher.free_at["R"])
-        # Gather: scoop vegetables from the board, then a small anticipatory lift.
-        gather_end = onset
-        for h in hands:
-            scoop = _local(
-                "human",
-                scene.STATIONS["human"].board,
-                rng.uniform(-0.03, 0.03),
-                0.05 if h == "L" else -0.05,
-                0.01,
+        # One trip to the pot, now and then two (a second handful) within the same interaction.
+        trips = 2 if (not quick and rng.random() < 0.1) else 1
+        t_trip, trip_log = onset, []
+        for trip in range(trips):
+            trip_dwell = dwell[k] if trip == trips - 1 else rng.uniform(0.3, 1.0)
+            go, arrive, leave, back, target = _pot_trip(
+                reacher, solo, hands, t_trip, trip_dwell, rng, first=trip == 0
             )
-            gather_end = max(gather_end, reacher.reach(h, scoop, onset, tolerance=0.05))
-        lift_start = gather_end + rng.uniform(0.1, 0.5)
-        for h in hands:
-            reacher.reach(
-                h,
-                reacher.position(h) + np.array([-0.02, 0.0, rng.uniform(0.015, 0.035)]),
-                lift_start,
-                duration=rng.uniform(0.22, 0.38),
-                look=False,
-            )
-        go = lift_start + rng.uniform(0.12, 0.25)
-        target = _uniform_in(rng, scene.POT_DROP_ZONE)
-        arrive = go
-        for h in hands:
-            tgt = target + (np.array([0.0, 0.07 if h == "L" else -0.07, 0.0]) if len(hands) == 2 else 0.0)
-            if rng.random() < 0.15:
-                arrive = max(
-                    arrive,
-                    reacher.hesitant_reach(
-                        h,
-                        tgt,
-                        go,
-                        fraction=rng.uniform(0.4, 0.7),
-                        pause=rng.uniform(0.2, 0.6),
-                        tolerance=0.06,
-                    ),
-                )
-            else:
-                arrive = max(
-                    arrive,
-                    reacher.reach(
-                        h,
-                        tgt,
-                        go,
-                        tolerance=0.06,
-                        lift=rng.uniform(0.03, 0.10),
-                        factor=rng.uniform(0.85, 1.15),
-                    ),
-                )
-            reacher.rotate_forearm(h, rng.uniform(0.9, 1.5) * (1 if h == "R" else 1), arrive - 0.15, 0.4)
-            reacher.pitch_hand(h, 0.7, arrive - 0.1)
-        reacher.look_at(pot, go - 0.3)
-        leave = arrive + dwell[k]
-        for h in hands:
-            if rng.random() < 0.6:
-                reacher.overlay(
-                    h,
-                    arrive + 0.1,
-                    arrive + min(dwell[k], rng.uniform(0.4, 1.0)),
-                    shake_overlay(rng, rng.uniform(0.006, 0.015), rng.uniform(3, 5)),
-                    fade=0.1,
-                )
-            reacher.rotate_forearm(h, 0.0, leave - 0.1, 0.4)
-            reacher.pitch_hand(h, 0.1, leave)
-        back = leave
-        for h in hands:
-            home = solo.knife_home if h == solo.knife else solo.holder_home
-            back = max(
-                back,
-                reacher.reach(
-                    h,
-                    home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]),
-                    leave,
-                    tolerance=0.04,
-                    factor=rng.uniform(0.9, 1.25),
-                ),
-            )
-        reacher.look_at(scene.STATIONS["human"].board, leave + 0.2)
+            trip_log.append((go, arrive, leave, back))
+            t_trip = back + rng.uniform(0.1, 0.5)
+        go, arrive = trip_log[0][0], trip_log[0][1]
+        leave, back = trip_log[-1][2], trip_log[-1][3]
         # The stirrer sees the hand coming, pulls back, waits, returns.
         react = go + stirrer.person.style.reaction_time + rng.uniform(-0.1, 0.25)
         resume = leave + stirrer.person.style.reaction_time + rng.uniform(0.1, 0.6)
@@ -541,6 +494,7 @@ def stirring_episode(
                 "kind": "pot_reach",
                 "person": reacher.name,
                 "hands": hands,
+                "trips": trips,
                 "onset_s": onset,
                 "go_s": go,
                 "arrive_s": arrive,
@@ -560,13 +514,13 @@ def stirring_episode(
             windows.append(annotate_window(rng, onset, back, 1e9))
         t = back + rng.uniform(0.2, 0.8)
 
-    duration = max(30.0 if not quick else 15.0, t + rng.uniform(2.0, 7.0))
+    duration = max(30.0 if not quick else 15.0, t + rng.uniform(3.0, 12.0))
     duration = min(duration, 60.0)
     solo.fill(t, duration)
     _stirring_background(
         stirrer, rng, stir_hand, free_hand, handle, duration, stir_breaks, pot, _head_of(reacher)
     )
-    windows = [TransitionWindow(w.start_s, min(w.end_s, math.floor(duration))) for w in windows]
+    windows = _clip_windows(windows, duration)
     return _render_episode(
         "reactive_stirring",
         name,
@@ -579,6 +533,86 @@ def stirring_episode(
         metadata={},
         events=events,
     )
+
+
+def _pot_trip(
+    reacher: Actor,
+    solo: SoloWork,
+    hands: list[str],
+    start: float,
+    dwell: float,
+    rng: np.random.Generator,
+    *,
+    first: bool,
+) -> tuple[float, float, float, float, np.ndarray]:
+    """One trip of vegetables into the pot: scoop, anticipatory lift, reach, pour, return.
+
+    Returns:
+        ``(go, arrive, leave, back, target)``: when the hand(s) leave the station, reach the pot, leave
+        it and are back, in seconds, and the wrist target over the pot (metres).
+    """
+    station = scene.STATIONS["human"]
+    from_bowl = rng.random() < 0.35 and len(hands) == 1
+    gather_end = start
+    for h in hands:
+        if from_bowl:
+            scoop = np.asarray(station.bowl) + rng.normal(0.0, 0.02, 3) * np.array([1, 1, 0.3])
+        else:
+            scoop = _local(
+                "human", station.board, rng.uniform(-0.03, 0.03), 0.05 if h == "L" else -0.05, 0.01
+            )
+        gather_end = max(gather_end, reacher.reach(h, scoop, start, tolerance=0.05))
+    lift_start = gather_end + rng.uniform(0.1, 0.5 if first else 0.3)
+    for h in hands:
+        reacher.reach(
+            h,
+            reacher.position(h) + np.array([-0.02, 0.0, rng.uniform(0.015, 0.035)]),
+            lift_start,
+            duration=rng.uniform(0.22, 0.38),
+            look=False,
+        )
+    go = lift_start + rng.uniform(0.12, 0.25)
+    target = _uniform_in(rng, scene.POT_DROP_ZONE)
+    arrive = go
+    for h in hands:
+        tgt = target + (np.array([0.0, 0.07 if h == "L" else -0.07, 0.0]) if len(hands) == 2 else 0.0)
+        if rng.random() < 0.15:
+            end = reacher.hesitant_reach(
+                h, tgt, go, fraction=rng.uniform(0.4, 0.7), pause=rng.uniform(0.2, 0.6), tolerance=0.06
+            )
+        else:
+            end = reacher.reach(
+                h, tgt, go, tolerance=0.06, lift=rng.uniform(0.03, 0.10), factor=rng.uniform(0.8, 1.15)
+            )
+        arrive = max(arrive, end)
+        reacher.rotate_forearm(h, rng.uniform(0.9, 1.5), end - 0.15, 0.4)
+        reacher.pitch_hand(h, 0.7, end - 0.1)
+    reacher.look_at(scene.POT_CENTER, go - 0.3)
+    leave = arrive + dwell
+    for h in hands:
+        if rng.random() < 0.6:
+            reacher.overlay(
+                h,
+                arrive + 0.1,
+                arrive + min(dwell, rng.uniform(0.4, 1.0)),
+                shake_overlay(rng, rng.uniform(0.006, 0.015), rng.uniform(3, 5)),
+                fade=0.1,
+            )
+        reacher.rotate_forearm(h, 0.0, leave - 0.1, 0.4)
+        reacher.pitch_hand(h, 0.1, leave)
+    back = leave
+    for h in hands:
+        home = solo.knife_home if h == solo.knife else solo.holder_home
+        end = reacher.reach(
+            h,
+            home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]),
+            leave,
+            tolerance=0.04,
+            factor=rng.uniform(0.85, 1.25),
+        )
+        back = max(back, end)
+    reacher.look_at(station.board, leave + 0.2)
+    return go, arrive, leave, back, target
 
 
 def _stirring_background(
@@ -663,8 +697,8 @@ def handover_episode(
     n = 2 if quick else int(rng.choice([2, 3, 4], p=[0.08, 0.78, 0.14]))
     lengths = [5.5] * n
     first = (1.0, 3.0) if quick else (0.5, 5.0)
-    gap = (3.0, 6.0) if quick else (5.0, 16.0)
-    starts = _event_times(rng, n, first, gap, lengths)
+    gap = (3.0, 6.0) if quick else (6.0, 19.0)
+    starts = _event_times(rng, n, first, gap, lengths, latest=(9.0 if quick else 48.0))
     g_solo.to_work_pose(0.0)
     r_solo.to_work_pose(0.0)
     events: list[dict[str, Any]] = []
@@ -682,10 +716,10 @@ def handover_episode(
         # Giver: reach, grasp, carry to the handover spot (sometimes pausing to get attention).
         at_pick = giver.reach(g_hand, pick, onset, tolerance=0.03, lift=rng.uniform(0.02, 0.06))
         giver.pitch_hand(g_hand, 0.5, at_pick - 0.2)
-        grasp = at_pick + rng.uniform(0.2, 0.6)
+        grasp = at_pick + rng.uniform(0.3, 1.0)
         giver.pitch_hand(g_hand, 0.0, grasp)
         giver.rotate_forearm(g_hand, rng.uniform(0.6, 1.3), grasp, 0.5)
-        carry = grasp + (rng.uniform(0.3, 1.5) if rng.random() < 0.3 else rng.uniform(0.0, 0.2))
+        carry = grasp + (rng.uniform(0.3, 1.5) if rng.random() < 0.5 else rng.uniform(0.0, 0.3))
         if rng.random() < 0.12:
             g_arrive = giver.hesitant_reach(
                 g_hand,
@@ -712,7 +746,7 @@ def handover_episode(
         receiver.rotate_forearm(r_hand, rng.uniform(0.6, 1.3), notice, 0.5)
         r_arrive = receiver.reach(r_hand, meet, notice, tolerance=0.05, factor=rng.uniform(0.85, 1.1))
         receiver.look_at(spot, notice - 0.1)
-        transfer = max(g_arrive, r_arrive) + rng.uniform(0.2, 0.7)
+        transfer = max(g_arrive, r_arrive) + rng.uniform(0.3, 1.0)
         # Giver lets go and goes back to work; receiver puts the object down on their side.
         giver.rotate_forearm(g_hand, 0.0, transfer + 0.1, 0.5)
         home = g_solo.knife_home if g_hand == g_solo.knife else g_solo.holder_home
@@ -739,7 +773,7 @@ def handover_episode(
             r_hand, r_home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]), release, tolerance=0.04
         )
         receiver.look_at(scene.STATIONS["partner"].board, release)
-        end = max(g_back, r_place + 0.3)
+        end = max(g_back, r_back)
         windows.append(annotate_window(rng, onset, end, 1e9, lead=(0.3, 1.2)))
         direction = "ltr" if place[1] > pick[1] else "rtl"
         directions.append(direction)
@@ -771,7 +805,7 @@ def handover_episode(
     duration = min(60.0, max(15.0 if quick else 30.0, t_end + rng.uniform(2.0, 8.0)))
     g_solo.fill(tg, duration)
     r_solo.fill(tr, duration)
-    windows = [TransitionWindow(w.start_s, min(w.end_s, math.floor(duration))) for w in windows]
+    windows = _clip_windows(windows, duration)
     majority = max(set(directions), key=directions.count) if directions else "ltr"
     return _render_episode(
         "handover",
@@ -870,6 +904,19 @@ def table_setting_episode(
         # Hand on the side of the body where the object is (the person's left is +y on the human side).
         lateral = (0.5 * (pick[1] + place[1]) - new_y) * ly
         hand = "L" if lateral > 0.04 else ("R" if lateral < -0.04 else ("R" if rng.random() < 0.6 else "L"))
+        # Objects a hand handles stay on its side of the body (at most 10 cm across the midline).
+        hand_sign = (1.0 if hand == "L" else -1.0) * ly
+        for p in (pick, place):
+            p[1] = new_y + hand_sign * max(hand_sign * (p[1] - new_y), -0.1)
+        # The idle hand comes along when the person moves away from where it was left.
+        idle = _other(hand)
+        if abs(actor.position(idle)[1] - new_y) > 0.3:
+            station = scene.STATIONS[side]
+            rest = np.asarray(station.rest_left if idle == "L" else station.rest_right)
+            rest = (
+                rest + np.array([0.0, new_y - home_y, 0.0]) + rng.normal(0.0, 0.02, 3) * np.array([1, 1, 0.2])
+            )
+            actor.reach(idle, rest, t + rng.uniform(0.0, 0.3), tolerance=0.06, look=False)
         # Yield: if the other person's hand is near this spot around then, wait.
         for occ in occupancy[1 - i]:
             if occ.end > t and occ.start < t + 1.5 and np.linalg.norm(occ.position[:2] - pick[:2]) < 0.22:
