@@ -1,8 +1,8 @@
 """Self-collision distance of the arm: minimum signed distance between spheres of distant links.
 
-STORM learns this distance with a network (jointNERF); with spheres it is exact and cheap enough
-when culled per link pair. Pairs come from :attr:`SphereModel.self_collision_pairs` (links at least
-two apart in the chain, minus link pairs whose spheres always touch).
+STORM learns this distance with a network (jointNERF); with spheres it is exact, and cheap with a
+fused kernel. Pairs come from :attr:`SphereModel.self_collision_pairs`: the shoulder links against
+the forearm, wrist and hand (:data:`~manicast.robot.spheres.SELF_COLLISION_LINK_PAIRS`).
 """
 
 from __future__ import annotations

@@ -33,20 +33,15 @@ SPHERE_LINKS: tuple[str, ...] = (
     "hand",
 )
 
-#: Link pairs excluded from self-collision although not adjacent: their spheres stay within 5 cm
-#: of each other (or overlap) over the whole FR3 joint range, because they share a joint housing
-#: (links two apart) or, for ``link5``-``hand``, because the FR3's joint-6 limit keeps the hand
-#: just clear of the forearm. Their distance carries no information, only a constant penalty.
-#: Found by sampling the joint range (checked in ``tests/test_robot_spheres.py``).
-IGNORED_LINK_PAIRS: tuple[tuple[str, str], ...] = (
-    ("link0", "link2"),
-    ("link1", "link3"),
-    ("link2", "link4"),
-    ("link3", "link5"),
-    ("link4", "link6"),
-    ("link5", "link7"),
-    ("link6", "hand"),
-    ("link5", "hand"),
+#: Link pairs checked for self-collision: the shoulder links against the forearm, wrist and hand,
+#: the only non-adjacent pairs that can fold into each other. Chosen by sampling 20,000
+#: configurations uniformly within the FR3 limits (as MoveIt's setup assistant does): every other
+#: non-adjacent pair either never touched (e.g. ``link3``-``link6``, >= 0.1 m apart) or stayed
+#: within 5 cm all the time (``link5``-``link7``, ``link5``-``hand``, ``link6``-``hand`` share the
+#: wrist), where a distance carries no information, only a constant penalty.
+#: ``tests/test_robot_spheres.py`` re-checks both claims.
+SELF_COLLISION_LINK_PAIRS: tuple[tuple[str, str], ...] = tuple(
+    (a, b) for a in ("link0", "link1", "link2") for b in ("link5", "link6", "link7", "hand")
 )
 
 
@@ -131,16 +126,14 @@ class SphereModel:
     def self_collision_pairs(self) -> tuple[tuple[int, int], ...]:
         """Sphere index pairs ``(i, j)``, ``i < j``, checked for self-collision.
 
-        Pairs of spheres on links at least two apart in :data:`SPHERE_LINKS`, minus the link pairs
-        of :data:`IGNORED_LINK_PAIRS`.
+        Every pair of spheres on the links of one entry of :data:`SELF_COLLISION_LINK_PAIRS`.
         """
-        skip = {frozenset(p) for p in IGNORED_LINK_PAIRS}
+        checked = {frozenset(p) for p in SELF_COLLISION_LINK_PAIRS}
         links = self.links
         pairs = []
         for i in range(len(links)):
             for j in range(i + 1, len(links)):
-                gap = abs(SPHERE_LINKS.index(links[i]) - SPHERE_LINKS.index(links[j]))
-                if gap >= 2 and frozenset((links[i], links[j])) not in skip:
+                if frozenset((links[i], links[j])) in checked:
                     pairs.append((i, j))
         return tuple(pairs)
 
