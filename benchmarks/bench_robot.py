@@ -1,0 +1,173 @@
+"""Benchmark: the robot side of one MPC step (500 particles x 30 steps = 15,000 configurations).
+
+Usage::
+
+    python benchmarks/bench_robot.py [--json] [--repeats 15] [--particles 500] [--horizon 30]
+        [--threads 1]
+
+Times, in this one process (median of ``--repeats`` runs, variants interleaved so load from other
+processes hits all of them alike):
+
+* forward kinematics: ``FrankaKinematics.forward`` (TCP pose + sphere centres) vs.
+  pytorch_kinematics' ``forward_kinematics`` of pybullet's Panda URDF (all link frames);
+* Jacobian: ``FrankaKinematics.jacobian`` vs. pytorch_kinematics' ``jacobian``; manipulability;
+* human distance (coarse and fine sphere models, human reaching near the gripper): the exact
+  reference vs. the fused numba kernel and the culled torch path;
+* self-collision distance: the same three.
+
+The particles are MPPI-like: joint accelerations drawn per particle and step (std ``--acc-std``
+rad/s^2) and integrated from the stir pose, so their spread grows along the horizon.
+Ratios are baseline time / our time (above 1: ours is faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+
+from manicast.robot import (
+    FRANKA_COARSE_SPHERES,
+    FRANKA_SPHERES,
+    FrankaKinematics,
+    HumanCapsules,
+    SelfCollisionDistance,
+    SphereCapsuleDistance,
+    _kernels,
+)
+
+
+def rollouts(kin: FrankaKinematics, k: int, h: int, acc_std: float, seed: int = 0) -> torch.Tensor:
+    """``(K, H, 7)`` joint plans integrated from random accelerations around the stir pose."""
+    g = torch.Generator().manual_seed(seed)
+    dt = 0.02
+    acc = acc_std * torch.randn(k, h, 7, generator=g)
+    q = kin.stir_pose + torch.cumsum(torch.cumsum(acc, dim=1) * dt, dim=1) * dt
+    return torch.maximum(torch.minimum(q, kin.limits.q_max), kin.limits.q_min)
+
+
+def human_near(kin: FrankaKinematics, horizon: int) -> HumanCapsules:
+    """A person whose right hand moves towards the gripper at the stir pose."""
+    ee = kin.forward(kin.stir_pose[None]).ee_pos[0]
+    pose = torch.tensor(
+        [
+            [0.0, 0.0, 1.45],
+            [0.0, 0.2, 1.40],
+            [0.0, -0.2, 1.40],
+            [0.0, 0.25, 1.12],
+            [0.15, -0.25, 1.15],
+            [0.28, 0.25, 1.12],
+            [0.45, -0.2, 1.10],
+        ]
+    )
+    pose = pose - pose[6] + ee + torch.tensor([0.45, 0.0, 0.05])
+    motion = torch.linspace(0.0, -0.35, 25).view(25, 1, 1) * torch.tensor([1.0, 0.0, 0.0])
+    motion[:, :3] = 0.0  # torso and shoulders stay
+    return HumanCapsules.from_forecast(pose + motion, pose[0] - 0.5, horizon=horizon, dt=0.02)
+
+
+def timeit(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median milliseconds per call of each function, interleaved."""
+    for fn in fns.values():
+        fn()
+    samples: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            samples[name].append((time.perf_counter() - t0) * 1e3)
+    return {name: statistics.median(v) for name, v in samples.items()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--particles", type=int, default=500)
+    parser.add_argument("--horizon", type=int, default=30)
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--acc-std", type=float, default=1.0)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    k, h = args.particles, args.horizon
+    results: dict[str, dict[str, float]] = {}
+
+    import logging
+
+    import pybullet_data
+    import pytorch_kinematics as pk
+
+    logging.getLogger("pytorch_kinematics").setLevel(logging.ERROR)
+    urdf = f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf"
+    with open(urdf, "rb") as f:
+        chain = pk.build_serial_chain_from_urdf(f.read(), "panda_hand")
+    fine = FrankaKinematics(spheres=FRANKA_SPHERES)
+    coarse = FrankaKinematics(spheres=FRANKA_COARSE_SPHERES)
+    q = rollouts(fine, k, h, args.acc_std)
+    flat = q.reshape(-1, 7).contiguous()
+    results["forward kinematics"] = timeit(
+        {
+            "pytorch_kinematics": lambda: chain.forward_kinematics(flat, end_only=False),
+            "ours, fine spheres": lambda: fine.forward(q),
+            "ours, coarse spheres": lambda: coarse.forward(q),
+        },
+        args.repeats,
+    )
+    tcp = torch.tensor([0.0, 0.0, 0.1034])
+    results["jacobian"] = timeit(
+        {
+            "pytorch_kinematics": lambda: chain.jacobian(flat, locations=tcp),
+            "ours": lambda: fine.jacobian(q),
+            "ours + manipulability": lambda: fine.manipulability(q),
+        },
+        args.repeats,
+    )
+    caps = human_near(fine, h)
+    for kin in (coarse, fine):
+        spheres = kin.forward(q).spheres
+        name = kin.sphere_model.name
+        dist = SphereCapsuleDistance(kin.sphere_model, margin=0.3, backend="torch")
+        fns: dict[str, Callable[[], object]] = {
+            "reference": lambda d=dist, s=spheres: d.reference(s, caps, chunk=k),
+            "torch culled": lambda d=dist, s=spheres: d(s, caps),
+        }
+        if _kernels.AVAILABLE:
+            nb = SphereCapsuleDistance(kin.sphere_model, margin=0.3, backend="numba")
+            fns["numba fused"] = lambda d=nb, s=spheres: d(s, caps)
+        results[f"human distance ({name}, {len(kin.sphere_model.moving)} spheres x 7 capsules)"] = timeit(
+            fns, max(3, args.repeats // 3)
+        )
+        selfd = SelfCollisionDistance(kin.sphere_model, margin=0.05, backend="torch")
+        fns = {
+            "reference": lambda d=selfd, s=spheres: d.reference(s),
+            "torch culled": lambda d=selfd, s=spheres: d(s),
+        }
+        if _kernels.AVAILABLE:
+            nb_self = SelfCollisionDistance(kin.sphere_model, margin=0.05, backend="numba")
+            fns["numba fused"] = lambda d=nb_self, s=spheres: d(s)
+        results[f"self-collision ({name}, {selfd.num_pairs} pairs)"] = timeit(fns, max(3, args.repeats // 3))
+    min_dist = SphereCapsuleDistance(FRANKA_COARSE_SPHERES).reference(coarse.forward(q).spheres, caps)
+    if args.json:
+        print(json.dumps({"config": vars(args), "ms": results}, indent=2))
+        return 0
+    print(
+        f"{k} particles x {h} steps = {k * h} configurations, {args.threads} torch thread(s), "
+        f"numba {'on' if _kernels.AVAILABLE else 'absent'}; human-robot distance over the batch: "
+        f"min {min_dist.min().item():.3f} m, median {min_dist.median().item():.3f} m"
+    )
+    for section, times in results.items():
+        base_name = next(iter(times))
+        base = times[base_name]
+        print(f"\n{section}")
+        for name, ms in times.items():
+            ratio = "" if name == base_name else f"   x{base / ms:6.1f} vs {base_name}"
+            print(f"  {name:24s} {ms:9.2f} ms{ratio}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
