@@ -265,24 +265,42 @@ class FrankaKinematics:
     def manipulability(self, q: torch.Tensor) -> torch.Tensor:
         """Yoshikawa manipulability ``sqrt(det(J J^T))`` of the TCP, STORM's measure.
 
-        Computed as the product of the diagonal of the Cholesky factor of ``J J^T`` (6x6); where
-        the factorisation fails the arm is singular to working precision and the value is 0.
+        ``J J^T`` is 6x6 symmetric positive semi-definite, so its determinant is the squared
+        product of the diagonal of its Cholesky factor. The factorisation is written out
+        element-wise over the batch (21 entries, batch-last), which is several times faster on a
+        CPU than a batched LAPACK call per matrix. Where a pivot is not positive the arm is
+        singular to working precision and the value is 0.
 
         Args:
             q: joint angles ``(..., D)``, radians.
 
         Returns:
-            ``(...,)``, in m^3 (the linear rows carry metres).
+            ``(...,)``, in m^3 (the linear rows of ``J`` carry metres).
         """
         q = self._check_q(q)
-        lead = q.shape[:-1]
-        jac = self._jacobian_soa(q.reshape(-1, NUM_JOINTS))  # (6, D, N)
-        jac = jac.permute(2, 0, 1)  # (N, 6, D)
-        jjt = torch.bmm(jac, jac.transpose(1, 2))
-        chol, info = torch.linalg.cholesky_ex(jjt)
-        value = torch.diagonal(chol, dim1=-2, dim2=-1).prod(dim=-1)
-        value = torch.where(info == 0, value, torch.zeros_like(value))
-        return value.reshape(lead)
+        q2, lead, swap = self._batch_order(q)
+        jac = self._jacobian_soa(q2)  # (6, D, N)
+        gram = torch.einsum("rjn,cjn->rcn", jac, jac)  # (6, 6, N)
+        tiny = torch.finfo(self.dtype).tiny
+        chol: list[list[torch.Tensor | None]] = [[None] * 6 for _ in range(6)]
+        value = torch.ones_like(gram[0, 0])
+        singular = torch.zeros_like(value, dtype=torch.bool)
+        for j in range(6):
+            pivot = gram[j, j].clone()
+            for m in range(j):
+                pivot.addcmul_(chol[j][m], chol[j][m], value=-1.0)
+            singular |= pivot <= 0
+            diag = torch.sqrt(pivot.clamp(min=tiny))
+            value = value * diag
+            inv = 1.0 / diag
+            for i in range(j + 1, 6):
+                entry = gram[i, j].clone()
+                for m in range(j):
+                    entry.addcmul_(chol[i][m], chol[j][m], value=-1.0)
+                chol[i][j] = entry * inv
+            chol[j][j] = diag
+        value = torch.where(singular, torch.zeros_like(value), value)
+        return self._restore(value.unsqueeze(0), lead, swap).squeeze(-1)
 
     def link_names(self) -> tuple[str, ...]:
         """Names of the frames in ``FKResult.link_pos`` order."""
