@@ -21,6 +21,8 @@ from manicast.data.synth.motion import SuperposedPath, fitts_duration, reach_bum
 
 #: Frame rate of generated motion, Hz (CoMaD's).
 RATE_HZ: float = 120.0
+#: Size of restless hand movements (standard deviation per axis), metres.
+FIDGET_M: float = 0.012
 
 
 @dataclass
@@ -234,6 +236,7 @@ class Actor:
         for s in SIDES:
             wrist = self.hands[s].render(num_frames, rate_hz)
             wrist += smooth_noise(rng, num_frames, rate_hz, 3, 0.003, 0.45)
+            wrist += self._fidget(num_frames, rate_hz)
             arms[s] = ArmCommand(
                 wrist=wrist,
                 swivel=self.swivel[s].render(num_frames, rate_hz)[:, 0]
@@ -258,6 +261,18 @@ class Actor:
             twist=smooth_noise(rng, num_frames, rate_hz, 1, 0.02, 1.5)[:, 0],
             pelvis_tilt=smooth_noise(rng, num_frames, rate_hz, 2, 0.01, 1.5),
         )
+
+    def _fidget(self, num_frames: int, rate_hz: float) -> np.ndarray:
+        """Small restless hand movements (1-3 cm every second or so): real hands are never still."""
+        rng = self.rng
+        path = SuperposedPath(np.zeros(3))
+        t, end = rng.uniform(0.0, 1.0), num_frames / rate_hz
+        while t < end:
+            offset = rng.normal(0.0, FIDGET_M, 3) * np.array([1.0, 1.0, 0.6])
+            duration = rng.uniform(0.3, 0.8)
+            path.move_to(offset, t, duration)
+            t += duration + rng.exponential(0.6)
+        return path.render(num_frames, rate_hz)
 
     def render(self, num_frames: int, rate_hz: float = RATE_HZ) -> RenderedPerson:
         """Solve the body for every frame and place the 25 markers (before mocap noise)."""

@@ -144,10 +144,10 @@ class MotorStyle:
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> MotorStyle:
-        """A random but plausible style (movement times of 0.5-1.2 s for table-top reaches)."""
+        """A random but plausible style (unhurried table-top reaches of 0.6-1.2 s, as in natural tasks)."""
         return cls(
-            fitts_a=float(rng.uniform(0.17, 0.30)),
-            fitts_b=float(rng.uniform(0.11, 0.17)),
+            fitts_a=float(rng.uniform(0.20, 0.34)),
+            fitts_b=float(rng.uniform(0.12, 0.19)),
             reach_jitter=float(rng.uniform(0.10, 0.18)),
             peak_skew=float(rng.uniform(1.0, 1.35)),
             path_curvature=float(rng.uniform(0.03, 0.08)),

@@ -460,7 +460,7 @@ def place_markers(body: Body, skel: Skeleton, breathing: np.ndarray | None = Non
         put(f"{side}ShoulderTop", sh + apply(tr, np.array([0.0, sign * 0.015 * s, 0.05 * s])) + lift)
         put(
             f"{side}ShoulderBack",
-            sh + apply(tr, np.array([-0.065 * d * s, -sign * 0.005 * s, 0.02 * s])) + lift,
+            sh + apply(tr, np.array([-0.045 * d * s, -sign * 0.005 * s, 0.03 * s])) + lift,
         )
         el, wr = j[f"{side}elbow"], j[f"{side}wrist"]
         axis = skel.elbow_axis[side]

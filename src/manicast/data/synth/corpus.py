@@ -9,7 +9,9 @@ everyday upper-body activities for about a minute:
 * **gestures**: waving, pointing (arm extended, held, lowered), talking beats in front of the chest,
   touching the face or head, stretching both arms;
 * **periodic work** at a table: stirring, chopping, wiping;
-* **pauses** (arms hanging or resting on the table), **turns** in place and **side steps**.
+* **exercise**: both arms circling or raising and lowering, as in warm-ups and sports;
+* **walking** a few metres with arm swing, **pauses** (arms hanging or resting on the table), **turns**
+  in place and **side steps** (the hands move with the body).
 
 There are no transition windows. Episodes are written as one-person CoMaD-format files
 ``OUT/corpus/{train,val,test}/corpus_<i>.json`` (120 Hz, 25 markers, mocap noise and dropouts as in
@@ -47,18 +49,20 @@ EPISODE_S: float = 60.0
 HELD_OUT_FRACTION: float = 0.05
 #: Activities and how often each is chosen.
 ACTIVITIES: dict[str, float] = {
-    "reach": 0.22,
-    "pick_place": 0.16,
-    "point": 0.07,
+    "walk": 0.40,
+    "reach": 0.18,
+    "pick_place": 0.12,
+    "point": 0.04,
     "wave": 0.04,
     "talk": 0.07,
-    "touch_head": 0.04,
+    "touch_head": 0.02,
     "stretch": 0.03,
-    "stir": 0.07,
-    "chop": 0.06,
-    "wipe": 0.06,
-    "pause": 0.10,
-    "turn": 0.05,
+    "stir": 0.04,
+    "chop": 0.03,
+    "wipe": 0.04,
+    "pause": 0.02,
+    "exercise": 0.06,
+    "turn": 0.04,
     "step": 0.03,
 }
 
@@ -131,10 +135,17 @@ class _Subject:
         return self.world(fwd, left, height + 0.05 - self.person.body.hip_height)
 
 
-def _activity(subject: _Subject, kind: str, t: float) -> float:
-    """Schedule one activity starting at ``t`` seconds; returns its end time."""
+#: One-handed activities the other hand may do at the same time.
+ONE_HANDED: tuple[str, ...] = ("reach", "pick_place", "point", "wave", "talk", "touch_head")
+#: Chance that the free hand does a one-handed activity of its own meanwhile.
+BIMANUAL_CHANCE: float = 0.85
+
+
+def _activity(subject: _Subject, kind: str, t: float, side: str | None = None) -> float:
+    """Schedule one activity from ``t`` seconds (hand ``side``, or a random one); returns its end time."""
     a, rng = subject.actor, subject.rng
-    side = "R" if rng.random() < (0.65 if a.person.style.handedness > 0 else 0.35) else "L"
+    if side is None:
+        side = "R" if rng.random() < (0.65 if a.person.style.handedness > 0 else 0.35) else "L"
     other = "L" if side == "R" else "R"
     speed = math.exp(rng.normal(0.0, 0.3))
     if kind == "reach":
@@ -153,7 +164,12 @@ def _activity(subject: _Subject, kind: str, t: float) -> float:
             )
         else:
             end = a.reach(side, target, t, factor=speed, tolerance=rng.uniform(0.02, 0.08))
-        end += rng.uniform(0.1, 1.2)
+            if rng.random() < 0.3:  # both hands at once
+                end = max(
+                    end,
+                    a.reach(other, subject.workspace_target(other), t + rng.uniform(0.0, 0.3), factor=speed),
+                )
+        end += rng.uniform(0.0, 0.6)
         if rng.random() < 0.5:
             end = a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.06, look=False)
         return end
@@ -176,7 +192,7 @@ def _activity(subject: _Subject, kind: str, t: float) -> float:
         target = subject.world(*off)
         end = a.reach(side, target, t, factor=speed * 0.9, tolerance=0.06)
         a.pitch_hand(side, -0.1, end - 0.3)
-        end += rng.uniform(0.4, 1.6)
+        end += rng.uniform(0.2, 1.0)
         return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
     if kind == "wave":
         b = a.person.body
@@ -210,7 +226,7 @@ def _activity(subject: _Subject, kind: str, t: float) -> float:
     if kind == "touch_head":
         b = a.person.body
         target = subject.world(0.1, SIDE_SIGN[side] * 0.08, b.trunk_length + 0.5 * b.neck)
-        end = a.reach(side, target, t, factor=speed, tolerance=0.04, look=False) + rng.uniform(0.3, 1.5)
+        end = a.reach(side, target, t, factor=speed, tolerance=0.04, look=False) + rng.uniform(0.2, 1.0)
         return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
     if kind == "stretch":
         b = a.person.body
@@ -220,7 +236,7 @@ def _activity(subject: _Subject, kind: str, t: float) -> float:
                 rng.uniform(0.0, 0.2), SIDE_SIGN[hand] * rng.uniform(0.15, 0.5), b.trunk_length + 0.45
             )
             end = max(end, a.reach(hand, target, t, factor=1.2 * speed, tolerance=0.1, look=False))
-        end += rng.uniform(0.5, 1.5)
+        end += rng.uniform(0.3, 1.0)
         return max(
             a.reach(h, subject.rest(h), end, factor=speed, tolerance=0.08, look=False) for h in ("L", "R")
         )
@@ -255,16 +271,141 @@ def _activity(subject: _Subject, kind: str, t: float) -> float:
         return start + length + rng.uniform(0.1, 0.6)
     if kind == "turn":
         yaw = float(a.yaw.planned[0]) + rng.choice([-1, 1]) * math.radians(rng.uniform(20, 120))
-        return a.turn_to(yaw, t) + rng.uniform(0.0, 0.5)
+        return _turn_with_hands(subject, yaw, t) + rng.uniform(0.0, 0.5)
     if kind == "step":
         target = subject.world(rng.uniform(-0.25, 0.3), rng.uniform(-0.4, 0.4), 0.0)
-        return a.step_to(target[:2], t) + rng.uniform(0.0, 0.4)
+        return _step_with_hands(subject, target[:2], t) + rng.uniform(0.0, 0.4)
+    if kind == "walk":
+        return _walk(subject, t)
+    if kind == "exercise":
+        return _exercise(subject, t)
     # pause
-    end = t + rng.uniform(0.5, 3.0)
+    end = t + rng.uniform(0.3, 2.0)
     if rng.random() < 0.3:
         for hand in ("L", "R"):
             a.reach(hand, subject.rest(hand), t, tolerance=0.08, look=False)
     return end
+
+
+def _body_offsets(subject: _Subject) -> dict[str, np.ndarray]:
+    """Each wrist's planned position in the person's frame (forward, left, up from the pelvis)."""
+    a = subject.actor
+    p, yaw = a.pelvis.planned, float(a.yaw.planned[0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = {}
+    for hand in ("L", "R"):
+        d = a.position(hand) - p
+        out[hand] = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+    return out
+
+
+def _carry_hands(subject: _Subject, offsets: dict[str, np.ndarray], start: float, end: float) -> None:
+    """Move the wrists with the body: back to their body-frame ``offsets`` once it has moved."""
+    for hand, off in offsets.items():
+        subject.actor.reach(hand, subject.world(*off), start, duration=max(0.2, end - start), look=False)
+
+
+def _turn_with_hands(subject: _Subject, yaw: float, t: float) -> float:
+    """Turn in place; the hands turn with the body."""
+    offsets = _body_offsets(subject)
+    end = subject.actor.turn_to(yaw, t)
+    _carry_hands(subject, offsets, t, end)
+    return end
+
+
+def _step_with_hands(subject: _Subject, xy: np.ndarray, t: float) -> float:
+    """Step to ``xy`` (metres); the hands come along."""
+    offsets = _body_offsets(subject)
+    end = subject.actor.step_to(xy, t)
+    _carry_hands(subject, offsets, t, end)
+    return end
+
+
+def _exercise(subject: _Subject, t: float) -> float:
+    """Both arms circle (in the sagittal plane) or raise and lower together for a few seconds."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    circles = rng.random() < 0.5
+    length = rng.uniform(2.0, 6.0)
+    freq = rng.uniform(0.5, 1.0)
+    radius = rng.uniform(0.12, 0.28)
+    start = t
+    yaw = float(a.yaw.planned[0])
+    forward = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    for hand in ("L", "R"):
+        centre = subject.world(0.3, SIDE_SIGN[hand] * (b.shoulder_half_width + 0.05), b.trunk_length - 0.15)
+        start = max(start, a.reach(hand, centre, t, tolerance=0.08, look=False))
+    for hand in ("L", "R"):
+        phase = 0.0 if (circles or rng.random() < 0.7) else math.pi
+        a.overlay(
+            hand, start, start + length, _arm_cycle(forward, up, radius, freq, phase, circles), fade=0.4
+        )
+    end = start + length
+    return max(a.reach(h, subject.rest(h), end, tolerance=0.08, look=False) for h in ("L", "R"))
+
+
+def _arm_cycle(
+    forward: np.ndarray, up: np.ndarray, radius: float, freq_hz: float, phase: float, circles: bool
+):
+    """Arm circles in the forward-up plane, or straight raises along ``up``."""
+
+    def offsets(t: np.ndarray) -> np.ndarray:
+        w = 2 * np.pi * freq_hz * t + phase
+        if circles:
+            return radius * (np.cos(w)[:, None] * forward + np.sin(w)[:, None] * up)
+        return 1.5 * radius * np.sin(w)[:, None] * up + 0.3 * radius * np.cos(w)[:, None] * forward
+
+    return offsets
+
+
+def _walk(subject: _Subject, t: float) -> float:
+    """Walk a few metres (turning first if needed), arms swinging in anti-phase, body bobbing."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    yaw = float(a.yaw.planned[0]) + math.radians(rng.uniform(-70.0, 70.0))
+    t = _turn_with_hands(subject, yaw, t) - 0.3
+    distance = rng.uniform(1.0, 3.5)
+    speed = rng.uniform(0.9, 1.4)
+    duration = distance / speed * 1.3  # minimum-jerk start and stop
+    heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    here = a.pelvis.planned
+    goal = here[:2] + distance * heading[:2]
+    end = a.step_to(goal, t, duration)
+    stride_hz = speed / (0.75 * b.height)
+    swing = rng.uniform(0.1, 0.25)
+    for hand in ("L", "R"):
+        hang = a.position(hand) - here + np.concatenate([goal - here[:2], [0.0]])
+        hang[2] = b.hip_height - a.hip_drop - 0.045 * b.height - here[2] + hang[2] * 0.0
+        a.reach(hand, here + hang, t, duration=duration, look=False)
+        phase = 0.0 if hand == "L" else math.pi
+        a.overlay(hand, t + 0.3, end - 0.3, _swing(heading, swing, stride_hz, phase), fade=0.5)
+    side = np.array([-heading[1], heading[0], 0.0])
+    a.pelvis.add_overlay(t, end, _bob(side, stride_hz), fade=0.4)
+    a.look_at(here + np.concatenate([goal - here[:2], [0.0]]) + 3.0 * heading + np.array([0, 0, 0.5]), t)
+    return end
+
+
+def _swing(heading: np.ndarray, amplitude: float, freq_hz: float, phase: float):
+    """Arm swing of walking: forward and back along ``heading`` at the stride rate."""
+
+    def offsets(t: np.ndarray) -> np.ndarray:
+        w = 2 * np.pi * freq_hz * t + phase
+        return amplitude * np.sin(w)[:, None] * heading + 0.2 * amplitude * np.abs(np.cos(w))[
+            :, None
+        ] * np.array([0, 0, 1.0])
+
+    return offsets
+
+
+def _bob(side: np.ndarray, freq_hz: float):
+    """Pelvis motion of walking: up and down twice per stride, side to side once."""
+
+    def offsets(t: np.ndarray) -> np.ndarray:
+        w = 2 * np.pi * freq_hz * t
+        return 0.015 * np.sin(2 * w)[:, None] * np.array([0, 0, 1.0]) + 0.02 * np.sin(w)[:, None] * side
+
+    return offsets
 
 
 def corpus_episode(
@@ -284,9 +425,20 @@ def corpus_episode(
             weights[kinds.index(k)] *= 0.2
     weights = weights / weights.sum()
     t = rng.uniform(0.0, 0.5)
+    hand_kinds = [k for k in kinds if k in ONE_HANDED]
+    hand_weights = np.array([ACTIVITIES[k] for k in hand_kinds])
+    hand_weights = hand_weights / hand_weights.sum()
     while t < duration_s - 0.5:
         kind = str(rng.choice(kinds, p=weights))
-        t = max(t, _activity(subject, kind, t) - rng.uniform(0.0, 0.25))
+        free_before = dict(subject.actor.free_at)
+        end = _activity(subject, kind, t)
+        if kind in ONE_HANDED and rng.random() < BIMANUAL_CHANCE:
+            busy = [s for s in ("L", "R") if subject.actor.free_at[s] > free_before[s]]
+            if len(busy) == 1:
+                other = "L" if busy[0] == "R" else "R"
+                second = str(rng.choice(hand_kinds, p=hand_weights))
+                end = max(end, _activity(subject, second, t + rng.uniform(0.0, 0.6), side=other))
+        t = max(t, end - rng.uniform(0.0, 0.25))
     num_frames = int(round(duration_s * RATE_HZ))
     rendered = subject.actor.render(num_frames, RATE_HZ)
     positions, missing = apply_mocap_artifacts(rendered.markers, rng, RATE_HZ, noise or MocapNoise())

@@ -178,8 +178,8 @@ class SoloWork:
         a, rng = self.actor, self.rng
         start = self.to_work_pose(t)
         end = start + duration
-        freq = rng.uniform(1.8, 4.0)
-        amp = rng.uniform(0.02, 0.05)
+        freq = rng.uniform(1.5, 3.2)
+        amp = rng.uniform(0.015, 0.04)
         a.overlay(self.knife, start, end, chop_overlay(rng, amp, freq, (0.0, 0.0, 0.0)), fade=0.2)
         # The holding hand creeps back along the food, the knife follows it.
         creep = (
@@ -697,7 +697,7 @@ def handover_episode(
     n = 2 if quick else int(rng.choice([2, 3, 4], p=[0.08, 0.78, 0.14]))
     lengths = [5.5] * n
     first = (1.0, 3.0) if quick else (0.5, 5.0)
-    gap = (3.0, 6.0) if quick else (6.0, 19.0)
+    gap = (3.0, 6.0) if quick else (7.0, 20.0)
     starts = _event_times(rng, n, first, gap, lengths, latest=(9.0 if quick else 48.0))
     g_solo.to_work_pose(0.0)
     r_solo.to_work_pose(0.0)
@@ -716,7 +716,7 @@ def handover_episode(
         # Giver: reach, grasp, carry to the handover spot (sometimes pausing to get attention).
         at_pick = giver.reach(g_hand, pick, onset, tolerance=0.03, lift=rng.uniform(0.02, 0.06))
         giver.pitch_hand(g_hand, 0.5, at_pick - 0.2)
-        grasp = at_pick + rng.uniform(0.3, 1.0)
+        grasp = at_pick + rng.uniform(0.25, 0.8)
         giver.pitch_hand(g_hand, 0.0, grasp)
         giver.rotate_forearm(g_hand, rng.uniform(0.6, 1.3), grasp, 0.5)
         carry = grasp + (rng.uniform(0.3, 1.5) if rng.random() < 0.5 else rng.uniform(0.0, 0.3))
@@ -746,7 +746,7 @@ def handover_episode(
         receiver.rotate_forearm(r_hand, rng.uniform(0.6, 1.3), notice, 0.5)
         r_arrive = receiver.reach(r_hand, meet, notice, tolerance=0.05, factor=rng.uniform(0.85, 1.1))
         receiver.look_at(spot, notice - 0.1)
-        transfer = max(g_arrive, r_arrive) + rng.uniform(0.3, 1.0)
+        transfer = max(g_arrive, r_arrive) + rng.uniform(0.25, 0.8)
         # Giver lets go and goes back to work; receiver puts the object down on their side.
         giver.rotate_forearm(g_hand, 0.0, transfer + 0.1, 0.5)
         home = g_solo.knife_home if g_hand == g_solo.knife else g_solo.holder_home
