@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from manicast.data.episode import Episode
-from manicast.data.windows import heading_rotation
-from manicast.skeleton import REQUIRED_JOINTS
+from manicast.data.episode import Episode, PersonTrack
+from manicast.data.windows import WindowConfig, heading_rotation, make_window_set
+from manicast.skeleton import REQUIRED_JOINTS, WRIST_INDICES
 
 #: Window of the Savitzky-Golay derivative, seconds.
 DERIVATIVE_WINDOW_S: float = 0.1
@@ -223,6 +223,90 @@ def realism_statistics(episodes: Sequence[Episode]) -> RealismStats:
         put(f"{bone}_mean", 1000.0 * float(np.mean(bone_means[bone])), "mm")
         put(f"{bone}_sd_within", 1000.0 * float(np.mean(bone_sds[bone])), "mm")
     return RealismStats(values=values, units=units)
+
+
+@dataclass(frozen=True)
+class TransitionHardness:
+    """How much harder the current-pose baseline (CUR) is inside transition windows than outside.
+
+    Attributes:
+        inside_mm: mean wrist error at the horizon (1 s) of CUR over transition windows, millimetres.
+        outside_mm: the same over the other windows, millimetres.
+        inside_windows: number of transition windows.
+        outside_windows: number of other windows.
+    """
+
+    inside_mm: float
+    outside_mm: float
+    inside_windows: int
+    outside_windows: int
+
+    @property
+    def ratio(self) -> float:
+        """``inside_mm / outside_mm``."""
+        return self.inside_mm / self.outside_mm if self.outside_mm > 0 else math.nan
+
+
+def transition_hardness(
+    episodes: Sequence[Episode], config: WindowConfig | None = None, reaching_only: bool = False
+) -> TransitionHardness:
+    """Wrist error at 1 s of the held last pose (CUR), inside vs. outside transition windows.
+
+    Args:
+        episodes: annotated episodes.
+        config: windowing (default: the paper's 10 in / 25 out at 25 Hz, so the horizon is 1 s).
+        reaching_only: only windows of each episode's reaching person (all persons otherwise).
+
+    Raises:
+        ValueError: if there are no windows inside or none outside transitions.
+    """
+    config = config or WindowConfig()
+    parts = []
+    for ep in episodes:
+        persons = [ep.reaching_person] if (reaching_only and ep.reaching_person) else None
+        parts.append(make_window_set([ep], config, persons=persons))
+    inside, outside = [], []
+    wrists = list(WRIST_INDICES)
+    for ws in parts:
+        if len(ws) == 0:
+            continue
+        err = np.linalg.norm(ws.future[:, -1, wrists] - ws.history[:, -1, wrists], axis=-1).mean(axis=-1)
+        inside.append(err[ws.is_transition])
+        outside.append(err[~ws.is_transition])
+    a = np.concatenate(inside) if inside else np.zeros(0)
+    b = np.concatenate(outside) if outside else np.zeros(0)
+    if a.size == 0 or b.size == 0:
+        raise ValueError(
+            f"transition_hardness: need windows inside and outside transitions (got {a.size}, {b.size})"
+        )
+    return TransitionHardness(1000.0 * float(a.mean()), 1000.0 * float(b.mean()), int(a.size), int(b.size))
+
+
+def transition_segments(episodes: Iterable[Episode]) -> list[Episode]:
+    """Each annotated transition window of each episode as an episode of its own.
+
+    Used to set short real clips (a single handover) against the matching parts of longer episodes.
+    Episodes that are transition as a whole (table setting) are kept whole.
+    """
+    out = []
+    for ep in episodes:
+        for k, w in enumerate(ep.transitions):
+            a = max(0, int(round(w.start_s * ep.rate_hz)))
+            b = min(ep.num_frames, int(round(w.end_s * ep.rate_hz)))
+            if b - a < 2:
+                continue
+            persons = {n: PersonTrack(t.positions[a:b], t.missing[a:b]) for n, t in ep.persons.items()}
+            out.append(
+                Episode(
+                    persons=persons,
+                    joint_names=ep.joint_names,
+                    rate_hz=ep.rate_hz,
+                    task=ep.task,
+                    name=f"{ep.name}_window{k}",
+                    source=ep.source,
+                )
+            )
+    return out
 
 
 def compare_table(
