@@ -51,36 +51,49 @@ def rollouts(kin: FrankaKinematics, k: int, h: int, acc_std: float, seed: int = 
 
 
 def human_near(kin: FrankaKinematics, horizon: int) -> HumanCapsules:
-    """A person whose right hand moves towards the gripper at the stir pose."""
+    """A person facing the robot whose right hand reaches from 0.45 m to 0.1 m of the gripper."""
     ee = kin.forward(kin.stir_pose[None]).ee_pos[0]
+    # FORECAST_JOINTS order, facing -x (towards the robot), forearms held forward
     pose = torch.tensor(
         [
             [0.0, 0.0, 1.45],
-            [0.0, 0.2, 1.40],
             [0.0, -0.2, 1.40],
-            [0.0, 0.25, 1.12],
-            [0.15, -0.25, 1.15],
-            [0.28, 0.25, 1.12],
-            [0.45, -0.2, 1.10],
+            [0.0, 0.2, 1.40],
+            [0.0, -0.25, 1.12],
+            [-0.05, 0.25, 1.15],
+            [-0.28, -0.25, 1.12],
+            [-0.40, 0.22, 1.20],
         ]
     )
     pose = pose - pose[6] + ee + torch.tensor([0.45, 0.0, 0.05])
-    motion = torch.linspace(0.0, -0.35, 25).view(25, 1, 1) * torch.tensor([1.0, 0.0, 0.0])
-    motion[:, :3] = 0.0  # torso and shoulders stay
-    return HumanCapsules.from_forecast(pose + motion, pose[0] - 0.5, horizon=horizon, dt=0.02)
+    reach = torch.linspace(0.0, -0.35, 25).view(25, 1) * torch.tensor([1.0, 0.0, 0.0])
+    forecast = pose.expand(25, 7, 3).clone()
+    forecast[:, 4] += 0.5 * reach  # right elbow follows half-way
+    forecast[:, 6] += reach
+    return HumanCapsules.from_forecast(
+        forecast, pose[0] - torch.tensor([0.0, 0.0, 0.5]), horizon=horizon, dt=0.02
+    )
 
 
-def timeit(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median milliseconds per call of each function, interleaved."""
+def timeit(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, dict[str, float]]:
+    """Median wall-clock and process-CPU milliseconds per call of each function, interleaved.
+
+    On a shared machine the CPU time (all threads of this process) is the steadier number: it
+    leaves out the time other processes hold the cores.
+    """
     for fn in fns.values():
         fn()
-    samples: dict[str, list[float]] = {name: [] for name in fns}
+    wall: dict[str, list[float]] = {name: [] for name in fns}
+    cpu: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            samples[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: statistics.median(v) for name, v in samples.items()}
+            cpu[name].append((time.process_time() - c0) * 1e3)
+            wall[name].append((time.perf_counter() - t0) * 1e3)
+    return {
+        name: {"wall": statistics.median(wall[name]), "cpu": statistics.median(cpu[name])} for name in fns
+    }
 
 
 def main() -> int:
@@ -94,7 +107,7 @@ def main() -> int:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     k, h = args.particles, args.horizon
-    results: dict[str, dict[str, float]] = {}
+    results: dict[str, dict[str, dict[str, float]]] = {}
 
     import logging
 
@@ -132,7 +145,7 @@ def main() -> int:
         name = kin.sphere_model.name
         dist = SphereCapsuleDistance(kin.sphere_model, margin=0.3, backend="torch")
         fns: dict[str, Callable[[], object]] = {
-            "reference": lambda d=dist, s=spheres: d.reference(s, caps, chunk=k),
+            "reference": lambda d=dist, s=spheres: d.reference(s, caps),
             "torch culled": lambda d=dist, s=spheres: d(s, caps),
         }
         if _kernels.AVAILABLE:
@@ -159,13 +172,14 @@ def main() -> int:
         f"numba {'on' if _kernels.AVAILABLE else 'absent'}; human-robot distance over the batch: "
         f"min {min_dist.min().item():.3f} m, median {min_dist.median().item():.3f} m"
     )
+    print("median ms per call: wall clock | process CPU time; ratio = baseline / ours (CPU time)")
     for section, times in results.items():
         base_name = next(iter(times))
-        base = times[base_name]
+        base = times[base_name]["cpu"]
         print(f"\n{section}")
         for name, ms in times.items():
-            ratio = "" if name == base_name else f"   x{base / ms:6.1f} vs {base_name}"
-            print(f"  {name:24s} {ms:9.2f} ms{ratio}")
+            ratio = "" if name == base_name else f"   x{base / ms['cpu']:6.1f} vs {base_name}"
+            print(f"  {name:24s} {ms['wall']:9.2f} | {ms['cpu']:9.2f}{ratio}")
     return 0
 
 

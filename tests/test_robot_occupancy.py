@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -127,8 +129,8 @@ def test_fast_distance_equals_reference_below_margin_and_bounds_it_above(model, 
     below = ref < dist.margin
     torch.testing.assert_close(fast[below], ref[below], atol=1e-6, rtol=0)
     assert (fast[~below] >= dist.margin).all() and (fast <= ref + 1e-9).all()
-    if backend == "numba":
-        torch.testing.assert_close(fast, ref, atol=1e-9, rtol=0)
+    exact = SphereCapsuleDistance(model, margin=math.inf, backend=backend)(fk.spheres, caps)
+    torch.testing.assert_close(exact, ref, atol=1e-9, rtol=0)
     # reference agrees with the explicit pairwise table, which excludes the fixed base
     pair = dist.pairwise(fk.spheres, caps)
     assert pair.shape[2] == len(model.moving)
@@ -168,6 +170,8 @@ def test_fast_self_collision_equals_reference_below_margin(model, backend):
     torch.testing.assert_close(fast[below], ref[below], atol=1e-9, rtol=0)
     assert (fast[~below] >= dist.margin).all() and (fast <= ref + 1e-12).all()
     torch.testing.assert_close(dist.pairwise(spheres).amin(dim=-1), ref)
+    exact = SelfCollisionDistance(model, margin=math.inf, backend=backend)(spheres)
+    torch.testing.assert_close(exact, ref, atol=1e-9, rtol=0)
 
 
 def test_bad_inputs_raise_clear_errors():

@@ -280,7 +280,11 @@ class FrankaKinematics:
         q = self._check_q(q)
         q2, lead, swap = self._batch_order(q)
         jac = self._jacobian_soa(q2)  # (6, D, N)
-        gram = torch.einsum("rjn,cjn->rcn", jac, jac)  # (6, 6, N)
+        # lower triangle of J J^T, one row over the batch per entry
+        gram = torch.empty(6, 6, q2.shape[0], device=self.device, dtype=self.dtype)
+        for r in range(6):
+            for c in range(r + 1):
+                torch.sum(jac[r] * jac[c], dim=0, out=gram[r, c])
         tiny = torch.finfo(self.dtype).tiny
         chol: list[list[torch.Tensor | None]] = [[None] * 6 for _ in range(6)]
         value = torch.ones_like(gram[0, 0])

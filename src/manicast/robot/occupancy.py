@@ -381,9 +381,10 @@ class SphereCapsuleDistance:
     Implementations:
 
     * :meth:`reference`: every sphere against every capsule, plain torch, exact.
-    * :meth:`__call__` with the ``numba`` backend (CPU): one fused pass over every pair, exact
-      (the reference's formula; products by ``1 / |b - a|^2`` instead of divisions, so results
-      agree to float rounding).
+    * :meth:`__call__` with the ``numba`` backend (CPU): one fused, vectorised pass (the reference's
+      formula; products by ``1 / |b - a|^2`` instead of divisions, so results agree to float
+      rounding), skipping the particle loop of (step, sphere, capsule) triples whose bound (below)
+      is beyond ``margin``. ``margin=math.inf`` makes it exact everywhere.
     * :meth:`__call__` with the ``torch`` backend (GPU, or CPU without numba): MPPI particles at
       one step are close to each other, so for each step ``h`` and sphere ``s`` one ball bounds
       that sphere's centres over all ``K`` particles.
@@ -391,7 +392,7 @@ class SphereCapsuleDistance:
       only (step, sphere, capsule) triples whose bound is below ``margin`` get exact distances,
       for all ``K`` particles at once.
 
-    Guarantee of the torch fast path, with ``d*`` the exact minimum of a particle and step: if
+    Guarantee of both fast paths, with ``d*`` the exact minimum of a particle and step: if
     ``d* < margin`` the result equals ``d*`` (the reference's arithmetic, up to float rounding);
     otherwise ``margin <= result <= d*``. So a cost that is flat beyond ``margin`` (a hinge, a
     barrier, a threshold) sees exact values. The fast path's time grows with the number of
@@ -414,8 +415,8 @@ class SphereCapsuleDistance:
     ):
         resolve_backend(backend, torch.device("cpu"), "SphereCapsuleDistance")
         self.backend = backend
-        if not (math.isfinite(margin) and margin > 0):
-            raise ValueError(f"SphereCapsuleDistance: margin: must be positive (got {margin!r})")
+        if not margin > 0:
+            raise ValueError(f"SphereCapsuleDistance: margin: must be positive or inf (got {margin!r})")
         self.model = model
         self.margin = float(margin)
         first = 0 if include_base else min(model.moving, default=model.num_spheres)
@@ -453,9 +454,8 @@ class SphereCapsuleDistance:
         self._check(spheres, capsules)
         radii = self._radii(spheres.device, spheres.dtype)
         caps = capsules.to(spheres.device, spheres.dtype)
-        return sphere_capsule_distance(
-            spheres[:, :, self.used], radii, caps.a.unsqueeze(0), caps.b.unsqueeze(0), caps.radii
-        )
+        centres = spheres[:, :, self.used].contiguous()  # broadcasting is slow on permuted views
+        return sphere_capsule_distance(centres, radii, caps.a.unsqueeze(0), caps.b.unsqueeze(0), caps.radii)
 
     def reference(self, spheres: torch.Tensor, capsules: HumanCapsules, chunk: int = 64) -> torch.Tensor:
         """Exact minimum signed distance ``(K, H)`` (every pair; chunked over particles).
@@ -495,6 +495,7 @@ class SphereCapsuleDistance:
                 u.contiguous().numpy(),
                 inv_uu.contiguous().numpy(),
                 caps.radii.contiguous().numpy(),
+                self.margin,
                 out.numpy(),
             )
             return out.t()

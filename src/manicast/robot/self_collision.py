@@ -19,9 +19,9 @@ from manicast.robot.spheres import SphereModel
 class SelfCollisionDistance:
     """Minimum over checked sphere pairs of ``|c_i - c_j| - r_i - r_j`` (metres, < 0 = overlap).
 
-    The fast path (:meth:`__call__`) runs a fused exact numba kernel on CPU when numba is installed
-    (backend ``"numba"``). The torch fast path (backend ``"torch"``, used on GPU) bounds each
-    sphere's centres over all ``K`` particles of a step by one ball, so
+    Both fast paths (:meth:`__call__`: a fused numba kernel on CPU when numba is installed, backend
+    ``"numba"``; torch otherwise, e.g. on GPU) bound each sphere's centres over all ``K``
+    particles of a step by one ball, so
     ``|m_i - m_j| - rho_i - rho_j - r_i - r_j`` lower-bounds the pair's
     distance for every particle; only (step, pair) combinations whose bound is below ``margin``
     get exact distances. Guarantee, with ``d*`` the exact minimum: ``result == d*`` when
@@ -29,15 +29,15 @@ class SelfCollisionDistance:
 
     Args:
         model: the robot's sphere model (must match the spheres passed in).
-        margin: cut-off distance of the torch fast path, metres.
+        margin: cut-off distance of the fast paths, metres (``math.inf``: exact everywhere).
         backend: ``"auto"``, ``"numba"`` or ``"torch"`` (see :data:`~manicast.robot.occupancy.BACKENDS`).
     """
 
     def __init__(self, model: SphereModel, margin: float = 0.1, backend: str = "auto"):
         resolve_backend(backend, torch.device("cpu"), "SelfCollisionDistance")
         self.backend = backend
-        if not (math.isfinite(margin) and margin > 0):
-            raise ValueError(f"SelfCollisionDistance: margin: must be positive (got {margin!r})")
+        if not margin > 0:
+            raise ValueError(f"SelfCollisionDistance: margin: must be positive or inf (got {margin!r})")
         pairs = model.self_collision_pairs
         if not pairs:
             raise ValueError(
@@ -98,7 +98,9 @@ class SelfCollisionDistance:
         self._check(spheres, batched=False)
         lead = spheres.shape[:-2]
         flat = spheres.reshape(-1, *spheres.shape[-2:])
-        out = [self.pairwise(flat[i : i + chunk]).amin(dim=-1) for i in range(0, len(flat), chunk)]
+        out = [
+            self.pairwise(flat[i : i + chunk].contiguous()).amin(dim=-1) for i in range(0, len(flat), chunk)
+        ]
         return torch.cat(out).reshape(lead)
 
     def __call__(self, spheres: torch.Tensor) -> torch.Tensor:
@@ -114,7 +116,9 @@ class SelfCollisionDistance:
         if resolve_backend(self.backend, spheres.device, "SelfCollisionDistance") == "numba":
             soa = spheres.detach().permute(2, 3, 1, 0).contiguous()  # (S, 3, H, K)
             out = torch.empty(h, k, dtype=spheres.dtype)
-            _kernels.pair_min_distance(soa.numpy(), pi.numpy(), pj.numpy(), rsum.numpy(), out.numpy())
+            _kernels.pair_min_distance(
+                soa.numpy(), pi.numpy(), pj.numpy(), rsum.numpy(), self.margin, out.numpy()
+            )
             return out.t()
         soa = spheres.permute(2, 3, 0, 1)  # (S, 3, K, H)
         lo, hi = torch.aminmax(soa, dim=2)  # (S, 3, H)
