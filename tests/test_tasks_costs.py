@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from manicast.planner.costs.base import RolloutBatch
-from manicast.planner.human import HumanForecast, HumanHorizon, WorstOccupancy
+from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
+from manicast.robot.spheres import FRANKA_COARSE_SPHERES
 from manicast.skeleton import FORECAST_JOINT_INDEX, WRIST_INDICES
 from manicast.tasks.base import robot_base_rotation
 from manicast.tasks.handover import HandoverScene, HandoverTask, object_in_hand
@@ -131,9 +132,17 @@ def test_handover_reaches_only_while_the_object_is_in_hand():
     status = task.prepare(1.5, home, forecast)
     assert status.mode == "reach"
     assert status.target == pytest.approx(tuple(task.scene.grasp_position(wrist_path[-1])))
+    # After the exchange the reach is completed, then the robot goes home.
+    grasp = np.asarray(status.target)
+    assert task.prepare(3.5, home, forecast).mode == "finish"
+    assert task.prepare(3.52, home, forecast).target == pytest.approx(tuple(grasp))
+    assert task.prepare(3.54, grasp, forecast).mode == "wait"
+    task.prepare(2.0, home, forecast)
+    assert task.prepare(3.0 + task.scene.finish_timeout_s + 0.1, home, forecast).mode == "wait"
     # WORST gives no wrist: keep waiting.
+    fresh = HandoverTask(HandoverScene(), [ev])
     worst = WorstOccupancy(np.zeros((2, 3)), np.ones(2))
-    assert task.prepare(1.5, home, worst).mode == "wait"
+    assert fresh.prepare(1.5, home, worst).mode == "wait"
     assert WRIST_INDICES[ev.wrist] == RW
 
 
@@ -171,10 +180,10 @@ def test_goal_sequence_advances_after_dwell():
     goals = [(0.6, -0.2, 1.0), (0.6, 0.2, 1.0)]
     task = TableSettingTask(TableSettingScene(dwell_s=0.1), goals)
     g0 = np.asarray(goals[0])
-    assert task.prepare(0.0, g0 + 0.5, None).info["goal_index"] == 0
+    assert task.prepare(0.0, g0 + 0.5, None).info["progress"] == 0
     task.prepare(1.0, g0, None)
-    assert task.prepare(1.06, g0, None).info["goal_index"] == 0
-    assert task.prepare(1.12, g0, None).info["goal_index"] == 1
+    assert task.prepare(1.06, g0, None).info["progress"] == 0
+    assert task.prepare(1.12, g0, None).info["progress"] == 1
     assert task.reached_s == [1.0]
     g1 = np.asarray(goals[1])
     task.prepare(2.0, g1, None)
@@ -189,15 +198,17 @@ def test_table_setting_collision_term_pushes_away_from_the_human():
     task.prepare(0.0, np.array([0.5, 0.0, 1.0]), None)
     times = np.array([0.02])
     joints = np.tile(np.array([0.5, 0.0, 1.0]), (1, 7, 1))
-    human = HumanHorizon.from_input(
+    human = capsules_over_horizon(
         HumanForecast(joints, np.array([0.5, 0.0, 1.0])), times, torch.device("cpu"), torch.float64
     )
     ee = np.array([[[0.5, 0.0, 1.0]]])
     batch = batch_at(ee, times, DOWN_ROT)
     free = task(batch, None)
     batch.human = human
-    batch.spheres = torch.as_tensor(ee[:, :, None, :])  # one sphere at the end effector
-    batch.sphere_radii = torch.tensor([0.05], dtype=torch.float64)
+    # Every coarse sphere at the end effector, inside the human.
+    s = FRANKA_COARSE_SPHERES.num_spheres
+    batch.spheres = torch.as_tensor(np.repeat(ee[:, :, None, :], s, axis=2))
+    batch.sphere_radii = torch.tensor(FRANKA_COARSE_SPHERES.radii, dtype=torch.float64)
     hit = task(batch, None)
     assert free.item() == pytest.approx(0.0, abs=1e-9)
     assert hit.item() > 100.0

@@ -1,9 +1,136 @@
-"""CLI commands: placeholder module, filled in by its owner (registers nothing yet)."""
+"""``manicast eval plan``: closed-loop planning metrics (the paper's Table 2) for any forecasters.
+
+Usage::
+
+    manicast eval plan --data DIR --task stirring|handover|table_setting
+        [--forecasters cur,fut,cvm,worst,runs/manicast/best.pt] [--out DIR] [--particles 500]
+        [--segments episode|events] [--jobs 2] [--seed 0] [--json]
+
+``--data`` is a CoMaD-format directory; each episode of ``--split`` (default ``test``) is replayed
+with the robot in the place of the person standing at its base, once per forecaster. A forecaster
+is a baseline name (``cur``, ``fut``, ``cvm``, ``worst``), a checkpoint path (named after its run
+directory, e.g. ``manicast`` for ``runs/manicast/best.pt``) or ``NAME=PATH``. Writes ``table.md``,
+``table.csv``, ``results.json``, ``config.json`` and the recordings into ``--out`` (default
+``runs/eval_plan/<timestamp>``). ``cur`` is added when missing: it is the reference of the gains.
+"""
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+BASELINE_NAMES = ("cur", "fut", "cvm", "worst")
+
+
+def parse_forecasters(text: str) -> dict[str, str]:
+    """``name -> spec`` from ``cur,fut,NAME=PATH,PATH`` (see the module docstring).
+
+    Raises:
+        argparse.ArgumentTypeError: for an empty list or a repeated name.
+    """
+    out: dict[str, str] = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        if "=" in item:
+            name, spec = (s.strip() for s in item.split("=", 1))
+        elif item.lower() in BASELINE_NAMES:
+            name = spec = item.lower()
+        else:
+            path = Path(item)
+            name = path.parent.name if path.stem in ("best", "last") and path.parent.name else path.stem
+            spec = item
+        if not name or name in out:
+            raise argparse.ArgumentTypeError(f"forecaster names must be unique and non-empty (got {name!r})")
+        out[name] = spec
+    if not out:
+        raise argparse.ArgumentTypeError("--forecasters: give at least one forecaster")
+    return out
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
-    """Add this module's commands to the group parsers (`groups["data"]`, ...)."""
+    """Add ``eval plan`` to the ``eval`` group."""
+    p = groups["eval"].add_parser(
+        "plan",
+        help="closed-loop planning metrics (stop/restart time, goal detection, ..., Table 2)",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("--data", required=True, type=Path, help="CoMaD-format data directory")
+    p.add_argument(
+        "--task", required=True, choices=("stirring", "handover", "table_setting"), help="the task"
+    )
+    p.add_argument(
+        "--forecasters",
+        type=parse_forecasters,
+        default=parse_forecasters("cur,fut,cvm,worst"),
+        help="comma-separated baselines, checkpoint paths or NAME=PATH (default cur,fut,cvm,worst)",
+    )
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/eval_plan/<time>)")
+    p.add_argument("--split", default="test", choices=("train", "val", "test"), help="episodes to replay")
+    p.add_argument("--particles", type=int, default=500, help="MPPI particles (default 500, the paper's)")
+    p.add_argument(
+        "--segments",
+        choices=("episode", "events"),
+        default="episode",
+        help="simulate whole episodes (default) or only around each interaction (faster)",
+    )
+    p.add_argument("--jobs", type=int, default=1, help="parallel closed-loop processes (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the MPC sampling")
+    p.add_argument("--device", default="cpu", help="planner device: cpu, cuda or auto")
+    p.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the closed loops, write the table; returns the exit code."""
+    from manicast.data.comad import read_comad_directory
+    from manicast.report.tables import planning_csv, planning_markdown
+    from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
+    from manicast.sim.rollout import ClosedLoopConfig
+    from manicast.tasks.setup import canonical_task
+
+    task = canonical_task(args.task)
+    forecasters = dict(args.forecasters)
+    if "cur" not in forecasters:
+        forecasters = {"cur": "cur", **forecasters}
+    for name, spec in forecasters.items():
+        if spec not in BASELINE_NAMES and not Path(spec).is_file():
+            raise FileNotFoundError(f"{spec}: forecaster {name!r}: no such checkpoint file")
+    out = args.out or Path("runs") / "eval_plan" / dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out}: --out: the directory already holds files (no run overwrites another)")
+    episodes = [e for e in read_comad_directory(args.data, splits=(args.split,), tasks=(task,))]
+    config = PlanEvalConfig(
+        closed_loop=ClosedLoopConfig(num_particles=args.particles, seed=args.seed, device=args.device),
+        segments=args.segments,
+        jobs=args.jobs,
+    )
+    recordings = run_planning(
+        episodes, task, forecasters, config, out=out / "recordings", progress=not args.no_progress
+    )
+    table = planning_table(task, recordings, config)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(planning_markdown(table), encoding="utf-8")
+    (out / "table.csv").write_text(planning_csv(table), encoding="utf-8")
+    (out / "results.json").write_text(json.dumps(table.to_dict(), indent=1), encoding="utf-8")
+    settings = {
+        "data": str(args.data),
+        "task": task,
+        "split": args.split,
+        "forecasters": forecasters,
+        "episodes": [e.name for e in episodes],
+        "closed_loop": asdict(config.closed_loop),
+        "segments": config.segments,
+        "jobs": config.jobs,
+    }
+    (out / "config.json").write_text(json.dumps(settings, indent=1, default=str), encoding="utf-8")
+    if args.json:
+        print(json.dumps(table.to_dict()))
+    else:
+        print(planning_markdown(table))
+        print(f"written to {out}")
+    return 0

@@ -25,6 +25,7 @@ STEP_ARRAYS: dict[str, tuple[int, ...]] = {
     "qd": (7,),
     "ee": (3,),
     "mode": (),
+    "progress": (),
     "target": (3,),
     "cost": (),
     "stopped": (),
@@ -54,6 +55,7 @@ class Recording:
         qd: ``(N, 7)`` joint velocities, rad/s.
         ee: ``(N, 3)`` end-effector position, world metres.
         mode: ``(N,)`` index of the task mode into ``meta["modes"]``.
+        progress: ``(N,)`` the task's progress counter (table setting: goals reached so far).
         target: ``(N, 3)`` the task's end-effector target, world metres (NaN where none).
         cost: ``(N,)`` best sampled plan cost (NaN for a hold-and-stop command).
         stopped: ``(N,)`` 1 where the planner held and stopped.
@@ -77,6 +79,7 @@ class Recording:
     qd: np.ndarray
     ee: np.ndarray
     mode: np.ndarray
+    progress: np.ndarray
     target: np.ndarray
     cost: np.ndarray
     stopped: np.ndarray

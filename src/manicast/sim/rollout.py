@@ -31,14 +31,14 @@ from tqdm.auto import tqdm
 from manicast.data.episode import Episode
 from manicast.planner.config import MPPIConfig
 from manicast.planner.costs import CostsConfig, HumanCollisionCostConfig
-from manicast.planner.human import HumanForecast, HumanHorizon
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
+from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
 from manicast.sim.arm import KinematicArm, solve_ik
 from manicast.sim.clock import ClockConfig, SimClock
 from manicast.sim.forecasts import ForecastTrack, forecast_track
 from manicast.sim.playback import Playback
-from manicast.sim.recording import Recording
+from manicast.sim.recording import STEP_ARRAYS, Recording
 from manicast.skeleton import WRIST_INDICES
 from manicast.tasks.base import CollaborativeTask, robot_base_rotation
 
@@ -60,6 +60,9 @@ class ClosedLoopConfig:
             terms decide, as in the paper; table setting brings its own beta term).
         device: torch device of the planner (``"cpu"``, ``"cuda"``, ``"auto"``).
         threads: torch intra-op threads during the run (None: leave torch's setting).
+        settle_s: time the planner runs before the first recorded step, with the partner frozen at
+            the first frame (not recorded): the arm reaches the task's steady behaviour (e.g. moving
+            along the stirring circle) before the playback starts, seconds.
     """
 
     clock: ClockConfig = field(default_factory=ClockConfig)
@@ -71,6 +74,7 @@ class ClosedLoopConfig:
     planner_human_collision: float = 0.0
     device: str = "cpu"
     threads: int | None = None
+    settle_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.num_particles < 8:
@@ -87,6 +91,8 @@ class ClosedLoopConfig:
                 "ClosedLoopConfig.planner_human_collision must be >= 0 "
                 f"(got {self.planner_human_collision!r})"
             )
+        if self.settle_s < 0:
+            raise ValueError(f"ClosedLoopConfig.settle_s must be >= 0 (got {self.settle_s!r})")
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"ClosedLoopConfig.threads must be >= 1 or None (got {self.threads!r})")
 
@@ -106,20 +112,30 @@ def mpc_config(config: ClosedLoopConfig, robot: FrankaConfig) -> ArmMPCConfig:
     )
 
 
-def human_robot_distance(arm: KinematicArm, joints: np.ndarray, waist: np.ndarray) -> float:
-    """Smallest distance (metres) between the arm's fine spheres and the partner's capsules now.
+def human_robot_distance(
+    arm: KinematicArm, q: np.ndarray, joints: np.ndarray, waist: np.ndarray
+) -> np.ndarray:
+    """Smallest distance (metres) between the arm's moving fine spheres and the partner's capsules.
+
+    The capsules are the robot's occupancy model of a person (torso, upper arms, forearms, hands;
+    :class:`~manicast.robot.occupancy.HumanCapsules`) around the partner's actual joints.
 
     Args:
-        arm: the arm (at its current joints).
-        joints: ``(7, 3)`` the partner's actual joints, metres.
-        waist: ``(3,)`` the partner's waist reference, metres.
+        arm: the arm (its kinematics and fine sphere model).
+        q: ``(N, 7)`` joint positions, radians.
+        joints: ``(N, 7, 3)`` the partner's actual joints at the same times, metres.
+        waist: ``(N, 3)`` the partner's waist reference, metres.
+
+    Returns:
+        ``(N,)`` signed distances in metres (negative: overlap).
     """
-    centres, radii = arm.spheres()
-    horizon = HumanHorizon.from_input(
-        HumanForecast(joints[None], waist), np.zeros(1), torch.device("cpu"), torch.float64
-    )
-    clearance = horizon.clearance(torch.from_numpy(centres)[None, None], torch.from_numpy(radii))
-    return float(clearance.min())
+    fk = arm.kinematics.forward(torch.from_numpy(np.asarray(q, dtype=np.float64)))
+    moving = list(arm.kinematics.sphere_model.moving)
+    centres = fk.spheres[:, moving]  # (N, S, 3)
+    radii = arm.kinematics.sphere_radii[moving]
+    caps = HumanCapsules.from_joints(torch.from_numpy(joints), torch.from_numpy(waist))  # H = N
+    d = sphere_capsule_distance(centres, radii, caps.a, caps.b, caps.radii)  # (N, S, C)
+    return d.amin(dim=(1, 2)).numpy()
 
 
 def _frame_signals(playback: Playback, track: ForecastTrack) -> dict[str, np.ndarray]:
@@ -206,26 +222,11 @@ def run_episode(
                 f"{episode.source or episode.name}: no MPC step between start_s={config.start_s} and "
                 f"end_s={config.end_s} (episode of {playback.duration_s:.2f} s)"
             )
-        rows: dict[str, list[Any]] = {
-            k: []
-            for k in (
-                "times",
-                "frame",
-                "q",
-                "qd",
-                "ee",
-                "mode",
-                "target",
-                "cost",
-                "stopped",
-                "distance",
-                "human",
-                "waist",
-                "forecast_final",
-                "forecast_wrists",
-                "compute_ms",
-            )
-        }
+        rows: dict[str, list[Any]] = {k: [] for k in STEP_ARRAYS}
+        settle_input = track.planner_input(clock.latest_frame(first))
+        for _ in range(int(round(config.settle_s * config.clock.mpc_rate_hz))):
+            task.prepare(clock.mpc_time(first), arm.end_effector(), settle_input)
+            arm.apply(mpc.command(arm.state(), settle_input).acceleration)
         t_loop = time.perf_counter()
         for step in tqdm(
             steps, desc=f"{task.name}/{track.name}", unit="step", disable=not progress, leave=False
@@ -246,10 +247,10 @@ def run_episode(
             rows["qd"].append(arm.qd.copy())
             rows["ee"].append(ee)
             rows["mode"].append(task.mode_index(status.mode))
+            rows["progress"].append(float(status.info.get("progress", 0.0)))
             rows["target"].append(np.full(3, np.nan) if status.target is None else np.asarray(status.target))
             rows["cost"].append(command.cost)
             rows["stopped"].append(int(command.stopped))
-            rows["distance"].append(human_robot_distance(arm, human, waist))
             rows["human"].append(human)
             rows["waist"].append(waist)
             rows["forecast_final"].append(track.joints[frame, -1].astype(np.float64))
@@ -259,6 +260,9 @@ def run_episode(
         loop_s = time.perf_counter() - t_loop
     finally:
         torch.set_num_threads(old_threads)
+    rows["distance"] = list(
+        human_robot_distance(arm, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"]))
+    )
     arrays = {k: np.asarray(v) for k, v in rows.items()}
     sim_s = len(steps) / config.clock.mpc_rate_hz
     meta = {
@@ -276,6 +280,7 @@ def run_episode(
         "loop_s": loop_s,
         "real_time_factor": sim_s / loop_s if loop_s > 0 else None,
         "filled_fraction": playback.filled_fraction,
+        "task_description": task.describe(),
     }
     logger.info(
         "%s %s with %s: %d steps (%.1f s simulated) in %.1f s",

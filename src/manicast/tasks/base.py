@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, is_dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -120,6 +120,11 @@ class CollaborativeTask(ABC):
         if self.status is None:
             raise ValueError(f"{type(self).__name__}: call prepare() before the planner scores plans")
         return self.cost(batch)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description of the task for a recording's metadata (its scene, at least)."""
+        scene = getattr(self, "scene", None)
+        return {"scene": asdict(scene) if is_dataclass(scene) else None}
 
     def mode_index(self, mode: str) -> int:
         """Index of ``mode`` in :attr:`modes`."""

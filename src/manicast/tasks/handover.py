@@ -4,14 +4,20 @@ The task cost of the paper's appendix, eq. (9)::
 
     T = sum_t 1[IsObjectInHand(s_H_0)] C_pose(X_ee_t, GraspPose(X_ee_0, X_wrist_T))
 
-* ``IsObjectInHand`` comes from the episode: the partner holds the object from the start of each
-  handover window until the exchange (:class:`~manicast.tasks.metrics.handover.HandoverEvent`,
-  located in the data). Outside those intervals the robot waits at ``home_position``.
+* ``IsObjectInHand`` comes from the episode: the partner holds the object from the moment it is
+  carried to the exchange until the exchange (:class:`~manicast.tasks.metrics.handover.HandoverEvent`,
+  located in the data). Meanwhile the task is in mode **reach**, its target following the forecast.
+* A replayed partner does not wait for the robot: in the recording the hand leaves after the
+  exchange whether or not a robot has arrived. So after the exchange the task keeps its last grasp
+  pose (mode **finish**) until the end effector arrives within ``arrival_tolerance`` of it or
+  ``finish_timeout_s`` passes; the robot completes the reach it planned, which is what the time to
+  goal and path length measure. Otherwise (mode **wait**) it waits at ``home_position``.
 * ``GraspPose``: the forecast final wrist (the last forecast step of the wrist that holds the
   object), moved ``standoff`` metres back horizontally towards the robot base (the authors' stack
   aims 0.2 m short of the forecast wrist along its x axis, which points from the robot to the
-  human); its orientation points the tool along the straight line from the current end effector
-  to that location (held once the end effector is within ``min_approach`` of it).
+  human; their end-effector frame is the flange, ours the tool centre point between the fingers,
+  about 0.1 m further, hence 0.1 m here); its orientation points the tool along the straight line
+  from the current end effector to that location (held once within ``min_approach`` of it).
 * ``C_pose``: distance to the grasp position (per metre) plus ``1 - cos`` of the angle between the
   tool axis and the approach direction.
 
@@ -22,8 +28,8 @@ paper reports for it ("does not approach the human's wrist").
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import ClassVar
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -53,28 +59,32 @@ class HandoverScene:
     Attributes:
         home_position: where the end effector waits between handovers.
         standoff: how far short of the forecast wrist the grasp position lies, towards the base.
+        finish_timeout_s: longest time the reach is completed after the exchange, seconds.
         min_approach: below this distance to the grasp position the approach direction is held.
         robot_base: the Franka base, on the table edge where the receiver stood.
         position_weight: cost per metre of distance to the grasp (or home) position.
-        orientation_weight: cost of the tool axis leaving the approach direction (``1 - cos``).
+        orientation_weight: cost of the tool axis leaving the approach direction (``1 - cos``),
+            while reaching (none while waiting: near the base a pointing tool is out of reach).
         detection_tolerance: radius of the "goal detected" test of the metrics, metres.
-        arrival_tolerance: radius of the end effector's arrival at the grasp position, metres.
+        arrival_tolerance: radius of the end effector's arrival at the grasp position, metres
+            (the metrics' "reached the handover location").
     """
 
-    home_position: tuple[float, float, float] = (0.75, 0.0, 1.15)
-    standoff: float = 0.20
+    home_position: tuple[float, float, float] = (0.62, 0.0, 1.20)
+    standoff: float = 0.10
+    finish_timeout_s: float = 3.0
     min_approach: float = 0.05
     robot_base: tuple[float, float, float] = world.ROBOT_BASE
     position_weight: float = 100.0
-    orientation_weight: float = 10.0
+    orientation_weight: float = 2.0
     detection_tolerance: float = 0.10
-    arrival_tolerance: float = 0.05
+    arrival_tolerance: float = 0.10
 
     def __post_init__(self) -> None:
         name = "HandoverScene"
         for f in ("home_position", "robot_base"):
             object.__setattr__(self, f, check_point(getattr(self, f), name, f))
-        for f in ("standoff", "min_approach", "position_weight", "orientation_weight"):
+        for f in ("standoff", "min_approach", "finish_timeout_s", "position_weight", "orientation_weight"):
             check_positive(getattr(self, f), name, f, allow_zero=True)
         for f in ("detection_tolerance", "arrival_tolerance"):
             check_positive(getattr(self, f), name, f)
@@ -105,47 +115,63 @@ class HandoverTask(CollaborativeTask):
     """
 
     name: ClassVar[str] = "handover"
-    modes: ClassVar[tuple[str, ...]] = ("wait", "reach")
+    modes: ClassVar[tuple[str, ...]] = ("wait", "reach", "finish")
 
     def __init__(self, scene: HandoverScene | None = None, events: Sequence[HandoverEvent] = ()) -> None:
         super().__init__()
         self.scene = scene if scene is not None else HandoverScene()
         self.events = tuple(events)
-        self._target = np.asarray(self.scene.home_position)
-        self._direction = TOWARDS_HUMAN.copy()
+        self.reset()
 
     def reset(self) -> None:
         """Back to waiting at home."""
         super().reset()
         self._target = np.asarray(self.scene.home_position)
-        self._direction = TOWARDS_HUMAN.copy()
+        self._direction = TOWARDS_HUMAN.copy()  # replaced by the approach line once reaching
+        self._finish_until: float | None = None
 
     def start_position(self) -> tuple[float, float, float]:
         """The robot starts at home."""
         return self.scene.home_position
 
-    def start_tool_axis(self) -> np.ndarray:
-        """The tool points towards the human side while waiting."""
-        return TOWARDS_HUMAN.copy()
+    def describe(self) -> dict[str, Any]:
+        """The scene and the episode's handover events."""
+        out = super().describe()
+        out["events"] = [asdict(e) for e in self.events]
+        return out
+
+    def start_tool_axis(self) -> np.ndarray | None:
+        """No orientation is asked for at home."""
+        return None
 
     def prepare(self, time_s: float, ee_position: np.ndarray, forecast: Forecast | None) -> TaskStatus:
-        """Reach for the grasp pose while the object is in hand and a wrist forecast exists."""
+        """Reach for the grasp pose while the object is in hand, finish the reach, else wait."""
         s = self.scene
         ee = np.asarray(ee_position, dtype=np.float64)
         event = object_in_hand(self.events, time_s)
-        if event is not None and forecast is not None and not isinstance(forecast, WorstOccupancy):
+        has_wrist = forecast is not None and not isinstance(forecast, WorstOccupancy)
+        previous = self.status.mode if self.status is not None else "wait"
+        if event is not None and has_wrist:
             wrist = np.asarray(forecast.joints)[-1, WRIST_INDICES[event.wrist]]
             self._target = s.grasp_position(wrist)
             mode = "reach"
+            self._finish_until = event.exchange_s + s.finish_timeout_s
+        elif (
+            previous in ("reach", "finish")
+            and self._finish_until is not None
+            and time_s <= self._finish_until
+        ):
+            arrived = float(np.linalg.norm(self._target - ee)) < s.arrival_tolerance
+            mode = "wait" if arrived else "finish"
         else:
-            self._target = np.asarray(s.home_position)
             mode = "wait"
+        if mode == "wait":
+            self._target = np.asarray(s.home_position)
+            self._finish_until = None
         line = self._target - ee
         dist = float(np.linalg.norm(line))
-        if mode == "reach" and dist > s.min_approach:
+        if mode != "wait" and dist > s.min_approach:
             self._direction = line / dist
-        elif mode == "wait":
-            self._direction = TOWARDS_HUMAN.copy()
         self.status = TaskStatus(mode, tuple(float(v) for v in self._target), {"distance_m": dist})
         return self.status
 
@@ -153,7 +179,7 @@ class HandoverTask(CollaborativeTask):
         """``position_weight * ||ee_t - grasp|| + orientation_weight * (1 - cos(tool, approach))``."""
         s = self.scene
         cost = s.position_weight * (batch.ee_position - self.tensor(self._target, batch)).norm(dim=-1)
-        if s.orientation_weight > 0:
+        if s.orientation_weight > 0 and self.status is not None and self.status.mode != "wait":
             cost = cost + s.orientation_weight * axis_alignment(
                 batch.ee_rotation, self.tensor(self._direction, batch)
             )

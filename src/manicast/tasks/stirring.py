@@ -46,6 +46,8 @@ from manicast.tasks.base import (
 )
 
 DOWN = np.array([0.0, 0.0, -1.0])
+#: Forecast steps the pot indicator looks at (see :attr:`StirringScene.trigger`).
+TRIGGERS: tuple[str, ...] = ("any", "final")
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,11 @@ class StirringScene:
         robot_base: the Franka base (``link0`` origin), on the table edge where the stirrer stood.
         position_weight: cost per metre of distance to the reference.
         orientation_weight: cost of the tool axis leaving "pointing down" (``1 - cos``).
+        trigger: which forecast steps the indicator looks at: ``"any"`` (any step of the
+            horizon, the issue's rule) or ``"final"`` (the last step only, the released offline
+            evaluation's signal). Under ``"any"`` the task leaves rest only once the whole
+            forecast horizon is clear, so a restart cannot be anticipated by more than one
+            forecast step; ``"final"`` lets it anticipate by up to the horizon.
     """
 
     pot_center: tuple[float, float, float] = world.POT_CENTER
@@ -73,9 +80,12 @@ class StirringScene:
     robot_base: tuple[float, float, float] = world.ROBOT_BASE
     position_weight: float = 100.0
     orientation_weight: float = 10.0
+    trigger: str = "any"
 
     def __post_init__(self) -> None:
         name = "StirringScene"
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"{name}.trigger: expected one of {TRIGGERS} (got {self.trigger!r})")
         for f in ("pot_center", "stir_center", "rest_position", "robot_base"):
             object.__setattr__(self, f, check_point(getattr(self, f), name, f))
         for f in ("epsilon", "stir_radius", "stir_period_s"):
@@ -108,6 +118,8 @@ def pot_distance(points: np.ndarray, pot_center: np.ndarray | tuple[float, ...])
 def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
     """Eq. (8)'s indicator over the horizon: any forecast wrist within ``epsilon`` of the pot.
 
+    With ``scene.trigger == "final"`` only the last forecast step is looked at.
+
     Args:
         forecast: a pose forecast (its wrists at every step are checked), a WORST occupancy (a
             sphere whose horizontal disc reaches the epsilon-cylinder counts), or None (False).
@@ -119,6 +131,8 @@ def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
         gap = pot_distance(forecast.centres, scene.pot_center) - forecast.radii
         return bool((gap <= scene.epsilon).any())
     wrists = np.asarray(forecast.joints)[:, list(WRIST_INDICES)]  # (T_fut, 2, 3)
+    if scene.trigger == "final":
+        wrists = wrists[-1:]
     return bool((pot_distance(wrists, scene.pot_center) <= scene.epsilon).any())
 
 

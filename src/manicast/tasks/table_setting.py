@@ -8,9 +8,10 @@ The task cost of the paper's appendix, eq. (10)::
   advances once the end effector has stayed within ``goal_tolerance`` of it for ``dwell_s``
   (placing the object); the sequence is complete after the last goal.
 * ``C_coll``: the robot's collision spheres against the forecast human capsules over the horizon
-  (the whole arm and torso, not only the right wrist as in the authors' stack): the sum over spheres
-  of ``max(0, margin - clearance)``, the clearance computed by the planner's
-  :class:`~manicast.planner.human.HumanHorizon` for the forecast at each plan step.
+  (torso, upper arms, forearms and hands, not only the right wrist as in the authors' stack):
+  ``max(0, margin - clearance)`` in metres, the clearance being the smallest sphere-to-capsule
+  distance (:class:`~manicast.robot.occupancy.SphereCapsuleDistance`) at each plan step, against
+  the capsules the planner builds from the forecast (``batch.human``).
 * By default the goals are the table spots the person the robot replaces worked at in the data
   (:func:`goals_from_track`: where their wrist dwelt), so the robot does that person's job and
   meets the partner where the two people met.
@@ -20,13 +21,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from manicast.data.synth import scene as world
 from manicast.planner.costs.base import RolloutBatch
+from manicast.robot.occupancy import SphereCapsuleDistance
+from manicast.robot.spheres import FRANKA_COARSE_SPHERES, SphereModel
 from manicast.tasks.base import (
     CollaborativeTask,
     Forecast,
@@ -98,6 +101,23 @@ class TableSettingScene:
         return p
 
 
+def smoothed_speed(times: np.ndarray, points: np.ndarray, window_s: float = 0.1) -> np.ndarray:
+    """Speed ``(F,)`` in m/s of a ``(F, 3)`` track after a centred moving average of ``window_s``.
+
+    Motion capture noise of 1-2 mm per frame at 120 Hz is 0.1-0.2 m/s of speed noise; averaging over
+    0.1 s first keeps "the wrist is still" meaningful.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    if t.size > 1:
+        n = max(1, int(round(window_s / float(np.median(np.diff(t))))))
+        if n > 1 and p.shape[0] > n:
+            kernel = np.ones(n) / n
+            pad = np.pad(p, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+            p = np.stack([np.convolve(pad[:, c], kernel, mode="valid") for c in range(3)], axis=1)
+    return np.linalg.norm(np.gradient(p, t, axis=0), axis=1)
+
+
 def goals_from_track(
     times: np.ndarray,
     wrist: np.ndarray,
@@ -125,8 +145,7 @@ def goals_from_track(
     w = np.asarray(wrist, dtype=np.float64)
     if w.shape != (t.size, 3) or t.size < 2:
         raise ValueError(f"wrist must be (F, 3) metres with F >= 2 matching times (got {w.shape}, {t.shape})")
-    speed = np.linalg.norm(np.gradient(w, t, axis=0), axis=1)
-    slow = speed < speed_threshold
+    slow = smoothed_speed(t, w) < speed_threshold
     goals: list[np.ndarray] = []
     start = None
     for i in range(t.size + 1):
@@ -149,18 +168,25 @@ class TableSettingTask(CollaborativeTask):
     Args:
         scene: geometry and weights.
         goals: the goal sequence (default: ``scene.goals``).
+        spheres: the sphere model of the planner's rollout (the MPC's default coarse set).
     """
 
     name: ClassVar[str] = "table_setting"
     modes: ClassVar[tuple[str, ...]] = ("goal", "done")
 
-    def __init__(self, scene: TableSettingScene | None = None, goals: Sequence[Sequence[float]] = ()) -> None:
+    def __init__(
+        self,
+        scene: TableSettingScene | None = None,
+        goals: Sequence[Sequence[float]] = (),
+        spheres: SphereModel = FRANKA_COARSE_SPHERES,
+    ) -> None:
         super().__init__()
         self.scene = scene if scene is not None else TableSettingScene()
         chosen = goals if len(goals) else self.scene.goals
         self.goals = np.asarray(chosen, dtype=np.float64).reshape(-1, 3)
         if not len(self.goals):
             raise ValueError("TableSettingTask: goals: the sequence is empty (got no goals)")
+        self.distance = SphereCapsuleDistance(spheres, margin=max(self.scene.margin, 1e-3))
         self.reset()
 
     def reset(self) -> None:
@@ -173,6 +199,12 @@ class TableSettingTask(CollaborativeTask):
     def start_position(self) -> tuple[float, float, float]:
         """The robot starts at home."""
         return self.scene.home_position
+
+    def describe(self) -> dict[str, Any]:
+        """The scene and the goal sequence."""
+        out = super().describe()
+        out["goals"] = self.goals.tolist()
+        return out
 
     @property
     def target(self) -> np.ndarray:
@@ -197,17 +229,17 @@ class TableSettingTask(CollaborativeTask):
                 self._arrived_at = None
         mode = "goal" if self.goal_index < len(self.goals) else "done"
         self.status = TaskStatus(
-            mode, tuple(float(v) for v in self.target), {"goal_index": float(self.goal_index)}
+            mode, tuple(float(v) for v in self.target), {"progress": float(self.goal_index)}
         )
         return self.status
 
     def cost(self, batch: RolloutBatch) -> torch.Tensor:
-        """Goal distance, tool-down term, and ``beta * sum_spheres max(0, margin - clearance)``."""
+        """Goal distance, tool-down term, and ``beta * max(0, margin - clearance)`` (per metre)."""
         s = self.scene
         cost = s.position_weight * (batch.ee_position - self.tensor(self.target, batch)).norm(dim=-1)
         if s.orientation_weight > 0:
             cost = cost + s.orientation_weight * axis_alignment(batch.ee_rotation, self.tensor(DOWN, batch))
         if s.beta > 0 and batch.human is not None and batch.spheres is not None:
-            clearance = batch.human.clearance(batch.spheres, batch.sphere_radii)  # (K, H, S)
-            cost = cost + s.beta * s.position_weight * torch.relu(s.margin - clearance).sum(dim=-1)
+            clearance = self.distance(batch.spheres, batch.human)  # (K, H)
+            cost = cost + s.beta * s.position_weight * torch.relu(s.margin - clearance)
         return cost

@@ -1,0 +1,8 @@
+"""What a reader looks at: planning tables (markdown, CSV), figures, an animation, ``report.md``.
+
+* :mod:`~manicast.report.tables`: the Table 2 layout.
+* :mod:`~manicast.report.figures`: Fig. 3-5 style plots and the table-setting distance plot.
+* :mod:`~manicast.report.animation`: a GIF of one closed-loop run.
+* :mod:`~manicast.report.observations`: sanity rows and the paper's O1-O5, measured.
+* :mod:`~manicast.report.builder`: ``report.md``.
+"""

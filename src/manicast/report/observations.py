@@ -1,0 +1,196 @@
+"""Sanity rows and the paper's observations O1-O5, checked against the numbers of this run.
+
+Every sentence here is computed from the tables it is given: a check says "holds", "does not
+hold" or "cannot be checked" (a model or metric is missing), followed by the numbers it compared.
+Nothing is asserted: the report prints what was measured.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from manicast.report.tables import format_cell, model_label
+from manicast.sim.evaluate import PlanningTable
+from manicast.tasks.metrics.common import Rate
+
+
+def _value(table: PlanningTable | None, key: str, model: str) -> float | None:
+    if table is None:
+        return None
+    try:
+        cell = table.row(key).cells.get(model)
+    except KeyError:
+        return None
+    if cell is None:
+        return None
+    return cell.value if isinstance(cell, Rate) else cell.mean
+
+
+def _fmt(v: float | None, unit: str = "") -> str:
+    return "n/a" if v is None else f"{v:.1f}{unit}"
+
+
+def _verdict(ok: bool | None) -> str:
+    return {True: "holds", False: "does not hold", None: "cannot be checked"}[ok]
+
+
+def sanity_rows(tables: dict[str, PlanningTable]) -> list[str]:
+    """The issue's sanity rows, measured: FUT's and CUR's stop gains, WORST retracted."""
+    stir = tables.get("reactive_stirring")
+    out = []
+    fut = _value(stir, "stop_time_ms", "fut")
+    cur = _value(stir, "stop_time_ms", "cur")
+    out.append(
+        f"FUT's stop-time gain is {_fmt(fut, ' ms')} (1000 ms by construction of the 1 s horizon); "
+        f"CUR's is {_fmt(cur, ' ms')} (0 by definition)."
+    )
+    fut_r = _value(stir, "restart_time_ms", "fut")
+    out.append(
+        f"FUT's restart-time gain is {_fmt(fut_r, ' ms')}: with the rest mode held while any forecast "
+        "step is "
+        "near the pot, a restart can be anticipated by at most one forecast step (40 ms); the paper's "
+        "1000 ms corresponds to the final-step signal of the offline evaluation "
+        f"(measured offline here: {_fmt(_value(stir, 'restart_time_offline_ms', 'fut'), ' ms')})."
+    )
+    rest = _value(stir, "rest_share_pct", "worst")
+    off = _value(stir, "off_circle_share_pct", "worst")
+    out.append(
+        f"WORST keeps the task in rest mode {_fmt(rest, ' %')} of the time and the arm off the stirring "
+        f"circle {_fmt(off, ' %')} of the time."
+    )
+    hand = tables.get("handover")
+    worst_goal = _value(hand, "correct_goal_rate", "worst")
+    if hand is not None:
+        out.append(
+            "WORST's correct goal rate in handovers is "
+            f"{'n/a' if worst_goal is None else f'{100 * worst_goal:.0f} %'} (it forecasts no wrist)."
+        )
+    return out
+
+
+def manicast_vs_finetuned(tables: dict[str, PlanningTable], forecast: dict[str, Any] | None) -> list[str]:
+    """ManiCast against FineTuned on every planning metric and on the forecasting metrics."""
+    lines = []
+    for table in tables.values():
+        if "manicast" not in table.models or "finetuned" not in table.models:
+            continue
+        for row in table.rows:
+            a, b = row.cells.get("manicast"), row.cells.get("finetuned")
+            va = _value(table, row.key, "manicast")
+            vb = _value(table, row.key, "finetuned")
+            if row.better is None or va is None or vb is None:
+                verdict = "not comparable"
+            elif va == vb:
+                verdict = "tie"
+            else:
+                better = va > vb if row.better == "higher" else va < vb
+                verdict = "ManiCast better" if better else "FineTuned better"
+            lines.append(
+                f"{table.task} / {row.label}: ManiCast {format_cell(a)} vs FineTuned {format_cell(b)}: "
+                f"{verdict}"
+            )
+    if forecast is not None and {"manicast", "finetuned"} <= set(forecast.get("models", [])):
+        for group, by_model in forecast["metrics"].items():
+            for metric in ("all_joints_fde", "t_wrists_fde", "wrists_fde"):
+                if metric in by_model["manicast"]:
+                    a = by_model["manicast"][metric]["mean_mm"]
+                    b = by_model["finetuned"][metric]["mean_mm"]
+                    verdict = "ManiCast better" if a < b else ("tie" if a == b else "FineTuned better")
+                    lines.append(
+                        f"forecast {group} / {metric}: ManiCast {a:.1f} mm vs FineTuned {b:.1f} mm: {verdict}"
+                    )
+    return lines
+
+
+def _fde(forecast: dict[str, Any] | None, model: str, metric: str, group: str = "all") -> float | None:
+    if forecast is None:
+        return None
+    return forecast.get("metrics", {}).get(group, {}).get(model, {}).get(metric, {}).get("mean_mm")
+
+
+def observations(tables: dict[str, PlanningTable], forecast: dict[str, Any] | None) -> list[str]:
+    """One sentence per observation O1-O5 of the paper, with the numbers it rests on."""
+    stir, hand = tables.get("reactive_stirring"), tables.get("handover")
+    out = []
+    # O1: ManiCast beats current-pose tracking in planning.
+    stop = _value(stir, "stop_time_ms", "manicast")
+    gain = _value(hand, "goal_detection_ms", "manicast")
+    path_m, path_c = _value(hand, "path_length_mm", "manicast"), _value(hand, "path_length_mm", "cur")
+    checks = [v for v in (stop, gain) if v is not None]
+    ok = None if not checks else all(v > 0 for v in checks)
+    out.append(
+        f"O1 (ManiCast forecasts outperform current pose tracking) {_verdict(ok)}: stop-time gain "
+        f"{_fmt(stop, ' ms')}, goal-detection gain {_fmt(gain, ' ms')}; handover path {_fmt(path_m, ' mm')} "
+        f"vs CUR {_fmt(path_c, ' mm')}."
+    )
+    # O2: CVM / WORST suboptimal.
+    fdr_cvm, fdr_m = _value(stir, "fdr", "cvm"), _value(stir, "fdr", "manicast")
+    cg_cvm, cg_m = _value(hand, "correct_goal_rate", "cvm"), _value(hand, "correct_goal_rate", "manicast")
+    rest_w = _value(stir, "rest_share_pct", "worst")
+    parts = []
+    if fdr_cvm is not None and fdr_m is not None:
+        parts.append(fdr_cvm >= fdr_m)
+    if cg_cvm is not None and cg_m is not None:
+        parts.append(cg_cvm <= cg_m)
+    if rest_w is not None:
+        parts.append(rest_w > 90.0)
+    ok = None if not parts else all(parts)
+    out.append(
+        f"O2 (baselines plan worse: CVM over-predicts, WORST stays retracted) {_verdict(ok)}: FDR CVM "
+        f"{_fmt(None if fdr_cvm is None else 100 * fdr_cvm, ' %')} vs ManiCast "
+        f"{_fmt(None if fdr_m is None else 100 * fdr_m, ' %')}; correct goal CVM "
+        f"{_fmt(None if cg_cvm is None else 100 * cg_cvm, ' %')} vs ManiCast "
+        f"{_fmt(None if cg_m is None else 100 * cg_m, ' %')}; WORST at rest {_fmt(rest_w, ' %')}."
+    )
+    # O3: Base and Scratch alone are not enough (worse than CUR).
+    fde = {m: _fde(forecast, m, "all_joints_fde") for m in ("cur", "base", "scratch", "finetuned")}
+    stops = {m: _value(stir, "stop_time_ms", m) for m in ("base", "scratch")}
+    parts = []
+    for m in ("base", "scratch"):
+        if fde[m] is not None and fde["finetuned"] is not None:
+            parts.append(fde[m] > fde["finetuned"])
+    ok = None if not parts else all(parts)
+    out.append(
+        f"O3 (training on the corpus or on CoMaD alone is not enough) {_verdict(ok)}: all-joints FDE Base "
+        f"{_fmt(fde['base'], ' mm')}, Scratch {_fmt(fde['scratch'], ' mm')}, FineTuned "
+        f"{_fmt(fde['finetuned'], ' mm')}, CUR {_fmt(fde['cur'], ' mm')}; stop-time gain Base "
+        f"{_fmt(stops['base'], ' ms')}, Scratch {_fmt(stops['scratch'], ' ms')}."
+    )
+    # O4: ManiCast vs FineTuned: transitions better (T-wrist FDE, stop time, goal detection).
+    t_m, t_f = _fde(forecast, "manicast", "t_wrists_fde"), _fde(forecast, "finetuned", "t_wrists_fde")
+    s_m, s_f = _value(stir, "stop_time_ms", "manicast"), _value(stir, "stop_time_ms", "finetuned")
+    g_m, g_f = gain, _value(hand, "goal_detection_ms", "finetuned")
+    parts = []
+    if t_m is not None and t_f is not None:
+        parts.append(t_m < t_f)
+    if s_m is not None and s_f is not None:
+        parts.append(s_m > s_f)
+    if g_m is not None and g_f is not None:
+        parts.append(g_m > g_f)
+    ok = None if not parts else all(parts)
+    out.append(
+        f"O4 (upsampling transitions helps where it matters) {_verdict(ok)}: T-wrists FDE ManiCast "
+        f"{_fmt(t_m, ' mm')} vs FineTuned {_fmt(t_f, ' mm')}; stop-time gain {_fmt(s_m, ' ms')} vs "
+        f"{_fmt(s_f, ' ms')}; goal-detection gain {_fmt(g_m, ' ms')} vs {_fmt(g_f, ' ms')}."
+    )
+    # O5: wrist weighting: lowest wrist error, good planning.
+    w = {m: _fde(forecast, m, "wrists_fde") for m in ("manicast-w", "manicast", "finetuned")}
+    s_w = _value(stir, "stop_time_ms", "manicast-w")
+    parts = []
+    if all(v is not None for v in w.values()):
+        parts.append(w["manicast-w"] <= min(w["manicast"], w["finetuned"]))
+    if s_w is not None and s_m is not None:
+        parts.append(s_w >= s_m)
+    ok = None if not parts else all(parts)
+    out.append(
+        f"O5 (up-weighting wrists helps planning) {_verdict(ok)}: wrists FDE ManiCast-W "
+        f"{_fmt(w['manicast-w'], ' mm')} vs ManiCast {_fmt(w['manicast'], ' mm')} and FineTuned "
+        f"{_fmt(w['finetuned'], ' mm')}; stop-time gain ManiCast-W {_fmt(s_w, ' ms')} vs ManiCast "
+        f"{_fmt(s_m, ' ms')}."
+    )
+    return out
+
+
+def label_models(models: list[str]) -> str:
+    """Comma-separated paper names of models."""
+    return ", ".join(model_label(m) for m in models)
