@@ -98,10 +98,8 @@ def _load(path: Path, task: str | None, transitions_only: bool) -> list:
         episodes = [ep for ep in episodes if ep.task == task]
         if not episodes:
             raise ValueError(f"{path}: task: no episodes of this task (got {task!r})")
-    if transitions_only:
+    if transitions_only and any(ep.transitions for ep in episodes):  # unannotated clips stay whole
         episodes = transition_segments(episodes)
-        if not episodes:
-            raise ValueError(f"{path}: transitions: no annotated transition windows (got {str(path)!r})")
     return episodes
 
 
