@@ -10,10 +10,12 @@ import torch
 
 from manicast.robot import (
     FRANKA_COARSE_SPHERES,
+    FRANKA_SPHERES,
     LINK_NAMES,
     FrankaConfig,
     FrankaKinematics,
     JointLimits,
+    manipulability_from_jacobian,
 )
 
 pk = pytest.importorskip("pytorch_kinematics")
@@ -104,6 +106,19 @@ def test_particle_horizon_batches_equal_flat_batches():
         torch.testing.assert_close(x.reshape(30, *x.shape[2:]), y, rtol=0, atol=0)
     torch.testing.assert_close(kin.jacobian(q).reshape(30, 6, 7), kin.jacobian(q.reshape(30, 7)))
     torch.testing.assert_close(kin.manipulability(q).reshape(30), kin.manipulability(q.reshape(30, 7)))
+
+
+def test_one_sweep_extras_equal_the_separate_calls():
+    q = random_q(4 * 9, seed=7).reshape(4, 9, 7)
+    kin = FrankaKinematics(spheres=FRANKA_COARSE_SPHERES, dtype=torch.float64)
+    fk = kin.forward(q, with_jacobian=True, with_manipulability=True, other_spheres=(FRANKA_SPHERES,))
+    torch.testing.assert_close(fk.jacobian, kin.jacobian(q), rtol=0, atol=0)
+    torch.testing.assert_close(fk.manipulability, kin.manipulability(q), rtol=0, atol=0)
+    torch.testing.assert_close(manipulability_from_jacobian(fk.jacobian), fk.manipulability)
+    snug = FrankaKinematics(spheres=FRANKA_SPHERES, dtype=torch.float64).forward(q).spheres
+    torch.testing.assert_close(fk.other_spheres["fine"], snug, rtol=0, atol=0)
+    plain = kin.forward(q)
+    assert plain.jacobian is None and plain.manipulability is None and plain.other_spheres == {}
 
 
 def test_jacobian_matches_pytorch_kinematics(chain):

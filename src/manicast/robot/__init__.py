@@ -3,9 +3,10 @@
 Public API (all tensors torch, world-frame metres and radians, any device):
 
 * :class:`FrankaConfig`, :class:`JointLimits`: base placement, rest / stir poses, FR3 limits.
-* :class:`FrankaKinematics`: batched ``forward(q (N, 7)) -> FKResult`` (TCP pose, sphere centres
-  ``(N, S, 3)``, optional link frames), ``jacobian`` ``(N, 6, 7)``, ``manipulability`` ``(N,)``,
-  ``sphere_radii`` ``(S,)``, ``limits`` (tensors).
+* :class:`FrankaKinematics`: batched ``forward(q (N, 7) or (K, H, 7)) -> FKResult`` (TCP pose,
+  sphere centres ``(N, S, 3)``; optionally link frames, Jacobian, manipulability and other sphere
+  models, all from one sweep), ``jacobian`` ``(N, 6, 7)``, ``manipulability`` ``(N,)``,
+  ``sphere_radii`` ``(S,)``, ``limits`` (tensors); :func:`manipulability_from_jacobian`.
 * :data:`FRANKA_SPHERES` (38, snug) and :data:`FRANKA_COARSE_SPHERES` (16, fast) sphere models.
 * :class:`HumanCapsules` (from a 25 Hz forecast resampled to the MPC clock, or the WORST-case
   shoulder spheres), :class:`HumanBodyConfig` (radii).
@@ -23,7 +24,12 @@ from manicast.robot.config import (
     FrankaConfig,
     JointLimits,
 )
-from manicast.robot.kinematics import FKResult, FrankaKinematics, JointLimitTensors
+from manicast.robot.kinematics import (
+    FKResult,
+    FrankaKinematics,
+    JointLimitTensors,
+    manipulability_from_jacobian,
+)
 from manicast.robot.occupancy import (
     CAPSULE_NAMES,
     FORECAST_RATE,
@@ -62,5 +68,6 @@ __all__ = [
     "SphereCapsuleDistance",
     "SphereModel",
     "interpolate_to_horizon",
+    "manipulability_from_jacobian",
     "sphere_capsule_distance",
 ]

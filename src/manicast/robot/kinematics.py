@@ -11,7 +11,7 @@ all come out of that one sweep.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -50,6 +50,10 @@ class FKResult:
         link_pos: origins of the frames of :data:`~manicast.robot.config.LINK_NAMES`
             ``(N, L, 3)``, or ``None`` unless asked for.
         link_rot: orientations of those frames ``(N, L, 3, 3)``, or ``None`` unless asked for.
+        jacobian: geometric TCP Jacobian ``(N, 6, D)`` (see :meth:`FrankaKinematics.jacobian`),
+            or ``None`` unless asked for.
+        manipulability: ``sqrt(det(J J^T))`` ``(N,)``, or ``None`` unless asked for.
+        other_spheres: centres ``(N, S', 3)`` of further sphere models asked for, by model name.
     """
 
     ee_pos: torch.Tensor
@@ -57,6 +61,9 @@ class FKResult:
     spheres: torch.Tensor
     link_pos: torch.Tensor | None = None
     link_rot: torch.Tensor | None = None
+    jacobian: torch.Tensor | None = None
+    manipulability: torch.Tensor | None = None
+    other_spheres: dict[str, torch.Tensor] = field(default_factory=dict)
 
 
 class FrankaKinematics:
@@ -94,16 +101,7 @@ class FrankaKinematics:
         self.rest_pose = torch.tensor(self.config.rest_pose, **kw)
         self.stir_pose = torch.tensor(self.config.stir_pose, **kw)
         self.sphere_radii = torch.tensor(spheres.radii, **kw)
-        centres = torch.tensor(spheres.centres, **kw)  # (S, 3) in link frames
-        self._sphere_homog = torch.cat((centres, torch.ones_like(centres[:, :1])), dim=1)
-        # Contiguous runs of spheres per frame: (frame index, start, stop).
-        runs: list[tuple[int, int, int]] = []
-        for i, f in enumerate(spheres.frame_indices):
-            if runs and runs[-1][0] == f:
-                runs[-1] = (f, runs[-1][1], i + 1)
-            else:
-                runs.append((f, i, i + 1))
-        self._sphere_runs = tuple(runs)
+        self._layouts: dict[str, tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]] = {}
 
     @property
     def num_spheres(self) -> int:
@@ -156,12 +154,30 @@ class FrankaKinematics:
         frames.append((xh, yh, z, torch.add(p, z, alpha=TCP_OFFSET)))
         return frames
 
-    def _spheres(self, frames: list[tuple[torch.Tensor, ...]], n: int) -> torch.Tensor:
+    def _sphere_layout(self, model: SphereModel) -> tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]:
+        """Homogeneous link-frame centres ``(S, 4)`` and runs ``(frame, start, stop)`` of a model."""
+        if model.name not in self._layouts:
+            kw = {"device": self.device, "dtype": self.dtype}
+            centres = torch.tensor(model.centres, **kw)
+            homog = torch.cat((centres, torch.ones_like(centres[:, :1])), dim=1)
+            runs: list[tuple[int, int, int]] = []
+            for i, f in enumerate(model.frame_indices):
+                if runs and runs[-1][0] == f:
+                    runs[-1] = (f, runs[-1][1], i + 1)
+                else:
+                    runs.append((f, i, i + 1))
+            self._layouts[model.name] = (homog, tuple(runs))
+        return self._layouts[model.name]
+
+    def _spheres(self, frames: list[tuple[torch.Tensor, ...]], n: int, model: SphereModel) -> torch.Tensor:
         """Sphere centres ``(S, 3, N)``: one small dense matmul per link, written in place."""
-        out = torch.empty(self.num_spheres, 3, n, device=self.device, dtype=self.dtype)
-        for f, start, stop in self._sphere_runs:
-            axes = torch.stack(frames[f]).reshape(4, 3 * n)  # rows: x, y, z, origin
-            torch.mm(self._sphere_homog[start:stop], axes, out=out[start:stop].view(-1, 3 * n))
+        homog, runs = self._sphere_layout(model)
+        out = torch.empty(model.num_spheres, 3, n, device=self.device, dtype=self.dtype)
+        stacked: dict[int, torch.Tensor] = {}
+        for f, start, stop in runs:
+            if f not in stacked:
+                stacked[f] = torch.stack(frames[f]).reshape(4, 3 * n)  # rows: x, y, z, origin
+            torch.mm(homog[start:stop], stacked[f], out=out[start:stop].view(-1, 3 * n))
         return out
 
     @staticmethod
@@ -188,13 +204,24 @@ class FrankaKinematics:
             order = [*range(nf, nf + len(lead)), *range(nf)]
         return t.permute(*order)
 
-    def forward(self, q: torch.Tensor, with_links: bool = False) -> FKResult:
-        """Forward kinematics of a batch.
+    def forward(
+        self,
+        q: torch.Tensor,
+        with_links: bool = False,
+        with_jacobian: bool = False,
+        with_manipulability: bool = False,
+        other_spheres: tuple[SphereModel, ...] = (),
+    ) -> FKResult:
+        """Forward kinematics of a batch, in one sweep over the joints.
 
         Args:
             q: joint angles ``(N, D)``, ``(K, H, D)`` or ``(..., D)``, radians; the outputs keep the
                 leading axes.
             with_links: also return every frame of ``LINK_NAMES`` (costs memory).
+            with_jacobian: also return the TCP Jacobian (from the same frames).
+            with_manipulability: also return ``sqrt(det(J J^T))``.
+            other_spheres: further sphere models whose centres to return (e.g. the snug model
+                for self-collision next to the coarse one for the human), from the same frames.
 
         Returns:
             :class:`FKResult` with leading axes as ``q``'s. The tensors are views of batch-last
@@ -207,17 +234,28 @@ class FrankaKinematics:
         n = q2.shape[0]
         frames = self._frames(q2)
         xe, ye, ze, pe = frames[-1]
-        link_pos = link_rot = None
+        link_pos = link_rot = jac = manip = None
         if with_links:
             link_pos = self._restore(torch.stack([f[3] for f in frames]), lead, swap)
             rot = torch.stack([torch.stack(f[:3]) for f in frames])  # (L, axis, comp, N)
             link_rot = self._restore(rot.permute(0, 2, 1, 3), lead, swap)
+        if with_jacobian or with_manipulability:
+            jac_soa = self._jacobian_from_frames(frames)
+            if with_jacobian:
+                jac = self._restore(jac_soa, lead, swap)
+            if with_manipulability:
+                manip = self._restore(_manipulability_soa(jac_soa).unsqueeze(0), lead, swap)
+                manip = manip.squeeze(-1)
+        others = {m.name: self._restore(self._spheres(frames, n, m), lead, swap) for m in other_spheres}
         return FKResult(
             ee_pos=self._restore(pe, lead, swap),
             ee_rot=self._restore(torch.stack((xe, ye, ze), dim=1), lead, swap),
-            spheres=self._restore(self._spheres(frames, n), lead, swap),
+            spheres=self._restore(self._spheres(frames, n, self.sphere_model), lead, swap),
             link_pos=link_pos,
             link_rot=link_rot,
+            jacobian=jac,
+            manipulability=manip,
+            other_spheres=others,
         )
 
     __call__ = forward
@@ -233,11 +271,10 @@ class FrankaKinematics:
         out[..., 3, 3] = 1.0
         return out
 
-    def _jacobian_soa(self, q2: torch.Tensor) -> torch.Tensor:
+    def _jacobian_from_frames(self, frames: list[tuple[torch.Tensor, ...]]) -> torch.Tensor:
         """Geometric TCP Jacobian in batch-last layout ``(6, D, N)``."""
-        frames = self._frames(q2)
         pe = frames[-1][3]
-        out = torch.empty(6, NUM_JOINTS, q2.shape[0], device=self.device, dtype=self.dtype)
+        out = torch.empty(6, NUM_JOINTS, pe.shape[1], device=self.device, dtype=self.dtype)
         for j in range(NUM_JOINTS):
             z, p = frames[j + 1][2], frames[j + 1][3]  # joint j+1 turns about z of frame j+1
             r = pe - p
@@ -260,16 +297,12 @@ class FrankaKinematics:
         """
         q = self._check_q(q)
         q2, lead, swap = self._batch_order(q)
-        return self._restore(self._jacobian_soa(q2), lead, swap)
+        return self._restore(self._jacobian_from_frames(self._frames(q2)), lead, swap)
 
     def manipulability(self, q: torch.Tensor) -> torch.Tensor:
         """Yoshikawa manipulability ``sqrt(det(J J^T))`` of the TCP, STORM's measure.
 
-        ``J J^T`` is 6x6 symmetric positive semi-definite, so its determinant is the squared
-        product of the diagonal of its Cholesky factor. The factorisation is written out
-        element-wise over the batch (21 entries, batch-last), which is several times faster on a
-        CPU than a batched LAPACK call per matrix. Where a pivot is not positive the arm is
-        singular to working precision and the value is 0.
+        See :func:`manipulability_from_jacobian`.
 
         Args:
             q: joint angles ``(..., D)``, radians.
@@ -279,33 +312,56 @@ class FrankaKinematics:
         """
         q = self._check_q(q)
         q2, lead, swap = self._batch_order(q)
-        jac = self._jacobian_soa(q2)  # (6, D, N)
-        # lower triangle of J J^T, one row over the batch per entry
-        gram = torch.empty(6, 6, q2.shape[0], device=self.device, dtype=self.dtype)
-        for r in range(6):
-            for c in range(r + 1):
-                torch.sum(jac[r] * jac[c], dim=0, out=gram[r, c])
-        tiny = torch.finfo(self.dtype).tiny
-        chol: list[list[torch.Tensor | None]] = [[None] * 6 for _ in range(6)]
-        value = torch.ones_like(gram[0, 0])
-        singular = torch.zeros_like(value, dtype=torch.bool)
-        for j in range(6):
-            pivot = gram[j, j].clone()
-            for m in range(j):
-                pivot.addcmul_(chol[j][m], chol[j][m], value=-1.0)
-            singular |= pivot <= 0
-            diag = torch.sqrt(pivot.clamp(min=tiny))
-            value = value * diag
-            inv = 1.0 / diag
-            for i in range(j + 1, 6):
-                entry = gram[i, j].clone()
-                for m in range(j):
-                    entry.addcmul_(chol[i][m], chol[j][m], value=-1.0)
-                chol[i][j] = entry * inv
-            chol[j][j] = diag
-        value = torch.where(singular, torch.zeros_like(value), value)
+        value = _manipulability_soa(self._jacobian_from_frames(self._frames(q2)))
         return self._restore(value.unsqueeze(0), lead, swap).squeeze(-1)
 
     def link_names(self) -> tuple[str, ...]:
         """Names of the frames in ``FKResult.link_pos`` order."""
         return LINK_NAMES
+
+
+def _manipulability_soa(jac: torch.Tensor) -> torch.Tensor:
+    """``sqrt(det(J J^T))`` of batch-last Jacobians ``(6, D, N)`` -> ``(N,)``."""
+    n = jac.shape[-1]
+    # lower triangle of J J^T, one row over the batch per entry
+    gram = torch.empty(6, 6, n, device=jac.device, dtype=jac.dtype)
+    for r in range(6):
+        for c in range(r + 1):
+            torch.sum(jac[r] * jac[c], dim=0, out=gram[r, c])
+    tiny = torch.finfo(jac.dtype).tiny
+    chol: list[list[torch.Tensor]] = [[gram[0, 0]] * 6 for _ in range(6)]
+    value = torch.ones_like(gram[0, 0])
+    singular = torch.zeros_like(value, dtype=torch.bool)
+    for j in range(6):
+        pivot = gram[j, j].clone()
+        for m in range(j):
+            pivot.addcmul_(chol[j][m], chol[j][m], value=-1.0)
+        singular |= pivot <= 0
+        diag = torch.sqrt(pivot.clamp(min=tiny))
+        value = value * diag
+        inv = 1.0 / diag
+        for i in range(j + 1, 6):
+            entry = gram[i, j].clone()
+            for m in range(j):
+                entry.addcmul_(chol[i][m], chol[j][m], value=-1.0)
+            chol[i][j] = entry * inv
+        chol[j][j] = diag
+    return torch.where(singular, torch.zeros_like(value), value)
+
+
+def manipulability_from_jacobian(jacobian: torch.Tensor) -> torch.Tensor:
+    """Yoshikawa manipulability ``sqrt(det(J J^T))`` of Jacobians ``(..., 6, D)`` -> ``(...)``.
+
+    ``J J^T`` is 6x6 symmetric positive semi-definite, so its determinant is the squared product
+    of the diagonal of its Cholesky factor. The factorisation is written out element-wise over
+    the batch (21 entries, batch-last), several times faster on a CPU than a batched LAPACK call
+    per matrix. Where a pivot is not positive the arm is singular to working precision: 0.
+    The permuted views :meth:`FrankaKinematics.jacobian` returns are read without a copy.
+    """
+    if jacobian.ndim < 2 or jacobian.shape[-2] != 6:
+        raise ValueError(
+            f"manipulability_from_jacobian: jacobian: expected (..., 6, D) (got {tuple(jacobian.shape)})"
+        )
+    lead = jacobian.shape[:-2]
+    soa = jacobian.reshape(-1, *jacobian.shape[-2:]).permute(1, 2, 0)
+    return _manipulability_soa(soa).reshape(lead)
