@@ -18,6 +18,7 @@ If numba is not installed, :data:`AVAILABLE` is ``False`` and the callers fall b
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 try:  # numba is optional: the torch paths work without it
     import numba
@@ -26,6 +27,12 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 #: Whether the numba kernels can be used.
 AVAILABLE: bool = numba is not None
+
+
+def as_numpy(t: torch.Tensor) -> np.ndarray:
+    """A C-contiguous NumPy view (or copy, if strided) of a CPU tensor, detached from autograd."""
+    return t.detach().contiguous().numpy()
+
 
 if numba is not None:
 

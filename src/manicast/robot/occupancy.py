@@ -484,17 +484,16 @@ class SphereCapsuleDistance:
         radii = self._radii(spheres.device, spheres.dtype)
         caps = capsules.to(spheres.device, spheres.dtype)
         if resolve_backend(self.backend, spheres.device, "SphereCapsuleDistance") == "numba":
-            soa = spheres[:, :, self.used].detach().permute(2, 3, 1, 0).contiguous()  # (S, 3, H, K)
             u = caps.b - caps.a
             inv_uu = 1.0 / (u * u).sum(-1).clamp(min=1e-12)
             out = torch.empty(h, k, dtype=spheres.dtype)
             _kernels.capsule_min_distance(
-                soa.numpy(),
-                radii.numpy(),
-                caps.a.contiguous().numpy(),
-                u.contiguous().numpy(),
-                inv_uu.contiguous().numpy(),
-                caps.radii.contiguous().numpy(),
+                _kernels.as_numpy(spheres[:, :, self.used].permute(2, 3, 1, 0)),  # (S, 3, H, K)
+                _kernels.as_numpy(radii),
+                _kernels.as_numpy(caps.a),
+                _kernels.as_numpy(u),
+                _kernels.as_numpy(inv_uu),
+                _kernels.as_numpy(caps.radii),
                 self.margin,
                 out.numpy(),
             )

@@ -114,10 +114,14 @@ class SelfCollisionDistance:
         k, h = spheres.shape[0], spheres.shape[1]
         pi, pj, rsum = self._constants(spheres.device, spheres.dtype)
         if resolve_backend(self.backend, spheres.device, "SelfCollisionDistance") == "numba":
-            soa = spheres.detach().permute(2, 3, 1, 0).contiguous()  # (S, 3, H, K)
             out = torch.empty(h, k, dtype=spheres.dtype)
             _kernels.pair_min_distance(
-                soa.numpy(), pi.numpy(), pj.numpy(), rsum.numpy(), self.margin, out.numpy()
+                _kernels.as_numpy(spheres.permute(2, 3, 1, 0)),  # (S, 3, H, K)
+                _kernels.as_numpy(pi),
+                _kernels.as_numpy(pj),
+                _kernels.as_numpy(rsum),
+                self.margin,
+                out.numpy(),
             )
             return out.t()
         soa = spheres.permute(2, 3, 0, 1)  # (S, 3, K, H)
