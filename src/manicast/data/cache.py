@@ -1,0 +1,103 @@
+"""A binary cache beside CoMaD JSON episodes, so repeated reads (training, evaluation) skip JSON parsing.
+
+For ``DIR/handover_3.json`` the cache is ``DIR/.handover_3.json.cache``: NumPy ``.npz`` content under a
+hidden name without the ``.npz`` suffix, so format detection never takes it for AMASS motion and the
+CoMaD reader never lists it as an episode. It holds every person's ``(F, 25, 3)`` float32 positions
+and ``(F, 25)`` missing mask exactly as :func:`manicast.data.comad.read_comad_tracks` returned them,
+plus the JSON file's size and modification time: when either differs, the cache is stale, the JSON is
+read again and the cache rewritten. Writes go to a temporary file first and are renamed into place,
+so concurrent readers (data-parallel ranks) never see half a cache. A cache that cannot be written
+(read-only data) is skipped with a debug message; reading still works.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from manicast.data.comad import read_comad_tracks
+from manicast.data.episode import PersonTrack
+
+logger = logging.getLogger(__name__)
+
+#: Version of the cache layout; a cache of another version is rebuilt.
+CACHE_VERSION: int = 1
+
+
+def cache_path(path: str | Path) -> Path:
+    """The cache file of an episode JSON: ``DIR/.<name>.cache`` beside ``DIR/<name>``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.cache")
+
+
+def _stamp(path: Path) -> np.ndarray:
+    st = path.stat()
+    return np.array([st.st_size, st.st_mtime_ns, CACHE_VERSION], dtype=np.int64)
+
+
+def _load(cache: Path, stamp: np.ndarray) -> dict[str, PersonTrack] | None:
+    try:
+        with np.load(cache, allow_pickle=False) as data:
+            if not np.array_equal(data["stamp"], stamp):
+                return None
+            names = [str(n) for n in data["persons"]]
+            return {
+                name: PersonTrack(positions=data[f"positions_{i}"], missing=data[f"missing_{i}"])
+                for i, name in enumerate(names)
+            }
+    except (OSError, KeyError, ValueError) as err:
+        logger.debug("%s: unusable cache (%s); reading the JSON", cache, err)
+        return None
+
+
+def _store(cache: Path, stamp: np.ndarray, tracks: dict[str, PersonTrack]) -> None:
+    arrays: dict[str, np.ndarray] = {"stamp": stamp, "persons": np.array(list(tracks), dtype=str)}
+    for i, track in enumerate(tracks.values()):
+        arrays[f"positions_{i}"] = track.positions
+        arrays[f"missing_{i}"] = track.missing
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=cache.name, suffix=".tmp", dir=cache.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buffer.getvalue())
+        os.replace(tmp, cache)
+    except OSError as err:
+        logger.debug("%s: cache not written (%s)", cache, err)
+
+
+def read_tracks_cached(
+    path: str | Path, read: Callable[..., dict[str, PersonTrack]] = read_comad_tracks, **options
+) -> dict[str, PersonTrack]:
+    """The persons of one episode file, from its cache when fresh, else from ``read`` (and cached).
+
+    Args:
+        path: the episode ``.json``.
+        read: the reader of the JSON (default :func:`manicast.data.comad.read_comad_tracks`).
+        **options: passed to ``read``; a cache is only used for calls without options, since the
+            cache stores the default reading.
+
+    Returns:
+        Person name -> :class:`~manicast.data.episode.PersonTrack`, identical to ``read(path)``.
+
+    Raises:
+        DataError: whatever ``read`` raises for bad input.
+    """
+    path = Path(path)
+    if options:
+        return read(path, **options)
+    stamp = _stamp(path)
+    cache = cache_path(path)
+    if cache.is_file():
+        tracks = _load(cache, stamp)
+        if tracks is not None:
+            return tracks
+    tracks = read(path)
+    _store(cache, stamp, tracks)
+    return tracks

@@ -1,0 +1,59 @@
+"""The binary cache beside CoMaD JSON episodes."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from manicast.data.cache import cache_path, read_tracks_cached
+from manicast.data.comad import read_comad_directory, read_comad_tracks, write_comad_episode
+from manicast.data.io import detect_format
+from manicast.data.synth.generate import generate_episode, participants
+
+
+def _counting_reader():
+    calls = []
+
+    def read(path, **options):
+        calls.append(path)
+        return read_comad_tracks(path, **options)
+
+    return read, calls
+
+
+def test_cache_is_built_once_reused_and_invalidated(tmp_path):
+    ep = generate_episode("handover", 0, participants(0), 0, quick=True)
+    ep.episode.metadata["split"] = "train"
+    path = write_comad_episode(ep.episode, tmp_path / "handover" / "train" / "handover_0.json", decimals=4)
+    read, calls = _counting_reader()
+    first = read_tracks_cached(path, read)
+    assert cache_path(path).is_file() and len(calls) == 1
+    again = read_tracks_cached(path, read)
+    assert len(calls) == 1  # served from the cache
+    for name, track in first.items():
+        np.testing.assert_array_equal(again[name].positions, track.positions)
+        np.testing.assert_array_equal(again[name].missing, track.missing)
+    # The cache is invisible to format detection and to the directory reader.
+    assert detect_format(tmp_path) == "comad"
+    assert [e.name for e in read_comad_directory(tmp_path)] == ["handover_0"]
+    # Rewriting the JSON (new content) makes the cache stale.
+    other = generate_episode("handover", 1, participants(0), 0, quick=True).episode
+    write_comad_episode(other, path, decimals=4)
+    os.utime(path, ns=(1, 1))
+    fresh = read_tracks_cached(path, read)
+    assert len(calls) == 2
+    name = next(iter(fresh))
+    np.testing.assert_allclose(fresh[name].positions, other.persons[name].positions, atol=6e-5)
+
+
+def test_unwritable_directory_still_reads(tmp_path):
+    ep = generate_episode("table_setting", 0, participants(0), 0, quick=True).episode
+    path = write_comad_episode(ep, tmp_path / "table_setting_0.json", decimals=4)
+    os.chmod(tmp_path, 0o555)
+    try:
+        tracks = read_tracks_cached(path)
+        assert set(tracks) == set(ep.persons)
+        assert not cache_path(path).exists() or os.access(tmp_path, os.W_OK)
+    finally:
+        os.chmod(tmp_path, 0o755)
