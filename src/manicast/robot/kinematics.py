@@ -123,7 +123,7 @@ class FrankaKinematics:
         update below is an element-wise multiply-add over ``N`` numbers.
         """
         n = q.shape[0]
-        qt = q.t()
+        qt = q.t().contiguous()  # (D, N): each joint a contiguous row
         cq, sq = torch.cos(qt), torch.sin(qt)  # (D, N)
         rb = self.base_rotation
         x = rb[:, 0:1].expand(3, n)
