@@ -14,6 +14,7 @@ from manicast.data.synth import scene
 from manicast.data.synth.body import elbow_angles, torso_penetration
 from manicast.data.synth.generate import (
     RELEASE_SPLITS,
+    generate_dataset,
     generate_episode,
     generate_episodes,
     participants,
@@ -189,3 +190,12 @@ def test_full_scale_test_split_statistics_and_hardness(test_split):
         hardness = transition_hardness(eps)
         assert hardness.ratio >= 1.5, hardness  # CUR's wrist error at 1 s: >= 1.5x inside transitions
         assert transition_hardness(eps, reaching_only=True).ratio >= 1.5
+
+
+def test_generate_refuses_a_directory_with_other_episodes(tmp_path):
+    foreign = tmp_path / "handover" / "train" / "handover_0.json"
+    foreign.parent.mkdir(parents=True)
+    foreign.write_text('{"someone": []}')
+    with pytest.raises(ValueError, match="not generated here"):
+        generate_dataset(tmp_path, seed=0, quick=True)
+    assert foreign.read_text() == '{"someone": []}'

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.data.cache import cache_path
 from manicast.data.comad import write_comad_directory
 from manicast.data.episode import Episode
 from manicast.data.synth.anthropometry import Person
@@ -185,13 +186,33 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def _clear_previous(out: Path) -> None:
+    """Remove the episodes of an earlier generated dataset in ``out`` (and refuse to mix with other data).
+
+    Raises:
+        ValueError: if ``out`` holds CoMaD episodes that this generator did not write.
+    """
+    episodes = [p for task in TASK_NAMES for p in out.glob(f"{task}/*/{task}_*.json")]
+    if not episodes:
+        return
+    if not (out / "synth" / "summary.json").is_file():
+        raise ValueError(
+            f"{out}: out: holds CoMaD episodes that were not generated here; choose an empty directory "
+            f"(got {len(episodes)} episode files)"
+        )
+    for path in episodes:
+        path.unlink()
+        cache_path(path).unlink(missing_ok=True)
+
+
 def generate_dataset(
     out: str | Path, seed: int = 0, quick: bool = False, progress: bool = False
 ) -> dict[str, Any]:
     """Generate the embedded two-person dataset and write it in the CoMaD release layout.
 
     Args:
-        out: output directory (created; existing episode files of the same names are replaced).
+        out: output directory (created; the episodes of an earlier generated dataset there are removed
+            first; a directory with other CoMaD episodes is refused).
         seed: dataset seed; the same seed gives the same files.
         quick: four short episodes per task (2 train, 1 val, 1 test) for tests and the quick profile.
         progress: show progress bars.
@@ -201,6 +222,7 @@ def generate_dataset(
         statistics (:func:`annotation_statistics`), episode files and timings in seconds.
     """
     out = Path(out)
+    _clear_previous(out)
     t0 = time.perf_counter()
     generated = generate_episodes(seed, quick, progress=progress)
     t_generate = time.perf_counter() - t0

@@ -705,7 +705,18 @@ def handover_episode(
     windows: list[TransitionWindow] = []
     directions = []
     tg = tr = 0.0
+    false_start = not quick and rng.random() < 0.3  # once in a while the giver starts to offer, then doesn't
     for onset in starts:
+        if false_start and onset - tg > 6.0:
+            t_abort = tg + rng.uniform(1.5, onset - tg - 4.0)
+            g_solo.fill(tg, t_abort)
+            hand = _dominant(giver)
+            back = giver.aborted_reach(
+                hand, _uniform_in(rng, scene.HANDOVER_ZONE), t_abort, fraction=rng.uniform(0.25, 0.5)
+            )
+            events.append({"kind": "aborted_reach", "person": giver.name, "start_s": t_abort, "end_s": back})
+            tg = back + rng.uniform(0.3, 0.8)
+            false_start = False
         g_solo.fill(tg, onset)
         onset = max(onset, giver.free_at["L"], giver.free_at["R"])
         pick = _uniform_in(rng, scene.HANDOVER_PICK_ZONE)
