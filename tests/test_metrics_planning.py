@@ -205,11 +205,17 @@ def test_detection_times_of_current_and_oracle():
     idx = np.minimum(np.arange(t.size) + 120, t.size - 1)
     t_fut = detection_time(t, cur[idx], ev, 0.10)
     assert t_fut == pytest.approx(2.6, abs=1 / 120 + 1e-9)
-    # A forecast that touches the goal, then leaves, has detected only once it stays.
+    # A forecast that touches the goal for 0.2 s, then leaves, has detected only once it stays 0.3 s.
     bad = cur.copy()
-    bad[(t > 2.0) & (t < 2.5)] = (0.5, 0.0, 1.0)
+    bad[(t > 2.0) & (t < 2.2)] = (0.5, 0.0, 1.0)
     assert detection_time(t, bad, ev, 0.10) == pytest.approx(t_cur)
-    assert detection_time(t, bad, ev, 0.10, must_stay=False) == pytest.approx(2.0 + 1 / 120, abs=1e-6)
+    assert detection_time(t, bad, ev, 0.10, hold_s=None) == pytest.approx(2.0 + 1 / 120, abs=1e-6)
+    held = cur.copy()
+    held[(t > 2.0) & (t < 2.4)] = (0.5, 0.0, 1.0)
+    assert detection_time(t, held, ev, 0.10) == pytest.approx(2.0 + 1 / 120, abs=1e-6)
+    # Near the exchange the hold is cut there: a forecast arriving 0.1 s before it counts.
+    late = np.where((t >= 4.9)[:, None], cur, cur + 1.0)
+    assert detection_time(t, late, ev, 0.10) == pytest.approx(4.9, abs=1 / 120)
     # A forecast that is never near: missed.
     assert detection_time(t, cur + 1.0, ev, 0.10) is None
 

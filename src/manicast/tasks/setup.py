@@ -93,7 +93,7 @@ def assign_roles(episode: Episode, robot_base: tuple[float, float, float]) -> Ro
     return Roles(partner, replaced)
 
 
-def _wrists(episode: Episode, person: str) -> np.ndarray:
+def person_wrists(episode: Episode, person: str) -> np.ndarray:
     """``(F, 2, 3)`` left and right wrists with gaps filled (see :func:`manicast.sim.playback.fill_gaps`)."""
     from manicast.sim.playback import fill_gaps
 
@@ -123,8 +123,8 @@ def handover_events(
 ) -> list[HandoverEvent]:
     """The handovers of an episode, located in the data (see the module docstring)."""
     t = episode.times_s()
-    giver = _wrists(episode, roles.partner)
-    taker = _wrists(episode, roles.replaced)
+    giver = person_wrists(episode, roles.partner)
+    taker = person_wrists(episode, roles.replaced)
     obj = next(iter(episode.objects.values())) if episode.objects else None
     events = []
     for w in episode.transitions:
@@ -147,7 +147,7 @@ def table_goals(
 ) -> tuple[tuple[float, float, float], ...]:
     """Goals from where the replaced person's busier wrist dwelt over ``[start_s, end_s]``."""
     t = episode.times_s()
-    wrists = _wrists(episode, roles.replaced)
+    wrists = person_wrists(episode, roles.replaced)
     keep = (t >= start_s) & (t <= (t[-1] if end_s is None else end_s))
     if keep.sum() < 2:
         raise ValueError(f"table_goals: no frames between {start_s} and {end_s} s")

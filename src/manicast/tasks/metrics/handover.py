@@ -10,8 +10,11 @@ Definitions (times in seconds, positions in metres in one frame):
   both hands are closest to the object).
 * **Goal detection.** A forecaster has *detected the goal* at time ``t`` when its forecast final
   wrist (the last step of the horizon) is within ``tolerance_m`` (default 10 cm, the release's
-  threshold) of the true location at ``t`` and stays within it until the exchange. The detection
-  time is the first such ``t`` in ``[start_s, exchange_s]``; None when there is none.
+  threshold) of the true location at ``t`` and stays within it for ``hold_s`` (default 0.3 s, or
+  until the exchange if that comes first): a forecast sweeping through the goal does not count.
+  (Staying until the exchange itself would fail the FUT oracle, whose final step looks 1 s past
+  the exchange, when the hand is already withdrawing.) The detection time is the first such ``t``
+  in ``[start_s, exchange_s]``; None when there is none.
 * **Goal detection gain** = detection time of CUR - detection time of the model, in ms (positive =
   earlier than the current pose). Undefined when either missed.
 * **Correct goal rate** = share of events whose goal the model detected.
@@ -145,7 +148,7 @@ def detection_time(
     forecast_final: np.ndarray,
     event: HandoverEvent,
     tolerance_m: float = 0.10,
-    must_stay: bool = True,
+    hold_s: float | None = 0.3,
 ) -> float | None:
     """First time in ``[start_s, exchange_s]`` the forecast final wrist is within tolerance of the goal.
 
@@ -154,8 +157,8 @@ def detection_time(
         forecast_final: ``(N, 3)`` forecast final-step wrist (the event's wrist) in metres.
         event: the handover.
         tolerance_m: detection radius in metres.
-        must_stay: require the forecast to stay within tolerance until the exchange (our
-            definition); False takes the first entry (the released script's).
+        hold_s: how long the forecast must then stay within tolerance (cut at the exchange),
+            seconds; None takes the first entry (the released script's rule).
 
     Returns:
         The detection time in seconds, or None when the goal is never detected.
@@ -172,14 +175,15 @@ def detection_time(
     near_w = near[idx]
     if not near_w.any():
         return None
-    if not must_stay:
+    if hold_s is None:
         return float(t[idx[np.argmax(near_w)]])
-    if not near_w[-1]:
-        return None
-    # Last sample of the window that is not near; detection starts right after it.
-    far = np.flatnonzero(~near_w)
-    first = 0 if far.size == 0 else int(far[-1]) + 1
-    return float(t[idx[first]])
+    tw = t[idx]
+    for i in np.flatnonzero(near_w):
+        until = min(tw[i] + hold_s, event.exchange_s)
+        span = (tw >= tw[i]) & (tw <= until + 1e-9)
+        if near_w[span].all():
+            return float(tw[i])
+    return None
 
 
 def detection_gain_ms(reference_s: float | None, model_s: float | None) -> float | None:
