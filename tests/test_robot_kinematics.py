@@ -183,3 +183,7 @@ def test_bad_configs_and_inputs_raise_clear_errors():
         JointLimits(v_max=(0.0,) * 7)
     with pytest.raises(ValueError, match=r"q: expected a tensor of shape \(\.\.\., 7\)"):
         FrankaKinematics().forward(torch.zeros(4, 6))
+    with pytest.raises(ValueError, match=r"non-finite joint angle at index \[1, 3\]"):
+        q = torch.zeros(2, 7)
+        q[1, 3] = float("nan")
+        FrankaKinematics().forward(q)

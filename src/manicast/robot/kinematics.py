@@ -101,7 +101,7 @@ class FrankaKinematics:
         self.rest_pose = torch.tensor(self.config.rest_pose, **kw)
         self.stir_pose = torch.tensor(self.config.stir_pose, **kw)
         self.sphere_radii = torch.tensor(spheres.radii, **kw)
-        self._layouts: dict[str, tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]] = {}
+        self._layouts: dict[SphereModel, tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]] = {}
 
     @property
     def num_spheres(self) -> int:
@@ -114,7 +114,13 @@ class FrankaKinematics:
             raise ValueError(
                 f"FrankaKinematics: q: expected a tensor of shape (..., {NUM_JOINTS}) (got {shape})"
             )
-        return q.to(device=self.device, dtype=self.dtype)
+        q = q.to(device=self.device, dtype=self.dtype)
+        if not bool(torch.isfinite(q).all()):
+            bad = torch.nonzero(~torch.isfinite(q))[0].tolist()
+            raise ValueError(
+                f"FrankaKinematics: q: non-finite joint angle at index {bad} (got {q[tuple(bad)].item()!r})"
+            )
+        return q
 
     def _frames(self, q: torch.Tensor) -> list[tuple[torch.Tensor, ...]]:
         """World frames ``(x, y, z, p)`` of every entry of ``LINK_NAMES``, each ``(3, N)``.
@@ -156,7 +162,7 @@ class FrankaKinematics:
 
     def _sphere_layout(self, model: SphereModel) -> tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]:
         """Homogeneous link-frame centres ``(S, 4)`` and runs ``(frame, start, stop)`` of a model."""
-        if model.name not in self._layouts:
+        if model not in self._layouts:
             kw = {"device": self.device, "dtype": self.dtype}
             centres = torch.tensor(model.centres, **kw)
             homog = torch.cat((centres, torch.ones_like(centres[:, :1])), dim=1)
@@ -166,8 +172,8 @@ class FrankaKinematics:
                     runs[-1] = (f, runs[-1][1], i + 1)
                 else:
                     runs.append((f, i, i + 1))
-            self._layouts[model.name] = (homog, tuple(runs))
-        return self._layouts[model.name]
+            self._layouts[model] = (homog, tuple(runs))
+        return self._layouts[model]
 
     def _spheres(self, frames: list[tuple[torch.Tensor, ...]], n: int, model: SphereModel) -> torch.Tensor:
         """Sphere centres ``(S, 3, N)``: one small dense matmul per link, written in place."""
