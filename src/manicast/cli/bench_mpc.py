@@ -1,9 +1,98 @@
-"""CLI commands: placeholder module, filled in by its owner (registers nothing yet)."""
+"""``manicast bench mpc``: time of one full MPC step vs pytorch_kinematics FK and pytorch_mppi.
+
+Usage::
+
+    manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
+        [--no-human] [--no-baselines] [--converge-seconds 4] [--threads N] [--seed 0]
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
-    """Add this module's commands to the group parsers (`groups["data"]`, ...)."""
+    """Add ``bench mpc`` to the ``bench`` group."""
+    p = groups["bench"].add_parser(
+        "mpc",
+        help="one full MPC step vs pytorch_kinematics FK and a pytorch_mppi step",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--particles", type=int, default=500, help="K, sampled plans (default 500)")
+    p.add_argument("--horizon", type=int, default=30, help="H, steps per plan (default 30)")
+    p.add_argument("--steps", type=int, default=40, help="timed steps per controller (default 40)")
+    p.add_argument("--warmup", type=int, default=10, help="untimed steps first (default 10)")
+    p.add_argument("--no-human", action="store_true", help="leave the human-collision term out")
+    p.add_argument("--no-baselines", action="store_true", help="skip pytorch_kinematics and pytorch_mppi")
+    p.add_argument(
+        "--converge-seconds",
+        type=float,
+        default=4.0,
+        help="simulated-time budget of the convergence runs; 0 skips them (default 4)",
+    )
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.set_defaults(handler=run)
+
+
+def _ms(entry: dict[str, float]) -> str:
+    return f"median {entry['median']:8.2f} ms   p99 {entry['p99']:8.2f} ms"
+
+
+def _reached(entry: dict) -> str:
+    if entry["reached_s"] is None:
+        return (
+            f"not within {entry['budget_s']:.1f} s (final error {entry['final_error_m'] * 100:.1f} "
+            f"cm), wall {entry['wall_s']:.1f} s"
+        )
+    return f"{entry['reached_s']:.2f} s simulated, wall {entry['wall_s']:.1f} s"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark and print it; returns the exit code."""
+    from manicast.planner.bench import BenchConfig, bench_mpc
+
+    for name in ("particles", "horizon", "steps"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name}={getattr(args, name)}: must be >= 1")
+    config = BenchConfig(
+        particles=args.particles,
+        horizon=args.horizon,
+        steps=args.steps,
+        warmup=max(0, args.warmup),
+        human=not args.no_human,
+        baselines=not args.no_baselines,
+        converge_seconds=max(0.0, args.converge_seconds),
+        seed=args.seed,
+        threads=max(0, args.threads),
+    )
+    result = bench_mpc(config)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    k, h = result["particles"], result["horizon"]
+    human = "with" if result["human"] else "without"
+    print(
+        f"MPC step, K={k} particles x H={h} steps = {k * h} configurations, {human} the human "
+        f"term, {result['threads']} torch thread(s), {result['device']}"
+    )
+    print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
+    if "pytorch_kinematics_fk_ms" in result:
+        print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
+        print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
+        print(
+            f"ratios (median): ours / pk FK = {result['ratio_to_pytorch_kinematics_fk']:.2f}   "
+            f"ours / pytorch_mppi = {result['ratio_to_pytorch_mppi']:.2f}"
+        )
+    print(
+        "profile of one step (median ms): "
+        + ", ".join(f"{name} {ms:.2f}" for name, ms in result["profile_ms"].items())
+    )
+    if "converge" in result:
+        conv = result["converge"]
+        print(f"reach to 1 cm, ours:         {_reached(conv['ours'])}")
+        if "pytorch_mppi" in conv:
+            print(f"reach to 1 cm, pytorch_mppi: {_reached(conv['pytorch_mppi'])}")
+    return 0

@@ -5,8 +5,13 @@ ran): 500 particles, horizon 30 at dt 0.02 s (50 Hz), one MPPI iteration per con
 temperature 1, discount 0.98, mean step size 0.98, diagonal covariance updated with step 0.7 and
 grown by ``kappa`` at every shift, 1 % zero-action particles, Halton B-spline knots (degree 2,
 ``horizon // 4`` knots). Noise is expressed as a fraction of each action dimension's half range
-so one number fits joints with different limits (STORM's own action range is a tuning choice, see
-``init_std``).
+so one number fits joints with different limits.
+
+Where STORM's numbers only make sense in its own units they are re-tuned, and said so: STORM
+samples accelerations in a tiny range (``max_acc`` 0.1 rad/s^2) with a standard deviation equal
+to that range. Our arm MPC samples within a fifth of the FR3 acceleration limits (2 rad/s^2,
+:class:`~manicast.planner.mpc.ArmMPCConfig`) with ``init_std`` 0.15 of it; wider noise or ranges
+made the end effector jitter around the goal (measured on 5 random reaches, 100-500 particles).
 """
 
 from __future__ import annotations
@@ -89,8 +94,8 @@ class MPPIConfig:
     step_size_mean: float = 0.98
     step_size_cov: float = 0.7
     update_cov: bool = True
-    init_std: float = 0.5
-    min_std: float = 0.05
+    init_std: float = 0.15
+    min_std: float = 0.03
     kappa: float = 0.005
     null_fraction: float = 0.01
     base_action: str = "repeat"

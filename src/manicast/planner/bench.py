@@ -1,0 +1,366 @@
+"""Benchmark of one full MPC step against pytorch_kinematics and pytorch_mppi, in one process.
+
+What is timed (milliseconds; median and p99; the three step timings interleaved call by call so
+load from other processes hits all alike):
+
+* ``mpc_step_ms``: one :meth:`ArmMPC.command` with the paper's configuration (sampling, rollout,
+  every cost term including the human collision against a 7-joint forecast of a person reaching
+  towards the gripper, update, the limited command), inside a closed-loop reach so the particle
+  distribution is a realistic one;
+* ``pytorch_kinematics_fk_ms``: pytorch_kinematics forward kinematics of the same K x H
+  configurations (pybullet_data's ``franka_panda/panda.urdf``, TCP frame), alone;
+* ``pytorch_mppi_step_ms``: one ``MPPI.command()`` of pytorch_mppi with pytorch_kinematics on the
+  same reaching cost (goal position and orientation error, same weights), same K, H and noise;
+* convergence: both controllers reach the same goal pose from the same start in closed loop;
+  the simulated time until the end-effector error drops below 1 cm, and the wall time spent.
+
+pytorch_kinematics and pytorch_mppi are development dependencies, imported here only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import numpy as np
+import torch
+
+from manicast.planner.config import MPPIConfig
+from manicast.planner.goal import PoseGoal
+from manicast.planner.human import HumanForecast
+from manicast.planner.mpc import ArmMPC, ArmMPCConfig, JointState
+from manicast.planner.rollout import limited_step
+from manicast.robot.config import READY_POSE
+
+logger = logging.getLogger(__name__)
+
+#: Start configuration and goal offset of the benchmark reach (joint-space offset from READY).
+GOAL_OFFSET: tuple[float, ...] = (0.5, 0.3, -0.3, 0.4, 0.2, -0.3, 0.4)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Options of :func:`bench_mpc`.
+
+    Attributes:
+        particles: K.
+        horizon: H.
+        steps: timed steps of each controller.
+        warmup: untimed steps first (also moves the arm into the reach).
+        human: include the human-collision term with a forecast (the target's setting).
+        baselines: also time pytorch_kinematics and pytorch_mppi.
+        converge_seconds: simulated-time budget of each convergence run (0 skips them).
+        seed: sampling seed.
+        threads: torch CPU threads (0 keeps torch's default).
+    """
+
+    particles: int = 500
+    horizon: int = 30
+    steps: int = 40
+    warmup: int = 10
+    human: bool = True
+    baselines: bool = True
+    converge_seconds: float = 4.0
+    seed: int = 0
+    threads: int = 0
+
+
+def summary(times_s: list[float]) -> dict[str, float]:
+    """Median and p99 of durations in seconds, as milliseconds."""
+    arr = np.asarray(times_s) * 1000.0
+    return {"median": float(np.median(arr)), "p99": float(np.percentile(arr, 99)), "n": len(arr)}
+
+
+def reach_goal(mpc: ArmMPC) -> tuple[np.ndarray, PoseGoal]:
+    """The benchmark's start configuration and a reachable goal pose (FK of an offset pose)."""
+    q0 = np.asarray(READY_POSE, dtype=np.float64)
+    position, rotation = mpc.end_effector(q0 + np.asarray(GOAL_OFFSET))
+    return q0, PoseGoal(tuple(position), _matrix_to_quaternion(rotation))
+
+
+def _matrix_to_quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
+    """``(w, x, y, z)`` of a rotation matrix (Shepperd's method)."""
+    trace = float(np.trace(r))
+    if trace > 0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+        v = [0.0, 0.0, 0.0]
+        v[i] = 0.25 * s
+        v[j] = (r[j, i] + r[i, j]) / s
+        v[k] = (r[k, i] + r[i, k]) / s
+        q = ((r[k, j] - r[j, k]) / s, *v)
+    return tuple(float(x) for x in q)
+
+
+def reaching_person(mpc: ArmMPC, q0: np.ndarray) -> HumanForecast:
+    """A person 0.6 m in front of the gripper whose right hand reaches towards it over 1 s."""
+    ee, _ = mpc.end_effector(q0)
+    pose = np.array(
+        [
+            [0.0, 0.0, 1.45],
+            [0.0, -0.2, 1.40],
+            [0.0, 0.2, 1.40],
+            [0.0, -0.25, 1.12],
+            [-0.05, 0.25, 1.15],
+            [-0.28, -0.25, 1.12],
+            [-0.40, 0.22, 1.20],
+        ]
+    )
+    pose = pose - pose[6] + ee + np.array([0.6, 0.0, 0.05])
+    reach = np.linspace(0.0, -0.35, 25)[:, None] * np.array([1.0, 0.0, 0.0])
+    joints = np.repeat(pose[None], 25, axis=0)
+    joints[:, 4] += 0.5 * reach
+    joints[:, 6] += reach
+    return HumanForecast(joints, pose[0] - np.array([0.0, 0.0, 0.5]))
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence C-level stderr (the URDF parser prints every unknown tag)."""
+    fd = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(fd, 2)
+            os.close(fd)
+
+
+def panda_chain(dtype: torch.dtype = torch.float32) -> Any:
+    """pytorch_kinematics serial chain of pybullet_data's Panda, to its grasp target."""
+    import pybullet_data
+    import pytorch_kinematics as pk
+
+    path = os.path.join(pybullet_data.getDataPath(), "franka_panda", "panda.urdf")
+    with open(path, "rb") as f, _quiet_stderr(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chain = pk.build_serial_chain_from_urdf(f.read(), "panda_grasptarget")
+    return chain.to(dtype=dtype)
+
+
+class PytorchMPPIReacher:
+    """pytorch_mppi on the same reach: acceleration control, same limits, same pose cost.
+
+    The arm is pybullet's Panda (same kinematic chain as the FR3) through pytorch_kinematics; the
+    goal is expressed in its base frame. State ``(q, qd)`` (14,), action ``qdd`` (7,).
+    """
+
+    def __init__(self, mpc: ArmMPC, goal: PoseGoal, particles: int, horizon: int, seed: int):
+        from pytorch_mppi import MPPI as TorchMPPI
+
+        self.chain = panda_chain()
+        cfg = mpc.config
+        self.dt = mpc.dt
+        lim = mpc.limits
+        self.limits = lim
+        base = torch.as_tensor(cfg.robot.base_position, dtype=torch.float32)
+        rot = torch.as_tensor(cfg.robot.base_rotation, dtype=torch.float32).reshape(3, 3)
+        self.goal_pos = rot.T @ (torch.as_tensor(goal.position, dtype=torch.float32) - base)
+        goal_rot = goal.rotation
+        self.goal_rot = None if goal_rot is None else rot.T @ torch.as_tensor(goal_rot, dtype=torch.float32)
+        pose = cfg.costs.goal_pose
+        self.position_weight = pose.weight * pose.position_weight
+        self.orientation_weight = pose.weight * pose.orientation_weight
+        a = cfg.acceleration_scale * lim.a_max
+        std = cfg.mppi.init_std * a
+        torch.manual_seed(seed)
+        self.controller = TorchMPPI(
+            self.dynamics,
+            self.running_cost,
+            nx=14,
+            noise_sigma=torch.diag(std.square()),
+            num_samples=particles,
+            horizon=horizon,
+            lambda_=cfg.mppi.beta,
+            u_min=-a,
+            u_max=a,
+            device="cpu",
+        )
+
+    def dynamics(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Semi-implicit Euler under the velocity and position limits, ``(K, 14)``."""
+        lim = self.limits
+        q, qd = state[:, :7], state[:, 7:]
+        qd = torch.clamp(qd + action * self.dt, -lim.v_max, lim.v_max)
+        q = torch.clamp(q + qd * self.dt, lim.q_min, lim.q_max)
+        return torch.cat([q, qd], dim=1)
+
+    def pose_error(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Position distance (m) and orientation error of configurations ``(N, 7)``."""
+        m = self.chain.forward_kinematics(q).get_matrix()
+        dist = (m[:, :3, 3] - self.goal_pos).norm(dim=-1)
+        if self.goal_rot is None:
+            return dist, torch.zeros_like(dist)
+        cos = (m[:, :3, :3] * self.goal_rot).sum(dim=-2)
+        return dist, (2.0 - 2.0 * cos).clamp(min=0.0).sqrt().sum(-1)
+
+    def running_cost(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The goal-pose cost of :class:`~manicast.planner.costs.GoalPoseCost`, ``(K,)``."""
+        dist, rot = self.pose_error(state[:, :7])
+        return self.position_weight * dist + self.orientation_weight * rot
+
+    def command(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One pytorch_mppi step and its limited integration: next ``(q, qd)``."""
+        state = torch.as_tensor(np.concatenate([q, qd]), dtype=torch.float32)
+        action = self.controller.command(state)
+        q1, qd1, _ = limited_step(state[:7], state[7:], action, self.dt, self.limits)
+        return q1.numpy().astype(np.float64), qd1.numpy().astype(np.float64)
+
+    def error(self, q: np.ndarray) -> float:
+        """End-effector position error (m) of one configuration."""
+        dist, _ = self.pose_error(torch.as_tensor(q, dtype=torch.float32).reshape(1, 7))
+        return float(dist[0])
+
+
+def _converge(
+    step: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    error: Callable[[np.ndarray], float],
+    q0: np.ndarray,
+    dt: float,
+    seconds: float,
+) -> dict[str, float | None]:
+    """Closed-loop reach: simulated seconds until the error is below 1 cm (None: never)."""
+    q, qd = q0.copy(), np.zeros_like(q0)
+    start = time.perf_counter()
+    reached = None
+    steps = int(round(seconds / dt))
+    for i in range(steps):
+        q, qd = step(q, qd)
+        if error(q) < 0.01:
+            reached = (i + 1) * dt
+            break
+    return {
+        "reached_s": reached,
+        "final_error_m": error(q),
+        "wall_s": time.perf_counter() - start,
+        "budget_s": seconds,
+    }
+
+
+def bench_mpc(config: BenchConfig) -> dict[str, Any]:
+    """Run the benchmark (see the module docstring) and return its numbers as a dict."""
+    if config.threads > 0:
+        torch.set_num_threads(config.threads)
+    mpc_cfg = ArmMPCConfig(
+        mppi=MPPIConfig(num_particles=config.particles, horizon=config.horizon, seed=config.seed),
+        device="cpu",
+    )
+    mpc = ArmMPC(mpc_cfg)
+    q0, goal = reach_goal(mpc)
+    person = reaching_person(mpc, q0) if config.human else None
+    result: dict[str, Any] = {
+        "particles": config.particles,
+        "horizon": config.horizon,
+        "human": config.human,
+        "threads": torch.get_num_threads(),
+        "device": str(mpc.device),
+        "config": asdict(replace(config)),
+    }
+
+    # Closed-loop state of our controller during the timing.
+    state = {"q": q0.copy(), "qd": np.zeros(7)}
+
+    def ours() -> None:
+        c = mpc.command(JointState(state["q"], state["qd"]), forecast=person, goal=goal)
+        state["q"], state["qd"] = c.position, c.velocity
+
+    fns: dict[str, Callable[[], None]] = {"mpc_step_ms": ours}
+    torch_mppi = None
+    if config.baselines:
+        chain = panda_chain()
+        q_fk = torch.as_tensor(q0, dtype=torch.float32) + 0.3 * torch.randn(
+            config.particles * config.horizon, 7, generator=torch.Generator().manual_seed(0)
+        )
+        fns["pytorch_kinematics_fk_ms"] = lambda: chain.forward_kinematics(q_fk).get_matrix()
+        torch_mppi = PytorchMPPIReacher(mpc, goal, config.particles, config.horizon, config.seed)
+        base_state = {"q": q0.copy(), "qd": np.zeros(7)}
+
+        def theirs() -> None:
+            base_state["q"], base_state["qd"] = torch_mppi.command(base_state["q"], base_state["qd"])
+
+        fns["pytorch_mppi_step_ms"] = theirs
+
+    with torch.no_grad():
+        for _ in range(config.warmup):
+            for fn in fns.values():
+                fn()
+        times: dict[str, list[float]] = {name: [] for name in fns}
+        for _ in range(config.steps):
+            for name, fn in fns.items():
+                start = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - start)
+        for name, values in times.items():
+            result[name] = summary(values)
+        result["profile_ms"] = profile_step(mpc, q0, person, goal)
+        if config.baselines:
+            ours_ms = result["mpc_step_ms"]["median"]
+            result["ratio_to_pytorch_kinematics_fk"] = ours_ms / result["pytorch_kinematics_fk_ms"]["median"]
+            result["ratio_to_pytorch_mppi"] = ours_ms / result["pytorch_mppi_step_ms"]["median"]
+        if config.converge_seconds > 0:
+            result["converge"] = converge_both(mpc, torch_mppi, q0, goal, config)
+    return result
+
+
+def converge_both(
+    mpc: ArmMPC,
+    torch_mppi: PytorchMPPIReacher | None,
+    q0: np.ndarray,
+    goal: PoseGoal,
+    config: BenchConfig,
+) -> dict[str, Any]:
+    """Closed-loop reach of the goal (no human) by our MPC and, if given, pytorch_mppi."""
+    mpc.reset()
+    goal_pos = np.asarray(goal.position)
+
+    def ours(q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = mpc.command(JointState(q, qd), goal=goal)
+        return c.position, c.velocity
+
+    def ours_error(q: np.ndarray) -> float:
+        return float(np.linalg.norm(mpc.end_effector(q)[0] - goal_pos))
+
+    out = {"ours": _converge(ours, ours_error, q0, mpc.dt, config.converge_seconds)}
+    if torch_mppi is not None:
+        torch_mppi.controller.reset()
+        out["pytorch_mppi"] = _converge(
+            torch_mppi.command, torch_mppi.error, q0, mpc.dt, config.converge_seconds
+        )
+    return out
+
+
+def profile_step(
+    mpc: ArmMPC, q0: np.ndarray, person: HumanForecast | None, goal: PoseGoal, repeats: int = 10
+) -> dict[str, float]:
+    """Median time of each part of one step (sampling, integration + FK, each cost, update)."""
+    arm = mpc._state(JointState(q0, np.zeros(7)))
+    mpc.command(JointState(q0, np.zeros(7)), forecast=person, goal=goal)
+    rollout = mpc.rollout
+    parts: dict[str, list[float]] = {}
+
+    def timed(name: str, fn: Callable[[], Any]) -> Any:
+        start = time.perf_counter()
+        out = fn()
+        parts.setdefault(name, []).append(time.perf_counter() - start)
+        return out
+
+    for _ in range(repeats):
+        actions = timed("sample", mpc.controller.sample)
+        batch = timed("integrate_and_fk", lambda a=actions: rollout.batch(arm, a))
+        for term in rollout.costs:
+            if term.active(batch):
+                timed(f"cost_{term.name}", lambda t=term, b=batch: t(b))
+        timed("command_total", lambda: mpc.command(JointState(q0, np.zeros(7)), forecast=person))
+    return {name: float(np.median(v) * 1000.0) for name, v in parts.items()}

@@ -1,0 +1,108 @@
+"""What every cost term sees (the rollout batch) and the contract each term fulfils.
+
+A cost term is a small class built from its own frozen config (``weight`` first; a weight of 0
+disables the term, and the rollout then skips it). Called on a :class:`RolloutBatch` it returns
+the weighted per-step cost ``(K, H)``. Terms declare in ``requires`` which scene quantities they
+read (``"spheres"``, ``"human"``, ``"goal"``). Terms that need more of the robot (a Jacobian,
+a finer sphere model) hold the kinematics and compute it from the joint states.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import torch
+
+
+@dataclass
+class RolloutBatch:
+    """States of K sampled plans over H steps, and the scene they are scored in.
+
+    Attributes:
+        q: ``(K, H, D)`` joint positions after each step, radians.
+        qd: ``(K, H, D)`` joint velocities, rad/s.
+        qdd: ``(K, H, D)`` joint accelerations applied during each step, rad/s^2.
+        durations: ``(H,)`` step durations, seconds.
+        times: ``(H,)`` time of each state from now, seconds.
+        ee_position: ``(K, H, 3)`` end-effector position, world frame, metres.
+        ee_rotation: ``(K, H, 3, 3)`` end-effector orientation (columns: its axes in world).
+        spheres: ``(K, H, S, 3)`` robot collision-sphere centres, world frame, metres (when
+            some term requires ``"spheres"``).
+        sphere_radii: ``(S,)`` their radii, metres.
+        human: the human occupancy over the horizon (:class:`~manicast.planner.human.HumanHorizon`)
+            or None when no human is known.
+        goal: the end-effector goal (:class:`~manicast.planner.goal.PoseGoalTensors`) or None.
+    """
+
+    q: torch.Tensor
+    qd: torch.Tensor
+    qdd: torch.Tensor
+    durations: torch.Tensor
+    times: torch.Tensor
+    ee_position: torch.Tensor
+    ee_rotation: torch.Tensor
+    spheres: torch.Tensor | None = None
+    sphere_radii: torch.Tensor | None = None
+    human: Any = None
+    goal: Any = None
+
+    @property
+    def num_particles(self) -> int:
+        """K."""
+        return self.q.shape[0]
+
+    @property
+    def horizon(self) -> int:
+        """H."""
+        return self.q.shape[1]
+
+
+class CostTerm(ABC):
+    """One weighted term of the objective (eq. (7) of the paper's appendix).
+
+    Attributes:
+        name: short name used in cost breakdowns.
+        requires: quantities of :class:`RolloutBatch` beyond the joint states and end-effector
+            pose that this term reads: any of ``"spheres"``, ``"human"``, ``"goal"``.
+    """
+
+    name: ClassVar[str] = "cost"
+    requires: ClassVar[frozenset[str]] = frozenset()
+
+    def __init__(self, weight: float):
+        self.weight = float(weight)
+
+    @property
+    def enabled(self) -> bool:
+        """A weight of zero disables the term."""
+        return self.weight != 0.0
+
+    def active(self, batch: RolloutBatch) -> bool:
+        """Whether the term applies to this batch (e.g. no human known: no human cost)."""
+        return self.enabled
+
+    def __call__(self, batch: RolloutBatch) -> torch.Tensor:
+        """Weighted per-step cost ``(K, H)``."""
+        return self.weight * self.forward(batch)
+
+    @abstractmethod
+    def forward(self, batch: RolloutBatch) -> torch.Tensor:
+        """Unweighted per-step cost ``(K, H)``."""
+
+
+@runtime_checkable
+class TaskCost(Protocol):
+    """A task term T(xi_R | xi_H) of the paper (stirring, handover, table setting).
+
+    Any callable with this signature works. It receives the rollout batch, whose
+    ``ee_position``/``ee_rotation`` ``(K, H, ...)``, joint states ``(K, H, D)`` and ``times``
+    ``(H,)`` describe the plans, and the forecast exactly as the caller passed it to
+    ``ArmMPC.command`` (None when there is none). It returns the per-step cost ``(K, H)``; the
+    objective multiplies the sum of the task terms by ``CostsConfig.task`` (alpha_t).
+    """
+
+    def __call__(self, batch: RolloutBatch, forecast: Any) -> torch.Tensor:
+        """Per-step task cost ``(K, H)``."""
+        ...

@@ -1,0 +1,180 @@
+"""The human as the planner sees it: a forecast, or a worst-case occupancy, over the horizon.
+
+The planner never imports :mod:`manicast.forecast`; the two meet through plain arrays. A
+:class:`HumanForecast` is the world-frame forecast ``(T_fut, J=7, 3)`` at 25 Hz in the joint order
+of :data:`manicast.skeleton.FORECAST_JOINTS`, plus the waist position ``(3,)``; frame ``k`` is the
+pose ``(k + 1) / rate_hz`` seconds from now. A :class:`WorstOccupancy` is the paper's WORST
+baseline: spheres (one per shoulder, arm-length radius) held for the whole horizon. Both become
+the robot's :class:`~manicast.robot.occupancy.HumanCapsules` at the horizon's step times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules
+from manicast.skeleton import FORECAST_JOINTS
+
+#: Rate of the forecast frames, Hz (the model rate).
+FORECAST_RATE_HZ: float = 25.0
+
+
+def _finite_array(value: object, shape: tuple[int | None, ...], owner: str, field: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape, strict=True)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{owner}.{field}: expected shape {want} (got {arr.shape})")
+    return arr
+
+
+def _first_non_finite(arr: np.ndarray) -> tuple[tuple[int, ...], float] | None:
+    bad = np.argwhere(~np.isfinite(arr))
+    if len(bad) == 0:
+        return None
+    index = tuple(int(i) for i in bad[0])
+    return index, float(arr[index])
+
+
+@dataclass(frozen=True)
+class HumanForecast:
+    """A world-frame forecast of one person's upper body.
+
+    Attributes:
+        joints: ``(T_fut, 7, 3)`` positions in metres, joint order of ``FORECAST_JOINTS``.
+        waist: ``(3,)`` waist reference (``WaistLBack``) at the last observed frame, metres.
+        rate_hz: frame rate of ``joints``; frame k lies ``(k + 1) / rate_hz`` s ahead.
+    """
+
+    joints: np.ndarray
+    waist: np.ndarray
+    rate_hz: float = FORECAST_RATE_HZ
+
+    def __post_init__(self) -> None:
+        joints = _finite_array(self.joints, (None, len(FORECAST_JOINTS), 3), "HumanForecast", "joints")
+        waist = _finite_array(self.waist, (3,), "HumanForecast", "waist")
+        if joints.shape[0] < 1:
+            raise ValueError("HumanForecast.joints: needs at least one frame (got 0)")
+        if not self.rate_hz > 0:
+            raise ValueError(f"HumanForecast.rate_hz={self.rate_hz!r}: must be > 0 Hz")
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "waist", waist)
+
+    def non_finite(self) -> str | None:
+        """Where the first NaN/inf lies (a message), or None when every value is finite."""
+        for field in ("joints", "waist"):
+            hit = _first_non_finite(getattr(self, field))
+            if hit is not None:
+                return f"HumanForecast.{field}{list(hit[0])} = {hit[1]!r}"
+        return None
+
+    def frame_times(self) -> np.ndarray:
+        """``(T_fut,)`` time of each frame from now, seconds."""
+        return (np.arange(self.joints.shape[0]) + 1.0) / self.rate_hz
+
+    def joints_at(self, times: np.ndarray) -> np.ndarray:
+        """Joint positions ``(H, 7, 3)`` at ``times (H,)`` seconds, linearly interpolated.
+
+        Times before the first frame take the first frame, times after the last the last (the
+        forecast says nothing beyond its horizon, so the person is held still).
+        """
+        weights = interpolation_weights(np.asarray(times, dtype=np.float64), self.frame_times())
+        return np.einsum("ht,tjc->hjc", weights, self.joints)
+
+
+@dataclass(frozen=True)
+class WorstOccupancy:
+    """The WORST baseline: fixed spheres (centres ``(N, 3)`` metres, radii ``(N,)`` metres).
+
+    :meth:`from_pose` builds the paper's version: one sphere per shoulder, arm-length radius.
+    """
+
+    centres: np.ndarray
+    radii: np.ndarray
+
+    def __post_init__(self) -> None:
+        centres = _finite_array(self.centres, (None, 3), "WorstOccupancy", "centres")
+        radii = np.asarray(self.radii, dtype=np.float64).reshape(-1)
+        if radii.shape != (centres.shape[0],):
+            raise ValueError(
+                f"WorstOccupancy.radii: expected {centres.shape[0]} radii (got shape {radii.shape})"
+            )
+        object.__setattr__(self, "centres", centres)
+        object.__setattr__(self, "radii", radii)
+
+    @classmethod
+    def from_pose(cls, joints: np.ndarray, body: HumanBodyConfig | None = None) -> WorstOccupancy:
+        """The paper's WORST model from the current pose ``(7, 3)`` (world frame, metres)."""
+        pose = torch.as_tensor(np.asarray(joints, dtype=np.float64))
+        caps = HumanCapsules.reach_spheres(pose, 1, body)
+        return cls(caps.a[0].numpy(), caps.radii.numpy())
+
+    def non_finite(self) -> str | None:
+        """Where the first NaN/inf lies, or None."""
+        for field in ("centres", "radii"):
+            hit = _first_non_finite(getattr(self, field))
+            if hit is not None:
+                return f"WorstOccupancy.{field}{list(hit[0])} = {hit[1]!r}"
+        if np.any(self.radii < 0):
+            return f"WorstOccupancy.radii = {self.radii.tolist()} (negative)"
+        return None
+
+
+def interpolation_weights(times: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
+    """Linear-interpolation weights ``(H, T)`` of frames at ``frame_times`` for ``times``.
+
+    Each row sums to one; times outside the frames take the nearest end frame.
+    """
+    t = np.clip(times, frame_times[0], frame_times[-1])
+    weights = np.zeros((len(times), len(frame_times)))
+    if len(frame_times) == 1:
+        weights[:, 0] = 1.0
+        return weights
+    upper = np.clip(np.searchsorted(frame_times, t, side="right"), 1, len(frame_times) - 1)
+    lower = upper - 1
+    span = frame_times[upper] - frame_times[lower]
+    frac = (t - frame_times[lower]) / span
+    rows = np.arange(len(times))
+    weights[rows, lower] = 1.0 - frac
+    weights[rows, upper] += frac
+    return weights
+
+
+def capsules_over_horizon(
+    human: HumanForecast | WorstOccupancy | HumanCapsules,
+    times: np.ndarray,
+    device: torch.device,
+    dtype: torch.dtype,
+    body: HumanBodyConfig | None = None,
+) -> HumanCapsules:
+    """The human's capsules at each horizon step (the robot's occupancy model).
+
+    Args:
+        human: a forecast (turned into torso, arm and hand capsules at ``times``), a WORST
+            occupancy (its spheres at every step), or capsules already on the MPC clock.
+        times: ``(H,)`` time of each horizon step from now, seconds.
+        device: torch device of the result.
+        dtype: float dtype of the result.
+        body: capsule radii of the human model (robot default when None).
+
+    Returns:
+        :class:`~manicast.robot.occupancy.HumanCapsules` with horizon H.
+
+    Raises:
+        ValueError: capsules given with another horizon than ``len(times)``.
+    """
+    kw = {"device": device, "dtype": dtype}
+    if isinstance(human, HumanCapsules):
+        if human.horizon != len(times):
+            raise ValueError(
+                f"forecast: HumanCapsules with horizon {human.horizon}, the MPC horizon is {len(times)}"
+            )
+        return human.to(device, dtype)
+    if isinstance(human, WorstOccupancy):
+        centres = torch.as_tensor(human.centres, **kw).unsqueeze(0).expand(len(times), -1, -1)
+        names = tuple(f"worst_{i}" for i in range(centres.shape[1]))
+        return HumanCapsules(centres.contiguous(), centres.clone(), torch.as_tensor(human.radii, **kw), names)
+    joints = torch.as_tensor(human.joints_at(times), **kw)
+    return HumanCapsules.from_joints(joints, torch.as_tensor(human.waist, **kw), body)

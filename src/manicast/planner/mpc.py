@@ -1,0 +1,381 @@
+"""``ArmMPC``: the user-facing planner that wires robot, rollout and controller together.
+
+Call :meth:`ArmMPC.command` once per control step (50 Hz) with the measured joint state, the
+newest human forecast and (optionally) a new end-effector goal; it returns a :class:`Command`:
+the acceleration to apply for the next ``dt`` and the position and velocity it leads to, all
+within the joint limits. Bad input is handled in one of two documented ways:
+
+* a clear ``ValueError`` for input that cannot be planned with: a state or goal of the wrong
+  shape or with NaN/inf, a goal out of the arm's reach, a forecast of the wrong shape;
+* *hold and stop* (a braking command, ``status`` saying why) for a forecast holding NaN/inf
+  (e.g. a tracking dropout) or a step where every sampled plan scored non-finite.
+
+A command never holds NaN.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
+from manicast.planner.costs import (
+    CostsConfig,
+    CostTerm,
+    GoalPoseCost,
+    HumanCollisionCost,
+    JointBoundsCost,
+    JointVelocityCost,
+    ManipulabilityCost,
+    SelfCollisionCost,
+    StopCost,
+    TaskCost,
+)
+from manicast.planner.goal import PoseGoal
+from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
+from manicast.planner.mppi import MPPI, MPPIStep, resolve_device
+from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
+from manicast.robot.config import NUM_JOINTS, FrankaConfig
+from manicast.robot.kinematics import FrankaKinematics
+from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules
+from manicast.robot.spheres import SPHERE_MODELS
+
+logger = logging.getLogger(__name__)
+
+#: Farthest the TCP gets from the shoulder (joint 2 axis) of a Franka arm, metres, rounded up.
+FRANKA_REACH: float = 0.95
+#: Height of the shoulder above the base, metres (the first DH ``d``).
+SHOULDER_HEIGHT: float = 0.333
+
+
+@dataclass(frozen=True)
+class ArmMPCConfig:
+    """Everything the arm MPC needs, with the paper's defaults.
+
+    Attributes:
+        mppi: the controller (500 particles, horizon 30, ...).
+        sampling: noise (Halton B-spline knots, ...).
+        time: step durations (dt 0.02 s; optional growing step).
+        costs: the cost terms of eq. (7).
+        robot: the arm's placement and limits.
+        human_spheres: sphere model of the human-collision term (``"coarse"``: 16 spheres).
+        self_spheres: sphere model of the self-collision term (``"fine"``: 38 snug spheres).
+        body: capsule radii of the human model.
+        acceleration_scale: sampled accelerations span this share of the acceleration limits
+            (0.2: +-2 rad/s^2 of the FR3's 10; a hold-and-stop command brakes at the full limit).
+        device: ``"auto"`` (GPU if present), ``"cpu"`` or ``"cuda"``.
+        dtype: ``"float32"`` or ``"float64"``.
+    """
+
+    mppi: MPPIConfig = field(default_factory=MPPIConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    time: TimeStepConfig = field(default_factory=TimeStepConfig)
+    costs: CostsConfig = field(default_factory=CostsConfig)
+    robot: FrankaConfig = field(default_factory=FrankaConfig)
+    human_spheres: str = "coarse"
+    self_spheres: str = "fine"
+    body: HumanBodyConfig = field(default_factory=HumanBodyConfig)
+    acceleration_scale: float = 0.2
+    device: str = "auto"
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        for name in ("human_spheres", "self_spheres"):
+            if getattr(self, name) not in SPHERE_MODELS:
+                raise ValueError(
+                    f"ArmMPCConfig.{name}={getattr(self, name)!r}: expected one of {sorted(SPHERE_MODELS)}"
+                )
+        if not 0.0 < self.acceleration_scale <= 1.0:
+            raise ValueError(
+                f"ArmMPCConfig.acceleration_scale={self.acceleration_scale!r}: must lie in (0, 1]"
+            )
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"ArmMPCConfig.dtype={self.dtype!r}: expected 'float32' or 'float64'")
+
+
+@dataclass(frozen=True)
+class JointState:
+    """A measured arm state (each ``(D,)``): radians, rad/s, rad/s^2 (acceleration optional)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the arm should do over the next control period.
+
+    Attributes:
+        acceleration: ``(D,)`` joint acceleration to apply for ``dt``, rad/s^2.
+        velocity: ``(D,)`` joint velocity after ``dt``, rad/s.
+        position: ``(D,)`` joint position after ``dt``, radians.
+        dt: the control period, seconds.
+        status: ``"ok"``, or ``"stop: <reason>"`` for a hold-and-stop command.
+        cost: discounted cost of the best sampled plan (nan when stopped).
+        plan: ``(H, D)`` joint positions of the planned (mean) sequence, radians.
+        plan_ee: ``(H, 3)`` its end-effector positions, world frame, metres.
+        plan_times: ``(H,)`` time of each plan state from now, seconds.
+    """
+
+    acceleration: np.ndarray
+    velocity: np.ndarray
+    position: np.ndarray
+    dt: float
+    status: str
+    cost: float
+    plan: np.ndarray
+    plan_ee: np.ndarray
+    plan_times: np.ndarray
+
+    @property
+    def stopped(self) -> bool:
+        """True for a hold-and-stop command."""
+        return self.status != "ok"
+
+
+Forecast = HumanForecast | WorstOccupancy | HumanCapsules
+
+
+class ArmMPC:
+    """STORM-style MPPI for a Franka Research 3 around a forecast human.
+
+    Args:
+        config: planner options (paper defaults).
+        task_costs: task terms ``T(xi_R | xi_H)`` (see :class:`~manicast.planner.costs.TaskCost`),
+            added with weight ``config.costs.task``.
+        extra_costs: further :class:`~manicast.planner.costs.CostTerm` instances to add.
+    """
+
+    def __init__(
+        self,
+        config: ArmMPCConfig | None = None,
+        task_costs: Sequence[TaskCost] = (),
+        extra_costs: Sequence[CostTerm] = (),
+    ):
+        self.config = config = config if config is not None else ArmMPCConfig()
+        self.device = resolve_device(config.device)
+        self.dtype = torch.float32 if config.dtype == "float32" else torch.float64
+        self.kinematics = FrankaKinematics(
+            config.robot,
+            spheres=SPHERE_MODELS[config.human_spheres],
+            device=self.device,
+            dtype=self.dtype,
+        )
+        lim = self.kinematics.limits
+        self.limits = Limits(lim.q_min, lim.q_max, lim.v_max, lim.a_max)
+        self.dt = float(config.time.dt)
+        durations = config.time.durations(config.mppi.horizon)
+        self.durations = torch.as_tensor(durations, dtype=self.dtype, device=self.device)
+        self.rollout = ArmRollout(
+            self.kinematics,
+            self.limits,
+            self.durations,
+            self._build_costs(config.costs) + list(extra_costs),
+            task_costs=task_costs,
+            task_weight=config.costs.task,
+        )
+        a = config.acceleration_scale * self.limits.a_max
+        self.controller = MPPI(
+            config.mppi,
+            -a,
+            a,
+            self.rollout,
+            sampling=config.sampling,
+            device=self.device,
+            dtype=self.dtype,
+        )
+        base = torch.as_tensor(config.robot.base_position, dtype=self.dtype)
+        up = torch.as_tensor(config.robot.base_rotation, dtype=self.dtype).reshape(3, 3)[:, 2]
+        self.shoulder = (base + SHOULDER_HEIGHT * up).numpy().astype(np.float64)
+        self.reset()
+
+    def _build_costs(self, costs: CostsConfig) -> list[CostTerm]:
+        lim = self.limits
+        snug = FrankaKinematics(
+            self.config.robot,
+            spheres=SPHERE_MODELS[self.config.self_spheres],
+            device=self.device,
+            dtype=self.dtype,
+        )
+        return [
+            StopCost(costs.stop),
+            JointBoundsCost(costs.joint_bounds, lim.q_min, lim.q_max, lim.v_max),
+            ManipulabilityCost(costs.manipulability, self.kinematics),
+            SelfCollisionCost(costs.self_collision, snug),
+            HumanCollisionCost(costs.human_collision, self.kinematics.sphere_model),
+            GoalPoseCost(costs.goal_pose),
+            JointVelocityCost(costs.joint_velocity),
+        ]
+
+    # ----------------------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget the warm start and the goal (start of an episode)."""
+        self.controller.reset()
+        self.goal: PoseGoal | None = None
+        self._steps_since_plan = 0
+        self.last_step: MPPIStep | None = None
+
+    def set_goal(self, goal: PoseGoal | np.ndarray | Sequence[float] | None) -> None:
+        """Set (or with None clear) the end-effector goal used until the next change.
+
+        Raises:
+            ValueError: for a goal of the wrong shape, with NaN/inf, or out of the arm's reach.
+        """
+        if goal is None:
+            self.goal = None
+            return
+        goal = PoseGoal.from_array(goal)
+        reach = float(np.linalg.norm(np.asarray(goal.position) - self.shoulder))
+        if reach > FRANKA_REACH:
+            raise ValueError(
+                f"goal.position={list(goal.position)}: out of reach, {reach:.3f} m from the "
+                f"shoulder at {self.shoulder.round(3).tolist()} (the arm reaches {FRANKA_REACH} m)"
+            )
+        self.goal = goal
+
+    # ----------------------------------------------------------------------------- inputs
+    def _state(self, state: Any) -> ArmState:
+        if isinstance(state, JointState):
+            parts = [state.position, state.velocity, state.acceleration]
+        elif hasattr(state, "q") and hasattr(state, "qd"):
+            parts = [state.q, state.qd, getattr(state, "qdd", None)]
+        else:
+            arr = np.asarray(state, dtype=np.float64)
+            if arr.ndim != 2 or arr.shape[0] not in (2, 3):
+                raise ValueError(
+                    f"state: expected a JointState or a (2 or 3, {NUM_JOINTS}) array of "
+                    f"positions, velocities[, accelerations] (got shape {arr.shape})"
+                )
+            parts = [arr[0], arr[1], arr[2] if arr.shape[0] == 3 else None]
+        names = ("position", "velocity", "acceleration")
+        out = []
+        for name, part in zip(names, parts, strict=True):
+            if part is None:
+                out.append(np.zeros(NUM_JOINTS))
+                continue
+            arr = np.asarray(
+                part.detach().cpu() if isinstance(part, torch.Tensor) else part, dtype=np.float64
+            )
+            if arr.shape != (NUM_JOINTS,):
+                raise ValueError(f"state.{name}: expected shape ({NUM_JOINTS},) (got {arr.shape})")
+            if not np.all(np.isfinite(arr)):
+                bad = int(np.argmax(~np.isfinite(arr)))
+                raise ValueError(f"state.{name}[{bad}] = {arr[bad]!r}: not finite")
+            out.append(arr)
+        q, qd, qdd = (torch.as_tensor(a, dtype=self.dtype, device=self.device) for a in out)
+        return ArmState(q, qd, qdd)
+
+    @staticmethod
+    def _forecast(forecast: Any) -> Forecast | None:
+        if forecast is None or isinstance(forecast, HumanForecast | WorstOccupancy | HumanCapsules):
+            return forecast
+        if isinstance(forecast, tuple) and len(forecast) == 2:
+            return HumanForecast(forecast[0], forecast[1])
+        raise ValueError(
+            "forecast: expected None, a HumanForecast, a WorstOccupancy, HumanCapsules or a "
+            f"(joints (T_fut, 7, 3), waist (3,)) tuple (got {type(forecast).__name__})"
+        )
+
+    # ----------------------------------------------------------------------------- control
+    def command(
+        self,
+        state: JointState | np.ndarray,
+        forecast: Forecast | tuple[np.ndarray, np.ndarray] | None = None,
+        goal: PoseGoal | np.ndarray | Sequence[float] | None = None,
+    ) -> Command:
+        """Plan from ``state`` and return the command for the next ``dt``.
+
+        Args:
+            state: measured joint state: a :class:`JointState`, an object with ``q``/``qd``
+                (``qdd``) attributes, or a ``(2 or 3, D)`` array (radians, rad/s, rad/s^2).
+            forecast: the newest human forecast (world frame), a WORST occupancy, or None (no
+                human known).
+            goal: a new end-effector goal (kept for later calls); None keeps the current one.
+
+        Returns:
+            The :class:`Command`, within the joint limits.
+
+        Raises:
+            ValueError: bad state, goal or forecast shape, or a goal out of reach (see the
+                module docstring).
+        """
+        arm = self._state(state)
+        if goal is not None:
+            self.set_goal(goal)
+        human_input = self._forecast(forecast)
+        self._steps_since_plan += 1
+        if human_input is not None and not isinstance(human_input, HumanCapsules):
+            problem = human_input.non_finite()
+            if problem is not None:
+                logger.warning("ArmMPC: holding and stopping: forecast not finite (%s)", problem)
+                return self._stop(arm, f"stop: forecast not finite ({problem})")
+        human = None
+        if human_input is not None:
+            human = capsules_over_horizon(
+                human_input,
+                self.rollout.times.cpu().numpy(),
+                self.device,
+                self.dtype,
+                self.config.body,
+            )
+        goal_tensors = None if self.goal is None else self.goal.to_tensors(self.device, self.dtype)
+        self.rollout.set_scene(human=human, goal=goal_tensors, forecast=forecast)
+        shift = self._steps_since_plan if self.controller.num_steps > 0 else 0
+        with torch.no_grad():
+            step = self.controller.optimize(arm, shift_steps=shift)
+        self._steps_since_plan = 0
+        self.last_step = step
+        if not step.updated:
+            return self._stop(arm, "stop: every sampled plan scored non-finite")
+        q1, qd1, qdd1 = limited_step(arm.q, arm.qd, step.actions[0], self.dt, self.limits)
+        return self._command(arm, q1, qd1, qdd1, step.actions, "ok", step.best_cost)
+
+    def _stop(self, arm: ArmState, status: str) -> Command:
+        """Hold and stop: brake every joint as hard as the limits allow."""
+        brake = -arm.qd / self.dt
+        q1, qd1, qdd1 = limited_step(arm.q, arm.qd, brake, self.dt, self.limits)
+        hold = torch.zeros(self.controller.horizon, NUM_JOINTS, dtype=self.dtype, device=self.device)
+        hold[0] = qdd1
+        return self._command(arm, q1, qd1, qdd1, hold, status, float("nan"))
+
+    def _command(
+        self,
+        arm: ArmState,
+        q1: torch.Tensor,
+        qd1: torch.Tensor,
+        qdd1: torch.Tensor,
+        actions: torch.Tensor,
+        status: str,
+        cost: float,
+    ) -> Command:
+        with torch.no_grad():
+            plan_q, _, _ = self.rollout.integrate(arm, actions.unsqueeze(0))
+            plan_ee = self.kinematics.forward(plan_q[0]).ee_pos
+
+        def out(t: torch.Tensor) -> np.ndarray:
+            return t.detach().cpu().numpy().astype(np.float64)
+
+        return Command(
+            acceleration=out(qdd1),
+            velocity=out(qd1),
+            position=out(q1),
+            dt=self.dt,
+            status=status,
+            cost=cost,
+            plan=out(plan_q[0]),
+            plan_ee=out(plan_ee),
+            plan_times=out(self.rollout.times),
+        )
+
+    # ----------------------------------------------------------------------------- helpers
+    def end_effector(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position ``(3,)`` (m) and rotation ``(3, 3)`` of a joint vector ``(D,)``."""
+        qt = torch.as_tensor(np.asarray(q, dtype=np.float64), dtype=self.dtype, device=self.device)
+        fk = self.kinematics.forward(qt.reshape(1, -1))
+        return (fk.ee_pos[0].cpu().numpy().astype(np.float64), fk.ee_rot[0].cpu().numpy().astype(np.float64))

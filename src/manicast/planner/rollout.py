@@ -1,0 +1,189 @@
+"""Arm rollout: integrate sampled joint accelerations under the limits, then score the plans.
+
+STORM's split: the controller (:mod:`manicast.planner.mppi`) only sees ``rollout(state, actions)
+-> costs``; this module owns the dynamics and the cost terms. The dynamics are a triple
+integrator of the joint state ``(q, qd, qdd)`` with the acceleration as the action:
+
+* plans (K x H at once): accelerations clamped to the limits, velocities integrated by a
+  cumulative sum and clamped to the velocity limits (a clamp is 1-Lipschitz, so the implied
+  accelerations stay within their limits too), positions integrated from the clamped velocities
+  and clamped to the position limits; the accelerations actually applied are returned so the
+  controller's mean stays feasible. The joint-bound cost keeps plans off the position limits.
+* the command (one step, :func:`limited_step`): exact, also braking-aware, so the state a command
+  leads to always lies within every limit and can still stop before a position limit.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from manicast.planner.costs.base import CostTerm, RolloutBatch, TaskCost
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Joint limits ``(D,)`` as tensors on the planner's device (radians, seconds)."""
+
+    q_min: torch.Tensor
+    q_max: torch.Tensor
+    v_max: torch.Tensor
+    a_max: torch.Tensor
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """The measured joint state the plans start from: each ``(D,)`` on the planner's device."""
+
+    q: torch.Tensor
+    qd: torch.Tensor
+    qdd: torch.Tensor
+
+
+def limited_step(
+    q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, dt: float, limits: Limits
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One exact semi-implicit Euler step that respects every limit.
+
+    The next velocity is the commanded one, clamped to (in this order) what still lets the joint
+    stop before its position limits at full deceleration, the velocity limits, and what the
+    acceleration limits can reach from ``qd`` in ``dt``. Then ``q' = q + qd' dt``.
+
+    Whenever the start state itself is stoppable (as every state this function produces is),
+    the result is consistent (``qd' = qd + qdd' dt``, ``q' = q + qd' dt``) and within all limits.
+    From a state that cannot stop in time, every returned field is still within its limits (the
+    position is clamped onto the limit), at the price of that consistency.
+
+    Args:
+        q: ``(..., D)`` positions, radians.
+        qd: ``(..., D)`` velocities, rad/s.
+        qdd: ``(..., D)`` commanded accelerations, rad/s^2.
+        dt: step, seconds.
+        limits: the joint limits.
+
+    Returns:
+        ``(q', qd', qdd')``: next position and velocity, and the acceleration applied.
+    """
+    a_max = limits.a_max
+    room_up = torch.clamp(limits.q_max - q, min=0.0)
+    room_down = torch.clamp(q - limits.q_min, min=0.0)
+    # Largest v with q + v dt + v^2 / (2 a) <= q_max: still stoppable after this step.
+    brake_up = a_max * (torch.sqrt(dt * dt + 2.0 * room_up / a_max) - dt)
+    brake_down = a_max * (torch.sqrt(dt * dt + 2.0 * room_down / a_max) - dt)
+    v_high = torch.minimum(brake_up, limits.v_max)
+    v_low = torch.maximum(-brake_down, -limits.v_max)
+    v = qd + torch.clamp(qdd, -a_max, a_max) * dt
+    v = torch.minimum(torch.maximum(v, v_low), v_high)
+    reach = a_max * dt
+    v = torch.minimum(torch.maximum(v, qd - reach), qd + reach)
+    v = torch.minimum(torch.maximum(v, -limits.v_max), limits.v_max)
+    a = torch.clamp((v - qd) / dt, -a_max, a_max)
+    q_next = torch.minimum(torch.maximum(q + v * dt, limits.q_min), limits.q_max)
+    return q_next, v, a
+
+
+class ArmRollout:
+    """Integrates plans, runs the robot's kinematics and sums the weighted cost terms.
+
+    Args:
+        kinematics: the robot (:class:`manicast.robot.kinematics.FrankaKinematics` or anything
+            with ``forward(q (N, D))`` returning ``ee_pos (N, 3)``, ``ee_rot (N, 3, 3)`` and
+            ``spheres (N, S, 3)`` fields, and ``sphere_radii (S,)``).
+        limits: joint limits on the planner's device.
+        durations: ``(H,)`` step durations, seconds.
+        costs: the cost terms (disabled ones are skipped).
+        task_costs: task terms, summed and weighted by ``task_weight``.
+        task_weight: alpha_t of eq. (7).
+    """
+
+    def __init__(
+        self,
+        kinematics: Any,
+        limits: Limits,
+        durations: torch.Tensor,
+        costs: Sequence[CostTerm],
+        task_costs: Sequence[TaskCost] = (),
+        task_weight: float = 1.0,
+    ):
+        self.kinematics = kinematics
+        self.limits = limits
+        self.durations = durations
+        self.times = torch.cumsum(durations, dim=0)
+        self.costs = [c for c in costs if c.enabled]
+        self.task_costs = list(task_costs) if task_weight != 0.0 else []
+        self.task_weight = float(task_weight)
+        self.sphere_radii = kinematics.sphere_radii
+        # Scene of the current control step, set by the MPC before each optimisation.
+        self.human: Any = None
+        self.goal: Any = None
+        self.forecast: Any = None
+        self.last_breakdown: dict[str, float] = {}
+
+    def set_scene(self, human: Any = None, goal: Any = None, forecast: Any = None) -> None:
+        """What the next rollouts are scored against (human occupancy, goal, raw forecast)."""
+        self.human, self.goal, self.forecast = human, goal, forecast
+
+    def integrate(
+        self, state: ArmState, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Joint states of K plans ``(K, H, D)`` each: positions, velocities, applied accels.
+
+        Args:
+            state: the start state.
+            actions: ``(K, H, D)`` commanded accelerations, rad/s^2.
+        """
+        lim = self.limits
+        dt = self.durations.view(1, -1, 1)
+        acc = torch.maximum(torch.minimum(actions, lim.a_max), -lim.a_max)
+        qd = state.qd + torch.cumsum(acc * dt, dim=1)
+        qd = torch.maximum(torch.minimum(qd, lim.v_max), -lim.v_max)
+        q = state.q + torch.cumsum(qd * dt, dim=1)
+        q = torch.maximum(torch.minimum(q, lim.q_max), lim.q_min)
+        previous = torch.cat([state.qd.expand(qd.shape[0], 1, -1), qd[:, :-1]], dim=1)
+        applied = (qd - previous) / dt
+        return q, qd, applied
+
+    def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:
+        """Integrate and run the kinematics: the :class:`RolloutBatch` of ``actions (K, H, D)``."""
+        q, qd, qdd = self.integrate(state, actions)
+        fk = self.kinematics.forward(q)  # (K, H, ...) views of the robot's batch-last storage
+        return RolloutBatch(
+            q=q,
+            qd=qd,
+            qdd=qdd,
+            durations=self.durations,
+            times=self.times,
+            # Costs read the pose many times: one contiguous copy beats strided reads.
+            ee_position=fk.ee_pos.contiguous(),
+            ee_rotation=fk.ee_rot.contiguous(),
+            spheres=fk.spheres,
+            sphere_radii=self.sphere_radii,
+            human=self.human,
+            goal=self.goal,
+        )
+
+    def evaluate(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Total per-step cost ``(K, H)`` and each active term's weighted share ``(K, H)``."""
+        terms: dict[str, torch.Tensor] = {}
+        for term in self.costs:
+            if term.active(batch):
+                terms[term.name] = term(batch)
+        if self.task_costs:
+            task = sum(c(batch, self.forecast) for c in self.task_costs)
+            terms["task"] = self.task_weight * task
+        if not terms:
+            return torch.zeros(batch.q.shape[:2], dtype=batch.q.dtype, device=batch.q.device), terms
+        total = torch.stack(list(terms.values())).sum(dim=0) if len(terms) > 1 else next(iter(terms.values()))
+        return total, terms
+
+    def __call__(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The controller's rollout: per-step costs ``(K, H)`` and the applied accelerations."""
+        batch = self.batch(state, actions)
+        total, _ = self.evaluate(batch)
+        return total, batch.qdd
