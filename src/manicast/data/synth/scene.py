@@ -21,8 +21,8 @@ Geometry (metres)::
 * **Pot** at :data:`POT_CENTER` (its base on the table), radius :data:`POT_RADIUS`: its near rim lies at
   x = 0.48 m, so a wrist over the pot has x >= :data:`NEAR_POT_X` = 0.4 m, the paper's threshold for
   "near the pot" (Fig. 4).
-* **Stirring**: the stirrer's right wrist circles :data:`STIR_CENTER` (about 0.45 m in front of their
-  shoulder, 0.3 m above the pot base); when the other person reaches in, the stirrer pulls back towards
+* **Stirring**: the stirrer's dominant wrist circles :data:`STIR_CENTER` (about 0.45 m in front of
+  their shoulder, 0.3 m above the pot base); when the other person reaches in, the stirrer pulls back towards
   :data:`STIR_REST` (the robot's ``s_rest`` of eq. 8 plays the same role).
 * **Handover zone**: handover locations are drawn from the box :data:`HANDOVER_ZONE`, which lies 0.35-0.7 m
   (horizontally) from the partner's shoulder and from the robot base.
