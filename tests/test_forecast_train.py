@@ -82,8 +82,11 @@ def test_recipes_carry_the_paper_hyper_parameters():
 
 def test_recipe_config_quick_profile_and_overrides():
     quick = recipe_config("base", quick=True)
-    assert quick.quick and quick.epochs < 50
-    assert quick.milestones == scale_milestones(PAPER_MILESTONES, quick.epochs)
+    assert quick.quick and (quick.epochs, quick.milestones, quick.lr, quick.stride) == (4, (2, 3), 1e-2, 2)
+    assert recipe_config("base", quick=True, epochs=8).milestones == (4, 6)  # the quick schedule, stretched
+    assert recipe_config("manicast", quick=True).lr == 1e-3
+    assert recipe_config("manicast", quick=True, lr=1e-4).lr == 1e-4
+    assert recipe_config("scratch", epochs=5).milestones == scale_milestones(PAPER_MILESTONES, 5)
     cfg = recipe_config("manicast-w", epochs=7, wrist_weight=3.0, seed=None)
     assert (cfg.epochs, cfg.milestones, cfg.wrist_weight, cfg.seed) == (7, (), 3.0, 0)
     assert recipe_config("base", epochs=100).milestones == (30, 50, 70, 80)
@@ -319,3 +322,54 @@ def test_train_config_serialises_to_json():
     json.dumps(data)
     again = TrainConfig(**{**data, "milestones": tuple(data["milestones"]), "tasks": tuple(data["tasks"])})
     assert again == cfg
+
+
+# ----------------------------------------------------------------------------------------------
+# Command line, on the project's generated CoMaD-format data
+
+
+@pytest.fixture(scope="module")
+def generated_comad(tmp_path_factory):
+    """The quick generated dataset, cut to one train and one val episode of stirring and handover."""
+    from manicast.data.comad import write_comad_directory
+    from manicast.data.io import read_episodes
+    from manicast.data.synth.generate import generate_dataset
+
+    full = tmp_path_factory.mktemp("comad_full")
+    generate_dataset(full, quick=True)
+    keep, seen = [], set()
+    for ep in read_episodes(full):
+        key = (ep.task, ep.metadata.get("split"))
+        if ep.task in ("reactive_stirring", "handover") and key[1] in ("train", "val") and key not in seen:
+            seen.add(key)
+            keep.append(ep)
+    assert len(keep) == 4
+    out = tmp_path_factory.mktemp("comad")
+    write_comad_directory(keep, out)
+    return out
+
+
+def test_cli_trains_and_fine_tunes_on_generated_data(generated_comad, tmp_path, monkeypatch, capsys):
+    from manicast.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    quick = ["--epochs", "1", "--steps-per-epoch", "1", "--batch-size", "32", "--no-progress"]
+    assert main(["train", "scratch", "--data", str(generated_comad), "--tasks", "handover", *quick]) == 0
+    (run,) = (tmp_path / "runs" / "train-scratch").iterdir()  # the default run directory
+    meta = read_metadata(run / "best.pt")
+    assert meta.recipe == "scratch" and meta.tasks == ("handover",) and meta.data_path == str(generated_comad)
+    assert "checkpoint:" in capsys.readouterr().out
+    # Cost-defined stirring transitions (the generated scene's pot), wrist-weighted fine-tuning.
+    args = ["--data", str(generated_comad), "--init", str(run / "best.pt"), "--tasks", "stirring"]
+    out = tmp_path / "mw"
+    assert main(["train", "manicast-w", *args, "--transitions", "cost", "--out", str(out), *quick]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["train_config"]["transitions"] == "cost" and config["train_config"]["wrist_weight"] == 5.0
+    assert 0 < config["data"]["train_transition_windows"] < config["data"]["train_windows"]
+    # A checkpoint that does not fit the run is refused with one clear line.
+    assert (
+        main(["train", "finetuned", *args, "--heading", "canonical", "--out", str(tmp_path / "x"), *quick])
+        == 1
+    )
+    err = capsys.readouterr().err
+    assert "best.pt: heading: checkpoint does not fit: expected 'canonical', found 'none'" in err

@@ -272,16 +272,21 @@ RECIPES: dict[str, TrainConfig] = {
     ),
 }
 
-#: The quick profile: a few epochs for tests and the quick reproduction. Pre-training (base, scratch)
-#: keeps the paper's schedule shape, scaled to its epochs; fine-tuning keeps its constant rate. The
-#: corpus is windowed at stride 2 (neighbouring 25 Hz windows are nearly the same example).
+#: The quick profile (tests, smoke runs, the quick reproduction): about a tenth of the paper's epochs.
+#: Pre-training (base, scratch) keeps the schedule's shape with half the epochs at 1e-2, a quarter at
+#: 1e-3 and a quarter at 1e-4 (the paper spends 30 % at 1e-2; scaling its milestones to 4 epochs would
+#: leave one). Fine-tuning runs at 1e-3, ten times the paper's 1e-4, because it gets a tenth of the
+#: epochs: at 1e-4, 4 epochs leave the fine-tuned models far from converged (measured on the generated
+#: data: validation still falling by ~12 mm per epoch). The corpus is windowed at stride 2 (neighbouring
+#: 25 Hz windows are nearly the same example).
+_QUICK_FINETUNE: dict[str, Any] = {"epochs": 5, "lr": 1e-3}
 QUICK: dict[str, dict[str, Any]] = {
-    "base": {"epochs": 6, "stride": 2},
-    "scratch": {"epochs": 6},
-    "finetuned": {"epochs": 4},
-    "manicast": {"epochs": 4},
-    "manicast-t": {"epochs": 4},
-    "manicast-w": {"epochs": 4},
+    "base": {"epochs": 4, "milestones": (2, 3), "stride": 2},
+    "scratch": {"epochs": 4, "milestones": (2, 3)},
+    "finetuned": dict(_QUICK_FINETUNE),
+    "manicast": dict(_QUICK_FINETUNE),
+    "manicast-t": dict(_QUICK_FINETUNE),
+    "manicast-w": dict(_QUICK_FINETUNE),
 }
 
 
@@ -304,8 +309,8 @@ def scale_milestones(
 def recipe_config(recipe: str, quick: bool = False, **overrides: Any) -> TrainConfig:
     """The resolved config of a recipe: paper defaults, then the quick profile, then ``overrides``.
 
-    Changing ``epochs`` of a scheduled recipe without giving ``milestones`` scales the paper's milestones
-    to the new length (:func:`scale_milestones`).
+    Changing ``epochs`` without giving ``milestones`` scales the active schedule (the quick profile's,
+    else the paper's) to the new length (:func:`scale_milestones`).
 
     Args:
         recipe: one of :data:`RECIPE_NAMES`.
@@ -315,14 +320,18 @@ def recipe_config(recipe: str, quick: bool = False, **overrides: Any) -> TrainCo
     if recipe not in RECIPES:
         raise ValueError(f"recipe: expected one of {RECIPE_NAMES}, found {recipe!r}")
     base = RECIPES[recipe]
-    changes: dict[str, Any] = dict(QUICK[recipe]) if quick else {}
-    changes.update({k: v for k, v in overrides.items() if v is not None})
+    profile: dict[str, Any] = dict(QUICK[recipe]) if quick else {}
+    given = {k: v for k, v in overrides.items() if v is not None}
     names = {f.name for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(changes) - names)
+    unknown = sorted(set(given) - names)
     if unknown:
         raise ValueError(f"TrainConfig: unknown field {unknown[0]!r}")
-    if "epochs" in changes and "milestones" not in changes and base.milestones:
-        changes["milestones"] = scale_milestones(base.milestones, int(changes["epochs"]), base.epochs)
+    changes = {**profile, **given}
+    if "epochs" in given and "milestones" not in given:
+        # Keep the active schedule's shape (the quick profile's, else the paper's) over the new length.
+        reference_epochs = profile.get("epochs", base.epochs) if "milestones" in profile else base.epochs
+        reference = profile.get("milestones", base.milestones)
+        changes["milestones"] = scale_milestones(reference, int(given["epochs"]), reference_epochs)
     if quick:
         changes["quick"] = True
     return dataclasses.replace(base, **changes)
