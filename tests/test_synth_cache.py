@@ -57,3 +57,29 @@ def test_unwritable_directory_still_reads(tmp_path):
         assert not cache_path(path).exists() or os.access(tmp_path, os.W_OK)
     finally:
         os.chmod(tmp_path, 0o755)
+
+
+def test_directory_reads_use_the_cache_and_match_plain_reads(tmp_path):
+    ep = generate_episode("handover", 0, participants(0), 0, quick=True).episode
+    path = write_comad_episode(ep, tmp_path / "handover_0.json", decimals=4)
+    plain = read_comad_directory(tmp_path, cache=False)
+    assert not cache_path(path).exists()
+    first = read_comad_directory(tmp_path)  # cache=True by default: builds the cache
+    assert cache_path(path).exists()
+    second = read_comad_directory(tmp_path)  # reads it back
+    for a, b, c in zip(plain, first, second, strict=True):
+        for name in a.persons:
+            np.testing.assert_array_equal(a.persons[name].positions, b.persons[name].positions)
+            np.testing.assert_array_equal(a.persons[name].positions, c.persons[name].positions)
+            np.testing.assert_array_equal(a.persons[name].missing, c.persons[name].missing)
+
+
+def test_cache_written_with_other_options_is_not_reused(tmp_path):
+    ep = generate_episode("handover", 0, participants(0), 0, quick=True).episode
+    path = write_comad_episode(ep, tmp_path / "handover_0.json", decimals=4)
+    z_up = read_tracks_cached(path, up_axis="z")
+    y_up = read_tracks_cached(path, up_axis="y")
+    name = next(iter(z_up))
+    expected = read_comad_tracks(path, up_axis="y")[name].positions
+    np.testing.assert_array_equal(y_up[name].positions, expected)
+    assert not np.array_equal(z_up[name].positions, y_up[name].positions)

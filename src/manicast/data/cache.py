@@ -16,6 +16,7 @@ import io
 import logging
 import os
 import tempfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,9 +37,11 @@ def cache_path(path: str | Path) -> Path:
     return path.with_name(f".{path.name}.cache")
 
 
-def _stamp(path: Path) -> np.ndarray:
+def _stamp(path: Path, options: dict) -> np.ndarray:
+    """Size, modification time, layout version and a checksum of the reading options."""
     st = path.stat()
-    return np.array([st.st_size, st.st_mtime_ns, CACHE_VERSION], dtype=np.int64)
+    digest = zlib.crc32(repr(sorted(options.items())).encode())
+    return np.array([st.st_size, st.st_mtime_ns, CACHE_VERSION, digest], dtype=np.int64)
 
 
 def _load(cache: Path, stamp: np.ndarray) -> dict[str, PersonTrack] | None:
@@ -80,8 +83,8 @@ def read_tracks_cached(
     Args:
         path: the episode ``.json``.
         read: the reader of the JSON (default :func:`manicast.data.comad.read_comad_tracks`).
-        **options: passed to ``read``; a cache is only used for calls without options, since the
-            cache stores the default reading.
+        **options: passed to ``read`` (e.g. ``up_axis``, ``marker_order``); they are part of the cache's
+            stamp, so a cache written with other options is stale.
 
     Returns:
         Person name -> :class:`~manicast.data.episode.PersonTrack`, identical to ``read(path)``.
@@ -90,14 +93,12 @@ def read_tracks_cached(
         DataError: whatever ``read`` raises for bad input.
     """
     path = Path(path)
-    if options:
-        return read(path, **options)
-    stamp = _stamp(path)
+    stamp = _stamp(path, options)
     cache = cache_path(path)
     if cache.is_file():
         tracks = _load(cache, stamp)
         if tracks is not None:
             return tracks
-    tracks = read(path)
+    tracks = read(path, **options)
     _store(cache, stamp, tracks)
     return tracks

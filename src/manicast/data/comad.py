@@ -632,6 +632,17 @@ def _build_episode(
     )
 
 
+def _read_tracks(
+    path: Path, up_axis: str, marker_order: tuple[str, ...], cache: bool
+) -> dict[str, PersonTrack]:
+    """The persons of one file, through the binary cache when asked."""
+    if not cache:
+        return read_comad_tracks(path, up_axis=up_axis, marker_order=marker_order)
+    from manicast.data.cache import read_tracks_cached  # the cache module imports this one
+
+    return read_tracks_cached(path, up_axis=up_axis, marker_order=marker_order)
+
+
 def read_comad_episode(
     path: str | Path,
     *,
@@ -641,6 +652,7 @@ def read_comad_episode(
     split: str | None = None,
     up_axis: str = "z",
     find_annotations: bool = True,
+    cache: bool = True,
 ) -> Episode:
     """Read one CoMaD episode file with its annotations.
 
@@ -653,6 +665,8 @@ def read_comad_episode(
         split: ``"train"``/``"val"``/``"test"``; None infers it from the directory.
         up_axis: ``"z"`` (default, as the authors used the files) or ``"y"`` (Motive's native frame).
         find_annotations: look for ``mapping.json`` and the transitions/metadata files at all.
+        cache: keep a binary copy of the parsed positions beside the file
+            (:mod:`manicast.data.cache`) and use it while the JSON is unchanged.
 
     Returns:
         An :class:`Episode` of 25 markers ``(F, 25, 3)`` float32 metres, z up, at 120 Hz; ``name`` is
@@ -667,7 +681,7 @@ def read_comad_episode(
     task = task if task is not None else infer_task(path)
     split = split if split is not None else infer_split(path)
     annotations = _load_annotations(_annotation_dirs(path), task) if find_annotations else _Annotations()
-    tracks = read_comad_tracks(path, up_axis=up_axis, marker_order=annotations.marker_order)
+    tracks = _read_tracks(path, up_axis, annotations.marker_order, cache)
     return _build_episode(
         path,
         tracks,
@@ -729,6 +743,7 @@ def read_comad_directory(
     tasks: Sequence[str] | None = None,
     up_axis: str = "z",
     progress: bool = False,
+    cache: bool = True,
 ) -> list[Episode]:
     """Read every episode of a CoMaD directory with its annotations.
 
@@ -743,6 +758,7 @@ def read_comad_directory(
         tasks: tasks to read (default: all found).
         up_axis: ``"z"`` or ``"y"`` (see :func:`read_comad_episode`).
         progress: show a progress bar.
+        cache: use and keep the binary cache beside each file (see :func:`read_comad_episode`).
 
     Returns:
         Episodes ordered by task name, then split (in ``splits`` order), then natural file order.
@@ -815,7 +831,7 @@ def read_comad_directory(
         if (task, dirs) not in cache:
             cache[task, dirs] = _load_annotations(dirs, task)
         annotations = cache[task, dirs]
-        tracks = read_comad_tracks(f, up_axis=up_axis, marker_order=annotations.marker_order)
+        tracks = _read_tracks(f, up_axis, annotations.marker_order, cache)
         episodes.append(
             _build_episode(
                 f,

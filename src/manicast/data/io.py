@@ -119,6 +119,7 @@ def read_episodes(
     up_axis: str | None = None,
     smpl_skeleton: str | Path | None = None,
     progress: bool = False,
+    cache: bool = True,
 ) -> list[Episode]:
     """Read every episode of a supported file or directory.
 
@@ -130,6 +131,8 @@ def read_episodes(
             refuse it.
         smpl_skeleton: the SMPL skeleton file AMASS motion needs (refused by other formats).
         progress: show a progress bar when reading many files.
+        cache: for CoMaD JSON, keep and use a binary cache beside each file (it is re-read whenever
+            the JSON changes; a read-only directory simply gets no cache).
 
     Returns:
         Episodes in the canonical frame (metres, z up), in each reader's deterministic order.
@@ -152,21 +155,25 @@ def read_episodes(
         raise DataError(
             path, "smpl_skeleton", "AMASS motion needs a SMPL skeleton file (--smpl-skeleton)", None
         )
-    episodes = _READERS[fmt](path, up_axis, smpl_skeleton, progress)
+    episodes = _READERS[fmt](path, up_axis, smpl_skeleton, progress, cache)
     logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
     return episodes
 
 
-def _read_comad(path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+def _read_comad(
+    path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool, cache: bool
+) -> list[Episode]:
     from manicast.data.comad import read_comad_directory, read_comad_episode
 
     axis = up_axis or "z"
     if path.is_dir():
-        return read_comad_directory(path, up_axis=axis, progress=progress)
-    return [read_comad_episode(path, up_axis=axis)]
+        return read_comad_directory(path, up_axis=axis, progress=progress, cache=cache)
+    return [read_comad_episode(path, up_axis=axis, cache=cache)]
 
 
-def _read_cmu(path: Path, _up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+def _read_cmu(
+    path: Path, _up_axis: str | None, _skeleton: Path | None, progress: bool, _cache: bool
+) -> list[Episode]:
     from manicast.data.cmu import asf_for_trial, read_cmu_directory, read_cmu_trial
 
     if path.is_dir():
@@ -174,7 +181,9 @@ def _read_cmu(path: Path, _up_axis: str | None, _skeleton: Path | None, progress
     return [read_cmu_trial(asf_for_trial(path), path)]
 
 
-def _read_bvh(path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool) -> list[Episode]:
+def _read_bvh(
+    path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool, _cache: bool
+) -> list[Episode]:
     from manicast.data.bvh import read_bvh
 
     options = {} if up_axis is None else {"up_axis": up_axis}
@@ -182,7 +191,9 @@ def _read_bvh(path: Path, up_axis: str | None, _skeleton: Path | None, progress:
     return [read_bvh(f, **options) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
 
 
-def _read_amass(path: Path, _up_axis: str | None, skeleton: Path | None, progress: bool) -> list[Episode]:
+def _read_amass(
+    path: Path, _up_axis: str | None, skeleton: Path | None, progress: bool, _cache: bool
+) -> list[Episode]:
     from manicast.data.amass import read_amass_directory, read_amass_npz
 
     if path.is_dir():
@@ -191,7 +202,7 @@ def _read_amass(path: Path, _up_axis: str | None, skeleton: Path | None, progres
 
 
 def _read_optitrack(
-    path: Path, up_axis: str | None, _skeleton: Path | None, _progress: bool
+    path: Path, up_axis: str | None, _skeleton: Path | None, _progress: bool, _cache: bool
 ) -> list[Episode]:
     from manicast.data.optitrack import read_optitrack_segments
 
