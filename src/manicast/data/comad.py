@@ -825,12 +825,12 @@ def read_comad_directory(
             raise DataError(
                 splits_path, f.name, f"lists it in {listed_split[task, f.name]!r}, but it is in", split
             )
-    cache: dict[tuple[str | None, tuple[Path, ...]], _Annotations] = {}
+    annotation_sets: dict[tuple[str | None, tuple[Path, ...]], _Annotations] = {}
     episodes = []
     for task, split, f, dirs in tqdm(jobs, desc="reading CoMaD", unit="episode", disable=not progress):
-        if (task, dirs) not in cache:
-            cache[task, dirs] = _load_annotations(dirs, task)
-        annotations = cache[task, dirs]
+        if (task, dirs) not in annotation_sets:
+            annotation_sets[task, dirs] = _load_annotations(dirs, task)
+        annotations = annotation_sets[task, dirs]
         tracks = _read_tracks(f, up_axis, annotations.marker_order, cache)
         episodes.append(
             _build_episode(
