@@ -59,6 +59,8 @@ class ReproduceProfile:
         jobs: parallel closed-loop processes.
         seed: seed of the data, the training and the MPC.
         animation_s: seconds of closed loop animated.
+        epochs: training epochs of every recipe (None: the recipe's, quick or paper); for smoke runs.
+        horizon: MPC horizon steps (30: the paper's).
     """
 
     name: str
@@ -70,6 +72,8 @@ class ReproduceProfile:
     jobs: int
     seed: int = 0
     animation_s: float = 12.0
+    epochs: int | None = None
+    horizon: int = 30
 
     def describe(self) -> str:
         """A sentence for the report."""
@@ -125,7 +129,7 @@ def _train_family(out: Path, profile: ReproduceProfile, progress: bool) -> dict[
 
     checkpoints: dict[str, Path] = {}
     for recipe in FAMILY:
-        config = recipe_config(recipe, quick=profile.quick_train, seed=profile.seed)
+        config = recipe_config(recipe, quick=profile.quick_train, seed=profile.seed, epochs=profile.epochs)
         data = out / "data" / ("corpus" if recipe == "base" else "comad")
         init = checkpoints["base"] if config.from_base else None
         result = train(config, data, out=out / "runs" / recipe, init=init, progress=progress)
@@ -156,7 +160,9 @@ def _plan(
     from manicast.report.tables import planning_csv, planning_markdown
 
     config = PlanEvalConfig(
-        closed_loop=ClosedLoopConfig(num_particles=profile.num_particles, seed=profile.seed),
+        closed_loop=ClosedLoopConfig(
+            num_particles=profile.num_particles, horizon=profile.horizon, seed=profile.seed
+        ),
         segments=profile.segments,
         jobs=profile.jobs,
     )

@@ -138,6 +138,21 @@ def human_robot_distance(
     return d.amin(dim=(1, 2)).numpy()
 
 
+def _start_configuration(
+    arm: KinematicArm, robot: FrankaConfig, position: np.ndarray, tool_axis: np.ndarray | None
+) -> tuple[np.ndarray, float]:
+    """Inverse kinematics of the start from the stirring and the rest pose; position only if needed."""
+    best = (np.asarray(robot.stir_pose, dtype=np.float64), float("inf"))
+    for axis in (tool_axis, None) if tool_axis is not None else (None,):
+        for seed in (robot.stir_pose, robot.rest_pose):
+            q, err = solve_ik(arm.kinematics, position, axis, np.asarray(seed, dtype=np.float64))
+            if err < best[1]:
+                best = (q, err)
+        if best[1] <= 0.01:
+            break
+    return best
+
+
 def _frame_signals(playback: Playback, track: ForecastTrack) -> dict[str, np.ndarray]:
     """Per-frame arrays the offline (released) evaluation reads."""
     parts = [playback.joints[..., 0], playback.waist[:, None, 0]]
@@ -197,11 +212,8 @@ def run_episode(
         base = robot_base if robot_base is not None else task.scene.robot_base
         robot = robot_config(base)
         arm = KinematicArm(robot, clock.mpc_dt)
-        q0, ik_error = solve_ik(
-            arm.kinematics,
-            np.asarray(task.start_position()),
-            task.start_tool_axis(),
-            np.asarray(robot.stir_pose),
+        q0, ik_error = _start_configuration(
+            arm, robot, np.asarray(task.start_position()), task.start_tool_axis()
         )
         if ik_error > 0.01:
             logger.warning("start position %s reached only to %.3f m", task.start_position(), ik_error)

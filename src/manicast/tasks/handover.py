@@ -9,7 +9,7 @@ The task cost of the paper's appendix, eq. (9)::
   located in the data). Meanwhile the task is in mode **reach**, its target following the forecast.
 * A replayed partner does not wait for the robot: in the recording the hand leaves after the
   exchange whether or not a robot has arrived. So after the exchange the task keeps its last grasp
-  pose (mode **finish**) until the end effector arrives within ``arrival_tolerance`` of it or
+  pose (mode **finish**) until the end effector arrives within ``finish_tolerance`` of it or
   ``finish_timeout_s`` passes; the robot completes the reach it planned, which is what the time to
   goal and path length measure. Otherwise (mode **wait**) it waits at ``home_position``.
 * ``GraspPose``: the forecast final wrist (the last forecast step of the wrist that holds the
@@ -68,9 +68,10 @@ class HandoverScene:
         detection_tolerance: radius of the "goal detected" test of the metrics, metres.
         arrival_tolerance: radius of the end effector's arrival at the grasp position, metres
             (the metrics' "reached the handover location").
+        finish_tolerance: distance to the grasp pose at which the completed reach ends, metres.
     """
 
-    home_position: tuple[float, float, float] = (0.62, 0.0, 1.20)
+    home_position: tuple[float, float, float] = (0.62, 0.0, world.TABLE_TOP_Z + 0.35)
     standoff: float = 0.10
     finish_timeout_s: float = 3.0
     min_approach: float = 0.05
@@ -79,6 +80,7 @@ class HandoverScene:
     orientation_weight: float = 2.0
     detection_tolerance: float = 0.10
     arrival_tolerance: float = 0.10
+    finish_tolerance: float = 0.03
 
     def __post_init__(self) -> None:
         name = "HandoverScene"
@@ -86,7 +88,7 @@ class HandoverScene:
             object.__setattr__(self, f, check_point(getattr(self, f), name, f))
         for f in ("standoff", "min_approach", "finish_timeout_s", "position_weight", "orientation_weight"):
             check_positive(getattr(self, f), name, f, allow_zero=True)
-        for f in ("detection_tolerance", "arrival_tolerance"):
+        for f in ("detection_tolerance", "arrival_tolerance", "finish_tolerance"):
             check_positive(getattr(self, f), name, f)
 
     def grasp_position(self, wrist: np.ndarray) -> np.ndarray:
@@ -161,7 +163,7 @@ class HandoverTask(CollaborativeTask):
             and self._finish_until is not None
             and time_s <= self._finish_until
         ):
-            arrived = float(np.linalg.norm(self._target - ee)) < s.arrival_tolerance
+            arrived = float(np.linalg.norm(self._target - ee)) < s.finish_tolerance
             mode = "wait" if arrived else "finish"
         else:
             mode = "wait"

@@ -7,10 +7,10 @@
 * **Handover events** (:func:`handover_events`). For each annotated window: the exchange is where
   the partner's and the replaced person's wrists come closest (or both hands are closest to a
   tracked object when the episode has one); the true handover location is the partner's wrist
-  there. The object counts as *in hand* (eq. 9's ``IsObjectInHand``) from the last moment before
-  the exchange at which that wrist was still (speed below ``still_speed``) at least ``min_carry``
-  away from the location, i.e. once it has been picked up and is being carried; when no such
-  moment exists, from the window's start.
+  there. The object counts as *in hand* (eq. 9's ``IsObjectInHand``) once it has been picked up:
+  from the end of the last still spell, before the exchange, nearly as far from the location as
+  the wrist was ever still (the pick-up; :func:`carry_start`); when there is none, from the
+  window's start.
 * **Table-setting goals** (:func:`table_goals`): the spots where the replaced person's wrists dwelt.
 """
 
@@ -110,12 +110,28 @@ def carry_start(
     exchange_s: float,
     still_speed: float = 0.05,
     min_carry: float = 0.15,
+    pick_fraction: float = 0.8,
 ) -> float:
-    """When the object starts being carried to the exchange (see the module docstring), seconds."""
+    """When the object starts being carried to the exchange, seconds (see the module docstring).
+
+    Still moments are those of the window before the exchange with a smoothed speed below
+    ``still_speed`` and at least ``min_carry`` from the exchange location. The pick-up is the last
+    still moment at least ``pick_fraction`` as far from the location as the farthest one: a
+    hesitation half-way does not count, a pause while reaching for the object does not either. The
+    carry starts at the end of that still spell. Without still moments, the window's start.
+    """
     speed = smoothed_speed(times, wrist)
-    far = np.linalg.norm(wrist - location, axis=1) > min_carry
-    idx = np.flatnonzero((times >= window_start) & (times < exchange_s) & (speed < still_speed) & far)
-    return float(times[idx[-1]]) if idx.size else float(window_start)
+    dist = np.linalg.norm(wrist - location, axis=1)
+    inside = (times >= window_start) & (times < exchange_s)
+    still = inside & (speed < still_speed) & (dist > min_carry)
+    idx = np.flatnonzero(still)
+    if idx.size == 0:
+        return float(window_start)
+    far = idx[dist[idx] >= pick_fraction * dist[idx].max()]
+    j = int(far[-1])
+    while j + 1 < times.size and still[j + 1]:
+        j += 1
+    return float(times[j])
 
 
 def handover_events(

@@ -57,7 +57,8 @@ class StirringScene:
     Attributes:
         pot_center: centre of the pot's base; its vertical axis is what ``epsilon`` is measured to.
         epsilon: wrist-to-pot-axis horizontal distance below which the partner is "in the pot".
-        stir_center: centre of the end effector's stirring circle (horizontal, in the pot).
+        stir_center: centre of the end effector's stirring circle (horizontal, in the pot; heights
+            default relative to the table top of the generated scene).
         stir_radius: radius of the circle.
         stir_period_s: time of one turn, seconds.
         rest_position: where the end effector waits while the partner is in the pot.
@@ -73,10 +74,14 @@ class StirringScene:
 
     pot_center: tuple[float, float, float] = world.POT_CENTER
     epsilon: float = 0.20
-    stir_center: tuple[float, float, float] = (world.POT_CENTER[0], world.POT_CENTER[1], 1.12)
+    stir_center: tuple[float, float, float] = (
+        world.POT_CENTER[0],
+        world.POT_CENTER[1],
+        world.TABLE_TOP_Z + 0.27,
+    )
     stir_radius: float = 0.05
     stir_period_s: float = 2.0
-    rest_position: tuple[float, float, float] = (0.82, 0.28, 1.20)
+    rest_position: tuple[float, float, float] = (0.82, 0.28, world.TABLE_TOP_Z + 0.35)
     robot_base: tuple[float, float, float] = world.ROBOT_BASE
     position_weight: float = 100.0
     orientation_weight: float = 10.0

@@ -63,7 +63,7 @@ class TableSettingScene:
         contact_threshold: distance below which the metrics count a contact, metres (5 cm).
     """
 
-    home_position: tuple[float, float, float] = (0.72, 0.0, 1.15)
+    home_position: tuple[float, float, float] = (0.65, 0.0, world.TABLE_TOP_Z + 0.30)
     goals: tuple[tuple[float, float, float], ...] = ()
     hover: float = 0.08
     min_goal_z: float = world.TABLE_TOP_Z + 0.10
