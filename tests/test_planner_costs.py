@@ -44,6 +44,15 @@ LIMITS = Limits(LIM.q_min, LIM.q_max, LIM.v_max, LIM.a_max)
 READY = torch.tensor(READY_POSE)
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """One torch thread: small batched ops on a shared, loaded CPU are far slower on two."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def batch_of(q: torch.Tensor, qd: torch.Tensor | None = None, human=None, goal=None):
     """A RolloutBatch of joint states ``(K, H, 7)`` with their kinematics."""
     k, h, _ = q.shape

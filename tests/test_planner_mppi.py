@@ -16,6 +16,15 @@ DT = 0.05
 TARGET = torch.tensor([1.0, -0.5])
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """One torch thread: small batched ops on a shared, loaded CPU are far slower on two."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def point_mass_rollout(state, actions):
     """2-D double integrator; cost: distance to TARGET plus a small velocity penalty."""
     p0, v0 = state
@@ -184,7 +193,13 @@ def test_bspline_noise_is_smooth_centred_unit_variance():
     assert basis.shape == (30, 7)
     assert np.allclose(np.linalg.norm(basis, axis=1), 1.0)
     sampler = NoiseSampler(
-        SamplingConfig(random_fraction=0.0), 400, 30, 7, 0, torch.device("cpu"), torch.float32
+        SamplingConfig(random_fraction=0.0, wide_fraction=0.0),
+        400,
+        30,
+        7,
+        0,
+        torch.device("cpu"),
+        torch.float32,
     )
     x = sampler.sample()
     assert x.shape == (400, 30, 7)
@@ -204,3 +219,15 @@ def test_white_noise_share_is_redrawn_each_step():
     assert not torch.equal(a[75:], b[75:])
     sampler.reset()
     assert torch.equal(sampler.sample(), a)
+
+
+def test_wide_particles_are_spread_over_both_kinds():
+    cfg = SamplingConfig(random_fraction=0.5, wide_fraction=0.25, wide_scale=4.0)
+    sampler = NoiseSampler(cfg, 400, 30, 7, 0, torch.device("cpu"), torch.float32)
+    x = sampler.sample()
+    std = x.std(dim=(1, 2))
+    wide = std > 2.0
+    assert int(wide.sum()) == 100
+    assert 0 < int(wide[:200].sum()) < 100  # in the spline and in the white-noise share
+    assert abs(float(x[wide].std()) - 4.0) < 0.4
+    assert abs(float(x[~wide].std()) - 1.0) < 0.1

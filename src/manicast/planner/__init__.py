@@ -1,1 +1,45 @@
-"""Sampling-based MPC (STORM-style MPPI) for a 7-DoF arm around forecast humans."""
+"""Sampling-based MPC (STORM-style MPPI) for a 7-DoF arm around forecast humans.
+
+Public API:
+
+* :class:`ArmMPC` / :class:`ArmMPCConfig`: ``reset()``, ``set_goal(goal)``,
+  ``command(state, forecast=None, goal=None) -> Command`` at 50 Hz.
+* :class:`JointState` (input), :class:`Command` (output), :class:`PoseGoal` (goal).
+* :class:`HumanForecast` (world-frame ``(T_fut, 7, 3)`` forecast + waist), :class:`WorstOccupancy`
+  (the WORST baseline's spheres); the robot's ``HumanCapsules`` are accepted as they are.
+* :class:`MPPI` / :class:`MPPIConfig`: the robot-agnostic controller; :class:`SamplingConfig`,
+  :class:`TimeStepConfig`.
+* :mod:`manicast.planner.costs`: one cost term per module, :class:`~manicast.planner.costs.CostsConfig`,
+  the :class:`~manicast.planner.costs.TaskCost` protocol for task terms.
+"""
+
+from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
+from manicast.planner.costs import CostsConfig, CostTerm, RolloutBatch, TaskCost
+from manicast.planner.goal import PoseGoal
+from manicast.planner.human import HumanForecast, WorstOccupancy
+from manicast.planner.mpc import ArmMPC, ArmMPCConfig, Command, JointState
+from manicast.planner.mppi import MPPI, MPPIStep
+from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
+
+__all__ = [
+    "MPPI",
+    "ArmMPC",
+    "ArmMPCConfig",
+    "ArmRollout",
+    "ArmState",
+    "Command",
+    "CostTerm",
+    "CostsConfig",
+    "HumanForecast",
+    "JointState",
+    "Limits",
+    "MPPIConfig",
+    "MPPIStep",
+    "PoseGoal",
+    "RolloutBatch",
+    "SamplingConfig",
+    "TaskCost",
+    "TimeStepConfig",
+    "WorstOccupancy",
+    "limited_step",
+]

@@ -42,7 +42,7 @@ from manicast.robot.config import READY_POSE
 logger = logging.getLogger(__name__)
 
 #: Start configuration and goal offset of the benchmark reach (joint-space offset from READY).
-GOAL_OFFSET: tuple[float, ...] = (0.5, 0.3, -0.3, 0.4, 0.2, -0.3, 0.4)
+GOAL_OFFSET: tuple[float, ...] = (0.3, -0.4, 0.0, 0.5, -0.3, 0.2, 0.0)
 
 
 @dataclass(frozen=True)

@@ -36,12 +36,18 @@ class SamplingConfig:
         degree: B-spline degree (STORM: 2).
         random_fraction: share of the noisy particles carrying white Gaussian noise redrawn every
             step instead of the fixed quasi-random splines.
+        wide_fraction: share of the noisy particles whose noise is ``wide_scale`` times wider:
+            they explore detours (around a person) that narrow noise cannot see within the
+            horizon, and get no weight when precision matters (near the goal).
+        wide_scale: noise multiplier of the wide particles.
     """
 
     sequence: str = "halton"
     n_knots: int = 7
     degree: int = 2
     random_fraction: float = 0.1
+    wide_fraction: float = 0.25
+    wide_scale: float = 4.0
 
     def __post_init__(self) -> None:
         name = "SamplingConfig"
@@ -61,6 +67,14 @@ class SamplingConfig:
             self.random_fraction,
             "must lie in [0, 1]",
         )
+        _check(
+            0.0 <= self.wide_fraction <= 1.0,
+            name,
+            "wide_fraction",
+            self.wide_fraction,
+            "must lie in [0, 1]",
+        )
+        _check(self.wide_scale >= 1.0, name, "wide_scale", self.wide_scale, "must be >= 1")
 
 
 @dataclass(frozen=True)

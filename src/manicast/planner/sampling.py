@@ -4,10 +4,11 @@ STORM samples its particles' perturbations once, from a low-discrepancy sequence
 few knots per action dimension that a spline turns into a smooth acceleration profile over the
 horizon. Quasi-random knots cover the space of profiles more evenly than pseudo-random draws, and
 splines keep the commanded accelerations smooth. A share of the particles may instead carry
-pseudo-random white noise, redrawn every step, for exploration the fixed knots cannot give.
+pseudo-random white noise, redrawn every step, for exploration the fixed knots cannot give, and
+a share (spread evenly over both kinds) is made ``wide_scale`` times wider, to find detours.
 
-Every sample here is standard-normal per entry (zero mean, unit marginal variance), shaped
-``(K, H, D)``; the controller scales it by its current standard deviation.
+Every sample here is zero-mean, shaped ``(K, H, D)``, with unit marginal variance (the wide ones
+``wide_scale**2``); the controller scales it by its current standard deviation.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ class NoiseSampler:
 
     The first ``round((1 - random_fraction) * K)`` samples are quasi-random B-spline curves,
     drawn once at construction (STORM's fixed samples); the rest are white Gaussian noise from a
-    seeded generator, redrawn each call. Same seed and same call sequence give the same samples.
+    seeded generator, redrawn each call. Every ``1 / wide_fraction``-th sample is scaled by
+    ``wide_scale``. Same seed and same call sequence give the same samples.
     """
 
     def __init__(
@@ -131,6 +133,12 @@ class NoiseSampler:
             # Fixed samples must average to zero: when the costs barely differ the weights are
             # near uniform and any bias of the fixed set would drift the mean every step.
             curves = curves - curves.mean(axis=0, keepdims=True)
+        scale = np.ones(num)
+        n_wide = int(round(config.wide_fraction * num))
+        if n_wide:
+            scale[np.linspace(0, num - 1, n_wide).round().astype(int)] = config.wide_scale
+        self._scale = torch.as_tensor(scale, dtype=dtype, device=device).view(-1, 1, 1)
+        curves = curves * scale[: self.num_spline, None, None]
         self._spline = torch.as_tensor(curves, dtype=dtype, device=device)
         self._generator = torch.Generator(device=device)
         self.reset()
@@ -149,4 +157,4 @@ class NoiseSampler:
             device=self.device,
             dtype=self.dtype,
         )
-        return torch.cat([self._spline, white], dim=0)
+        return torch.cat([self._spline, white * self._scale[self.num_spline :]], dim=0)
