@@ -197,7 +197,6 @@ class MPPI:
                 updated=False,
             )
         weights = torch.softmax(-(total - best_cost) / self.config.beta, dim=0)
-        applied = torch.where(torch.isfinite(applied), applied, particles)
         weighted_mean = torch.einsum("k,khd->hd", weights, applied)
         alpha = self.config.step_size_mean
         mean = (1.0 - alpha) * self.mean_actions + alpha * weighted_mean

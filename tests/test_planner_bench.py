@@ -1,0 +1,41 @@
+"""``manicast bench mpc`` runs end to end on a tiny problem and reports the promised fields."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from manicast.cli import main
+
+pytest.importorskip("pytorch_kinematics")
+pytest.importorskip("pytorch_mppi")
+pytest.importorskip("pybullet_data")
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_bench_mpc_json_has_the_three_timings_and_the_ratios(capsys):
+    args = ["bench", "mpc", "--json", "--particles", "16", "--horizon", "8", "--steps", "3"]
+    assert main([*args, "--warmup", "1", "--converge-seconds", "0.1", "--threads", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    for key in ("mpc_step_ms", "pytorch_kinematics_fk_ms", "pytorch_mppi_step_ms"):
+        assert set(result[key]) >= {"median", "p99"}
+        assert 0.0 < result[key]["median"] <= result[key]["p99"]
+    assert result["ratio_to_pytorch_mppi"] == pytest.approx(
+        result["mpc_step_ms"]["median"] / result["pytorch_mppi_step_ms"]["median"]
+    )
+    assert {"ours", "pytorch_mppi"} <= set(result["converge"])
+    assert "cost_human_collision" in result["profile_ms"]
+
+
+def test_bench_mpc_rejects_bad_sizes(capsys):
+    assert main(["bench", "mpc", "--particles", "0"]) == 1
+    assert "--particles" in capsys.readouterr().err
