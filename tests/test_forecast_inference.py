@@ -104,3 +104,13 @@ def test_train_throughput_does_not_touch_the_model(model):
     train_throughput(model, batch=4, steps=1)
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), k
+
+
+def test_fast_path_of_the_offset_variant():
+    from manicast.forecast.stsgcn import STSGCNConfig
+
+    torch.manual_seed(4)
+    model = STSGCN(STSGCNConfig(predict_offsets=True))
+    x = np.random.default_rng(5).normal(0, 0.3, size=(2, 10, 7, 3)).astype(np.float32)
+    out = FastForecaster(model).forecast(x)
+    assert np.abs(out - ModelForecaster(model).forecast(x)).max() < 1e-5

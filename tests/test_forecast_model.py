@@ -108,3 +108,16 @@ def test_graph_operator_equals_temporal_then_spatial_einsums():
     two_step = torch.einsum("bctj,jts->bcsj", x, g.temporal)
     two_step = torch.einsum("bctj,tjk->bctk", two_step, g.spatial)
     torch.testing.assert_close(g(x), two_step, atol=1e-5, rtol=1e-5)
+
+
+def test_offset_variant_adds_the_last_observed_pose():
+    torch.manual_seed(2)
+    plain = STSGCN().eval()
+    offsets = STSGCN(STSGCNConfig(predict_offsets=True)).eval()
+    offsets.load_state_dict(plain.state_dict())  # same parameters, same count
+    x = torch.randn(3, 10, 7, 3)
+    with torch.no_grad():
+        torch.testing.assert_close(offsets(x) - plain(x), x[:, -1:].expand(3, 25, 7, 3), atol=1e-5, rtol=0)
+    assert count_parameters(offsets) == count_parameters(plain)
+    with pytest.raises(ValueError, match="predict_offsets"):
+        STSGCNConfig(predict_offsets=1)

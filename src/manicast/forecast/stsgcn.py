@@ -8,7 +8,8 @@ in time with four 3x3 convolutions that treat the frames as channels (10 -> 25 -
 PReLU, residuals after the first). About 34k parameters for 7 joints.
 
 Inside, tensors are ``(B, C, T, J)`` (coordinates as channels), as in the original code; the public
-interface is the project's ``(B, T, J, 3)`` in metres.
+interface is the project's ``(B, T, J, 3)`` in metres. ``predict_offsets=True`` (off by default, not in
+the paper) adds the last observed pose to the output.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ class STSGCNConfig:
         tcn_kernel: odd square kernel size of the temporal CNN.
         dropout: dropout of the ST-GCN layers (the release's ``st_gcnn_dropout``).
         tcn_dropout: dropout of the temporal CNN layers (the release's ``tcnn_dropout``).
+        predict_offsets: not in the paper (default off): the network's output is added to the last
+            observed pose, so it learns displacements and starts out as CUR. Same parameters; it
+            trains to a useful forecaster in far fewer steps (see the report of ``eval forecast``).
     """
 
     joints: int = 7
@@ -44,6 +48,7 @@ class STSGCNConfig:
     tcn_kernel: int = 3
     dropout: float = 0.1
     tcn_dropout: float = 0.0
+    predict_offsets: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
@@ -57,6 +62,8 @@ class STSGCNConfig:
             raise ValueError(f"STSGCNConfig.channels must be positive (got {self.channels!r})")
         if self.tcn_kernel % 2 != 1:
             raise ValueError(f"STSGCNConfig.tcn_kernel must be odd (got {self.tcn_kernel!r})")
+        if not isinstance(self.predict_offsets, bool):
+            raise ValueError(f"STSGCNConfig.predict_offsets must be a bool (got {self.predict_offsets!r})")
         for name in ("dropout", "tcn_dropout"):
             value = getattr(self, name)
             if not 0.0 <= value < 1.0:
@@ -199,7 +206,10 @@ class STSGCN(nn.Module):
         x = self.decoder[0](x)
         for layer in self.decoder[1:]:
             x = layer(x) + x
-        return x.permute(0, 1, 3, 2)  # (B, T_fut, C, J) -> (B, T_fut, J, C)
+        future = x.permute(0, 1, 3, 2)  # (B, T_fut, C, J) -> (B, T_fut, J, C)
+        if c.predict_offsets:
+            future = future + history[:, -1:]
+        return future
 
 
 def count_parameters(model: nn.Module) -> int:
