@@ -248,3 +248,33 @@ def test_plan_describes_the_horizon():
     c = mpc.command(JointState(READY, np.zeros(7)), goal=pose_goal(mpc, READY + 0.1))
     assert c.plan.shape == (8, 7) and c.plan_ee.shape == (8, 3) and c.plan_times.shape == (8,)
     assert math.isclose(c.plan_times[-1], float(TimeStepConfig(growing=True).times(8)[-1]), rel_tol=1e-5)
+
+
+def test_retreats_from_a_hand_reaching_for_the_gripper():
+    mpc = small()
+    ee, rotation = mpc.end_effector(READY)
+    goal = PoseGoal(tuple(ee), _matrix_to_quaternion(rotation))  # hold the start pose
+    start = person_at(np.zeros(3)).joints[0]
+    start = start - start[6] + ee + np.array([0.5, 0.0, 0.0])
+    waist = start[0] - np.array([0.0, 0.0, 0.5])
+
+    def pose_at(t: float) -> np.ndarray:
+        """The right wrist (and half-way the elbow) reach the gripper's start in 2 s."""
+        pose, s = start.copy(), min(t / 2.0, 1.0)
+        pose[6, 0] -= 0.5 * s
+        pose[4, 0] -= 0.25 * s
+        return pose
+
+    distance = SphereCapsuleDistance(FRANKA_COARSE_SPHERES, margin=10.0)
+    q, qd = READY.copy(), np.zeros(7)
+    for i in range(125):
+        t = i * 0.02
+        future = np.stack([pose_at(t + (k + 1) / 25) for k in range(25)])  # a perfect forecast
+        c = mpc.command(JointState(q, qd), forecast=HumanForecast(future, waist), goal=goal)
+        assert within_limits(mpc, c)
+        q, qd = c.position, c.velocity
+        now = torch.tensor(pose_at(t + c.dt)[None], dtype=torch.float32)
+        body = HumanCapsules.from_joints(now, torch.tensor(waist, dtype=torch.float32))
+        spheres = mpc.kinematics.forward(torch.tensor(q, dtype=torch.float32).view(1, 1, 7)).spheres
+        assert float(distance.reference(spheres, body)) >= 0.05
+    assert np.linalg.norm(mpc.end_effector(q)[0] - ee) > 0.1  # it made way

@@ -3,7 +3,7 @@
 Usage::
 
     manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
-        [--no-human] [--no-baselines] [--converge-seconds 4] [--threads N] [--seed 0]
+        [--no-human] [--no-baselines] [--converge-seconds 4] [--threads 1] [--seed 0]
 """
 
 from __future__ import annotations
@@ -32,7 +32,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default=4.0,
         help="simulated-time budget of the convergence runs; 0 skips them (default 4)",
     )
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: torch's)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads; 0 keeps torch's default (default 1: on a shared CPU, small "
+        "multi-threaded ops time thread contention, not work)",
+    )
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     p.set_defaults(handler=run)
 

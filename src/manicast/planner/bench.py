@@ -69,7 +69,7 @@ class BenchConfig:
     baselines: bool = True
     converge_seconds: float = 4.0
     seed: int = 0
-    threads: int = 0
+    threads: int = 1
 
 
 def summary(times_s: list[float]) -> dict[str, float]:
