@@ -247,6 +247,8 @@ def test_plan_describes_the_horizon():
     mpc = small(particles=16, horizon=8, growing=True)
     c = mpc.command(JointState(READY, np.zeros(7)), goal=pose_goal(mpc, READY + 0.1))
     assert c.plan.shape == (8, 7) and c.plan_ee.shape == (8, 3) and c.plan_times.shape == (8,)
+    assert {"stop", "goal_pose", "joint_bounds"} <= set(c.cost_terms)
+    assert sum(c.cost_terms.values()) == pytest.approx(c.cost, rel=1e-4)
     assert math.isclose(c.plan_times[-1], float(TimeStepConfig(growing=True).times(8)[-1]), rel_tol=1e-5)
 
 

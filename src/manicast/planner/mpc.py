@@ -48,7 +48,7 @@ from manicast.robot.spheres import SPHERE_MODELS
 logger = logging.getLogger(__name__)
 
 #: Farthest the TCP gets from the shoulder (joint 2 axis) of a Franka arm, metres, rounded up.
-FRANKA_REACH: float = 0.95
+FRANKA_REACH: float = 0.96
 #: Height of the shoulder above the base, metres (the first DH ``d``).
 SHOULDER_HEIGHT: float = 0.333
 
@@ -118,6 +118,8 @@ class Command:
         dt: the control period, seconds.
         status: ``"ok"``, or ``"stop: <reason>"`` for a hold-and-stop command.
         cost: discounted cost of the best sampled plan (nan when stopped).
+        cost_terms: that cost split by term (``"stop"``, ``"human_collision"``, ``"task"``, ...);
+            empty when stopped.
         plan: ``(H, D)`` joint positions of the planned (mean) sequence, radians.
         plan_ee: ``(H, 3)`` its end-effector positions, world frame, metres.
         plan_times: ``(H,)`` time of each plan state from now, seconds.
@@ -129,6 +131,7 @@ class Command:
     dt: float
     status: str
     cost: float
+    cost_terms: dict[str, float]
     plan: np.ndarray
     plan_ee: np.ndarray
     plan_times: np.ndarray
@@ -334,7 +337,12 @@ class ArmMPC:
         if not step.updated:
             return self._stop(arm, "stop: every sampled plan scored non-finite")
         q1, qd1, qdd1 = limited_step(arm.q, arm.qd, step.actions[0], self.dt, self.limits)
-        return self._command(arm, q1, qd1, qdd1, step.actions, "ok", step.best_cost)
+        best = int(torch.argmin(step.costs))
+        discount = self.controller.discount
+        terms = {
+            name: float((value[best] * discount).sum()) for name, value in self.rollout.last_terms.items()
+        }
+        return self._command(arm, q1, qd1, qdd1, step.actions, "ok", step.best_cost, terms)
 
     def _stop(self, arm: ArmState, status: str) -> Command:
         """Hold and stop: brake every joint as hard as the limits allow."""
@@ -342,7 +350,7 @@ class ArmMPC:
         q1, qd1, qdd1 = limited_step(arm.q, arm.qd, brake, self.dt, self.limits)
         hold = torch.zeros(self.controller.horizon, NUM_JOINTS, dtype=self.dtype, device=self.device)
         hold[0] = qdd1
-        return self._command(arm, q1, qd1, qdd1, hold, status, float("nan"))
+        return self._command(arm, q1, qd1, qdd1, hold, status, float("nan"), {})
 
     def _command(
         self,
@@ -353,6 +361,7 @@ class ArmMPC:
         actions: torch.Tensor,
         status: str,
         cost: float,
+        cost_terms: dict[str, float],
     ) -> Command:
         with torch.no_grad():
             plan_q, _, _ = self.rollout.integrate(arm, actions.unsqueeze(0))
@@ -368,6 +377,7 @@ class ArmMPC:
             dt=self.dt,
             status=status,
             cost=cost,
+            cost_terms=cost_terms,
             plan=out(plan_q[0]),
             plan_ee=out(plan_ee),
             plan_times=out(self.rollout.times),

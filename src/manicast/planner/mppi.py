@@ -110,7 +110,8 @@ class MPPI:
             dtype,
         )
         steps = torch.arange(config.horizon, dtype=dtype, device=self.device)
-        self._discount = torch.pow(torch.as_tensor(config.gamma, dtype=dtype), steps.cpu()).to(self.device)
+        #: ``(H,)`` discount of each step's cost, ``gamma ** h``.
+        self.discount = torch.pow(torch.as_tensor(config.gamma, dtype=dtype), steps.cpu()).to(self.device)
         self._zero_seq = torch.zeros(
             config.num_null, config.horizon, self.dof, dtype=dtype, device=self.device
         ).clamp(low, high)
@@ -181,7 +182,7 @@ class MPPI:
             raise ValueError(
                 f"MPPI: rollout returned costs of shape {tuple(costs.shape)}, expected (K, H) = ({k}, {h})"
             )
-        total = (costs * self._discount).sum(dim=1)
+        total = (costs * self.discount).sum(dim=1)
         total = torch.where(torch.isfinite(total), total, torch.full_like(total, float("inf")))
         best = int(torch.argmin(total))
         best_cost = float(total[best])

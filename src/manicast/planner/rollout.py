@@ -123,7 +123,8 @@ class ArmRollout:
         self.human: Any = None
         self.goal: Any = None
         self.forecast: Any = None
-        self.last_breakdown: dict[str, float] = {}
+        #: Each active term's weighted per-step cost ``(K, H)`` in the last call.
+        self.last_terms: dict[str, torch.Tensor] = {}
 
     def set_scene(self, human: Any = None, goal: Any = None, forecast: Any = None) -> None:
         """What the next rollouts are scored against (human occupancy, goal, raw forecast)."""
@@ -185,5 +186,5 @@ class ArmRollout:
     def __call__(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The controller's rollout: per-step costs ``(K, H)`` and the applied accelerations."""
         batch = self.batch(state, actions)
-        total, _ = self.evaluate(batch)
+        total, self.last_terms = self.evaluate(batch)
         return total, batch.qdd
