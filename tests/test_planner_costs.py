@@ -38,7 +38,6 @@ from manicast.robot import (
 )
 
 COARSE = FrankaKinematics(spheres=FRANKA_COARSE_SPHERES)
-FINE = FrankaKinematics(spheres=FRANKA_SPHERES)
 LIM = COARSE.limits
 LIMITS = Limits(LIM.q_min, LIM.q_max, LIM.v_max, LIM.a_max)
 READY = torch.tensor(READY_POSE)
@@ -57,7 +56,7 @@ def batch_of(q: torch.Tensor, qd: torch.Tensor | None = None, human=None, goal=N
     """A RolloutBatch of joint states ``(K, H, 7)`` with their kinematics."""
     k, h, _ = q.shape
     qd = torch.zeros_like(q) if qd is None else qd
-    fk = COARSE.forward(q)
+    fk = COARSE.forward(q, with_manipulability=True, other_spheres=(FRANKA_SPHERES,))
     durations = torch.full((h,), 0.02)
     return RolloutBatch(
         q=q,
@@ -69,6 +68,8 @@ def batch_of(q: torch.Tensor, qd: torch.Tensor | None = None, human=None, goal=N
         ee_rotation=fk.ee_rot.contiguous(),
         spheres=fk.spheres,
         sphere_radii=COARSE.sphere_radii,
+        manipulability=fk.manipulability,
+        other_spheres=fk.other_spheres,
         human=human,
         goal=goal,
     )
@@ -111,24 +112,15 @@ def test_joint_bounds_cost_is_zero_inside_and_grows_outside_the_margin():
 
 
 def test_manipulability_cost_is_high_near_a_singularity():
-    cost = ManipulabilityCost(ManipulabilityCostConfig(weight=1.0), COARSE)
+    cost = ManipulabilityCost(ManipulabilityCostConfig(weight=1.0))
     stretched = torch.zeros(7)  # straight up: a singular arm
     values = cost(batch_of(torch.stack([still(READY, h=2)[0], still(stretched, h=2)[0]])))
     assert float(values[0].max()) == 0.0
     assert float(values[1].min()) == pytest.approx(1.0, abs=1e-3)
 
 
-def test_manipulability_stride_holds_values():
-    q = READY + torch.linspace(0, 1.5, 6).view(1, 6, 1) * torch.tensor([0, 0, 0, 1.0, 0, 0, 0])
-    every = ManipulabilityCost(ManipulabilityCostConfig(weight=1.0, threshold=0.2), COARSE)
-    strided = ManipulabilityCost(ManipulabilityCostConfig(weight=1.0, threshold=0.2, stride=2), COARSE)
-    a, b = every(batch_of(q))[0], strided(batch_of(q))[0]
-    assert torch.allclose(b[0::2], a[0::2])
-    assert torch.allclose(b[1::2], a[0::2])
-
-
 def test_self_collision_cost_sees_a_folded_arm():
-    cost = SelfCollisionCost(SelfCollisionCostConfig(weight=1.0), FINE)
+    cost = SelfCollisionCost(SelfCollisionCostConfig(weight=1.0), FRANKA_SPHERES)
     folded = torch.tensor([0.0, 0.0, 0.0, -3.0, 0.0, 0.6, 0.0])
     values = cost(batch_of(torch.stack([still(READY, h=3)[0], still(folded, h=3)[0]])))
     assert float(values[0].max()) == 0.0
@@ -228,7 +220,7 @@ def test_costs_config_defaults_are_storms():
         lambda: StopCostConfig(weight=-1.0),
         lambda: StopCostConfig(deceleration=0.0),
         lambda: JointBoundsCostConfig(position_margin=1.0),
-        lambda: ManipulabilityCostConfig(stride=0),
+        lambda: ManipulabilityCostConfig(threshold=0.0),
         lambda: SelfCollisionCostConfig(threshold=0.0),
         lambda: HumanCollisionCostConfig(margin=-0.1),
         lambda: GoalPoseCostConfig(position_weight=-1.0),
@@ -239,3 +231,17 @@ def test_costs_config_defaults_are_storms():
 def test_bad_cost_configs_are_rejected(make):
     with pytest.raises(ValueError, match="Config"):
         make()
+
+
+def test_the_kinematics_sweep_computes_only_what_active_terms_need():
+    state = ArmState(READY, torch.zeros(7), torch.zeros(7))
+    lean = rollout_with([JointVelocityCost(JointVelocityCostConfig())]).batch(state, torch.zeros(2, 5, 7))
+    assert lean.manipulability is None and lean.other_spheres == {}
+    full = rollout_with(
+        [
+            ManipulabilityCost(ManipulabilityCostConfig()),
+            SelfCollisionCost(SelfCollisionCostConfig(), FRANKA_SPHERES),
+        ]
+    ).batch(state, torch.zeros(2, 5, 7))
+    assert full.manipulability.shape == (2, 5)
+    assert full.other_spheres["fine"].shape == (2, 5, FRANKA_SPHERES.num_spheres, 3)

@@ -344,7 +344,8 @@ def converge_both(
 def profile_step(
     mpc: ArmMPC, q0: np.ndarray, person: HumanForecast | None, goal: PoseGoal, repeats: int = 10
 ) -> dict[str, float]:
-    """Median time of each part of one step (sampling, integration + FK, each cost, update)."""
+    """Median time of each part of one step (sampling, integration + the one kinematics sweep
+    (FK, manipulability, both sphere models), each cost term, and the whole command)."""
     arm = mpc._state(JointState(q0, np.zeros(7)))
     mpc.command(JointState(q0, np.zeros(7)), forecast=person, goal=goal)
     rollout = mpc.rollout
@@ -358,7 +359,7 @@ def profile_step(
 
     for _ in range(repeats):
         actions = timed("sample", mpc.controller.sample)
-        batch = timed("integrate_and_fk", lambda a=actions: rollout.batch(arm, a))
+        batch = timed("integrate_and_kinematics", lambda a=actions: rollout.batch(arm, a))
         for term in rollout.costs:
             if term.active(batch):
                 timed(f"cost_{term.name}", lambda t=term, b=batch: t(b))

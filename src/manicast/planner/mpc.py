@@ -200,17 +200,11 @@ class ArmMPC:
 
     def _build_costs(self, costs: CostsConfig) -> list[CostTerm]:
         lim = self.limits
-        snug = FrankaKinematics(
-            self.config.robot,
-            spheres=SPHERE_MODELS[self.config.self_spheres],
-            device=self.device,
-            dtype=self.dtype,
-        )
         return [
             StopCost(costs.stop),
             JointBoundsCost(costs.joint_bounds, lim.q_min, lim.q_max, lim.v_max),
-            ManipulabilityCost(costs.manipulability, self.kinematics),
-            SelfCollisionCost(costs.self_collision, snug),
+            ManipulabilityCost(costs.manipulability),
+            SelfCollisionCost(costs.self_collision, SPHERE_MODELS[self.config.self_spheres]),
             HumanCollisionCost(costs.human_collision, self.kinematics.sphere_model),
             GoalPoseCost(costs.goal_pose),
             JointVelocityCost(costs.joint_velocity),

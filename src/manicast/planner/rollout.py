@@ -93,8 +93,8 @@ class ArmRollout:
 
     Args:
         kinematics: the robot (:class:`manicast.robot.kinematics.FrankaKinematics` or anything
-            with ``forward(q (N, D))`` returning ``ee_pos (N, 3)``, ``ee_rot (N, 3, 3)`` and
-            ``spheres (N, S, 3)`` fields, and ``sphere_radii (S,)``).
+            with the same ``forward(q (K, H, D), with_manipulability, other_spheres)`` and
+            ``sphere_radii (S,)``).
         limits: joint limits on the planner's device.
         durations: ``(H,)`` step durations, seconds.
         costs: the cost terms (disabled ones are skipped).
@@ -150,10 +150,18 @@ class ArmRollout:
         applied = (qd - previous) / dt
         return q, qd, applied
 
+    def _requests(self) -> tuple[bool, tuple[Any, ...]]:
+        """What the active terms need from the kinematics: manipulability, more sphere models."""
+        manipulability = any("manipulability" in t.requires for t in self.costs)
+        models = {t.sphere_model.name: t.sphere_model for t in self.costs if "other_spheres" in t.requires}
+        return manipulability, tuple(models.values())
+
     def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:
         """Integrate and run the kinematics: the :class:`RolloutBatch` of ``actions (K, H, D)``."""
         q, qd, qdd = self.integrate(state, actions)
-        fk = self.kinematics.forward(q)  # (K, H, ...) views of the robot's batch-last storage
+        manipulability, models = self._requests()
+        # One sweep over the joints; (K, H, ...) views of the robot's batch-last storage.
+        fk = self.kinematics.forward(q, with_manipulability=manipulability, other_spheres=models)
         return RolloutBatch(
             q=q,
             qd=qd,
@@ -165,6 +173,8 @@ class ArmRollout:
             ee_rotation=fk.ee_rot.contiguous(),
             spheres=fk.spheres,
             sphere_radii=self.sphere_radii,
+            manipulability=fk.manipulability,
+            other_spheres=fk.other_spheres,
             human=self.human,
             goal=self.goal,
         )

@@ -2,15 +2,15 @@
 
 A cost term is a small class built from its own frozen config (``weight`` first; a weight of 0
 disables the term, and the rollout then skips it). Called on a :class:`RolloutBatch` it returns
-the weighted per-step cost ``(K, H)``. Terms declare in ``requires`` which scene quantities they
-read (``"spheres"``, ``"human"``, ``"goal"``). Terms that need more of the robot (a Jacobian,
-a finer sphere model) hold the kinematics and compute it from the joint states.
+the weighted per-step cost ``(K, H)``. Terms declare in ``requires`` what they read beyond the
+joint states and the end-effector pose (``"spheres"``, ``"manipulability"``, ``"other_spheres"``,
+``"human"``, ``"goal"``), so the rollout's single kinematics sweep computes only what is needed.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import torch
@@ -28,9 +28,13 @@ class RolloutBatch:
         times: ``(H,)`` time of each state from now, seconds.
         ee_position: ``(K, H, 3)`` end-effector position, world frame, metres.
         ee_rotation: ``(K, H, 3, 3)`` end-effector orientation (columns: its axes in world).
-        spheres: ``(K, H, S, 3)`` robot collision-sphere centres, world frame, metres (when
-            some term requires ``"spheres"``).
+        spheres: ``(K, H, S, 3)`` robot collision-sphere centres (the rollout's sphere model),
+            world frame, metres.
         sphere_radii: ``(S,)`` their radii, metres.
+        manipulability: ``(K, H)`` Yoshikawa manipulability of the TCP, or None unless a term
+            requires ``"manipulability"``.
+        other_spheres: centres ``(K, H, S', 3)`` of further sphere models, by model name (those
+            of the terms that require ``"other_spheres"``).
         human: the human occupancy over the horizon (:class:`~manicast.planner.human.HumanHorizon`)
             or None when no human is known.
         goal: the end-effector goal (:class:`~manicast.planner.goal.PoseGoalTensors`) or None.
@@ -45,6 +49,8 @@ class RolloutBatch:
     ee_rotation: torch.Tensor
     spheres: torch.Tensor | None = None
     sphere_radii: torch.Tensor | None = None
+    manipulability: torch.Tensor | None = None
+    other_spheres: dict[str, torch.Tensor] = field(default_factory=dict)
     human: Any = None
     goal: Any = None
 
@@ -65,7 +71,8 @@ class CostTerm(ABC):
     Attributes:
         name: short name used in cost breakdowns.
         requires: quantities of :class:`RolloutBatch` beyond the joint states and end-effector
-            pose that this term reads: any of ``"spheres"``, ``"human"``, ``"goal"``.
+            pose that this term reads: any of ``"spheres"``, ``"manipulability"``,
+            ``"other_spheres"`` (then the term has a ``sphere_model``), ``"human"``, ``"goal"``.
     """
 
     name: ClassVar[str] = "cost"
