@@ -344,8 +344,11 @@ def converge_both(
 def profile_step(
     mpc: ArmMPC, q0: np.ndarray, person: HumanForecast | None, goal: PoseGoal, repeats: int = 10
 ) -> dict[str, float]:
-    """Median time of each part of one step (sampling, integration + the one kinematics sweep
-    (FK, manipulability, both sphere models), each cost term, and the whole command)."""
+    """Median time of each part of one step, milliseconds.
+
+    Parts: sampling, integration with the one kinematics sweep (FK, manipulability, both sphere
+    models), each cost term, and the whole command.
+    """
     arm = mpc._state(JointState(q0, np.zeros(7)))
     mpc.command(JointState(q0, np.zeros(7)), forecast=person, goal=goal)
     rollout = mpc.rollout
