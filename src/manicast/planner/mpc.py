@@ -11,6 +11,18 @@ within the joint limits. Bad input is handled in one of two documented ways:
   (e.g. a tracking dropout) or a step where every sampled plan scored non-finite.
 
 A command never holds NaN.
+
+Example (a kinematic closed loop)::
+
+    mpc = ArmMPC()                                   # paper defaults, GPU if present
+    q, qd = np.asarray(READY_POSE), np.zeros(7)
+    for step in range(steps):                        # 50 Hz
+        forecast = HumanForecast(joints_world, waist_world)   # (25, 7, 3) and (3,), metres
+        c = mpc.command(JointState(q, qd), forecast=forecast, goal=PoseGoal((x, y, z), quat))
+        q, qd = c.position, c.velocity               # or integrate c.acceleration yourself
+
+The goal stays set until changed (``set_goal``/``goal=``) or :meth:`ArmMPC.reset`; between calls
+the plan is shifted by the number of calls since the last optimisation (1 at a steady 50 Hz).
 """
 
 from __future__ import annotations
