@@ -579,7 +579,7 @@ def _broadcast_object(value: Any, ctx: _Dist) -> Any:
 # Steps
 
 
-def _train_step(
+def train_step(
     model: nn.Module,
     optimizer: torch.optim.Optimizer,
     history: torch.Tensor,
@@ -587,7 +587,19 @@ def _train_step(
     weights: torch.Tensor,
     clip_grad_norm: float | None,
 ) -> torch.Tensor:
-    """One optimizer step on a batch; returns the detached loss in millimetres."""
+    """One optimizer step on a batch (the step :func:`train` and :func:`measure_train_throughput` run).
+
+    Args:
+        model: the forecaster (or its DDP wrapper), in train mode.
+        optimizer: its optimizer.
+        history: ``(B, T_hist, J, 3)`` observed positions in metres.
+        future: ``(B, T_fut, J, 3)`` recorded future positions in metres.
+        weights: ``(J,)`` joint weights.
+        clip_grad_norm: max gradient norm, or None.
+
+    Returns:
+        The detached scalar loss in millimetres.
+    """
     loss = weighted_mpjpe(model(history), future, weights) * 1000.0
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -904,9 +916,7 @@ def _train(
             leave=False,
             disable=not show,
         ):
-            loss = _train_step(
-                net, optimizer, train_hist[idx], train_fut[idx], weights, config.clip_grad_norm
-            )
+            loss = train_step(net, optimizer, train_hist[idx], train_fut[idx], weights, config.clip_grad_norm)
             total += loss.to(torch.float64) * idx.numel()
             count += idx.numel()
         scheduler.step()
@@ -1059,7 +1069,7 @@ def measure_train_throughput(
 
     def run(k: int) -> None:
         idx = batches[k]
-        _train_step(model, optimizer, history[idx], future[idx], weights, None)
+        train_step(model, optimizer, history[idx], future[idx], weights, None)
 
     for k in range(warmup):
         run(k)
