@@ -88,7 +88,7 @@ class ReproduceProfile:
 
 
 PROFILES: dict[str, ReproduceProfile] = {
-    "quick": ReproduceProfile("quick", True, 0.15, True, 128, "events", 2),
+    "quick": ReproduceProfile("quick", True, 0.3, True, 128, "events", 2),
     "full": ReproduceProfile("full", False, 1.0, False, 500, "episode", 2, animation_s=20.0),
 }
 

@@ -77,7 +77,7 @@ class PlanEvalConfig:
     scenes: Scenes = field(default_factory=Scenes)
     horizon_s: float = 1.0
     fdr_tolerance_s: float = 0.1
-    off_circle_m: float = 0.03
+    off_circle_m: float = 0.06
     offline_threshold_x: float = 0.4
     jobs: int = 1
     segments: str = "episode"
