@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
-from manicast.data.synth import scene
 from manicast.data.windows import WindowSet, cost_transition_mask
 from manicast.skeleton import WRIST_INDICES
 
@@ -127,7 +126,12 @@ def task_cmax(task: str, config: TransitionCostConfig) -> Callable[[WindowSet], 
         ValueError: for an unknown task, or stirring without a pot position.
     """
     if task == "reactive_stirring":
-        pot = config.pot_position_m if config.pot_position_m is not None else scene.POT_CENTER
+        if config.pot_position_m is not None:
+            pot = config.pot_position_m
+        else:
+            from manicast.data.synth.scene import POT_CENTER  # the generated scene (imports the generator)
+
+            pot = POT_CENTER
         return lambda w: stirring_cmax(w, pot, config.pot_radius_m, config.pot_softness_m)
     if task == "handover":
         return handover_cmax
