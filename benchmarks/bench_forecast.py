@@ -27,9 +27,9 @@ import time
 import numpy as np
 import torch
 
-from manicast.forecast.bench import train_throughput
 from manicast.forecast.inference import FastForecaster
 from manicast.forecast.stsgcn import STSGCN, SpaceTimeGraphConv
+from manicast.forecast.train import measure_train_throughput
 
 
 class TwoEinsumGraphConv(SpaceTimeGraphConv):
@@ -90,8 +90,8 @@ def main() -> None:
         for name, t in times.items()
     }
     train = {
-        "two-einsum": train_throughput(reference, 256, args.train_steps),
-        "stsgcn": train_throughput(model, 256, args.train_steps),
+        "two-einsum": measure_train_throughput(copy.deepcopy(reference), 256, args.train_steps),
+        "stsgcn": measure_train_throughput(copy.deepcopy(model), 256, args.train_steps),
     }
     result = {"latency_batch1_1thread": latency, "train_windows_per_s": train}
     if args.json:

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from _forecast_data import one_torch_thread  # noqa: F401 (autouse fixture)
-from manicast.forecast.bench import BenchConfig, bench_forecast, train_throughput
+from manicast.forecast.bench import BenchConfig, bench_forecast
 from manicast.forecast.checkpoint import save_checkpoint
 from manicast.forecast.inference import FastForecaster, ModelForecaster, export_onnx
 from manicast.forecast.protocol import Forecaster
@@ -99,9 +99,9 @@ def test_bench_reports_the_documented_fields(model):
     assert result["parameters"] == 34_131
 
 
-def test_train_throughput_does_not_touch_the_model(model):
+def test_bench_forecast_does_not_touch_the_model(model):
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    train_throughput(model, batch=4, steps=1)
+    bench_forecast(BenchConfig(iterations=5, warmup=1, train_batch=4, train_steps=1), model=model)
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), k
 

@@ -6,6 +6,7 @@ interleaved call by call, so load from other processes hits both alike; the rati
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from dataclasses import asdict, dataclass
@@ -16,6 +17,7 @@ import torch
 
 from manicast.forecast.inference import BACKENDS, FastForecaster
 from manicast.forecast.stsgcn import STSGCN, count_parameters
+from manicast.forecast.train import measure_train_throughput
 
 logger = logging.getLogger(__name__)
 
@@ -55,34 +57,6 @@ class BenchConfig:
 def _stats(seconds: list[float]) -> dict[str, float]:
     ms = np.asarray(seconds) * 1000.0
     return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
-
-
-def train_throughput(model: STSGCN, batch: int, steps: int, seed: int = 0) -> float:
-    """Training windows per second: forward, mean per-joint L2 loss, backward, Adam step.
-
-    The model is copied, so the caller's weights are untouched.
-    """
-    import copy
-
-    model = copy.deepcopy(model).train()
-    c = model.config
-    gen = torch.Generator().manual_seed(seed)
-    history = torch.randn(batch, c.history, c.joints, 3, generator=gen) * 0.2
-    future = torch.randn(batch, c.horizon, c.joints, 3, generator=gen) * 0.2
-    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
-
-    def step() -> None:
-        optimizer.zero_grad(set_to_none=True)
-        loss = torch.linalg.vector_norm(model(history) - future, dim=-1).mean()
-        loss.backward()
-        optimizer.step()
-
-    for _ in range(2):
-        step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        step()
-    return batch * steps / (time.perf_counter() - start)
 
 
 def bench_forecast(config: BenchConfig | None = None, model: STSGCN | None = None) -> dict[str, Any]:
@@ -128,7 +102,10 @@ def bench_forecast(config: BenchConfig | None = None, model: STSGCN | None = Non
             t2 = clock()
             eager_s.append(t1 - t0)
             fast_s.append(t2 - t1)
-        throughput = train_throughput(model, config.train_batch, config.train_steps, config.seed)
+        # The trainer's own step (pre-stacked windows, weighted loss, Adam) on a copy of the model.
+        throughput = measure_train_throughput(
+            copy.deepcopy(model), batch_size=config.train_batch, steps=config.train_steps, seed=config.seed
+        )
     finally:
         torch.set_num_threads(threads_before)
     eager_ms, fast_ms = _stats(eager_s), _stats(fast_s)
