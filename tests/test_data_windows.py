@@ -8,6 +8,7 @@ from manicast.data.windows import (
     cost_transition_mask,
     make_window_set,
     make_windows,
+    reaching_person_mask,
     resample_indices,
     split_episodes,
     to_local,
@@ -166,3 +167,14 @@ def test_config_validation():
         WindowConfig(heading="north")
     with pytest.raises(ValueError, match="history"):
         WindowConfig(history=0)
+
+
+def test_reaching_person_mask_keeps_only_the_stirring_reacher():
+    ep = _episode(transitions=[(2.0, 6.0)])
+    ep.persons["B"] = PersonTrack.from_positions(ep.persons["A"].positions + 1.0)
+    ep.task, ep.reaching_person = "reactive_stirring", "B"
+    ws = make_windows(ep)
+    mask = reaching_person_mask(ws, [ep])
+    np.testing.assert_array_equal(mask, ws.person == "B")
+    ep.task = "handover"  # other tasks keep both persons
+    assert reaching_person_mask(ws, [ep]).all()

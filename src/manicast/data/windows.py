@@ -385,6 +385,27 @@ def make_window_set(
     return out
 
 
+def reaching_person_mask(
+    windows: WindowSet, episodes: Sequence[Episode], tasks: Sequence[str] = ("reactive_stirring",)
+) -> np.ndarray:
+    """``(N,)`` bool: windows whose person may be in a transition.
+
+    In reactive stirring only the partner who reaches into the pot makes the annotated transitions
+    (the other person stirs on); the released loader meant to keep only that person's windows
+    (its test for it never matches the file names, so it kept both). Training and evaluation both
+    apply this rule, so the ``T-`` metrics and ``P_T`` describe the same windows. Episodes of other
+    tasks, or without an annotated ``reaching_person``, keep every person.
+    """
+    ok = np.ones(len(windows), dtype=bool)
+    by_name = {ep.name: ep for ep in episodes}
+    for e, name in enumerate(windows.episode_names):
+        ep = by_name.get(name)
+        if ep is None or ep.task not in tasks or ep.reaching_person is None:
+            continue
+        ok[(windows.episode == e) & (windows.person != ep.reaching_person)] = False
+    return ok
+
+
 def cost_transition_mask(
     windows: WindowSet,
     cmax: Callable[[WindowSet], np.ndarray],

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from manicast.data.windows import HEADINGS, WindowConfig, WindowSet, make_window_set
+from manicast.data.windows import HEADINGS, WindowConfig, WindowSet, make_window_set, reaching_person_mask
 from manicast.forecast.metrics import (
     METRIC_LABELS,
     METRICS,
@@ -367,6 +367,8 @@ def load_windows(
     if not episodes:
         raise ValueError(f"{path}: split: no episodes in split {split!r}")
     windows = make_window_set(episodes, WindowConfig(heading=heading, stride=stride))
+    # The same transition windows as training: in stirring, the reaching partner's only.
+    windows.is_transition &= reaching_person_mask(windows, episodes)
     if len(windows) == 0:
         raise ValueError(f"{path}: no complete {WindowConfig().length}-frame window in the selected episodes")
     logger.info(

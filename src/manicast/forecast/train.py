@@ -75,6 +75,7 @@ from manicast.data.windows import (
     WindowConfig,
     WindowSet,
     make_window_set,
+    reaching_person_mask,
     split_episodes,
 )
 from manicast.forecast.checkpoint import (
@@ -420,16 +421,9 @@ def _read(
 
 def _eligible_persons(windows: WindowSet, episodes: Sequence[Episode], reaching_only: bool) -> np.ndarray:
     """``(N,)`` bool: windows whose person may be in a transition (stirring: the reaching person only)."""
-    ok = np.ones(len(windows), dtype=bool)
     if not reaching_only:
-        return ok
-    by_name = {ep.name: ep for ep in episodes}
-    for e, name in enumerate(windows.episode_names):
-        ep = by_name.get(name)
-        if ep is None or ep.task != "reactive_stirring" or ep.reaching_person is None:
-            continue
-        ok[(windows.episode == e) & (windows.person != ep.reaching_person)] = False
-    return ok
+        return np.ones(len(windows), dtype=bool)
+    return reaching_person_mask(windows, episodes)
 
 
 def _fingerprint(*arrays: np.ndarray) -> str:
