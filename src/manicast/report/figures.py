@@ -129,16 +129,27 @@ def handover_paths_figure(
 ) -> Path:
     """End-effector paths of each model from the event's start (top and side views), with the goal.
 
+    A path ends when the task goes back to waiting (the reach is complete), or ``after_s`` after
+    the exchange.
+
     Args:
         recordings: model name -> its run covering the event.
         event: the handover.
         grasp: ``(3,)`` the grasp position of the true handover location, metres.
         path: PNG to write.
-        after_s: how long after the exchange the paths are drawn, seconds.
+        after_s: longest time after the exchange a path is drawn, seconds.
     """
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for name, rec in recordings.items():
-        keep = (rec.times >= event.start_s) & (rec.times <= event.exchange_s + after_s)
+        end = event.exchange_s + after_s
+        if "wait" in rec.modes:
+            waiting = rec.mode_mask("wait") & (rec.times > event.start_s)
+            active = ~rec.mode_mask("wait") & (rec.times >= event.start_s)
+            if active.any():
+                after = waiting & (rec.times > rec.times[np.argmax(active)])
+                if after.any():
+                    end = min(end, float(rec.times[np.argmax(after)]))
+        keep = (rec.times >= event.start_s) & (rec.times <= end)
         ee = rec.ee[keep]
         if ee.size == 0:
             continue

@@ -50,7 +50,8 @@ def sanity_rows(tables: dict[str, PlanningTable]) -> list[str]:
         "step is "
         "near the pot, a restart can be anticipated by at most one forecast step (40 ms); the paper's "
         "1000 ms corresponds to the final-step signal of the offline evaluation "
-        f"(measured offline here: {_fmt(_value(stir, 'restart_time_offline_ms', 'fut'), ' ms')})."
+        f"(measured offline here: {_fmt(_value(stir, 'restart_time_offline_ms', 'fut'), ' ms')}; the "
+        "release's open window cs - 1 < fs < cs leaves out a gain of exactly 1 s)."
     )
     rest = _value(stir, "rest_share_pct", "worst")
     off = _value(stir, "off_circle_share_pct", "worst")
@@ -80,7 +81,7 @@ def manicast_vs_finetuned(tables: dict[str, PlanningTable], forecast: dict[str, 
             vb = _value(table, row.key, "finetuned")
             if row.better is None or va is None or vb is None:
                 verdict = "not comparable"
-            elif va == vb:
+            elif abs(va - vb) <= 1e-6 * max(1.0, abs(va), abs(vb)):
                 verdict = "tie"
             else:
                 better = va > vb if row.better == "higher" else va < vb
@@ -95,7 +96,8 @@ def manicast_vs_finetuned(tables: dict[str, PlanningTable], forecast: dict[str, 
                 if metric in by_model["manicast"]:
                     a = by_model["manicast"][metric]["mean_mm"]
                     b = by_model["finetuned"][metric]["mean_mm"]
-                    verdict = "ManiCast better" if a < b else ("tie" if a == b else "FineTuned better")
+                    tie = abs(a - b) <= 1e-6 * max(1.0, abs(a), abs(b))
+                    verdict = "tie" if tie else ("ManiCast better" if a < b else "FineTuned better")
                     lines.append(
                         f"forecast {group} / {metric}: ManiCast {a:.1f} mm vs FineTuned {b:.1f} mm: {verdict}"
                     )
