@@ -85,6 +85,35 @@ def export_onnx(model: STSGCN) -> bytes:
     return buffer.getvalue()
 
 
+#: A waist-relative upper-body pose (metres, z up, FORECAST_JOINTS order) for the equality check.
+_PROBE_POSE = np.array(
+    [
+        [0.0, -0.10, 0.50],
+        [0.0, 0.10, 0.45],
+        [0.0, -0.30, 0.45],
+        [0.05, 0.15, 0.20],
+        [0.05, -0.35, 0.20],
+        [0.25, 0.15, 0.15],
+        [0.25, -0.35, 0.15],
+    ],
+    dtype=np.float32,
+)
+
+
+def _pose_like_probe(history: int, joints: int, batch: int = 3) -> np.ndarray:
+    """``(batch, history, joints, 3)`` plausible histories: a pose moving at up to ~1 m/s, plus 1 cm noise.
+
+    Random noise of pose scale makes a trained network extrapolate far outside its data, where
+    float32 rounding of outputs several metres large would dominate the check.
+    """
+    rng = np.random.default_rng(0)
+    pose = _PROBE_POSE[:joints] if joints <= len(_PROBE_POSE) else rng.normal(0, 0.3, (joints, 3))
+    velocity = rng.uniform(-1.0, 1.0, (batch, 1, joints, 3)) / 25.0  # metres per 25 Hz frame
+    steps = np.arange(history, dtype=np.float32).reshape(1, history, 1, 1) - (history - 1)
+    noise = rng.normal(0.0, 0.01, (batch, history, joints, 3))
+    return (pose[None, None] + velocity * steps + noise).astype(np.float32)
+
+
 class FastForecaster:
     """The project's inference path: an ONNX Runtime session (or a frozen TorchScript trace).
 
@@ -149,7 +178,7 @@ class FastForecaster:
 
     def _verify(self, eager: STSGCN, atol: float) -> float:
         c = self.config
-        probe = np.random.default_rng(0).normal(0.0, 0.3, size=(3, c.history, c.joints, 3)).astype(np.float32)
+        probe = _pose_like_probe(c.history, c.joints)
         with torch.inference_mode():
             expected = eager(torch.from_numpy(probe)).numpy()
         got = np.concatenate([self._run(probe[:1]), self._run(probe[1:])])
