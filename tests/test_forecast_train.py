@@ -82,8 +82,15 @@ def test_recipes_carry_the_paper_hyper_parameters():
 
 def test_recipe_config_quick_profile_and_overrides():
     quick = recipe_config("base", quick=True)
-    assert quick.quick and (quick.epochs, quick.milestones, quick.lr, quick.stride) == (4, (2, 3), 1e-2, 2)
-    assert recipe_config("base", quick=True, epochs=8).milestones == (4, 6)  # the quick schedule, stretched
+    assert quick.quick and (quick.epochs, quick.milestones, quick.lr, quick.stride) == (
+        20,
+        (6, 10, 14, 16),
+        1e-2,
+        2,
+    )
+    assert quick.milestones == scale_milestones(PAPER_MILESTONES, 20)  # the paper's shape
+    # the quick schedule, stretched to another length
+    assert recipe_config("base", quick=True, epochs=8).milestones == scale_milestones((6, 10, 14, 16), 8, 20)
     assert recipe_config("manicast", quick=True).lr == 1e-3
     assert recipe_config("manicast", quick=True, lr=1e-4).lr == 1e-4
     assert recipe_config("scratch", epochs=5).milestones == scale_milestones(PAPER_MILESTONES, 5)

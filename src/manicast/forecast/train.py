@@ -273,17 +273,19 @@ RECIPES: dict[str, TrainConfig] = {
     ),
 }
 
-#: The quick profile (tests, smoke runs, the quick reproduction): about a tenth of the paper's epochs.
-#: Pre-training (base, scratch) keeps the schedule's shape with half the epochs at 1e-2, a quarter at
-#: 1e-3 and a quarter at 1e-4 (the paper spends 30 % at 1e-2; scaling its milestones to 4 epochs would
-#: leave one). Fine-tuning runs at 1e-3, ten times the paper's 1e-4, because it gets a tenth of the
-#: epochs: at 1e-4, 4 epochs leave the fine-tuned models far from converged (measured on the generated
-#: data: validation still falling by ~12 mm per epoch). The corpus is windowed at stride 2 (neighbouring
-#: 25 Hz windows are nearly the same example).
-_QUICK_FINETUNE: dict[str, Any] = {"epochs": 5, "lr": 1e-3}
+#: The quick profile (smoke runs, the quick reproduction): 20 pre-training epochs with the paper's
+#: schedule shape (milestones 15/25/35/40 of 50 scaled to 6/10/14/16 of 20), 12 fine-tuning epochs at
+#: 1e-3, ten times the paper's 1e-4 because it gets a quarter of the epochs (at 1e-4 short fine-tunes
+#: stay far from converged: validation still fell ~12 mm per epoch on the generated data). The corpus
+#: is windowed at stride 2 (neighbouring 25 Hz windows are nearly the same example). Sized so the
+#: whole family trains in about 6-7 minutes on 2 idle CPU cores (measured: base 20 epochs on the
+#: 0.3 h corpus ~2.5 min; a fine-tune ~45 s); 4-5 pre-training epochs left every model > 2x CUR's
+#: error, 30 base + 15 fine-tuning epochs brought FineTuned from 101 to 57 mm ADE (CUR: 42 mm).
+_QUICK_PRETRAIN: dict[str, Any] = {"epochs": 20, "milestones": (6, 10, 14, 16)}
+_QUICK_FINETUNE: dict[str, Any] = {"epochs": 12, "lr": 1e-3}
 QUICK: dict[str, dict[str, Any]] = {
-    "base": {"epochs": 4, "milestones": (2, 3), "stride": 2},
-    "scratch": {"epochs": 4, "milestones": (2, 3)},
+    "base": {**_QUICK_PRETRAIN, "stride": 2},
+    "scratch": dict(_QUICK_PRETRAIN),
     "finetuned": dict(_QUICK_FINETUNE),
     "manicast": dict(_QUICK_FINETUNE),
     "manicast-t": dict(_QUICK_FINETUNE),
