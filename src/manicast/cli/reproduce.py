@@ -23,7 +23,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="reproduce the paper's tables and figures end to end (data, training, evaluation, report)",
         description=__doc__.split("\n\n")[0],
     )
-    p.add_argument("--quick", action="store_true", help="the quick profile (about 6 minutes on 2 idle CPU cores)")
+    p.add_argument("--quick", action="store_true", help="the quick profile (about 6 min on 2 idle cores)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/reproduce/<time>)")
     p.add_argument(
         "--jobs", type=int, default=None, help="parallel closed-loop processes (profile default 2)"
