@@ -30,6 +30,7 @@ from collections.abc import Callable
 
 import torch
 
+from manicast.planner.bench import reaching_person_joints
 from manicast.robot import (
     FRANKA_COARSE_SPHERES,
     FRANKA_SPHERES,
@@ -53,25 +54,10 @@ def rollouts(kin: FrankaKinematics, k: int, h: int, acc_std: float, seed: int = 
 def human_near(kin: FrankaKinematics, horizon: int) -> HumanCapsules:
     """A person facing the robot whose right hand reaches from 0.45 m to 0.1 m of the gripper."""
     ee = kin.forward(kin.stir_pose[None]).ee_pos[0]
-    # FORECAST_JOINTS order, facing -x (towards the robot), forearms held forward
-    pose = torch.tensor(
-        [
-            [0.0, 0.0, 1.45],
-            [0.0, -0.2, 1.40],
-            [0.0, 0.2, 1.40],
-            [0.0, -0.25, 1.12],
-            [-0.05, 0.25, 1.15],
-            [-0.28, -0.25, 1.12],
-            [-0.40, 0.22, 1.20],
-        ]
-    )
-    pose = pose - pose[6] + ee + torch.tensor([0.45, 0.0, 0.05])
-    reach = torch.linspace(0.0, -0.35, 25).view(25, 1) * torch.tensor([1.0, 0.0, 0.0])
-    forecast = pose.expand(25, 7, 3).clone()
-    forecast[:, 4] += 0.5 * reach  # right elbow follows half-way
-    forecast[:, 6] += reach
+    joints, waist = reaching_person_joints(ee.double().numpy(), 0.45)
+    dtype = kin.stir_pose.dtype
     return HumanCapsules.from_forecast(
-        forecast, pose[0] - torch.tensor([0.0, 0.0, 0.5]), horizon=horizon, dt=0.02
+        torch.as_tensor(joints, dtype=dtype), torch.as_tensor(waist, dtype=dtype), horizon=horizon, dt=0.02
     )
 
 

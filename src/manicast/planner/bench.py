@@ -103,9 +103,16 @@ def _matrix_to_quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(x) for x in q)
 
 
-def reaching_person(mpc: ArmMPC, q0: np.ndarray) -> HumanForecast:
-    """A person 0.6 m in front of the gripper whose right hand reaches towards it over 1 s."""
-    ee, _ = mpc.end_effector(q0)
+def reaching_person_joints(ee: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """A person facing the robot whose right hand reaches 0.35 m towards the gripper over 1 s.
+
+    Args:
+        ee: ``(3,)`` end-effector position, metres (world frame).
+        distance: how far in front of the gripper (along +x) the right wrist starts, metres.
+
+    Returns:
+        ``(joints (25, 7, 3), waist (3,))``: a 25 Hz forecast in FORECAST_JOINTS order, metres.
+    """
     pose = np.array(
         [
             [0.0, 0.0, 1.45],
@@ -117,12 +124,18 @@ def reaching_person(mpc: ArmMPC, q0: np.ndarray) -> HumanForecast:
             [-0.40, 0.22, 1.20],
         ]
     )
-    pose = pose - pose[6] + ee + np.array([0.6, 0.0, 0.05])
+    pose = pose - pose[6] + np.asarray(ee, dtype=np.float64) + np.array([distance, 0.0, 0.05])
     reach = np.linspace(0.0, -0.35, 25)[:, None] * np.array([1.0, 0.0, 0.0])
     joints = np.repeat(pose[None], 25, axis=0)
-    joints[:, 4] += 0.5 * reach
+    joints[:, 4] += 0.5 * reach  # the right elbow follows half-way
     joints[:, 6] += reach
-    return HumanForecast(joints, pose[0] - np.array([0.0, 0.0, 0.5]))
+    return joints, pose[0] - np.array([0.0, 0.0, 0.5])
+
+
+def reaching_person(mpc: ArmMPC, q0: np.ndarray) -> HumanForecast:
+    """A person 0.6 m in front of the gripper whose right hand reaches towards it over 1 s."""
+    ee, _ = mpc.end_effector(q0)
+    return HumanForecast(*reaching_person_joints(ee, 0.6))
 
 
 @contextlib.contextmanager
