@@ -102,3 +102,17 @@ def test_refuses_a_used_directory_and_a_missing_base(tiny_run, tmp_path):
         reproduce(out, TINY, progress=False)
     with pytest.raises(ValueError, match="--base"):
         reproduce(tmp_path / "new", TINY, progress=False, base=tmp_path / "missing.pt")
+
+
+def test_numbers_unchanged(tiny_run):
+    """The redesign keeps every number of the tiny run (golden values from before it).
+
+    See ``test_behaviour_unchanged`` for how the golden file is regenerated on purpose.
+    """
+    from test_behaviour_unchanged import check_golden
+
+    out, result = tiny_run
+    data = json.loads(result.results.read_text(encoding="utf-8"))
+    keys = ("forecasting", "paired", "forecasting_ci95", "counts", "members", "seed_means", "planning")
+    keys += ("checks",)
+    check_golden("reproduce_tiny", {key: data[key] for key in keys})
