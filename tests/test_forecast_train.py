@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from forecast_train_episodes import TINY_MODEL, comad_episodes, corpus_episodes, make_episode
+from manicast.conventions import canonical_task
 from manicast.data.windows import (
     AlternatingTransitionSampler,
     WindowConfig,
@@ -31,7 +32,6 @@ from manicast.forecast.train import (
     prepare_data,
     read_log,
     recipe_config,
-    resolve_task,
     scale_milestones,
     train,
     weighted_mpjpe,
@@ -158,7 +158,7 @@ def test_scale_milestones_keeps_the_shape():
         ("milestones", (5, 3), "milestones must be increasing"),
         ("heading", "sideways", "heading must be one of"),
         ("transitions", "vibes", "transitions must be one of"),
-        ("tasks", ("cooking",), "task: expected one of"),
+        ("tasks", ("cooking",), "unknown task .cooking."),
         ("tasks", ("stirring", "reactive_stirring"), "must be distinct tasks"),
         ("lr", -1.0, "lr must be > 0"),
         ("delta_percent", 0.0, "delta_percent must be in"),
@@ -176,7 +176,7 @@ def test_train_config_rejects_bad_values(field, value, match):
 
 
 def test_task_aliases():
-    assert resolve_task("stirring") == "reactive_stirring"
+    assert canonical_task("stirring") == "reactive_stirring"
     assert RECIPES["base"].tasks == ("reactive_stirring", "handover", "table_setting")
     assert dataclasses.replace(RECIPES["scratch"], tasks=("stirring",)).tasks == ("reactive_stirring",)
 

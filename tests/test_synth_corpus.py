@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from manicast.conventions import MOCAP_RATE_HZ as RATE_HZ
 from manicast.data.io import read_episodes
-from manicast.data.synth.actor import RATE_HZ
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.corpus import ACTIVITIES, _activity, _Subject, corpus_episode
 from manicast.data.synth.corpus_stats import whole_body_statistics

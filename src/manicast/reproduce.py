@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from manicast.conventions import TASK_NAMES
 from manicast.sim.evaluate import PlanEvalConfig, PlanningTable, planning_table, run_planning
 from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig
@@ -47,7 +48,6 @@ CONTROLS: dict[str, str] = {"manicast-random": "random", "manicast-shuffled": "s
 #: The baselines of the planning table, in the paper's column order.
 BASELINES: tuple[str, ...] = ("cur", "fut", "cvm", "worst")
 #: Tasks of the planning evaluation.
-PLAN_TASKS: tuple[str, ...] = ("reactive_stirring", "handover", "table_setting")
 
 
 @dataclass(frozen=True)
@@ -434,7 +434,7 @@ def _plan(
     episodes = read_comad_directory(out / "data" / "comad", splits=("test",))
     tables: dict[str, PlanningTable] = {}
     recordings: dict[str, dict[str, list[Recording]]] = {}
-    for task in PLAN_TASKS:
+    for task in TASK_NAMES:
         eps = [e for e in episodes if e.task == task]
         if not eps:
             logger.warning("no test episode of %s: its planning table is left out", task)
@@ -730,7 +730,7 @@ def reproduce(
         + (f" --base {base}" if base is not None else "")
         + f" --out {out}"
     )
-    groups = [g for g in PLAN_TASKS if g in result.groups] or list(result.groups)
+    groups = [g for g in TASK_NAMES if g in result.groups] or list(result.groups)
     if len(result.groups) > 1:
         forecast_md = "\n".join(f"### {g}\n\n" + result.to_markdown(groups=[g]) for g in groups)
         forecast_md += "\n### All tasks together\n\n" + result.to_markdown(groups=["all"])

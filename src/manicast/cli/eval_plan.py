@@ -27,6 +27,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from manicast.cli import check_device
+from manicast.conventions import TASK_CLI_NAMES
 from manicast.rundirs import check_run_dir, new_run_dir
 
 BASELINE_NAMES = ("cur", "fut", "cvm", "worst")
@@ -67,7 +68,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     )
     p.add_argument("--data", required=True, type=Path, help="CoMaD-format data directory")
     p.add_argument(
-        "--task", required=True, choices=("stirring", "handover", "table_setting"), help="the task"
+        "--task", required=True, choices=TASK_CLI_NAMES, help="the task"
     )
     p.add_argument(
         "--forecasters",
@@ -104,11 +105,11 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the closed loops, write the table; returns the exit code."""
+    from manicast.conventions import canonical_task
     from manicast.data.comad import read_comad_directory
     from manicast.report.tables import planning_csv, planning_markdown
     from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
     from manicast.sim.rollout import ClosedLoopConfig
-    from manicast.tasks.setup import canonical_task
 
     task = canonical_task(args.task)
     forecasters = dict(args.forecasters)

@@ -19,6 +19,7 @@ import argparse
 import os
 
 from manicast.cli import check_device
+from manicast.conventions import canonical_task
 from manicast.data.windows import HEADINGS
 from manicast.forecast.train import (
     QUICK,
@@ -26,7 +27,6 @@ from manicast.forecast.train import (
     RECIPES,
     TRANSITION_SOURCES,
     recipe_config,
-    resolve_task,
     train,
 )
 
@@ -42,7 +42,7 @@ _HELP = {
 
 def _tasks(text: str) -> tuple[str, ...]:
     try:
-        return tuple(resolve_task(t) for t in text.split(",") if t.strip())
+        return tuple(canonical_task(t) for t in text.split(",") if t.strip())
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 

@@ -52,6 +52,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.conventions import MOCAP_RATE_HZ, TASK_NAMES
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
 from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
@@ -64,10 +65,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 logger = logging.getLogger(__name__)
 
-#: Frame rate of every CoMaD episode, in Hz.
-COMAD_RATE_HZ: float = 120.0
 #: Tasks of the release.
-TASKS: tuple[str, ...] = ("reactive_stirring", "handover", "table_setting")
 #: Splits of the release, in reading order.
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 #: The task whose episodes count as transition as a whole (no transitions file in the release).
@@ -518,10 +516,10 @@ def infer_task(path: str | Path) -> str | None:
     path = Path(path)
     if path.parent.name in SPLITS:
         task = path.parent.parent.name
-        if task in TASKS or (task and path.stem.startswith(f"{task}_")):
+        if task in TASK_NAMES or (task and path.stem.startswith(f"{task}_")):
             return task
     match = _STEM.fullmatch(path.stem)
-    return match.group("task") if match and match.group("task") in TASKS else None
+    return match.group("task") if match and match.group("task") in TASK_NAMES else None
 
 
 def infer_split(path: str | Path) -> str | None:
@@ -576,7 +574,7 @@ def _build_episode(
     """Attach annotations to the tracks of one episode file."""
     persons = list(tracks)
     num_frames = next(iter(tracks.values())).num_frames
-    duration_s = num_frames / COMAD_RATE_HZ
+    duration_s = num_frames / MOCAP_RATE_HZ
     metadata: dict[str, Any] = {}
     if split is not None:
         metadata["split"] = split
@@ -630,7 +628,7 @@ def _build_episode(
         Episode(
             persons=tracks,
             joint_names=COMAD_MARKERS,
-            rate_hz=COMAD_RATE_HZ,
+            rate_hz=MOCAP_RATE_HZ,
             transitions=windows,
             task=task,
             name=path.stem,
@@ -910,9 +908,9 @@ def comad_frames(
     where = path if path is not None else episode.source
     if decimals is not None and (not isinstance(decimals, int) or decimals < 0):
         raise ValueError(f"decimals must be None or an int >= 0 (got {decimals!r})")
-    if episode.rate_hz != COMAD_RATE_HZ:
+    if episode.rate_hz != MOCAP_RATE_HZ:
         raise DataError(
-            where, "rate_hz", f"CoMaD episodes are {COMAD_RATE_HZ:g} Hz; resample first", episode.rate_hz
+            where, "rate_hz", f"CoMaD episodes are {MOCAP_RATE_HZ:g} Hz; resample first", episode.rate_hz
         )
     if episode.objects:
         raise DataError(where, "objects", "the CoMaD format has no object tracks", sorted(episode.objects))

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.episode import Episode, PersonTrack
 from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
@@ -38,8 +39,6 @@ from manicast.data.rotations import UP_AXES, quaternion_to_matrix, up_axis_rotat
 
 logger = logging.getLogger(__name__)
 
-#: OptiTrack's capture rate in the KTH handovers, Hz.
-OPTITRACK_RATE_HZ = 120.0
 #: Header of a pose file.
 POSE_COLUMNS = ("x", "y", "z", "q0", "q1", "q2", "q3")
 #: The 13 upper-body segments of an OptiTrack skeleton (lower-case).
@@ -166,7 +165,7 @@ def _detect_up_axis(directory: Path, persons: dict[str, dict[str, np.ndarray]]) 
 
 
 def read_optitrack_segments(
-    directory: str | Path, *, rate_hz: float = OPTITRACK_RATE_HZ, up_axis: str | None = None
+    directory: str | Path, *, rate_hz: float = MOCAP_RATE_HZ, up_axis: str | None = None
 ) -> Episode:
     """Read a directory of per-segment OptiTrack CSVs into an :class:`Episode`.
 

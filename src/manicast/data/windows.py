@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
 from manicast.data.errors import DataError
 from manicast.skeleton import FORECAST_JOINTS, SHOULDER_INDICES, WAIST_JOINT
@@ -53,7 +54,7 @@ class WindowConfig:
             transition; ``None`` means ``history`` (the released loader's choice).
     """
 
-    model_rate_hz: float = 25.0
+    model_rate_hz: float = MODEL_RATE_HZ
     history: int = 10
     horizon: int = 25
     stride: int = 1

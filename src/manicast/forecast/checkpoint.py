@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from manicast import __version__
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.skeleton import FORECAST_JOINTS
 
 CHECKPOINT_FORMAT = "manicast-forecaster"
@@ -156,7 +157,7 @@ class CheckpointMetadata:
     architecture: str
     model_config: dict[str, Any]
     joints: tuple[str, ...] = FORECAST_JOINTS
-    model_rate_hz: float = 25.0
+    model_rate_hz: float = MODEL_RATE_HZ
     history: int = 10
     horizon: int = 25
     heading: str = "none"

@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.windows import WindowSet
 
 logger = logging.getLogger(__name__)
@@ -216,7 +217,7 @@ class Calibration:
 
     alphas: tuple[float, ...]
     groups: dict[str, GroupCalibration]
-    rate_hz: float = 25.0
+    rate_hz: float = MODEL_RATE_HZ
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -741,7 +742,7 @@ def evaluation_coverage(
     return out
 
 
-def coverage_markdown(coverage: dict[str, dict[str, dict[str, Any]]], rate_hz: float = 25.0) -> str:
+def coverage_markdown(coverage: dict[str, dict[str, dict[str, Any]]], rate_hz: float = MODEL_RATE_HZ) -> str:
     """Coverage table: one row per (model, level), nominal, mean, min/max over steps, 0.2/0.6/1.0 s."""
     lines = [
         "| Model | alpha | nominal | mean | min step | max step | 0.2 s | 0.6 s | 1.0 s | whole horizon |",

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.conventions import MODEL_RATE_HZ, TASK_ALIASES
 from manicast.data.windows import HEADINGS, WindowConfig, WindowSet, make_window_set, reaching_person_mask
 from manicast.forecast.metrics import (
     BASE_METRICS,
@@ -55,8 +56,6 @@ ALL = "all"
 EVENT_SPAN_S: tuple[float, float] = (-1.0, 2.0)
 #: Metrics of the event-aligned curves.
 EVENT_METRICS: tuple[str, ...] = ("wrists_fde", "all_joints_ade")
-#: Task names accepted on the command line for the CoMaD task directories.
-TASK_ALIASES = {"stirring": "reactive_stirring", "handovers": "handover", "tableset": "table_setting"}
 
 
 @dataclass(frozen=True)
@@ -169,7 +168,7 @@ class EvaluationResult:
     horizon: dict[str, dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]]
     counts: dict[str, dict[str, int]]
     oracles: set[str] = field(default_factory=set)
-    rate_hz: float = 25.0
+    rate_hz: float = MODEL_RATE_HZ
     dataset: str = ""
     values: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     episode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -556,7 +555,7 @@ def resolve_tasks(tasks: Sequence[str] | None) -> list[str] | None:
     """Task directory names from command-line names (``stirring`` -> ``reactive_stirring``)."""
     if tasks is None:
         return None
-    return [TASK_ALIASES.get(t.strip(), t.strip()) for t in tasks if t.strip()]
+    return [TASK_ALIASES.get(t.strip().lower().replace("-", "_"), t.strip()) for t in tasks if t.strip()]
 
 
 def load_windows(
@@ -590,7 +589,7 @@ def load_eval_set(
         heading: ``"none"`` or ``"canonical"``; forecasters trained in the other convention are still
             evaluated correctly (see :func:`predict`).
         split: ``"train"``, ``"val"``, ``"test"`` or ``"all"``.
-        tasks: tasks to keep (CoMaD names or :data:`TASK_ALIASES`); default all.
+        tasks: tasks to keep (CoMaD names or :data:`manicast.conventions.TASK_ALIASES`); default all.
         stride: model frames between window starts.
 
     Returns:

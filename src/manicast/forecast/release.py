@@ -40,6 +40,7 @@ from typing import Any
 
 import torch
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.forecast.checkpoint import CHECKPOINT_FORMAT, CheckpointMetadata, save_checkpoint
 from manicast.forecast.stsgcn import STSGCN, STSGCNConfig
 from manicast.skeleton import FORECAST_JOINTS
@@ -225,7 +226,7 @@ def release_metadata(path: str | Path, recipe: str, sha256: str) -> dict[str, An
     path = Path(path)
     return {
         "joints": FORECAST_JOINTS,
-        "model_rate_hz": 25.0,
+        "model_rate_hz": MODEL_RATE_HZ,
         "history": RELEASE_CONFIG.history,
         "horizon": RELEASE_CONFIG.horizon,
         "heading": "none",

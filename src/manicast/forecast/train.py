@@ -89,6 +89,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from manicast import __version__
+from manicast.conventions import TASK_NAMES, canonical_task
 from manicast.data.episode import Episode
 from manicast.data.windows import (
     HEADINGS,
@@ -116,15 +117,6 @@ from manicast.skeleton import FORECAST_JOINTS, WRIST_INDICES
 logger = logging.getLogger(__name__)
 
 RECIPE_NAMES = ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w")
-#: The CoMaD tasks (directory names).
-TASKS = ("reactive_stirring", "handover", "table_setting")
-#: Command-line task names -> directory names.
-TASK_ALIASES = {
-    "stirring": "reactive_stirring",
-    "reactive_stirring": "reactive_stirring",
-    "handover": "handover",
-    "table_setting": "table_setting",
-}
 TRANSITION_SOURCES = ("annotated", "cost", "random", "shuffled")
 #: How batches are drawn: one stream from ``Q = (1 - f) P + f P_T``, or the release's P step + P_T step.
 SCHEDULES = ("mixture", "alternate")
@@ -138,14 +130,6 @@ ARCHITECTURES: dict[str, tuple[type, type, str]] = {
 #: The paper's pre-training schedule: epochs after which the learning rate is multiplied by gamma.
 PAPER_MILESTONES = (15, 25, 35, 40)
 PAPER_EPOCHS = 50
-
-
-def resolve_task(name: str) -> str:
-    """Directory name of a task given on the command line (``stirring`` -> ``reactive_stirring``)."""
-    key = str(name).strip()
-    if key not in TASK_ALIASES:
-        raise ValueError(f"task: expected one of {sorted(TASK_ALIASES)}, found {name!r}")
-    return TASK_ALIASES[key]
 
 
 @dataclass(frozen=True)
@@ -218,7 +202,7 @@ class TrainConfig:
     pot_position_m: tuple[float, float, float] | None = None
     pot_radius_m: float = 0.2
     stirring_reaching_only: bool = True
-    tasks: tuple[str, ...] = TASKS
+    tasks: tuple[str, ...] = TASK_NAMES
     heading: str = "none"
     stride: int = 1
     split_seed: int = 0
@@ -295,9 +279,9 @@ class TrainConfig:
             )
         if self.heading not in HEADINGS:
             raise ValueError(f"TrainConfig.heading must be one of {HEADINGS} (got {self.heading!r})")
-        tasks = tuple(resolve_task(t) for t in self.tasks)
+        tasks = tuple(canonical_task(t) for t in self.tasks)
         if not tasks or len(set(tasks)) != len(tasks):
-            raise ValueError(f"TrainConfig.tasks must be distinct tasks of {TASKS} (got {self.tasks!r})")
+            raise ValueError(f"TrainConfig.tasks must be distinct tasks of {TASK_NAMES} (got {self.tasks!r})")
         object.__setattr__(self, "tasks", tasks)
         if self.device not in ("auto", "cpu", "cuda"):
             raise ValueError(f"TrainConfig.device must be 'auto', 'cpu' or 'cuda' (got {self.device!r})")

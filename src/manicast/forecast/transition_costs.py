@@ -29,11 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
+from manicast.conventions import TASK_NAMES
 from manicast.data.windows import WindowSet, cost_transition_mask
 from manicast.skeleton import WRIST_INDICES
 
 #: Tasks that have a ``C_max`` here (directory names of CoMaD).
-COST_TASKS = ("reactive_stirring", "handover", "table_setting")
 
 
 @dataclass(frozen=True)
@@ -137,7 +137,7 @@ def task_cmax(task: str, config: TransitionCostConfig) -> Callable[[WindowSet], 
         return handover_cmax
     if task == "table_setting":
         return table_setting_cmax
-    raise ValueError(f"transitions=cost: task: expected one of {COST_TASKS}, found {task!r}")
+    raise ValueError(f"transitions=cost: task: expected one of {TASK_NAMES}, found {task!r}")
 
 
 def cost_transitions(

@@ -26,11 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules
 from manicast.skeleton import ELBOW_INDICES, FORECAST_JOINTS, SHOULDER_INDICES, WRIST_INDICES
 
-#: Rate of the forecast frames, Hz (the model rate).
-FORECAST_RATE_HZ: float = 25.0
 #: Where inflated capsule copies wait outside their time segment, world metres: far beyond any
 #: collision margin, yet inside the planner's plausibility bound (``max_human_coordinate_m``, 100 m).
 PARKED: float = 50.0
@@ -68,7 +67,7 @@ class HumanForecast:
 
     joints: np.ndarray
     waist: np.ndarray
-    rate_hz: float = FORECAST_RATE_HZ
+    rate_hz: float = MODEL_RATE_HZ
     radii: np.ndarray | None = None
     radius_segments: int = 5
 

@@ -19,6 +19,8 @@ from typing import Any
 
 import matplotlib
 
+from manicast.conventions import MODEL_RATE_HZ
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
@@ -39,7 +41,7 @@ def coverage_figure(
     path: str | Path,
     adaptive: Mapping[str, Mapping[str, Any]] | None = None,
     title: str = "",
-    rate_hz: float = 25.0,
+    rate_hz: float = MODEL_RATE_HZ,
 ) -> Path:
     """Coverage, nominal vs empirical, and per horizon step.
 

@@ -21,13 +21,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from manicast.conventions import TASK_NAMES
 from manicast.forecast.evaluate import EvaluationResult
 from manicast.forecast.metrics import BASE_METRICS, METRICS, TRANSITION_PREFIX, PairedDifference
 from manicast.report.tables import cell_value
 from manicast.sim.evaluate import PlanningTable
 
 #: Tasks of ``results.json``.
-TASKS: tuple[str, ...] = ("reactive_stirring", "handover", "table_setting")
 #: The paired comparisons: (first, reference); the key is ``"<first>_vs_<reference>"``.
 PAIRS: tuple[tuple[str, str], ...] = (
     ("manicast", "finetuned"),
@@ -99,7 +99,7 @@ def _round(v: float | None, nd: int = 3) -> float | None:
     return None if v is None else round(float(v), nd)
 
 
-def forecasting_section(result: EvaluationResult, tasks: Sequence[str] = TASKS) -> dict[str, Any]:
+def forecasting_section(result: EvaluationResult, tasks: Sequence[str] = TASK_NAMES) -> dict[str, Any]:
     """``forecasting``, ``forecasting_ci95``, ``counts``, ``members`` and ``seed_means`` of results.json."""
     values: dict[str, Any] = {}
     cis: dict[str, Any] = {}
@@ -132,7 +132,7 @@ def forecasting_section(result: EvaluationResult, tasks: Sequence[str] = TASKS) 
 
 
 def paired_section(
-    result: EvaluationResult, tasks: Sequence[str] = TASKS, pairs: Sequence[tuple[str, str]] = PAIRS
+    result: EvaluationResult, tasks: Sequence[str] = TASK_NAMES, pairs: Sequence[tuple[str, str]] = PAIRS
 ) -> dict[str, Any]:
     """``paired`` of results.json (every metric; ``t_`` of table setting over all its windows)."""
     groups = [t for t in tasks if t in result.group_masks] or list(result.groups)[:1]

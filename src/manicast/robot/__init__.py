@@ -32,7 +32,6 @@ from manicast.robot.kinematics import (
 )
 from manicast.robot.occupancy import (
     CAPSULE_NAMES,
-    FORECAST_RATE,
     HumanBodyConfig,
     HumanCapsules,
     SphereCapsuleDistance,
@@ -49,7 +48,6 @@ from manicast.robot.spheres import (
 
 __all__ = [
     "CAPSULE_NAMES",
-    "FORECAST_RATE",
     "FRANKA_COARSE_SPHERES",
     "FRANKA_SPHERES",
     "LINK_NAMES",

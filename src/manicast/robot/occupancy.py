@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.robot import _kernels
 from manicast.robot.spheres import SphereModel
 from manicast.skeleton import (
@@ -43,8 +44,6 @@ CAPSULE_NAMES: tuple[str, ...] = (
     "right_hand",
 )
 
-#: Rate of the forecasts, Hz (25 Hz model rate of the paper).
-FORECAST_RATE: float = 25.0
 
 
 @dataclass(frozen=True)
@@ -101,7 +100,7 @@ def interpolate_to_horizon(
     forecast: torch.Tensor,
     horizon: int,
     dt: float,
-    rate: float = FORECAST_RATE,
+    rate: float = MODEL_RATE_HZ,
     current: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Resample a forecast onto the MPC clock by linear interpolation in time.
@@ -256,7 +255,7 @@ class HumanCapsules:
         horizon: int,
         dt: float,
         body: HumanBodyConfig | None = None,
-        rate: float = FORECAST_RATE,
+        rate: float = MODEL_RATE_HZ,
         current: torch.Tensor | None = None,
     ) -> HumanCapsules:
         """Capsules at each MPC step from a 25 Hz forecast.

@@ -15,6 +15,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from fractions import Fraction
 
+from manicast.conventions import MPC_RATE_HZ
+
 #: Event kinds, in the order they are processed when they share a tick.
 HUMAN_FRAME = "human_frame"
 MPC_STEP = "mpc_step"
@@ -30,7 +32,7 @@ class ClockConfig:
     """
 
     human_rate_hz: int = 120
-    mpc_rate_hz: int = 50
+    mpc_rate_hz: int = int(MPC_RATE_HZ)
 
     def __post_init__(self) -> None:
         for name in ("human_rate_hz", "mpc_rate_hz"):

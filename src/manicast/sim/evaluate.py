@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.conventions import canonical_task
 from manicast.data.episode import Episode
 from manicast.sim.forecasts import is_occupancy, resolve_forecaster
 from manicast.sim.recording import Recording
@@ -41,7 +42,7 @@ from manicast.tasks.metrics.handover import HandoverEvent, detection_time, hando
 from manicast.tasks.metrics.offline import offline_goal_detection, offline_stirring
 from manicast.tasks.metrics.stirring import motion_rest_signal, reference_events, stirring_metrics
 from manicast.tasks.metrics.table_setting import contact_stats, table_setting_metrics
-from manicast.tasks.setup import Scenes, canonical_task, make_task
+from manicast.tasks.setup import Scenes, make_task
 from manicast.tasks.stirring import pot_distance
 
 logger = logging.getLogger(__name__)

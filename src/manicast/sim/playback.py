@@ -24,6 +24,7 @@ import logging
 
 import numpy as np
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
 from manicast.data.errors import DataError
 from manicast.forecast.protocol import HISTORY_FRAMES, HORIZON_FRAMES
@@ -31,8 +32,6 @@ from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
 logger = logging.getLogger(__name__)
 
-#: Model rate of the forecasters, Hz.
-MODEL_RATE_HZ: float = 25.0
 #: The second back-waist marker: part of the release's "current" stirring signal when present.
 WAIST_RIGHT: str = "WaistRBack"
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from manicast.conventions import canonical_task
 from manicast.data.episode import Episode
 from manicast.data.errors import DataError
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT, WRIST_INDICES
@@ -31,23 +32,6 @@ from manicast.tasks.stirring import StirringScene, StirringTask
 from manicast.tasks.table_setting import TableSettingScene, TableSettingTask, goals_from_track, smoothed_speed
 
 logger = logging.getLogger(__name__)
-
-#: Task names as the data names them, and the short names of the CLI.
-TASK_ALIASES: dict[str, str] = {
-    "stirring": "reactive_stirring",
-    "reactive_stirring": "reactive_stirring",
-    "handover": "handover",
-    "table_setting": "table_setting",
-}
-
-
-def canonical_task(name: str) -> str:
-    """The data's task name (``reactive_stirring``, ``handover``, ``table_setting``) of a CLI name."""
-    key = name.strip().lower().replace("-", "_")
-    if key not in TASK_ALIASES:
-        raise ValueError(f"unknown task {name!r}; expected one of {sorted(set(TASK_ALIASES))}")
-    return TASK_ALIASES[key]
-
 
 @dataclass(frozen=True)
 class Scenes:

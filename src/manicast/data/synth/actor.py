@@ -15,12 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import SIDES, ArmCommand, PoseCommand, Skeleton, place_markers, solve_skeleton
 from manicast.data.synth.motion import SuperposedPath, fitts_duration, reach_bump, smooth_noise
 
-#: Frame rate of generated motion, Hz (CoMaD's).
-RATE_HZ: float = 120.0
 #: Size of restless hand movements (standard deviation per axis), metres.
 FIDGET_M: float = 0.012
 #: Mean pause between two restless hand movements, seconds. With :data:`HAND_DRIFT_M` set so that the
@@ -232,7 +231,7 @@ class Actor:
     # Rendering
     # ----------------------------------------------------------------------------------------------
 
-    def command(self, num_frames: int, rate_hz: float = RATE_HZ) -> PoseCommand:
+    def command(self, num_frames: int, rate_hz: float = MOCAP_RATE_HZ) -> PoseCommand:
         """The scripted paths plus sway, drift and tremor, as a :class:`PoseCommand` of ``num_frames``."""
         rng = self.rng
         style = self.person.style
@@ -288,7 +287,7 @@ class Actor:
             t += duration + rng.exponential(FIDGET_GAP_S)
         return path.render(num_frames, rate_hz)
 
-    def render(self, num_frames: int, rate_hz: float = RATE_HZ) -> RenderedPerson:
+    def render(self, num_frames: int, rate_hz: float = MOCAP_RATE_HZ) -> RenderedPerson:
         """Solve the body for every frame and place the 25 markers (before mocap noise)."""
         cmd = self.command(num_frames, rate_hz)
         skel = solve_skeleton(self.person.body, self.person.style, cmd, rate_hz)

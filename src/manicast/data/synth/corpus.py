@@ -40,9 +40,10 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.comad import write_comad_episode
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.synth.actor import RATE_HZ, Actor
+from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import SIDE_SIGN
 from manicast.data.synth.mocap import WRITE_DECIMALS, MocapNoise, apply_mocap_artifacts
@@ -678,13 +679,13 @@ def corpus_episode(
                 second = str(rng.choice(hand_kinds, p=hand_weights))
                 end = max(end, _activity(subject, second, t + rng.uniform(0.0, 0.6), side=other))
         t = max(t, end - rng.uniform(0.0, 0.25))
-    num_frames = int(round(duration_s * RATE_HZ))
-    rendered = subject.actor.render(num_frames, RATE_HZ)
-    positions, missing = apply_mocap_artifacts(rendered.markers, rng, RATE_HZ, noise or MocapNoise())
+    num_frames = int(round(duration_s * MOCAP_RATE_HZ))
+    rendered = subject.actor.render(num_frames, MOCAP_RATE_HZ)
+    positions, missing = apply_mocap_artifacts(rendered.markers, rng, MOCAP_RATE_HZ, noise or MocapNoise())
     return Episode(
         persons={person.name: PersonTrack(positions=positions, missing=missing)},
         joint_names=COMAD_MARKERS,
-        rate_hz=RATE_HZ,
+        rate_hz=MOCAP_RATE_HZ,
         task=CORPUS_TASK,
         name=f"{CORPUS_TASK}_{index}",
         metadata={"height_m": round(person.body.height, 4), "activities": log},

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
 from manicast.data.synth.realism import RealismStats
 from manicast.data.windows import WindowConfig, make_window_set, resample_indices
@@ -30,8 +31,6 @@ from manicast.skeleton import REQUIRED_JOINTS
 
 #: Waist speed above which a frame counts as locomotion, m/s.
 LOCOMOTION_SPEED: float = 0.3
-#: Rate the statistics are measured at, Hz (the model rate).
-RATE_HZ: float = 25.0
 
 _J = {name: i for i, name in enumerate(REQUIRED_JOINTS)}
 
@@ -49,15 +48,15 @@ def whole_body_statistics(episodes: Sequence[Episode]) -> RealismStats:
         ValueError: if no episode has two consecutive observed frames or a complete window.
     """
     waist_speed, rise, above = [], [], []
-    lag = int(round(RATE_HZ))
+    lag = int(round(MODEL_RATE_HZ))
     for ep in episodes:
-        idx = resample_indices(ep.num_frames, ep.rate_hz, RATE_HZ)
+        idx = resample_indices(ep.num_frames, ep.rate_hz, MODEL_RATE_HZ)
         for person in ep.person_names:
             pos, missing = ep.joints(person, REQUIRED_JOINTS)
             pos, ok = pos[idx].astype(np.float64), ~missing[idx].any(axis=1)
             waist = pos[:, _J["WaistLBack"]]
             both = ok[1:] & ok[:-1]
-            waist_speed.append(np.linalg.norm(np.diff(waist[:, :2], axis=0), axis=-1)[both] * RATE_HZ)
+            waist_speed.append(np.linalg.norm(np.diff(waist[:, :2], axis=0), axis=-1)[both] * MODEL_RATE_HZ)
             if pos.shape[0] > lag:
                 top = pos[:, _J["BackTop"], 2]
                 pair = ok[lag:] & ok[:-lag]

@@ -32,13 +32,13 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from manicast.conventions import TASK_NAMES
 from manicast.data.comad import write_comad_directory
 from manicast.data.episode import Episode
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.corpus import write_corpus
 from manicast.data.synth.mocap import WRITE_DECIMALS, MocapNoise
 from manicast.data.synth.tasks import (
-    TASK_NAMES,
     GeneratedEpisode,
     handover_episode,
     stirring_episode,

@@ -31,16 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
 from manicast.data.synth import scene
-from manicast.data.synth.actor import RATE_HZ, Actor
+from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import Skeleton
 from manicast.data.synth.mocap import MocapNoise, apply_mocap_artifacts
 from manicast.data.synth.motion import chop_overlay, circle_overlay, shake_overlay, wipe_overlay
 from manicast.skeleton import COMAD_MARKERS
-
-TASK_NAMES: tuple[str, ...] = ("reactive_stirring", "handover", "table_setting")
 
 
 @dataclass
@@ -298,20 +297,20 @@ def _render_episode(
     metadata: dict[str, Any],
     events: list[dict[str, Any]],
 ) -> GeneratedEpisode:
-    num_frames = int(round(duration * RATE_HZ))
+    num_frames = int(round(duration * MOCAP_RATE_HZ))
     if metadata.get("all_transition"):
-        windows = [TransitionWindow(0.0, num_frames / RATE_HZ)]
+        windows = [TransitionWindow(0.0, num_frames / MOCAP_RATE_HZ)]
     persons, skeletons, clean = {}, {}, {}
     for actor in actors:
-        rendered = actor.render(num_frames, RATE_HZ)
-        positions, missing = apply_mocap_artifacts(rendered.markers, rng, RATE_HZ, noise)
+        rendered = actor.render(num_frames, MOCAP_RATE_HZ)
+        positions, missing = apply_mocap_artifacts(rendered.markers, rng, MOCAP_RATE_HZ, noise)
         persons[actor.name] = PersonTrack(positions=positions, missing=missing)
         skeletons[actor.name] = rendered.skeleton
         clean[actor.name] = rendered.markers
     episode = Episode(
         persons=persons,
         joint_names=COMAD_MARKERS,
-        rate_hz=RATE_HZ,
+        rate_hz=MOCAP_RATE_HZ,
         transitions=windows,
         task=task,
         name=name,

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from manicast.conventions import MOCAP_RATE_HZ
 from manicast.tasks.metrics.common import Summary, check_times, summarize
 
 
@@ -125,7 +126,7 @@ def offline_stirring(
 def offline_goal_detection(
     current_wrist: np.ndarray,
     forecast_final_wrist: np.ndarray,
-    rate_hz: float = 120.0,
+    rate_hz: float = MOCAP_RATE_HZ,
     threshold_m: float = 0.10,
 ) -> float | None:
     """The release's goal detection gain over one handover window, in ms.
