@@ -165,8 +165,10 @@ class FrankaArm:
         assert self._state is not None
         return self._state
 
-    def command(self, q_target: np.ndarray) -> None:
+    def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
         """Set a ``(7,)`` joint-position target in rad.
+
+        ``acceleration`` is ignored: the robot's own motion generator reaches the target.
 
         Raises:
             ValueError: for a wrong shape, a non-finite value or a target outside the joint limits.

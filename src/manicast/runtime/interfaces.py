@@ -1,6 +1,7 @@
 """The two boundaries of a live run: where the human comes from and where the commands go.
 
-The control loop (a later part of the runtime) sees the world only through these protocols:
+The control loop (:class:`manicast.sim.loop.ControlLoop`, run live by :mod:`manicast.runtime.live`)
+sees the world only through these protocols:
 
 * a :class:`HumanSource` hands over :class:`HumanObservation` s, one per motion-capture frame, each
   stamped with the stream's own time in seconds (not the arrival time);
@@ -8,8 +9,9 @@ The control loop (a later part of the runtime) sees the world only through these
   joint-position targets through :meth:`Arm.command`.
 
 Implementations: :class:`manicast.runtime.natnet_source.NatNetHumanSource` (an OptiTrack NatNet
-stream) and :class:`manicast.runtime.franka_arm.FrankaArm` (a Franka FR3 over libfranka); the
-kinematic arm and the recorded playback join them with the control-loop seam (issue 10). Shapes use
+stream), :class:`manicast.sim.playback.PlaybackSource` (a recorded partner),
+:class:`manicast.runtime.franka_arm.FrankaArm` (a Franka FR3 over libfranka) and
+:class:`manicast.sim.arm.KinematicArm` (the simulated arm). Shapes use
 the glossary of the project: ``J`` forecast joints (7), ``D`` robot DoF (7).
 """
 
@@ -63,11 +65,14 @@ class ArmState:
         time_s: when it was measured, seconds (the arm's clock).
         q: ``(D,)`` joint positions in rad.
         qd: ``(D,)`` joint velocities in rad/s.
+        qdd: ``(D,)`` joint accelerations in rad/s^2 where the arm knows them (the kinematic arm),
+            else None (the control loop then takes its last commanded acceleration).
     """
 
     time_s: float
     q: np.ndarray
     qd: np.ndarray
+    qdd: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -99,8 +104,13 @@ class Arm(Protocol):
         """The newest measured state (``q`` in rad, ``qd`` in rad/s, both ``(D,)``)."""
         ...
 
-    def command(self, q_target: np.ndarray) -> None:
-        """Send a ``(D,)`` joint-position target in rad (finite, within the arm's limits)."""
+    def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
+        """Send a ``(D,)`` joint-position target in rad (finite, within the arm's limits).
+
+        ``acceleration`` is the planner's ``(D,)`` rad/s^2 that leads there over one control period;
+        an arm that integrates accelerations itself (the kinematic arm) uses it, a position-controlled
+        arm (the Franka) ignores it.
+        """
         ...
 
     def close(self) -> None:

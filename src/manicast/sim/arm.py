@@ -19,12 +19,17 @@ from manicast.planner.rollout import Limits, limited_step
 from manicast.robot.config import NUM_JOINTS, FrankaConfig
 from manicast.robot.kinematics import FrankaKinematics
 from manicast.robot.spheres import FRANKA_SPHERES
+from manicast.runtime.interfaces import ArmState
 
 logger = logging.getLogger(__name__)
 
 
 class KinematicArm:
     """Joint state ``(q, qd, qdd)`` of a simulated FR3, advanced one control period at a time.
+
+    An :class:`~manicast.runtime.interfaces.Arm`: :meth:`command` applies the planner's acceleration
+    (or, without one, the acceleration whose semi-implicit Euler step reaches the target) and
+    advances the arm's clock by ``dt``.
 
     Args:
         robot: base placement and limits.
@@ -39,11 +44,13 @@ class KinematicArm:
         self.kinematics = FrankaKinematics(robot, spheres=FRANKA_SPHERES, dtype=torch.float64)
         lim = self.kinematics.limits
         self._limits = Limits(lim.q_min, lim.q_max, lim.v_max, lim.a_max)
+        self.time_s = 0.0
         self.reset(np.asarray(robot.rest_pose, dtype=np.float64))
 
     def reset(self, q: np.ndarray) -> None:
         """Place the arm at rest at ``q (D,)`` radians (clamped into the position limits)."""
         q = np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS)
+        self.time_s = 0.0
         lim = self.robot.limits
         self.q = np.clip(q, lim.q_min, lim.q_max)
         self.qd = np.zeros(NUM_JOINTS)
@@ -58,10 +65,21 @@ class KinematicArm:
             torch.from_numpy(self.q), torch.from_numpy(self.qd), torch.from_numpy(a), self.dt, self._limits
         )
         self.q, self.qd, self.qdd = q.numpy(), qd.numpy(), qdd.numpy()
+        self.time_s += self.dt
 
-    def state(self) -> np.ndarray:
-        """``(3, D)`` positions, velocities and accelerations (the planner's state layout)."""
-        return np.stack([self.q, self.qd, self.qdd])
+    def state(self) -> ArmState:
+        """The arm's state: ``q`` rad, ``qd`` rad/s, ``qdd`` rad/s^2 (``(D,)`` copies), its clock in s."""
+        return ArmState(self.time_s, self.q.copy(), self.qd.copy(), self.qdd.copy())
+
+    def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
+        """Move for one period: apply ``acceleration (D,)`` rad/s^2, or the one reaching ``q_target (D,)``."""
+        if acceleration is None:
+            target = np.asarray(q_target, dtype=np.float64).reshape(NUM_JOINTS)
+            acceleration = (target - self.q - self.qd * self.dt) / self.dt**2  # semi-implicit Euler
+        self.apply(acceleration)
+
+    def close(self) -> None:
+        """Nothing to release (the :class:`~manicast.runtime.interfaces.Arm` protocol)."""
 
     def end_effector(self, q: np.ndarray | None = None) -> np.ndarray:
         """Tool centre point ``(3,)`` world metres at ``q`` (default: the current joints)."""

@@ -21,6 +21,8 @@ observed raises :class:`~manicast.data.errors.DataError`.
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -28,6 +30,8 @@ from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
 from manicast.data.errors import DataError
 from manicast.forecast.protocol import HISTORY_FRAMES, HORIZON_FRAMES
+from manicast.runtime.history import history_offsets_s, interpolate_frames
+from manicast.runtime.interfaces import HumanObservation
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
 logger = logging.getLogger(__name__)
@@ -126,11 +130,7 @@ class Playback:
     def _sample(self, track: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Linear interpolation of a ``(F, ...)`` track at ``times`` (any shape), ends held."""
         f = np.clip(np.asarray(times, dtype=np.float64) * self.rate_hz, 0.0, self.num_frames - 1)
-        lo = np.floor(f).astype(np.int64)
-        hi = np.minimum(lo + 1, self.num_frames - 1)
-        w = (f - lo).astype(np.float32)
-        w = w.reshape(w.shape + (1,) * (track.ndim - 1))
-        return track[lo] * (1.0 - w) + track[hi] * w
+        return interpolate_frames(track, f)
 
     def _frames(self, frames: np.ndarray | list[int]) -> np.ndarray:
         k = np.asarray(frames, dtype=np.int64).reshape(-1)
@@ -141,8 +141,7 @@ class Playback:
     def histories(self, frames: np.ndarray | list[int]) -> np.ndarray:
         """Histories ``(B, T_hist, J, 3)`` world metres at the model rate, ending at each frame."""
         k = self._frames(frames)
-        offsets = (np.arange(self.history) - (self.history - 1)) / self.model_rate_hz
-        times = k[:, None] / self.rate_hz + offsets[None, :]
+        times = k[:, None] / self.rate_hz + history_offsets_s(self.history, self.model_rate_hz)[None, :]
         return self._sample(self.joints, times).astype(np.float32)
 
     def futures(self, frames: np.ndarray | list[int]) -> np.ndarray:
@@ -159,3 +158,71 @@ class Playback:
     def current(self, frames: np.ndarray | list[int]) -> np.ndarray:
         """Current pose ``(B, J, 3)`` world metres at each frame."""
         return self.joints[self._frames(frames)].copy()
+
+
+class PlaybackSource:
+    """A :class:`Playback` as a :class:`~manicast.runtime.interfaces.HumanSource`.
+
+    Stream frame ``k`` has stream time ``k / rate`` seconds and carries the playback's gap-filled
+    forecast joints and waist (what the offline closed loop replays, every joint observed). Frames
+    are delivered once the source's clock has reached their stream time.
+
+    Args:
+        playback: the replayed partner.
+        clock: stream time now, seconds; default the wall clock since the first :meth:`poll`.
+        start_frame: first frame delivered.
+    """
+
+    def __init__(
+        self, playback: Playback, clock: Callable[[], float] | None = None, start_frame: int = 0
+    ) -> None:
+        if not 0 <= start_frame < playback.num_frames:
+            raise ValueError(
+                f"PlaybackSource.start_frame must lie in [0, {playback.num_frames}) (got {start_frame!r})"
+            )
+        self.playback = playback
+        self._clock = clock
+        self._t0: float | None = None
+        self._next = int(start_frame)
+        self._latest: HumanObservation | None = None
+        self.closed = False
+
+    @property
+    def finished(self) -> bool:
+        """True once the last frame was delivered (or the source closed)."""
+        return self.closed or self._next >= self.playback.num_frames
+
+    def observation(self, frame: int) -> HumanObservation:
+        """The observation of frame ``frame`` (``(J + 1, 3)`` joints: forecast joints, then the waist)."""
+        k = int(self.playback._frames([frame])[0])
+        joints = np.concatenate([self.playback.joints[k], self.playback.waist[k][None]]).astype(np.float32)
+        return HumanObservation(k / self.playback.rate_hz, k, joints, np.zeros(joints.shape[0], dtype=bool))
+
+    def _now(self) -> float:
+        if self._clock is not None:
+            return float(self._clock())
+        if self._t0 is None:
+            self._t0 = time.monotonic() - self._next / self.playback.rate_hz
+        return time.monotonic() - self._t0
+
+    def poll(self) -> list[HumanObservation]:
+        """Frames whose stream time has come since the last call, oldest first."""
+        if self.finished:
+            return []
+        now = self._now()
+        last = self.playback.num_frames - 1
+        if now * self.playback.rate_hz < last:
+            last = int(np.floor(now * self.playback.rate_hz + 1e-9))
+        out = [self.observation(k) for k in range(self._next, last + 1)]
+        self._next = max(self._next, last + 1)
+        if out:
+            self._latest = out[-1]
+        return out
+
+    def latest(self) -> HumanObservation | None:
+        """The newest delivered observation, or None."""
+        return self._latest
+
+    def close(self) -> None:
+        """Deliver nothing more (idempotent)."""
+        self.closed = True

@@ -13,9 +13,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from manicast.skeleton import WRIST_INDICES
+
+if TYPE_CHECKING:
+    from manicast.sim.loop import LoopStep
 
 #: Arrays of a recording and their per-sample shapes (first axis: N MPC steps or F frames).
 STEP_ARRAYS: dict[str, tuple[int, ...]] = {
@@ -150,6 +155,60 @@ class Recording:
             kwargs = {n: data[n] for n in (*STEP_ARRAYS, *FRAME_ARRAYS)}
             meta = json.loads(str(data["meta"]))
         return cls(**kwargs, meta=meta)
+
+
+class StepRecorder:
+    """Collects the per-step arrays of a :class:`Recording`, offline and live (one row per MPC step)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[Any]] = {k: [] for k in STEP_ARRAYS if k != "distance"}
+
+    def __len__(self) -> int:
+        return len(self.rows["times"])
+
+    def add(
+        self,
+        step: LoopStep,
+        mode: int,
+        frame: int,
+        human: np.ndarray,
+        waist: np.ndarray,
+        forecast: np.ndarray,
+    ) -> None:
+        """Record one step.
+
+        Args:
+            step: what the control loop saw and decided.
+            mode: index of the task's mode into its ``modes``.
+            frame: the human frame whose forecast the step used.
+            human: ``(J, 3)`` the partner's actual joints at the step, metres.
+            waist: ``(3,)`` the partner's waist reference, metres.
+            forecast: ``(T_fut, J, 3)`` the forecast the step planned with, metres.
+        """
+        status, command = step.status, step.command
+        forecast = np.asarray(forecast)
+        row = self.rows
+        row["times"].append(step.time_s)
+        row["frame"].append(frame)
+        row["q"].append(step.state[0].copy())
+        row["qd"].append(step.state[1].copy())
+        row["ee"].append(step.ee)
+        row["mode"].append(mode)
+        row["progress"].append(float(status.info.get("progress", 0.0)))
+        row["target"].append(np.full(3, np.nan) if status.target is None else np.asarray(status.target))
+        row["cost"].append(command.cost)
+        row["stopped"].append(int(command.stopped))
+        row["human"].append(np.asarray(human, dtype=np.float64))
+        row["waist"].append(np.asarray(waist, dtype=np.float64))
+        row["forecast_final"].append(forecast[-1].astype(np.float64))
+        row["forecast_wrists"].append(forecast[:, list(WRIST_INDICES)].astype(np.float64))
+        row["compute_ms"].append(step.compute_ms)
+
+    def arrays(self, distance: np.ndarray) -> dict[str, np.ndarray]:
+        """The step arrays with the ``(N,)`` human-robot ``distance`` (metres) added."""
+        out = {k: np.asarray(v) for k, v in self.rows.items()}
+        out["distance"] = np.asarray(distance)
+        return {k: out[k] for k in STEP_ARRAYS}
 
 
 def _json_default(value: Any) -> Any:

@@ -37,8 +37,9 @@ from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
 from manicast.sim.arm import KinematicArm, solve_ik
 from manicast.sim.clock import ClockConfig, SimClock
 from manicast.sim.forecasts import ForecastTrack, RiskBound, forecast_track
+from manicast.sim.loop import ControlLoop, HandedForecast
 from manicast.sim.playback import Playback
-from manicast.sim.recording import STEP_ARRAYS, Recording
+from manicast.sim.recording import Recording, StepRecorder
 from manicast.skeleton import WRIST_INDICES
 from manicast.tasks.base import CollaborativeTask, robot_base_rotation
 
@@ -211,6 +212,74 @@ def _frame_signals(playback: Playback, track: ForecastTrack) -> dict[str, np.nda
     }
 
 
+def _step_range(config: ClosedLoopConfig, clock: SimClock, playback: Playback) -> range:
+    """MPC steps of the run between ``config.start_s`` and ``config.end_s``.
+
+    Raises:
+        ValueError: when no step lies in between.
+    """
+    first = int(np.ceil(config.start_s * config.clock.mpc_rate_hz - 1e-9))
+    steps_total = clock.num_mpc_steps(playback.num_frames)
+    last = (
+        steps_total
+        if config.end_s is None
+        else min(steps_total, int(np.floor(config.end_s * config.clock.mpc_rate_hz + 1e-9)) + 1)
+    )
+    if last <= first:
+        episode = playback.episode
+        raise ValueError(
+            f"{episode.source or episode.name}: no MPC step between start_s={config.start_s} and "
+            f"end_s={config.end_s} (episode of {playback.duration_s:.2f} s)"
+        )
+    return range(first, last)
+
+
+def _start_arm(task: CollaborativeTask, robot: FrankaConfig, dt: float) -> tuple[KinematicArm, float]:
+    """The kinematic arm at rest at the task's start position, and the IK's position error in metres."""
+    arm = KinematicArm(robot, dt)
+    q0, ik_error = _start_configuration(arm, robot, np.asarray(task.start_position()), task.start_tool_axis())
+    if ik_error > 0.01:
+        logger.warning("start position %s reached only to %.3f m", task.start_position(), ik_error)
+    arm.reset(q0)
+    return arm, ik_error
+
+
+def _drive(
+    loop: ControlLoop,
+    arm: KinematicArm,
+    playback: Playback,
+    track: ForecastTrack,
+    steps: range,
+    config: ClosedLoopConfig,
+    risk: RiskBound | None,
+    progress: bool,
+) -> tuple[StepRecorder, float]:
+    """Settle, then playback -> loop.step -> kinematic arm -> recording; the rows and the loop's seconds."""
+    clock = SimClock(config.clock)
+
+    def handed(frame: int) -> HandedForecast:
+        radii = None if risk is None else risk.radii(frame)
+        planner_input = track.planner_input(frame, radii, config.radius_segments)
+        return HandedForecast(frame, clock.frame_time(frame), planner_input, extra=track.joints[frame])
+
+    first = steps[0]
+    settle = handed(clock.latest_frame(first))
+    for _ in range(int(round(config.settle_s * config.clock.mpc_rate_hz))):
+        step = loop.step(clock.mpc_time(first), arm.state(), settle)
+        arm.command(step.command.position, step.command.acceleration)
+    recorder = StepRecorder()
+    t_loop = time.perf_counter()
+    desc = f"{loop.task.name}/{track.name}"
+    for index in tqdm(steps, desc=desc, unit="step", disable=not progress, leave=False):
+        frame = clock.latest_frame(index)
+        loop.offer(handed(frame))
+        step = loop.step(clock.mpc_time(index), arm.state())
+        mode = loop.task.mode_index(step.status.mode)
+        recorder.add(step, mode, frame, playback.joints[frame], playback.waist[frame], track.joints[frame])
+        arm.command(step.command.position, step.command.acceleration)
+    return recorder, time.perf_counter() - t_loop
+
+
 def run_episode(
     episode: Episode,
     partner: str,
@@ -238,13 +307,11 @@ def run_episode(
         The :class:`Recording`.
     """
     config = config or ClosedLoopConfig()
-    clock = SimClock(config.clock)
     playback = Playback(episode, partner)
     if playback.rate_hz != config.clock.human_rate_hz:
         raise ValueError(
             f"{episode.source or episode.name}: rate_hz: the clock replays at "
-            f"{config.clock.human_rate_hz} Hz "
-            f"(got an episode at {playback.rate_hz} Hz)"
+            f"{config.clock.human_rate_hz} Hz (got an episode at {playback.rate_hz} Hz)"
         )
     old_threads = torch.get_num_threads()
     if config.threads is not None:
@@ -256,77 +323,20 @@ def run_episode(
         forecast_s = time.perf_counter() - t0
         base = robot_base if robot_base is not None else task.scene.robot_base
         robot = robot_config(base)
-        arm = KinematicArm(robot, clock.mpc_dt)
-        q0, ik_error = _start_configuration(
-            arm, robot, np.asarray(task.start_position()), task.start_tool_axis()
-        )
-        if ik_error > 0.01:
-            logger.warning("start position %s reached only to %.3f m", task.start_position(), ik_error)
-        arm.reset(q0)
-        mpc = ArmMPC(mpc_config(config, robot), task_costs=[task])
-        mpc.reset()
-        task.reset()
-        first = int(np.ceil(config.start_s * config.clock.mpc_rate_hz - 1e-9))
-        steps_total = clock.num_mpc_steps(playback.num_frames)
-        last = (
-            steps_total
-            if config.end_s is None
-            else min(steps_total, int(np.floor(config.end_s * config.clock.mpc_rate_hz + 1e-9)) + 1)
-        )
-        steps = range(first, last)
-        if len(steps) == 0:
-            raise ValueError(
-                f"{episode.source or episode.name}: no MPC step between start_s={config.start_s} and "
-                f"end_s={config.end_s} (episode of {playback.duration_s:.2f} s)"
-            )
-        rows: dict[str, list[Any]] = {k: [] for k in STEP_ARRAYS}
+        arm, ik_error = _start_arm(task, robot, SimClock(config.clock).mpc_dt)
+        loop = ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot)
+        loop.reset()
+        steps = _step_range(config, SimClock(config.clock), playback)
         risk = risk_bound(config, playback, track)
-
-        def planner_input(frame: int) -> Any:
-            radii = None if risk is None else risk.radii(frame)
-            return track.planner_input(frame, radii, config.radius_segments)
-
-        settle_input = planner_input(clock.latest_frame(first))
-        for _ in range(int(round(config.settle_s * config.clock.mpc_rate_hz))):
-            task.prepare(clock.mpc_time(first), arm.end_effector(), settle_input)
-            arm.apply(mpc.command(arm.state(), settle_input).acceleration)
-        t_loop = time.perf_counter()
-        for step in tqdm(
-            steps, desc=f"{task.name}/{track.name}", unit="step", disable=not progress, leave=False
-        ):
-            t = clock.mpc_time(step)
-            frame = clock.latest_frame(step)
-            human_input = planner_input(frame)
-            ee = arm.end_effector()
-            status = task.prepare(t, ee, human_input)
-            start = time.perf_counter()
-            command = mpc.command(arm.state(), human_input)
-            compute_ms = (time.perf_counter() - start) * 1000.0
-            human = playback.joints[frame].astype(np.float64)
-            waist = playback.waist[frame].astype(np.float64)
-            rows["times"].append(t)
-            rows["frame"].append(frame)
-            rows["q"].append(arm.q.copy())
-            rows["qd"].append(arm.qd.copy())
-            rows["ee"].append(ee)
-            rows["mode"].append(task.mode_index(status.mode))
-            rows["progress"].append(float(status.info.get("progress", 0.0)))
-            rows["target"].append(np.full(3, np.nan) if status.target is None else np.asarray(status.target))
-            rows["cost"].append(command.cost)
-            rows["stopped"].append(int(command.stopped))
-            rows["human"].append(human)
-            rows["waist"].append(waist)
-            rows["forecast_final"].append(track.joints[frame, -1].astype(np.float64))
-            rows["forecast_wrists"].append(track.joints[frame][:, list(WRIST_INDICES)].astype(np.float64))
-            rows["compute_ms"].append(compute_ms)
-            arm.apply(command.acceleration)
-        loop_s = time.perf_counter() - t_loop
+        recorder, loop_s = _drive(loop, arm, playback, track, steps, config, risk, progress)
     finally:
         torch.set_num_threads(old_threads)
-    rows["distance"] = list(
-        human_robot_distance(arm, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"]))
+    distance = human_robot_distance(
+        arm,
+        np.asarray(recorder.rows["q"]),
+        np.asarray(recorder.rows["human"]),
+        np.asarray(recorder.rows["waist"]),
     )
-    arrays = {k: np.asarray(v) for k, v in rows.items()}
     sim_s = len(steps) / config.clock.mpc_rate_hz
     meta = {
         "task": task.name,
@@ -355,4 +365,4 @@ def run_episode(
         sim_s,
         loop_s,
     )
-    return Recording(**arrays, **_frame_signals(playback, track), meta=meta)
+    return Recording(**recorder.arrays(distance), **_frame_signals(playback, track), meta=meta)
