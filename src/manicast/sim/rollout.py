@@ -33,6 +33,7 @@ from manicast.planner.config import MPPIConfig
 from manicast.planner.costs import CostsConfig, HumanCollisionCostConfig
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
+from manicast.robot.kinematics import FrankaKinematics
 from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
 from manicast.sim.arm import KinematicArm, solve_ik
 from manicast.sim.clock import ClockConfig, SimClock
@@ -140,7 +141,7 @@ def mpc_config(config: ClosedLoopConfig, robot: FrankaConfig) -> ArmMPCConfig:
 
 
 def human_robot_distance(
-    arm: KinematicArm, q: np.ndarray, joints: np.ndarray, waist: np.ndarray
+    kinematics: FrankaKinematics, q: np.ndarray, joints: np.ndarray, waist: np.ndarray
 ) -> np.ndarray:
     """Smallest distance (metres) between the arm's moving fine spheres and the partner's capsules.
 
@@ -148,7 +149,7 @@ def human_robot_distance(
     :class:`~manicast.robot.occupancy.HumanCapsules`) around the partner's actual joints.
 
     Args:
-        arm: the arm (its kinematics and fine sphere model).
+        kinematics: the arm's kinematics with its fine sphere model.
         q: ``(N, 7)`` joint positions, radians.
         joints: ``(N, 7, 3)`` the partner's actual joints at the same times, metres.
         waist: ``(N, 3)`` the partner's waist reference, metres.
@@ -156,10 +157,10 @@ def human_robot_distance(
     Returns:
         ``(N,)`` signed distances in metres (negative: overlap).
     """
-    fk = arm.kinematics.forward(torch.from_numpy(np.asarray(q, dtype=np.float64)))
-    moving = list(arm.kinematics.sphere_model.moving)
+    fk = kinematics.forward(torch.from_numpy(np.asarray(q, dtype=np.float64)))
+    moving = list(kinematics.sphere_model.moving)
     centres = fk.spheres[:, moving]  # (N, S, 3)
-    radii = arm.kinematics.sphere_radii[moving]
+    radii = kinematics.sphere_radii[moving]
     caps = HumanCapsules.from_joints(torch.from_numpy(joints), torch.from_numpy(waist))  # H = N
     d = sphere_capsule_distance(centres, radii, caps.a, caps.b, caps.radii)  # (N, S, C)
     return d.amin(dim=(1, 2)).numpy()
@@ -234,7 +235,7 @@ def _step_range(config: ClosedLoopConfig, clock: SimClock, playback: Playback) -
     return range(first, last)
 
 
-def _start_arm(task: CollaborativeTask, robot: FrankaConfig, dt: float) -> tuple[KinematicArm, float]:
+def start_arm(task: CollaborativeTask, robot: FrankaConfig, dt: float) -> tuple[KinematicArm, float]:
     """The kinematic arm at rest at the task's start position, and the IK's position error in metres."""
     arm = KinematicArm(robot, dt)
     q0, ik_error = _start_configuration(arm, robot, np.asarray(task.start_position()), task.start_tool_axis())
@@ -323,7 +324,7 @@ def run_episode(
         forecast_s = time.perf_counter() - t0
         base = robot_base if robot_base is not None else task.scene.robot_base
         robot = robot_config(base)
-        arm, ik_error = _start_arm(task, robot, SimClock(config.clock).mpc_dt)
+        arm, ik_error = start_arm(task, robot, SimClock(config.clock).mpc_dt)
         loop = ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot)
         loop.reset()
         steps = _step_range(config, SimClock(config.clock), playback)
@@ -332,7 +333,7 @@ def run_episode(
     finally:
         torch.set_num_threads(old_threads)
     distance = human_robot_distance(
-        arm,
+        arm.kinematics,
         np.asarray(recorder.rows["q"]),
         np.asarray(recorder.rows["human"]),
         np.asarray(recorder.rows["waist"]),

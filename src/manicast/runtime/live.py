@@ -1,0 +1,486 @@
+"""A live run: a human stream, the forecaster at every frame, the MPC at 50 Hz, an arm, a recording.
+
+:class:`LiveRun` drives the offline evaluation's objects (the same
+:class:`~manicast.sim.loop.ControlLoop`, task, planner and forecaster) from a
+:class:`~manicast.runtime.interfaces.HumanSource` to an :class:`~manicast.runtime.interfaces.Arm`.
+Three parts hand over their newest value only (a part that falls behind skips to the newest,
+it never queues):
+
+1. **stream** (:meth:`LiveRun.on_frames`): each observation goes into the streaming
+   :class:`~manicast.runtime.history.HistoryBuffer` (the offline histories, bit for bit) and is
+   recorded; the newest history waits for the forecaster;
+2. **forecaster** (:meth:`LiveRun.forecast_newest`): forecasts the newest history (120 Hz while it
+   keeps up) and offers it to the loop (:meth:`~manicast.sim.loop.ControlLoop.offer`);
+3. **MPC** (:meth:`LiveRun.control_tick`): at 50 Hz, one :meth:`~manicast.sim.loop.ControlLoop.step`
+   with the arm's measured state; the command goes through the safety hook to the arm.
+
+:meth:`LiveRun.run` puts the three on their own threads against the wall clock;
+:meth:`LiveRun.run_lockstep` calls them in the offline clock's order
+(:meth:`~manicast.sim.clock.SimClock.events`), which reproduces
+:func:`~manicast.sim.rollout.run_episode` (tested). Either way :meth:`LiveRun.recording` returns a
+:class:`~manicast.sim.recording.Recording` in the offline format, so the planning metrics apply.
+
+Hooks for the live runtime's safety watchdog and view (:class:`SafetyHook`, :class:`ViewHook`): the
+watchdog sees every observation, forecaster failure and command, and may replace the command (its
+braking); the view gets a :class:`Snapshot` after every MPC step.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from manicast.conventions import FUTURE_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
+from manicast.forecast.protocol import WorldForecaster
+from manicast.planner.human import HumanForecast, WorstOccupancy
+from manicast.planner.mpc import ArmMPC
+from manicast.robot.config import FrankaConfig
+from manicast.runtime.history import HistoryBuffer, StreamHistory
+from manicast.runtime.interfaces import Arm, HumanObservation, HumanSource
+from manicast.sim.clock import HUMAN_FRAME, SimClock
+from manicast.sim.forecasts import is_occupancy
+from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
+from manicast.sim.recording import Recording, StepRecorder
+from manicast.sim.rollout import ClosedLoopConfig, human_robot_distance, mpc_config, robot_config
+from manicast.skeleton import WRIST_INDICES
+from manicast.tasks.base import CollaborativeTask
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """How a live run is paced and when it ends.
+
+    Attributes:
+        mpc_rate_hz: control rate in Hz (the paper: 50).
+        stream_rate_hz: the stream's nominal frame rate in Hz (its frame grid; deadlines).
+        duration_s: stop after this many seconds of MPC steps (None: until the source ends).
+        idle_timeout_s: stop when no frame came for this long after the first (the stream ended).
+        first_frame_timeout_s: how long to wait for the first frame.
+        settle_s: planner steps run at the start, before the first recorded step, with the first
+            forecast (as the offline loop settles), seconds of MPC time; 0 for a real arm.
+        radius_segments: time segments of the planner's human capsules.
+    """
+
+    mpc_rate_hz: int = int(MPC_RATE_HZ)
+    stream_rate_hz: float = MOCAP_RATE_HZ
+    duration_s: float | None = None
+    idle_timeout_s: float = 1.0
+    first_frame_timeout_s: float = 10.0
+    settle_s: float = 1.0
+    radius_segments: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"LiveConfig.{name} must be > 0 (got {getattr(self, name)!r})")
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
+        if self.settle_s < 0:
+            raise ValueError(f"LiveConfig.settle_s must be >= 0 s (got {self.settle_s!r})")
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What the view gets after every MPC step.
+
+    Attributes:
+        step: the loop's step (state, end effector, task status, command, forecast).
+        observation: the newest observation of the person (world metres).
+        forecast: ``(T_fut, J, 3)`` the forecast planned with, world metres, or None.
+        safety: the safety hook's state name (``"off"`` without a hook).
+    """
+
+    step: LoopStep
+    observation: HumanObservation | None
+    forecast: np.ndarray | None
+    safety: str
+
+
+class SafetyHook(Protocol):
+    """The watchdog between the loop and the arm (``manicast.runtime.safety`` implements it)."""
+
+    def observe(self, observation: HumanObservation, arrival_s: float) -> None:
+        """Every observation, with its arrival time (``time.perf_counter()`` seconds)."""
+        ...
+
+    def forecast_failed(self, error: BaseException) -> None:
+        """The forecaster raised or returned a non-finite forecast."""
+        ...
+
+    def filter(self, step: LoopStep, now_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The ``(q_target (D,) rad, acceleration (D,) rad/s^2 or None)`` to send for ``step``."""
+        ...
+
+    @property
+    def state(self) -> str:
+        """Its current state (e.g. ``"ok"``, ``"braking"``, ``"holding"``)."""
+        ...
+
+
+class ViewHook(Protocol):
+    """A live view (``manicast.runtime.view`` implements it)."""
+
+    def update(self, snapshot: Snapshot) -> None:
+        """Show one MPC step (called on the MPC thread: must return quickly)."""
+        ...
+
+
+def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int = 5) -> tuple[Any, np.ndarray]:
+    """Forecast one streamed history as :func:`~manicast.sim.forecasts.forecast_track` does offline.
+
+    Args:
+        forecaster: a pose forecaster or an occupancy forecaster (WORST); not the FUT oracle.
+        history: the streamed history (world frame).
+        radius_segments: time segments of the planner's capsules.
+
+    Returns:
+        ``(planner_input, joints)``: a :class:`~manicast.planner.human.HumanForecast` (or
+        :class:`~manicast.planner.human.WorstOccupancy`) and the ``(T_fut, J, 3)`` float32 forecast
+        in world metres (WORST: the current pose held).
+
+    Raises:
+        ValueError: for the FUT oracle, a wrong shape or a non-finite forecast.
+    """
+    if getattr(forecaster, "oracle", False):
+        raise ValueError("FUT is an oracle: a live run cannot read the future (use cur, cvm or a checkpoint)")
+    if is_occupancy(forecaster):
+        centres, radius = forecaster.occupancy(history.world[None])
+        centres = np.asarray(centres, np.float32)[0]
+        radius = float(np.asarray(radius, np.float32).reshape(-1)[0])
+        joints = np.repeat(history.world[-1:], FUTURE_FRAMES, axis=0)
+        return WorstOccupancy(centres, np.full(centres.shape[0], radius, np.float32)), joints
+    world = WorldForecaster(forecaster)
+    joints = np.asarray(world.forecast(history.world[None], history.waist[None]), np.float32)[0]
+    if joints.ndim != 3 or joints.shape[1:] != history.world.shape[1:]:
+        raise ValueError(f"forecaster {forecaster.name!r} returned shape {joints.shape} for one history")
+    if not np.isfinite(joints).all():
+        raise ValueError(f"forecaster {forecaster.name!r} produced a non-finite forecast")
+    planner_input = HumanForecast(joints, history.waist, MODEL_RATE_HZ, None, radius_segments)
+    return planner_input, joints
+
+
+@dataclass
+class RunStats:
+    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds)."""
+
+    mpc_ticks: int = 0
+    mpc_missed: int = 0
+    frames: int = 0
+    forecasts: int = 0
+    forecast_missed: int = 0
+    forecast_failures: int = 0
+    frame_to_command_ms: list[float] = field(default_factory=list)
+    forecast_ms: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """Deadline-miss percentages and latency percentiles (JSON-ready)."""
+        lat = np.asarray(self.frame_to_command_ms, dtype=np.float64)
+        pct = lambda q: float(np.percentile(lat, q)) if lat.size else None  # noqa: E731
+        return {
+            "mpc_ticks": self.mpc_ticks,
+            "mpc_deadline_miss_percent": 100.0 * self.mpc_missed / max(self.mpc_ticks, 1),
+            "frames": self.frames,
+            "forecasts": self.forecasts,
+            "forecast_deadline_miss_percent": 100.0 * self.forecast_missed / max(self.frames, 1),
+            "forecast_failures": self.forecast_failures,
+            "frame_to_command_ms": {"p50": pct(50), "p99": pct(99)},
+            "forecast_ms_p50": float(np.median(self.forecast_ms)) if self.forecast_ms else None,
+        }
+
+
+class LiveRun:
+    """One live run (see the module docstring).
+
+    Args:
+        loop: the control loop (task and planner), reset by the run.
+        source: the person's stream.
+        arm: the arm the commands go to.
+        forecaster: a pose or occupancy forecaster (the offline evaluation's object).
+        config: pacing and end conditions.
+        safety: the watchdog between the loop and the arm, or None.
+        view: the live view, or None.
+        history: the streaming history buffer (default: the paper's window protocol).
+    """
+
+    def __init__(
+        self,
+        loop: ControlLoop,
+        source: HumanSource,
+        arm: Arm,
+        forecaster: Any,
+        config: LiveConfig | None = None,
+        safety: SafetyHook | None = None,
+        view: ViewHook | None = None,
+        history: HistoryBuffer | None = None,
+    ) -> None:
+        self.loop, self.source, self.arm, self.forecaster = loop, source, arm, forecaster
+        self.config = config or LiveConfig()
+        self.safety, self.view = safety, view
+        self.history = history or HistoryBuffer(stream_rate_hz=self.config.stream_rate_hz)
+        self.stats = RunStats()
+        self.recorder = StepRecorder()
+        self._lock = threading.Lock()
+        self._pending: tuple[StreamHistory, float] | None = None
+        self._new_history = threading.Condition(self._lock)
+        self._latest: tuple[HumanObservation, float] | None = None
+        self._frame_rows: list[tuple[int, float, np.ndarray, float]] = []
+        self._frame_forecast: dict[int, np.ndarray] = {}
+        self.errors: list[BaseException] = []
+
+    # ---------------------------------------------------------------- the three parts
+    def on_frames(self, observations: list[HumanObservation], arrival_s: float) -> None:
+        """Stream part: take new observations (arrived at ``arrival_s``, perf_counter seconds)."""
+        for obs in observations:
+            if self.safety is not None:
+                self.safety.observe(obs, arrival_s)
+            if not self.history.push(obs):
+                continue
+            joints = np.asarray(obs.joints, dtype=np.float64)
+            x_max = float(joints[:, 0].max())
+            with self._lock:
+                self.stats.frames += 1
+                self._latest = (obs, arrival_s)
+                self._frame_rows.append((obs.frame, obs.time_s, joints[list(WRIST_INDICES)], x_max))
+                newest = self.history.latest()
+                if newest is not None:
+                    if self._pending is not None:
+                        self.stats.forecast_missed += 1  # overtaken before it was forecast
+                    self._pending = (newest, arrival_s)
+                    self._new_history.notify()
+
+    def forecast_newest(self, wait_s: float = 0.0) -> bool:
+        """Forecaster part: forecast the newest pending history (waiting up to ``wait_s``); True if one."""
+        with self._lock:
+            if self._pending is None and wait_s > 0:
+                self._new_history.wait(wait_s)
+            pending, self._pending = self._pending, None
+        if pending is None:
+            return False
+        history, arrival = pending
+        start = time.perf_counter()
+        try:
+            planner_input, joints = forecast_now(self.forecaster, history, self.config.radius_segments)
+        except Exception as err:  # noqa: BLE001 - a failing forecaster is a safety event, not a crash
+            self.stats.forecast_failures += 1
+            logger.error("forecaster failed at frame %d: %s", history.frame, err)
+            if self.safety is not None:
+                self.safety.forecast_failed(err)
+            return True
+        done = time.perf_counter()
+        self.stats.forecasts += 1
+        self.stats.forecast_ms.append((done - start) * 1000.0)
+        if done - arrival > 1.0 / self.config.stream_rate_hz:
+            self.stats.forecast_missed += 1
+        with self._lock:
+            self._frame_forecast[history.frame] = joints[-1][list(WRIST_INDICES)].astype(np.float64)
+        self.loop.offer(HandedForecast(history.frame, history.time_s, planner_input, arrival, joints))
+        return True
+
+    def stream_time(self, now_s: float) -> float | None:
+        """Stream time in seconds at ``now_s`` (perf_counter): the newest frame's plus the time since."""
+        with self._lock:
+            if self._latest is None:
+                return None
+            obs, arrival = self._latest
+        return obs.time_s + (now_s - arrival)
+
+    def control_tick(self, time_s: float, record: bool = True) -> LoopStep | None:
+        """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast."""
+        forecast = self.loop.newest()
+        if forecast is None:
+            return None
+        step = self.loop.step(time_s, self.arm.state(), forecast)
+        now = time.perf_counter()
+        if self.safety is None:
+            q_target, acceleration = step.command.position, step.command.acceleration
+        else:
+            q_target, acceleration = self.safety.filter(step, now)
+        self.arm.command(q_target, acceleration)
+        if not record:
+            return step
+        if forecast.arrival_s is not None:
+            self.stats.frame_to_command_ms.append((time.perf_counter() - forecast.arrival_s) * 1000.0)
+        with self._lock:
+            obs = None if self._latest is None else self._latest[0]
+        assert obs is not None  # a forecast implies an observation
+        mode = self.loop.task.mode_index(step.status.mode)
+        self.recorder.add(step, mode, forecast.frame, obs.joints[:7], obs.joints[7], forecast.extra)
+        if self.view is not None:
+            state = "off" if self.safety is None else self.safety.state
+            self.view.update(Snapshot(step, obs, forecast.extra, state))
+        return step
+
+    def settle(self, time_s: float) -> None:
+        """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the newest forecast."""
+        for _ in range(int(round(self.config.settle_s * self.config.mpc_rate_hz))):
+            self.control_tick(time_s, record=False)
+
+    def frame_arrays(self) -> dict[str, np.ndarray]:
+        """The per-frame arrays of a :class:`~manicast.sim.recording.Recording` (every received frame).
+
+        A frame the forecaster skipped takes the previous forecast (before the first: the actual wrists).
+        The stirring signal is the largest x over the 7 joints and the waist (no second waist marker).
+        """
+        with self._lock:
+            rows = list(self._frame_rows)
+            forecasts = dict(self._frame_forecast)
+        wrists = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 2, 3)
+        held, last = [], None
+        for row, actual in zip(rows, wrists, strict=True):
+            last = forecasts.get(row[0], last)
+            held.append(actual if last is None else last)
+        return {
+            "frame_times": np.array([r[1] for r in rows], dtype=np.float64),
+            "frame_forecast_wrists": np.array(held, dtype=np.float64).reshape(-1, 2, 3),
+            "frame_current_x_max": np.array([r[3] for r in rows], dtype=np.float64),
+            "frame_wrists": wrists,
+        }
+
+    def recording(self, meta: dict[str, Any]) -> Recording:
+        """The run in the offline format; ``meta`` gets the timing summary under ``"live"``."""
+        rows = self.recorder.rows
+        distance = human_robot_distance(
+            self.loop.kinematics, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"])
+        )
+        meta = {**meta, "live": self.stats.summary()}
+        return Recording(**self.recorder.arrays(distance), **self.frame_arrays(), meta=meta)
+
+    # ---------------------------------------------------------------- lockstep (offline order)
+    def run_lockstep(self, num_frames: int, clock: ManualClock, sim_clock: SimClock | None = None) -> None:
+        """Run on the offline clock's events, one part after the other (a replayed source only).
+
+        Args:
+            num_frames: frames of the recording the source replays.
+            clock: the source's clock (:class:`ManualClock`), set to each frame's time.
+            sim_clock: the two rates (default 120 Hz and :attr:`LiveConfig.mpc_rate_hz`).
+        """
+        sim = sim_clock or SimClock()
+        self.loop.reset()
+        for _, kind, index in sim.events(num_frames):
+            if kind == HUMAN_FRAME:
+                clock.now_s = sim.frame_time(index)
+                self.on_frames(self.source.poll(), time.perf_counter())
+                self.forecast_newest()
+                continue
+            if index == 0:
+                self.settle(sim.mpc_time(0))
+            self.control_tick(sim.mpc_time(index))
+            self.stats.mpc_ticks += 1
+
+    # ---------------------------------------------------------------- threads (wall clock)
+    def run(self) -> None:
+        """Run live until the duration, the source's end or a stream gap (see :class:`LiveConfig`).
+
+        Raises:
+            TimeoutError: when no first frame arrives in time; the first error of a part otherwise.
+        """
+        self.loop.reset()
+        self._first_forecast()
+        t0 = self.stream_time(time.perf_counter())
+        assert t0 is not None
+        self.settle(t0)
+        stop = threading.Event()
+        parts = [
+            threading.Thread(target=self._guard, args=(self._stream_loop, stop), name="live-stream"),
+            threading.Thread(target=self._guard, args=(self._forecast_loop, stop), name="live-forecast"),
+            threading.Thread(target=self._guard, args=(self._mpc_loop, stop), name="live-mpc"),
+        ]
+        for part in parts:
+            part.start()
+        try:
+            while any(p.is_alive() for p in parts):
+                parts[-1].join(0.1)
+        except KeyboardInterrupt:
+            logger.info("live run interrupted")
+        finally:
+            stop.set()
+            with self._lock:
+                self._new_history.notify_all()
+            for part in parts:
+                part.join(5.0)
+        if self.errors:
+            raise self.errors[0]
+
+    def _first_forecast(self) -> None:
+        deadline = time.perf_counter() + self.config.first_frame_timeout_s
+        while self.loop.newest() is None:
+            if time.perf_counter() > deadline:
+                raise TimeoutError(f"no frame from the source in {self.config.first_frame_timeout_s} s")
+            frames = self.source.poll()
+            if frames:
+                self.on_frames(frames, time.perf_counter())
+                self.forecast_newest()
+            else:
+                time.sleep(0.001)
+
+    def _guard(self, part: Any, stop: threading.Event) -> None:
+        try:
+            part(stop)
+        except BaseException as err:  # noqa: BLE001 - handed to run(), which raises it
+            logger.error("live %s failed: %s", threading.current_thread().name, err)
+            self.errors.append(err)
+        finally:
+            stop.set()
+
+    def _stream_loop(self, stop: threading.Event) -> None:
+        last = time.perf_counter()
+        while not stop.is_set():
+            frames = self.source.poll()
+            now = time.perf_counter()
+            if frames:
+                self.on_frames(frames, now)
+                last = now
+            elif getattr(self.source, "finished", False) or now - last > self.config.idle_timeout_s:
+                logger.info("live run: the stream ended")
+                return
+            else:
+                time.sleep(0.0005)
+
+    def _forecast_loop(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            self.forecast_newest(wait_s=0.05)
+
+    def _mpc_loop(self, stop: threading.Event) -> None:
+        period = 1.0 / self.config.mpc_rate_hz
+        start = time.perf_counter()
+        scheduled = start
+        while not stop.is_set():
+            now = time.perf_counter()
+            if now < scheduled:
+                time.sleep(scheduled - now)
+            if self.config.duration_s is not None and scheduled - start >= self.config.duration_s:
+                return
+            t = self.stream_time(time.perf_counter())
+            assert t is not None
+            self.control_tick(t)
+            done = time.perf_counter()
+            self.stats.mpc_ticks += 1
+            if done > scheduled + period:
+                self.stats.mpc_missed += 1
+                scheduled = done  # late: re-phase instead of bursting to catch up
+            else:
+                scheduled += period
+
+
+def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
+    """The offline evaluation's control loop for ``task`` (planner from ``config``) and its robot."""
+    robot = robot_config(task.scene.robot_base)
+    return ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot), robot
+
+
+class ManualClock:
+    """A settable clock for a replayed source in :meth:`LiveRun.run_lockstep` (seconds)."""
+
+    def __init__(self, now_s: float = 0.0) -> None:
+        self.now_s = float(now_s)
+
+    def __call__(self) -> float:
+        """The time it was set to, seconds."""
+        return self.now_s
