@@ -39,6 +39,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "import_release",
     "stream",
     "calibrate",
+    "run",
+    "bench_runtime",
 )
 
 

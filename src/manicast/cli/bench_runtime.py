@@ -1,0 +1,89 @@
+"""``manicast bench runtime``: a NatNet replay through the whole live loop on this machine.
+
+Starts ``manicast stream``'s server in this process (loopback), connects the NatNet source, and
+runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for ``--duration``
+seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
+from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
+process's CPU share (CPU seconds per wall second, all threads).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+
+def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    """Add ``bench runtime``."""
+    p = groups["bench"].add_parser(
+        "runtime", help="the live loop's deadlines and latency", description=__doc__
+    )
+    p.add_argument("--source", type=Path, default=None, help="recording to stream (default: a generated one)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds of live loop")
+    p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
+    p.add_argument("--particles", type=int, default=500, help="MPPI particles K")
+    p.add_argument("--horizon", type=int, default=30, help="MPC horizon steps H")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(handler=run)
+
+
+def _source_file(path: Path | None, scratch: Path) -> Path:
+    if path is not None:
+        return path
+    from manicast.data.comad import write_comad_episode
+    from manicast.data.synth.generate import generate_episode, participants
+
+    episode = generate_episode("reactive_stirring", 0, participants(0), 0, quick=True).episode
+    return write_comad_episode(episode, scratch / "stirring.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``bench runtime``."""
+    import torch
+
+    from manicast.runtime.live import LiveConfig
+    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
+    from manicast.sim.rollout import ClosedLoopConfig
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    with tempfile.TemporaryDirectory() as scratch:
+        source = _source_file(args.source, Path(scratch))
+        episode = load_episode(source)
+        with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+            spec = RunSpec(
+                source=f"natnet:127.0.0.1:{server.port}",
+                task="stirring",
+                forecaster=args.forecaster,
+                episode=str(source),
+                closed_loop=ClosedLoopConfig(num_particles=args.particles, horizon=args.horizon),
+                live=LiveConfig(duration_s=args.duration),
+            )
+            live, _ = open_run(spec)
+            cpu0, wall0 = os.times(), time.perf_counter()
+            try:
+                live.run()
+            finally:
+                close_run(live)
+            cpu1, wall = os.times(), time.perf_counter() - wall0
+    summary = live.stats.summary()
+    summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
+    summary["cores"] = os.cpu_count()
+    summary["particles"], summary["horizon"] = args.particles, args.horizon
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        lat, s = summary["frame_to_command_ms"], summary
+        print(
+            f"MPC deadline misses {s['mpc_deadline_miss_percent']:.2f}% of {s['mpc_ticks']} ticks; "
+            f"forecast deadline misses {s['forecast_deadline_miss_percent']:.2f}% of {s['frames']} frames; "
+            f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms; "
+            f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores"
+        )
+    return 0

@@ -1,0 +1,85 @@
+"""``manicast run``: the closed loop live, from a human stream to an arm, recorded in the offline format.
+
+What to start first: the mocap stream (Motive, or ``manicast stream --source FILE``) and the arm
+(the Franka's FCI, or ``franka-sim``), then ``manicast run``. With ``--source replay:FILE`` and
+``--robot sim`` nothing else is needed. The run ends after ``--duration`` seconds, when the stream
+ends, or on Ctrl-C; with ``--record DIR`` it writes ``DIR/run.npz`` (a
+:class:`~manicast.sim.recording.Recording`, so the planning metrics apply) and ``DIR/live.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+from manicast.conventions import TASK_CLI_NAMES
+
+
+def register(groups: dict[str, argparse._SubParsersAction]) -> None:
+    """Add the top-level ``run`` command."""
+    p = groups[""].add_parser("run", help="run the closed loop live", description=__doc__.splitlines()[0])
+    p.add_argument("--source", required=True, help="replay:FILE or natnet:HOST[:PORT]")
+    p.add_argument("--robot", default="sim", help="sim (kinematic arm) or franka:HOST")
+    p.add_argument("--task", required=True, choices=TASK_CLI_NAMES, help="the task")
+    p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
+    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: the stream's end)")
+    p.add_argument("--episode", default=None, help="recording the task's scene/events come from (NatNet)")
+    p.add_argument("--person", default=None, help="the partner's name (NatNet marker set)")
+    p.add_argument("--record", type=Path, default=None, help="write DIR/run.npz and DIR/live.json")
+    p.add_argument("--particles", type=int, default=500, help="MPPI particles K")
+    p.add_argument("--horizon", type=int, default=30, help="MPC horizon steps H (20 ms each)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the MPPI sampling")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument("--json", action="store_true", help="print the timing summary as JSON")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``run``."""
+    import torch
+
+    from manicast.runtime.live import LiveConfig
+    from manicast.runtime.session import RunSpec, close_run, open_run
+    from manicast.sim.rollout import ClosedLoopConfig
+
+    if args.record is not None and (args.record / "run.npz").exists():
+        raise ValueError(f"--record {args.record}: run.npz exists already (a run is never overwritten)")
+    closed = ClosedLoopConfig(
+        num_particles=args.particles, horizon=args.horizon, seed=args.seed, threads=args.threads
+    )
+    spec = RunSpec(
+        source=args.source,
+        robot=args.robot,
+        task=args.task,
+        forecaster=args.forecaster,
+        episode=args.episode,
+        person=args.person,
+        closed_loop=closed,
+        live=LiveConfig(duration_s=args.duration),
+    )
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    live, meta = open_run(spec)
+    try:
+        live.run()
+    finally:
+        close_run(live)
+    meta["config"] = {"closed_loop": asdict(closed), "live": asdict(live.config)}
+    rec = live.recording(meta)
+    summary = rec.meta["live"]
+    if args.record is not None:
+        rec.save(args.record / "run.npz")
+        (args.record / "live.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        stopped = int(rec.mode_mask("rest").sum()) if "rest" in rec.modes else 0
+        print(
+            f"{rec.num_steps} MPC steps, {summary['frames']} frames, {summary['forecasts']} forecasts; "
+            f"missed MPC deadlines {summary['mpc_deadline_miss_percent']:.1f}%, "
+            f"frame->command p50 {summary['frame_to_command_ms']['p50']} ms; rest steps {stopped}"
+            + (f"; recorded to {args.record}" if args.record is not None else "")
+        )
+    return 0

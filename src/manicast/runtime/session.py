@@ -1,0 +1,181 @@
+"""What ``manicast run`` opens: a human source, an arm, the task and the loop, from their specs.
+
+Specs (the command line's spelling):
+
+* source: ``replay:FILE`` (a recording replayed in this process, at its own rate) or
+  ``natnet:HOST[:PORT]`` (an OptiTrack NatNet server: Motive, or ``manicast stream``);
+* robot: ``sim`` (the kinematic arm) or ``franka:HOST`` (a Franka FR3 over libfranka; the arm is
+  first moved to the task's start configuration and waits there).
+
+The task is built from a recording (its scene, the partner, and the handover events or the table
+goals): the replayed file, or ``episode`` for a NatNet stream (the stirring task needs none).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from manicast.conventions import canonical_task
+from manicast.data.episode import Episode
+from manicast.data.io import read_episodes
+from manicast.runtime.interfaces import Arm, HumanSource
+from manicast.runtime.live import LiveConfig, LiveRun, build_loop
+from manicast.sim.arm import KinematicArm
+from manicast.sim.forecasts import resolve_forecaster
+from manicast.sim.playback import Playback, PlaybackSource
+from manicast.sim.rollout import ClosedLoopConfig, start_arm
+from manicast.tasks.base import CollaborativeTask
+from manicast.tasks.setup import Scenes, make_task
+from manicast.tasks.stirring import StirringTask
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One ``manicast run``.
+
+    Attributes:
+        source: ``replay:FILE`` or ``natnet:HOST[:PORT]``.
+        robot: ``sim`` or ``franka:HOST``.
+        task: ``stirring``, ``handover`` or ``table_setting`` (or an alias).
+        forecaster: a checkpoint path, ``cur``, ``cvm`` or ``worst``.
+        episode: the recording the task is built from (default: the replayed file).
+        person: the partner (default: the task's partner in the recording).
+        closed_loop: the planner's settings (particles, horizon, seed, threads).
+        live: pacing and end conditions.
+    """
+
+    source: str
+    robot: str = "sim"
+    task: str = "stirring"
+    forecaster: str = "cvm"
+    episode: str | None = None
+    person: str | None = None
+    closed_loop: ClosedLoopConfig = ClosedLoopConfig()
+    live: LiveConfig = LiveConfig()
+
+    def __post_init__(self) -> None:
+        kind = self.source.split(":", 1)[0]
+        if kind not in ("replay", "natnet") or ":" not in self.source:
+            raise ValueError(f"source: expected replay:FILE or natnet:HOST[:PORT] (got {self.source!r})")
+        if self.robot != "sim" and not self.robot.startswith("franka:"):
+            raise ValueError(f"robot: expected sim or franka:HOST (got {self.robot!r})")
+        canonical_task(self.task)
+
+    @property
+    def replay_file(self) -> str | None:
+        """The replayed file, or None for a NatNet source."""
+        kind, _, rest = self.source.partition(":")
+        return rest if kind == "replay" else None
+
+
+def load_episode(path: str | Path) -> Episode:
+    """The first episode of a recording file (any supported format)."""
+    episodes = read_episodes(path)
+    if not episodes:
+        raise ValueError(f"{path}: no episode in this file")
+    return episodes[0]
+
+
+def build_task(spec: RunSpec) -> tuple[CollaborativeTask, str | None, Episode | None]:
+    """The task, the partner's name (None: unknown) and the recording it came from.
+
+    Raises:
+        ValueError: for a NatNet handover or table setting without ``episode``.
+    """
+    path = spec.episode or spec.replay_file
+    name = canonical_task(spec.task)
+    if path is None:
+        if name != "reactive_stirring":
+            raise ValueError(
+                f"--task {spec.task} over NatNet needs --episode FILE "
+                "(its events or goals come from a recording)"
+            )
+        return StirringTask(Scenes().stirring), spec.person, None
+    episode = load_episode(path)
+    task, roles = make_task(name, episode)
+    return task, spec.person or roles.partner, episode
+
+
+def open_source(
+    spec: RunSpec, partner: str | None, episode: Episode | None
+) -> tuple[HumanSource, int | None]:
+    """The human source and, for a replay, its number of frames.
+
+    Raises:
+        ValueError: for a malformed address; ConnectionError when the NatNet server is silent.
+    """
+    if spec.replay_file is not None:
+        assert episode is not None and partner is not None
+        playback = Playback(episode, partner)
+        return PlaybackSource(playback), playback.num_frames
+    from manicast.runtime.natnet_source import NatNetHumanSource, NatNetSourceConfig
+
+    host, _, port = spec.source.split(":", 1)[1].partition(":")
+    if port and not port.isdigit():
+        raise ValueError(f"source: port must be a number (got {port!r} in {spec.source!r})")
+    config = NatNetSourceConfig(server=host, command_port=int(port or 1510), marker_set=partner)
+    return NatNetHumanSource(config).connect(), None
+
+
+def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> Arm:
+    """The arm, at the task's start configuration.
+
+    Raises:
+        ConnectionError: when the Franka cannot be reached; TimeoutError when it does not reach the start.
+    """
+    sim, _ = start_arm(task, robot, dt)
+    if spec.robot == "sim":
+        return sim
+    from manicast.runtime.franka_arm import FrankaArm, FrankaArmConfig
+
+    arm = FrankaArm(FrankaArmConfig(host=spec.robot.split(":", 1)[1])).connect()
+    arm.command(sim.q)
+    if not arm.wait_until(sim.q, 0.02, timeout_s=30.0):
+        arm.close()
+        raise TimeoutError(f"{spec.robot}: the arm did not reach the start configuration in 30 s")
+    return arm
+
+
+def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveRun, dict[str, Any]]:
+    """A ready :class:`LiveRun` for ``spec`` and the recording's metadata (call ``run()``, then close).
+
+    A Franka gets no settling steps (its start configuration was reached for real).
+    """
+    task, partner, episode = build_task(spec)
+    loop, robot = build_loop(task, spec.closed_loop)
+    arm = open_arm(spec, task, robot, 1.0 / spec.live.mpc_rate_hz)
+    try:
+        source, _ = open_source(spec, partner, episode)
+    except BaseException:
+        arm.close()
+        raise
+    live = spec.live if isinstance(arm, KinematicArm) else replace(spec.live, settle_s=0.0)
+    forecaster = resolve_forecaster(spec.forecaster)
+    run = LiveRun(loop, source, arm, forecaster, live, safety=safety, view=view)
+    meta = {
+        "task": task.name,
+        "modes": list(task.modes),
+        "forecaster": str(getattr(forecaster, "name", spec.forecaster)),
+        "episode": None if episode is None else episode.name,
+        "source": spec.source,
+        "robot": spec.robot,
+        "partner": partner,
+        "seed": spec.closed_loop.seed,
+        "robot_base": list(robot.base_position),
+        "task_description": task.describe(),
+        "start_q": np.asarray(arm.state().q).tolist(),
+    }
+    return run, meta
+
+
+def close_run(run: LiveRun) -> None:
+    """Release the run's source and arm (idempotent)."""
+    run.source.close()
+    run.arm.close()
