@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{rec.num_steps} MPC steps, {summary['frames']} frames, {summary['forecasts']} forecasts; "
             f"missed MPC deadlines {summary['mpc_deadline_miss_percent']:.1f}%, "
-            f"frame->command p50 {summary['frame_to_command_ms']['p50']} ms; rest steps {stopped}"
+            f"frame->command p50 {summary['frame_to_command_ms']['p50']:.1f} ms; rest steps {stopped}"
             + (f"; recorded to {args.record}" if args.record is not None else "")
         )
     return 0

@@ -1,0 +1,89 @@
+"""``manicast run`` and ``manicast bench runtime`` on loopback (replay, NatNet stream, sim robot)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from manicast.cli import main
+from manicast.data.comad import write_comad_episode
+from manicast.data.synth.generate import generate_episode, participants
+from manicast.forecast.baselines import ConstantVelocity
+from manicast.sim.recording import Recording
+from manicast.sim.rollout import ClosedLoopConfig, run_episode
+from manicast.tasks.metrics.stirring import reference_events
+from manicast.tasks.setup import make_task
+
+pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
+from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E402
+
+SMALL = ["--particles", "48", "--horizon", "10", "--threads", "1"]
+
+
+@pytest.fixture(scope="module")
+def stirring(tmp_path_factory):
+    episode = generate_episode("reactive_stirring", 0, participants(0), 0, quick=True).episode
+    path = write_comad_episode(episode, tmp_path_factory.mktemp("run") / "stirring_0.json")
+    return episode, path
+
+
+def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring, tmp_path, capsys):
+    _, path = stirring
+    out = tmp_path / "rec"
+    args = ["run", "--source", f"replay:{path}", "--task", "stirring", "--duration", "1.5", *SMALL]
+    assert main([*args, "--record", str(out)]) == 0
+    rec = Recording.load(out / "run.npz")
+    assert rec.meta["task"] == "stirring" and rec.meta["robot"] == "sim"
+    assert rec.num_steps > 20 and np.isfinite(rec.q).all() and np.isfinite(rec.distance).all()
+    assert len(rec.frame_times) > 100
+    live = json.loads((out / "live.json").read_text())
+    assert set(live) >= {"mpc_deadline_miss_percent", "forecast_deadline_miss_percent", "frame_to_command_ms"}
+    assert "MPC steps" in capsys.readouterr().out
+    assert main([*args, "--record", str(out)]) == 1
+    assert "never overwritten" in capsys.readouterr().err
+
+
+def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_path):
+    # manicast stream (in process) -> manicast run --source natnet: --robot sim. Tolerances (wall
+    # clock, shared 2-core machine): the first rest step within 0.25 s of the offline run's, and
+    # the rest/stir modes agreeing on >= 85 % of the time-aligned steps.
+    episode, path = stirring
+    duration = 8.0
+    out = tmp_path / "natnet"
+    task, roles = make_task("stirring", episode)
+    config = ClosedLoopConfig(num_particles=48, horizon=10, threads=1, end_s=duration)
+    offline = run_episode(episode, roles.partner, task, ConstantVelocity(), config)
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        source = f"natnet:127.0.0.1:{server.port}"
+        args = ["run", "--source", source, "--task", "stirring", "--episode", str(path)]
+        assert main([*args, "--duration", str(duration), "--record", str(out), *SMALL]) == 0
+    rec = Recording.load(out / "run.npz")
+    assert rec.meta["partner"] == roles.partner
+    rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest")
+    assert rest_off.any() and rest_live.any()
+    assert abs(rec.times[np.argmax(rest_live)] - offline.times[np.argmax(rest_off)]) <= 0.25
+    aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
+    assert np.mean(rest_off[aligned] == rest_live) >= 0.85
+    # The planning metrics read the live recording as they read an offline one.
+    assert len(reference_events(rec.times, rest_live)) >= 1
+
+
+def test_bench_runtime_json(capsys):
+    assert main(["bench", "runtime", "--duration", "1.5", "--json", *SMALL]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 0.0 <= out["mpc_deadline_miss_percent"] <= 100.0
+    assert 0.0 <= out["forecast_deadline_miss_percent"] <= 100.0
+    assert out["frame_to_command_ms"]["p50"] <= out["frame_to_command_ms"]["p99"]
+    assert out["mpc_ticks"] > 0 and out["cpu_share"] > 0
+
+
+def test_run_errors(stirring, capsys):
+    _, path = stirring
+    assert main(["run", "--source", "file:x", "--task", "stirring"]) == 1
+    assert "replay:FILE or natnet" in capsys.readouterr().err
+    assert main(["run", "--source", "natnet:127.0.0.1", "--task", "handover"]) == 1
+    assert "--episode FILE" in capsys.readouterr().err
+    assert main(["run", "--source", f"replay:{path}", "--robot", "ur5", "--task", "stirring"]) == 1
+    assert "sim or franka" in capsys.readouterr().err
