@@ -41,7 +41,7 @@ from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.planner.mpc import ArmMPC
 from manicast.robot.config import FrankaConfig
 from manicast.runtime.history import HistoryBuffer, StreamHistory
-from manicast.runtime.interfaces import Arm, HumanObservation, HumanSource
+from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSource
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -66,6 +66,12 @@ class LiveConfig:
         settle_s: planner steps run at the start, before the first recorded step, with the first
             forecast (as the offline loop settles), seconds of MPC time; 0 for a real arm.
         radius_segments: time segments of the planner's human capsules.
+        plan_from_command: plan from the previous command's state (position, velocity,
+            acceleration) while the measured position stays within ``tracking_tolerance_rad`` of
+            it, as STORM does on the real arm (a measured velocity is noisy); else from the
+            measured state. For position-controlled arms (the Franka).
+        tracking_tolerance_rad: largest per-joint distance, rad, between the measured and the
+            commanded position for which the command's state is planned from.
     """
 
     mpc_rate_hz: int = int(MPC_RATE_HZ)
@@ -75,6 +81,8 @@ class LiveConfig:
     first_frame_timeout_s: float = 10.0
     settle_s: float = 1.0
     radius_segments: int = 5
+    plan_from_command: bool = False
+    tracking_tolerance_rad: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
@@ -233,6 +241,10 @@ class LiveRun:
         self._frame_rows: list[tuple[int, float, np.ndarray, float]] = []
         self._frame_forecast: dict[int, np.ndarray] = {}
         self.errors: list[BaseException] = []
+        self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        limits = loop.kinematics.limits
+        self._q_min = limits.q_min.cpu().numpy()
+        self._q_max = limits.q_max.cpu().numpy()
 
     # ---------------------------------------------------------------- the three parts
     def on_frames(self, observations: list[HumanObservation], arrival_s: float) -> None:
@@ -296,13 +308,16 @@ class LiveRun:
         forecast = self.loop.newest()
         if forecast is None:
             return None
-        step = self.loop.step(time_s, self.arm.state(), forecast)
+        measured = self.arm.state()
+        step = self.loop.step(time_s, self._plan_state(measured), forecast)
         now = time.perf_counter()
         if self.safety is None:
             q_target, acceleration = step.command.position, step.command.acceleration
         else:
             q_target, acceleration = self.safety.filter(step, now)
+        q_target = np.clip(q_target, self._q_min, self._q_max)  # never an out-of-limit target
         self.arm.command(q_target, acceleration)
+        self._commanded = (step.command.position, step.command.velocity, step.command.acceleration)
         if not record:
             return step
         if forecast.arrival_s is not None:
@@ -311,11 +326,28 @@ class LiveRun:
             obs = None if self._latest is None else self._latest[0]
         assert obs is not None  # a forecast implies an observation
         mode = self.loop.task.mode_index(step.status.mode)
-        self.recorder.add(step, mode, forecast.frame, obs.joints[:7], obs.joints[7], forecast.extra)
+        if self.config.plan_from_command:  # record what the arm did, not what was planned from
+            extra = (measured, self.loop.end_effector(measured.q))
+        else:
+            extra = (None, None)
+        self.recorder.add(step, mode, forecast.frame, obs.joints[:7], obs.joints[7], forecast.extra, *extra)
         if self.view is not None:
             state = "off" if self.safety is None else self.safety.state
             self.view.update(Snapshot(step, obs, forecast.extra, state))
         return step
+
+    def _plan_state(self, measured: ArmState) -> ArmState:
+        """The state to plan from (see :attr:`LiveConfig.plan_from_command`)."""
+        if not self.config.plan_from_command or self._commanded is None:
+            return measured
+        q, qd, qdd = self._commanded
+        if np.abs(np.asarray(measured.q) - q).max() > self.config.tracking_tolerance_rad:
+            logger.debug(
+                "arm off its command by more than %.3f rad: planning from the measured state",
+                self.config.tracking_tolerance_rad,
+            )
+            return ArmState(measured.time_s, measured.q, np.zeros_like(qd), np.zeros_like(qdd))
+        return ArmState(measured.time_s, q, qd, qdd)
 
     def settle(self, time_s: float) -> None:
         """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the newest forecast."""

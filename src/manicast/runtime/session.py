@@ -146,7 +146,8 @@ def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> A
 def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveRun, dict[str, Any]]:
     """A ready :class:`LiveRun` for ``spec`` and the recording's metadata (call ``run()``, then close).
 
-    A Franka gets no settling steps (its start configuration was reached for real).
+    A Franka gets no settling steps (its start configuration was reached for real) and is planned
+    from its previous command while it tracks it (:attr:`LiveConfig.plan_from_command`).
     """
     task, partner, episode = build_task(spec)
     loop, robot = build_loop(task, spec.closed_loop)
@@ -156,7 +157,11 @@ def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveR
     except BaseException:
         arm.close()
         raise
-    live = spec.live if isinstance(arm, KinematicArm) else replace(spec.live, settle_s=0.0)
+    live = (
+        spec.live
+        if isinstance(arm, KinematicArm)
+        else replace(spec.live, settle_s=0.0, plan_from_command=True)
+    )
     forecaster = resolve_forecaster(spec.forecaster)
     run = LiveRun(loop, source, arm, forecaster, live, safety=safety, view=view)
     meta = {

@@ -174,6 +174,8 @@ class StepRecorder:
         human: np.ndarray,
         waist: np.ndarray,
         forecast: np.ndarray,
+        measured: Any = None,
+        measured_ee: np.ndarray | None = None,
     ) -> None:
         """Record one step.
 
@@ -184,15 +186,19 @@ class StepRecorder:
             human: ``(J, 3)`` the partner's actual joints at the step, metres.
             waist: ``(3,)`` the partner's waist reference, metres.
             forecast: ``(T_fut, J, 3)`` the forecast the step planned with, metres.
+            measured: the arm's measured :class:`~manicast.runtime.interfaces.ArmState` when the
+                step planned from another state (a live arm); its ``q``/``qd`` are recorded.
+            measured_ee: ``(3,)`` world metres, the end effector at ``measured.q`` (with ``measured``).
         """
         status, command = step.status, step.command
         forecast = np.asarray(forecast)
         row = self.rows
         row["times"].append(step.time_s)
         row["frame"].append(frame)
-        row["q"].append(step.state[0].copy())
-        row["qd"].append(step.state[1].copy())
-        row["ee"].append(step.ee)
+        q, qd = (step.state[0], step.state[1]) if measured is None else (measured.q, measured.qd)
+        row["q"].append(np.array(q, dtype=np.float64))
+        row["qd"].append(np.array(qd, dtype=np.float64))
+        row["ee"].append(step.ee if measured_ee is None else np.asarray(measured_ee, dtype=np.float64))
         row["mode"].append(mode)
         row["progress"].append(float(status.info.get("progress", 0.0)))
         row["target"].append(np.full(3, np.nan) if status.target is None else np.asarray(status.target))

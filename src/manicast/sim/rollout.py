@@ -281,6 +281,37 @@ def _drive(
     return recorder, time.perf_counter() - t_loop
 
 
+def _run_meta(
+    episode: Episode,
+    partner: str,
+    task: CollaborativeTask,
+    track: ForecastTrack,
+    config: ClosedLoopConfig,
+    base: tuple[float, float, float],
+    playback: Playback,
+    risk: RiskBound | None,
+) -> dict[str, Any]:
+    """A run's metadata (timings are added by the caller)."""
+    return {
+        "task": task.name,
+        "modes": list(task.modes),
+        "forecaster": track.name,
+        "episode": episode.name,
+        "source": episode.source,
+        "partner": partner,
+        "seed": config.seed,
+        "config": asdict(config),
+        "robot_base": list(base),
+        "start_ik_error_m": None,
+        "forecast_s": None,
+        "loop_s": None,
+        "real_time_factor": None,
+        "filled_fraction": playback.filled_fraction,
+        "task_description": task.describe(),
+        "risk": None if risk is None else risk.summary(),
+    }
+
+
 def run_episode(
     episode: Episode,
     partner: str,
@@ -338,25 +369,14 @@ def run_episode(
         np.asarray(recorder.rows["human"]),
         np.asarray(recorder.rows["waist"]),
     )
+    meta = _run_meta(episode, partner, task, track, config, base, playback, risk)
     sim_s = len(steps) / config.clock.mpc_rate_hz
-    meta = {
-        "task": task.name,
-        "modes": list(task.modes),
-        "forecaster": track.name,
-        "episode": episode.name,
-        "source": episode.source,
-        "partner": partner,
-        "seed": config.seed,
-        "config": asdict(config),
-        "robot_base": list(base),
-        "start_ik_error_m": ik_error,
-        "forecast_s": forecast_s,
-        "loop_s": loop_s,
-        "real_time_factor": sim_s / loop_s if loop_s > 0 else None,
-        "filled_fraction": playback.filled_fraction,
-        "task_description": task.describe(),
-        "risk": None if risk is None else risk.summary(),
-    }
+    meta.update(
+        start_ik_error_m=ik_error,
+        forecast_s=forecast_s,
+        loop_s=loop_s,
+        real_time_factor=sim_s / loop_s if loop_s > 0 else None,
+    )
     logger.info(
         "%s %s with %s: %d steps (%.1f s simulated) in %.1f s",
         task.name,
