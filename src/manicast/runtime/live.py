@@ -280,17 +280,18 @@ class LiveRun:
         try:
             planner_input, joints = forecast_now(self.forecaster, history, self.config.radius_segments)
         except Exception as err:  # noqa: BLE001 - a failing forecaster is a safety event, not a crash
-            self.stats.forecast_failures += 1
+            with self._lock:
+                self.stats.forecast_failures += 1
             logger.error("forecaster failed at frame %d: %s", history.frame, err)
             if self.safety is not None:
                 self.safety.forecast_failed(err)
             return True
         done = time.perf_counter()
-        self.stats.forecasts += 1
-        self.stats.forecast_ms.append((done - start) * 1000.0)
-        if done - arrival > 1.0 / self.config.stream_rate_hz:
-            self.stats.forecast_missed += 1
-        with self._lock:
+        with self._lock:  # the stream thread counts misses too
+            self.stats.forecasts += 1
+            self.stats.forecast_ms.append((done - start) * 1000.0)
+            if done - arrival > 1.0 / self.config.stream_rate_hz:
+                self.stats.forecast_missed += 1
             self._frame_forecast[history.frame] = joints[-1][list(WRIST_INDICES)].astype(np.float64)
         self.loop.offer(HandedForecast(history.frame, history.time_s, planner_input, arrival, joints))
         return True
