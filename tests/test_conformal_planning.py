@@ -15,7 +15,7 @@ from manicast.planner.human import HumanForecast, capsule_inflation, capsules_ov
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
 
 TIMES = (np.arange(30) + 1) * 0.02
 

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from manicast.tasks.metrics.common import Rate, intervals, rising_edges, summarize
-from manicast.tasks.metrics.handover import (
+from manicast.tasks.handover.metrics import (
     HandoverEvent,
     detection_time,
     exchange_from_hands,
@@ -16,13 +15,14 @@ from manicast.tasks.metrics.handover import (
     handover_metrics,
     path_until_goal,
 )
+from manicast.tasks.metrics.common import Rate, intervals, rising_edges, summarize
 from manicast.tasks.metrics.offline import (
     matched_gains,
     offline_goal_detection,
     offline_stirring,
     threshold_switches,
 )
-from manicast.tasks.metrics.stirring import (
+from manicast.tasks.stirring.metrics import (
     StirEvent,
     distance_to_circle,
     event_timing,
@@ -31,7 +31,7 @@ from manicast.tasks.metrics.stirring import (
     reference_events,
     stirring_metrics,
 )
-from manicast.tasks.metrics.table_setting import contact_stats, table_setting_metrics
+from manicast.tasks.table_setting.metrics import contact_stats, table_setting_metrics
 
 DT = 0.02  # MPC step
 T = np.round(np.arange(0, 20.0, DT), 10)  # 20 s at 50 Hz

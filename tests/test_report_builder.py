@@ -14,9 +14,10 @@ from manicast.report.builder import ReportInputs, build_report
 from manicast.report.figures import min_distance_figure, wrist_x_figure
 from manicast.report.observations import observations, sanity_rows
 from manicast.report.tables import format_cell, planning_csv, planning_markdown
-from manicast.sim.evaluate import MetricRow, PlanEvalConfig, PlanningTable, planning_table, run_planning
+from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
 from manicast.sim.rollout import ClosedLoopConfig
 from manicast.tasks.metrics.common import Rate, summarize
+from manicast.tasks.metrics.table import MetricRow, PlanningTable
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,11 @@ import pytest
 
 from manicast.data.episode import Episode, PersonTrack
 from manicast.data.errors import DataError
+from manicast.data.gaps import fill_gaps
 from manicast.forecast.baselines import ConstantVelocity, CurrentPose, WorstCase
 from manicast.sim.clock import HUMAN_FRAME, MPC_STEP, ClockConfig, SimClock
 from manicast.sim.forecasts import PlaybackFuture, forecast_track
-from manicast.sim.playback import Playback, fill_gaps
+from manicast.sim.playback import Playback
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
 NAMES = (*FORECAST_JOINTS, WAIST_JOINT)

@@ -12,7 +12,7 @@ from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning, 
 from manicast.sim.forecasts import PlaybackFuture
 from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
 
 FAST = ClosedLoopConfig(num_particles=16, horizon=10, settle_s=0.2, threads=1)
 

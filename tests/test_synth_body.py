@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from manicast.data.synth import scene
+from manicast import world
 from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import MAX_REACH, elbow_angles, torso_penetration
@@ -17,9 +17,9 @@ RATE = 120.0
 def _reacher(height: float, seed: int = 0) -> Actor:
     rng = np.random.default_rng(seed)
     person = Person.sample("P", rng, height)
-    station = scene.STATIONS["human"]
+    station = world.STATIONS["human"]
     return Actor(
-        person, scene.HUMAN_STANCE, scene.HUMAN_YAW, {"L": station.rest_left, "R": station.rest_right}, rng
+        person, world.HUMAN_STANCE, world.HUMAN_YAW, {"L": station.rest_left, "R": station.rest_right}, rng
     )
 
 
@@ -28,14 +28,14 @@ def test_reaching_into_the_pot_needs_lean_and_stays_within_reach(height):
     actor = _reacher(height)
     pot = np.array([0.5, 0.0, 1.15])
     t = actor.reach("R", pot, 0.5)
-    actor.reach("R", scene.STATIONS["human"].board, t + 1.0)
+    actor.reach("R", world.STATIONS["human"].board, t + 1.0)
     frames = int((t + 3.0) * RATE)
     rendered = actor.render(frames)
     sk = rendered.skeleton
     j = sk.joints
     at_pot = int((t + 0.5) * RATE)
     np.testing.assert_allclose(j["Rwrist"][at_pot], pot, atol=0.02)
-    assert rendered.markers[at_pot, M["RWristOut"], 0] >= scene.NEAR_POT_X
+    assert rendered.markers[at_pot, M["RWristOut"], 0] >= world.NEAR_POT_X
     assert sk.lean[at_pot] > sk.lean[0] + 0.05  # the trunk leans for the far target
     assert sk.protraction["R"][at_pot] > 0.01  # and the shoulder girdle comes forward
     body = actor.person.body
@@ -75,12 +75,12 @@ def test_markers_sit_at_consistent_offsets_from_the_joints():
         width = np.linalg.norm(w_out - w_in, axis=-1)
         np.testing.assert_allclose(width, 2 * body.wrist_half_width, rtol=1e-9)
         # WristOut on the outer side: farther from the body's midline than WristIn at rest.
-        assert abs(w_out[0, 1] - scene.HUMAN_STANCE[1]) > abs(w_in[0, 1] - scene.HUMAN_STANCE[1])
+        assert abs(w_out[0, 1] - world.HUMAN_STANCE[1]) > abs(w_in[0, 1] - world.HUMAN_STANCE[1])
         elbow_gap = np.linalg.norm(m[:, M[f"{side}ElbowOut"]] - j[f"{side}elbow"], axis=-1)
         assert elbow_gap.std() < 1e-9
         hand = np.linalg.norm(m[:, M[f"{side}HandOut"]] - j[f"{side}wrist"], axis=-1)
         assert 0.05 < hand.min() and hand.max() < 0.2
-        assert (m[:, M[f"{side}HandOut"], 2] > scene.TABLE_TOP_Z - 0.02).all()  # hands stay above the table
+        assert (m[:, M[f"{side}HandOut"], 2] > world.TABLE_TOP_Z - 0.02).all()  # hands stay above the table
     head_top = m[:, M["HeadTop"], 2]
     assert (head_top > 0.85 * body.height).all() and (head_top < body.height + 0.05).all()
     waist = m[:, M["WaistLBack"]]

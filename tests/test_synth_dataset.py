@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from manicast import world
 from manicast.cli import main
 from manicast.data.comad import read_comad_directory, read_splits_file
-from manicast.data.synth import scene
 from manicast.data.synth.body import elbow_angles, torso_penetration
 from manicast.data.synth.generate import (
     RELEASE_SPLITS,
@@ -161,13 +161,13 @@ def test_stirring_reaches_enter_the_pot_only_in_transitions(generated):
     for g in (g for g in generated if g.episode.task == "reactive_stirring"):
         ep = g.episode
         wrists = g.clean_markers[ep.reaching_person][:, [M["LWristOut"], M["RWristOut"]], 0].max(axis=1)
-        near = wrists >= scene.NEAR_POT_X
+        near = wrists >= world.NEAR_POT_X
         inside = ep.transition_mask()
         assert near[inside].any()
         assert near[~inside].mean() < 0.02  # near the pot (x >= 0.4 m) almost only inside the windows
         for ev in (e for e in g.events if e["kind"] == "pot_reach"):
             i = int(round(0.5 * (ev["arrive_s"] + ev["leave_s"]) * 120))
-            assert wrists[i] >= scene.NEAR_POT_X
+            assert wrists[i] >= world.NEAR_POT_X
         stirrer = next(n for n in ep.persons if n != ep.reaching_person)
         sk = g.skeletons[stirrer]
         horiz = np.linalg.norm((sk.joints["Rwrist"] - sk.joints["Rshoulder"])[:, :2], axis=-1)

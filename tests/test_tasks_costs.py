@@ -13,10 +13,14 @@ from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_
 from manicast.robot.spheres import FRANKA_COARSE_SPHERES
 from manicast.skeleton import FORECAST_JOINT_INDEX, WRIST_INDICES
 from manicast.tasks.base import robot_base_rotation
-from manicast.tasks.handover import HandoverScene, HandoverTask, object_in_hand
-from manicast.tasks.metrics.handover import HandoverEvent
-from manicast.tasks.stirring import StirringScene, StirringTask, human_near_pot
-from manicast.tasks.table_setting import TableSettingScene, TableSettingTask, goals_from_track
+from manicast.tasks.handover.cost import HandoverTask, object_in_hand
+from manicast.tasks.handover.metrics import HandoverEvent
+from manicast.tasks.handover.scene import HandoverScene
+from manicast.tasks.stirring.cost import StirringTask, human_near_pot
+from manicast.tasks.stirring.scene import StirringScene
+from manicast.tasks.table_setting.cost import TableSettingTask
+from manicast.tasks.table_setting.goals import goals_from_track
+from manicast.tasks.table_setting.scene import TableSettingScene
 
 RW = FORECAST_JOINT_INDEX["RWristOut"]
 

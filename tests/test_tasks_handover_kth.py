@@ -10,14 +10,15 @@ from manicast.forecast.baselines import ConstantVelocity, CurrentPose
 from manicast.sim.forecasts import PlaybackFuture, forecast_track
 from manicast.sim.playback import Playback
 from manicast.skeleton import WRIST_INDICES
-from manicast.tasks.metrics.handover import (
+from manicast.tasks.handover.events import carry_start
+from manicast.tasks.handover.metrics import (
     HandoverEvent,
     detection_time,
     exchange_from_hands,
     exchange_from_object,
 )
 from manicast.tasks.metrics.offline import offline_goal_detection
-from manicast.tasks.setup import Roles, carry_start, person_wrists
+from manicast.tasks.recording import Roles, person_wrists
 
 
 @pytest.fixture

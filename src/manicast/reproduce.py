@@ -34,9 +34,10 @@ from typing import Any
 import numpy as np
 
 from manicast.conventions import TASK_NAMES
-from manicast.sim.evaluate import PlanEvalConfig, PlanningTable, planning_table, run_planning
+from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
 from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig
+from manicast.tasks.metrics.table import PlanningTable
 
 logger = logging.getLogger(__name__)
 
@@ -464,7 +465,7 @@ def _figures(
         min_distance_figure,
         wrist_x_figure,
     )
-    from manicast.sim.evaluate import recorded_handovers
+    from manicast.tasks.handover.table import recorded_handovers
 
     fig_dir = out / "figures"
     figures: dict[str, Path] = {}
@@ -487,7 +488,7 @@ def _figures(
             if events:
                 ev = events[0]
                 chosen = {m: recs[i] for m, recs in hand.items() if m != "worst"}
-                grasp = config.scenes.handover.grasp_position(np.asarray(ev.location))
+                grasp = config.scene("handover").grasp_position(np.asarray(ev.location))
                 figures["handover_paths"] = handover_paths_figure(
                     chosen, ev, grasp, fig_dir / "handover_paths.png"
                 )
@@ -496,7 +497,7 @@ def _figures(
     if table:
         first = {m: recs[0] for m, recs in table.items() if recs}
         figures["min_distance"] = min_distance_figure(
-            first, fig_dir / "table_setting_distance.png", config.scenes.table_setting.contact_threshold
+            first, fig_dir / "table_setting_distance.png", config.scene("table_setting").contact_threshold
         )
     return figures
 

@@ -8,7 +8,7 @@ stand-ins that rank windows by what the task cost reacts to in the recorded futu
 * **reactive stirring**: ``max_t max_wrist sigmoid((eps - d_t) / tau)`` with ``d_t`` the horizontal
   (x-y) distance in metres from a wrist to the pot centre: near 1 when a wrist comes over the pot
   within ``eps`` (the robot must retreat, eq. 8), near 0 far from it. The pot defaults to the generated
-  scene's :data:`manicast.data.synth.scene.POT_CENTER`; other data must give theirs. Only windows of
+  scene's :data:`manicast.world.POT_CENTER`; other data must give theirs. Only windows of
   the reaching person should be ranked (the stirrer's own wrist circles the pot all the time): see
   ``eligible`` in :func:`cost_transitions`.
 * **handover**: the largest future displacement (m) of either wrist from its last observed position,
@@ -18,6 +18,10 @@ stand-ins that rank windows by what the task cost reacts to in the recorded futu
 
 Only the ranking within a task matters: :func:`cost_transition_mask` keeps the top ``delta`` % of each
 task's windows (see :func:`manicast.data.windows.cost_transition_mask`).
+
+Each task's ``C_max`` is found by its data name in :data:`CMAX_FACTORIES` (a factory: settings ->
+windows -> ``(N,)``); a new task registers its own with :func:`register_cmax` (its
+:class:`~manicast.tasks.spec.TaskSpec` points at it; this module does not import the tasks).
 """
 
 from __future__ import annotations
@@ -29,11 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
-from manicast.conventions import TASK_NAMES
+from manicast import world
 from manicast.data.windows import WindowSet, cost_transition_mask
 from manicast.skeleton import WRIST_INDICES
-
-#: Tasks that have a ``C_max`` here (directory names of CoMaD).
 
 
 @dataclass(frozen=True)
@@ -119,25 +121,72 @@ def table_setting_cmax(windows: WindowSet) -> np.ndarray:
     return speed.max(axis=(1, 2)) if len(windows) else np.zeros(0)
 
 
-def task_cmax(task: str, config: TransitionCostConfig) -> Callable[[WindowSet], np.ndarray]:
-    """The ``C_max`` function of one task.
+#: ``C_max`` of windows: ``(N,)`` float64 from a :class:`~manicast.data.windows.WindowSet` of ``N``.
+Cmax = Callable[[WindowSet], np.ndarray]
+#: A task's ``C_max`` under given settings.
+CmaxFactory = Callable[[TransitionCostConfig], Cmax]
+
+
+def stirring_cmax_of(config: TransitionCostConfig) -> Cmax:
+    """Reactive stirring's ``C_max`` with the config's pot (default: :data:`manicast.world.POT_CENTER`)."""
+    pot = config.pot_position_m if config.pot_position_m is not None else world.POT_CENTER
+    return lambda w: stirring_cmax(w, pot, config.pot_radius_m, config.pot_softness_m)
+
+
+def handover_cmax_of(config: TransitionCostConfig) -> Cmax:
+    """Handover's ``C_max`` (no settings)."""
+    return handover_cmax
+
+
+def table_setting_cmax_of(config: TransitionCostConfig) -> Cmax:
+    """Table setting's ``C_max`` (no settings)."""
+    return table_setting_cmax
+
+
+#: Data task name -> its ``C_max`` factory (CoMaD's tasks; :func:`register_cmax` adds one).
+CMAX_FACTORIES: dict[str, CmaxFactory] = {
+    "reactive_stirring": stirring_cmax_of,
+    "handover": handover_cmax_of,
+    "table_setting": table_setting_cmax_of,
+}
+
+
+def register_cmax(task: str, factory: CmaxFactory) -> None:
+    """Register the ``C_max`` factory of a task's data name.
 
     Raises:
-        ValueError: for an unknown task, or stirring without a pot position.
+        ValueError: if ``task`` already has a different factory.
     """
-    if task == "reactive_stirring":
-        if config.pot_position_m is not None:
-            pot = config.pot_position_m
-        else:
-            from manicast.data.synth.scene import POT_CENTER  # the generated scene (imports the generator)
+    known = CMAX_FACTORIES.get(task)
+    if known is not None and known is not factory:
+        raise ValueError(f"register_cmax: task {task!r} already has C_max {known.__name__}")
+    CMAX_FACTORIES[task] = factory
 
-            pot = POT_CENTER
-        return lambda w: stirring_cmax(w, pot, config.pot_radius_m, config.pot_softness_m)
-    if task == "handover":
-        return handover_cmax
-    if task == "table_setting":
-        return table_setting_cmax
-    raise ValueError(f"transitions=cost: task: expected one of {TASK_NAMES}, found {task!r}")
+
+def unregister_cmax(task: str) -> None:
+    """Forget the ``C_max`` of a task registered by :func:`register_cmax` (CoMaD's cannot be removed).
+
+    Raises:
+        ValueError: for one of CoMaD's tasks or an unknown task.
+    """
+    if task in _BUILTIN or task not in CMAX_FACTORIES:
+        raise ValueError(f"unregister_cmax: {task!r} is not a registered extra task")
+    del CMAX_FACTORIES[task]
+
+
+_BUILTIN: frozenset[str] = frozenset(CMAX_FACTORIES)
+
+
+def task_cmax(task: str, config: TransitionCostConfig) -> Cmax:
+    """The ``C_max`` function of one task (its data name), under ``config``.
+
+    Raises:
+        ValueError: for a task without a registered ``C_max``.
+    """
+    factory = CMAX_FACTORIES.get(task)
+    if factory is None:
+        raise ValueError(f"transitions=cost: task: expected one of {tuple(CMAX_FACTORIES)}, found {task!r}")
+    return factory(config)
 
 
 def cost_transitions(

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from manicast.report.observations import manicast_vs_finetuned, observations, sanity_rows
-from manicast.report.tables import TASK_TITLES, model_label, planning_csv, planning_markdown
-from manicast.sim.evaluate import PlanningTable
+from manicast.report.tables import model_label, planning_csv, planning_markdown, task_title
+from manicast.tasks.metrics.table import PlanningTable
 
 #: Metrics shown in the report's paired-comparison tables (results.json has all of them).
 PAIRED_COLUMNS: tuple[str, ...] = ("all_joints_ade", "wrists_fde", "t_all_joints_ade", "t_wrists_fde")
@@ -99,7 +99,7 @@ def paired_markdown(paired: dict[str, Any], columns: tuple[str, ...] = PAIRED_CO
     for task, by_pair in paired.items():
         if not by_pair:
             continue
-        lines += [f"### {TASK_TITLES.get(task, task)}", ""]
+        lines += [f"### {task_title(task)}", ""]
         lines += ["| comparison (a - b) | " + " | ".join(METRIC_LABELS[c] for c in columns) + " | episodes |"]
         lines += ["|---|" + "|".join(["---:"] * (len(columns) + 1)) + "|"]
         for key, cells in by_pair.items():

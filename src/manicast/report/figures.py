@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from manicast.sim.recording import Recording  # noqa: E402
-from manicast.tasks.metrics.handover import HandoverEvent  # noqa: E402
+from manicast.tasks.handover.metrics import HandoverEvent  # noqa: E402
 
 #: One colour per model, fixed so every figure agrees.
 COLORS: dict[str, str] = {

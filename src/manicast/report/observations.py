@@ -10,8 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 from manicast.report.tables import format_cell, model_label
-from manicast.sim.evaluate import PlanningTable
 from manicast.tasks.metrics.common import Rate
+from manicast.tasks.metrics.table import PlanningTable
 
 
 def _value(table: PlanningTable | None, key: str, model: str) -> float | None:

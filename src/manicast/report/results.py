@@ -25,7 +25,7 @@ from manicast.conventions import TASK_NAMES
 from manicast.forecast.evaluate import EvaluationResult
 from manicast.forecast.metrics import BASE_METRICS, METRICS, TRANSITION_PREFIX, PairedDifference
 from manicast.report.tables import cell_value
-from manicast.sim.evaluate import PlanningTable
+from manicast.tasks.metrics.table import PlanningTable
 
 #: Tasks of ``results.json``.
 #: The paired comparisons: (first, reference); the key is ``"<first>_vs_<reference>"``.

@@ -12,8 +12,9 @@ from __future__ import annotations
 import csv
 import io
 
-from manicast.sim.evaluate import MetricRow, PlanningTable
 from manicast.tasks.metrics.common import Rate, Summary
+from manicast.tasks.metrics.table import MetricRow, PlanningTable
+from manicast.tasks.registry import TASK_SPECS
 
 #: Forecasters that see the recorded future: never marked best.
 ORACLES: frozenset[str] = frozenset({"fut"})
@@ -32,16 +33,16 @@ MODEL_LABELS: dict[str, str] = {
     "manicast-w": "ManiCast-W",
 }
 
-TASK_TITLES: dict[str, str] = {
-    "reactive_stirring": "Reactive stirring",
-    "handover": "Handover",
-    "table_setting": "Table setting",
-}
-
 
 def model_label(name: str) -> str:
     """The paper's name of a forecaster (its own name when unknown)."""
     return MODEL_LABELS.get(name, name)
+
+
+def task_title(task: str) -> str:
+    """The report's heading of a task (its data name when it is not registered)."""
+    spec = TASK_SPECS.get(task)
+    return spec.title if spec is not None else task
 
 
 def _decimals(unit: str) -> int:
@@ -94,7 +95,7 @@ def planning_markdown(table: PlanningTable, title: bool = True) -> str:
     header = ["Metric", *[model_label(m) for m in table.models]]
     lines = []
     if title:
-        lines.append(f"### {TASK_TITLES.get(table.task, table.task)}\n")
+        lines.append(f"### {task_title(table.task)}\n")
     lines += ["| " + " | ".join(header) + " |", "|---|" + "|".join(["---:"] * len(table.models)) + "|"]
     for row in table.rows:
         best = best_model(row, table.models)

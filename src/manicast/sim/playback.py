@@ -26,7 +26,7 @@ import numpy as np
 
 from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
-from manicast.data.errors import DataError
+from manicast.data.gaps import fill_gaps
 from manicast.forecast.protocol import HISTORY_FRAMES, HORIZON_FRAMES
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
@@ -34,34 +34,6 @@ logger = logging.getLogger(__name__)
 
 #: The second back-waist marker: part of the release's "current" stirring signal when present.
 WAIST_RIGHT: str = "WaistRBack"
-
-
-def fill_gaps(positions: np.ndarray, missing: np.ndarray, where: str | None = None) -> np.ndarray:
-    """Fill missing samples by linear interpolation in time, per joint and coordinate.
-
-    Args:
-        positions: ``(F, M, 3)`` metres.
-        missing: ``(F, M)`` bool, True where a sample was not observed.
-        where: source named in errors.
-
-    Returns:
-        ``(F, M, 3)`` float32 with every missing sample filled (ends held).
-
-    Raises:
-        DataError: if a joint is missing in every frame.
-    """
-    pos = np.array(positions, dtype=np.float64, copy=True)
-    frames = np.arange(pos.shape[0])
-    for j in range(pos.shape[1]):
-        miss = missing[:, j]
-        if not miss.any():
-            continue
-        seen = np.flatnonzero(~miss)
-        if seen.size == 0:
-            raise DataError(where, f"joint {j}", "never observed, cannot be replayed", int(miss.sum()))
-        for c in range(3):
-            pos[miss, j, c] = np.interp(frames[miss], seen, pos[seen, j, c])
-    return pos.astype(np.float32)
 
 
 class Playback:

@@ -18,15 +18,12 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from manicast.data.synth import scene as world
+from manicast import world
 from manicast.planner.costs.base import RolloutBatch
 from manicast.planner.human import HumanForecast, WorstOccupancy
 
-#: Yaw of the robot base in the world frame: it stands on the partner's side, facing -x.
-ROBOT_BASE_YAW: float = world.PARTNER_YAW
 
-
-def robot_base_rotation(yaw: float = ROBOT_BASE_YAW) -> tuple[float, ...]:
+def robot_base_rotation(yaw: float = world.ROBOT_BASE_YAW) -> tuple[float, ...]:
     """Row-major 3x3 rotation of a base turned by ``yaw`` radians about z (for FrankaConfig)."""
     c, s = math.cos(yaw), math.sin(yaw)
     values = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)

@@ -2,7 +2,7 @@
 
 Modules:
 
-* :mod:`~manicast.data.synth.scene`: the world frame and the scene geometry;
+* the world frame and the scene geometry: :mod:`manicast.world` (shared with the planning tasks);
 * :mod:`~manicast.data.synth.anthropometry`: bodies and motor styles;
 * :mod:`~manicast.data.synth.motion`: minimum-jerk sub-movements, Fitts timing, sway, periodic work;
 * :mod:`~manicast.data.synth.body`: posture, arm IK and the 25 markers;

@@ -1,7 +1,7 @@
 """Episode scripts of the three CoMaD tasks: reactive stirring, handover, table setting (paper, appendix).
 
 Each script places two :class:`~manicast.data.synth.actor.Actor` s in the scene of
-:mod:`manicast.data.synth.scene`, schedules what they do, renders them, adds mocap artefacts and returns
+:mod:`manicast.world`, schedules what they do, renders them, adds mocap artefacts and returns
 an :class:`~manicast.data.episode.Episode` in CoMaD's form (25 markers, 120 Hz, world frame) with its
 annotations, plus the ground-truth event times.
 
@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from manicast import world as scene
 from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
-from manicast.data.synth import scene
 from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import Skeleton

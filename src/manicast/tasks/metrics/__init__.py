@@ -1,10 +1,9 @@
-"""Planning metrics of the paper's Table 2, as pure functions of recorded signals.
+"""What the tasks' planning metrics share (each task's own metrics live in its folder).
 
 * :mod:`~manicast.tasks.metrics.common`: summaries with standard errors, switch detection.
-* :mod:`~manicast.tasks.metrics.stirring`: stop time, restart time, false detection rate.
-* :mod:`~manicast.tasks.metrics.handover`: goal detection gain, correct goal rate, path, time.
-* :mod:`~manicast.tasks.metrics.table_setting`: minimum distance, contacts, completion time.
-* :mod:`~manicast.tasks.metrics.offline`: the released evaluation's offline versions.
+* :mod:`~manicast.tasks.metrics.offline`: the released evaluation's offline versions (stirring,
+  handover).
+* :mod:`~manicast.tasks.metrics.table`: the planning table (Table 2 layout).
 """
 
 from manicast.tasks.metrics.common import Rate, Summary, summarize

@@ -1,5 +1,9 @@
 """The world frame and the scene geometry of the generated CoMaD episodes (one definition, imported by all).
 
+The generator (:mod:`manicast.data.synth`) places its people and objects here, and the planning tasks
+(:mod:`manicast.tasks`) put the robot and the task geometry in the same frame, so neither imports the
+other.
+
 World frame (CoMaD's, as the authors' robot stack consumed it): metres, right-handed, **z up, floor at
 z = 0**. Two people stand on either side of one table and face each other along **x**:
 
@@ -57,6 +61,8 @@ PARTNER_STANCE: Final[tuple[float, float]] = (1.10, 0.0)
 PARTNER_YAW: Final[float] = math.pi
 #: Where the closed loop puts the robot base: on the table edge in front of the partner's torso.
 ROBOT_BASE: Final[tuple[float, float, float]] = (0.95, 0.0, TABLE_TOP_Z)
+#: Yaw of the robot base about z, radians: it stands on the partner's side, facing -x.
+ROBOT_BASE_YAW: Final[float] = PARTNER_YAW
 
 #: Centre of the pot's base on the table, metres.
 POT_CENTER: Final[tuple[float, float, float]] = (0.60, 0.0, TABLE_TOP_Z)
