@@ -162,9 +162,12 @@ def test_comad_tasks_are_registered_in_the_printed_order():
         unregister_task("handover")
 
 
-def test_each_spec_points_at_the_forecast_cmax_of_its_name():
+def test_each_spec_points_at_the_forecast_cmax_of_its_name_and_titles_its_table():
     for name, spec in TASK_SPECS.items():
         assert CMAX_FACTORIES[name] is spec.cmax
+        table = spec.table({}, spec.scene(), PlanEvalConfig())
+        assert table.task == name and table.rows
+        assert planning_markdown(table).startswith(f"### {spec.title}\n")
     with pytest.raises(ValueError, match="found 'point_hold'"):
         task_cmax("point_hold", TransitionCostConfig())
 
