@@ -24,9 +24,12 @@ class SegmentSettings(Protocol):
         table_window_s: table-setting time simulated per episode, seconds.
     """
 
-    pre_s: float
-    post_s: float
-    table_window_s: float
+    @property
+    def pre_s(self) -> float: ...  # noqa: D102
+    @property
+    def post_s(self) -> float: ...  # noqa: D102
+    @property
+    def table_window_s(self) -> float: ...  # noqa: D102
 
 
 def last_frame_s(episode: Episode) -> float:

@@ -29,10 +29,14 @@ class TableSettings(Protocol):
         offline_threshold_x: the release's "near the pot" x threshold, metres.
     """
 
-    horizon_s: float
-    fdr_tolerance_s: float
-    off_circle_m: float
-    offline_threshold_x: float
+    @property
+    def horizon_s(self) -> float: ...  # noqa: D102
+    @property
+    def fdr_tolerance_s(self) -> float: ...  # noqa: D102
+    @property
+    def off_circle_m(self) -> float: ...  # noqa: D102
+    @property
+    def offline_threshold_x(self) -> float: ...  # noqa: D102
 
 
 Cell = Summary | Rate | None
