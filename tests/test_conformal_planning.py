@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
 from manicast.forecast.conformal import calibrate
@@ -127,7 +128,10 @@ def test_closed_loop_with_split_and_adaptive_radii(table_episode, tmp_path):
         ("split", {"calibrations": (str(tmp_path),), "alpha": 0.1}),
         ("adaptive", {"calibrations": (str(tmp_path),), "alpha": 0.1, "adaptive": True, "aci_gamma": 0.05}),
     ):
-        config = ClosedLoopConfig(num_particles=16, horizon=10, settle_s=0.2, threads=1, end_s=2.5, **extra)
+        config = apply_values(
+            ClosedLoopConfig(settle_s=0.2, threads=1, end_s=2.5, **extra),
+            {"mpc.mppi.num_particles": 16, "mpc.mppi.horizon": 10},
+        )
         task, roles = make_task("table_setting", table_episode, end_s=2.5)
         runs[label] = run_episode(table_episode, roles.partner, task, ConstantVelocity(), config)
     assert runs["plain"].meta["risk"] is None

@@ -9,7 +9,6 @@ import pytest
 import torch
 
 from manicast.planner.costs import (
-    CostsConfig,
     GoalPoseCost,
     GoalPoseCostConfig,
     HumanCollisionCost,
@@ -25,6 +24,9 @@ from manicast.planner.costs import (
     SelfCollisionCostConfig,
     StopCost,
     StopCostConfig,
+    TaskTerms,
+    TaskTermsConfig,
+    default_costs,
 )
 from manicast.planner.costs.goal_pose import orientation_error
 from manicast.planner.goal import PoseGoal, quaternion_to_matrix
@@ -181,7 +183,8 @@ def test_joint_velocity_cost_is_the_squared_speed():
 
 
 def rollout_with(costs, task_costs=(), task_weight=1.0):
-    return ArmRollout(COARSE, LIMITS, torch.full((5,), 0.02), costs, task_costs, task_weight)
+    task = TaskTerms(TaskTermsConfig(weight=task_weight), task_costs)
+    return ArmRollout(COARSE, LIMITS, torch.full((5,), 0.02), [*costs, task])
 
 
 def test_zero_weight_disables_a_term_and_task_terms_add_with_alpha_t():
@@ -194,7 +197,7 @@ def test_zero_weight_disables_a_term_and_task_terms_add_with_alpha_t():
         return batch.ee_position[..., 2]  # height of the end effector, (K, H)
 
     rollout = rollout_with([stop, velocity], [task], task_weight=3.0)
-    assert [c.name for c in rollout.costs] == ["joint_velocity"]
+    assert [c.name for c in rollout.costs] == ["joint_velocity", "task"]
     rollout.set_scene(forecast="the forecast")
     state = ArmState(READY, torch.zeros(7), torch.zeros(7))
     batch = rollout.batch(state, torch.zeros(2, 5, 7))
@@ -205,13 +208,15 @@ def test_zero_weight_disables_a_term_and_task_terms_add_with_alpha_t():
 
 
 def test_costs_config_defaults_are_storms():
-    cfg = CostsConfig()
-    assert cfg.stop.weight == 100.0
-    assert cfg.joint_bounds.weight == 100.0 and cfg.joint_bounds.position_margin == 0.1
-    assert (cfg.manipulability.weight, cfg.manipulability.threshold) == (100.0, 0.05)
-    assert (cfg.self_collision.weight, cfg.self_collision.threshold) == (5000.0, 0.05)
-    assert cfg.human_collision.weight == 5000.0
-    assert (cfg.goal_pose.position_weight, cfg.goal_pose.orientation_weight) == (100.0, 10.0)
+    cfg = default_costs()
+    assert cfg["stop"].weight == 100.0
+    assert cfg["joint_bounds"].weight == 100.0 and cfg["joint_bounds"].position_margin == 0.1
+    assert (cfg["manipulability"].weight, cfg["manipulability"].threshold) == (100.0, 0.05)
+    assert (cfg["self_collision"].weight, cfg["self_collision"].threshold) == (5000.0, 0.05)
+    assert cfg["self_collision"].spheres == "fine"
+    assert cfg["human_collision"].weight == 5000.0
+    assert (cfg["goal_pose"].position_weight, cfg["goal_pose"].orientation_weight) == (100.0, 10.0)
+    assert (cfg["joint_velocity"].weight, cfg["task"].weight) == (1.0, 1.0)
 
 
 @pytest.mark.parametrize(
@@ -225,7 +230,8 @@ def test_costs_config_defaults_are_storms():
         lambda: HumanCollisionCostConfig(margin=-0.1),
         lambda: GoalPoseCostConfig(position_weight=-1.0),
         lambda: JointVelocityCostConfig(weight=-2.0),
-        lambda: CostsConfig(task=-1.0),
+        lambda: TaskTermsConfig(weight=-1.0),
+        lambda: SelfCollisionCostConfig(spheres="nope"),
     ],
 )
 def test_bad_cost_configs_are_rejected(make):

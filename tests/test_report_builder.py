@@ -8,6 +8,7 @@ import io
 import numpy as np
 import pytest
 
+from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.report.animation import animate_run
 from manicast.report.builder import ReportInputs, build_report
@@ -23,8 +24,9 @@ from manicast.tasks.metrics.common import Rate, summarize
 def tiny_stirring():
     ep = generate_episode("reactive_stirring", 3, participants(0), 0, quick=True).episode
     config = PlanEvalConfig(
-        closed_loop=ClosedLoopConfig(
-            num_particles=16, horizon=8, settle_s=0.1, threads=1, start_s=1.5, end_s=4.5
+        closed_loop=apply_values(
+            ClosedLoopConfig(settle_s=0.1, threads=1, start_s=1.5, end_s=4.5),
+            {"mpc.mppi.num_particles": 16, "mpc.mppi.horizon": 8},
         )
     )
     recs = run_planning([ep], "stirring", {"cur": "cur", "fut": "fut", "worst": "worst"}, config)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import CurrentPose, WorstCase
 from manicast.robot.config import JointLimits
@@ -14,7 +15,9 @@ from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
 from manicast.tasks.setup import make_task
 
-FAST = ClosedLoopConfig(num_particles=16, horizon=10, settle_s=0.2, threads=1)
+FAST = apply_values(
+    ClosedLoopConfig(settle_s=0.2, threads=1), {"mpc.mppi.num_particles": 16, "mpc.mppi.horizon": 10}
+)
 
 
 @pytest.fixture(scope="module")

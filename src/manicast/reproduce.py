@@ -408,25 +408,43 @@ def _evaluate_forecasts(
     return result
 
 
-def _plan(
-    out: Path, checkpoints: dict[str, Path], profile: ReproduceProfile, progress: bool
-) -> tuple[dict[str, PlanningTable], dict[str, dict[str, list[Recording]]], PlanEvalConfig]:
-    from manicast.data.comad import read_comad_directory
-    from manicast.report.tables import planning_csv, planning_markdown
+def plan_config(profile: ReproduceProfile, overrides: Sequence[str] = ()) -> PlanEvalConfig:
+    """The planning evaluation of ``profile``, with ``KEY=VALUE`` closed-loop ``overrides`` applied last.
 
-    config = PlanEvalConfig(
-        closed_loop=ClosedLoopConfig(
-            num_particles=profile.num_particles,
-            horizon=profile.horizon,
-            seed=profile.seed,
-            settle_s=profile.settle_s,
-        ),
+    Args:
+        profile: its particles, horizon, seed and settle time set the closed loop.
+        overrides: dotted fields of :class:`~manicast.sim.rollout.ClosedLoopConfig`
+            (:func:`manicast.config_overrides.apply_overrides`), e.g. ``mpc.mppi.num_particles=64``.
+
+    Raises:
+        ValueError: for an unknown key or a bad value (named).
+    """
+    from manicast.config_overrides import apply_overrides, apply_values
+
+    closed_loop = apply_values(
+        ClosedLoopConfig(settle_s=profile.settle_s),
+        {
+            "mpc.mppi.num_particles": profile.num_particles,
+            "mpc.mppi.horizon": profile.horizon,
+            "mpc.mppi.seed": profile.seed,
+        },
+    )
+    return PlanEvalConfig(
+        closed_loop=apply_overrides(closed_loop, overrides),
         segments=profile.segments,
         jobs=profile.jobs,
         pre_s=profile.pre_s,
         post_s=profile.post_s,
         table_window_s=profile.table_window_s,
     )
+
+
+def _plan(
+    out: Path, checkpoints: dict[str, Path], profile: ReproduceProfile, config: PlanEvalConfig, progress: bool
+) -> tuple[dict[str, PlanningTable], dict[str, dict[str, list[Recording]]], PlanEvalConfig]:
+    from manicast.data.comad import read_comad_directory
+    from manicast.report.tables import planning_csv, planning_markdown
+
     forecasters: dict[str, Any] = {name: name for name in BASELINES}
     forecasters.update({recipe: str(path) for recipe, path in checkpoints.items()})
     if profile.plan_models is not None:
@@ -591,17 +609,24 @@ def _control_lines(paired: dict[str, Any], supported: dict[str, bool]) -> list[s
 
 
 def _deviations(
-    profile: ReproduceProfile, checkpoints: dict[str, dict[int, Path]], base: Path | None
+    profile: ReproduceProfile,
+    checkpoints: dict[str, dict[int, Path]],
+    base: Path | None,
+    config: PlanEvalConfig,
+    overrides: Sequence[str],
 ) -> list[str]:
+    particles = config.closed_loop.mpc.mppi.num_particles
     out = [
         "Data: generated CoMaD-format episodes and a generated single-person corpus stand in for the real "
         "CoMaD episodes and AMASS (not available here)"
         + (" (the quick data set: 4 short episodes per task)." if profile.quick_data else " (61 episodes)."),
-        f"MPPI particles: {profile.num_particles} (paper 500); closed loops "
+        f"MPPI particles: {particles} (paper 500); closed loops "
         + ("around each interaction only." if profile.segments == "events" else "over whole test episodes."),
         f"Training seeds: {profile.seeds} per learned model (the paper reports one training); Base once"
         + (f"; the fine-tunes also from the given Base {base}." if base is not None else "."),
     ]
+    if overrides:
+        out.append("Closed-loop settings changed with --set: " + ", ".join(overrides) + ".")
     from manicast.forecast.checkpoint import read_metadata
 
     for name, by_seed in checkpoints.items():
@@ -624,7 +649,11 @@ def _deviations(
 
 
 def reproduce(
-    out: str | Path, profile: ReproduceProfile, progress: bool = True, base: str | Path | None = None
+    out: str | Path,
+    profile: ReproduceProfile,
+    progress: bool = True,
+    base: str | Path | None = None,
+    overrides: Sequence[str] = (),
 ) -> ReproduceResult:
     """Run the whole pipeline (see the module docstring) into ``out``.
 
@@ -634,12 +663,14 @@ def reproduce(
         progress: show progress bars.
         base: a Base checkpoint (ours or an imported release one) to fine-tune the family from
             instead of training Base here.
+        overrides: ``KEY=VALUE`` fields of the closed loops' config, applied after the profile's
+            (see :func:`plan_config`); checked before anything runs.
 
     Returns:
         The report and results.json paths, the planning tables, the forecasting results and the timings.
 
     Raises:
-        ValueError: if ``out`` already holds files.
+        ValueError: if ``out`` already holds files, or for a bad override.
     """
     from manicast.report.builder import ReportInputs, build_report
     from manicast.report.figures import event_aligned_figure
@@ -648,6 +679,8 @@ def reproduce(
     from manicast.rundirs import check_run_dir, new_run_dir
 
     out = check_run_dir(out)  # no run overwrites another (manicast.rundirs)
+    overrides = tuple(overrides)
+    plan_eval = plan_config(profile, overrides)  # a bad --set fails now, not after training
     if base is not None:
         if not Path(base).is_file():
             raise ValueError(f"--base: {base}: no such checkpoint file")
@@ -676,7 +709,7 @@ def reproduce(
     paired = paired_section(result)
     plan_models = {name: by_seed[profile.seed] for name, by_seed in checkpoints.items() if name in FAMILY}
     tables, recordings, config = _timed(
-        timings, "evaluate planning", lambda: _plan(out, plan_models, profile, progress)
+        timings, "evaluate planning", lambda: _plan(out, plan_models, profile, plan_eval, progress)
     )
 
     def make_figures() -> dict[str, Path]:
@@ -719,6 +752,7 @@ def reproduce(
     settings = {
         "profile": asdict(profile),
         "closed_loop": asdict(config.closed_loop),
+        "overrides": list(overrides),
         "plan": {k: v for k, v in asdict(config).items() if k not in ("closed_loop",)},
         "checkpoints": {k: {str(s): str(p) for s, p in v.items()} for k, v in checkpoints.items()},
         "base": None if base is None else str(base),
@@ -728,6 +762,7 @@ def reproduce(
         + (" --quick" if profile.name == "quick" else "")
         + f" --seed {profile.seed}"
         + (f" --base {base}" if base is not None else "")
+        + "".join(f" --set {item}" for item in overrides)
         + f" --out {out}"
     )
     groups = [g for g in TASK_NAMES if g in result.groups] or list(result.groups)
@@ -750,7 +785,7 @@ def reproduce(
         planning=tables,
         figures=figures,
         settings=settings,
-        deviations=_deviations(profile, checkpoints, None if base is None else Path(base)),
+        deviations=_deviations(profile, checkpoints, None if base is None else Path(base), config, overrides),
         paired=paired,
         controls=_control_lines(paired, supported),
         statistics=_statistics_lines(profile, result),

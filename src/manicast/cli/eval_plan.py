@@ -6,13 +6,24 @@ Usage::
         [--forecasters cur,fut,cvm,worst,runs/manicast/best.pt] [--out DIR] [--particles 500]
         [--segments episode|events] [--jobs 2] [--seed 0] [--json]
         [--calibration DIR ... --alpha 0.1 [--adaptive]]
+        [--set mpc.costs.human_collision.weight=5000 --set mpc.mppi.horizon=20 ...]
 
 ``--data`` is a CoMaD-format directory; each episode of ``--split`` (default ``test``) is replayed
 with the robot in the place of the person standing at its base, once per forecaster. A forecaster
-is a baseline name (``cur``, ``fut``, ``cvm``, ``worst``), a checkpoint path (named after its run
-directory, e.g. ``manicast`` for ``runs/manicast/best.pt``) or ``NAME=PATH``. Writes ``table.md``,
-``table.csv``, ``results.json``, ``config.json`` and the recordings into ``--out`` (default
-``runs/eval_plan/<timestamp>``). ``cur`` is added when missing: it is the reference of the gains.
+is any name the forecaster registry knows (:func:`manicast.forecast.registry.forecaster_names`:
+the baselines ``cur``, ``fut``, ``cvm``, ``worst`` and every registered one), a checkpoint path
+(named after its run directory, e.g. ``manicast`` for ``runs/manicast/best.pt``) or
+``NAME=SPEC`` with SPEC a registered name or a path. Writes ``table.md``, ``table.csv``,
+``results.json``, ``config.json`` (the whole closed-loop config, planner and cost terms included)
+and the recordings into ``--out`` (default ``runs/eval_plan/<timestamp>``). ``cur`` is added when
+missing: it is the reference of the gains.
+
+``--set KEY=VALUE`` (repeatable) sets any field of the closed-loop config
+(:class:`~manicast.sim.rollout.ClosedLoopConfig`) by its dotted path, e.g.
+``mpc.costs.human_collision.weight=5000``, ``mpc.mppi.num_particles=64``,
+``mpc.costs.self_collision.spheres=coarse``, ``settle_s=0.5`` (see
+:mod:`manicast.config_overrides`). ``--particles``, ``--seed``, ``--device``, ``--calibration``,
+``--alpha``, ``--adaptive`` and ``--aci-gamma`` set the same fields; ``--set`` is applied last.
 
 Risk-bounded planning: with ``--calibration`` (outputs of ``manicast calibrate``) and ``--alpha``,
 every forecaster that a calibration names plans around capsules inflated by its conformal radii at
@@ -25,16 +36,26 @@ import argparse
 import json
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from manicast.cli import check_device
 from manicast.conventions import TASK_CLI_NAMES
 from manicast.rundirs import check_run_dir, new_run_dir
 
-BASELINE_NAMES = ("cur", "fut", "cvm", "worst")
+if TYPE_CHECKING:
+    from manicast.sim.rollout import ClosedLoopConfig
+
+
+def is_checkpoint_spec(spec: str) -> bool:
+    """Whether a forecaster spec is a checkpoint path (a suffix, a folder, or an existing file)."""
+    path = Path(spec)
+    return bool(path.suffix) or "/" in spec or path.exists()
 
 
 def parse_forecasters(text: str) -> dict[str, str]:
-    """``name -> spec`` from ``cur,fut,NAME=PATH,PATH`` (see the module docstring).
+    """``name -> spec`` from ``cur,cvm,NAME=SPEC,PATH`` (see the module docstring).
+
+    Only the syntax is checked here; :func:`check_forecasters` checks that each spec exists.
 
     Raises:
         argparse.ArgumentTypeError: for an empty list or a repeated name.
@@ -45,7 +66,7 @@ def parse_forecasters(text: str) -> dict[str, str]:
             continue
         if "=" in item:
             name, spec = (s.strip() for s in item.split("=", 1))
-        elif item.lower() in BASELINE_NAMES:
+        elif not is_checkpoint_spec(item):
             name = spec = item.lower()
         else:
             path = Path(item)
@@ -57,6 +78,49 @@ def parse_forecasters(text: str) -> dict[str, str]:
     if not out:
         raise argparse.ArgumentTypeError("--forecasters: give at least one forecaster")
     return out
+
+
+def check_forecasters(forecasters: dict[str, str]) -> None:
+    """Every spec is a checkpoint file or a name the forecaster registry knows.
+
+    Raises:
+        FileNotFoundError: for a checkpoint path that is no file.
+        ValueError: for a name the registry does not know, naming the known ones.
+    """
+    from manicast.forecast.registry import forecaster_names
+
+    known = forecaster_names()
+    for name, spec in forecasters.items():
+        if is_checkpoint_spec(spec):
+            if not Path(spec).is_file():
+                raise FileNotFoundError(f"{spec}: forecaster {name!r}: no such checkpoint file")
+        elif spec.lower() not in known:
+            raise ValueError(
+                f"--forecasters: {name!r}: unknown forecaster {spec!r}; registered: {', '.join(known)} "
+                "(or give a checkpoint path)"
+            )
+
+
+def closed_loop_config(args: argparse.Namespace) -> ClosedLoopConfig:
+    """The closed-loop config of the flags: the sugar flags first, then every ``--set``.
+
+    Raises:
+        ValueError: for an unknown key or a bad value (named).
+    """
+    from manicast.config_overrides import apply_overrides, apply_values
+    from manicast.sim.rollout import ClosedLoopConfig
+
+    sugar = {
+        "mpc.mppi.num_particles": args.particles,
+        "mpc.mppi.seed": args.seed,
+        "mpc.device": args.device,
+        "calibrations": tuple(str(c) for c in args.calibration),
+        "alpha": args.alpha,
+        "adaptive": args.adaptive,
+        "aci_gamma": args.aci_gamma,
+    }
+    config = apply_values(ClosedLoopConfig(), {k: v for k, v in sugar.items() if v is not None})
+    return apply_overrides(config, args.set)
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -78,7 +142,9 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     )
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/eval_plan/<time>)")
     p.add_argument("--split", default="test", choices=("train", "val", "test"), help="episodes to replay")
-    p.add_argument("--particles", type=int, default=500, help="MPPI particles (default 500, the paper's)")
+    p.add_argument(
+        "--particles", type=int, default=None, help="MPPI particles (mpc.mppi.num_particles; default 500)"
+    )
     p.add_argument(
         "--segments",
         choices=("episode", "events"),
@@ -86,9 +152,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="simulate whole episodes (default) or only around each interaction (faster)",
     )
     p.add_argument("--jobs", type=int, default=1, help="parallel closed-loop processes (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the MPC sampling")
     p.add_argument(
-        "--device", default="cpu", type=check_device, help="planner device: cpu, cuda, cuda:N or auto"
+        "--seed", type=int, default=None, help="seed of the MPC sampling (mpc.mppi.seed; default 0)"
+    )
+    p.add_argument(
+        "--device",
+        default=None,
+        type=check_device,
+        help="planner device: cpu (default), cuda, cuda:N or auto (mpc.device)",
     )
     p.add_argument(
         "--calibration", nargs="+", type=Path, default=(), metavar="DIR", help="manicast calibrate outputs"
@@ -97,7 +168,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument(
         "--adaptive", action="store_true", help="adaptive conformal inference (Gibbs & Candes 2021)"
     )
-    p.add_argument("--aci-gamma", type=float, default=0.005, help="ACI step size (default 0.005)")
+    p.add_argument("--aci-gamma", type=float, default=None, help="ACI step size (default 0.005)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set any closed-loop config field, e.g. mpc.costs.human_collision.weight=5000 (repeatable)",
+    )
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
@@ -109,36 +187,22 @@ def run(args: argparse.Namespace) -> int:
     from manicast.data.comad import read_comad_directory
     from manicast.report.tables import planning_csv, planning_markdown
     from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
-    from manicast.sim.rollout import ClosedLoopConfig
 
     task = canonical_task(args.task)
     forecasters = dict(args.forecasters)
     if "cur" not in forecasters:
         forecasters = {"cur": "cur", **forecasters}
-    for name, spec in forecasters.items():
-        if spec not in BASELINE_NAMES and not Path(spec).is_file():
-            raise FileNotFoundError(f"{spec}: forecaster {name!r}: no such checkpoint file")
+    check_forecasters(forecasters)
+    if args.alpha is not None and not args.calibration:
+        raise ValueError("--alpha needs --calibration DIR (a manicast calibrate output)")
+    closed_loop = closed_loop_config(args)
+    for path in closed_loop.calibrations:
+        if not Path(path).exists():
+            raise FileNotFoundError(f"{path}: --calibration: no such directory")
     if args.out is not None:
         check_run_dir(args.out)
     episodes = [e for e in read_comad_directory(args.data, splits=(args.split,), tasks=(task,))]
-    if args.alpha is not None and not args.calibration:
-        raise ValueError("--alpha needs --calibration DIR (a manicast calibrate output)")
-    for path in args.calibration:
-        if not Path(path).exists():
-            raise FileNotFoundError(f"{path}: --calibration: no such directory")
-    config = PlanEvalConfig(
-        closed_loop=ClosedLoopConfig(
-            num_particles=args.particles,
-            seed=args.seed,
-            device=args.device,
-            calibrations=tuple(str(c) for c in args.calibration),
-            alpha=args.alpha,
-            adaptive=args.adaptive,
-            aci_gamma=args.aci_gamma,
-        ),
-        segments=args.segments,
-        jobs=args.jobs,
-    )
+    config = PlanEvalConfig(closed_loop=closed_loop, segments=args.segments, jobs=args.jobs)
     out = new_run_dir(args.out, "eval_plan")
     recordings = run_planning(
         episodes, task, forecasters, config, out=out / "recordings", progress=not args.no_progress
@@ -155,6 +219,7 @@ def run(args: argparse.Namespace) -> int:
         "forecasters": forecasters,
         "episodes": [e.name for e in episodes],
         "closed_loop": asdict(config.closed_loop),
+        "overrides": list(args.set),
         "segments": config.segments,
         "jobs": config.jobs,
     }

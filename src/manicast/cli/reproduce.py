@@ -5,8 +5,11 @@ Usage::
     manicast reproduce --quick --seed 7        # CoMaD-scale data, 3 training seeds, quick training
     manicast reproduce --quick --base base.pt  # fine-tune the family from a given Base as well
     manicast reproduce --out runs/paper        # the paper's settings (hours on a CPU)
+    manicast reproduce --quick --set mpc.costs.human_collision.weight=5000   # any closed-loop field
 
-See :mod:`manicast.reproduce` for the stages and what each profile means.
+See :mod:`manicast.reproduce` for the stages and what each profile means. ``--set KEY=VALUE``
+(repeatable) sets any field of the closed loops' :class:`~manicast.sim.rollout.ClosedLoopConfig`
+after the profile's (see :mod:`manicast.config_overrides`); the report lists it as a deviation.
 """
 
 from __future__ import annotations
@@ -48,6 +51,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "well as from our Base, and the report shows both families side by side (columns given:...)",
     )
     p.add_argument("--no-controls", action="store_true", help="leave out the two ManiCast controls")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set any closed-loop config field, e.g. mpc.costs.human_collision.weight=5000 (repeatable)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
 
@@ -66,11 +76,14 @@ def run(args: argparse.Namespace) -> int:
     if args.no_controls:
         changes["controls"] = False
     profile = dataclasses.replace(profile, **changes)
+    from manicast.reproduce import plan_config
     from manicast.rundirs import new_run_dir
+
+    plan_config(profile, args.set)  # a bad --set is an error before the run directory is made
 
     out = new_run_dir(args.out, "reproduce")
     print(f"manicast reproduce ({profile.describe()}) -> {out}")
-    result = reproduce(out, profile, progress=not args.no_progress, base=args.base)
+    result = reproduce(out, profile, progress=not args.no_progress, base=args.base, overrides=args.set)
     total = sum(result.timings_s.values())
     print(f"report: {result.report}; results: {result.results} ({total / 60:.1f} min)")
     return 0

@@ -9,12 +9,23 @@ Public API:
   (the WORST baseline's spheres); the robot's ``HumanCapsules`` are accepted as they are.
 * :class:`MPPI` / :class:`MPPIConfig`: the robot-agnostic controller; :class:`SamplingConfig`,
   :class:`TimeStepConfig`.
-* :mod:`manicast.planner.costs`: one cost term per module, :class:`~manicast.planner.costs.CostsConfig`,
+* :mod:`manicast.planner.costs`: one cost term per module, registered by name
+  (:func:`~manicast.planner.costs.register_cost`); :class:`~manicast.planner.costs.CostsConfig`
+  maps names to configs (:func:`~manicast.planner.costs.default_costs`: the paper's objective);
   the :class:`~manicast.planner.costs.TaskCost` protocol for task terms.
 """
 
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
-from manicast.planner.costs import CostsConfig, CostTerm, RolloutBatch, TaskCost
+from manicast.planner.costs import (
+    CostConfig,
+    CostContext,
+    CostsConfig,
+    CostTerm,
+    RolloutBatch,
+    TaskCost,
+    default_costs,
+    register_cost,
+)
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig, Command, JointState
@@ -28,6 +39,8 @@ __all__ = [
     "ArmRollout",
     "ArmState",
     "Command",
+    "CostConfig",
+    "CostContext",
     "CostTerm",
     "CostsConfig",
     "HumanForecast",
@@ -41,5 +54,7 @@ __all__ = [
     "TaskCost",
     "TimeStepConfig",
     "WorstOccupancy",
+    "default_costs",
     "limited_step",
+    "register_cost",
 ]

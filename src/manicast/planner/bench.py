@@ -191,7 +191,7 @@ class PytorchMPPIReacher:
         self.goal_pos = rot.T @ (torch.as_tensor(goal.position, dtype=torch.float32) - base)
         goal_rot = goal.rotation
         self.goal_rot = None if goal_rot is None else rot.T @ torch.as_tensor(goal_rot, dtype=torch.float32)
-        pose = cfg.costs.goal_pose
+        pose = cfg.costs["goal_pose"]
         self.position_weight = pose.weight * pose.position_weight
         self.orientation_weight = pose.weight * pose.orientation_weight
         a = cfg.acceleration_scale * lim.a_max

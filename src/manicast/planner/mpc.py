@@ -47,18 +47,7 @@ import numpy as np
 import torch
 
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
-from manicast.planner.costs import (
-    CostsConfig,
-    CostTerm,
-    GoalPoseCost,
-    HumanCollisionCost,
-    JointBoundsCost,
-    JointVelocityCost,
-    ManipulabilityCost,
-    SelfCollisionCost,
-    StopCost,
-    TaskCost,
-)
+from manicast.planner.costs import CostContext, CostsConfig, CostTerm, TaskCost, default_costs
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
 from manicast.planner.mppi import MPPI, MPPIStep, resolve_device
@@ -90,10 +79,11 @@ class ArmMPCConfig:
         mppi: the controller (500 particles, horizon 30, ...).
         sampling: noise (Halton B-spline knots, ...).
         time: step durations (dt 0.02 s; optional growing step).
-        costs: the cost terms of eq. (7).
+        costs: the cost terms of eq. (7), registered name -> config, in summation order
+            (:func:`~manicast.planner.costs.default_costs`; a plain dict is accepted and frozen).
         robot: the arm's placement and limits.
-        human_spheres: sphere model of the human-collision term (``"coarse"``: 16 spheres).
-        self_spheres: sphere model of the self-collision term (``"fine"``: 38 snug spheres).
+        human_spheres: the rollout's sphere model, the one the human-collision term measures
+            (``"coarse"``: 16 spheres).
         body: capsule radii of the human model.
         acceleration_scale: sampled accelerations span this share of the acceleration limits
             (0.2: +-2 rad/s^2 of the FR3's 10; a hold-and-stop command brakes at the full limit).
@@ -106,10 +96,9 @@ class ArmMPCConfig:
     mppi: MPPIConfig = field(default_factory=MPPIConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     time: TimeStepConfig = field(default_factory=TimeStepConfig)
-    costs: CostsConfig = field(default_factory=CostsConfig)
+    costs: CostsConfig = field(default_factory=default_costs)
     robot: FrankaConfig = field(default_factory=FrankaConfig)
     human_spheres: str = "coarse"
-    self_spheres: str = "fine"
     body: HumanBodyConfig = field(default_factory=HumanBodyConfig)
     acceleration_scale: float = 0.2
     max_human_coordinate_m: float = 100.0
@@ -117,11 +106,13 @@ class ArmMPCConfig:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
-        for name in ("human_spheres", "self_spheres"):
-            if getattr(self, name) not in SPHERE_MODELS:
-                raise ValueError(
-                    f"ArmMPCConfig.{name}={getattr(self, name)!r}: expected one of {sorted(SPHERE_MODELS)}"
-                )
+        if not isinstance(self.costs, CostsConfig):
+            object.__setattr__(self, "costs", CostsConfig(self.costs))
+        self.costs.validate("ArmMPCConfig.costs")
+        if self.human_spheres not in SPHERE_MODELS:
+            raise ValueError(
+                f"ArmMPCConfig.human_spheres={self.human_spheres!r}: expected one of {sorted(SPHERE_MODELS)}"
+            )
         if not 0.0 < self.acceleration_scale <= 1.0:
             raise ValueError(
                 f"ArmMPCConfig.acceleration_scale={self.acceleration_scale!r}: must lie in (0, 1]"
@@ -187,15 +178,13 @@ class ArmMPC:
     Args:
         config: planner options (paper defaults).
         task_costs: task terms ``T(xi_R | xi_H)`` (see :class:`~manicast.planner.costs.TaskCost`),
-            added with weight ``config.costs.task``.
-        extra_costs: further :class:`~manicast.planner.costs.CostTerm` instances to add.
+            added by the ``task`` term of ``config.costs`` (weight alpha_t).
     """
 
     def __init__(
         self,
         config: ArmMPCConfig | None = None,
         task_costs: Sequence[TaskCost] = (),
-        extra_costs: Sequence[CostTerm] = (),
     ):
         self.config = config = config if config is not None else ArmMPCConfig()
         self.device = resolve_device(config.device)
@@ -218,9 +207,7 @@ class ArmMPC:
             self.kinematics,
             self.limits,
             self.durations,
-            self._build_costs(config.costs) + list(extra_costs),
-            task_costs=task_costs,
-            task_weight=config.costs.task,
+            self._build_costs(config.costs, task_costs),
         )
         a = config.acceleration_scale * self.limits.a_max
         self.controller = MPPI(
@@ -237,17 +224,27 @@ class ArmMPC:
         self.shoulder = (base + SHOULDER_HEIGHT * up).numpy().astype(np.float64)
         self.reset()
 
-    def _build_costs(self, costs: CostsConfig) -> list[CostTerm]:
-        lim = self.limits
-        return [
-            StopCost(costs.stop),
-            JointBoundsCost(costs.joint_bounds, lim.q_min, lim.q_max, lim.v_max),
-            ManipulabilityCost(costs.manipulability),
-            SelfCollisionCost(costs.self_collision, SPHERE_MODELS[self.config.self_spheres]),
-            HumanCollisionCost(costs.human_collision, self.kinematics.sphere_model),
-            GoalPoseCost(costs.goal_pose),
-            JointVelocityCost(costs.joint_velocity),
-        ]
+    def _build_costs(self, costs: CostsConfig, task_costs: Sequence[TaskCost]) -> list[CostTerm]:
+        """Every term of ``costs``, in its order, built from what the planner knows."""
+        context = CostContext(
+            kinematics=self.kinematics,
+            limits=self.limits,
+            durations=self.durations,
+            dt=self.dt,
+            device=self.device,
+            dtype=self.dtype,
+            task_costs=tuple(task_costs),
+        )
+        terms = []
+        for name, cost in costs.items():
+            term = cost.build(context)
+            if term.name != name:
+                raise ValueError(
+                    f"ArmMPCConfig.costs[{name!r}]: {type(cost).__name__}.build made a term named "
+                    f"{term.name!r} (a term's name is the name its config is registered under)"
+                )
+            terms.append(term)
+        return terms
 
     # ----------------------------------------------------------------------------- state
     def reset(self) -> None:

@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch, TaskCost
+from manicast.planner.costs.base import CostTerm, RolloutBatch
 
 logger = logging.getLogger(__name__)
 
@@ -97,9 +97,8 @@ class ArmRollout:
             ``sphere_radii (S,)``).
         limits: joint limits on the planner's device.
         durations: ``(H,)`` step durations, seconds.
-        costs: the cost terms (disabled ones are skipped).
-        task_costs: task terms, summed and weighted by ``task_weight``.
-        task_weight: alpha_t of eq. (7).
+        costs: the cost terms in summation order (disabled ones are skipped); the task terms
+            come as one of them (:class:`~manicast.planner.costs.task.TaskTerms`).
     """
 
     def __init__(
@@ -108,16 +107,12 @@ class ArmRollout:
         limits: Limits,
         durations: torch.Tensor,
         costs: Sequence[CostTerm],
-        task_costs: Sequence[TaskCost] = (),
-        task_weight: float = 1.0,
     ):
         self.kinematics = kinematics
         self.limits = limits
         self.durations = durations
         self.times = torch.cumsum(durations, dim=0)
         self.costs = [c for c in costs if c.enabled]
-        self.task_costs = list(task_costs) if task_weight != 0.0 else []
-        self.task_weight = float(task_weight)
         self.sphere_radii = kinematics.sphere_radii
         # Scene of the current control step, set by the MPC before each optimisation.
         self.human: Any = None
@@ -177,6 +172,7 @@ class ArmRollout:
             other_spheres=fk.other_spheres,
             human=self.human,
             goal=self.goal,
+            forecast=self.forecast,
         )
 
     def evaluate(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -185,9 +181,6 @@ class ArmRollout:
         for term in self.costs:
             if term.active(batch):
                 terms[term.name] = term(batch)
-        if self.task_costs:
-            task = sum(c(batch, self.forecast) for c in self.task_costs)
-            terms["task"] = self.task_weight * task
         if not terms:
             return torch.zeros(batch.q.shape[:2], dtype=batch.q.dtype, device=batch.q.device), terms
         total = torch.stack(list(terms.values())).sum(dim=0) if len(terms) > 1 else next(iter(terms.values()))

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -29,8 +29,7 @@ import torch
 from tqdm.auto import tqdm
 
 from manicast.data.episode import Episode
-from manicast.planner.config import MPPIConfig
-from manicast.planner.costs import CostsConfig, HumanCollisionCostConfig
+from manicast.planner.costs import default_costs
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
 from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
@@ -45,20 +44,28 @@ from manicast.tasks.base import CollaborativeTask, robot_base_rotation
 logger = logging.getLogger(__name__)
 
 
+def closed_loop_mpc() -> ArmMPCConfig:
+    """The planner of a closed-loop run: the paper's, with its own human-collision term off, on the CPU.
+
+    The weight of ``costs["human_collision"]`` is 0: the task terms decide, as in the paper (table
+    setting brings its own beta term). The robot's base is filled in per episode
+    (:func:`mpc_config`).
+    """
+    costs = default_costs().updated("human_collision", weight=0.0)
+    return ArmMPCConfig(costs=costs, device="cpu")
+
+
 @dataclass(frozen=True)
 class ClosedLoopConfig:
     """How a closed-loop run is simulated (paper defaults).
 
     Attributes:
         clock: human/forecast and MPC rates (120 Hz, 50 Hz).
-        num_particles: MPPI particles K (500).
-        horizon: MPC horizon steps H (30 at 20 ms).
-        seed: seed of the MPPI sampling.
+        mpc: the planner, every field (:func:`closed_loop_mpc`: 500 particles, horizon 30 at
+            20 ms, seed 0, the planner's own human-collision term off, device ``"cpu"``); its
+            ``robot.base_position``/``base_rotation`` are replaced by the episode's robot base.
         start_s: episode time the run starts at, seconds.
         end_s: episode time it ends at (None: the end of the recording), seconds.
-        planner_human_collision: weight of the planner's own human-collision term (0: the task
-            terms decide, as in the paper; table setting brings its own beta term).
-        device: torch device of the planner (``"cpu"``, ``"cuda"``, ``"auto"``).
         threads: torch intra-op threads during the run (None: leave torch's setting).
         settle_s: time the planner runs before the first recorded step, with the partner frozen at
             the first frame (not recorded): the arm reaches the task's steady behaviour (e.g. moving
@@ -73,13 +80,9 @@ class ClosedLoopConfig:
     """
 
     clock: ClockConfig = field(default_factory=ClockConfig)
-    num_particles: int = 500
-    horizon: int = 30
-    seed: int = 0
+    mpc: ArmMPCConfig = field(default_factory=closed_loop_mpc)
     start_s: float = 0.0
     end_s: float | None = None
-    planner_human_collision: float = 0.0
-    device: str = "cpu"
     threads: int | None = None
     settle_s: float = 1.0
     calibrations: tuple[str, ...] = ()
@@ -103,19 +106,17 @@ class ClosedLoopConfig:
             )
         if self.radius_segments < 1:
             raise ValueError(f"ClosedLoopConfig.radius_segments must be >= 1 (got {self.radius_segments!r})")
-        if self.num_particles < 8:
-            raise ValueError(f"ClosedLoopConfig.num_particles must be >= 8 (got {self.num_particles!r})")
-        if self.horizon < 2:
-            raise ValueError(f"ClosedLoopConfig.horizon must be >= 2 (got {self.horizon!r})")
+        mppi = self.mpc.mppi
+        if mppi.num_particles < 8:
+            raise ValueError(
+                f"ClosedLoopConfig.mpc.mppi.num_particles must be >= 8 (got {mppi.num_particles!r})"
+            )
+        if mppi.horizon < 2:
+            raise ValueError(f"ClosedLoopConfig.mpc.mppi.horizon must be >= 2 (got {mppi.horizon!r})")
         if self.start_s < 0 or (self.end_s is not None and self.end_s <= self.start_s):
             raise ValueError(
                 f"ClosedLoopConfig: need 0 <= start_s < end_s "
                 f"(got start_s={self.start_s!r}, end_s={self.end_s!r})"
-            )
-        if self.planner_human_collision < 0:
-            raise ValueError(
-                "ClosedLoopConfig.planner_human_collision must be >= 0 "
-                f"(got {self.planner_human_collision!r})"
             )
         if self.settle_s < 0:
             raise ValueError(f"ClosedLoopConfig.settle_s must be >= 0 (got {self.settle_s!r})")
@@ -123,19 +124,22 @@ class ClosedLoopConfig:
             raise ValueError(f"ClosedLoopConfig.threads must be >= 1 or None (got {self.threads!r})")
 
 
-def robot_config(base_position: tuple[float, float, float]) -> FrankaConfig:
-    """The FR3 standing at ``base_position`` (world metres), facing the human side (-x)."""
-    return FrankaConfig(base_position=tuple(base_position), base_rotation=robot_base_rotation())
+def robot_config(
+    base_position: tuple[float, float, float], robot: FrankaConfig | None = None
+) -> FrankaConfig:
+    """The FR3 standing at ``base_position`` (world metres), facing the human side (-x).
+
+    Args:
+        base_position: the base (``link0``) origin, world frame, metres.
+        robot: the arm's other settings (poses, limits); None: the defaults.
+    """
+    robot = robot if robot is not None else FrankaConfig()
+    return replace(robot, base_position=tuple(base_position), base_rotation=robot_base_rotation())
 
 
 def mpc_config(config: ClosedLoopConfig, robot: FrankaConfig) -> ArmMPCConfig:
-    """The planner's config for a closed-loop run."""
-    return ArmMPCConfig(
-        mppi=MPPIConfig(num_particles=config.num_particles, horizon=config.horizon, seed=config.seed),
-        costs=CostsConfig(human_collision=HumanCollisionCostConfig(weight=config.planner_human_collision)),
-        robot=robot,
-        device=config.device,
-    )
+    """The planner's config for a closed-loop run: ``config.mpc`` with the episode's ``robot``."""
+    return replace(config.mpc, robot=robot)
 
 
 def human_robot_distance(
@@ -255,7 +259,7 @@ def run_episode(
             track = forecast_track(playback, forecaster)
         forecast_s = time.perf_counter() - t0
         base = robot_base if robot_base is not None else task.scene.robot_base
-        robot = robot_config(base)
+        robot = robot_config(base, config.mpc.robot)
         arm = KinematicArm(robot, clock.mpc_dt)
         q0, ik_error = _start_configuration(
             arm, robot, np.asarray(task.start_position()), task.start_tool_axis()
@@ -335,7 +339,7 @@ def run_episode(
         "episode": episode.name,
         "source": episode.source,
         "partner": partner,
-        "seed": config.seed,
+        "seed": config.mpc.mppi.seed,
         "config": asdict(config),
         "robot_base": list(base),
         "start_ik_error_m": ik_error,

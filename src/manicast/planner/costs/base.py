@@ -1,9 +1,11 @@
 """What every cost term sees (the rollout batch) and the contract each term fulfils.
 
-A cost term is a small class built from its own frozen config (``weight`` first; a weight of 0
-disables the term, and the rollout then skips it). Called on a :class:`RolloutBatch` it returns
-the weighted per-step cost ``(K, H)``. Terms declare in ``requires`` what they read beyond the
-joint states and the end-effector pose (``"spheres"``, ``"manipulability"``, ``"other_spheres"``,
+A cost term is a small class built from its own frozen config (a :class:`CostConfig`: ``weight``
+first; a weight of 0 disables the term, and the rollout then skips it). The config builds its
+term with :meth:`CostConfig.build` from a :class:`CostContext` (the robot's kinematics, limits,
+step durations, device, the task terms). Called on a :class:`RolloutBatch` a term returns the
+weighted per-step cost ``(K, H)``. Terms declare in ``requires`` what they read beyond the joint
+states and the end-effector pose (``"spheres"``, ``"manipulability"``, ``"other_spheres"``,
 ``"human"``, ``"goal"``), so the rollout's single kinematics sweep computes only what is needed.
 """
 
@@ -38,6 +40,8 @@ class RolloutBatch:
         human: the human occupancy over the horizon (:class:`~manicast.planner.human.HumanHorizon`)
             or None when no human is known.
         goal: the end-effector goal (:class:`~manicast.planner.goal.PoseGoalTensors`) or None.
+        forecast: the forecast exactly as the caller passed it to ``ArmMPC.command`` (what the
+            task terms read), or None.
     """
 
     q: torch.Tensor
@@ -53,6 +57,7 @@ class RolloutBatch:
     other_spheres: dict[str, torch.Tensor] = field(default_factory=dict)
     human: Any = None
     goal: Any = None
+    forecast: Any = None
 
     @property
     def num_particles(self) -> int:
@@ -113,3 +118,44 @@ class TaskCost(Protocol):
     def __call__(self, batch: RolloutBatch, forecast: Any) -> torch.Tensor:
         """Per-step task cost ``(K, H)``."""
         ...
+
+
+@dataclass(frozen=True)
+class CostContext:
+    """What a cost config may need to build its term (see :meth:`CostConfig.build`).
+
+    Attributes:
+        kinematics: the rollout's robot (:class:`~manicast.robot.kinematics.FrankaKinematics`):
+            its ``sphere_model`` is the one whose centres the batch carries as ``spheres``.
+        limits: joint limits, each ``(D,)`` on the planner's device: ``q_min``/``q_max``
+            (radians), ``v_max`` (rad/s), ``a_max`` (rad/s^2)
+            (:class:`~manicast.planner.rollout.Limits`).
+        durations: ``(H,)`` step durations of the horizon, seconds.
+        dt: the control period, seconds.
+        device: the planner's torch device.
+        dtype: the planner's torch dtype.
+        task_costs: the task terms given to the MPC (:class:`TaskCost`).
+    """
+
+    kinematics: Any
+    limits: Any
+    durations: torch.Tensor
+    dt: float
+    device: torch.device
+    dtype: torch.dtype
+    task_costs: tuple[TaskCost, ...] = ()
+
+
+class CostConfig(ABC):
+    """Base of every cost term's config: a frozen dataclass with a ``weight`` that builds its term.
+
+    A subclass is a ``@dataclass(frozen=True)`` with the paper's defaults, checked in
+    ``__post_init__``, registered by name with
+    :func:`~manicast.planner.costs.registry.register_cost`. A weight of 0 disables the term.
+    """
+
+    weight: float
+
+    @abstractmethod
+    def build(self, context: CostContext) -> CostTerm:
+        """The term of this config, named as the config is registered."""

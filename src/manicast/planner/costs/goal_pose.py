@@ -14,11 +14,13 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 
 
+@register_cost("goal_pose")
 @dataclass(frozen=True)
-class GoalPoseCostConfig:
+class GoalPoseCostConfig(CostConfig):
     """Weights of the goal-pose cost (STORM's ``goal_pose`` weights [10, 100]).
 
     Attributes:
@@ -35,6 +37,10 @@ class GoalPoseCostConfig:
         for name in ("weight", "position_weight", "orientation_weight"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"GoalPoseCostConfig.{name}={getattr(self, name)!r}: must be >= 0")
+
+    def build(self, context: CostContext) -> GoalPoseCost:
+        """The term; it needs nothing from ``context``."""
+        return GoalPoseCost(self)
 
 
 def orientation_error(rotation: torch.Tensor, goal_rotation: torch.Tensor) -> torch.Tensor:

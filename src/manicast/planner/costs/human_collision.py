@@ -15,13 +15,15 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 from manicast.robot.occupancy import SphereCapsuleDistance
 from manicast.robot.spheres import SphereModel
 
 
+@register_cost("human_collision")
 @dataclass(frozen=True)
-class HumanCollisionCostConfig:
+class HumanCollisionCostConfig(CostConfig):
     """Weight and margin of the human-collision cost.
 
     Attributes:
@@ -37,6 +39,10 @@ class HumanCollisionCostConfig:
             raise ValueError(f"HumanCollisionCostConfig.weight={self.weight!r}: must be >= 0")
         if not self.margin > 0.0:
             raise ValueError(f"HumanCollisionCostConfig.margin={self.margin!r}: must be > 0")
+
+    def build(self, context: CostContext) -> HumanCollisionCost:
+        """The term, with the rollout sphere model of ``context``."""
+        return HumanCollisionCost(self, context.kinematics.sphere_model)
 
 
 class HumanCollisionCost(CostTerm):

@@ -12,11 +12,13 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 
 
+@register_cost("joint_bounds")
 @dataclass(frozen=True)
-class JointBoundsCostConfig:
+class JointBoundsCostConfig(CostConfig):
     """Weight and margins of the joint-bound cost.
 
     Attributes:
@@ -37,6 +39,11 @@ class JointBoundsCostConfig:
             value = getattr(self, name)
             if not 0.0 <= value < 1.0:
                 raise ValueError(f"JointBoundsCostConfig.{name}={value!r}: must lie in [0, 1)")
+
+    def build(self, context: CostContext) -> JointBoundsCost:
+        """The term, with the joint limits of ``context``."""
+        lim = context.limits
+        return JointBoundsCost(self, lim.q_min, lim.q_max, lim.v_max)
 
 
 class JointBoundsCost(CostTerm):

@@ -14,11 +14,13 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 
 
+@register_cost("joint_velocity")
 @dataclass(frozen=True)
-class JointVelocityCostConfig:
+class JointVelocityCostConfig(CostConfig):
     """Weight of the joint-velocity cost.
 
     Attributes:
@@ -30,6 +32,10 @@ class JointVelocityCostConfig:
     def __post_init__(self) -> None:
         if self.weight < 0.0:
             raise ValueError(f"JointVelocityCostConfig.weight={self.weight!r}: must be >= 0")
+
+    def build(self, context: CostContext) -> JointVelocityCost:
+        """The term; it needs nothing from ``context``."""
+        return JointVelocityCost(self)
 
 
 class JointVelocityCost(CostTerm):

@@ -12,11 +12,13 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 
 
+@register_cost("manipulability")
 @dataclass(frozen=True)
-class ManipulabilityCostConfig:
+class ManipulabilityCostConfig(CostConfig):
     """Weight and threshold of the manipulability cost.
 
     Attributes:
@@ -32,6 +34,10 @@ class ManipulabilityCostConfig:
             raise ValueError(f"ManipulabilityCostConfig.weight={self.weight!r}: must be >= 0")
         if self.threshold <= 0.0:
             raise ValueError(f"ManipulabilityCostConfig.threshold={self.threshold!r}: must be > 0")
+
+    def build(self, context: CostContext) -> ManipulabilityCost:
+        """The term; it needs nothing from ``context``."""
+        return ManipulabilityCost(self)
 
 
 class ManipulabilityCost(CostTerm):

@@ -14,28 +14,41 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 from manicast.robot.self_collision import SelfCollisionDistance
-from manicast.robot.spheres import SphereModel
+from manicast.robot.spheres import SPHERE_MODELS, SphereModel
 
 
+@register_cost("self_collision")
 @dataclass(frozen=True)
-class SelfCollisionCostConfig:
+class SelfCollisionCostConfig(CostConfig):
     """Weight and threshold of the self-collision cost.
 
     Attributes:
         weight: STORM's ``robot_self_collision`` weight.
         threshold: gap below which the cost grows, metres.
+        spheres: the sphere model whose gaps are measured (``"fine"``: 38 snug spheres; one of
+            :data:`~manicast.robot.spheres.SPHERE_MODELS`).
     """
 
     weight: float = 5000.0
     threshold: float = 0.05
+    spheres: str = "fine"
 
     def __post_init__(self) -> None:
         if self.weight < 0.0:
             raise ValueError(f"SelfCollisionCostConfig.weight={self.weight!r}: must be >= 0")
         if not self.threshold > 0.0:
             raise ValueError(f"SelfCollisionCostConfig.threshold={self.threshold!r}: must be > 0")
+        if self.spheres not in SPHERE_MODELS:
+            raise ValueError(
+                f"SelfCollisionCostConfig.spheres={self.spheres!r}: expected one of {sorted(SPHERE_MODELS)}"
+            )
+
+    def build(self, context: CostContext) -> SelfCollisionCost:
+        """The term on its own ``spheres`` model; it needs nothing from ``context``."""
+        return SelfCollisionCost(self, SPHERE_MODELS[self.spheres])
 
 
 class SelfCollisionCost(CostTerm):

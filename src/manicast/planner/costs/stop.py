@@ -13,11 +13,13 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch
+from manicast.planner.costs.registry import register_cost
 
 
+@register_cost("stop")
 @dataclass(frozen=True)
-class StopCostConfig:
+class StopCostConfig(CostConfig):
     """Weight and deceleration of the stop cost.
 
     Attributes:
@@ -33,6 +35,10 @@ class StopCostConfig:
             raise ValueError(f"StopCostConfig.weight={self.weight!r}: must be >= 0")
         if self.deceleration <= 0.0:
             raise ValueError(f"StopCostConfig.deceleration={self.deceleration!r}: must be > 0")
+
+    def build(self, context: CostContext) -> StopCost:
+        """The term; it needs nothing from ``context``."""
+        return StopCost(self)
 
 
 class StopCost(CostTerm):
