@@ -94,9 +94,9 @@ def _rebuild(obj: Any, tree: dict[str, Any], prefix: str) -> Any:
 
 
 def _unknown(key: str, owner: str, known: Sequence[str]) -> ValueError:
-    close = difflib.get_close_matches(key.rsplit(".", 1)[-1], known, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
     name = key.rsplit(".", 1)[-1]
+    close = [k for k in known if k.startswith(name)] or difflib.get_close_matches(name, known, n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
     return ValueError(f"unknown key {key!r}: {owner} has no {name!r} (known: {', '.join(known)}){hint}")
 
 
