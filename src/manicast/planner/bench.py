@@ -29,14 +29,16 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 import torch
 
 from manicast.planner.config import MPPIConfig
+from manicast.planner.costs import GoalPoseCostConfig
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig, JointState
@@ -108,7 +110,8 @@ def _matrix_to_quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
         v[j] = (r[j, i] + r[i, j]) / s
         v[k] = (r[k, i] + r[i, k]) / s
         q = ((r[k, j] - r[j, k]) / s, *v)
-    return tuple(float(x) for x in q)
+    w, x, y, z = (float(c) for c in q)
+    return (w, x, y, z)
 
 
 def reaching_person_joints(ee: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -147,7 +150,7 @@ def reaching_person(mpc: ArmMPC, q0: np.ndarray) -> HumanForecast:
 
 
 @contextlib.contextmanager
-def _quiet_stderr():
+def _quiet_stderr() -> Iterator[None]:
     """Silence C-level stderr (the URDF parser prints every unknown tag)."""
     fd = os.dup(2)
     with open(os.devnull, "w") as null:
@@ -192,6 +195,7 @@ class PytorchMPPIReacher:
         goal_rot = goal.rotation
         self.goal_rot = None if goal_rot is None else rot.T @ torch.as_tensor(goal_rot, dtype=torch.float32)
         pose = cfg.costs["goal_pose"]
+        assert isinstance(pose, GoalPoseCostConfig)
         self.position_weight = pose.weight * pose.position_weight
         self.orientation_weight = pose.weight * pose.orientation_weight
         a = cfg.acceleration_scale * lim.a_max
@@ -385,10 +389,10 @@ def profile_step(
 
     for _ in range(repeats):
         actions = timed("sample", mpc.controller.sample)
-        batch = timed("integrate_and_kinematics", lambda a=actions: rollout.batch(arm, a))
+        batch = timed("integrate_and_kinematics", partial(rollout.batch, arm, actions))
         for term in rollout.costs:
             if term.active(batch):
-                timed(f"cost_{term.name}", lambda t=term, b=batch: t(b))
+                timed(f"cost_{term.name}", partial(term, batch))
         timed("command_total", lambda: mpc.command(JointState(q0, np.zeros(7)), forecast=person))
     return {name: float(np.median(v) * 1000.0) for name, v in parts.items()}
 
@@ -432,7 +436,7 @@ def human_term_ratio(
             if i >= 3:  # the first calls compile and warm the caches
                 timings[name].append(time.perf_counter() - start)
             values[name] = float(value.mean())
-    out = {f"{k}_ms": summary(v) for k, v in timings.items()}
+    out: dict[str, Any] = {f"{k}_ms": summary(v) for k, v in timings.items()}
     out["ratio"] = out["inflated_ms"]["median"] / out["plain_ms"]["median"]
     out["capsules"] = [plain.num_capsules, inflated.num_capsules]
     out["cost_plain"], out["cost_inflated"] = values["plain"], values["inflated"]

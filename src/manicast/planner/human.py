@@ -22,6 +22,7 @@ consumer of the capsules (the planner's and the tasks' collision terms) handles 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -202,7 +203,7 @@ def capsules_over_horizon(
     Raises:
         ValueError: capsules given with another horizon than ``len(times)``.
     """
-    kw = {"device": device, "dtype": dtype}
+    kw: dict[str, Any] = {"device": device, "dtype": dtype}
     if isinstance(human, HumanCapsules):
         if human.horizon != len(times):
             raise ValueError(

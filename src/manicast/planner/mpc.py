@@ -421,6 +421,7 @@ class ArmMPC:
     def _implausible(self, human: Forecast) -> str | None:
         """The first coordinate of the forecast beyond ``max_human_coordinate_m``, or None."""
         bound = self.config.max_human_coordinate_m
+        fields: dict[str, Any]
         if isinstance(human, HumanForecast):
             fields = {"joints": human.joints, "waist": human.waist}
         elif isinstance(human, WorstOccupancy):
@@ -453,8 +454,8 @@ class ArmMPC:
         dt = self.dt
         horizon = self.controller.horizon
         plan = torch.zeros(horizon, NUM_JOINTS, dtype=torch.float64)
-        qdd1 = qd1 = q1 = None
         steps = self.durations.detach().cpu().double().tolist()
+        first: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         for h in range(horizon):
             step = dt if h == 0 else steps[h]
             qdd = torch.clamp(-qd / step, -a_max, a_max)
@@ -462,7 +463,9 @@ class ArmMPC:
             q = q + qd * step
             plan[h] = q
             if h == 0:
-                qdd1, qd1, q1 = qdd.clone(), qd.clone(), q.clone()
+                first = (qdd.clone(), qd.clone(), q.clone())
+        assert first is not None  # horizon >= 1 (MPPIConfig)
+        qdd1, qd1, q1 = first
         with torch.no_grad():
             plan_ee = self.kinematics.forward(plan.to(self.device, self.dtype)).ee_pos
 

@@ -166,8 +166,8 @@ class MPPI:
         """
         if self.num_steps > 0:
             self.shift(shift_steps)
-        step = None
-        for _ in range(self.config.n_iters):
+        step = self._iterate(state)
+        for _ in range(self.config.n_iters - 1):
             step = self._iterate(state)
         self.num_steps += 1
         self.last = step

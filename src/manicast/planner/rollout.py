@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import torch
 
@@ -148,7 +148,9 @@ class ArmRollout:
     def _requests(self) -> tuple[bool, tuple[Any, ...]]:
         """What the active terms need from the kinematics: manipulability, more sphere models."""
         manipulability = any("manipulability" in t.requires for t in self.costs)
-        models = {t.sphere_model.name: t.sphere_model for t in self.costs if "other_spheres" in t.requires}
+        # A term requiring "other_spheres" has a ``sphere_model`` (see CostTerm.requires).
+        spheres = [cast(Any, t).sphere_model for t in self.costs if "other_spheres" in t.requires]
+        models = {m.name: m for m in spheres}
         return manipulability, tuple(models.values())
 
     def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:

@@ -134,7 +134,8 @@ def robot_config(
         robot: the arm's other settings (poses, limits); None: the defaults.
     """
     robot = robot if robot is not None else FrankaConfig()
-    return replace(robot, base_position=tuple(base_position), base_rotation=robot_base_rotation())
+    x, y, z = base_position
+    return replace(robot, base_position=(x, y, z), base_rotation=robot_base_rotation())
 
 
 def mpc_config(config: ClosedLoopConfig, robot: FrankaConfig) -> ArmMPCConfig:

@@ -112,7 +112,8 @@ class TaskCost(Protocol):
     ``ee_position``/``ee_rotation`` ``(K, H, ...)``, joint states ``(K, H, D)`` and ``times``
     ``(H,)`` describe the plans, and the forecast exactly as the caller passed it to
     ``ArmMPC.command`` (None when there is none). It returns the per-step cost ``(K, H)``; the
-    objective multiplies the sum of the task terms by ``CostsConfig.task`` (alpha_t).
+    objective adds the sum of the task terms as its ``task`` term, weighted by alpha_t
+    (:class:`~manicast.planner.costs.task.TaskTermsConfig`).
     """
 
     def __call__(self, batch: RolloutBatch, forecast: Any) -> torch.Tensor:

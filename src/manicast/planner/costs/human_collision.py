@@ -70,6 +70,8 @@ class HumanCollisionCost(CostTerm):
 
         Values above the margin are lower bounds (at least the margin), which a hinge ignores.
         """
+        if batch.spheres is None:
+            raise ValueError("HumanCollisionCost: the rollout batch carries no robot spheres")
         return self.distance(batch.spheres, batch.human)
 
     def forward(self, batch: RolloutBatch) -> torch.Tensor:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from manicast.planner.costs.base import CostConfig
 
@@ -51,7 +51,7 @@ def register_cost(name: str) -> Callable[[C], C]:
             raise ValueError(f"{what}: must subclass manicast.planner.costs.base.CostConfig")
         if params is None or not params.frozen:
             raise ValueError(f"{what}: must be a @dataclass(frozen=True)")
-        if "weight" not in {f.name for f in dataclasses.fields(cls)}:
+        if "weight" not in {f.name for f in dataclasses.fields(cast(Any, cls))}:
             raise ValueError(f"{what}: needs a 'weight' field (0 disables the term)")
         taken = _REGISTRY.get(name)
         if taken is not None and taken.__qualname__ != cls.__qualname__:
@@ -78,7 +78,7 @@ def cost_config_class(name: str) -> type[CostConfig]:
     return _REGISTRY[name]
 
 
-class CostsConfig(dict):  # type: ignore[type-arg]
+class CostsConfig(dict[str, CostConfig]):
     """The MPC objective: an ordered, read-only mapping registered name -> cost config.
 
     Build one from a mapping or pairs (``CostsConfig({"stop": StopCostConfig()})``); derive
@@ -94,7 +94,7 @@ class CostsConfig(dict):  # type: ignore[type-arg]
     def _read_only(self, *args: Any, **kwargs: Any) -> Any:
         raise TypeError("CostsConfig is read-only: build a new one (updated(), CostsConfig({...}))")
 
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only  # type: ignore[assignment]
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only
 
     def __hash__(self) -> int:  # type: ignore[override]
         return hash(tuple(self.items()))
@@ -111,7 +111,7 @@ class CostsConfig(dict):  # type: ignore[type-arg]
         Raises:
             KeyError: for an unregistered name; ValueError, TypeError: from the term's config.
         """
-        entry = self[name] if name in self else self.default_entry(name)
+        entry: Any = self[name] if name in self else self.default_entry(name)
         return CostsConfig({**self, name: dataclasses.replace(entry, **changes)})
 
     def default_entry(self, name: str) -> CostConfig:
