@@ -274,6 +274,26 @@ def _converge(
     }
 
 
+def time_calls(fns: dict[str, Callable[[], None]], warmup: int, steps: int) -> dict[str, Any]:
+    """Median and p99 (ms, :func:`summary`) of each function's call time, the calls interleaved.
+
+    Args:
+        fns: name -> function to time.
+        warmup: untimed rounds of calls first.
+        steps: timed rounds.
+    """
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(steps):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: summary(values) for name, values in times.items()}
+
+
 def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     """Run the benchmark (see the module docstring) and return its numbers as a dict."""
     if config.threads > 0:
@@ -318,17 +338,7 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
         fns["pytorch_mppi_step_ms"] = theirs
 
     with torch.no_grad():
-        for _ in range(config.warmup):
-            for fn in fns.values():
-                fn()
-        times: dict[str, list[float]] = {name: [] for name in fns}
-        for _ in range(config.steps):
-            for name, fn in fns.items():
-                start = time.perf_counter()
-                fn()
-                times[name].append(time.perf_counter() - start)
-        for name, values in times.items():
-            result[name] = summary(values)
+        result.update(time_calls(fns, config.warmup, config.steps))
         result["profile_ms"] = profile_step(mpc, q0, person, goal)
         if person is not None:
             result["risk_bounded"] = human_term_ratio(mpc, q0, person, goal, repeats=max(20, config.steps))
