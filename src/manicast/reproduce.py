@@ -11,6 +11,7 @@ The pipeline, every stage timed and its outputs kept under ``OUT``::
                               task (Table 2 layout), recordings included
     OUT/figures/           5. Fig. 3-5 style figures, a table-setting distance plot, a GIF
     OUT/report.md             the report: every number in it comes from this run
+    OUT/config.json           the resolved settings: profile, the whole closed-loop config, overrides
 
 Profiles: ``quick`` (CoMaD-scale generated data: 61 episodes; a 0.3 h corpus; the training
 recipes' quick step budgets; every learned model but Base trained with 3 seeds and pooled; the two
@@ -814,5 +815,6 @@ def reproduce(
     results_path = out / "results.json"
     results_path.write_text(json.dumps(results, indent=1), encoding="utf-8")
     (out / "timings.json").write_text(json.dumps(timings, indent=1), encoding="utf-8")
+    (out / "config.json").write_text(json.dumps(settings, indent=1, default=str), encoding="utf-8")
     logger.info("report written to %s (%.1f s in all)", report, sum(timings.values()))
     return ReproduceResult(report, tables, forecast, timings, results_path)

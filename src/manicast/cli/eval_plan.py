@@ -138,7 +138,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "--forecasters",
         type=parse_forecasters,
         default=parse_forecasters("cur,fut,cvm,worst"),
-        help="comma-separated baselines, checkpoint paths or NAME=PATH (default cur,fut,cvm,worst)",
+        help="comma-separated registered forecasters (cur, fut, cvm, worst, ...), checkpoint paths or "
+        "NAME=SPEC (default cur,fut,cvm,worst)",
     )
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/eval_plan/<time>)")
     p.add_argument("--split", default="test", choices=("train", "val", "test"), help="episodes to replay")
