@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from manicast.cli import main
+from manicast.config_overrides import apply_values
 from manicast.data.comad import write_comad_episode
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
 from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
-from manicast.tasks.metrics.stirring import reference_events
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
+from manicast.tasks.stirring.metrics import reference_events
 
 pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
 from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E402
@@ -53,7 +54,9 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
     duration = 8.0
     out = tmp_path / "natnet"
     task, roles = make_task("stirring", episode)
-    config = ClosedLoopConfig(num_particles=48, horizon=10, threads=1, end_s=duration)
+    config = apply_values(
+        ClosedLoopConfig(threads=1, end_s=duration), {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10}
+    )
     offline = run_episode(episode, roles.partner, task, ConstantVelocity(), config)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
         source = f"natnet:127.0.0.1:{server.port}"
@@ -83,7 +86,7 @@ def test_run_errors(stirring, capsys):
     _, path = stirring
     assert main(["run", "--source", "file:x", "--task", "stirring"]) == 1
     assert "replay:FILE or natnet" in capsys.readouterr().err
-    assert main(["run", "--source", "natnet:127.0.0.1", "--task", "handover"]) == 1
+    assert main(["run", "--source", "natnet:127.0.0.1", "--task", "handover"]) == 1  # needs its events
     assert "--episode FILE" in capsys.readouterr().err
     assert main(["run", "--source", f"replay:{path}", "--robot", "ur5", "--task", "stirring"]) == 1
     assert "sim or franka" in capsys.readouterr().err

@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
 from manicast.runtime.live import LiveConfig, LiveRun, ManualClock, build_loop, forecast_now
@@ -14,9 +15,11 @@ from manicast.sim.evaluate import PlanEvalConfig, segments_for
 from manicast.sim.forecasts import PlaybackFuture
 from manicast.sim.playback import Playback, PlaybackSource
 from manicast.sim.rollout import ClosedLoopConfig, run_episode, start_arm
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
 
-PLANNER = ClosedLoopConfig(num_particles=48, horizon=10, settle_s=0.2, threads=1)
+PLANNER = apply_values(
+    ClosedLoopConfig(settle_s=0.2, threads=1), {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10}
+)
 
 
 @pytest.fixture(scope="module")

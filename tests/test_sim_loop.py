@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
 from manicast.planner.mpc import ArmMPC
@@ -14,7 +15,7 @@ from manicast.sim.forecasts import forecast_track
 from manicast.sim.loop import ControlLoop, HandedForecast
 from manicast.sim.playback import Playback, PlaybackSource
 from manicast.sim.rollout import ClosedLoopConfig, mpc_config, robot_config
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +27,7 @@ def stirring():
 
 def test_kinematic_arm_and_playback_satisfy_the_protocols(stirring):
     episode, task, roles = stirring
-    robot = robot_config(task.scene.robot_base)
-    arm = KinematicArm(robot, 0.02)
+    arm = KinematicArm(robot_config(task.scene.robot_base), 0.02)
     assert isinstance(arm, Arm)
     source = PlaybackSource(Playback(episode, roles.partner), clock=lambda: 0.05)
     assert isinstance(source, HumanSource)
@@ -55,8 +55,8 @@ def test_kinematic_arm_reaches_a_position_target_in_one_period(stirring):
 
 def test_offer_keeps_the_newest_and_step_plans_with_it(stirring):
     episode, task, roles = stirring
-    robot = robot_config(task.scene.robot_base)
-    config = ClosedLoopConfig(num_particles=32, horizon=8)
+    config = apply_values(ClosedLoopConfig(), {"mpc.mppi.num_particles": 32, "mpc.mppi.horizon": 8})
+    robot = robot_config(task.scene.robot_base, config.mpc.robot)
     loop = ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot)
     loop.reset()
     assert loop.newest() is None

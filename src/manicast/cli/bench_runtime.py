@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from manicast.cli.run import add_planner_arguments, planner_config
+
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     """Add ``bench runtime``."""
@@ -25,9 +27,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--source", type=Path, default=None, help="recording to stream (default: a generated one)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds of live loop")
     p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
-    p.add_argument("--particles", type=int, default=500, help="MPPI particles K")
-    p.add_argument("--horizon", type=int, default=30, help="MPC horizon steps H")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    add_planner_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=run)
 
@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     from manicast.runtime.live import LiveConfig
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
-    from manicast.sim.rollout import ClosedLoopConfig
 
+    closed = planner_config(args)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as scratch:
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                 task="stirring",
                 forecaster=args.forecaster,
                 episode=str(source),
-                closed_loop=ClosedLoopConfig(num_particles=args.particles, horizon=args.horizon),
+                closed_loop=closed,
                 live=LiveConfig(duration_s=args.duration),
             )
             live, _ = open_run(spec)
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     summary = live.stats.summary()
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
-    summary["particles"], summary["horizon"] = args.particles, args.horizon
+    summary["particles"], summary["horizon"] = closed.mpc.mppi.num_particles, closed.mpc.mppi.horizon
     if args.json:
         print(json.dumps(summary, indent=1))
     else:

@@ -13,8 +13,12 @@ import argparse
 import json
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from manicast.conventions import TASK_CLI_NAMES
+
+if TYPE_CHECKING:
+    from manicast.sim.rollout import ClosedLoopConfig
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -28,12 +32,43 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--episode", default=None, help="recording the task's scene/events come from (NatNet)")
     p.add_argument("--person", default=None, help="the partner's name (NatNet marker set)")
     p.add_argument("--record", type=Path, default=None, help="write DIR/run.npz and DIR/live.json")
-    p.add_argument("--particles", type=int, default=500, help="MPPI particles K")
-    p.add_argument("--horizon", type=int, default=30, help="MPC horizon steps H (20 ms each)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the MPPI sampling")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    add_planner_arguments(p)
     p.add_argument("--json", action="store_true", help="print the timing summary as JSON")
     p.set_defaults(handler=run)
+
+
+def add_planner_arguments(p: argparse.ArgumentParser) -> None:
+    """The planner's flags of ``run`` and ``bench runtime`` (``--set`` as in ``eval plan``)."""
+    p.add_argument("--particles", type=int, default=None, help="MPPI particles K (default 500)")
+    p.add_argument("--horizon", type=int, default=None, help="MPC horizon steps H, 20 ms each (default 30)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the MPPI sampling (default 0)")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set any closed-loop config field, e.g. mpc.costs.human_collision.weight=5000 (repeatable)",
+    )
+
+
+def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
+    """The closed-loop config of the flags: the sugar flags first, then every ``--set``.
+
+    Raises:
+        ValueError: for an unknown key or a bad value (named).
+    """
+    from manicast.config_overrides import apply_overrides, apply_values
+    from manicast.sim.rollout import ClosedLoopConfig
+
+    sugar = {
+        "mpc.mppi.num_particles": args.particles,
+        "mpc.mppi.horizon": args.horizon,
+        "mpc.mppi.seed": args.seed,
+        "threads": args.threads,
+    }
+    config = apply_values(ClosedLoopConfig(), {k: v for k, v in sugar.items() if v is not None})
+    return apply_overrides(config, args.set)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,13 +77,10 @@ def run(args: argparse.Namespace) -> int:
 
     from manicast.runtime.live import LiveConfig
     from manicast.runtime.session import RunSpec, close_run, open_run
-    from manicast.sim.rollout import ClosedLoopConfig
 
     if args.record is not None and (args.record / "run.npz").exists():
         raise ValueError(f"--record {args.record}: run.npz exists already (a run is never overwritten)")
-    closed = ClosedLoopConfig(
-        num_particles=args.particles, horizon=args.horizon, seed=args.seed, threads=args.threads
-    )
+    closed = planner_config(args)
     spec = RunSpec(
         source=args.source,
         robot=args.robot,

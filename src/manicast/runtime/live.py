@@ -504,7 +504,7 @@ class LiveRun:
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
     """The offline evaluation's control loop for ``task`` (planner from ``config``) and its robot."""
-    robot = robot_config(task.scene.robot_base)
+    robot = robot_config(task.scene.robot_base, config.mpc.robot)
     return ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot), robot
 
 

@@ -7,14 +7,17 @@ Specs (the command line's spelling):
 * robot: ``sim`` (the kinematic arm) or ``franka:HOST`` (a Franka FR3 over libfranka; the arm is
   first moved to the task's start configuration and waits there).
 
-The task is built from a recording (its scene, the partner, and the handover events or the table
-goals): the replayed file, or ``episode`` for a NatNet stream (the stirring task needs none).
+The task is built from a recording (the partner, and the handover events or the table goals of
+its span): the replayed file, or ``episode`` for a NatNet stream. Without a recording a task is
+built from explicit inputs (:class:`~manicast.tasks.spec.TaskInputs`: the tracked person; the
+table setting then takes its scene's own goals); the handover needs a recording (its events say
+which hand holds the object).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +33,8 @@ from manicast.sim.forecasts import resolve_forecaster
 from manicast.sim.playback import Playback, PlaybackSource
 from manicast.sim.rollout import ClosedLoopConfig, start_arm
 from manicast.tasks.base import CollaborativeTask
-from manicast.tasks.setup import Scenes, make_task
-from manicast.tasks.stirring import StirringTask
+from manicast.tasks.registry import make_task
+from manicast.tasks.spec import TaskInputs
 
 logger = logging.getLogger(__name__)
 
@@ -47,7 +50,7 @@ class RunSpec:
         forecaster: a checkpoint path, ``cur``, ``cvm`` or ``worst``.
         episode: the recording the task is built from (default: the replayed file).
         person: the partner (default: the task's partner in the recording).
-        closed_loop: the planner's settings (particles, horizon, seed, threads).
+        closed_loop: the planner's settings (``closed_loop.mpc``: every planner field).
         live: pacing and end conditions.
     """
 
@@ -57,8 +60,8 @@ class RunSpec:
     forecaster: str = "cvm"
     episode: str | None = None
     person: str | None = None
-    closed_loop: ClosedLoopConfig = ClosedLoopConfig()
-    live: LiveConfig = LiveConfig()
+    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
+    live: LiveConfig = field(default_factory=LiveConfig)
 
     def __post_init__(self) -> None:
         kind = self.source.split(":", 1)[0]
@@ -84,23 +87,24 @@ def load_episode(path: str | Path) -> Episode:
 
 
 def build_task(spec: RunSpec) -> tuple[CollaborativeTask, str | None, Episode | None]:
-    """The task, the partner's name (None: unknown) and the recording it came from.
+    """The task, the partner's name (None: the stream's first full marker set) and its recording.
 
     Raises:
-        ValueError: for a NatNet handover or table setting without ``episode``.
+        ValueError: for a NatNet handover without ``episode``.
     """
     path = spec.episode or spec.replay_file
     name = canonical_task(spec.task)
     if path is None:
-        if name != "reactive_stirring":
+        if name == "handover":
             raise ValueError(
-                f"--task {spec.task} over NatNet needs --episode FILE "
-                "(its events or goals come from a recording)"
+                f"--task {spec.task} over NatNet needs --episode FILE (its handover events say which "
+                "hand holds the object)"
             )
-        return StirringTask(Scenes().stirring), spec.person, None
+        task, _ = make_task(name, TaskInputs(spec.person or "partner"))
+        return task, spec.person, None
     episode = load_episode(path)
-    task, roles = make_task(name, episode)
-    return task, spec.person or roles.partner, episode
+    task, inputs = make_task(name, episode)
+    return task, spec.person or inputs.partner, episode
 
 
 def open_source(
@@ -172,7 +176,7 @@ def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveR
         "source": spec.source,
         "robot": spec.robot,
         "partner": partner,
-        "seed": spec.closed_loop.seed,
+        "seed": spec.closed_loop.mpc.mppi.seed,
         "robot_base": list(robot.base_position),
         "task_description": task.describe(),
         "start_q": np.asarray(arm.state().q).tolist(),
