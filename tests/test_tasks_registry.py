@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from manicast import world
+from manicast.config_overrides import apply_values
 from manicast.conventions import TASK_NAMES
 from manicast.data.episode import Episode
 from manicast.data.synth.generate import generate_episode, participants
@@ -35,7 +36,9 @@ from manicast.tasks.spec import TaskInputs, TaskSpec
 from manicast.tasks.stirring.scene import StirringScene
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "adding_a_task.md"
-FAST = ClosedLoopConfig(num_particles=16, horizon=10, settle_s=0.2, threads=1)
+FAST = apply_values(
+    ClosedLoopConfig(settle_s=0.2, threads=1), {"mpc.mppi.num_particles": 16, "mpc.mppi.horizon": 10}
+)
 
 
 # --- the toy task: what tasks/point_hold/scene.py would hold ---------------------------------------
