@@ -29,7 +29,7 @@ import torch
 
 from manicast.forecast.inference import FastForecaster
 from manicast.forecast.stsgcn import STSGCN, SpaceTimeGraphConv
-from manicast.forecast.train import measure_train_throughput
+from manicast.forecast.training import measure_train_throughput
 
 
 class TwoEinsumGraphConv(SpaceTimeGraphConv):

@@ -7,7 +7,7 @@ Usage::
 Runs :func:`manicast.forecast.bench.compare_train_loops`: the release's style (a ``Dataset`` of
 per-window float64 arrays of 25 markers, a shuffling ``DataLoader``, per-batch ``.float().to(device)``
 and joint selection, its loss plus the per-joint error and FDE it logs every step) against ours
-(index batches into one pre-stacked float32 tensor, :func:`manicast.forecast.train.train_step`),
+(index batches into one pre-stacked float32 tensor, :func:`manicast.forecast.training.steps.train_step`),
 alternating step by step so load from other processes hits both alike. The ratio is release step
 time / ours (above 1: ours is faster).
 """

@@ -47,7 +47,7 @@ from manicast.data.windows import WindowConfig, make_window_set
 from manicast.forecast.baselines import ConstantVelocity, CurrentPose
 from manicast.forecast.evaluate import ALL, evaluate
 from manicast.forecast.inference import ModelForecaster
-from manicast.forecast.train import recipe_config, train
+from manicast.forecast.training import recipe_config, train
 
 DEFAULT_CMU = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "cmu_mocap" / "asfamc"
 METRICS = ("all_joints_ade", "all_joints_fde", "wrists_ade", "wrists_fde")

@@ -11,7 +11,7 @@ import torch.multiprocessing as mp
 from forecast_train_episodes import TINY_MODEL, comad_episodes
 from manicast.forecast.checkpoint import load_checkpoint
 from manicast.forecast.stsgcn import STSGCN
-from manicast.forecast.train import read_log, recipe_config, train
+from manicast.forecast.training import read_log, recipe_config, train
 
 
 def _free_port() -> int:

@@ -9,18 +9,11 @@ from manicast.forecast.checkpoint import architecture_of, load_checkpoint, read_
 from manicast.forecast.inference import FastForecaster, ModelForecaster
 from manicast.forecast.mlp import MLPConfig, ResidualMLP
 from manicast.forecast.registry import load_forecaster
-from manicast.forecast.train import (
-    deviations,
-    joint_weights,
-    prepare_data,
-    read_log,
-    recipe_config,
-    train,
-    weighted_mpjpe,
-)
+from manicast.forecast.training import deviations, prepare_data, read_log, recipe_config, train
+from manicast.forecast.training.loss import joint_weights, weighted_mpjpe
 
 SMALL = MLPConfig(hidden=32)
-FAST = {"architecture": "mlp", "mlp": SMALL, "batch_size": 64, "eval_batch_size": 512}
+FAST = {"architecture": "mlp", "model": SMALL, "batch_size": 64, "eval_batch_size": 512}
 
 
 @pytest.fixture(autouse=True)
@@ -125,7 +118,7 @@ def test_training_the_mlp_lowers_the_validation_loss_and_fine_tunes_inherit_it(t
 def test_quick_profile_trains_the_mlp_for_every_recipe():
     for recipe in ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w"):
         cfg = recipe_config(recipe, quick=True)
-        assert cfg.architecture == "mlp" and cfg.mlp == MLPConfig()
+        assert cfg.architecture == "mlp" and cfg.model == MLPConfig()
         assert deviations(cfg)["architecture"] == ["mlp", "stsgcn"]
         assert recipe_config(recipe).architecture == "stsgcn"  # the paper's network without --quick
     control = recipe_config("manicast", quick=True, seed=1, transitions="random")

@@ -146,7 +146,7 @@ def test_a_fresh_offset_variant_forecasts_the_current_pose_and_learns():
 
 def test_release_style_loss_is_ours_up_to_the_weight_normalisation():
     from manicast.forecast.bench import _release_loss
-    from manicast.forecast.train import joint_weights, weighted_mpjpe
+    from manicast.forecast.training.loss import joint_weights, weighted_mpjpe
 
     torch.manual_seed(4)
     pred, target = torch.randn(6, 25, 7, 3), torch.randn(6, 25, 7, 3)

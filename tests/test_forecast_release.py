@@ -302,7 +302,7 @@ def test_eval_plan_with_an_imported_checkpoint(quick_data, imported_base, tmp_pa
 
 
 def test_fine_tune_from_an_imported_base(quick_data, imported_base, tmp_path, capsys):
-    from manicast.forecast.train import recipe_config, train
+    from manicast.forecast.training import recipe_config, train
 
     quick = ["--epochs", "1", "--steps-per-epoch", "1", "--batch-size", "32", "--no-progress"]
     out = tmp_path / "manicast"

@@ -18,24 +18,22 @@ from manicast.data.windows import (
     shuffled_transition_mask,
 )
 from manicast.forecast.checkpoint import load_checkpoint, read_metadata
-from manicast.forecast.train import (
-    PAPER_MILESTONES,
+from manicast.forecast.mlp import MLPConfig
+from manicast.forecast.training import (
     RECIPE_NAMES,
     RECIPES,
     TrainConfig,
     clear_prepared_cache,
-    default_run_dir,
     deviations,
-    joint_weights,
     measure_train_throughput,
-    per_window_weighted_error,
     prepare_data,
     read_log,
     recipe_config,
     scale_milestones,
     train,
-    weighted_mpjpe,
 )
+from manicast.forecast.training.config import PAPER_MILESTONES
+from manicast.forecast.training.loss import joint_weights, per_window_weighted_error, weighted_mpjpe
 from manicast.forecast.transition_costs import (
     TransitionCostConfig,
     cost_transitions,
@@ -167,7 +165,8 @@ def test_scale_milestones_keeps_the_shape():
         ("max_iterations", 0, "max_iterations must be None or an int >= 1"),
         ("val_stride", 0, "val_stride must be None or an int >= 1"),
         ("architecture", "transformer", "architecture must be one of"),
-        ("mlp", {"width": 3}, "MLPConfig: unknown field"),
+        ("model", {"width": 3}, "STSGCNConfig: unknown field 'width'"),
+        ("model", MLPConfig(), "TrainConfig.model must be a STSGCNConfig for architecture 'stsgcn'"),
     ],
 )
 def test_train_config_rejects_bad_values(field, value, match):
@@ -229,15 +228,8 @@ def test_base_run_writes_config_log_and_checkpoints(base_run):
 
 
 def test_a_directory_holding_a_run_is_not_overwritten(base_run):
-    with pytest.raises(ValueError, match="holds a run already"):
+    with pytest.raises(ValueError, match="already holds files"):
         train(recipe_config("base", epochs=1, **FAST), corpus_episodes(), base_run.out_dir)
-
-
-def test_default_run_dirs_are_unique(tmp_path):
-    first = default_run_dir("manicast", tmp_path)
-    assert first.parent == tmp_path / "train-manicast"
-    first.mkdir(parents=True)
-    assert default_run_dir("manicast", tmp_path) != first
 
 
 def test_same_seed_same_weights_different_seed_different_weights(tmp_path):
@@ -283,7 +275,7 @@ def test_manicast_w_fine_tunes_from_base(tmp_path, base_run):
 
 
 def test_manicast_takes_a_p_step_then_a_pt_step_per_iteration(tmp_path, base_run, monkeypatch):
-    import manicast.forecast.train as train_module
+    import manicast.forecast.training.loop as train_module
 
     episodes = comad_episodes()
     cfg = recipe_config("manicast", epochs=2, max_iterations=5, **FAST)

@@ -74,7 +74,7 @@ class ReproduceProfile:
         pre_s: closed-loop time before each interaction (``"events"`` segments), seconds.
         post_s: closed-loop time after it, seconds.
         table_window_s: table-setting time simulated per test episode (``"events"``), seconds.
-        train_overrides: :class:`~manicast.forecast.train.TrainConfig` fields set on every training run
+        train_overrides: :class:`~manicast.forecast.training.TrainConfig` fields set on every training run
             (e.g. ``(("steps_per_epoch", 2),)`` for smoke runs); reported as deviations.
         plan_models: forecasters of the planning evaluation (None: the baselines and the family).
         settle_s: planner time before each closed loop's first recorded step, seconds.
@@ -158,7 +158,7 @@ class TrainJob:
         seed: training seed.
         data: data directory.
         out: run directory.
-        overrides: further :class:`~manicast.forecast.train.TrainConfig` fields.
+        overrides: further :class:`~manicast.forecast.training.TrainConfig` fields.
         needs_base: starts from the Base checkpoint.
         given_base: starts from the Base given with ``--base`` instead of ours.
     """
@@ -196,7 +196,7 @@ def _generate(out: Path, profile: ReproduceProfile, progress: bool) -> dict[str,
 
 def controls_supported() -> dict[str, bool]:
     """Whether the training code knows each control's ``transitions`` source."""
-    from manicast.forecast.train import recipe_config
+    from manicast.forecast.training import recipe_config
 
     out = {}
     for name, source in CONTROLS.items():
@@ -209,7 +209,7 @@ def controls_supported() -> dict[str, bool]:
 
 
 def _config(job: TrainJob, profile: ReproduceProfile) -> Any:
-    from manicast.forecast.train import recipe_config
+    from manicast.forecast.training import recipe_config
 
     return recipe_config(
         job.recipe,
@@ -222,7 +222,7 @@ def _config(job: TrainJob, profile: ReproduceProfile) -> Any:
 
 def _run_job(job: TrainJob, profile: ReproduceProfile, init: str | None, progress: bool) -> dict[str, Any]:
     """Train one job (in this process or a worker); returns its checkpoint, validation loss and time."""
-    from manicast.forecast.train import train
+    from manicast.forecast.training import train
 
     result = train(_config(job, profile), job.data, out=job.out, init=init, progress=progress)
     return {

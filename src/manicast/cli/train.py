@@ -21,14 +21,7 @@ import os
 from manicast.cli import check_device
 from manicast.conventions import canonical_task
 from manicast.data.windows import HEADINGS
-from manicast.forecast.train import (
-    QUICK,
-    RECIPE_NAMES,
-    RECIPES,
-    TRANSITION_SOURCES,
-    recipe_config,
-    train,
-)
+from manicast.forecast.training import QUICK, RECIPE_NAMES, RECIPES, TRANSITION_SOURCES, recipe_config, train
 
 _HELP = {
     "base": "pre-train on a motion corpus (MLE, lr 1e-2, MultiStepLR)",

@@ -6,7 +6,7 @@
 * :mod:`~manicast.forecast.inference`: trained networks as forecasters, eager or fast (ONNX Runtime).
 * :mod:`~manicast.forecast.registry`: forecasters by name or checkpoint file.
 * :mod:`~manicast.forecast.metrics` and :mod:`~manicast.forecast.evaluate`: the paper's Table 1.
-* :mod:`~manicast.forecast.checkpoint` and :mod:`~manicast.forecast.train`: training recipes.
+* :mod:`~manicast.forecast.checkpoint` and :mod:`~manicast.forecast.training`: training recipes.
 """
 
 from manicast.forecast.baselines import (

@@ -10,8 +10,9 @@ description, on the same network and optimizer: a ``Dataset`` holding one float6
 with all 25 markers (its ``CoMaD``/``AMASS`` classes), a shuffling ``DataLoader`` (``num_workers=0``,
 default collation), per batch ``.float().to(device)`` and the 7 forecast joints picked out, and per step
 its loss ``mean ||(gt - pred) * w||`` x 1000 plus the per-joint error and FDE it logs from the
-undetached prediction, accumulated as tensors. Ours (:func:`~manicast.forecast.train.train`): index
-batches into one pre-stacked float32 tensor of the 7 joints and :func:`~manicast.forecast.train.train_step`.
+undetached prediction, accumulated as tensors. Ours (:func:`~manicast.forecast.training.train`):
+index batches into one pre-stacked float32 tensor of the 7 joints and
+:func:`~manicast.forecast.training.steps.train_step`.
 The steps alternate between the two loops (each with its own copy of the network), so load from
 other processes hits both alike.
 """
@@ -190,7 +191,8 @@ def compare_train_loops(
         ``{"release_windows_per_s", "manicast_windows_per_s", "release_step_ms", "manicast_step_ms",
         "speedup"}`` (median step times; ``speedup`` = release step time / ours).
     """
-    from manicast.forecast.train import joint_weights, train_step
+    from manicast.forecast.training.loss import joint_weights
+    from manicast.forecast.training.steps import train_step
 
     if steps < 1 or batch_size < 1 or num_windows < batch_size:
         raise ValueError(

@@ -61,6 +61,24 @@ class Architecture:
     config_cls: type
     model_cls: type
 
+    def config_from(self, fields: Mapping[str, Any]) -> Any:
+        """The architecture's config from plain fields (a checkpoint's or a JSON file's).
+
+        Raises:
+            ValueError: naming the first unknown field, or the config's own complaint.
+        """
+        names = {f.name for f in dataclasses.fields(self.config_cls)}
+        unknown = sorted(set(fields) - names)
+        if unknown:
+            raise ValueError(
+                f"{self.config_cls.__name__}: unknown field {unknown[0]!r} (expected fields {sorted(names)})"
+            )
+        return self.config_cls(**_tuples(fields, self.config_cls))
+
+    def build(self, config: Any = None) -> nn.Module:
+        """A freshly initialised model: ``model_cls(config)``, the config's defaults when None."""
+        return self.model_cls(self.config_cls() if config is None else config)
+
 
 _REGISTRY: dict[str, Architecture] = {}
 #: Architectures that live in modules imported on first use (keeps this module light).
@@ -93,6 +111,45 @@ def _resolve(name: str) -> Architecture | None:
         module = importlib.import_module(module_name)
         register_architecture(name, getattr(module, config_name), getattr(module, model_name))
     return _REGISTRY.get(name)
+
+
+def architecture_names() -> list[str]:
+    """Names of the registered architectures (built-in and added by :func:`register_architecture`)."""
+    return sorted({*_REGISTRY, *_LAZY})
+
+
+def get_architecture(name: str) -> Architecture:
+    """A registered architecture by name.
+
+    Raises:
+        ValueError: for an unknown name (naming the known ones) or one whose module cannot be imported.
+    """
+    try:
+        arch = _resolve(name)
+    except ImportError as err:
+        raise ValueError(f"architecture {name!r}: cannot import its module ({err})") from None
+    if arch is None:
+        raise ValueError(f"architecture: expected one of {architecture_names()}, found {name!r}")
+    return arch
+
+
+def architecture_for_config(config: Any) -> Architecture:
+    """The registered architecture whose config class ``config`` is an instance of (exactly).
+
+    Raises:
+        ValueError: if no registered architecture uses ``type(config)``.
+    """
+    for name in architecture_names():
+        try:
+            arch = _resolve(name)
+        except ImportError:
+            continue
+        if arch is not None and type(config) is arch.config_cls:
+            return arch
+    raise ValueError(
+        f"{type(config).__name__} is not the config of a registered architecture "
+        f"({architecture_names()}); call manicast.forecast.checkpoint.register_architecture first"
+    )
 
 
 def architecture_of(model: nn.Module) -> tuple[str, dict[str, Any]]:
@@ -375,8 +432,9 @@ def load_checkpoint(
     except ImportError as err:
         raise ValueError(f"{path}: architecture: cannot import {meta.architecture!r} ({err})") from None
     if arch is None:
-        known = sorted({*_REGISTRY, *_LAZY})
-        raise ValueError(f"{path}: architecture: expected one of {known}, found {meta.architecture!r}")
+        raise ValueError(
+            f"{path}: architecture: expected one of {architecture_names()}, found {meta.architecture!r}"
+        )
     config_fields = {f.name for f in dataclasses.fields(arch.config_cls)}
     unknown = sorted(set(meta.model_config) - config_fields)
     if unknown:
@@ -385,10 +443,10 @@ def load_checkpoint(
             f"(expected fields {sorted(config_fields)})"
         )
     try:
-        config = arch.config_cls(**_tuples(meta.model_config, arch.config_cls))
+        config = arch.config_from(meta.model_config)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: model_config: does not build {arch.config_cls.__name__}: {err}") from None
-    model = arch.model_cls(config)
+    model = arch.build(config)
     _load_state(model, state, path)
     model.to(map_location)
     model.eval()
