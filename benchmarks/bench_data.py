@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from manicast.data import comad
+from manicast.data.comad import parse as comad_parse
 from manicast.data.comad import read_comad_episode, write_comad_episode
 from manicast.data.episode import Episode, PersonTrack
 from manicast.data.windows import WindowConfig, make_windows
@@ -91,11 +91,11 @@ def with_stdlib_json(fn: Callable[[], object]) -> Callable[[], object]:
     """Run ``fn`` with the CoMaD reader's orjson accelerator switched off."""
 
     def run() -> object:
-        saved, comad._orjson = comad._orjson, None
+        saved, comad_parse._orjson = comad_parse._orjson, None
         try:
             return fn()
         finally:
-            comad._orjson = saved
+            comad_parse._orjson = saved
 
     return run
 
@@ -141,7 +141,7 @@ def run(seconds: float, repeats: int) -> dict:
             "file_mb": round(size_mb, 2),
         },
         "repeats": repeats,
-        "orjson": comad._orjson is not None,
+        "orjson": comad_parse._orjson is not None,
         "write_s": write_s,
         **results,
         "read_ratio": results["manicast_read_s"] / results["baseline_read_s"],

@@ -14,7 +14,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from manicast.data import comad
 from manicast.data.comad import (
     format_timestamp,
     parse_timestamp,
@@ -28,6 +27,8 @@ from manicast.data.comad import (
     write_comad_directory,
     write_comad_episode,
 )
+from manicast.data.comad import parse as comad_parse
+from manicast.data.comad import writer as comad_writer
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
 from manicast.data.errors import DataError
 from manicast.data.plausibility import PlausibilityLimits, using_limits
@@ -98,8 +99,9 @@ def assert_same_episode(a: Episode, b: Episode) -> None:
 def backend(request, monkeypatch):
     """Run a test with orjson (when installed) and with the standard library parser."""
     if request.param == "json":
-        monkeypatch.setattr(comad, "_orjson", None)
-    elif comad._orjson is None:
+        monkeypatch.setattr(comad_parse, "_orjson", None)
+        monkeypatch.setattr(comad_writer, "_orjson", None)
+    elif comad_parse._orjson is None:
         pytest.skip("orjson is not installed")
     return request.param
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from manicast.data.comad import read_comad_tracks
+from manicast.data.comad.parse import read_comad_tracks
 from manicast.data.episode import PersonTrack
 
 logger = logging.getLogger(__name__)
