@@ -13,7 +13,8 @@ from manicast.planner.bench import calibrated_person, human_term_ratio, reach_go
 from manicast.planner.config import MPPIConfig
 from manicast.planner.human import HumanForecast, capsule_inflation, capsules_over_horizon, inflate_capsules
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
-from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
+from manicast.robot.distances import sphere_capsule_distance
+from manicast.robot.human_model import HumanCapsules
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
 from manicast.tasks.setup import make_task
 

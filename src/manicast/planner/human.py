@@ -5,14 +5,14 @@ The planner never imports :mod:`manicast.forecast`; the two meet through plain a
 of :data:`manicast.skeleton.FORECAST_JOINTS`, plus the waist position ``(3,)``; frame ``k`` is the
 pose ``(k + 1) / rate_hz`` seconds from now. A :class:`WorstOccupancy` is the paper's WORST
 baseline: spheres (one per shoulder, arm-length radius) held for the whole horizon. Both become
-the robot's :class:`~manicast.robot.occupancy.HumanCapsules` at the horizon's step times.
+the robot's :class:`~manicast.robot.human_model.HumanCapsules` at the horizon's step times.
 
 Risk-bounded planning: a forecast may carry calibrated radii ``(T_fut, J)`` (metres; e.g. the
 split-conformal radii of :mod:`manicast.forecast.conformal`: the true joint lies within that
 distance of the forecast with probability ``1 - alpha``). They are interpolated to the MPC's step
 times and every capsule grows by the radius of its end joints (:func:`capsule_inflation`), so the
 inflated capsules contain the capsules of any pose whose joints lie inside their balls. Capsule
-radii are one per capsule in :class:`~manicast.robot.occupancy.HumanCapsules`, so a radius that
+radii are one per capsule in :class:`~manicast.robot.human_model.HumanCapsules`, so a radius that
 grows along the horizon is represented by ``radius_segments`` copies of each capsule, each present
 in one time segment of the horizon with the largest radius of that segment, and parked far away
 (:data:`PARKED`) elsewhere (:func:`inflate_capsules`): a superset of the per-step set, which every
@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from manicast.conventions import MODEL_RATE_HZ
-from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules
+from manicast.robot.human_model import HumanBodyConfig, HumanCapsules
 from manicast.skeleton import ELBOW_INDICES, FORECAST_JOINTS, SHOULDER_INDICES, WRIST_INDICES
 
 #: Where inflated capsule copies wait outside their time segment, world metres: far beyond any
@@ -197,7 +197,7 @@ def capsules_over_horizon(
         body: capsule radii of the human model (robot default when None).
 
     Returns:
-        :class:`~manicast.robot.occupancy.HumanCapsules` with horizon H.
+        :class:`~manicast.robot.human_model.HumanCapsules` with horizon H.
 
     Raises:
         ValueError: capsules given with another horizon than ``len(times)``.

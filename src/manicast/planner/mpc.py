@@ -64,8 +64,8 @@ from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_
 from manicast.planner.mppi import MPPI, MPPIStep, resolve_device
 from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
 from manicast.robot.config import NUM_JOINTS, FrankaConfig
+from manicast.robot.human_model import HumanBodyConfig, HumanCapsules
 from manicast.robot.kinematics import FrankaKinematics
-from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules
 from manicast.robot.spheres import SPHERE_MODELS
 
 logger = logging.getLogger(__name__)

@@ -24,19 +24,13 @@ from manicast.robot.config import (
     FrankaConfig,
     JointLimits,
 )
+from manicast.robot.distances import SphereCapsuleDistance, sphere_capsule_distance
+from manicast.robot.human_model import CAPSULE_NAMES, HumanBodyConfig, HumanCapsules, interpolate_to_horizon
 from manicast.robot.kinematics import (
     FKResult,
     FrankaKinematics,
     JointLimitTensors,
     manipulability_from_jacobian,
-)
-from manicast.robot.occupancy import (
-    CAPSULE_NAMES,
-    HumanBodyConfig,
-    HumanCapsules,
-    SphereCapsuleDistance,
-    interpolate_to_horizon,
-    sphere_capsule_distance,
 )
 from manicast.robot.self_collision import SelfCollisionDistance
 from manicast.robot.spheres import (

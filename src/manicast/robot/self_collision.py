@@ -12,7 +12,7 @@ import math
 import torch
 
 from manicast.robot import _kernels
-from manicast.robot.occupancy import CULL_SLACK, resolve_backend
+from manicast.robot.distances import CULL_SLACK, resolve_backend
 from manicast.robot.spheres import SphereModel
 
 
@@ -30,7 +30,7 @@ class SelfCollisionDistance:
     Args:
         model: the robot's sphere model (must match the spheres passed in).
         margin: cut-off distance of the fast paths, metres (``math.inf``: exact everywhere).
-        backend: ``"auto"``, ``"numba"`` or ``"torch"`` (see :data:`~manicast.robot.occupancy.BACKENDS`).
+        backend: ``"auto"``, ``"numba"`` or ``"torch"`` (see :data:`~manicast.robot.distances.BACKENDS`).
     """
 
     def __init__(self, model: SphereModel, margin: float = 0.1, backend: str = "auto"):

@@ -33,7 +33,8 @@ from manicast.planner.config import MPPIConfig
 from manicast.planner.costs import CostsConfig, HumanCollisionCostConfig
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
-from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
+from manicast.robot.distances import sphere_capsule_distance
+from manicast.robot.human_model import HumanCapsules
 from manicast.sim.arm import KinematicArm, solve_ik
 from manicast.sim.clock import ClockConfig, SimClock
 from manicast.sim.forecasts import ForecastTrack, RiskBound, forecast_track
@@ -144,7 +145,7 @@ def human_robot_distance(
     """Smallest distance (metres) between the arm's moving fine spheres and the partner's capsules.
 
     The capsules are the robot's occupancy model of a person (torso, upper arms, forearms, hands;
-    :class:`~manicast.robot.occupancy.HumanCapsules`) around the partner's actual joints.
+    :class:`~manicast.robot.human_model.HumanCapsules`) around the partner's actual joints.
 
     Args:
         arm: the arm (its kinematics and fine sphere model).

@@ -10,7 +10,7 @@ The task cost of the paper's appendix, eq. (10)::
 * ``C_coll``: the robot's collision spheres against the forecast human capsules over the horizon
   (torso, upper arms, forearms and hands, not only the right wrist as in the authors' stack):
   ``max(0, margin - clearance)`` in metres, the clearance being the smallest sphere-to-capsule
-  distance (:class:`~manicast.robot.occupancy.SphereCapsuleDistance`) at each plan step, against
+  distance (:class:`~manicast.robot.distances.SphereCapsuleDistance`) at each plan step, against
   the capsules the planner builds from the forecast (``batch.human``).
 * By default the goals are the table spots the person the robot replaces worked at in the data
   (:func:`goals_from_track`: where their wrist dwelt), so the robot does that person's job and
@@ -28,7 +28,7 @@ import torch
 
 from manicast.data.synth import scene as world
 from manicast.planner.costs.base import RolloutBatch
-from manicast.robot.occupancy import SphereCapsuleDistance
+from manicast.robot.distances import SphereCapsuleDistance
 from manicast.robot.spheres import FRANKA_COARSE_SPHERES, SphereModel
 from manicast.tasks.base import (
     CollaborativeTask,

@@ -3,7 +3,7 @@
 The human over the horizon is the robot's occupancy model (torso, upper-arm, forearm and hand
 capsules per step, or the WORST spheres), built by :mod:`manicast.planner.human`; the robot is
 its coarse sphere model. For every particle and step the clearance is the smallest
-sphere-to-capsule surface distance (:class:`~manicast.robot.occupancy.SphereCapsuleDistance`,
+sphere-to-capsule surface distance (:class:`~manicast.robot.distances.SphereCapsuleDistance`,
 exact below the margin, which is all a hinge needs), and the cost is ``max(0, margin -
 clearance)`` in metres (STORM's primitive-collision weight, 5000).
 """
@@ -16,7 +16,7 @@ from typing import ClassVar
 import torch
 
 from manicast.planner.costs.base import CostTerm, RolloutBatch
-from manicast.robot.occupancy import SphereCapsuleDistance
+from manicast.robot.distances import SphereCapsuleDistance
 from manicast.robot.spheres import SphereModel
 
 
