@@ -94,3 +94,16 @@ def test_pretraining_a_registered_architecture_on_a_corpus(example, tmp_path):
     result = train(cfg, corpus_episodes(), tmp_path / "base")
     assert read_metadata(result.last_checkpoint).recipe == "base"
     assert result.config.model == example["VelocityGainConfig"]()
+
+
+def test_bench_forecast_builds_the_named_architecture(example):
+    from manicast.forecast.bench import BenchConfig, bench_forecast
+
+    config = BenchConfig(
+        iterations=2, warmup=0, train_batch=8, train_steps=1, train_windows=16, architecture="velocity-gain"
+    )
+    result = bench_forecast(config)
+    assert result["parameters"] == 25 and result["config"]["architecture"] == "velocity-gain"
+    assert result["max_abs_diff_m"] < 1e-5  # the fast path runs the same network
+    with pytest.raises(ValueError, match="BenchConfig.architecture must be one of"):
+        BenchConfig(architecture="nope")

@@ -27,9 +27,12 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch import nn
 
+from manicast.forecast.checkpoint import architecture_names, get_architecture
 from manicast.forecast.inference import BACKENDS, FastForecaster
-from manicast.forecast.stsgcn import STSGCN, count_parameters
+from manicast.forecast.stsgcn import count_parameters
+from manicast.forecast.training.config import PAPER_ARCHITECTURE
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +50,7 @@ class BenchConfig:
         train_windows: windows in the training pool of both loops.
         threads: torch and ONNX Runtime threads (1: the closed loop's budget).
         seed: seed of the weights and inputs.
+        architecture: registered architecture built when no model is given (the paper's STS-GCN).
     """
 
     iterations: int = 2000
@@ -57,6 +61,7 @@ class BenchConfig:
     train_windows: int = 2048
     threads: int = 1
     seed: int = 0
+    architecture: str = PAPER_ARCHITECTURE
 
     def __post_init__(self) -> None:
         for name in ("iterations", "train_batch", "train_steps", "train_windows", "threads"):
@@ -66,6 +71,10 @@ class BenchConfig:
             raise ValueError(f"BenchConfig.warmup must be >= 0 (got {self.warmup!r})")
         if self.backend not in BACKENDS:
             raise ValueError(f"BenchConfig.backend must be one of {BACKENDS} (got {self.backend!r})")
+        if self.architecture not in architecture_names():
+            raise ValueError(
+                f"BenchConfig.architecture must be one of {architecture_names()} (got {self.architecture!r})"
+            )
 
 
 def _stats(seconds: list[float]) -> dict[str, float]:
@@ -73,13 +82,13 @@ def _stats(seconds: list[float]) -> dict[str, float]:
     return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
 
 
-def bench_forecast(config: BenchConfig | None = None, model: STSGCN | None = None) -> dict[str, Any]:
+def bench_forecast(config: BenchConfig | None = None, model: nn.Module | None = None) -> dict[str, Any]:
     """Measure the fast inference path against eager PyTorch, and training throughput.
 
     Args:
         config: what to measure.
-        model: the network (default: a freshly initialised :class:`STSGCN`; the cost does not depend
-            on the weights).
+        model: the network (default: a freshly initialised model of ``config.architecture``; the cost
+            does not depend on the weights).
 
     Returns:
         ``{"eager_ms": {"median", "p99"}, "fast_ms": {...}, "speedup", "max_abs_diff_m",
@@ -91,7 +100,7 @@ def bench_forecast(config: BenchConfig | None = None, model: STSGCN | None = Non
     torch.set_num_threads(config.threads)
     try:
         torch.manual_seed(config.seed)
-        model = (model or STSGCN()).eval()
+        model = (model or get_architecture(config.architecture).build()).eval()
         c = model.config
         fast = FastForecaster(model, backend=config.backend, threads=config.threads)
         rng = np.random.default_rng(config.seed)
@@ -168,7 +177,7 @@ def _release_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tenso
 
 
 def compare_train_loops(
-    model: STSGCN,
+    model: nn.Module,
     batch_size: int = 256,
     steps: int = 20,
     warmup: int = 2,
