@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -33,6 +34,8 @@ from manicast.forecast.checkpoint import architecture_names, get_architecture
 from manicast.forecast.inference import BACKENDS, FastForecaster
 from manicast.forecast.stsgcn import count_parameters
 from manicast.forecast.training.config import PAPER_ARCHITECTURE
+from manicast.forecast.training.loss import joint_weights
+from manicast.forecast.training.steps import train_step
 
 logger = logging.getLogger(__name__)
 
@@ -200,9 +203,6 @@ def compare_train_loops(
         ``{"release_windows_per_s", "manicast_windows_per_s", "release_step_ms", "manicast_step_ms",
         "speedup"}`` (median step times; ``speedup`` = release step time / ours).
     """
-    from manicast.forecast.training.loss import joint_weights
-    from manicast.forecast.training.steps import train_step
-
     if steps < 1 or batch_size < 1 or num_windows < batch_size:
         raise ValueError(
             f"need steps >= 1 and 1 <= batch_size <= num_windows (got {steps}, {batch_size}, {num_windows})"
@@ -214,8 +214,42 @@ def compare_train_loops(
     joints = np.arange(c.joints) * 3 % _RELEASE_MARKERS  # where "our" joints sit among the 25 markers
     markers = rng.normal(0.0, 0.3, size=(num_windows, length, _RELEASE_MARKERS, 3))  # float64, as JSON
     weights = joint_weights(1.0, tuple(map(str, range(c.joints)))).to(device)
+    release_step = _release_style_step(model, markers, joints, weights, batch_size, seed, device)
+    ours_step = _our_step(model, markers, joints, weights, batch_size, seed, device)
+    for _ in range(warmup):
+        release_step()
+        ours_step()
+    times: dict[str, list[float]] = {"release": [], "manicast": []}
+    for _ in range(steps):
+        times["release"].append(_timed(release_step, device))
+        times["manicast"].append(_timed(ours_step, device))
+    release_s, ours_s = float(np.median(times["release"])), float(np.median(times["manicast"]))
+    return {
+        "release_windows_per_s": batch_size / release_s,
+        "manicast_windows_per_s": batch_size / ours_s,
+        "release_step_ms": release_s * 1000.0,
+        "manicast_step_ms": ours_s * 1000.0,
+        "speedup": release_s / ours_s,
+    }
 
-    # The release: per-window arrays, a shuffling DataLoader, per-batch copies and joint selection.
+
+def _release_style_step(
+    model: nn.Module,
+    markers: np.ndarray,
+    joints: np.ndarray,
+    weights: torch.Tensor,
+    batch_size: int,
+    seed: int,
+    device: torch.device,
+) -> Callable[[], None]:
+    """The release's training step, on a copy of ``model``.
+
+    Per-window arrays, a shuffling DataLoader, per-batch copies and joint selection, and the per-joint
+    error and FDE it logs from the undetached prediction. ``markers`` are ``(N, T_hist + T_fut, 25, 3)``
+    float64 metres; ``joints`` the forecast joints' columns.
+    """
+    c = model.config
+    length = c.history + c.horizon
     release_model = copy.deepcopy(model).to(device).train()
     release_opt = torch.optim.Adam(release_model.parameters(), lr=1e-4, weight_decay=1e-5)
     loader = torch.utils.data.DataLoader(
@@ -248,38 +282,44 @@ def compare_train_loops(
         running["per_joint"] = running["per_joint"] + per_joint * n
         running["fde"] = running["fde"] + fde * n
 
-    # Ours: one pre-stacked float32 tensor of the forecast joints, index batches, train_step.
+    return release_step
+
+
+def _our_step(
+    model: nn.Module,
+    markers: np.ndarray,
+    joints: np.ndarray,
+    weights: torch.Tensor,
+    batch_size: int,
+    seed: int,
+    device: torch.device,
+) -> Callable[[], None]:
+    """Our training step, on a copy of ``model``.
+
+    One pre-stacked float32 tensor of the forecast joints, index batches,
+    :func:`~manicast.forecast.training.steps.train_step`.
+    """
+    c = model.config
     ours_model = copy.deepcopy(model).to(device).train()
     ours_opt = torch.optim.Adam(ours_model.parameters(), lr=1e-4, weight_decay=1e-5)
     stacked = torch.from_numpy(markers[:, :, joints].astype(np.float32)).to(device)
     hist, fut = stacked[:, : c.history], stacked[:, c.history :]
     order = np.random.default_rng(seed + 1)
+    num_windows = markers.shape[0]
 
     def ours_step() -> None:
         idx = torch.from_numpy(order.integers(0, num_windows, batch_size)).to(device)
         train_step(ours_model, ours_opt, hist[idx], fut[idx], weights, None)
 
-    def timed(fn: Any) -> float:
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        t0 = time.perf_counter()
-        fn()
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        return time.perf_counter() - t0
+    return ours_step
 
-    for _ in range(warmup):
-        release_step()
-        ours_step()
-    times: dict[str, list[float]] = {"release": [], "manicast": []}
-    for _ in range(steps):
-        times["release"].append(timed(release_step))
-        times["manicast"].append(timed(ours_step))
-    release_s, ours_s = float(np.median(times["release"])), float(np.median(times["manicast"]))
-    return {
-        "release_windows_per_s": batch_size / release_s,
-        "manicast_windows_per_s": batch_size / ours_s,
-        "release_step_ms": release_s * 1000.0,
-        "manicast_step_ms": ours_s * 1000.0,
-        "speedup": release_s / ours_s,
-    }
+
+def _timed(fn: Callable[[], None], device: torch.device) -> float:
+    """Seconds one call of ``fn`` takes (CUDA synchronised on both sides)."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    t0 = time.perf_counter()
+    fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter() - t0

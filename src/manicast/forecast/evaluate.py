@@ -476,6 +476,28 @@ def evaluate(
     Raises:
         ValueError: if there are no windows or no forecasters, or a forecaster is not a pose forecast.
     """
+    _check_inputs(forecasters, windows, dataset)
+    bootstrap = bootstrap or BootstrapConfig()
+    names, members_of = _members(forecasters, pool)
+    tasks = sorted({str(t) for t in windows.task if str(t)})
+    groups = {ALL: np.ones(len(windows), bool)}
+    if by_task and len(tasks) > 1:
+        groups.update({t: windows.task == t for t in tasks})
+    result = _empty_result(names, members_of, groups, windows, dataset, bootstrap)
+    for name in tqdm(names, desc="forecasters", disable=not progress):
+        member_errors = [
+            displacement_errors(predict(f, windows, batch_size), windows.future) for f in members_of[name]
+        ]
+        errors = member_errors[0] if len(member_errors) == 1 else np.mean(member_errors, axis=0)
+        result.values[name] = {m: per_window(errors, m) for m in BASE_METRICS}
+        for group, mask in groups.items():
+            _score_group(result, name, group, mask, errors, member_errors, windows, onsets)
+        logger.info("%s: %s", name, {k: round(v.mean_mm, 1) for k, v in result.metrics[ALL][name].items()})
+    return result
+
+
+def _check_inputs(forecasters: Sequence[Forecaster], windows: WindowSet, dataset: str) -> None:
+    """Refuse no windows, no forecasters, and occupancy forecasters (no pose errors)."""
     if len(windows) == 0:
         raise ValueError(f"no windows to evaluate in {dataset or 'the given data'}")
     if not forecasters:
@@ -486,19 +508,28 @@ def evaluate(
                 f"forecaster {f.name!r} is an occupancy, not a pose forecast: it has no ADE/FDE "
                 "(the paper leaves WORST out of its forecasting tables)"
             )
-    bootstrap = bootstrap or BootstrapConfig()
+
+
+def _members(forecasters: Sequence[Forecaster], pool: bool) -> tuple[list[str], dict[str, list[Forecaster]]]:
+    """Model names in order, and the forecasters of each (several when pooling seeds of one name)."""
     if pool:
         raw = [f.name for f in forecasters]
         names = list(dict.fromkeys(raw))
-        members_of = {n: [f for f, r in zip(forecasters, raw, strict=True) if r == n] for n in names}
-    else:
-        names = _unique([f.name for f in forecasters])
-        members_of = {n: [f] for n, f in zip(names, forecasters, strict=True)}
-    tasks = sorted({str(t) for t in windows.task if str(t)})
-    groups = {ALL: np.ones(len(windows), bool)}
-    if by_task and len(tasks) > 1:
-        groups.update({t: windows.task == t for t in tasks})
-    result = EvaluationResult(
+        return names, {n: [f for f, r in zip(forecasters, raw, strict=True) if r == n] for n in names}
+    names = _unique([f.name for f in forecasters])
+    return names, {n: [f] for n, f in zip(names, forecasters, strict=True)}
+
+
+def _empty_result(
+    names: list[str],
+    members_of: dict[str, list[Forecaster]],
+    groups: dict[str, np.ndarray],
+    windows: WindowSet,
+    dataset: str,
+    bootstrap: BootstrapConfig,
+) -> EvaluationResult:
+    """The result before any forecaster is scored: names, groups and their window counts."""
+    return EvaluationResult(
         models=names,
         groups=list(groups),
         metrics={g: {} for g in groups},
@@ -521,34 +552,39 @@ def evaluate(
         member_means={g: {} for g in groups},
         bootstrap=bootstrap,
     )
-    for name in tqdm(names, desc="forecasters", disable=not progress):
-        member_errors = [
-            displacement_errors(predict(f, windows, batch_size), windows.future) for f in members_of[name]
-        ]
-        errors = member_errors[0] if len(member_errors) == 1 else np.mean(member_errors, axis=0)
-        result.values[name] = {m: per_window(errors, m) for m in BASE_METRICS}
-        for group, mask in groups.items():
-            e, tr = errors[mask], windows.is_transition[mask]
-            use_t = bool(tr.any() and not tr.all())
-            clusters = windows.episode[mask] if bootstrap.resamples else None
-            result.metrics[group][name] = summarize(e, tr if use_t else None, clusters, bootstrap)
-            if len(member_errors) > 1:
-                per_member = [summarize(me[mask], tr if use_t else None) for me in member_errors]
-                result.member_means[group][name] = {
-                    k: [mv[k].mean_mm for mv in per_member] for k in result.metrics[group][name]
-                }
-            curves = {"all_joints": horizon_curve(e), "wrists": horizon_curve(e, WRIST_INDICES)}
-            if use_t:
-                curves[TRANSITION_PREFIX + "all_joints"] = horizon_curve(e[tr])
-                curves[TRANSITION_PREFIX + "wrists"] = horizon_curve(e[tr], WRIST_INDICES)
-            result.horizon[group][name] = curves
-            if onsets and use_t:
-                values = {m: result.values[name][m] for m in EVENT_METRICS}
-                curve = event_aligned_curves(values, windows, onsets, mask)
-                if curve["n"].sum() > 0:
-                    result.events.setdefault(group, {})[name] = curve
-        logger.info("%s: %s", name, {k: round(v.mean_mm, 1) for k, v in result.metrics[ALL][name].items()})
-    return result
+
+
+def _score_group(
+    result: EvaluationResult,
+    name: str,
+    group: str,
+    mask: np.ndarray,
+    errors: np.ndarray,
+    member_errors: list[np.ndarray],
+    windows: WindowSet,
+    onsets: Sequence[EventOnset] | None,
+) -> None:
+    """One model's metrics, member means, horizon curves and event curves on one group's windows."""
+    bootstrap = result.bootstrap
+    e, tr = errors[mask], windows.is_transition[mask]
+    use_t = bool(tr.any() and not tr.all())
+    clusters = windows.episode[mask] if bootstrap.resamples else None
+    result.metrics[group][name] = summarize(e, tr if use_t else None, clusters, bootstrap)
+    if len(member_errors) > 1:
+        per_member = [summarize(me[mask], tr if use_t else None) for me in member_errors]
+        result.member_means[group][name] = {
+            k: [mv[k].mean_mm for mv in per_member] for k in result.metrics[group][name]
+        }
+    curves = {"all_joints": horizon_curve(e), "wrists": horizon_curve(e, WRIST_INDICES)}
+    if use_t:
+        curves[TRANSITION_PREFIX + "all_joints"] = horizon_curve(e[tr])
+        curves[TRANSITION_PREFIX + "wrists"] = horizon_curve(e[tr], WRIST_INDICES)
+    result.horizon[group][name] = curves
+    if onsets and use_t:
+        values = {m: result.values[name][m] for m in EVENT_METRICS}
+        curve = event_aligned_curves(values, windows, onsets, mask)
+        if curve["n"].sum() > 0:
+            result.events.setdefault(group, {})[name] = curve
 
 
 def resolve_tasks(tasks: Sequence[str] | None) -> list[str] | None:
