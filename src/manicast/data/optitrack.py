@@ -194,31 +194,7 @@ def read_optitrack_segments(
         raise ValueError(f"read_optitrack_segments: up_axis must be one of {UP_AXES} (got {up_axis!r})")
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"read_optitrack_segments: rate_hz must be positive (got {rate_hz!r})")
-    persons: dict[str, dict[str, np.ndarray]] = {}
-    objects: dict[str, np.ndarray] = {}
-    ignored: list[str] = []
-    frames: dict[str, int] = {}
-    for csv in sorted(root.glob("*.csv")):
-        if not csv.is_file():
-            raise DataError(csv, "file", "is not a regular file", csv.name)
-        stem_name = _STEM.match(csv.stem)["name"]
-        named_segment = stem_name.partition("_")[2].lower() in SEGMENTS
-        if not (csv.name.lower().endswith(_POSE_SUFFIX) or named_segment):
-            with csv.open("rb") as fh:
-                first = fh.readline().decode("utf-8-sig", errors="replace")
-            if tuple(c.strip() for c in first.split(",")) != POSE_COLUMNS:
-                # Not named as a pose file and no pose header (KTH: Wrench_*_saved.csv): not motion.
-                ignored.append(csv.name)
-                logger.info("%s: not a pose file (header %r); ignored", csv, first.strip()[:80])
-                continue
-        table = read_pose_csv(csv)  # a pose file with a bad header or rows is an error, never dropped
-        frames[csv.name] = table.shape[0]
-        name = _STEM.match(csv.stem)["name"]
-        person, _, segment = name.partition("_")
-        if segment.lower() in SEGMENTS:
-            persons.setdefault(person, {})[segment.lower()] = table
-        else:
-            objects[name] = table
+    persons, objects, ignored, frames = _read_pose_files(root)
     if len(set(frames.values())) > 1:
         raise DataError(root, "frames", "pose files differ in length", frames)
     if not persons:
@@ -254,3 +230,48 @@ def read_optitrack_segments(
             },
         )
     )
+
+
+def _read_pose_files(
+    root: Path,
+) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, np.ndarray], list[str], dict[str, int]]:
+    """The pose CSVs of ``root``, read.
+
+    Returns:
+        Per person its segments' tables, the objects' tables, the files ignored (not pose files), and
+        each pose file's frame count.
+    """
+    persons: dict[str, dict[str, np.ndarray]] = {}
+    objects: dict[str, np.ndarray] = {}
+    ignored: list[str] = []
+    frames: dict[str, int] = {}
+    for csv in sorted(root.glob("*.csv")):
+        if not csv.is_file():
+            raise DataError(csv, "file", "is not a regular file", csv.name)
+        if not _is_pose_file(csv):
+            ignored.append(csv.name)
+            continue
+        table = read_pose_csv(csv)  # a pose file with a bad header or rows is an error, never dropped
+        frames[csv.name] = table.shape[0]
+        name = _STEM.match(csv.stem)["name"]
+        person, _, segment = name.partition("_")
+        if segment.lower() in SEGMENTS:
+            persons.setdefault(person, {})[segment.lower()] = table
+        else:
+            objects[name] = table
+    return persons, objects, ignored, frames
+
+
+def _is_pose_file(csv: Path) -> bool:
+    """Named as a pose file (``*_pose.csv`` or ``<person>_<segment>``), or with a pose header."""
+    stem_name = _STEM.match(csv.stem)["name"]
+    named_segment = stem_name.partition("_")[2].lower() in SEGMENTS
+    if csv.name.lower().endswith(_POSE_SUFFIX) or named_segment:
+        return True
+    with csv.open("rb") as fh:
+        first = fh.readline().decode("utf-8-sig", errors="replace")
+    if tuple(c.strip() for c in first.split(",")) != POSE_COLUMNS:
+        # Not named as a pose file and no pose header (KTH: Wrench_*_saved.csv): not motion.
+        logger.info("%s: not a pose file (header %r); ignored", csv, first.strip()[:80])
+        return False
+    return True
