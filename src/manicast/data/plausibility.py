@@ -146,36 +146,61 @@ def check_positions(
                 f"position beyond {limits.max_abs_position_m:g} m of the origin (PlausibilityLimits)",
                 positions[f, m].tolist(),
             )
-    index = {n: i for i, n in enumerate(joint_names)}
     if math.isfinite(limits.max_bone_m):
-        for a, b in BONES:
-            if a not in index or b not in index:
-                continue
-            i, j = index[a], index[b]
-            both = observed[:, i] & observed[:, j]
-            length = np.linalg.norm(positions[:, i].astype(np.float64) - positions[:, j], axis=-1)
-            long = both & (length > limits.max_bone_m)
-            if long.any():
-                f = int(np.argmax(long))
-                raise DataError(
-                    source,
-                    f"{field} frame {f} bone {a}-{b}",
-                    f"longer than {limits.max_bone_m:g} m (PlausibilityLimits)",
-                    round(float(length[f]), 6),
-                )
+        _check_bones(positions, observed, source, field, joint_names, limits.max_bone_m)
     if math.isfinite(limits.max_speed_m_s) and positions.shape[0] > 1:
-        step = np.linalg.norm(np.diff(positions.astype(np.float64), axis=0), axis=-1) * rate_hz
-        both = observed[1:] & observed[:-1]
-        fast = both & (step > limits.max_speed_m_s)
-        if fast.any():
-            f, m = np.argwhere(fast)[0]
+        _check_speeds(positions, observed, source, field, joint_names, rate_hz, limits.max_speed_m_s)
+    return positions
+
+
+def _check_bones(
+    positions: np.ndarray,
+    observed: np.ndarray,
+    source: str | None,
+    field: str,
+    joint_names: tuple[str, ...],
+    max_bone_m: float,
+) -> None:
+    """Raise for the first frame where a bone of :data:`BONES` with both ends observed is too long."""
+    index = {n: i for i, n in enumerate(joint_names)}
+    for a, b in BONES:
+        if a not in index or b not in index:
+            continue
+        i, j = index[a], index[b]
+        both = observed[:, i] & observed[:, j]
+        length = np.linalg.norm(positions[:, i].astype(np.float64) - positions[:, j], axis=-1)
+        long = both & (length > max_bone_m)
+        if long.any():
+            f = int(np.argmax(long))
             raise DataError(
                 source,
-                f"{field} frames {f}-{f + 1} joint {joint_names[m]}",
-                f"moves faster than {limits.max_speed_m_s:g} m/s (PlausibilityLimits)",
-                round(float(step[f, m]), 3),
+                f"{field} frame {f} bone {a}-{b}",
+                f"longer than {max_bone_m:g} m (PlausibilityLimits)",
+                round(float(length[f]), 6),
             )
-    return positions
+
+
+def _check_speeds(
+    positions: np.ndarray,
+    observed: np.ndarray,
+    source: str | None,
+    field: str,
+    joint_names: tuple[str, ...],
+    rate_hz: float,
+    max_speed_m_s: float,
+) -> None:
+    """Raise for the first pair of frames where an observed joint moves faster than ``max_speed_m_s``."""
+    step = np.linalg.norm(np.diff(positions.astype(np.float64), axis=0), axis=-1) * rate_hz
+    both = observed[1:] & observed[:-1]
+    fast = both & (step > max_speed_m_s)
+    if fast.any():
+        f, m = np.argwhere(fast)[0]
+        raise DataError(
+            source,
+            f"{field} frames {f}-{f + 1} joint {joint_names[m]}",
+            f"moves faster than {max_speed_m_s:g} m/s (PlausibilityLimits)",
+            round(float(step[f, m]), 3),
+        )
 
 
 def check_episode(episode, limits: PlausibilityLimits | None = None):  # noqa: ANN001, ANN201
