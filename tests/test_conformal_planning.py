@@ -16,7 +16,7 @@ from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.distances import sphere_capsule_distance
 from manicast.robot.human_model import HumanCapsules
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
-from manicast.tasks.setup import make_task
+from manicast.tasks.registry import make_task
 
 TIMES = (np.arange(30) + 1) * 0.02
 
