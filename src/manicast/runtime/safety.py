@@ -1,0 +1,601 @@
+"""The live runtime's safety watchdog: it brakes the arm to a stop on bad input and guards every command.
+
+The watchdog sits between the planner and the arm and is independent of the planner thread:
+
+* it sees every human observation (:meth:`SafetyWatchdog.observe`), every arm state
+  (:meth:`SafetyWatchdog.state`, which reads the wrapped arm) and every planner command
+  (:meth:`SafetyWatchdog.command`); the control loop reports forecaster failures
+  (:meth:`SafetyWatchdog.report_forecast_failure`) and MPC step durations
+  (:meth:`SafetyWatchdog.report_mpc_step`);
+* it runs on its own clock: :meth:`SafetyWatchdog.tick` (called at 500 Hz by
+  :meth:`SafetyWatchdog.start`'s thread, or by the runtime) notices a stream gone stale or a
+  planner gone silent even when no other call comes, and sends the braking commands.
+
+Faults: **stale** (no fresh frame, i.e. a frame with a later stream time, every joint observed
+and plausible, for longer than :attr:`SafetyConfig.stale_after_s`), **implausible** (an observed
+joint non-finite, beyond :mod:`manicast.data.plausibility`'s position or bone limits, a bone
+whose length jumps, a joint that teleports), **forecast_failure**, **mpc_overrun** (a step longer
+than its deadline), **planner_silent** (no command for :attr:`SafetyConfig.planner_timeout_s`)
+and **command_rejected** (a non-finite or wrongly shaped planner command). On any fault the arm
+brakes: every joint decelerates from the guard's last commanded state to zero velocity along a
+jerk-limited profile (:class:`BrakeProfile`, within the FR3's acceleration and jerk limits), then
+holds. It resumes only after :attr:`SafetyConfig.resume_after_frames` consecutive fresh, plausible
+frames with no fault in between. The watchdog starts holding (no data yet).
+
+The final guard: whatever the planner sends, the arm receives only finite targets inside the
+position limits whose finite differences at the command period stay within the velocity,
+acceleration and jerk limits and which can still stop before a position limit (the rule of
+:func:`manicast.planner.rollout.limited_step`); a command already within every limit passes
+unchanged. Every event is logged and kept in :attr:`SafetyWatchdog.events` as
+:class:`SafetyEvent` ``(time_s, kind, detail)`` for the run's recording. Times are seconds of the
+injected clock (``time.monotonic`` by default); every method takes an explicit ``now_s`` too.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from manicast.conventions import MPC_RATE_HZ
+from manicast.data.errors import DataError
+from manicast.data.plausibility import BONES, PlausibilityLimits, check_positions
+from manicast.robot.config import NUM_JOINTS, FrankaConfig, JointLimits
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, ArmState, HumanObservation
+
+logger = logging.getLogger(__name__)
+
+_BONE_INDEX: tuple[tuple[int, int], ...] = tuple(
+    (OBSERVATION_JOINTS.index(a), OBSERVATION_JOINTS.index(b)) for a, b in BONES
+)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """When the watchdog brakes and how it resumes.
+
+    Attributes:
+        stale_after_s: longest time without a fresh frame before braking, seconds (50 ms: six
+            frames of a 120 Hz stream).
+        resume_after_frames: consecutive fresh, plausible frames needed to resume (12: 0.1 s at 120 Hz).
+        plausibility: position and bone-length limits of a frame (:mod:`manicast.data.plausibility`).
+        max_bone_change_m: largest change of a bone's length from the last plausible frame, metres
+            (0.1; the generated episodes change by at most 3.2 mm per 120 Hz frame).
+        max_speed_m_s: largest joint speed between plausible frames before it counts as a teleport,
+            m/s (10: above the 7 m/s of real recordings, below their 82 m/s tracking glitches).
+        mpc_deadline_s: an MPC step longer than this is a fault, seconds (one 50 Hz period).
+        planner_timeout_s: no planner command for this long while running is a fault, seconds.
+        command_period_s: the planner's command period, seconds; the guard limits the finite
+            differences of the commands at this period.
+        brake_accel_fraction: the braking deceleration as a fraction of each joint's ``a_max``.
+        tick_rate_hz: rate of :meth:`SafetyWatchdog.start`'s thread, Hz.
+    """
+
+    stale_after_s: float = 0.05
+    resume_after_frames: int = 12
+    plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
+    max_bone_change_m: float = 0.1
+    max_speed_m_s: float = 10.0
+    mpc_deadline_s: float = 1.0 / MPC_RATE_HZ
+    planner_timeout_s: float = 0.1
+    command_period_s: float = 1.0 / MPC_RATE_HZ
+    brake_accel_fraction: float = 1.0
+    tick_rate_hz: float = 500.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "stale_after_s",
+            "max_bone_change_m",
+            "max_speed_m_s",
+            "mpc_deadline_s",
+            "planner_timeout_s",
+            "command_period_s",
+            "tick_rate_hz",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"SafetyConfig.{name} must be a finite number > 0 (got {value!r})")
+        if not (isinstance(self.resume_after_frames, int) and self.resume_after_frames >= 1):
+            raise ValueError(
+                f"SafetyConfig.resume_after_frames must be an int >= 1 (got {self.resume_after_frames!r})"
+            )
+        if not 0 < self.brake_accel_fraction <= 1:
+            raise ValueError(
+                f"SafetyConfig.brake_accel_fraction must be in (0, 1] (got {self.brake_accel_fraction!r})"
+            )
+
+
+class SafetyState(enum.Enum):
+    """What the watchdog lets through: planner commands (running), or its own (braking, holding)."""
+
+    RUNNING = "running"
+    BRAKING = "braking"
+    HOLDING = "holding"
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """One event of the watchdog, for the run's recording.
+
+    Attributes:
+        time_s: when it happened, seconds of the watchdog's clock.
+        kind: ``stale``, ``implausible``, ``forecast_failure``, ``mpc_overrun``, ``planner_silent``,
+            ``command_rejected``, ``command_clipped``, ``braking``, ``holding`` or ``resumed``.
+        detail: what and why, in words.
+    """
+
+    time_s: float
+    kind: str
+    detail: str
+
+
+#: Event kinds that make the arm brake.
+FAULT_KINDS: tuple[str, ...] = (
+    "stale",
+    "implausible",
+    "forecast_failure",
+    "mpc_overrun",
+    "planner_silent",
+    "command_rejected",
+)
+
+
+class BrakeProfile:
+    """A jerk-limited stop of every joint from ``(q0, v0, a0)``, evaluated at any time after its start.
+
+    Per joint the acceleration ramps at the jerk limit to ``-A`` (``A = brake_accel_fraction *
+    a_max``, or less when the joint is slow: a triangular profile), stays there, and ramps back
+    to 0 exactly when the velocity reaches 0; a joint already decelerating harder than it needs
+    first ramps its acceleration to 0 and then stops from the velocity it has. Each joint stops
+    as fast as its limits allow. The start acceleration along the motion is capped so that the
+    speed, which still rises while the acceleration ramps down, stays within ``v_max``. Positions
+    are clamped into the position limits (a backstop: the guard keeps every command stoppable
+    before them).
+
+    Args:
+        t0: start time, seconds.
+        q0: ``(D,)`` positions, rad.
+        v0: ``(D,)`` velocities, rad/s.
+        a0: ``(D,)`` accelerations, rad/s^2.
+        limits: the joint limits.
+        accel_fraction: the fraction of ``a_max`` used to decelerate.
+    """
+
+    def __init__(
+        self,
+        t0: float,
+        q0: np.ndarray,
+        v0: np.ndarray,
+        a0: np.ndarray,
+        limits: JointLimits,
+        accel_fraction: float = 1.0,
+    ) -> None:
+        self.t0 = float(t0)
+        self.q0 = np.asarray(q0, dtype=np.float64).copy()
+        self.v0 = np.asarray(v0, dtype=np.float64).copy()
+        a_max, j_max = np.asarray(limits.a_max), np.asarray(limits.j_max)
+        a_now = np.clip(np.asarray(a0, dtype=np.float64), -a_max, a_max)
+        # An acceleration along the motion keeps the speed rising while it ramps down (by a^2 / 2j):
+        # start with at most what keeps the speed within v_max.
+        room = np.clip(np.asarray(limits.v_max) - np.abs(self.v0), 0.0, None)
+        along = np.sign(a_now) == np.sign(self.v0)
+        a_now = np.where(along, np.sign(a_now) * np.minimum(np.abs(a_now), np.sqrt(2 * j_max * room)), a_now)
+        self.a0 = a_now
+        self._q_min = np.asarray(limits.q_min)
+        self._q_max = np.asarray(limits.q_max)
+        self.phases = [
+            _stop_phases(float(v), float(a), accel_fraction * amax, jmax)
+            for v, a, amax, jmax in zip(self.v0, a_now, limits.a_max, limits.j_max, strict=True)
+        ]
+        self.duration_s = max(sum(d for d, _ in p) for p in self.phases)
+
+    def sample(self, now_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, v, a)`` ``(D,)`` each (rad, rad/s, rad/s^2) at ``now_s`` (held after the stop)."""
+        t = max(0.0, float(now_s) - self.t0)
+        q, v, a = self.q0.copy(), self.v0.copy(), self.a0.copy()
+        for i, phases in enumerate(self.phases):
+            left = t
+            for duration, jerk in phases:
+                h = min(left, duration)
+                q[i] += v[i] * h + a[i] * h * h / 2 + jerk * h**3 / 6
+                v[i] += a[i] * h + jerk * h * h / 2
+                a[i] += jerk * h
+                left -= h
+                if left <= 0:
+                    break
+            if left > 0:  # stopped: numerically v, a are ~0; hold exactly
+                v[i] = a[i] = 0.0
+        return np.clip(q, self._q_min, self._q_max), v, a
+
+    def done(self, now_s: float) -> bool:
+        """Whether every joint has stopped by ``now_s``."""
+        return float(now_s) - self.t0 >= self.duration_s
+
+
+def _stop_phases(v0: float, a0: float, a_brake: float, j_max: float) -> list[tuple[float, float]]:
+    """Constant-jerk phases ``[(duration s, jerk rad/s^3)]`` taking ``(v0, a0)`` to ``(0, 0)``."""
+    if v0 == 0.0 and a0 == 0.0:
+        return []
+    s = math.copysign(1.0, v0 if v0 != 0.0 else a0)
+    v, a = s * v0, s * a0  # in the direction of motion: v >= 0
+    phases: list[tuple[float, float]] = []
+    if a < 0 and v - a * a / (2 * j_max) < 0:  # decelerating too hard already: ramp a to 0 first
+        t = -a / j_max
+        phases.append((t, s * j_max))
+        v, a = v + a * t + j_max * t * t / 2, 0.0
+        if v < 0:  # now moving the other way: stop that motion
+            return phases + _stop_phases(s * v, 0.0, a_brake, j_max)
+    peak = a_brake
+    t1 = (a + peak) / j_max
+    dv = a * t1 - j_max * t1 * t1 / 2 - peak * peak / (2 * j_max)
+    t2 = (v + dv) / peak
+    if t2 < 0:  # not enough speed for the full deceleration: a triangular profile
+        peak = math.sqrt(max(0.0, (a * a + 2 * j_max * v) / 2))
+        t1, t2 = max(0.0, (a + peak) / j_max), 0.0
+    phases += [(t1, -s * j_max), (t2, 0.0), (peak / j_max, s * j_max)]
+    return phases
+
+
+class CommandGuard:
+    """The final check on every command: finite, in limits, stoppable; within-limit commands pass unchanged.
+
+    It keeps the commanded state ``(q, v, a)`` (``(D,)`` each, rad, rad/s, rad/s^2): ``v`` and ``a``
+    are the finite differences of the commands at ``period_s``.
+
+    Args:
+        limits: the joint limits.
+        period_s: the command period, seconds.
+    """
+
+    def __init__(self, limits: JointLimits, period_s: float) -> None:
+        self.limits = limits
+        self.period_s = float(period_s)
+        self._q_min, self._q_max = np.asarray(limits.q_min), np.asarray(limits.q_max)
+        self._v_max, self._a_max = np.asarray(limits.v_max), np.asarray(limits.a_max)
+        self._j_max = np.asarray(limits.j_max)
+        self.q: np.ndarray | None = None
+        self.v = np.zeros(NUM_JOINTS)
+        self.a = np.zeros(NUM_JOINTS)
+
+    def reset(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> None:
+        """Set the commanded state (``q`` clamped into the position limits; ``v``, ``a`` default 0)."""
+        self.q = np.clip(np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS), self._q_min, self._q_max)
+        self.v = np.zeros(NUM_JOINTS) if v is None else np.asarray(v, dtype=np.float64).copy()
+        self.a = np.zeros(NUM_JOINTS) if a is None else np.asarray(a, dtype=np.float64).copy()
+
+    def _stoppable_velocity(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest velocity after which the joint can still stop before its limits."""
+        p, a = self.period_s, self._a_max
+        margin = self._v_max * a / self._j_max  # the jerk ramps of a stop lengthen it by about this
+        up = np.clip(self._q_max - q - margin, 0.0, None)
+        down = np.clip(q - self._q_min - margin, 0.0, None)
+        high = np.minimum(a * (np.sqrt(p * p + 2 * up / a) - p), self._v_max)
+        low = np.maximum(-a * (np.sqrt(p * p + 2 * down / a) - p), -self._v_max)
+        return low, high
+
+    def limit(self, q_target: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``(command, clipped)``: the target, or the nearest command within every limit.
+
+        Args:
+            q_target: ``(D,)`` finite joint-position target, rad.
+        """
+        q_target = np.asarray(q_target, dtype=np.float64)
+        if self.q is None:
+            self.reset(q_target)
+            return self.q.copy(), bool(np.any(self.q != q_target))
+        p = self.period_s
+        v_des = (q_target - self.q) / p
+        a_des = (v_des - self.v) / p
+        low, high = self._stoppable_velocity(self.q)
+        jerk_ok = np.all(np.abs(a_des - self.a) <= self._j_max * p * (1 + 1e-9))
+        within = (
+            jerk_ok
+            and np.all(np.abs(a_des) <= self._a_max * (1 + 1e-9))
+            and np.all((v_des >= low - 1e-12) & (v_des <= high + 1e-12))
+            and np.all((q_target >= self._q_min) & (q_target <= self._q_max))
+        )
+        if within:
+            self.q, self.v, self.a = q_target.copy(), v_des, a_des
+            return q_target, False
+        a = np.clip(a_des, self.a - self._j_max * p, self.a + self._j_max * p)
+        a = np.clip(a, -self._a_max, self._a_max)
+        v = np.clip(self.v + a * p, low, high)
+        q = np.clip(self.q + v * p, self._q_min, self._q_max)
+        v = (q - self.q) / p
+        self.q, self.a, self.v = q, (v - self.v) / p, v
+        return q.copy(), True
+
+
+class FrameCheck:
+    """Whether a human observation is fresh and plausible (see :class:`SafetyConfig`).
+
+    The reference is the last fully observed, absolutely plausible frame; a frame that is
+    implausible only relative to it (a bone-length jump, a teleport) becomes the new reference, so
+    a body that really moved while unseen is accepted again after one fault.
+    """
+
+    def __init__(self, config: SafetyConfig) -> None:
+        self.config = config
+        self._ref: np.ndarray | None = None
+        self._ref_time = -math.inf
+        self.last_time = -math.inf
+
+    def check(self, obs: HumanObservation) -> tuple[bool, str | None]:
+        """``(fresh, fault)``: fresh when later, fully observed and plausible; ``fault`` names a problem."""
+        if obs.time_s <= self.last_time:
+            return False, None  # out of order or repeated: not fresh, not a fault
+        self.last_time = obs.time_s
+        joints = np.asarray(obs.joints, dtype=np.float64)
+        missing = np.asarray(obs.missing, dtype=bool)
+        fault = self._absolute(joints, missing, obs.frame)
+        if fault is not None:
+            return False, fault
+        if missing.any():
+            return False, None
+        fault = self._relative(joints, obs.time_s)
+        self._ref, self._ref_time = joints, obs.time_s
+        return fault is None, fault
+
+    def _absolute(self, joints: np.ndarray, missing: np.ndarray, frame: int) -> str | None:
+        limits = PlausibilityLimits(
+            self.config.plausibility.max_abs_position_m, self.config.plausibility.max_bone_m, math.inf
+        )
+        try:
+            check_positions(
+                joints[None],
+                missing[None],
+                source=None,
+                field=f"observation frame {frame}",
+                joint_names=OBSERVATION_JOINTS,
+                rate_hz=1.0,
+                limits=limits,
+            )
+        except DataError as err:
+            return str(err)
+        return None
+
+    def _relative(self, joints: np.ndarray, time_s: float) -> str | None:
+        if self._ref is None:
+            return None
+        for i, j in _BONE_INDEX:
+            was = float(np.linalg.norm(self._ref[i] - self._ref[j]))
+            now = float(np.linalg.norm(joints[i] - joints[j]))
+            if abs(now - was) > self.config.max_bone_change_m:
+                bone = f"{OBSERVATION_JOINTS[i]}-{OBSERVATION_JOINTS[j]}"
+                return f"bone {bone} changed length from {was:.3f} m to {now:.3f} m"
+        speed = np.linalg.norm(joints - self._ref, axis=-1) / (time_s - self._ref_time)
+        k = int(np.argmax(speed))
+        if speed[k] > self.config.max_speed_m_s:
+            limit = self.config.max_speed_m_s
+            return f"joint {OBSERVATION_JOINTS[k]} moved at {speed[k]:.1f} m/s (limit {limit:g} m/s)"
+        return None
+
+
+class SafetyWatchdog:
+    """Brakes the arm on any fault and guards every command; an :class:`~manicast.runtime.interfaces.Arm`.
+
+    The control loop hands it the arm and then talks to it instead of the arm: ``state()`` reads the
+    arm, ``command(q)`` passes the guarded target while running. All methods are thread-safe.
+
+    Args:
+        arm: the arm to drive, or None (commands are only returned: for tests and dry runs).
+        config: faults, resume and braking (defaults: :class:`SafetyConfig`).
+        robot: the arm's limits (FR3 datasheet by default).
+        clock: seconds, monotonic; used whenever a method gets no ``now_s``.
+    """
+
+    def __init__(
+        self,
+        arm: Arm | None = None,
+        config: SafetyConfig | None = None,
+        robot: FrankaConfig | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.arm = arm
+        self.config = config or SafetyConfig()
+        self.limits = (robot or FrankaConfig()).limits
+        self.clock = clock
+        self.guard = CommandGuard(self.limits, self.config.command_period_s)
+        self.frames = FrameCheck(self.config)
+        self.events: list[SafetyEvent] = []
+        self.mode = SafetyState.HOLDING
+        self.commands_clipped = 0
+        self.commands_ignored = 0
+        self._lock = threading.RLock()
+        self._brake: BrakeProfile | None = None
+        self._good = 0
+        self._last_fresh: float | None = None
+        self._last_command: float | None = None
+        self._stale_reported = False
+        self._clipping = False
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._event(self.clock(), "holding", "no data yet")
+
+    # -- records --------------------------------------------------------------------------
+    def _event(self, now_s: float, kind: str, detail: str) -> None:
+        self.events.append(SafetyEvent(float(now_s), kind, detail))
+        level = logging.WARNING if kind in FAULT_KINDS else logging.INFO
+        logger.log(level, "safety %s at %.3f s: %s", kind, now_s, detail)
+
+    def records(self) -> list[dict[str, object]]:
+        """The events as ``{"time_s", "kind", "detail"}`` dicts (for the run's recording)."""
+        with self._lock:
+            return [asdict(e) for e in self.events]
+
+    def _now(self, now_s: float | None) -> float:
+        return self.clock() if now_s is None else float(now_s)
+
+    # -- faults and resuming ----------------------------------------------------------------
+    def fault(self, kind: str, detail: str, now_s: float | None = None) -> None:
+        """Record a fault and brake (from running) or keep stopped (braking, holding)."""
+        now = self._now(now_s)
+        with self._lock:
+            self._event(now, kind, detail)
+            self._good = 0
+            if self.mode is not SafetyState.RUNNING:
+                return
+            if self.guard.q is None:  # nothing commanded yet: nothing to stop
+                self.mode = SafetyState.HOLDING
+                self._event(now, "holding", "no command was sent yet")
+                return
+            self._brake = BrakeProfile(
+                now, self.guard.q, self.guard.v, self.guard.a, self.limits, self.config.brake_accel_fraction
+            )
+            self.mode = SafetyState.BRAKING
+            self._event(now, "braking", f"stopping in {self._brake.duration_s:.3f} s")
+
+    def _maybe_resume(self, now: float) -> None:
+        if self.mode is SafetyState.HOLDING and self._good >= self.config.resume_after_frames:
+            if self._brake is not None:
+                q, _, _ = self._brake.sample(now)
+                self.guard.reset(q)
+            self.mode = SafetyState.RUNNING
+            self._stale_reported = False
+            self._last_command = now  # the planner's silence counts from here
+            self._event(now, "resumed", f"{self._good} consecutive fresh, plausible frames")
+
+    def observe(self, observation: HumanObservation, now_s: float | None = None) -> bool:
+        """See one human observation (call it for every frame); returns whether it was fresh."""
+        now = self._now(now_s)
+        with self._lock:
+            fresh, fault = self.frames.check(observation)
+            if fault is not None:
+                self.fault("implausible", fault, now)
+                return False
+            if fresh:
+                self._good += 1
+                self._last_fresh = now
+                self._stale_reported = False
+                self._maybe_resume(now)
+            return fresh
+
+    def report_forecast_failure(self, detail: str, now_s: float | None = None) -> None:
+        """The loop's forecaster failed (an exception, a non-finite forecast): brake."""
+        self.fault("forecast_failure", detail, now_s)
+
+    def report_mpc_step(self, duration_s: float, now_s: float | None = None) -> None:
+        """The loop's MPC step took ``duration_s`` s; past ``mpc_deadline_s`` (or not finite) it brakes."""
+        deadline = self.config.mpc_deadline_s
+        if not duration_s <= deadline:
+            detail = f"MPC step took {duration_s * 1e3:.1f} ms (deadline {deadline * 1e3:.1f} ms)"
+            self.fault("mpc_overrun", detail, now_s)
+
+    # -- the arm's side ---------------------------------------------------------------------
+    def state(self) -> ArmState:
+        """The wrapped arm's newest state (``q`` rad, ``qd`` rad/s); it seeds the guard before any command.
+
+        Raises:
+            RuntimeError: without an arm.
+        """
+        if self.arm is None:
+            raise RuntimeError("SafetyWatchdog.state: no arm to read (constructed with arm=None)")
+        measured = self.arm.state()
+        with self._lock:
+            if self.guard.q is None:
+                self.guard.reset(measured.q)
+        return measured
+
+    def command(self, q_target: np.ndarray, now_s: float | None = None) -> np.ndarray | None:
+        """A planner's ``(D,)`` joint-position target (rad): what went to the arm, or None when not passed.
+
+        Ignored while braking or holding; a non-finite or wrongly shaped target is a fault;
+        otherwise it goes through :class:`CommandGuard` (unchanged when within every limit).
+        """
+        now = self._now(now_s)
+        q = np.asarray(q_target, dtype=np.float64)
+        with self._lock:
+            self._last_command = now
+            if self.mode is not SafetyState.RUNNING:
+                self.commands_ignored += 1
+                return None
+            if q.shape != (NUM_JOINTS,) or not np.isfinite(q).all():
+                detail = f"planner target must be ({NUM_JOINTS},) finite rad (got {q.tolist()})"
+                self.fault("command_rejected", detail, now)
+                return None
+            sent, clipped = self.guard.limit(q)
+            if clipped:
+                self.commands_clipped += 1
+                if not self._clipping:
+                    detail = f"planner target {q.round(4).tolist()} -> {sent.round(4).tolist()} rad"
+                    self._event(now, "command_clipped", detail)
+            self._clipping = clipped
+            if self.arm is not None:
+                self.arm.command(sent)
+            return sent
+
+    def tick(self, now_s: float | None = None) -> np.ndarray | None:
+        """The watchdog's own clock: check staleness and planner silence, send braking commands.
+
+        Returns the braking or holding target sent this tick (``(D,)`` rad), or None.
+        """
+        now = self._now(now_s)
+        with self._lock:
+            self._check_timeouts(now)
+            if self.mode is SafetyState.RUNNING or self._brake is None:
+                return None
+            q, _, _ = self._brake.sample(now)
+            if self.mode is SafetyState.BRAKING:
+                if self._brake.done(now):
+                    self.mode = SafetyState.HOLDING
+                    self._event(now, "holding", f"stopped at {q.round(4).tolist()} rad")
+                    self._maybe_resume(now)
+                if self.arm is not None:
+                    self.arm.command(q)
+                return q
+            return None
+
+    def _check_timeouts(self, now: float) -> None:
+        c = self.config
+        stale = self._last_fresh is None or now - self._last_fresh > c.stale_after_s
+        if stale and self._good:
+            self._good = 0  # the resume count needs consecutive frames without a gap
+        if self.mode is SafetyState.RUNNING and stale and not self._stale_reported:
+            self._stale_reported = True
+            since = "ever" if self._last_fresh is None else f"{(now - self._last_fresh) * 1e3:.1f} ms"
+            self.fault("stale", f"no fresh frame for {since} (limit {c.stale_after_s * 1e3:.0f} ms)", now)
+        elif self.mode is SafetyState.RUNNING and self._last_command is not None:
+            if now - self._last_command > c.planner_timeout_s:
+                silent_ms = (now - self._last_command) * 1e3
+                self.fault("planner_silent", f"no planner command for {silent_ms:.1f} ms", now)
+
+    # -- its own thread ---------------------------------------------------------------------
+    def start(self) -> SafetyWatchdog:
+        """Run :meth:`tick` at :attr:`SafetyConfig.tick_rate_hz` on a thread of its own (returns self)."""
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="safety-watchdog", daemon=True)
+            self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        period = 1.0 / self.config.tick_rate_hz
+        next_at = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.tick()
+            except Exception:  # noqa: BLE001 - the watchdog must keep ticking whatever an arm raises
+                logger.exception("safety watchdog tick failed")
+            next_at += period
+            self._stop.wait(max(0.0, next_at - time.monotonic()))
+
+    def close(self) -> None:
+        """Stop the thread and close the wrapped arm (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self.arm is not None:
+            self.arm.close()
+
+    def __enter__(self) -> SafetyWatchdog:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

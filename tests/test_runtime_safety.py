@@ -1,0 +1,346 @@
+"""The safety watchdog, driven with explicit times: braking within limits, faults, resuming, the guard."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from manicast.robot.config import READY_POSE, FrankaConfig, JointLimits
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, ArmState, HumanObservation
+from manicast.runtime.safety import (
+    BrakeProfile,
+    CommandGuard,
+    SafetyConfig,
+    SafetyState,
+    SafetyWatchdog,
+)
+
+LIMITS = JointLimits()
+V_MAX, A_MAX, J_MAX = (np.asarray(x) for x in (LIMITS.v_max, LIMITS.a_max, LIMITS.j_max))
+FRAME_S = 1.0 / 120.0
+#: A standing upper body (metres, z up) in OBSERVATION_JOINTS order.
+BODY = np.array(
+    [
+        [0.0, 0.0, 1.50],  # BackTop
+        [0.18, 0.0, 1.45],  # LShoulderBack
+        [-0.18, 0.0, 1.45],  # RShoulderBack
+        [0.25, 0.05, 1.18],  # LElbowOut
+        [-0.25, 0.05, 1.18],  # RElbowOut
+        [0.28, 0.25, 1.05],  # LWristOut
+        [-0.28, 0.25, 1.05],  # RWristOut
+        [0.1, -0.1, 1.0],  # WaistLBack
+    ]
+)
+
+
+def obs(k: int, joints: np.ndarray | None = None, missing: np.ndarray | None = None) -> HumanObservation:
+    """Frame ``k`` of a body walking along x at 0.5 m/s."""
+    if joints is None:
+        joints = BODY + np.array([0.5 * k * FRAME_S, 0.0, 0.0])
+    if missing is None:
+        missing = np.zeros(len(OBSERVATION_JOINTS), bool)
+    return HumanObservation(k * FRAME_S, k, joints.astype(np.float32), missing)
+
+
+def assert_within_limits(q: np.ndarray, h: float, rtol: float = 1e-6) -> None:
+    """Finite differences of a command sequence ``(N, D)`` sampled every ``h`` s are within the FR3 limits."""
+    assert np.isfinite(q).all()
+    assert (q >= np.asarray(LIMITS.q_min)).all() and (q <= np.asarray(LIMITS.q_max)).all()
+    v = np.diff(q, axis=0) / h
+    a = np.diff(v, axis=0) / h
+    j = np.diff(a, axis=0) / h
+    assert (np.abs(v) <= V_MAX * (1 + rtol)).all(), np.abs(v).max(axis=0)
+    assert (np.abs(a) <= A_MAX * (1 + rtol)).all(), np.abs(a).max(axis=0)
+    assert (np.abs(j) <= J_MAX * (1 + rtol)).all(), np.abs(j).max(axis=0)
+
+
+def brake_samples(profile: BrakeProfile, h: float = 1e-3, extra_s: float = 0.05) -> np.ndarray:
+    times = profile.t0 + np.arange(0.0, profile.duration_s + extra_s, h)
+    return np.stack([profile.sample(t)[0] for t in times])
+
+
+@pytest.mark.parametrize(
+    ("v0", "a0"),
+    [
+        (V_MAX, np.zeros(7)),  # full speed
+        (V_MAX * 0.999, A_MAX),  # full speed and still accelerating
+        (-0.5 * V_MAX, A_MAX),  # accelerating against the motion
+        (np.full(7, 0.004), -A_MAX),  # slow and already braking hard: overshoots, then stops
+        (np.zeros(7), np.zeros(7)),  # at rest
+        (np.zeros(7), 0.5 * A_MAX),  # at rest, accelerating
+    ],
+)
+def test_brake_profile_stops_within_the_limits(v0, a0):
+    q0 = np.asarray(READY_POSE)
+    profile = BrakeProfile(0.0, q0, v0, a0, LIMITS)
+    q = brake_samples(profile)
+    assert_within_limits(q, 1e-3)
+    end = profile.sample(profile.duration_s)
+    np.testing.assert_allclose(end[1], 0.0, atol=1e-9)  # zero velocity ...
+    np.testing.assert_allclose(end[2], 0.0, atol=1e-9)  # ... and acceleration at the end
+    np.testing.assert_array_equal(q[-1], q[-2])  # then holds
+    # As fast as the limits allow: about v / a_max plus the jerk ramps.
+    assert profile.duration_s <= np.max(np.abs(v0) / A_MAX) + 3 * A_MAX[0] / J_MAX[0] + 1e-9
+
+
+def test_brake_profile_with_random_states():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        v0 = rng.uniform(-1, 1, 7) * V_MAX
+        a0 = rng.uniform(-1, 1, 7) * A_MAX
+        profile = BrakeProfile(1.5, np.asarray(READY_POSE), v0, a0, LIMITS)
+        assert_within_limits(brake_samples(profile, h=2e-3), 2e-3)
+        np.testing.assert_allclose(profile.sample(1.5 + profile.duration_s)[1], 0.0, atol=1e-9)
+
+
+def test_guard_never_passes_an_out_of_limit_command():
+    guard = CommandGuard(LIMITS, 0.02)
+    guard.reset(np.asarray(READY_POSE))
+    rng = np.random.default_rng(1)
+    sent = [guard.q.copy()]
+    for _ in range(300):
+        target, clipped = guard.limit(rng.uniform(-10, 10, 7))  # far outside every limit
+        assert clipped
+        sent.append(target)
+    sent = np.stack(sent)
+    assert_within_limits(sent, 0.02, rtol=1e-9)
+
+
+def test_guard_passes_a_within_limit_command_unchanged():
+    guard = CommandGuard(LIMITS, 0.02)
+    q0 = np.asarray(READY_POSE)
+    guard.reset(q0)
+    t = np.arange(1, 200) * 0.02
+    for tk in t:
+        target = q0 + 0.2 * (1 - np.cos(2.0 * tk))  # 0.4 rad/s, 0.8 rad/s^2 at most
+        out, clipped = guard.limit(target)
+        assert not clipped and out is target
+
+
+def test_guard_keeps_a_joint_able_to_stop_before_its_limit():
+    guard = CommandGuard(LIMITS, 0.02)
+    q0 = np.asarray(READY_POSE)
+    guard.reset(q0)
+    goal = q0.copy()
+    goal[0] = 10.0  # far beyond q_max[0] = 2.7437
+    for _ in range(100):
+        guard.limit(goal)
+        profile = BrakeProfile(0.0, guard.q, guard.v, guard.a, LIMITS)
+        # A stop from any commanded state never needs the position clamp (it would break the limits).
+        assert_within_limits(brake_samples(profile, extra_s=0.005), 1e-3)
+    assert guard.q[0] <= LIMITS.q_max[0] and abs(guard.v[0]) < 0.05  # it crept to the limit and waits
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def running_watchdog(config: SafetyConfig | None = None) -> tuple[SafetyWatchdog, int]:
+    """A watchdog that has seen enough frames to run, and the next frame number."""
+    clock = Clock()
+    dog = SafetyWatchdog(None, config or SafetyConfig(), FrankaConfig(), clock=clock)
+    assert dog.mode is SafetyState.HOLDING
+    n = dog.config.resume_after_frames
+    for k in range(n):
+        clock.t = k * FRAME_S
+        assert dog.command(np.asarray(READY_POSE)) is None  # holding: the planner is not obeyed
+        dog.observe(obs(k))
+        assert dog.mode is (SafetyState.RUNNING if k == n - 1 else SafetyState.HOLDING)
+    assert [e.kind for e in dog.events] == ["holding", "resumed"]
+    return dog, n
+
+
+def drive(dog: SafetyWatchdog, k0: int, seconds: float, stream: bool = True, speed: float = 1.5) -> list:
+    """Run the loop at 1 kHz: a frame every 1/120 s (if ``stream``), a command every 20 ms, ticks."""
+    clock = dog.clock
+    sent = []
+    q = np.asarray(READY_POSE, dtype=np.float64)
+    start_ms = round(clock.t * 1000) + 1
+    for ms in range(start_ms, start_ms + round(seconds * 1000)):
+        clock.t = ms / 1000.0
+        if stream and clock.t >= k0 * FRAME_S:
+            dog.observe(obs(k0))
+            k0 += 1
+        if ms % 20 == 0:
+            ramp = min(1.0, (clock.t - start_ms / 1000) / 0.5)  # speed up over 0.5 s
+            q = (dog.guard.q if dog.guard.q is not None else q) + speed * ramp * 0.02
+            out = dog.command(q)
+            if out is not None:
+                sent.append((clock.t, out))
+        tick = dog.tick()
+        if tick is not None:
+            sent.append((clock.t, tick))
+    return sent
+
+
+def test_stream_stops_then_the_arm_brakes_within_limits_and_holds():
+    dog, k = running_watchdog()
+    drive(dog, k, 0.6)  # the arm moves at 1.5 rad/s on every joint
+    assert dog.mode is SafetyState.RUNNING and np.allclose(dog.guard.v, 1.5)
+    last_frame_s = dog.frames.last_time
+    brake = drive(dog, 10**9, 0.5, stream=False)  # the stream stops
+    kinds = [e.kind for e in dog.events]
+    assert kinds[-3:] == ["stale", "braking", "holding"]
+    stale = next(e for e in dog.events if e.kind == "stale")
+    assert stale.time_s <= last_frame_s + 0.05 + 0.002  # noticed within the limit plus a tick
+    brake = [(t, c) for t, c in brake if t >= stale.time_s]
+    times = np.array([t for t, _ in brake])
+    q = np.stack([c for _, c in brake])
+    assert np.allclose(np.diff(times), 1e-3)  # only the watchdog's braking commands went out
+    assert_within_limits(q, 1e-3)
+    np.testing.assert_array_equal(q[-1], q[-2])  # stopped
+    held = next(e for e in dog.events if e.kind == "holding" and e.time_s > 0.2)
+    assert held.time_s - stale.time_s <= 1.5 / 10.0 + 0.01  # v / a_max plus the jerk ramps
+    assert dog.mode is SafetyState.HOLDING
+
+
+def test_a_nan_frame_stops_the_arm():
+    dog, k = running_watchdog()
+    nan = obs(k).joints.copy()
+    nan[5] = np.nan  # the left wrist, reported as observed
+    assert not dog.observe(obs(k, nan))
+    assert dog.mode is SafetyState.BRAKING
+    fault = dog.events[-2]
+    assert fault.kind == "implausible" and "LWristOut" in fault.detail and "finite" in fault.detail
+    assert dog.command(np.asarray(READY_POSE) + 0.01) is None  # the planner is no longer obeyed
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (lambda j: j + np.array([1.0, 0.0, 0.0]), "m/s"),  # the body teleports 1 m in one frame
+        (lambda j: j + np.where(np.arange(8)[:, None] == 3, 0.3, 0.0), "bone"),  # an elbow jumps 30 cm
+        (lambda j: j * 10.0, "m"),  # a bone of several metres
+    ],
+)
+def test_implausible_frames_stop_the_arm(change, words):
+    dog, k = running_watchdog()
+    assert not dog.observe(obs(k, change(obs(k).joints)))
+    fault = next(e for e in dog.events if e.kind == "implausible")
+    assert words in fault.detail
+    assert dog.mode is SafetyState.BRAKING
+
+
+def test_resumes_only_after_n_consecutive_good_frames():
+    config = SafetyConfig(resume_after_frames=5)
+    dog, k = running_watchdog(config)
+    dog.report_forecast_failure("forecaster raised RuntimeError('boom')")
+    assert dog.mode is SafetyState.BRAKING
+    while dog.mode is SafetyState.BRAKING:  # at rest already: the stop is short
+        dog.clock.t += 1e-3
+        dog.tick()
+    assert dog.mode is SafetyState.HOLDING
+    missing = np.zeros(8, bool)
+    missing[6] = True
+    for _ in range(4):
+        dog.clock.t = k * FRAME_S
+        dog.observe(obs(k))
+        k += 1
+    dog.clock.t = k * FRAME_S
+    assert not dog.observe(obs(k, missing=missing))  # an occluded joint: not fresh, but no fault
+    k += 1
+    assert dog.mode is SafetyState.HOLDING
+    dog.clock.t += 0.06  # a gap longer than stale_after_s: the count starts again
+    dog.tick()
+    k = round(dog.clock.t / FRAME_S) + 1
+    for i in range(5):
+        dog.clock.t = k * FRAME_S
+        dog.observe(obs(k))
+        k += 1
+        assert dog.mode is (SafetyState.RUNNING if i == 4 else SafetyState.HOLDING)
+    assert dog.events[-1].kind == "resumed"
+
+
+def test_mpc_overrun_forecast_failure_and_bad_commands_are_faults():
+    for fault in (
+        lambda d: d.report_mpc_step(0.035),
+        lambda d: d.report_mpc_step(float("nan")),
+        lambda d: d.report_forecast_failure("forecast is not finite"),
+        lambda d: d.command(np.full(7, np.nan)),
+        lambda d: d.command(np.zeros(6)),
+    ):
+        dog, _ = running_watchdog()
+        dog.report_mpc_step(0.019)  # within the deadline: nothing
+        assert dog.mode is SafetyState.RUNNING
+        assert fault(dog) is None
+        assert dog.mode is SafetyState.BRAKING
+    kinds = {e.kind for e in dog.events}
+    assert "command_rejected" in kinds
+
+
+def test_a_silent_planner_leads_to_braking():
+    dog, k = running_watchdog()
+    for ms in range(1, 400):  # frames keep coming, no command
+        dog.clock.t = k * FRAME_S + ms / 1000
+        if ms % 8 == 0:
+            dog.observe(obs(k + ms // 8))
+        dog.tick()
+    kinds = [e.kind for e in dog.events]
+    assert kinds[:5] == ["holding", "resumed", "planner_silent", "braking", "holding"]
+    assert dog.events[2].time_s == pytest.approx(dog.events[1].time_s + 0.1, abs=2e-3)
+    # Fresh frames resume it, and the planner's silence brakes it again.
+    assert kinds[5:8] == ["resumed", "planner_silent", "braking"]
+
+
+def test_records_and_config_errors():
+    dog, _ = running_watchdog()
+    records = dog.records()
+    assert records[0] == {"time_s": 0.0, "kind": "holding", "detail": "no data yet"}
+    assert set(records[1]) == {"time_s", "kind", "detail"}
+    with pytest.raises(ValueError, match="stale_after_s"):
+        SafetyConfig(stale_after_s=0.0)
+    with pytest.raises(ValueError, match="resume_after_frames"):
+        SafetyConfig(resume_after_frames=0)
+    with pytest.raises(ValueError, match="brake_accel_fraction"):
+        SafetyConfig(brake_accel_fraction=1.5)
+    with pytest.raises(RuntimeError, match="no arm"):
+        dog.state()
+
+
+class RecordingArm:
+    """A joint-position arm that goes where it is told (the kinematic arm of a position interface)."""
+
+    def __init__(self) -> None:
+        self.q = np.asarray(READY_POSE, dtype=np.float64)
+        self.targets: list[np.ndarray] = []
+        self.closed = False
+        self.lock = threading.Lock()
+
+    def state(self) -> ArmState:
+        with self.lock:
+            return ArmState(time.monotonic(), self.q.copy(), np.zeros(7))
+
+    def command(self, q_target: np.ndarray) -> None:
+        with self.lock:
+            self.targets.append(np.asarray(q_target).copy())
+            self.q = self.targets[-1]
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_own_thread_brakes_when_everything_else_is_dead():
+    arm = RecordingArm()
+    with SafetyWatchdog(arm) as dog:  # ticks at 500 Hz on its own thread, real clock
+        assert np.array_equal(dog.state().q, arm.q)
+        for k in range(dog.config.resume_after_frames):
+            dog.observe(obs(k))
+        assert dog.mode is SafetyState.RUNNING
+        assert dog.command(arm.q + 0.001) is not None  # within the limits
+        # Now nothing calls it any more (stream and planner dead): its thread must stop the arm.
+        deadline = time.monotonic() + 10.0
+        while dog.mode is not SafetyState.HOLDING and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert dog.mode is SafetyState.HOLDING
+    assert arm.closed and not dog._thread
+    kinds = [e.kind for e in dog.events]
+    assert kinds[:2] == ["holding", "resumed"] and kinds[-2:] == ["braking", "holding"]
+    assert kinds[2] in ("stale", "planner_silent")
+    assert len(arm.targets) >= 2 and np.isfinite(np.stack(arm.targets)).all()
