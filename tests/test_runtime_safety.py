@@ -153,6 +153,7 @@ def running_watchdog(config: SafetyConfig | None = None) -> tuple[SafetyWatchdog
         assert dog.command(np.asarray(READY_POSE)) is None  # holding: the planner is not obeyed
         dog.observe(obs(k))
         assert dog.mode is (SafetyState.RUNNING if k == n - 1 else SafetyState.HOLDING)
+    assert dog.command(np.asarray(READY_POSE)) is not None  # the first command seeds the guard
     assert [e.kind for e in dog.events] == ["holding", "resumed"]
     return dog, n
 
@@ -287,6 +288,14 @@ def test_a_silent_planner_leads_to_braking():
     assert dog.events[2].time_s == pytest.approx(dog.events[1].time_s + 0.1, abs=2e-3)
     # Fresh frames resume it, and the planner's silence brakes it again.
     assert kinds[5:8] == ["resumed", "planner_silent", "braking"]
+
+
+def test_a_fault_before_any_command_just_holds():
+    dog = SafetyWatchdog(None, clock=Clock())
+    for k in range(12):
+        dog.observe(obs(k))
+    dog.report_forecast_failure("no history yet")
+    assert dog.mode is SafetyState.HOLDING and dog.events[-1].detail == "no command was sent yet"
 
 
 def test_records_and_config_errors():
