@@ -1,0 +1,90 @@
+"""The live view on loopback: its page over HTTP, and a scene update seen by a websocket client."""
+
+from __future__ import annotations
+
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from manicast.robot.config import READY_POSE
+from manicast.runtime.interfaces import OBSERVATION_JOINTS
+
+viser = pytest.importorskip("viser", reason="the live view needs the viser package (extra 'view')")
+ws_client = pytest.importorskip("websockets.sync.client")
+msgpack = pytest.importorskip("msgspec.msgpack")
+zstandard = pytest.importorskip("zstandard")
+
+from manicast.runtime.view import LiveView, ViewConfig, ViewSnapshot  # noqa: E402
+
+
+def _decode(frame: bytes) -> list[dict]:
+    """The messages of one viser websocket frame (zstd-compressed msgpack, then raw buffers)."""
+    inner = int.from_bytes(frame[:8], "little")
+    size = int.from_bytes(frame[8:16], "little")
+    payload = zstandard.ZstdDecompressor().decompress(frame[16 : 16 + size], max_output_size=inner)
+    return msgpack.decode(payload)["messages"]
+
+
+def _labels(connection, until: str | None, timeout_s: float) -> list[str]:
+    """Texts of the label messages received until one contains ``until`` (or ``timeout_s`` passes)."""
+    texts: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            frame = connection.recv(timeout=max(0.01, deadline - time.monotonic()))
+        except TimeoutError:
+            break
+        for m in _decode(frame):
+            if m["type"] == "LabelMessage":
+                texts.append(m["props"]["text"])
+        if until is not None and any(until in t for t in texts):
+            break
+    return texts
+
+
+def snapshot(t: float, safety: str) -> ViewSnapshot:
+    rng = np.random.default_rng(0)
+    human = rng.normal([0.0, 0.0, 1.2], 0.2, size=(len(OBSERVATION_JOINTS), 3))
+    missing = np.zeros(len(OBSERVATION_JOINTS), bool)
+    missing[3] = True
+    forecast = human[None, :7] + np.linspace(0, 0.3, 25)[:, None, None]
+    return ViewSnapshot(
+        t, human, missing, forecast, np.asarray(READY_POSE), "stir", safety, "stale at 1.20 s"
+    )
+
+
+def test_page_and_scene_update_on_loopback():
+    with LiveView(ViewConfig(port=0)) as view:
+        assert view.port > 0 and view.url == f"http://127.0.0.1:{view.port}/"
+        with urllib.request.urlopen(view.url, timeout=30) as page:
+            assert page.status == 200
+            assert "<html" in page.read().decode("utf-8", "replace").lower()
+        url = f"ws://127.0.0.1:{view.port}"
+        with ws_client.connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=30) as conn:
+            before = _labels(conn, None, timeout_s=1.0)  # the scene as it was: no status label yet
+            assert not any("safety" in t for t in before)
+            assert view.update(snapshot(1.25, "braking"), now_s=10.0)
+            texts = _labels(conn, "braking", timeout_s=30.0)
+        assert any("mode: stir | safety: braking" in t and "stale at 1.20 s" in t for t in texts), texts
+        assert not view.update(snapshot(1.26, "holding"), now_s=10.01)  # faster than 30 Hz: skipped
+        assert view.update(snapshot(1.30, "holding"), now_s=10.05)
+        assert (view.drawn, view.skipped) == (2, 1)
+
+
+def test_update_survives_partial_or_bad_snapshots():
+    with LiveView(ViewConfig(port=0, max_rate_hz=1e6)) as view:
+        assert view.update(ViewSnapshot(0.0))  # nothing known yet
+        assert view.update(ViewSnapshot(0.1, q=np.full(7, np.nan), forecast=np.zeros((25, 3, 3))))
+        assert view.update(ViewSnapshot(0.2, human=np.full((8, 3), np.nan)))
+    assert not view.update(ViewSnapshot(0.3))  # closed: nothing to draw on
+
+
+def test_view_config_errors():
+    with pytest.raises(ValueError, match="port"):
+        ViewConfig(port=70000)
+    with pytest.raises(ValueError, match="max_rate_hz"):
+        ViewConfig(max_rate_hz=0.0)
+    with pytest.raises(RuntimeError, match="not started"):
+        _ = LiveView().port
