@@ -13,10 +13,14 @@ field early, which shifts only the suffix ``params`` it reports, not the timesta
 
 Robustness: after the client's handshake (ping, server info), packets are read on the source's own
 thread and decoded with natnet's decoders on a strict buffer (a read past the end raises; natnet's
-own buffer would return empty strings forever on a count larger than the packet); any packet whose
+own buffer would return empty strings forever on a count larger than the packet, and a corrupt
+float-array count of ~2^32 would take it about 30 s to end in a MemoryError); any packet whose
 header size disagrees with its length, or that cannot be decoded (corrupt, truncated, unknown), is
 dropped and counted, never raised; unicast keep-alives go out every second; frames whose stream time is not
-later than the newest delivered one are dropped and counted (out of order, repeated).
+later than the newest delivered one are dropped and counted (out of order, repeated); frames that
+arrive more than :attr:`NatNetSourceConfig.max_lateness_s` behind the stream's clock, or claim a
+stream time that far ahead of it (a corrupt timestamp), are dropped and counted (late, early: see
+:class:`LatenessFilter`).
 """
 
 from __future__ import annotations
@@ -61,6 +65,9 @@ class NatNetSourceConfig:
             positions are rotated to z up.
         connect_timeout_s: how long :meth:`NatNetHumanSource.connect` waits for the server.
         queue_size: observations kept for :meth:`NatNetHumanSource.poll` (oldest dropped first).
+        max_lateness_s: a frame arriving more than this behind the stream's clock is dropped as
+            late, seconds (0.1: twelve 120 Hz frames, twice the safety watchdog's staleness limit);
+            None keeps late frames.
     """
 
     server: str = "127.0.0.1"
@@ -74,6 +81,7 @@ class NatNetSourceConfig:
     up_axis: str = "z"
     connect_timeout_s: float = 5.0
     queue_size: int = 1024
+    max_lateness_s: float | None = 0.1
 
     def __post_init__(self) -> None:
         joints = [j for j, _ in self.joint_markers]
@@ -88,6 +96,12 @@ class NatNetSourceConfig:
             )
         if self.queue_size < 1:
             raise ValueError(f"NatNetSourceConfig.queue_size must be >= 1 (got {self.queue_size!r})")
+        if self.max_lateness_s is not None and not (
+            math.isfinite(self.max_lateness_s) and self.max_lateness_s > 0
+        ):
+            raise ValueError(
+                f"NatNetSourceConfig.max_lateness_s must be > 0 s or None (got {self.max_lateness_s!r})"
+            )
 
     @property
     def markers(self) -> tuple[str, ...]:
@@ -98,6 +112,61 @@ class NatNetSourceConfig:
 
 #: Seconds between the unicast keep-alives sent to the server.
 KEEPALIVE_PERIOD_S: float = 1.0
+
+
+class LatenessFilter:
+    """Tells frames on time from frames that arrive late, or whose stream time is ahead of the stream.
+
+    The stream's clock is estimated from the least delayed frames: ``offset = arrival - stream
+    time`` (seconds), and the baseline is the smallest offset seen, which may creep up by
+    ``drift`` seconds per second of stream (clock drift between the mocap PC and this one; 1e-3:
+    1000 ppm). A frame whose offset exceeds the baseline by more than ``max_lateness_s`` is
+    **late**; one whose offset is more than ``max_lateness_s`` below it claims a stream time ahead
+    of the stream's clock (**early**: a corrupt timestamp, which would otherwise make every later
+    frame look out of order). When ``rebase_after`` frames in a row are late or early, the stream's
+    clock itself has moved (a paused, restarted or skipping replay): the baseline is set to the
+    current offset and frames count again.
+
+    Args:
+        max_lateness_s: how far off the stream's clock a frame may be, seconds.
+        drift: the largest clock drift tracked, seconds per second.
+        rebase_after: consecutive off-clock frames after which the baseline is set anew.
+    """
+
+    def __init__(self, max_lateness_s: float, drift: float = 1e-3, rebase_after: int = 24) -> None:
+        self.max_lateness_s = float(max_lateness_s)
+        self.drift = float(drift)
+        self.rebase_after = int(rebase_after)
+        self.rebased = 0
+        self._baseline = math.inf
+        self._baseline_time = -math.inf
+        self._off_run = 0
+
+    def classify(self, stream_time_s: float, arrival_s: float) -> str:
+        """``"on_time"``, ``"late"`` or ``"early"``: a frame of stream time ``stream_time_s`` (finite, s).
+
+        Args:
+            stream_time_s: the frame's stream time, seconds.
+            arrival_s: when it arrived, seconds of this machine's monotonic clock.
+        """
+        offset = arrival_s - stream_time_s
+        if not math.isfinite(self._baseline):
+            self._baseline, self._baseline_time = offset, stream_time_s
+            return "on_time"
+        baseline = self._baseline + self.drift * max(0.0, stream_time_s - self._baseline_time)
+        off = offset - baseline
+        if abs(off) <= self.max_lateness_s:
+            if offset < baseline:
+                self._baseline, self._baseline_time = offset, stream_time_s
+            self._off_run = 0
+            return "on_time"
+        self._off_run += 1
+        if self._off_run < self.rebase_after:
+            return "late" if off > 0 else "early"
+        logger.info("NatNet stream clock moved by %.3f s: re-based", off)
+        self._baseline, self._baseline_time, self._off_run = offset, stream_time_s, 0
+        self.rebased += 1
+        return "on_time"
 
 
 def _import_natnet() -> Any:
@@ -111,12 +180,21 @@ def _import_natnet() -> Any:
 
 def _strict_buffer_type(natnet: Any) -> Any:
     class StrictBuffer(natnet.packet_buffer.PacketBuffer):
-        """natnet's buffer, except that reading a string past the end raises instead of giving ``""``."""
+        """natnet's buffer, raising on a string past the end or an array larger than the packet."""
 
         def read_string(self, max_length: int | None = None, static_length: bool = False) -> str:
             if self.pointer >= len(self.data):
                 raise NatNetPacketError(f"string read past the end of a {len(self.data)}-byte packet")
             return super().read_string(max_length, static_length)
+
+        def read_float32_array(self, count: int) -> tuple[float, ...]:
+            # natnet builds a struct format of `count` letters first: a corrupt count of 2^32 takes
+            # ~30 s and ends in MemoryError. Refuse any count the packet cannot hold.
+            if not 0 <= count <= (len(self.data) - self.pointer) // 4:
+                raise NatNetPacketError(
+                    f"{count} floats do not fit the {len(self.data) - self.pointer} bytes left of the packet"
+                )
+            return super().read_float32_array(count)
 
     return StrictBuffer
 
@@ -132,6 +210,8 @@ class NatNetHumanSource:
         dropped_undecodable: packets the client could not decode.
         dropped_out_of_order: frames not later than the newest delivered one.
         dropped_unmapped: frames without the tracked marker set (or with a wrong marker count).
+        dropped_late: frames that arrived later than ``max_lateness_s`` behind the stream's clock.
+        dropped_early: frames whose stream time is more than ``max_lateness_s`` ahead of it.
     """
 
     def __init__(self, config: NatNetSourceConfig | None = None) -> None:
@@ -154,6 +234,10 @@ class NatNetHumanSource:
         self.dropped_undecodable = 0
         self.dropped_out_of_order = 0
         self.dropped_unmapped = 0
+        self.dropped_late = 0
+        self.dropped_early = 0
+        c = self.config
+        self._lateness = None if c.max_lateness_s is None else LatenessFilter(c.max_lateness_s)
         self.marker_sets: dict[str, tuple[str, ...]] = {}
 
     # -- life cycle -------------------------------------------------------------------------
@@ -252,13 +336,13 @@ class NatNetHumanSource:
                         return
                     continue
                 try:
-                    self._handle(data)
+                    self._handle(data, time.monotonic())
                 except Exception as err:  # noqa: BLE001 - a packet that cannot be decoded must not stop the stream
                     self.dropped_undecodable += 1
                     logger.debug("dropped an undecodable NatNet packet (%d bytes): %r", len(data), err)
 
-    def _handle(self, data: bytes) -> None:
-        """Decode one packet with natnet's decoders (a strict buffer: reading past the end raises)."""
+    def _handle(self, data: bytes, arrival_s: float) -> None:
+        """Decode a packet (arrived at ``arrival_s``, monotonic s) on a strict buffer (raises at its end)."""
         message_id, payload = parse_header(data)
         if message_id not in (NAT_FRAMEOFDATA, NAT_MODELDEF):
             return
@@ -266,7 +350,7 @@ class NatNetHumanSource:
         buffer = self._buffer_type(data)
         buffer.pointer = 4
         if message_id == NAT_FRAMEOFDATA:
-            self._on_frame(self._natnet.DataFrame.read_from_buffer(buffer, version))
+            self._on_frame(self._natnet.DataFrame.read_from_buffer(buffer, version), arrival_s)
         else:
             self._on_description(self._natnet.DataDescriptions.read_from_buffer(buffer, version))
 
@@ -290,12 +374,13 @@ class NatNetHumanSource:
         self._set_size = len(sets[name])
         logger.info("tracking marker set %r (%d markers)", name, self._set_size)
         while self._pending:
-            self._on_frame(self._pending.popleft())
+            self._on_frame(*self._pending.popleft())
 
-    def _on_frame(self, frame: Any) -> None:
+    def _on_frame(self, frame: Any, arrival_s: float | None = None) -> None:
         self.received += 1
+        arrival_s = time.monotonic() if arrival_s is None else arrival_s
         if self._set_index is None:
-            self._pending.append(frame)
+            self._pending.append((frame, arrival_s))
             return
         marker_set = next((m for m in frame.marker_sets or () if m.model_name == self._set_name), None)
         if marker_set is None or len(marker_set.marker_pos_list) != self._set_size:
@@ -304,6 +389,11 @@ class NatNetHumanSource:
         t = float(frame.suffix.timestamp)
         if not math.isfinite(t) or t <= self._last_time:
             self.dropped_out_of_order += 1
+            return
+        timing = "on_time" if self._lateness is None else self._lateness.classify(t, arrival_s)
+        if timing != "on_time":
+            self.dropped_late += int(timing == "late")
+            self.dropped_early += int(timing == "early")
             return
         markers = np.asarray(marker_set.marker_pos_list, dtype=np.float32).reshape(-1, 3)
         missing_markers = ~np.isfinite(markers).all(axis=1) | (markers == 0.0).all(axis=1)
