@@ -197,6 +197,31 @@ def test_a_corrupt_array_count_is_refused_at_once(served):
     assert source.dropped_undecodable == 1
 
 
+@pytest.mark.parametrize("version", packets.SUPPORTED_VERSIONS)
+def test_every_one_byte_corruption_decodes_or_raises_a_packet_error(version):
+    from manicast.runtime.natnet_source import _strict_buffer_type
+
+    strict = _strict_buffer_type(natnet)
+    v = natnet.Version(*version)
+    frame = packets.frame_of_data(5, 0.2, [packets.MarkerSetFrame("P", POS, np.zeros(8, bool))], version)
+    model = packets.model_definition([("P", list(OBSERVATION_JOINTS)), ("Q", ["a"])], version)
+    outcomes = set()
+    for kind, packet in ((natnet.DataFrame, frame), (natnet.DataDescriptions, model)):
+        for i in range(4, len(packet)):
+            bad = bytearray(packet)
+            bad[i] ^= 0xFF
+            buffer = strict(bytes(bad))
+            buffer.pointer = 4
+            try:
+                kind.read_from_buffer(buffer, v)
+                outcomes.add("decoded")
+            except MemoryError:  # what a corrupt count used to cost, after ~30 s
+                pytest.fail(f"{kind.__name__} {version}: byte {i} flipped: MemoryError")
+            except Exception as err:  # noqa: BLE001 - any other decoding error is a dropped packet
+                outcomes.add(type(err).__name__)
+    assert "decoded" in outcomes and len(outcomes) > 1
+
+
 def test_max_lateness_config():
     with pytest.raises(ValueError, match="max_lateness_s"):
         NatNetSourceConfig(max_lateness_s=0.0)
