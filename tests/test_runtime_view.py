@@ -73,12 +73,13 @@ def test_page_and_scene_update_on_loopback():
         assert (view.drawn, view.skipped) == (2, 1)
 
 
-def test_update_survives_partial_or_bad_snapshots():
+def test_update_survives_partial_or_bad_snapshots(capsys):
     with LiveView(ViewConfig(port=0, max_rate_hz=1e6)) as view:
         assert view.update(ViewSnapshot(0.0))  # nothing known yet
         assert view.update(ViewSnapshot(0.1, q=np.full(7, np.nan), forecast=np.zeros((25, 3, 3))))
         assert view.update(ViewSnapshot(0.2, human=np.full((8, 3), np.nan)))
     assert not view.update(ViewSnapshot(0.3))  # closed: nothing to draw on
+    assert capsys.readouterr().out == ""  # a library prints nothing (viser's banner goes to the log)
 
 
 def test_view_config_errors():

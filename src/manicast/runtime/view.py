@@ -15,10 +15,13 @@ second. The scene is in the world frame of the forecasts (metres, z up):
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import math
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,6 +105,20 @@ def _import_viser() -> Any:
     return viser
 
 
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Send what viser prints on start and stop (a banner, "Server stopped") to the log instead.
+
+    It swaps the process's ``sys.stdout`` for the duration (viser prints from its server thread,
+    which ``stop`` joins), so call it only around starting and stopping.
+    """
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        yield
+    if text.getvalue().strip():
+        logger.debug("viser: %s", text.getvalue().strip())
+
+
 def _unit_icosphere() -> tuple[np.ndarray, np.ndarray]:
     """Vertices ``(12, 3)`` and faces ``(20, 3)`` of a unit icosahedron (a sphere at this size)."""
     p = (1 + math.sqrt(5)) / 2
@@ -153,7 +170,8 @@ class LiveView:
     def start(self) -> LiveView:
         """Start serving (returns self); the page is at :attr:`url`."""
         if self._server is None:
-            server = self._viser.ViserServer(host=self.config.host, port=self.config.port, verbose=False)
+            with _quiet():
+                server = self._viser.ViserServer(host=self.config.host, port=self.config.port, verbose=False)
             server.scene.set_up_direction("+z")
             server.scene.add_grid("/ground", width=4.0, height=4.0, position=(0.0, 0.0, 0.0))
             self._status = server.gui.add_markdown("**waiting for the loop**")
@@ -177,7 +195,8 @@ class LiveView:
     def close(self) -> None:
         """Stop serving (idempotent)."""
         if self._server is not None:
-            self._server.stop()
+            with _quiet():
+                self._server.stop()
             self._server = None
 
     def __enter__(self) -> LiveView:
