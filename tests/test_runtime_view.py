@@ -27,8 +27,18 @@ def _decode(frame: bytes) -> list[dict]:
     return msgpack.decode(payload)["messages"]
 
 
-def _labels(connection, until: str | None, timeout_s: float) -> list[str]:
-    """Texts of the label messages received until one contains ``until`` (or ``timeout_s`` passes)."""
+def _strings(value) -> list[str]:
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, dict):
+        return [s for v in value.values() for s in _strings(v)]
+    if isinstance(value, (list, tuple)):
+        return [s for v in value for s in _strings(v)]
+    return []
+
+
+def _texts(connection, until: str | None, timeout_s: float) -> list[str]:
+    """Every string in the messages received until one contains ``until`` (or ``timeout_s`` passes)."""
     texts: list[str] = []
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -37,8 +47,7 @@ def _labels(connection, until: str | None, timeout_s: float) -> list[str]:
         except TimeoutError:
             break
         for m in _decode(frame):
-            if m["type"] == "LabelMessage":
-                texts.append(m["props"]["text"])
+            texts.extend(_strings(m))
         if until is not None and any(until in t for t in texts):
             break
     return texts
@@ -63,13 +72,16 @@ def test_page_and_scene_update_on_loopback():
             assert "<html" in page.read().decode("utf-8", "replace").lower()
         url = f"ws://127.0.0.1:{view.port}"
         with ws_client.connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=30) as conn:
-            before = _labels(conn, None, timeout_s=1.0)  # the scene as it was: no status label yet
+            before = _texts(conn, None, timeout_s=1.0)  # the scene as it was: no status yet
             assert not any("safety" in t for t in before)
             assert view.update(snapshot(1.25, "braking"), now_s=10.0)
-            texts = _labels(conn, "braking", timeout_s=30.0)
-        assert any("mode: stir | safety: braking" in t and "stale at 1.20 s" in t for t in texts), texts
-        assert not view.update(snapshot(1.26, "holding"), now_s=10.01)  # faster than 30 Hz: skipped
-        assert view.update(snapshot(1.30, "holding"), now_s=10.05)
+            texts = _texts(conn, "braking", timeout_s=30.0)
+            assert any("mode: stir | safety: braking" in t and "stale at 1.20 s" in t for t in texts), texts
+            assert "LabelMessage" in texts and "BatchedMeshesMessage" in texts  # the status, the spheres
+            assert not view.update(snapshot(1.26, "holding"), now_s=10.01)  # faster than 30 Hz: skipped
+            assert view.update(snapshot(1.30, "holding"), now_s=10.05)  # an update of the same nodes
+            texts = _texts(conn, "safety: holding", timeout_s=30.0)
+            assert any("t = 1.30 s | mode: stir | safety: holding" in t for t in texts), texts
         assert (view.drawn, view.skipped) == (2, 1)
 
 

@@ -21,8 +21,9 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -164,6 +165,7 @@ class LiveView:
         self._lock = threading.Lock()
         self._last_draw = -math.inf
         self._status: Any = None
+        self._handles: dict[str, Any] = {}
         self.drawn = 0
         self.skipped = 0
 
@@ -198,6 +200,7 @@ class LiveView:
             with _quiet():
                 self._server.stop()
             self._server = None
+            self._handles.clear()
 
     def __enter__(self) -> LiveView:
         return self.start()
@@ -228,6 +231,21 @@ class LiveView:
             self.drawn += 1
             return True
 
+    def _put(self, name: str, make: Callable[[], Any], **props: Any) -> None:
+        """Create node ``name`` with ``make()`` once; later only set ``props`` (cheaper) and show it."""
+        handle = self._handles.get(name)
+        if handle is None:
+            self._handles[name] = make()
+            return
+        for key, value in props.items():
+            setattr(handle, key, value)
+        handle.visible = True
+
+    def _hide(self, *names: str) -> None:
+        for name in names:
+            if name in self._handles:
+                self._handles[name].visible = False
+
     def _draw_human(self, scene: Any, s: ViewSnapshot) -> None:
         if s.human is None:
             return
@@ -235,11 +253,25 @@ class LiveView:
         drawn = np.isfinite(joints).all(axis=1)
         if s.human_missing is not None:
             drawn &= ~np.asarray(s.human_missing, dtype=bool)
-        if drawn.any():
-            scene.add_point_cloud("/human/joints", joints[drawn], _HUMAN_COLOUR, point_size=0.04)
+        points = np.ascontiguousarray(joints[drawn])
+        if len(points):
+            make = partial(
+                scene.add_point_cloud,
+                "/human/joints",
+                points,
+                _HUMAN_COLOUR,
+                point_size=0.04,
+                precision="float32",
+            )
+            self._put("/human/joints", make, points=points)
+        else:
+            self._hide("/human/joints")
         bones = _segments(joints, _OBSERVATION_BONES, drawn)
         if len(bones):
-            scene.add_line_segments("/human/bones", bones, _HUMAN_COLOUR, thickness=0.015)
+            make = partial(scene.add_line_segments, "/human/bones", bones, _HUMAN_COLOUR, thickness=0.015)
+            self._put("/human/bones", make, points=bones)
+        else:
+            self._hide("/human/bones")
 
     def _draw_forecast(self, scene: Any, s: ViewSnapshot) -> None:
         if s.forecast is None:
@@ -247,12 +279,19 @@ class LiveView:
         f = np.asarray(s.forecast, dtype=np.float32)
         if f.ndim != 3 or f.shape[1:] != (len(FORECAST_JOINTS), 3) or not np.isfinite(f).all():
             logger.debug("live view: skipped a forecast of shape %s (not finite or not (T, J, 3))", f.shape)
+            self._hide("/forecast/joints", "/forecast/wrists")
             return
         fade = np.linspace(1.0, 0.35, f.shape[0], dtype=np.float32)[:, None, None]
-        colours = (np.broadcast_to(np.asarray(_FORECAST_COLOUR, np.float32), f.shape) * fade).reshape(-1, 3)
-        scene.add_point_cloud("/forecast/joints", f.reshape(-1, 3), colours.astype(np.uint8), point_size=0.02)
+        shade = np.broadcast_to(np.asarray(_FORECAST_COLOUR, np.float32), f.shape) * fade
+        colours = shade.reshape(-1, 3).astype(np.uint8)
+        points = np.ascontiguousarray(f.reshape(-1, 3))
+        make = partial(
+            scene.add_point_cloud, "/forecast/joints", points, colours, point_size=0.02, precision="float32"
+        )
+        self._put("/forecast/joints", make, points=points, colors=colours)
         paths = np.concatenate([np.stack([f[:-1, w], f[1:, w]], axis=1) for w in WRIST_INDICES])
-        scene.add_line_segments("/forecast/wrists", paths, _FORECAST_COLOUR, thickness=0.008)
+        make = partial(scene.add_line_segments, "/forecast/wrists", paths, _FORECAST_COLOUR, thickness=0.008)
+        self._put("/forecast/wrists", make, points=paths)
 
     def _draw_arm(self, scene: Any, s: ViewSnapshot) -> None:
         if s.q is None:
@@ -264,26 +303,30 @@ class LiveView:
         fk = self._kinematics.forward(torch.from_numpy(q).reshape(1, -1), with_links=True)
         assert fk.link_pos is not None
         links = fk.link_pos[0].numpy().astype(np.float32)
-        scene.add_line_segments(
-            "/arm/links", np.stack([links[:-1], links[1:]], axis=1), _ARM_COLOUR, thickness=0.03
-        )
+        segments = np.stack([links[:-1], links[1:]], axis=1)
+        make = partial(scene.add_line_segments, "/arm/links", segments, _ARM_COLOUR, thickness=0.03)
+        self._put("/arm/links", make, points=segments)
         centres = fk.spheres[0].numpy().astype(np.float32)
+        colour = np.asarray(SAFETY_COLOURS.get(s.safety, (150, 150, 150)), np.uint8)
         vertices, faces = self._sphere_mesh
-        scene.add_batched_meshes_simple(
+        make = partial(
+            scene.add_batched_meshes_simple,
             "/arm/spheres",
             vertices,
             faces,
             batched_wxyzs=np.tile(np.array([1.0, 0.0, 0.0, 0.0], np.float32), (len(centres), 1)),
             batched_positions=centres,
             batched_scales=self._radii,
-            batched_colors=SAFETY_COLOURS.get(s.safety, (150, 150, 150)),
+            batched_colors=colour,
             opacity=0.5,
         )
+        self._put("/arm/spheres", make, batched_positions=centres, batched_colors=colour)
 
     def _draw_status(self, scene: Any, s: ViewSnapshot) -> None:
         text = f"t = {s.time_s:.2f} s | mode: {s.task_mode or '-'} | safety: {s.safety or '-'}"
         if s.detail:
             text += f"\n{s.detail}"
-        scene.add_label("/status", text, position=(0.0, 0.0, 2.2))
+        make = partial(scene.add_label, "/status", text, position=(0.0, 0.0, 2.2))
+        self._put("/status", make, text=text)
         if self._status is not None:
             self._status.content = text.replace("\n", "  \n")
