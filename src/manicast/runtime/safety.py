@@ -322,6 +322,9 @@ class FrameCheck:
 
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
+        p = config.plausibility
+        self._limits = PlausibilityLimits(p.max_abs_position_m, p.max_bone_m, math.inf)
+        self._bones = np.array(_BONE_INDEX, dtype=np.int64)  # (bones, 2)
         self._ref: np.ndarray | None = None
         self._ref_time = -math.inf
         self.last_time = -math.inf
@@ -343,9 +346,18 @@ class FrameCheck:
         return fault is None, fault
 
     def _absolute(self, joints: np.ndarray, missing: np.ndarray, frame: int) -> str | None:
-        limits = PlausibilityLimits(
-            self.config.plausibility.max_abs_position_m, self.config.plausibility.max_bone_m, math.inf
-        )
+        limits = self._limits
+        seen = ~missing
+        a, b = self._bones[:, 0], self._bones[:, 1]
+        both = seen[a] & seen[b]
+        with np.errstate(invalid="ignore"):
+            fine = (
+                np.isfinite(joints[seen]).all()
+                and (np.abs(joints[seen]) <= limits.max_abs_position_m).all()
+                and (np.linalg.norm(joints[a[both]] - joints[b[both]], axis=-1) <= limits.max_bone_m).all()
+            )
+        if fine:  # the common case, fast; otherwise the data layer's check names the problem
+            return None
         try:
             check_positions(
                 joints[None],
@@ -358,17 +370,18 @@ class FrameCheck:
             )
         except DataError as err:
             return str(err)
-        return None
+        return f"observation frame {frame}: beyond the plausibility limits"
 
     def _relative(self, joints: np.ndarray, time_s: float) -> str | None:
         if self._ref is None:
             return None
-        for i, j in _BONE_INDEX:
-            was = float(np.linalg.norm(self._ref[i] - self._ref[j]))
-            now = float(np.linalg.norm(joints[i] - joints[j]))
-            if abs(now - was) > self.config.max_bone_change_m:
-                bone = f"{OBSERVATION_JOINTS[i]}-{OBSERVATION_JOINTS[j]}"
-                return f"bone {bone} changed length from {was:.3f} m to {now:.3f} m"
+        a, b = self._bones[:, 0], self._bones[:, 1]
+        was = np.linalg.norm(self._ref[a] - self._ref[b], axis=-1)
+        now = np.linalg.norm(joints[a] - joints[b], axis=-1)
+        k = int(np.argmax(np.abs(now - was)))
+        if abs(now[k] - was[k]) > self.config.max_bone_change_m:
+            bone = f"{OBSERVATION_JOINTS[a[k]]}-{OBSERVATION_JOINTS[b[k]]}"
+            return f"bone {bone} changed length from {was[k]:.3f} m to {now[k]:.3f} m"
         speed = np.linalg.norm(joints - self._ref, axis=-1) / (time_s - self._ref_time)
         k = int(np.argmax(speed))
         if speed[k] > self.config.max_speed_m_s:
