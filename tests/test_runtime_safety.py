@@ -313,12 +313,31 @@ def test_records_and_config_errors():
         dog.state()
 
 
-class RecordingArm:
-    """A joint-position arm that goes where it is told (the kinematic arm of a position interface)."""
+class StampedClock:
+    """The monotonic clock, remembering each thread's last reading (the time a command was computed for)."""
 
     def __init__(self) -> None:
+        self.local = threading.local()
+
+    def __call__(self) -> float:
+        self.local.t = time.monotonic()
+        return self.local.t
+
+    def last(self) -> float:
+        return self.local.t
+
+
+class RecordingArm:
+    """A joint-position arm that goes where it is told (the kinematic arm of a position interface).
+
+    It records each target with ``stamp()``: by default the time it arrived.
+    """
+
+    def __init__(self, stamp=time.monotonic) -> None:
+        self.stamp = stamp
         self.q = np.asarray(READY_POSE, dtype=np.float64)
         self.targets: list[np.ndarray] = []
+        self.times: list[float] = []
         self.closed = False
         self.lock = threading.Lock()
 
@@ -329,6 +348,7 @@ class RecordingArm:
     def command(self, q_target: np.ndarray) -> None:
         with self.lock:
             self.targets.append(np.asarray(q_target).copy())
+            self.times.append(self.stamp())
             self.q = self.targets[-1]
 
     def close(self) -> None:
@@ -353,3 +373,72 @@ def test_own_thread_brakes_when_everything_else_is_dead():
     assert kinds[:2] == ["holding", "resumed"] and kinds[-2:] == ["braking", "holding"]
     assert kinds[2] in ("stale", "planner_silent")
     assert len(arm.targets) >= 2 and np.isfinite(np.stack(arm.targets)).all()
+
+
+def divided_differences_within_limits(times: np.ndarray, q: np.ndarray) -> None:
+    """Divided differences of samples at irregular times bound the derivatives: 1, 2 and 6 x f[...]."""
+    d1 = np.diff(q, axis=0) / np.diff(times)[:, None]
+    d2 = np.diff(d1, axis=0) / (times[2:] - times[:-2])[:, None]
+    d3 = np.diff(d2, axis=0) / (times[3:] - times[:-3])[:, None]
+    assert (np.abs(d1) <= V_MAX * (1 + 1e-6)).all()
+    assert (2 * np.abs(d2) <= A_MAX * (1 + 1e-6)).all()
+    assert (6 * np.abs(d3) <= J_MAX * (1 + 1e-6)).all()
+
+
+def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
+    pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
+    from manicast.data.synth.generate import generate_episode, participants
+    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.natnet_source import NatNetHumanSource, NatNetSourceConfig
+
+    episode = generate_episode("handover", 3, participants(0), 0, quick=True).episode
+    person = next(iter(episode.persons))
+    clock = StampedClock()
+    arm = RecordingArm(stamp=clock.last)  # each target stamped with the time it was sampled for
+    stop = threading.Event()
+    server = NatNetServer(episode, StreamConfig(command_port=0)).start()
+    source = NatNetHumanSource(NatNetSourceConfig(command_port=server.port, marker_set=person)).connect()
+    dog = SafetyWatchdog(arm, clock=clock).start()
+
+    def stream() -> None:  # the human thread: every frame to the watchdog
+        while not stop.is_set():
+            for o in source.poll():
+                dog.observe(o)
+            time.sleep(0.002)
+
+    def planner() -> None:  # a 50 Hz planner moving joint 1 at 0.2 rad/s
+        q = dog.state().q.copy()
+        while not stop.is_set():
+            q[0] += 0.2 * 0.02
+            dog.command(q.copy())
+            time.sleep(0.02)
+
+    threads = [threading.Thread(target=f, daemon=True) for f in (stream, planner)]
+    try:
+        for t in threads:
+            t.start()
+        deadline = time.monotonic() + 20.0
+        while not any(e.kind == "resumed" for e in dog.events) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.3)  # the arm moves
+        assert dog.mode is SafetyState.RUNNING, dog.events
+        server.close()  # the stream dies mid-run
+        deadline = time.monotonic() + 20.0
+        while dog.mode is not SafetyState.HOLDING and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(2.0)
+        dog.close()
+        source.close()
+        server.close()
+    kinds = [e.kind for e in dog.events]
+    assert kinds[-3:] == ["stale", "braking", "holding"], kinds
+    braking = next(e.time_s for e in dog.events if e.kind == "braking")
+    after = np.array(arm.times) >= braking
+    times, q = np.array(arm.times)[after], np.stack(arm.targets)[after]
+    divided_differences_within_limits(times, q)  # the braking commands, at whatever times they went out
+    stop_q, stop_v, _ = dog.brake_profile.sample(braking + dog.brake_profile.duration_s)
+    np.testing.assert_array_equal(q[-1], stop_q)  # the last target is the stop ...
+    assert np.all(stop_v == 0.0) and times[-1] >= braking + dog.brake_profile.duration_s  # ... at rest

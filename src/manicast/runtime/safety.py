@@ -431,6 +431,11 @@ class SafetyWatchdog:
         self._stop = threading.Event()
         self._event(self.clock(), "holding", "no data yet")
 
+    @property
+    def brake_profile(self) -> BrakeProfile | None:
+        """The current or last stop (None before the first)."""
+        return self._brake
+
     # -- records --------------------------------------------------------------------------
     def _event(self, now_s: float, kind: str, detail: str) -> None:
         self.events.append(SafetyEvent(float(now_s), kind, detail))
