@@ -66,9 +66,10 @@ class SafetyConfig:
         resume_after_frames: consecutive fresh, plausible frames needed to resume (12: 0.1 s at 120 Hz).
         plausibility: position and bone-length limits of a frame (:mod:`manicast.data.plausibility`).
         max_bone_change_m: largest change of a bone's length from the last plausible frame, metres
-            (0.1; the generated episodes change by at most 3.2 mm per 120 Hz frame).
+            (0.1; generated episodes change by at most 3.8 mm per 120 Hz frame).
         max_speed_m_s: largest joint speed between plausible frames before it counts as a teleport,
-            m/s (10: above the 7 m/s of real recordings, below their 82 m/s tracking glitches).
+            m/s (10: above the 7 m/s of real recordings and the 2.1 m/s of generated ones, below
+            the real recordings' 82 m/s tracking glitches).
         mpc_deadline_s: an MPC step longer than this is a fault, seconds (one 50 Hz period).
         planner_timeout_s: no planner command for this long while running is a fault, seconds.
         command_period_s: the planner's command period, seconds; the guard limits the finite
