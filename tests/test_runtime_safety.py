@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -142,27 +144,37 @@ class Clock:
         return self.t
 
 
+READY = np.asarray(READY_POSE)
+AT_REST = np.stack([READY, np.zeros(7), np.zeros(7)])  # (3, D): the state planned from
+
+
 def running_watchdog(config: SafetyConfig | None = None) -> tuple[SafetyWatchdog, int]:
     """A watchdog that has seen enough frames to run, and the next frame number."""
     clock = Clock()
     dog = SafetyWatchdog(None, config or SafetyConfig(), FrankaConfig(), clock=clock)
-    assert dog.mode is SafetyState.HOLDING
+    assert dog.mode is SafetyState.HOLDING and dog.state == "holding"
     n = dog.config.resume_after_frames
     for k in range(n):
         clock.t = k * FRAME_S
-        assert dog.command(np.asarray(READY_POSE)) is None  # holding: the planner is not obeyed
+        q, acc = dog.guard_command(READY + 0.01, np.ones(7), state=AT_REST)
+        assert np.array_equal(q, READY) and acc is None  # holding: where the arm is, not the planner's
         dog.observe(obs(k))
         assert dog.mode is (SafetyState.RUNNING if k == n - 1 else SafetyState.HOLDING)
-    assert dog.command(np.asarray(READY_POSE)) is not None  # the first command seeds the guard
+    assert dog.state == "running"
+    q, acc = dog.guard_command(READY, np.zeros(7), state=AT_REST)  # the first command seeds the guard
+    assert q is not None and np.array_equal(acc, np.zeros(7))
     assert [e.kind for e in dog.events] == ["holding", "resumed"]
     return dog, n
 
 
 def drive(dog: SafetyWatchdog, k0: int, seconds: float, stream: bool = True, speed: float = 1.5) -> list:
-    """Run the loop at 1 kHz: a frame every 1/120 s (if ``stream``), a command every 20 ms, ticks."""
+    """Run the loop at 1 kHz: a frame every 1/120 s (if ``stream``), an MPC step every 20 ms, ticks.
+
+    Returns ``(time the target is for, target)`` of what the MPC part sent the arm.
+    """
     clock = dog.clock
     sent = []
-    q = np.asarray(READY_POSE, dtype=np.float64)
+    q = READY.copy()
     start_ms = round(clock.t * 1000) + 1
     for ms in range(start_ms, start_ms + round(seconds * 1000)):
         clock.t = ms / 1000.0
@@ -171,13 +183,10 @@ def drive(dog: SafetyWatchdog, k0: int, seconds: float, stream: bool = True, spe
             k0 += 1
         if ms % 20 == 0:
             ramp = min(1.0, (clock.t - start_ms / 1000) / 0.5)  # speed up over 0.5 s
-            q = (dog.guard.q if dog.guard.q is not None else q) + speed * ramp * 0.02
-            out = dog.command(q)
-            if out is not None:
-                sent.append((clock.t, out))
-        tick = dog.tick()
-        if tick is not None:
-            sent.append((clock.t, tick))
+            target, _ = dog.guard_command(q + speed * ramp * 0.02)
+            sent.append((clock.t + 0.02, target))
+            q = target
+        assert dog.tick() is None  # the planner is alive: the watchdog's thread sends nothing
     return sent
 
 
@@ -186,17 +195,17 @@ def test_stream_stops_then_the_arm_brakes_within_limits_and_holds():
     drive(dog, k, 0.6)  # the arm moves at 1.5 rad/s on every joint
     assert dog.mode is SafetyState.RUNNING and np.allclose(dog.guard.v, 1.5)
     last_frame_s = dog.frames.last_time
-    brake = drive(dog, 10**9, 0.5, stream=False)  # the stream stops
+    sent = drive(dog, 10**9, 0.5, stream=False)  # the stream stops
     kinds = [e.kind for e in dog.events]
     assert kinds[-3:] == ["stale", "braking", "holding"]
     stale = next(e for e in dog.events if e.kind == "stale")
     assert stale.time_s <= last_frame_s + 0.05 + 0.002  # noticed within the limit plus a tick
-    brake = [(t, c) for t, c in brake if t >= stale.time_s]
-    times = np.array([t for t, _ in brake])
-    q = np.stack([c for _, c in brake])
-    assert np.allclose(np.diff(times), 1e-3)  # only the watchdog's braking commands went out
-    assert_within_limits(q, 1e-3)
+    q = np.stack([target for t, target in sent if t >= stale.time_s])  # every 20 ms
+    assert_within_limits(q, 0.02)
     np.testing.assert_array_equal(q[-1], q[-2])  # stopped
+    profile = dog.brake_profile
+    assert_within_limits(brake_samples(profile), 1e-3)  # and so is the stop at 1 kHz
+    np.testing.assert_array_equal(q[-1], profile.sample(profile.t0 + profile.duration_s)[0])
     held = next(e for e in dog.events if e.kind == "holding" and e.time_s > 0.2)
     assert held.time_s - stale.time_s <= 1.5 / 10.0 + 0.01  # v / a_max plus the jerk ramps
     assert dog.mode is SafetyState.HOLDING
@@ -210,7 +219,9 @@ def test_a_nan_frame_stops_the_arm():
     assert dog.mode is SafetyState.BRAKING
     fault = dog.events[-2]
     assert fault.kind == "implausible" and "LWristOut" in fault.detail and "finite" in fault.detail
-    assert dog.command(np.asarray(READY_POSE) + 0.01) is None  # the planner is no longer obeyed
+    q, acc = dog.guard_command(READY + 0.01, np.ones(7))
+    np.testing.assert_array_equal(q, READY)  # the planner is no longer obeyed: the stop (at rest)
+    assert acc is None
 
 
 @pytest.mark.parametrize(
@@ -259,21 +270,47 @@ def test_resumes_only_after_n_consecutive_good_frames():
     assert dog.events[-1].kind == "resumed"
 
 
+@dataclass
+class Step:
+    """The fields of the live loop's step that the watchdog reads (``manicast.runtime.live``)."""
+
+    command: SimpleNamespace
+    state: np.ndarray
+    compute_ms: float
+
+
+def step(q: np.ndarray, compute_ms: float = 12.0) -> Step:
+    return Step(SimpleNamespace(position=q, acceleration=np.zeros(7)), AT_REST, compute_ms)
+
+
 def test_mpc_overrun_forecast_failure_and_bad_commands_are_faults():
     for fault in (
         lambda d: d.report_mpc_step(0.035),
         lambda d: d.report_mpc_step(float("nan")),
+        lambda d: d.filter(step(READY, compute_ms=25.0), d.clock()),
         lambda d: d.report_forecast_failure("forecast is not finite"),
-        lambda d: d.command(np.full(7, np.nan)),
-        lambda d: d.command(np.zeros(6)),
+        lambda d: d.forecast_failed(RuntimeError("boom")),
+        lambda d: d.guard_command(np.full(7, np.nan)),
+        lambda d: d.guard_command(np.zeros(6)),
     ):
         dog, _ = running_watchdog()
         dog.report_mpc_step(0.019)  # within the deadline: nothing
-        assert dog.mode is SafetyState.RUNNING
-        assert fault(dog) is None
+        assert dog.filter(step(READY), dog.clock())[0] is not None and dog.mode is SafetyState.RUNNING
+        fault(dog)
         assert dog.mode is SafetyState.BRAKING
-    kinds = {e.kind for e in dog.events}
-    assert "command_rejected" in kinds
+        q, acc = dog.guard_command(READY + 0.5)
+        assert np.array_equal(q, READY) and acc is None  # the stop's target, not the planner's
+    assert dog.events[-2].kind == "command_rejected"
+
+
+def test_filter_passes_the_loops_step_and_its_acceleration():
+    dog, _ = running_watchdog()
+    q = READY + 0.0001
+    target, acc = dog.filter(step(q), dog.clock())
+    assert target is q and np.array_equal(acc, np.zeros(7))  # unchanged: the planner's own
+    target, acc = dog.filter(step(q + 1.0), dog.clock())  # 50 rad/s: clipped
+    assert acc is None and np.abs(target - q).max() <= 0.0001 + 10.0 * 0.02**2 + 1e-12  # v P + a_max P^2
+    assert dog.commands_clipped == 1 and dog.events[-1].kind == "command_clipped"
 
 
 def test_a_silent_planner_leads_to_braking():
@@ -309,70 +346,75 @@ def test_records_and_config_errors():
         SafetyConfig(resume_after_frames=0)
     with pytest.raises(ValueError, match="brake_accel_fraction"):
         SafetyConfig(brake_accel_fraction=1.5)
-    with pytest.raises(RuntimeError, match="no arm"):
-        dog.state()
+    with pytest.raises(RuntimeError, match="no target to hold"):
+        SafetyWatchdog(None, clock=Clock()).guard_command(READY)  # holding, and no state to hold at
 
 
 class StampedClock:
-    """The monotonic clock, remembering each thread's last reading (the time a command was computed for)."""
+    """The watchdog's clock (perf_counter), remembering each thread's last reading."""
 
     def __init__(self) -> None:
         self.local = threading.local()
 
     def __call__(self) -> float:
-        self.local.t = time.monotonic()
+        self.local.t = time.perf_counter()
         return self.local.t
 
-    def last(self) -> float:
-        return self.local.t
+    def target_time(self) -> float:
+        """The time the target being sent is for: one command period after the sender's reading."""
+        return self.local.t + 0.02
 
 
 class RecordingArm:
-    """A joint-position arm that goes where it is told (the kinematic arm of a position interface).
+    """A joint-position arm that goes where it is told, recording each target with ``stamp()``."""
 
-    It records each target with ``stamp()``: by default the time it arrived.
-    """
-
-    def __init__(self, stamp=time.monotonic) -> None:
+    def __init__(self, stamp) -> None:
         self.stamp = stamp
-        self.q = np.asarray(READY_POSE, dtype=np.float64)
+        self.q = READY.copy()
         self.targets: list[np.ndarray] = []
         self.times: list[float] = []
-        self.closed = False
         self.lock = threading.Lock()
 
     def state(self) -> ArmState:
         with self.lock:
-            return ArmState(time.monotonic(), self.q.copy(), np.zeros(7))
+            return ArmState(time.perf_counter(), self.q.copy(), np.zeros(7))
 
-    def command(self, q_target: np.ndarray) -> None:
+    def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
         with self.lock:
             self.targets.append(np.asarray(q_target).copy())
             self.times.append(self.stamp())
             self.q = self.targets[-1]
 
     def close(self) -> None:
-        self.closed = True
+        pass
 
 
 def test_own_thread_brakes_when_everything_else_is_dead():
-    arm = RecordingArm()
-    with SafetyWatchdog(arm) as dog:  # ticks at 500 Hz on its own thread, real clock
-        assert np.array_equal(dog.state().q, arm.q)
-        for k in range(dog.config.resume_after_frames):
+    clock = StampedClock()
+    arm = RecordingArm(clock.target_time)
+    with SafetyWatchdog(arm, clock=clock) as dog:  # ticks at 500 Hz on its own thread
+        k, n, q = 0, 0, READY.copy()
+        while n < 20:  # stream and planner, in real time
             dog.observe(obs(k))
-        assert dog.mode is SafetyState.RUNNING
-        assert dog.command(arm.q + 0.001) is not None  # within the limits
+            k += 1
+            if k % 2 == 0:
+                n += dog.mode is SafetyState.RUNNING
+                q, _ = dog.guard_command(q + min(1.0, n / 20) * 0.02, state=AT_REST)  # up to 1 rad/s
+            time.sleep(1 / 120)
+        assert len(arm.targets) == 0  # the planner was alive: the watchdog sent nothing itself
         # Now nothing calls it any more (stream and planner dead): its thread must stop the arm.
         deadline = time.monotonic() + 10.0
         while dog.mode is not SafetyState.HOLDING and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert dog.mode is SafetyState.HOLDING
-    assert arm.closed and not dog._thread
+        time.sleep(0.2)
+    assert dog.mode is SafetyState.HOLDING and dog._thread is None
     kinds = [e.kind for e in dog.events]
     assert kinds[:2] == ["holding", "resumed"] and kinds[-2:] == ["braking", "holding"]
     assert kinds[2] in ("stale", "planner_silent")
-    assert len(arm.targets) >= 2 and np.isfinite(np.stack(arm.targets)).all()
+    assert len(arm.targets) >= 2  # one per command period while braking, the stop last
+    profile = dog.brake_profile
+    np.testing.assert_array_equal(arm.targets[-1], profile.sample(profile.t0 + profile.duration_s)[0])
+    divided_differences_within_limits(np.array(arm.times), np.stack(arm.targets))
 
 
 def divided_differences_within_limits(times: np.ndarray, q: np.ndarray) -> None:
@@ -394,7 +436,7 @@ def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
     episode = generate_episode("handover", 3, participants(0), 0, quick=True).episode
     person = next(iter(episode.persons))
     clock = StampedClock()
-    arm = RecordingArm(stamp=clock.last)  # each target stamped with the time it was sampled for
+    arm = RecordingArm(clock.target_time)  # each target stamped with the time it is for
     stop = threading.Event()
     server = NatNetServer(episode, StreamConfig(command_port=0)).start()
     source = NatNetHumanSource(NatNetSourceConfig(command_port=server.port, marker_set=person)).connect()
@@ -406,11 +448,13 @@ def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
                 dog.observe(o)
             time.sleep(0.002)
 
-    def planner() -> None:  # a 50 Hz planner moving joint 1 at 0.2 rad/s
-        q = dog.state().q.copy()
+    def planner() -> None:  # a 50 Hz MPC part moving joint 1 at 0.2 rad/s, sending what the hook says
+        q = READY.copy()
         while not stop.is_set():
-            q[0] += 0.2 * 0.02
-            dog.command(q.copy())
+            step = q.copy()
+            step[0] += 0.2 * 0.02
+            q, acceleration = dog.guard_command(step, state=np.stack([q, np.zeros(7), np.zeros(7)]))
+            arm.command(q, acceleration)
             time.sleep(0.02)
 
     threads = [threading.Thread(target=f, daemon=True) for f in (stream, planner)]
@@ -439,6 +483,7 @@ def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
     after = np.array(arm.times) >= braking
     times, q = np.array(arm.times)[after], np.stack(arm.targets)[after]
     divided_differences_within_limits(times, q)  # the braking commands, at whatever times they went out
-    stop_q, stop_v, _ = dog.brake_profile.sample(braking + dog.brake_profile.duration_s)
+    profile = dog.brake_profile
+    stop_q, stop_v, _ = profile.sample(profile.t0 + profile.duration_s)
     np.testing.assert_array_equal(q[-1], stop_q)  # the last target is the stop ...
-    assert np.all(stop_v == 0.0) and times[-1] >= braking + dog.brake_profile.duration_s  # ... at rest
+    assert np.all(stop_v == 0.0) and times[-1] >= profile.t0 + profile.duration_s  # ... at rest

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import time
 import urllib.request
+from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from manicast.robot.config import READY_POSE
-from manicast.runtime.interfaces import OBSERVATION_JOINTS
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, HumanObservation
 
 viser = pytest.importorskip("viser", reason="the live view needs the viser package (extra 'view')")
 ws_client = pytest.importorskip("websockets.sync.client")
 msgpack = pytest.importorskip("msgspec.msgpack")
 zstandard = pytest.importorskip("zstandard")
 
-from manicast.runtime.view import LiveView, ViewConfig, ViewSnapshot  # noqa: E402
+from manicast.runtime.view import LiveView, ViewConfig, ViewSnapshot, as_view_snapshot  # noqa: E402
 
 
 def _decode(frame: bytes) -> list[dict]:
@@ -92,6 +94,35 @@ def test_update_survives_partial_or_bad_snapshots(capsys):
         assert view.update(ViewSnapshot(0.2, human=np.full((8, 3), np.nan)))
     assert not view.update(ViewSnapshot(0.3))  # closed: nothing to draw on
     assert capsys.readouterr().out == ""  # a library prints nothing (viser's banner goes to the log)
+
+
+@dataclass(frozen=True)
+class LoopSnapshot:
+    """The fields of the live loop's snapshot that the view reads (``manicast.runtime.live``)."""
+
+    step: SimpleNamespace
+    observation: HumanObservation | None
+    forecast: np.ndarray | None
+    safety: str
+
+
+def test_the_live_loops_snapshot_is_drawn_too():
+    human = snapshot(0.0, "").human
+    state = np.stack([np.asarray(READY_POSE), np.zeros(7), np.zeros(7)])
+    step = SimpleNamespace(time_s=2.5, state=state, status=SimpleNamespace(mode="retract"))
+    obs = HumanObservation(2.49, 299, human.astype(np.float32), np.zeros(8, bool))
+    loop_snapshot = LoopSnapshot(step, obs, np.zeros((25, 7, 3), np.float32), "running")
+    view_snapshot = as_view_snapshot(loop_snapshot)
+    assert (view_snapshot.time_s, view_snapshot.task_mode, view_snapshot.safety) == (
+        2.5,
+        "retract",
+        "running",
+    )
+    np.testing.assert_array_equal(view_snapshot.q, READY_POSE)
+    assert view_snapshot.human is obs.joints and as_view_snapshot(view_snapshot) is view_snapshot
+    with LiveView(ViewConfig(port=0)) as view:
+        assert view.update(loop_snapshot, now_s=1.0)
+        assert view.update(LoopSnapshot(step, None, None, "holding"), now_s=2.0)  # before any frame
 
 
 def test_view_config_errors():

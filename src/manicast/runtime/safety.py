@@ -2,14 +2,16 @@
 
 The watchdog sits between the planner and the arm and is independent of the planner thread:
 
-* it sees every human observation (:meth:`SafetyWatchdog.observe`), every arm state
-  (:meth:`SafetyWatchdog.state`, which reads the wrapped arm) and every planner command
-  (:meth:`SafetyWatchdog.command`); the control loop reports forecaster failures
-  (:meth:`SafetyWatchdog.report_forecast_failure`) and MPC step durations
-  (:meth:`SafetyWatchdog.report_mpc_step`);
+* it sees every human observation (:meth:`SafetyWatchdog.observe`), every forecaster failure
+  (:meth:`SafetyWatchdog.forecast_failed`) and every MPC step (:meth:`SafetyWatchdog.filter`: its
+  duration and its target), and answers each step with what to send the arm: the planner's
+  target while running, its own braking or holding target otherwise (the live loop's safety hook,
+  :class:`manicast.runtime.live.SafetyHook`; :meth:`SafetyWatchdog.guard_command` and
+  :meth:`SafetyWatchdog.report_mpc_step` are the same without the loop's step object);
 * it runs on its own clock: :meth:`SafetyWatchdog.tick` (called at 500 Hz by
   :meth:`SafetyWatchdog.start`'s thread, or by the runtime) notices a stream gone stale or a
-  planner gone silent even when no other call comes, and sends the braking commands.
+  planner gone silent even when no other call comes, and, when the planner is silent, sends the
+  braking targets to the arm itself.
 
 Faults: **stale** (no fresh frame, i.e. a frame with a later stream time, every joint observed
 and plausible, for longer than :attr:`SafetyConfig.stale_after_s`), **implausible** (an observed
@@ -28,7 +30,8 @@ acceleration and jerk limits and which can still stop before a position limit (t
 :func:`manicast.planner.rollout.limited_step`); a command already within every limit passes
 unchanged. Every event is logged and kept in :attr:`SafetyWatchdog.events` as
 :class:`SafetyEvent` ``(time_s, kind, detail)`` for the run's recording. Times are seconds of the
-injected clock (``time.monotonic`` by default); every method takes an explicit ``now_s`` too.
+injected clock (``time.perf_counter`` by default, the live loop's); every method takes an
+explicit ``now_s`` too.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +51,7 @@ from manicast.conventions import MPC_RATE_HZ
 from manicast.data.errors import DataError
 from manicast.data.plausibility import BONES, PlausibilityLimits, check_positions
 from manicast.robot.config import NUM_JOINTS, FrankaConfig, JointLimits
-from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, ArmState, HumanObservation
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, HumanObservation
 
 logger = logging.getLogger(__name__)
 
@@ -392,16 +396,21 @@ class FrameCheck:
 
 
 class SafetyWatchdog:
-    """Brakes the arm on any fault and guards every command; an :class:`~manicast.runtime.interfaces.Arm`.
+    """Brakes the arm on any fault and guards every command (the control loop's safety hook).
 
-    The control loop hands it the arm and then talks to it instead of the arm: ``state()`` reads the
-    arm, ``command(q)`` passes the guarded target while running. All methods are thread-safe.
+    The loop tells it every observation (:meth:`observe`), forecaster failure
+    (:meth:`forecast_failed`) and MPC step (:meth:`filter`, or :meth:`guard_command` and
+    :meth:`report_mpc_step`) and sends the arm what :meth:`filter` returns: the planner's target
+    while running, the braking or holding target otherwise. Its own thread (:meth:`start`) ticks
+    at :attr:`SafetyConfig.tick_rate_hz`; when the planner has gone silent it sends the braking
+    targets to ``arm`` itself, one per command period. All methods are thread-safe.
 
     Args:
-        arm: the arm to drive, or None (commands are only returned: for tests and dry runs).
+        arm: the arm its own thread brakes when the planner is silent, or None.
         config: faults, resume and braking (defaults: :class:`SafetyConfig`).
         robot: the arm's limits (FR3 datasheet by default).
-        clock: seconds, monotonic; used whenever a method gets no ``now_s``.
+        clock: seconds, monotonic (``time.perf_counter``, the live loop's clock); used whenever a
+            method gets no ``now_s``.
     """
 
     def __init__(
@@ -409,7 +418,7 @@ class SafetyWatchdog:
         arm: Arm | None = None,
         config: SafetyConfig | None = None,
         robot: FrankaConfig | None = None,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.arm = arm
         self.config = config or SafetyConfig()
@@ -420,17 +429,23 @@ class SafetyWatchdog:
         self.events: list[SafetyEvent] = []
         self.mode = SafetyState.HOLDING
         self.commands_clipped = 0
-        self.commands_ignored = 0
         self._lock = threading.RLock()
         self._brake: BrakeProfile | None = None
         self._good = 0
         self._last_fresh: float | None = None
         self._last_command: float | None = None
+        self._last_sent: float = -math.inf
+        self._target_time: float = -math.inf  # when the arm reaches the last passed target
         self._stale_reported = False
         self._clipping = False
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._event(self.clock(), "holding", "no data yet")
+
+    @property
+    def state(self) -> str:
+        """The safety state's name: ``"running"``, ``"braking"`` or ``"holding"``."""
+        return self.mode.value
 
     @property
     def brake_profile(self) -> BrakeProfile | None:
@@ -464,8 +479,10 @@ class SafetyWatchdog:
                 self.mode = SafetyState.HOLDING
                 self._event(now, "holding", "no command was sent yet")
                 return
+            # The stop starts where the last passed target leads, when it leads there (never earlier).
+            start = max(now, self._target_time)
             self._brake = BrakeProfile(
-                now, self.guard.q, self.guard.v, self.guard.a, self.limits, self.config.brake_accel_fraction
+                start, self.guard.q, self.guard.v, self.guard.a, self.limits, self.config.brake_accel_fraction
             )
             self.mode = SafetyState.BRAKING
             self._event(now, "braking", f"stopping in {self._brake.duration_s:.3f} s")
@@ -499,6 +516,10 @@ class SafetyWatchdog:
         """The loop's forecaster failed (an exception, a non-finite forecast): brake."""
         self.fault("forecast_failure", detail, now_s)
 
+    def forecast_failed(self, error: BaseException) -> None:
+        """The loop's forecaster raised ``error`` or returned a non-finite forecast: brake."""
+        self.report_forecast_failure(f"{type(error).__name__}: {error}")
+
     def report_mpc_step(self, duration_s: float, now_s: float | None = None) -> None:
         """The loop's MPC step took ``duration_s`` s; past ``mpc_deadline_s`` (or not finite) it brakes."""
         deadline = self.config.mpc_deadline_s
@@ -506,69 +527,108 @@ class SafetyWatchdog:
             detail = f"MPC step took {duration_s * 1e3:.1f} ms (deadline {deadline * 1e3:.1f} ms)"
             self.fault("mpc_overrun", detail, now_s)
 
-    # -- the arm's side ---------------------------------------------------------------------
-    def state(self) -> ArmState:
-        """The wrapped arm's newest state (``q`` rad, ``qd`` rad/s); it seeds the guard before any command.
+    # -- the commands ---------------------------------------------------------------------
+    def guard_command(
+        self,
+        q_target: np.ndarray,
+        acceleration: np.ndarray | None = None,
+        now_s: float | None = None,
+        state: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """What to send the arm for the planner's target: ``(q (D,) rad, acceleration (D,) rad/s^2 or None)``.
 
-        Raises:
-            RuntimeError: without an arm.
-        """
-        if self.arm is None:
-            raise RuntimeError("SafetyWatchdog.state: no arm to read (constructed with arm=None)")
-        measured = self.arm.state()
-        with self._lock:
-            if self.guard.q is None:
-                self.guard.reset(measured.q)
-        return measured
+        Running: the target through :class:`CommandGuard` with the planner's ``acceleration``
+        when it passed unchanged, None when it was clipped; a non-finite or wrongly shaped target
+        is a fault. Braking: the stop's position one command period ahead; holding: where it
+        stopped. The acceleration is None whenever the target is the watchdog's own (an arm that
+        integrates accelerations then moves to the target over one period).
 
-    def command(self, q_target: np.ndarray, now_s: float | None = None) -> np.ndarray | None:
-        """A planner's ``(D,)`` joint-position target (rad): what went to the arm, or None when not passed.
-
-        Ignored while braking or holding; a non-finite or wrongly shaped target is a fault;
-        otherwise it goes through :class:`CommandGuard` (unchanged when within every limit).
+        Args:
+            q_target: the planner's ``(D,)`` joint-position target for one period ahead, rad.
+            acceleration: the planner's ``(D,)`` acceleration leading there, rad/s^2, or None.
+            now_s: the time, seconds of the watchdog's clock.
+            state: ``(3, D)`` (or ``(D,)``) the state planned from: seeds the guard's commanded
+                state before the first command.
         """
         now = self._now(now_s)
         q = np.asarray(q_target, dtype=np.float64)
         with self._lock:
             self._last_command = now
-            if self.mode is not SafetyState.RUNNING:
-                self.commands_ignored += 1
-                return None
-            if q.shape != (NUM_JOINTS,) or not np.isfinite(q).all():
-                detail = f"planner target must be ({NUM_JOINTS},) finite rad (got {q.tolist()})"
-                self.fault("command_rejected", detail, now)
-                return None
-            sent, clipped = self.guard.limit(q)
-            if clipped:
-                self.commands_clipped += 1
-                if not self._clipping:
-                    detail = f"planner target {q.round(4).tolist()} -> {sent.round(4).tolist()} rad"
-                    self._event(now, "command_clipped", detail)
-            self._clipping = clipped
-            if self.arm is not None:
-                self.arm.command(sent)
-            return sent
+            if self.mode is SafetyState.RUNNING:
+                if q.shape != (NUM_JOINTS,) or not np.isfinite(q).all():
+                    detail = f"planner target must be ({NUM_JOINTS},) finite rad (got {q.tolist()})"
+                    self.fault("command_rejected", detail, now)
+                else:
+                    self._target_time = now + self.config.command_period_s
+                    return self._pass(q, acceleration, now, state)
+            return self._own_target(now + self.config.command_period_s, state), None
+
+    def _pass(
+        self, q: np.ndarray, acceleration: np.ndarray | None, now: float, state: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        if self.guard.q is None and state is not None:
+            planned = np.asarray(state, dtype=np.float64).reshape(-1, NUM_JOINTS)
+            self.guard.reset(*planned[:3])
+        sent, clipped = self.guard.limit(q)
+        if clipped:
+            self.commands_clipped += 1
+            if not self._clipping:
+                detail = f"planner target {q.round(4).tolist()} -> {sent.round(4).tolist()} rad"
+                self._event(now, "command_clipped", detail)
+        self._clipping = clipped
+        return sent, (None if clipped or acceleration is None else np.asarray(acceleration))
+
+    def _own_target(self, at_s: float, state: np.ndarray | None) -> np.ndarray:
+        """The braking target at ``at_s``, where it stopped, or (before any stop) where the arm is."""
+        if self._brake is not None:
+            return self._brake.sample(at_s)[0]
+        if self.guard.q is not None:
+            return self.guard.q.copy()
+        if state is not None:
+            return np.asarray(state, dtype=np.float64).reshape(-1, NUM_JOINTS)[0].copy()
+        raise RuntimeError("SafetyWatchdog: no target to hold yet (no command, no state given)")
+
+    def filter(self, step: Any, now_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The live loop's hook: ``(q_target, acceleration or None)`` to send for one MPC step.
+
+        ``step`` is the loop's step (``step.command.position``, ``.acceleration``,
+        ``step.state`` ``(3, D)``, ``step.compute_ms``): a step longer than the deadline is a fault,
+        then :meth:`guard_command` decides.
+        """
+        self.report_mpc_step(float(step.compute_ms) / 1000.0, now_s)
+        command = step.command
+        return self.guard_command(command.position, command.acceleration, now_s, step.state)
 
     def tick(self, now_s: float | None = None) -> np.ndarray | None:
-        """The watchdog's own clock: check staleness and planner silence, send braking commands.
+        """The watchdog's own clock: check staleness and planner silence; brake when the planner cannot.
 
-        Returns the braking or holding target sent this tick (``(D,)`` rad), or None.
+        While braking with a silent planner it sends the stop's target one command period ahead
+        to ``arm``, once per command period; returns that target (``(D,)`` rad) or None.
         """
         now = self._now(now_s)
         with self._lock:
             self._check_timeouts(now)
             if self.mode is SafetyState.RUNNING or self._brake is None:
                 return None
-            q, _, _ = self._brake.sample(now)
-            if self.mode is SafetyState.BRAKING:
-                if self._brake.done(now):
-                    self.mode = SafetyState.HOLDING
-                    self._event(now, "holding", f"stopped at {q.round(4).tolist()} rad")
-                    self._maybe_resume(now)
-                if self.arm is not None:
-                    self.arm.command(q)
-                return q
-            return None
+            if self.mode is SafetyState.BRAKING and self._brake.done(now):
+                q, _, _ = self._brake.sample(now)
+                self.mode = SafetyState.HOLDING
+                self._event(now, "holding", f"stopped at {q.round(4).tolist()} rad")
+                self._maybe_resume(now)
+            period = self.config.command_period_s
+            if (
+                self.mode is SafetyState.RUNNING
+                or not self._planner_silent(now)
+                or now - self._last_sent < period
+            ):
+                return None
+            if self._last_sent + period >= self._brake.t0 + self._brake.duration_s:
+                return None  # the stop's last target went out: the arm holds it
+            self._last_sent = now
+            target = self._brake.sample(now + period)[0]
+            if self.arm is not None:
+                self.arm.command(target)
+            return target
 
     def _check_timeouts(self, now: float) -> None:
         c = self.config
@@ -579,10 +639,12 @@ class SafetyWatchdog:
             self._stale_reported = True
             since = "ever" if self._last_fresh is None else f"{(now - self._last_fresh) * 1e3:.1f} ms"
             self.fault("stale", f"no fresh frame for {since} (limit {c.stale_after_s * 1e3:.0f} ms)", now)
-        elif self.mode is SafetyState.RUNNING and self._last_command is not None:
-            if now - self._last_command > c.planner_timeout_s:
-                silent_ms = (now - self._last_command) * 1e3
-                self.fault("planner_silent", f"no planner command for {silent_ms:.1f} ms", now)
+        elif self.mode is SafetyState.RUNNING and self._planner_silent(now):
+            silent_ms = (now - self._last_command) * 1e3 if self._last_command is not None else math.inf
+            self.fault("planner_silent", f"no planner command for {silent_ms:.1f} ms", now)
+
+    def _planner_silent(self, now: float) -> bool:
+        return self._last_command is None or now - self._last_command > self.config.planner_timeout_s
 
     # -- its own thread ---------------------------------------------------------------------
     def start(self) -> SafetyWatchdog:
@@ -605,13 +667,11 @@ class SafetyWatchdog:
             self._stop.wait(max(0.0, next_at - time.monotonic()))
 
     def close(self) -> None:
-        """Stop the thread and close the wrapped arm (idempotent)."""
+        """Stop its thread (idempotent); the arm stays open (its owner closes it)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
-        if self.arm is not None:
-            self.arm.close()
 
     def __enter__(self) -> SafetyWatchdog:
         return self.start()

@@ -2,7 +2,8 @@
 
 It is a `viser <https://viser.studio>`_ server (``pip install 'manicast[view]'``): headless (it
 needs no display, only a port), opened in any browser at :attr:`LiveView.url`. The control loop
-calls :meth:`LiveView.update` with a :class:`ViewSnapshot` whenever it likes; updates faster than
+calls :meth:`LiveView.update` with a :class:`ViewSnapshot` (or its own snapshot of an MPC step,
+see :func:`as_view_snapshot`) whenever it likes; updates faster than
 :attr:`ViewConfig.max_rate_hz` are skipped, so a 120 Hz loop costs the view at most 30 redraws a
 second. The scene is in the world frame of the forecasts (metres, z up):
 
@@ -96,6 +97,28 @@ class ViewSnapshot:
     task_mode: str = ""
     safety: str = ""
     detail: str = ""
+
+
+def as_view_snapshot(snapshot: Any) -> ViewSnapshot:
+    """A :class:`ViewSnapshot` from itself or from the live loop's snapshot.
+
+    The live loop's snapshot (``manicast.runtime.live.Snapshot``) carries ``step`` (the loop's
+    step: ``time_s``, ``state`` ``(3, D)``, ``status.mode``), ``observation`` (a
+    :class:`~manicast.runtime.interfaces.HumanObservation` or None), ``forecast`` ``(T_fut, J, 3)``
+    or None and ``safety`` (the state's name).
+    """
+    if isinstance(snapshot, ViewSnapshot):
+        return snapshot
+    step, obs = snapshot.step, snapshot.observation
+    return ViewSnapshot(
+        time_s=float(step.time_s),
+        human=None if obs is None else obs.joints,
+        human_missing=None if obs is None else obs.missing,
+        forecast=snapshot.forecast,
+        q=np.asarray(step.state)[0],
+        task_mode=str(step.status.mode),
+        safety=str(snapshot.safety),
+    )
 
 
 def _import_viser() -> Any:
@@ -208,11 +231,11 @@ class LiveView:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def update(self, snapshot: ViewSnapshot, now_s: float | None = None) -> bool:
-        """Redraw the scene from ``snapshot``; False when skipped by the rate limit (or not started).
+    def update(self, snapshot: Any, now_s: float | None = None) -> bool:
+        """Redraw the scene; False when skipped by the rate limit (or not started).
 
         Args:
-            snapshot: what to draw.
+            snapshot: a :class:`ViewSnapshot`, or the live loop's snapshot (see :func:`as_view_snapshot`).
             now_s: the wall time for the rate limit, seconds (default ``time.monotonic()``).
         """
         now = time.monotonic() if now_s is None else float(now_s)
@@ -221,6 +244,7 @@ class LiveView:
                 self.skipped += 1
                 return False
             self._last_draw = now
+            snapshot = as_view_snapshot(snapshot)
             scene = self._server.scene
             with self._server.atomic():
                 self._draw_human(scene, snapshot)
