@@ -327,6 +327,18 @@ def test_a_silent_planner_leads_to_braking():
     assert kinds[5:8] == ["resumed", "planner_silent", "braking"]
 
 
+def test_events_stay_in_time_order():
+    dog, k = running_watchdog()
+    dog.clock.t = 1.0
+    dog.report_forecast_failure("boom")
+    nan = obs(k).joints.copy()
+    nan[0] = np.nan
+    dog.observe(obs(k, nan), now_s=0.9)  # it arrived before the first fault was recorded
+    assert dog.events[-1].kind == "implausible" and dog.events[-1].time_s == 1.0
+    times = [e.time_s for e in dog.events]
+    assert times == sorted(times)
+
+
 def test_a_fault_before_any_command_just_holds():
     dog = SafetyWatchdog(None, clock=Clock())
     for k in range(12):

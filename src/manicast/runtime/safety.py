@@ -454,6 +454,10 @@ class SafetyWatchdog:
 
     # -- records --------------------------------------------------------------------------
     def _event(self, now_s: float, kind: str, detail: str) -> None:
+        # Callers stamp with their own times (an observation's arrival may precede the last tick):
+        # the record stays in time order.
+        if self.events:
+            now_s = max(float(now_s), self.events[-1].time_s)
         self.events.append(SafetyEvent(float(now_s), kind, detail))
         level = logging.WARNING if kind in FAULT_KINDS else logging.INFO
         logger.log(level, "safety %s at %.3f s: %s", kind, now_s, detail)
