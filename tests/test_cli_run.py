@@ -42,6 +42,11 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
     live = json.loads((out / "live.json").read_text())
     assert set(live) >= {"mpc_deadline_miss_percent", "forecast_deadline_miss_percent", "frame_to_command_ms"}
     assert "MPC steps" in capsys.readouterr().out
+    events = rec.meta["safety_events"]  # the watchdog sat between the loop and the arm
+    assert events and events[0]["kind"] == "holding"  # it starts holding, resumes on clean data
+    kinds = {"stale", "implausible", "forecast_failure", "mpc_overrun", "planner_silent"}
+    kinds |= {"command_rejected", "command_clipped", "braking", "holding", "resumed"}
+    assert {e["kind"] for e in events} <= kinds
     assert main([*args, "--record", str(out)]) == 1
     assert "never overwritten" in capsys.readouterr().err
 
@@ -71,6 +76,15 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
     assert np.mean(rest_off[aligned] == rest_live) >= 0.85
     # The planning metrics read the live recording as they read an offline one.
     assert len(reference_events(rec.times, rest_live)) >= 1
+
+
+def test_run_with_the_live_view(stirring, capsys):
+    pytest.importorskip("viser")
+    _, path = stirring
+    args = ["run", "--source", f"replay:{path}", "--task", "stirring", "--duration", "1", "--view", "0"]
+    assert main([*args, *SMALL]) == 0
+    out = capsys.readouterr().out
+    assert "live view at http://127.0.0.1:" in out and "MPC steps" in out
 
 
 def test_bench_runtime_json(capsys):

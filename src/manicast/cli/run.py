@@ -4,7 +4,10 @@ What to start first: the mocap stream (Motive, or ``manicast stream --source FIL
 (the Franka's FCI, or ``franka-sim``), then ``manicast run``. With ``--source replay:FILE`` and
 ``--robot sim`` nothing else is needed. The run ends after ``--duration`` seconds, when the stream
 ends, or on Ctrl-C; with ``--record DIR`` it writes ``DIR/run.npz`` (a
-:class:`~manicast.sim.recording.Recording`, so the planning metrics apply) and ``DIR/live.json``.
+:class:`~manicast.sim.recording.Recording`, so the planning metrics apply; the safety watchdog's
+events are in its metadata) and ``DIR/live.json``. A safety watchdog
+(:class:`~manicast.runtime.safety.SafetyWatchdog`) sits between the loop and the arm; ``--view``
+serves a browser 3-D view of the run.
 """
 
 from __future__ import annotations
@@ -32,7 +35,30 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--episode", default=None, help="recording the task's scene/events come from (NatNet)")
     p.add_argument("--person", default=None, help="the partner's name (NatNet marker set)")
     p.add_argument("--record", type=Path, default=None, help="write DIR/run.npz and DIR/live.json")
+    p.add_argument(
+        "--view",
+        type=int,
+        nargs="?",
+        const=8080,
+        default=None,
+        metavar="PORT",
+        help="serve a live 3-D view (viser) on PORT (default 8080; 0: a free port)",
+    )
     add_planner_arguments(p)
+    p.add_argument(
+        "--stale-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="safety: brake after S s without a frame (0.05)",
+    )
+    p.add_argument(
+        "--mpc-deadline",
+        type=float,
+        default=None,
+        metavar="S",
+        help="safety: brake on an MPC step over S s (0.02)",
+    )
     p.add_argument("--json", action="store_true", help="print the timing summary as JSON")
     p.set_defaults(handler=run)
 
@@ -93,7 +119,13 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    live, meta = open_run(spec)
+    from manicast.runtime.safety import SafetyConfig
+
+    knobs = {"stale_after_s": args.stale_after, "mpc_deadline_s": args.mpc_deadline}
+    safety = SafetyConfig(**{k: v for k, v in knobs.items() if v is not None})
+    live, meta = open_run(spec, safety=safety, view_port=args.view)
+    if live.view is not None:
+        print(f"live view at {live.view.url}", flush=True)  # type: ignore[attr-defined]
     try:
         live.run()
     finally:

@@ -128,15 +128,27 @@ class SafetyHook(Protocol):
 
     @property
     def state(self) -> str:
-        """Its current state (e.g. ``"ok"``, ``"braking"``, ``"holding"``)."""
+        """Its current state (e.g. ``"running"``, ``"braking"``, ``"holding"``)."""
+        ...
+
+    def records(self) -> list[dict[str, object]]:
+        """Its events so far, JSON-ready (they go into the recording's metadata)."""
+        ...
+
+    def close(self) -> None:
+        """Stop its own thread (idempotent)."""
         ...
 
 
 class ViewHook(Protocol):
     """A live view (``manicast.runtime.view`` implements it)."""
 
-    def update(self, snapshot: Snapshot) -> None:
+    def update(self, snapshot: Snapshot) -> object:
         """Show one MPC step (called on the MPC thread: must return quickly)."""
+        ...
+
+    def close(self) -> None:
+        """Stop serving (idempotent)."""
         ...
 
 
@@ -318,7 +330,11 @@ class LiveRun:
             q_target, acceleration = self.safety.filter(step, now)
         q_target = np.clip(q_target, self._q_min, self._q_max)  # never an out-of-limit target
         self.arm.command(q_target, acceleration)
-        self._commanded = (step.command.position, step.command.velocity, step.command.acceleration)
+        planned = acceleration is not None and np.array_equal(q_target, step.command.position)
+        # Plan the next step from this command only when it is what the arm got (not a braking target).
+        self._commanded = (
+            (step.command.position, step.command.velocity, step.command.acceleration) if planned else None
+        )
         if not record:
             return step
         if forecast.arrival_s is not None:
@@ -383,6 +399,8 @@ class LiveRun:
             self.loop.kinematics, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"])
         )
         meta = {**meta, "live": self.stats.summary()}
+        if self.safety is not None:
+            meta["safety_events"] = self.safety.records()
         return Recording(**self.recorder.arrays(distance), **self.frame_arrays(), meta=meta)
 
     # ---------------------------------------------------------------- lockstep (offline order)

@@ -28,6 +28,7 @@ from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
 from manicast.runtime.interfaces import Arm, HumanSource
 from manicast.runtime.live import LiveConfig, LiveRun, build_loop
+from manicast.runtime.safety import SafetyConfig, SafetyWatchdog
 from manicast.sim.arm import KinematicArm
 from manicast.sim.forecasts import resolve_forecaster
 from manicast.sim.playback import Playback, PlaybackSource
@@ -147,8 +148,15 @@ def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> A
     return arm
 
 
-def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveRun, dict[str, Any]]:
+def open_run(
+    spec: RunSpec, safety: SafetyConfig | None = None, view_port: int | None = None
+) -> tuple[LiveRun, dict[str, Any]]:
     """A ready :class:`LiveRun` for ``spec`` and the recording's metadata (call ``run()``, then close).
+
+    Every run has a :class:`~manicast.runtime.safety.SafetyWatchdog` between the loop and the arm
+    (``safety``: its config; default :class:`~manicast.runtime.safety.SafetyConfig`), started
+    here and closed by :func:`close_run`; with ``view_port`` a
+    :class:`~manicast.runtime.view.LiveView` serves the run on that port (0: a free one).
 
     A Franka gets no settling steps (its start configuration was reached for real) and is planned
     from its previous command while it tracks it (:attr:`LiveConfig.plan_from_command`).
@@ -167,7 +175,13 @@ def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveR
         else replace(spec.live, settle_s=0.0, plan_from_command=True)
     )
     forecaster = resolve_forecaster(spec.forecaster)
-    run = LiveRun(loop, source, arm, forecaster, live, safety=safety, view=view)
+    watchdog = SafetyWatchdog(arm, safety or SafetyConfig(), robot=robot).start()
+    view = None
+    if view_port is not None:
+        from manicast.runtime.view import LiveView, ViewConfig
+
+        view = LiveView(ViewConfig(port=view_port, robot=robot)).start()
+    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view)
     meta = {
         "task": task.name,
         "modes": list(task.modes),
@@ -185,6 +199,10 @@ def open_run(spec: RunSpec, safety: Any = None, view: Any = None) -> tuple[LiveR
 
 
 def close_run(run: LiveRun) -> None:
-    """Release the run's source and arm (idempotent)."""
+    """Stop the watchdog's thread, release the run's source and arm (idempotent)."""
+    if run.safety is not None:
+        run.safety.close()
+    if run.view is not None:
+        run.view.close()
     run.source.close()
     run.arm.close()
