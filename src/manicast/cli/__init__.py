@@ -52,26 +52,17 @@ class _Parser(argparse.ArgumentParser):
 def check_device(value: str) -> str:
     """An argparse ``type=`` for ``--device``: ``auto``, ``cpu``, ``cuda`` or ``cuda:N`` that exists here.
 
+    Returns the name in :class:`~manicast.device.DeviceSpec`'s spelling (lower case, no spaces).
+
     Raises:
         argparse.ArgumentTypeError: an unknown device name, or a CUDA device this machine lacks.
     """
-    text = str(value).strip()
-    if text in ("auto", "cpu"):
-        return text
-    if text != "cuda" and not (text.startswith("cuda:") and text[5:].isdigit()):
-        raise argparse.ArgumentTypeError(f"{value!r}: expected auto, cpu, cuda or cuda:N")
-    import torch
+    from manicast.device import DeviceError, DeviceSpec
 
-    if not torch.cuda.is_available():
-        raise argparse.ArgumentTypeError(
-            f"{value!r}: no CUDA device is available here (torch {torch.__version__}); use --device cpu"
-        )
-    index = int(text[5:]) if ":" in text else 0
-    if index >= torch.cuda.device_count():
-        raise argparse.ArgumentTypeError(
-            f"{value!r}: this machine has {torch.cuda.device_count()} CUDA device(s) (cuda:0..)"
-        )
-    return text
+    try:
+        return str(DeviceSpec.parse(value, None).check_available(None))
+    except DeviceError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -103,6 +103,7 @@ from manicast.data.windows import (
     shuffled_transition_mask,
     split_episodes,
 )
+from manicast.device import parse_device
 from manicast.forecast.checkpoint import (
     expected_for_windows,
     load_checkpoint,
@@ -175,7 +176,8 @@ class TrainConfig:
             iteration is one optimizer step, or a ``P`` step plus a ``P_T`` step under ``"alternate"``.
         val_stride: model frames between validation windows; None: ``stride``.
         eval_batch_size: windows per forward pass in validation.
-        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        device: ``"auto"`` (CUDA when present), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``
+            (:mod:`manicast.device`).
         quick: the run uses the quick profile (recorded for the record).
         architecture: the network trained from scratch, by checkpoint name: ``"stsgcn"`` (the paper's
             STS-GCN, configured by ``model``) or ``"mlp"`` (the quick profile's residual MLP, configured
@@ -283,8 +285,7 @@ class TrainConfig:
         if not tasks or len(set(tasks)) != len(tasks):
             raise ValueError(f"TrainConfig.tasks must be distinct tasks of {TASK_NAMES} (got {self.tasks!r})")
         object.__setattr__(self, "tasks", tasks)
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ValueError(f"TrainConfig.device must be 'auto', 'cpu' or 'cuda' (got {self.device!r})")
+        object.__setattr__(self, "device", str(parse_device(self.device, "TrainConfig.device")))
         if self.pot_position_m is not None:
             object.__setattr__(self, "pot_position_m", tuple(float(v) for v in self.pot_position_m))
         if isinstance(self.model, Mapping):
@@ -792,11 +793,10 @@ class _Dist:
 
 def _setup_distributed(device_pref: str) -> _Dist:
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    use_cuda = device_pref == "cuda" or (device_pref == "auto" and torch.cuda.is_available())
-    if device_pref == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device: expected an available CUDA device, found none (use --device cpu or auto)")
+    spec = parse_device(device_pref).check_available()
+    use_cuda = spec.uses_cuda
     if world <= 1:
-        return _Dist(device=torch.device("cuda" if use_cuda else "cpu"))
+        return _Dist(device=spec.resolve())
     rank = int(os.environ["RANK"])
     local_rank = int(os.environ.get("LOCAL_RANK", rank))
     owns = not dist.is_initialized()

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from manicast.device import resolve_device
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
 from manicast.planner.costs import (
     CostsConfig,
@@ -61,7 +62,7 @@ from manicast.planner.costs import (
 )
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
-from manicast.planner.mppi import MPPI, MPPIStep, resolve_device
+from manicast.planner.mppi import MPPI, MPPIStep
 from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
 from manicast.robot.config import NUM_JOINTS, FrankaConfig
 from manicast.robot.kinematics import FrankaKinematics

@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 
+from manicast.device import resolve_device
 from manicast.planner.config import MPPIConfig, SamplingConfig
 from manicast.planner.sampling import NoiseSampler
 
@@ -50,13 +51,6 @@ class MPPIStep:
     mean_cost: float
     costs: torch.Tensor
     updated: bool
-
-
-def resolve_device(device: str | torch.device | None) -> torch.device:
-    """``"auto"`` or None: the GPU when there is one, else the CPU."""
-    if device is None or device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
 
 
 class MPPI:
