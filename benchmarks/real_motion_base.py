@@ -48,6 +48,7 @@ from manicast.forecast.baselines import ConstantVelocity, CurrentPose
 from manicast.forecast.evaluate import ALL, evaluate
 from manicast.forecast.inference import ModelForecaster
 from manicast.forecast.train import recipe_config, train
+from manicast.rundirs import new_run_dir
 
 DEFAULT_CMU = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "cmu_mocap" / "asfamc"
 METRICS = ("all_joints_ade", "all_joints_fde", "wrists_ade", "wrists_fde")
@@ -174,17 +175,18 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=None, help="override the quick profile's epochs")
     parser.add_argument("--models", default="cmu,corpus", help="Base models to train: cmu, corpus or both")
     parser.add_argument("--corpus-dir", type=Path, default=None, help="pre-train on this existing corpus")
-    parser.add_argument("--out", type=Path, default=None, help="keep runs and results.json here")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="keep runs and results.json here (a new or empty directory)"
+    )
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args()
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        out = args.out or Path(tmp)
+        out = Path(tmp) if args.out is None else new_run_dir(args.out, "real_motion_base")
         models = tuple(m.strip() for m in args.models.split(",") if m.strip())
         if not models or set(models) - {"cmu", "corpus"}:
             parser.error(f"--models: expected cmu, corpus or cmu,corpus (got {args.models!r})")
         res = run(args.cmu, args.corpus_hours, args.seed, args.epochs, out, models, args.corpus_dir)
-        out.mkdir(parents=True, exist_ok=True)
         (out / "results.json").write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(res, indent=2) if args.json else _table(res))
 

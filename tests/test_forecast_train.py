@@ -229,14 +229,13 @@ def test_base_run_writes_config_log_and_checkpoints(base_run):
 
 
 def test_a_directory_holding_a_run_is_not_overwritten(base_run):
-    with pytest.raises(ValueError, match="holds a run already"):
+    with pytest.raises(ValueError, match="already holds files"):
         train(recipe_config("base", epochs=1, **FAST), corpus_episodes(), base_run.out_dir)
 
 
 def test_default_run_dirs_are_unique(tmp_path):
     first = default_run_dir("manicast", tmp_path)
-    assert first.parent == tmp_path / "train-manicast"
-    first.mkdir(parents=True)
+    assert first.parent == tmp_path / "train-manicast" and first.is_dir()
     assert default_run_dir("manicast", tmp_path) != first
 
 

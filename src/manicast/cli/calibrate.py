@@ -10,7 +10,8 @@ Usage::
 episodes disjoint from the ``test`` split that ``eval forecast`` and ``eval plan`` use) or a motion
 corpus without splits (all windows). ``--forecaster`` is ``cur``, ``cvm`` or a checkpoint path.
 Writes ``calibration.json`` (what it was calibrated on, counts, radii summary), ``radii.npz`` (the
-arrays, metres) and ``config.json`` into ``--out`` (default ``runs/calibrate/<timestamp>``); see
+arrays, metres) and ``config.json`` into ``--out`` (default ``runs/calibrate/<UTC timestamp>``; an
+``--out`` that holds files is refused: no run overwrites another); see
 :mod:`manicast.forecast.conformal` for the method. ``--check DIR ...`` also measures, on each other
 data set (e.g. real motion), split conformal's coverage and the adaptive version's long-run coverage
 (windows replayed in time order, each truth arriving 1 s later) into ``check.json``.
@@ -24,6 +25,7 @@ import json
 from pathlib import Path
 
 from manicast.forecast.conformal import parse_alphas
+from manicast.rundirs import check_run_dir, new_run_dir
 
 
 def _alphas(text: str) -> tuple[float, ...]:
@@ -66,12 +68,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def run(args: argparse.Namespace) -> int:
     """Calibrate and write the files; returns the exit code."""
     from manicast.data.windows import WindowConfig
-    from manicast.forecast.conformal import CALIBRATION_JSON, calibrate, level_key
+    from manicast.forecast.conformal import calibrate, level_key
     from manicast.forecast.evaluate import load_windows
     from manicast.forecast.registry import load_forecaster, make_forecaster
 
     if args.stride < 1:
         raise ValueError(f"--stride must be >= 1 (got {args.stride})")
+    if args.out is not None:
+        check_run_dir(args.out)  # refused before any work: no run overwrites another
     spec = str(args.forecaster).strip()
     if spec.lower() in ("fut", "worst"):
         raise ValueError(
@@ -86,9 +90,6 @@ def run(args: argparse.Namespace) -> int:
         forecaster = load_forecaster(path, expected=expected_for_windows(WindowConfig()))
     else:
         forecaster = make_forecaster(spec)
-    out = args.out or Path("runs") / "calibrate" / dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    if (out / CALIBRATION_JSON).exists():
-        raise ValueError(f"{out}: --out: already holds a calibration (no run overwrites another)")
     tasks = None if args.tasks is None else [t for t in args.tasks.split(",") if t.strip()]
     windows = load_windows(args.data, split=args.split, tasks=tasks, stride=args.stride)
     info = {
@@ -99,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
     }
     cal = calibrate(forecaster, windows, args.alpha, info)
+    out = new_run_dir(args.out, "calibrate")
     paths = cal.save(out)
     config = {
         "command": "calibrate",

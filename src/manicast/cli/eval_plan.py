@@ -144,7 +144,6 @@ def run(args: argparse.Namespace) -> int:
         episodes, task, forecasters, config, out=out / "recordings", progress=not args.no_progress
     )
     table = planning_table(task, recordings, config)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(planning_markdown(table), encoding="utf-8")
     (out / "table.csv").write_text(planning_csv(table), encoding="utf-8")
     (out / "results.json").write_text(json.dumps(table.to_dict(), indent=1), encoding="utf-8")

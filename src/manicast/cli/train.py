@@ -10,7 +10,8 @@ Usage::
 
 ``base`` reads any motion corpus the readers know (generated CoMaD-format episodes, CMU ASF/AMC, BVH,
 AMASS); the other recipes read CoMaD-format task data. Without ``--out`` a run goes to
-``runs/train-<recipe>/<timestamp>/``; a directory that holds a run is never overwritten.
+``runs/train-<recipe>/<UTC timestamp>/``; an ``--out`` that holds files is refused (no run overwrites
+another, :mod:`manicast.rundirs`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from manicast.forecast.train import (
     recipe_config,
     train,
 )
+from manicast.rundirs import check_run_dir
 
 _HELP = {
     "base": "pre-train on a motion corpus (MLE, lr 1e-2, MultiStepLR)",
@@ -171,6 +173,8 @@ def _run(args: argparse.Namespace) -> int:
         wrist_weight=getattr(args, "wrist_weight", None),
     )
     read_options = {"smpl_skeleton": args.smpl_skeleton} if args.smpl_skeleton else None
+    if args.out is not None:
+        check_run_dir(args.out)  # refused before the data is read: no run overwrites another
     result = train(
         config,
         args.data,

@@ -113,6 +113,7 @@ from manicast.forecast.checkpoint import (
 from manicast.forecast.mlp import MLPConfig, ResidualMLP
 from manicast.forecast.stsgcn import STSGCN, STSGCNConfig
 from manicast.forecast.transition_costs import TransitionCostConfig, cost_transitions
+from manicast.rundirs import new_run_dir
 from manicast.skeleton import FORECAST_JOINTS, WRIST_INDICES
 
 logger = logging.getLogger(__name__)
@@ -984,24 +985,13 @@ LOG_FIELDS = (
 
 
 def default_run_dir(recipe: str, runs_root: str | Path = "runs") -> Path:
-    """``runs/train-<recipe>/<UTC timestamp>/`` (with a suffix when that exists already)."""
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-    root = Path(runs_root) / f"train-{recipe}"
-    candidate = root / stamp
-    k = 1
-    while candidate.exists():
-        candidate = root / f"{stamp}-{k}"
-        k += 1
-    return candidate
+    """Create ``runs/train-<recipe>/<UTC timestamp>/``, suffixed when taken (``rundirs.new_run_dir``)."""
+    return new_run_dir(None, f"train-{recipe}", runs_root)
 
 
 def _prepare_out(out: str | Path | None, recipe: str, runs_root: str | Path) -> Path:
-    path = default_run_dir(recipe, runs_root) if out is None else Path(out)
-    for name in ("config.json", "best.pt", "last.pt", "log.csv"):
-        if (path / name).exists():
-            raise ValueError(f"{path}: out: holds a run already ({name}); choose another --out")
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    """The run directory, created: new or empty (no run overwrites another, :mod:`manicast.rundirs`)."""
+    return new_run_dir(out, f"train-{recipe}", runs_root)
 
 
 def _build_model(
@@ -1106,7 +1096,7 @@ def train(
         recipe: a recipe name (paper defaults) or a resolved :class:`TrainConfig` (see :func:`recipe_config`).
         data: a data directory for :func:`manicast.data.io.read_episodes` (a motion corpus for ``base``,
             CoMaD-format data for the others), or the episodes themselves.
-        out: the run directory; default :func:`default_run_dir`. A directory holding a run is refused.
+        out: the run directory; default :func:`default_run_dir`. A directory holding files is refused.
         init: the base checkpoint of the fine-tuning recipes (required for them, refused for the others);
             it must match the joints, rates, history, horizon and heading of this run.
         read_options: keyword options of the reader.
