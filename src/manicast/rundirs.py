@@ -233,18 +233,7 @@ def write_generated(out: str | Path, generator: str, write: Callable[[Path], T],
         manifest = {}  # another generator's output is not ours to replace
     ours, foreign = _classify(out, manifest)
     if foreign and not force:
-        if previous is not None and previous != generator:
-            why = f"holds the output of another generator ({previous})"
-        elif manifest:
-            why = "holds files this generator did not write (or that changed since it wrote them)"
-        else:
-            why = "holds files that were not generated here"
-        raise DataError(
-            out,
-            "--out",
-            f"{why}; choose an empty directory, or pass --force to keep them beside it",
-            _describe(foreign),
-        )
+        _refuse_foreign(out, previous, generator, manifest, foreign)
     for leftover in out.glob(f"{STAGING_PREFIX}*"):  # a staging directory of an interrupted run
         if leftover.is_dir() and not leftover.is_symlink():
             shutil.rmtree(leftover, ignore_errors=True)
@@ -252,16 +241,7 @@ def write_generated(out: str | Path, generator: str, write: Callable[[Path], T],
     try:
         result = write(staging)
         new = _relative_files(staging)
-        blocked = {rel for rel in new if rel in foreign}
-        for rel in new:  # a foreign file standing where a directory of a new file must go
-            parts = rel.split("/")
-            for k in range(1, len(parts)):
-                prefix = "/".join(parts[:k])
-                if prefix in foreign:
-                    blocked.add(prefix)
-            target = out / rel
-            if target.is_dir() and not target.is_symlink():
-                blocked.add(rel)
+        blocked = _blocked(out, new, foreign)
         if blocked:
             raise DataError(
                 out,
@@ -271,21 +251,7 @@ def write_generated(out: str | Path, generator: str, write: Callable[[Path], T],
                 _describe(blocked),
             )
         stale = ours - new
-        for rel in sorted(stale):
-            (out / rel).unlink()
-            (out / _cache_name(rel)).unlink(missing_ok=True)
-            _remove_empty_parents(out, rel)
-        digests = {}
-        for rel in sorted(new):
-            target = out / rel
-            target.parent.mkdir(parents=True, exist_ok=True)
-            (out / _cache_name(rel)).unlink(missing_ok=True)
-            os.replace(staging / rel, target)
-            digests[rel] = file_digest(target)
-        text = json.dumps({"version": MANIFEST_VERSION, "generator": generator, "files": digests}, indent=1)
-        tmp = out / f"{MANIFEST_NAME}.tmp"
-        tmp.write_text(text + "\n", encoding="utf-8")
-        os.replace(tmp, out / MANIFEST_NAME)
+        _install(out, staging, new, stale, generator)
         logger.info(
             "%s: wrote %d files (%d replaced, %d stale removed, %d foreign kept)",
             out,
@@ -297,6 +263,58 @@ def write_generated(out: str | Path, generator: str, write: Callable[[Path], T],
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return result
+
+
+def _refuse_foreign(
+    out: Path, previous: str | None, generator: str, manifest: dict[str, str], foreign: set[str]
+) -> None:
+    """Raise the refusal of a directory that holds files this generator did not write."""
+    if previous is not None and previous != generator:
+        why = f"holds the output of another generator ({previous})"
+    elif manifest:
+        why = "holds files this generator did not write (or that changed since it wrote them)"
+    else:
+        why = "holds files that were not generated here"
+    raise DataError(
+        out,
+        "--out",
+        f"{why}; choose an empty directory, or pass --force to keep them beside it",
+        _describe(foreign),
+    )
+
+
+def _blocked(out: Path, new: set[str], foreign: set[str]) -> set[str]:
+    """New files that would overwrite a foreign file, or need a directory where a foreign file stands."""
+    blocked = {rel for rel in new if rel in foreign}
+    for rel in new:  # a foreign file standing where a directory of a new file must go
+        parts = rel.split("/")
+        for k in range(1, len(parts)):
+            prefix = "/".join(parts[:k])
+            if prefix in foreign:
+                blocked.add(prefix)
+        target = out / rel
+        if target.is_dir() and not target.is_symlink():
+            blocked.add(rel)
+    return blocked
+
+
+def _install(out: Path, staging: Path, new: set[str], stale: set[str], generator: str) -> None:
+    """Remove the ``stale`` files, move the ``new`` ones from ``staging`` into ``out``, write the manifest."""
+    for rel in sorted(stale):
+        (out / rel).unlink()
+        (out / _cache_name(rel)).unlink(missing_ok=True)
+        _remove_empty_parents(out, rel)
+    digests = {}
+    for rel in sorted(new):
+        target = out / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (out / _cache_name(rel)).unlink(missing_ok=True)
+        os.replace(staging / rel, target)
+        digests[rel] = file_digest(target)
+    text = json.dumps({"version": MANIFEST_VERSION, "generator": generator, "files": digests}, indent=1)
+    tmp = out / f"{MANIFEST_NAME}.tmp"
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, out / MANIFEST_NAME)
 
 
 def _remove_empty_parents(out: Path, rel: str) -> None:

@@ -23,8 +23,10 @@ import argparse
 import datetime as dt
 import json
 from pathlib import Path
+from typing import Any
 
-from manicast.forecast.conformal import parse_alphas
+from manicast.forecast.conformal import Calibration, parse_alphas
+from manicast.forecast.protocol import Forecaster
 from manicast.rundirs import check_run_dir, new_run_dir
 
 
@@ -65,18 +67,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.set_defaults(handler=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Calibrate and write the files; returns the exit code."""
+def _forecaster(text: str) -> Forecaster:
+    """``cur``/``cvm`` or a checkpoint path -> the forecaster (FUT and WORST cannot be calibrated)."""
     from manicast.data.windows import WindowConfig
-    from manicast.forecast.conformal import calibrate, level_key
-    from manicast.forecast.evaluate import load_windows
     from manicast.forecast.registry import load_forecaster, make_forecaster
 
-    if args.stride < 1:
-        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
-    if args.out is not None:
-        check_run_dir(args.out)  # refused before any work: no run overwrites another
-    spec = str(args.forecaster).strip()
+    spec = text.strip()
     if spec.lower() in ("fut", "worst"):
         raise ValueError(
             f"--forecaster: {spec!r} cannot be calibrated (FUT is the recorded future, WORST an occupancy)"
@@ -87,9 +83,21 @@ def run(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{path}: --forecaster: no such checkpoint file")
         from manicast.forecast.checkpoint import expected_for_windows
 
-        forecaster = load_forecaster(path, expected=expected_for_windows(WindowConfig()))
-    else:
-        forecaster = make_forecaster(spec)
+        return load_forecaster(path, expected=expected_for_windows(WindowConfig()))
+    return make_forecaster(spec)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate and write the files; returns the exit code."""
+    from manicast.forecast.conformal import calibrate, level_key
+    from manicast.forecast.evaluate import load_windows
+
+    if args.stride < 1:
+        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
+    if args.out is not None:
+        check_run_dir(args.out)  # refused before any work: no run overwrites another
+    spec = str(args.forecaster).strip()
+    forecaster = _forecaster(spec)
     tasks = None if args.tasks is None else [t for t in args.tasks.split(",") if t.strip()]
     windows = load_windows(args.data, split=args.split, tasks=tasks, stride=args.stride)
     info = {
@@ -110,19 +118,34 @@ def run(args: argparse.Namespace) -> int:
     }
     (out / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
     summary = json.loads(paths["json"].read_text(encoding="utf-8"))
-    checks = {}
-    if args.check:
-        from manicast.forecast.conformal import check_calibration
-
-        gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
-        if not gammas or min(gammas) <= 0:
-            raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
-        for data in args.check:
-            checks[str(data)] = check_calibration(forecaster, load_windows(data, split="all"), cal, gammas)
-        (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
+    checks = _checks(args, forecaster, cal, out) if args.check else {}
     if args.json:
         print(json.dumps({**{k: v for k, v in summary.items() if k != "episodes"}, "check": checks}))
         return 0
+    _print_summary(args, cal, checks)
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, out: Path) -> dict[str, Any]:
+    """Coverage of ``cal`` on each ``--check`` data set, also written to ``out/check.json``."""
+    from manicast.forecast.conformal import check_calibration
+    from manicast.forecast.evaluate import load_windows
+
+    gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
+    if not gammas or min(gammas) <= 0:
+        raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
+    checks = {}
+    for data in args.check:
+        checks[str(data)] = check_calibration(forecaster, load_windows(data, split="all"), cal, gammas)
+    (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
+    return checks
+
+
+def _print_summary(args: argparse.Namespace, cal: Calibration, checks: dict[str, Any]) -> None:
+    """The radii at 1 s per miss level and the coverage of each check, as text."""
+    from manicast.forecast.conformal import level_key
+
     g = cal.groups["all"]
     print(
         f"calibrated {cal.forecaster} on {g.windows} windows from {g.episodes} episodes "
@@ -142,5 +165,3 @@ def run(args: argparse.Namespace) -> int:
                 f"  alpha {level:>5}: nominal {100 * e['nominal']:.1f}, "
                 f"split {100 * e['split']['mean']:.1f}, {ada}"
             )
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0

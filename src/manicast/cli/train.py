@@ -57,7 +57,7 @@ def _xyz(text: str) -> tuple[float, float, float]:
         values = ()
     if len(values) != 3:
         raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres (got {text!r})")
-    return values  # type: ignore[return-value]
+    return values[0], values[1], values[2]
 
 
 def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:

@@ -17,9 +17,12 @@ If numba is not installed, :data:`AVAILABLE` is ``False`` and the callers fall b
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
+numba: Any
 try:  # numba is optional: the torch paths work without it
     import numba
 except ImportError:  # pragma: no cover - depends on the environment

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
@@ -87,7 +88,7 @@ class FrankaKinematics:
         self.sphere_model = spheres
         self.device = torch.device(device)
         self.dtype = dtype
-        kw = {"device": self.device, "dtype": dtype}
+        kw: dict[str, Any] = {"device": self.device, "dtype": dtype}
         lim = self.config.limits
         self.limits = JointLimitTensors(
             q_min=torch.tensor(lim.q_min, **kw),
@@ -136,7 +137,7 @@ class FrankaKinematics:
         y = rb[:, 1:2].expand(3, n)
         z = rb[:, 2:3].expand(3, n)
         p = self.base_position.unsqueeze(1).expand(3, n)
-        frames = [(x, y, z, p)]
+        frames: list[tuple[torch.Tensor, ...]] = [(x, y, z, p)]
         for i in range(NUM_JOINTS + 1):  # seven joints, then the fixed flange
             alpha, a, d = DH_ALPHA[i], DH_A[i], DH_D[i]
             if a != 0.0:
@@ -163,7 +164,7 @@ class FrankaKinematics:
     def _sphere_layout(self, model: SphereModel) -> tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]:
         """Homogeneous link-frame centres ``(S, 4)`` and runs ``(frame, start, stop)`` of a model."""
         if model not in self._layouts:
-            kw = {"device": self.device, "dtype": self.dtype}
+            kw: dict[str, Any] = {"device": self.device, "dtype": self.dtype}
             centres = torch.tensor(model.centres, **kw)
             homog = torch.cat((centres, torch.ones_like(centres[:, :1])), dim=1)
             runs: list[tuple[int, int, int]] = []

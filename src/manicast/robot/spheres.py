@@ -102,7 +102,7 @@ class SphereModel:
     @property
     def centres(self) -> tuple[tuple[float, float, float], ...]:
         """Sphere centres in their link frames ``(S, 3)``, metres."""
-        return tuple(tuple(s[1]) for s in self.spheres)
+        return tuple((float(c[0]), float(c[1]), float(c[2])) for _, c, _ in self.spheres)
 
     @property
     def radii(self) -> tuple[float, ...]:

@@ -10,15 +10,16 @@ postural sway, small hand drift and breathing, and solves the body (:mod:`manica
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import SIDES, ArmCommand, PoseCommand, Skeleton, place_markers, solve_skeleton
-from manicast.data.synth.motion import SuperposedPath, fitts_duration, reach_bump, smooth_noise
+from manicast.data.synth.motion import Point, SuperposedPath, fitts_duration, reach_bump, smooth_noise
 
 #: Size of restless hand movements (standard deviation per axis), metres.
 FIDGET_M: float = 0.012
@@ -62,9 +63,9 @@ class Actor:
     def __init__(
         self,
         person: Person,
-        stance: Sequence[float],
+        stance: Point,
         yaw: float,
-        rest: dict[str, Sequence[float]],
+        rest: dict[str, Point],
         rng: np.random.Generator,
     ):
         self.person = person
@@ -96,7 +97,7 @@ class Actor:
         """Planned wrist position of ``side`` once every scheduled move has ended, metres."""
         return self.hands[side].planned.copy()
 
-    def start_at(self, side: str, position: Sequence[float]) -> None:
+    def start_at(self, side: str, position: Point) -> None:
         """Put a wrist at ``position`` (metres) from the first frame on (before any move is scheduled).
 
         Raises:
@@ -108,12 +109,12 @@ class Actor:
         path.start = np.asarray(position, dtype=np.float64).copy()
         path.planned = path.start.copy()
 
-    def gaze_start(self, point: Sequence[float]) -> None:
+    def gaze_start(self, point: Point) -> None:
         """Where the head looks from the first frame on, metres."""
         self.gaze.start = np.asarray(point, dtype=np.float64).copy()
         self.gaze.planned = self.gaze.start.copy()
 
-    def reach_duration(self, side: str, target: Sequence[float], tolerance: float, factor: float) -> float:
+    def reach_duration(self, side: str, target: Point, tolerance: float, factor: float) -> float:
         """Fitts-law movement time in seconds, with this reach's own log-normal variability."""
         distance = float(np.linalg.norm(np.asarray(target, float) - self.hands[side].planned))
         jitter = math.exp(self.rng.normal(0.0, self.person.style.reach_jitter))
@@ -122,7 +123,7 @@ class Actor:
     def reach(
         self,
         side: str,
-        target: Sequence[float],
+        target: Point,
         start: float,
         *,
         tolerance: float = 0.03,
@@ -156,7 +157,7 @@ class Actor:
         return end
 
     def hesitant_reach(
-        self, side: str, target: Sequence[float], start: float, *, fraction: float, pause: float, **kwargs
+        self, side: str, target: Point, start: float, *, fraction: float, pause: float, **kwargs: Any
     ) -> float:
         """A reach that stops part-way (``fraction`` of the path) for ``pause`` s, then goes on."""
         target = np.asarray(target, dtype=np.float64)
@@ -168,7 +169,7 @@ class Actor:
         )
 
     def aborted_reach(
-        self, side: str, target: Sequence[float], start: float, *, fraction: float, factor: float = 1.0
+        self, side: str, target: Point, start: float, *, fraction: float, factor: float = 1.0
     ) -> float:
         """Start towards ``target``, turn back after ``fraction`` of the way; returns the time back home."""
         target = np.asarray(target, dtype=np.float64)
@@ -181,13 +182,13 @@ class Actor:
         self.look_at(home, back_start)
         return end
 
-    def look_at(self, point: Sequence[float], start: float, duration: float | None = None) -> float:
+    def look_at(self, point: Point, start: float, duration: float | None = None) -> float:
         """Turn the gaze to ``point`` (metres) at ``start`` s; returns when it arrives."""
         if duration is None:
             duration = self.rng.uniform(0.25, 0.45)
         return self.gaze.move_to(np.asarray(point, dtype=np.float64), max(0.0, start), duration)
 
-    def step_to(self, xy: Sequence[float], start: float, duration: float | None = None) -> float:
+    def step_to(self, xy: Point, start: float, duration: float | None = None) -> float:
         """Shift the pelvis on the floor plane to ``xy`` (metres): a side step or a weight shift."""
         here = self.pelvis.planned.copy()
         target = np.array([xy[0], xy[1], here[2]])

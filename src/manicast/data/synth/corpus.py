@@ -34,6 +34,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +48,7 @@ from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import SIDE_SIGN
 from manicast.data.synth.mocap import WRITE_DECIMALS, MocapNoise, apply_mocap_artifacts
-from manicast.data.synth.motion import chop_overlay, circle_overlay, wave_overlay, wipe_overlay
+from manicast.data.synth.motion import Point, chop_overlay, circle_overlay, wave_overlay, wipe_overlay
 from manicast.skeleton import COMAD_MARKERS
 
 logger = logging.getLogger(__name__)
@@ -143,7 +144,7 @@ class _Subject:
         body = person.body
         yaw = float(rng.uniform(-math.pi, math.pi))
         self.table_height = float(rng.uniform(0.78, 0.95)) if rng.random() < 0.6 else None
-        rest = {s: self._hanging(s, (0.0, 0.0), yaw) for s in ("L", "R")}
+        rest: dict[str, Point] = {s: self._hanging(s, (0.0, 0.0), yaw) for s in ("L", "R")}
         self.actor = Actor(person, (0.0, 0.0), yaw, rest, rng)
         self.arm = body.arm_length
 
@@ -443,7 +444,7 @@ def _exercise(subject: _Subject, t: float) -> float:
 
 def _arm_cycle(
     forward: np.ndarray, up: np.ndarray, radius: float, freq_hz: float, phase: float, circles: bool
-):
+) -> Callable[[np.ndarray], np.ndarray]:
     """Arm circles in the forward-up plane, or straight raises along ``up``."""
 
     def offsets(t: np.ndarray) -> np.ndarray:
@@ -525,7 +526,9 @@ def _walk(subject: _Subject, t: float) -> float:
     return end
 
 
-def _heading_profile(yaw0: float, turn_rate: float, turn_s: float, delay_s: float):
+def _heading_profile(
+    yaw0: float, turn_rate: float, turn_s: float, delay_s: float
+) -> Callable[[np.ndarray], np.ndarray]:
     """Heading (radians) at ``t`` seconds into a walk that turns at ``turn_rate`` rad/s for ``turn_s``."""
 
     def heading(t: np.ndarray) -> np.ndarray:
@@ -616,7 +619,9 @@ def _climb(subject: _Subject, t: float) -> float:
     return max(a.reach(h, subject.rest(h), end, tolerance=0.08, look=False) for h in ("L", "R"))
 
 
-def _swing(heading_at, amplitude: float, freq_hz: float, phase: float):
+def _swing(
+    heading_at: Callable[[np.ndarray], np.ndarray], amplitude: float, freq_hz: float, phase: float
+) -> Callable[[np.ndarray], np.ndarray]:
     """Arm swing of walking: forward and back along the walking direction at the stride rate."""
 
     def offsets(t: np.ndarray) -> np.ndarray:
@@ -629,7 +634,9 @@ def _swing(heading_at, amplitude: float, freq_hz: float, phase: float):
     return offsets
 
 
-def _bob(heading_at, freq_hz: float):
+def _bob(
+    heading_at: Callable[[np.ndarray], np.ndarray], freq_hz: float
+) -> Callable[[np.ndarray], np.ndarray]:
     """Pelvis motion of walking: up and down twice per stride, side to side once."""
 
     def offsets(t: np.ndarray) -> np.ndarray:

@@ -309,8 +309,8 @@ def forecastability_statistics(
             values[f"{seg}_lead_iqr"], units[f"{seg}_lead_iqr"] = float(q75 - q25), "s"
             values[f"{seg}_leads_share"] = float((arr > 0).sum() / n_moves) if n_moves else math.nan
             units[f"{seg}_leads_share"] = ""
-        for k, v in w.errors.items():
-            values[f"{k}_mm"] = 1000.0 * float(v.mean())
+        for k, err in w.errors.items():
+            values[f"{k}_mm"] = 1000.0 * float(err.mean())
             units[f"{k}_mm"] = "mm"
         out[group] = RealismStats(values=values, units=units)
     return out

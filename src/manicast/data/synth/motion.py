@@ -21,10 +21,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
 from manicast.data.synth.anthropometry import MotorStyle
+
+#: A point or direction in metres: a sequence or an array, ``(3,)`` (``(2,)`` on the floor).
+Point: TypeAlias = "Sequence[float] | np.ndarray"
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:
@@ -250,7 +254,7 @@ def circle_overlay(
 
 
 def chop_overlay(
-    rng: np.random.Generator, amplitude: float, freq_hz: float, advance: Sequence[float]
+    rng: np.random.Generator, amplitude: float, freq_hz: float, advance: Point
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Chopping: quick down-up strokes of the knife hand while it slowly advances along the food.
 
@@ -277,12 +281,12 @@ def chop_overlay(
 
 
 def wipe_overlay(
-    rng: np.random.Generator, amplitude: float, freq_hz: float, direction: Sequence[float]
+    rng: np.random.Generator, amplitude: float, freq_hz: float, direction: Point
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Wiping: back-and-forth strokes (a flat ellipse) along ``direction`` in the table plane."""
     seed = int(rng.integers(1 << 31))
     d = np.asarray(direction, dtype=np.float64)
-    d = d / max(np.linalg.norm(d), 1e-9)
+    d = d / max(float(np.linalg.norm(d)), 1e-9)
     side = np.array([-d[1], d[0], 0.0])
 
     def offsets(t: np.ndarray) -> np.ndarray:
@@ -314,12 +318,12 @@ def shake_overlay(
 
 
 def wave_overlay(
-    rng: np.random.Generator, amplitude: float, freq_hz: float, lateral: Sequence[float]
+    rng: np.random.Generator, amplitude: float, freq_hz: float, lateral: Point
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Waving a hand: side-to-side oscillation along ``lateral`` with a slight vertical arc."""
     seed = int(rng.integers(1 << 31))
     d = np.asarray(lateral, dtype=np.float64)
-    d = d / max(np.linalg.norm(d), 1e-9)
+    d = d / max(float(np.linalg.norm(d)), 1e-9)
 
     def offsets(t: np.ndarray) -> np.ndarray:
         local = np.random.default_rng(seed)

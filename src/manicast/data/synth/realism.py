@@ -104,7 +104,7 @@ def _tracks(episodes: Iterable[Episode]) -> list[_Track]:
             pos = pos.astype(np.float64)
             names = {n: i for i, n in enumerate(REQUIRED_JOINTS)}
             observed = ~missing.any(axis=1)
-            for a, b in _observed_runs(observed, 2 * win + 1):
+            for a, b in _observed_runs(np.asarray(observed), 2 * win + 1):
                 p = pos[a:b]
                 wrists = p[:, [names[w] for w in _WRISTS]]
                 waist = p[:, names["WaistLBack"]]

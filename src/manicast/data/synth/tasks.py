@@ -38,7 +38,7 @@ from manicast.data.synth.actor import Actor
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.body import Skeleton
 from manicast.data.synth.mocap import MocapNoise, apply_mocap_artifacts
-from manicast.data.synth.motion import chop_overlay, circle_overlay, shake_overlay, wipe_overlay
+from manicast.data.synth.motion import Point, chop_overlay, circle_overlay, shake_overlay, wipe_overlay
 from manicast.skeleton import COMAD_MARKERS
 
 
@@ -64,7 +64,7 @@ class GeneratedEpisode:
 # --------------------------------------------------------------------------------------------------
 
 
-def _uniform_in(rng: np.random.Generator, box: tuple[Sequence[float], Sequence[float]]) -> np.ndarray:
+def _uniform_in(rng: np.random.Generator, box: tuple[Point, Point]) -> np.ndarray:
     low, high = (np.asarray(b, dtype=np.float64) for b in box)
     return rng.uniform(low, high)
 
@@ -74,7 +74,7 @@ def _facing(side: str) -> tuple[float, float]:
     return (1.0, 1.0) if side == "human" else (-1.0, -1.0)
 
 
-def _local(side: str, origin: Sequence[float], forward: float, left: float, up: float = 0.0) -> np.ndarray:
+def _local(side: str, origin: Point, forward: float, left: float, up: float = 0.0) -> np.ndarray:
     """World point ``origin`` + an offset given in the person's frame (forward, left, up), metres."""
     fx, ly = _facing(side)
     o = np.asarray(origin, dtype=np.float64)
@@ -102,7 +102,7 @@ def annotate_window(
     rounded to whole seconds; the window stays inside ``[0, floor(duration)]``.
     """
     start = max(0.0, math.floor(onset - rng.uniform(*lead) + 0.5))
-    end = min(math.floor(duration), math.floor(back + rng.uniform(0.0, 0.8) + 0.5))
+    end: float = min(math.floor(duration), math.floor(back + rng.uniform(0.0, 0.8) + 0.5))
     end = max(end, start + 1.0)
     return TransitionWindow(float(start), float(end))
 
@@ -120,7 +120,7 @@ class SoloWork:
         partner_head: where the partner's head is (for glances), metres.
     """
 
-    def __init__(self, actor: Actor, side: str, rng: np.random.Generator, partner_head: Sequence[float]):
+    def __init__(self, actor: Actor, side: str, rng: np.random.Generator, partner_head: Point):
         self.actor = actor
         self.side = side
         self.rng = rng
@@ -359,7 +359,7 @@ def _event_times(
     count: int,
     first: tuple[float, float],
     gap: tuple[float, float],
-    lengths: Sequence[float],
+    lengths: Point,
     latest: float,
 ) -> list[float]:
     """Start times of ``count`` interactions of the given ``lengths`` (s), spaced by random gaps (s).
