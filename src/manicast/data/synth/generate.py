@@ -38,12 +38,7 @@ from manicast.data.episode import Episode
 from manicast.data.synth.anthropometry import Person
 from manicast.data.synth.corpus import write_corpus
 from manicast.data.synth.mocap import WRITE_DECIMALS, MocapNoise
-from manicast.data.synth.tasks import (
-    GeneratedEpisode,
-    handover_episode,
-    stirring_episode,
-    table_setting_episode,
-)
+from manicast.data.synth.tasks import EPISODE_SCRIPTS, GeneratedEpisode
 from manicast.rundirs import write_generated
 
 logger = logging.getLogger(__name__)
@@ -95,7 +90,9 @@ def generate_episode(
     quick: bool = False,
     noise: MocapNoise | None = None,
 ) -> GeneratedEpisode:
-    """One episode of ``task`` (its own random stream ``(seed, task, index)``).
+    """One episode of ``task`` (its own random stream ``(seed, task, index)``), by its script.
+
+    The script is :data:`manicast.data.synth.tasks.EPISODE_SCRIPTS` ``[task]``.
 
     Raises:
         ValueError: for an unknown task.
@@ -106,11 +103,7 @@ def generate_episode(
     rng = np.random.default_rng([seed, TASK_NAMES.index(task) + 1, index])
     role = int(rng.integers(2))  # which participant stands on the human side (reaches, gives)
     name = f"{task}_{index}"
-    if task == "reactive_stirring":
-        return stirring_episode(people, name, rng, reacher_index=role, noise=noise, quick=quick)
-    if task == "handover":
-        return handover_episode(people, name, rng, giver_index=role, noise=noise, quick=quick)
-    return table_setting_episode(people, name, rng, human_index=role, noise=noise, quick=quick)
+    return EPISODE_SCRIPTS[task](people, name, rng, human_index=role, noise=noise, quick=quick)
 
 
 def generate_episodes(

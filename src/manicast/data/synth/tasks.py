@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -384,33 +384,33 @@ def _event_times(
 # --------------------------------------------------------------------------------------------------
 
 
-def stirring_episode(
-    people: tuple[Person, Person],
-    name: str,
-    rng: np.random.Generator,
-    *,
-    reacher_index: int,
-    noise: MocapNoise,
-    quick: bool = False,
-) -> GeneratedEpisode:
-    """A reactive-stirring episode: the partner stirs, the human-side person adds vegetables.
+@dataclass
+class _PotReach:
+    """One interaction at the pot: the hands used, the trips and their times (s), the target (m)."""
 
-    Args:
-        people: the two participants.
-        name: episode name (``reactive_stirring_<i>``).
-        rng: random stream of this episode.
-        reacher_index: which of ``people`` reaches into the pot (stands on the human side).
-        noise: mocap artefacts.
-        quick: a short episode (about 15-20 s, two reaches) for tests.
-    """
-    reacher, stirrer = _place(people, reacher_index, rng)
-    solo = SoloWork(reacher, "human", rng, _head_of(stirrer))
-    pot = np.asarray(scene.POT_CENTER)
-    stir_center = np.asarray(scene.STIR_CENTER)
-    stir_hand = _dominant(stirrer)
-    free_hand = _other(stir_hand)
-    handle = pot + np.array([0.0, 0.17 if free_hand == "R" else -0.17, 0.12])
+    hands: list[str]
+    trips: int
+    onset: float
+    go: float
+    arrive: float
+    leave: float
+    back: float
+    target: np.ndarray
 
+
+@dataclass
+class _Stirrer:
+    """The partner at the pot: the stirring hand, the other hand's handle, and its stirring pauses (s)."""
+
+    actor: Actor
+    hand: str
+    free_hand: str
+    handle: np.ndarray
+    breaks: list[tuple[float, float]] = field(default_factory=list)
+
+
+def _stirring_plan(rng: np.random.Generator, quick: bool) -> tuple[int, list[float], list[float]]:
+    """``(long_reach, dwell, starts)``: which reach is long (-1: none), each dwell and start (s)."""
     # How many reaches and which are long (annotated as two windows: arrival and departure).
     if quick:
         n_reach, long_reach = 2, -1
@@ -426,106 +426,163 @@ def stirring_episode(
     first = (2.0, 5.0) if quick else (2.0, 12.0)
     gap = (2.5, 5.0) if quick else (3.0, 11.0)
     starts = _event_times(rng, n_reach, first, gap, lengths, latest=(11.0 if quick else 50.0))
+    return long_reach, dwell, starts
 
-    # The stirrer starts stirring at once; its left hand holds the pot handle or rests.
-    stirrer.start_at(stir_hand, stir_center)
-    stirrer.gaze_start(pot + np.array([0, 0, 0.1]))
+
+def _stirring_aborted_reach(
+    reacher: Actor,
+    stirrer: _Stirrer,
+    solo: SoloWork,
+    t: float,
+    onset: float,
+    rng: np.random.Generator,
+    events: list[dict[str, Any]],
+) -> float:
+    """An aborted reach towards the pot in a long gap before ``onset`` (not annotated); returns the new t."""
+    t_abort = t + rng.uniform(1.0, onset - t - 3.5)
+    solo.fill(t, t_abort)
+    hand = _dominant(reacher)
+    target = _uniform_in(rng, scene.POT_DROP_ZONE)
+    back = reacher.aborted_reach(hand, target, t_abort, fraction=rng.uniform(0.25, 0.5))
+    if rng.random() < 0.5:  # the stirrer flinches but does not leave
+        stirrer.breaks.append((t_abort + stirrer.actor.person.style.reaction_time + 0.2, back + 0.3))
+    events.append({"kind": "aborted_reach", "person": reacher.name, "start_s": t_abort, "end_s": back})
+    return back + rng.uniform(0.3, 0.8)
+
+
+def _vegetable_reach(
+    reacher: Actor, solo: SoloWork, onset: float, dwell: float, quick: bool, rng: np.random.Generator
+) -> _PotReach:
+    """The human-side person's reach into the pot at ``onset`` (one or two trips, one or both hands)."""
+    # Which hands: the dominant one, sometimes the other, sometimes both (tipping the board).
+    u = rng.random()
+    hands = [_dominant(reacher)] if u < 0.7 else ([_other(_dominant(reacher))] if u < 0.85 else ["L", "R"])
+    onset = max(onset, reacher.free_at["L"], reacher.free_at["R"])
+    # One trip to the pot, now and then two (a second handful) within the same interaction.
+    trips = 2 if (not quick and rng.random() < 0.1) else 1
+    t_trip, trip_log = onset, []
+    for trip in range(trips):
+        trip_dwell = dwell if trip == trips - 1 else rng.uniform(0.3, 1.0)
+        go, arrive, leave, back, target = _pot_trip(
+            reacher, solo, hands, t_trip, trip_dwell, rng, first=trip == 0
+        )
+        trip_log.append((go, arrive, leave, back))
+        t_trip = back + rng.uniform(0.1, 0.5)
+    go, arrive = trip_log[0][0], trip_log[0][1]
+    leave, back = trip_log[-1][2], trip_log[-1][3]
+    return _PotReach(hands, trips, onset, go, arrive, leave, back, target)
+
+
+def _stirrer_reacts(
+    stirrer: _Stirrer, reacher: Actor, reach: _PotReach, rng: np.random.Generator
+) -> tuple[float, float]:
+    """The stirrer sees the hand coming, pulls back, waits, returns; returns ``(react, resume)`` (s)."""
+    actor, stir_hand = stirrer.actor, stirrer.hand
+    stir_center, pot = np.asarray(scene.STIR_CENTER), np.asarray(scene.POT_CENTER)
+    react = reach.go + actor.person.style.reaction_time + rng.uniform(-0.1, 0.25)
+    resume = reach.leave + actor.person.style.reaction_time + rng.uniform(0.1, 0.6)
+    if rng.random() < 0.75:
+        rest = np.asarray(scene.STIR_REST) + rng.normal(0.0, 0.025, 3)
+        actor.reach(stir_hand, rest, react, tolerance=0.08, factor=rng.uniform(0.75, 0.95), look=False)
+    else:
+        actor.reach(stir_hand, stir_center + np.array([0.08, 0.05, 0.12]), react, tolerance=0.08, look=False)
+    actor.look_at(reacher.position(reach.hands[0]), react - 0.15)
+    back_at_pot = actor.reach(
+        stir_hand, stir_center + rng.normal(0, 0.01, 3), resume, tolerance=0.05, look=False
+    )
+    actor.look_at(pot + np.array([0, 0, 0.1]), resume)
+    stirrer.breaks.append((react - 0.1, back_at_pot - 0.2))
+    return react, resume
+
+
+def _pot_reach_windows(reach: _PotReach, long: bool, rng: np.random.Generator) -> list[TransitionWindow]:
+    """The annotation of one reach: one window, or arrival and departure for a long one."""
+    if not long:
+        return [annotate_window(rng, reach.onset, reach.back, 1e9)]
+    mid = float(math.floor(0.5 * (reach.arrive + reach.leave) + 0.5))
+    w1 = annotate_window(rng, reach.onset, mid, 1e9)
+    return [
+        TransitionWindow(w1.start_s, max(w1.start_s + 1.0, mid)),
+        annotate_window(rng, mid + 0.2, reach.back, 1e9, lead=(0.0, 0.2)),
+    ]
+
+
+def _pot_reach_event(reacher: Actor, reach: _PotReach, react: float, resume: float) -> dict[str, Any]:
+    return {
+        "kind": "pot_reach",
+        "person": reacher.name,
+        "hands": reach.hands,
+        "trips": reach.trips,
+        "onset_s": reach.onset,
+        "go_s": reach.go,
+        "arrive_s": reach.arrive,
+        "leave_s": reach.leave,
+        "back_s": reach.back,
+        "target": reach.target.round(4).tolist(),
+        "stirrer_react_s": react,
+        "stirrer_resume_s": resume,
+    }
+
+
+def stirring_episode(
+    people: tuple[Person, Person],
+    name: str,
+    rng: np.random.Generator,
+    *,
+    human_index: int,
+    noise: MocapNoise,
+    quick: bool = False,
+) -> GeneratedEpisode:
+    """A reactive-stirring episode: the partner stirs, the human-side person adds vegetables.
+
+    Args:
+        people: the two participants.
+        name: episode name (``reactive_stirring_<i>``).
+        rng: random stream of this episode.
+        human_index: which of ``people`` stands on the human side (reaches into the pot).
+        noise: mocap artefacts.
+        quick: a short episode (about 15-20 s, two reaches) for tests.
+    """
+    reacher, stirrer_actor = _place(people, human_index, rng)
+    solo = SoloWork(reacher, "human", rng, _head_of(stirrer_actor))
+    pot = np.asarray(scene.POT_CENTER)
+    stir_hand = _dominant(stirrer_actor)
+    free_hand = _other(stir_hand)
+    handle = pot + np.array([0.0, 0.17 if free_hand == "R" else -0.17, 0.12])
+    stirrer = _Stirrer(stirrer_actor, stir_hand, free_hand, handle)
+    long_reach, dwell, starts = _stirring_plan(rng, quick)
+    # The stirrer starts stirring at once; its other hand holds the pot handle or rests.
+    stirrer_actor.start_at(stir_hand, np.asarray(scene.STIR_CENTER))
+    stirrer_actor.gaze_start(pot + np.array([0, 0, 0.1]))
     if rng.random() < 0.6:
-        stirrer.start_at(free_hand, handle)
+        stirrer_actor.start_at(free_hand, handle)
     solo.to_work_pose(0.0)
-    stir_breaks: list[tuple[float, float]] = []  # stirring pauses of the stirrer (reactions)
     events: list[dict[str, Any]] = []
     windows: list[TransitionWindow] = []
     t = 0.0
     aborted_done = quick or rng.random() > 0.35
     for k, onset in enumerate(starts):
-        # Solo work until the reach; maybe an aborted reach in a long gap (not annotated).
-        if not aborted_done and onset - t > 5.0:
-            t_abort = t + rng.uniform(1.0, onset - t - 3.5)
-            solo.fill(t, t_abort)
-            hand = _dominant(reacher)
-            target = _uniform_in(rng, scene.POT_DROP_ZONE)
-            back = reacher.aborted_reach(hand, target, t_abort, fraction=rng.uniform(0.25, 0.5))
-            if rng.random() < 0.5:  # the stirrer flinches but does not leave
-                stir_breaks.append((t_abort + stirrer.person.style.reaction_time + 0.2, back + 0.3))
-            events.append(
-                {"kind": "aborted_reach", "person": reacher.name, "start_s": t_abort, "end_s": back}
-            )
-            t = back + rng.uniform(0.3, 0.8)
+        if not aborted_done and onset - t > 5.0:  # maybe an aborted reach in a long gap
+            t = _stirring_aborted_reach(reacher, stirrer, solo, t, onset, rng, events)
             aborted_done = True
         solo.fill(t, onset)
-        # Which hands: the dominant one, sometimes the other, sometimes both (tipping the board).
-        u = rng.random()
-        hands = (
-            [_dominant(reacher)] if u < 0.7 else ([_other(_dominant(reacher))] if u < 0.85 else ["L", "R"])
-        )
-        onset = max(onset, reacher.free_at["L"], reacher.free_at["R"])
-        # One trip to the pot, now and then two (a second handful) within the same interaction.
-        trips = 2 if (not quick and rng.random() < 0.1) else 1
-        t_trip, trip_log = onset, []
-        for trip in range(trips):
-            trip_dwell = dwell[k] if trip == trips - 1 else rng.uniform(0.3, 1.0)
-            go, arrive, leave, back, target = _pot_trip(
-                reacher, solo, hands, t_trip, trip_dwell, rng, first=trip == 0
-            )
-            trip_log.append((go, arrive, leave, back))
-            t_trip = back + rng.uniform(0.1, 0.5)
-        go, arrive = trip_log[0][0], trip_log[0][1]
-        leave, back = trip_log[-1][2], trip_log[-1][3]
-        # The stirrer sees the hand coming, pulls back, waits, returns.
-        react = go + stirrer.person.style.reaction_time + rng.uniform(-0.1, 0.25)
-        resume = leave + stirrer.person.style.reaction_time + rng.uniform(0.1, 0.6)
-        if rng.random() < 0.75:
-            rest = np.asarray(scene.STIR_REST) + rng.normal(0.0, 0.025, 3)
-            stirrer.reach(stir_hand, rest, react, tolerance=0.08, factor=rng.uniform(0.75, 0.95), look=False)
-        else:
-            stirrer.reach(
-                stir_hand, stir_center + np.array([0.08, 0.05, 0.12]), react, tolerance=0.08, look=False
-            )
-        stirrer.look_at(reacher.position(hands[0]), react - 0.15)
-        back_at_pot = stirrer.reach(
-            stir_hand, stir_center + rng.normal(0, 0.01, 3), resume, tolerance=0.05, look=False
-        )
-        stirrer.look_at(pot + np.array([0, 0, 0.1]), resume)
-        stir_breaks.append((react - 0.1, back_at_pot - 0.2))
-        events.append(
-            {
-                "kind": "pot_reach",
-                "person": reacher.name,
-                "hands": hands,
-                "trips": trips,
-                "onset_s": onset,
-                "go_s": go,
-                "arrive_s": arrive,
-                "leave_s": leave,
-                "back_s": back,
-                "target": target.round(4).tolist(),
-                "stirrer_react_s": react,
-                "stirrer_resume_s": resume,
-            }
-        )
-        if k == long_reach:  # annotated as arrival and departure
-            mid = float(math.floor(0.5 * (arrive + leave) + 0.5))
-            w1 = annotate_window(rng, onset, mid, 1e9)
-            windows.append(TransitionWindow(w1.start_s, max(w1.start_s + 1.0, mid)))
-            windows.append(annotate_window(rng, mid + 0.2, back, 1e9, lead=(0.0, 0.2)))
-        else:
-            windows.append(annotate_window(rng, onset, back, 1e9))
-        t = back + rng.uniform(0.2, 0.8)
-
+        reach = _vegetable_reach(reacher, solo, onset, dwell[k], quick, rng)
+        react, resume = _stirrer_reacts(stirrer, reacher, reach, rng)
+        events.append(_pot_reach_event(reacher, reach, react, resume))
+        windows += _pot_reach_windows(reach, k == long_reach, rng)
+        t = reach.back + rng.uniform(0.2, 0.8)
     duration = max(30.0 if not quick else 15.0, t + rng.uniform(3.0, 12.0))
     duration = min(duration, 60.0)
     solo.fill(t, duration)
     _stirring_background(
-        stirrer, rng, stir_hand, free_hand, handle, duration, stir_breaks, pot, _head_of(reacher)
+        stirrer_actor, rng, stir_hand, free_hand, handle, duration, stirrer.breaks, pot, _head_of(reacher)
     )
-    windows = _clip_windows(windows, duration)
     return _render_episode(
         "reactive_stirring",
         name,
-        (reacher, stirrer),
+        (reacher, stirrer_actor),
         duration,
-        windows,
+        _clip_windows(windows, duration),
         rng,
         noise,
         reaching=reacher.name,
@@ -550,6 +607,28 @@ def _pot_trip(
         ``(go, arrive, leave, back, target)``: when the hand(s) leave the station, reach the pot, leave
         it and are back, in seconds, and the wrist target over the pot (metres).
     """
+    go = _scoop_and_lift(reacher, hands, start, rng, first=first)
+    target, arrive = _reach_pot(reacher, hands, go, rng)
+    leave = _pour(reacher, hands, arrive, dwell, rng)
+    back = leave
+    for h in hands:
+        home = solo.knife_home if h == solo.knife else solo.holder_home
+        end = reacher.reach(
+            h,
+            home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]),
+            leave,
+            tolerance=0.04,
+            factor=rng.uniform(0.85, 1.25),
+        )
+        back = max(back, end)
+    reacher.look_at(scene.STATIONS["human"].board, leave + 0.2)
+    return go, arrive, leave, back, target
+
+
+def _scoop_and_lift(
+    reacher: Actor, hands: list[str], start: float, rng: np.random.Generator, *, first: bool
+) -> float:
+    """Scoop from the board (or the bowl) and lift a little in anticipation; returns when the hands go (s)."""
     station = scene.STATIONS["human"]
     from_bowl = rng.random() < 0.35 and len(hands) == 1
     gather_end = start
@@ -570,7 +649,13 @@ def _pot_trip(
             duration=rng.uniform(0.22, 0.38),
             look=False,
         )
-    go = lift_start + rng.uniform(0.12, 0.25)
+    return lift_start + rng.uniform(0.12, 0.25)
+
+
+def _reach_pot(
+    reacher: Actor, hands: list[str], go: float, rng: np.random.Generator
+) -> tuple[np.ndarray, float]:
+    """The hand(s) reach over the pot from ``go`` (s); returns the wrist target (m) and the arrival (s)."""
     target = _uniform_in(rng, scene.POT_DROP_ZONE)
     arrive = go
     for h in hands:
@@ -587,6 +672,11 @@ def _pot_trip(
         reacher.rotate_forearm(h, rng.uniform(0.9, 1.5), end - 0.15, 0.4)
         reacher.pitch_hand(h, 0.7, end - 0.1)
     reacher.look_at(scene.POT_CENTER, go - 0.3)
+    return target, arrive
+
+
+def _pour(reacher: Actor, hands: list[str], arrive: float, dwell: float, rng: np.random.Generator) -> float:
+    """Pour for ``dwell`` s over the pot (now and then shaking the hand); returns when the hands leave."""
     leave = arrive + dwell
     for h in hands:
         if rng.random() < 0.6:
@@ -599,19 +689,7 @@ def _pot_trip(
             )
         reacher.rotate_forearm(h, 0.0, leave - 0.1, 0.4)
         reacher.pitch_hand(h, 0.1, leave)
-    back = leave
-    for h in hands:
-        home = solo.knife_home if h == solo.knife else solo.holder_home
-        end = reacher.reach(
-            h,
-            home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]),
-            leave,
-            tolerance=0.04,
-            factor=rng.uniform(0.85, 1.25),
-        )
-        back = max(back, end)
-    reacher.look_at(station.board, leave + 0.2)
-    return go, arrive, leave, back, target
+    return leave
 
 
 def _stirring_background(
@@ -729,12 +807,191 @@ def _handover_duration(actor: Actor, hand: str, target: np.ndarray, rng: np.rand
     return max(fitts, distance / rng.uniform(*HANDOVER_MEAN_SPEED))
 
 
+@dataclass
+class _Offer:
+    """The giver's part of one handover up to the handover spot: hand, places (m) and times (s)."""
+
+    hand: str
+    pick: np.ndarray
+    spot: np.ndarray
+    carry: float
+    grasp: float
+    arrive: float
+
+
+@dataclass
+class _Reception:
+    """The receiver's part of one handover: hand, meeting point (m), notice and arrival times (s)."""
+
+    hand: str
+    meet: np.ndarray
+    notice: float
+    arrive: float
+
+
+def _handover_false_start(
+    giver: Actor,
+    g_solo: SoloWork,
+    tg: float,
+    onset: float,
+    rng: np.random.Generator,
+    events: list[dict[str, Any]],
+) -> float:
+    """The giver starts to offer, then doesn't (an aborted reach before ``onset``); returns the new time."""
+    t_abort = tg + rng.uniform(1.5, onset - tg - 4.0)
+    g_solo.fill(tg, t_abort)
+    hand = _dominant(giver)
+    back = giver.aborted_reach(
+        hand, _uniform_in(rng, scene.HANDOVER_ZONE), t_abort, fraction=rng.uniform(0.25, 0.5)
+    )
+    events.append({"kind": "aborted_reach", "person": giver.name, "start_s": t_abort, "end_s": back})
+    return back + rng.uniform(0.3, 0.8)
+
+
+def _giver_offers(giver: Actor, receiver: Actor, onset: float, rng: np.random.Generator) -> _Offer:
+    """Giver: reach, grasp, carry to the handover spot (sometimes pausing to get attention)."""
+    pick = _uniform_in(rng, scene.HANDOVER_PICK_ZONE)
+    g_hand = "R" if pick[1] < 0.05 else "L"
+    if rng.random() < 0.15:
+        g_hand = _other(g_hand)
+    spot = _uniform_in(rng, scene.HANDOVER_ZONE)
+    at_pick = giver.reach(g_hand, pick, onset, tolerance=0.03, lift=rng.uniform(0.02, 0.06))
+    giver.pitch_hand(g_hand, 0.5, at_pick - 0.2)
+    carry = at_pick + rng.uniform(*GRASP_TO_CARRY_S)
+    grasp = at_pick + 0.6 * (carry - at_pick)
+    # The hand settles on the object (regrasp, slight lift) before the carry starts.
+    adjust = rng.normal(0.0, 1.0, 3) * np.array([1.0, 1.0, 0.3]) + np.array([0.0, 0.0, 0.5])
+    adjust *= rng.uniform(*GRASP_ADJUST_M) / float(np.linalg.norm(adjust))
+    giver.reach(g_hand, pick + adjust, at_pick + 0.05, duration=carry - at_pick - 0.05, look=False)
+    giver.pitch_hand(g_hand, 0.0, grasp)
+    giver.rotate_forearm(g_hand, rng.uniform(0.6, 1.3), grasp, 0.5)
+    if rng.random() < 0.12:
+        fraction, pause = rng.uniform(0.4, 0.7), rng.uniform(0.2, 0.6)
+        g_arrive = giver.hesitant_reach(g_hand, spot, carry, fraction=fraction, pause=pause, tolerance=0.06)
+    else:
+        lift = rng.uniform(0.0, 0.05)
+        duration = _handover_duration(giver, g_hand, spot, rng)
+        g_arrive = giver.reach(g_hand, spot, carry, tolerance=0.06, lift=lift, duration=duration)
+    giver.look_at(_head_of(receiver), carry)
+    return _Offer(g_hand, pick, spot, carry, grasp, g_arrive)
+
+
+def _receiver_meets(
+    receiver: Actor, r_solo: SoloWork, tr: float, offer: _Offer, rng: np.random.Generator
+) -> _Reception:
+    """Receiver: reads the giver's preparation and starts to reach about when the carry starts."""
+    r_solo.fill(tr, offer.grasp)
+    notice = max(offer.carry + rng.uniform(*RECEIVER_ONSET_S), receiver.free_at["L"], receiver.free_at["R"])
+    spot = offer.spot
+    r_hand = "R" if spot[1] > -0.05 else "L"  # the partner faces -x: their right is +y
+    meet = spot + np.array([0.05 + rng.uniform(0.0, 0.03), rng.normal(0, 0.02), rng.normal(0, 0.02)])
+    receiver.rotate_forearm(r_hand, rng.uniform(0.6, 1.3), notice, 0.5)
+    r_arrive = receiver.reach(
+        r_hand, meet, notice, tolerance=0.05, duration=_handover_duration(receiver, r_hand, meet, rng)
+    )
+    receiver.look_at(spot, notice - 0.1)
+    return _Reception(r_hand, meet, notice, r_arrive)
+
+
+def _exchange(
+    giver: Actor, receiver: Actor, offer: _Offer, got: _Reception, rng: np.random.Generator
+) -> tuple[float, float]:
+    """Both hands hold the object and move on together; returns ``(transfer, giver_release)`` (s).
+
+    The exchange happens in motion, the giver's carry flowing into it (started before the carry has
+    quite ended).
+    """
+    g_arrive, r_arrive = offer.arrive, got.arrive
+    together = max(g_arrive, r_arrive)
+    transfer = together + rng.uniform(*HANDOFF_DWELL_S)
+    drift = (got.meet - giver.position(offer.hand)) * np.array([1.0, 1.0, 0.0])
+    drift = drift / max(float(np.linalg.norm(drift)), 1e-6) * rng.uniform(*HANDOFF_DRIFT_M)
+    flow = min(g_arrive - CARRY_FLOW * (g_arrive - offer.carry), together)
+    g_release = transfer + rng.uniform(*GIVER_RELEASE_S)
+    giver.reach(offer.hand, offer.spot + drift, flow, duration=g_release + 0.15 - flow, look=False)
+    joins = max(r_arrive - 0.1, together - 0.15)
+    receiver.reach(got.hand, got.meet + drift, joins, duration=transfer + 0.1 - joins, look=False)
+    return transfer, g_release
+
+
+def _giver_returns(
+    giver: Actor, g_solo: SoloWork, hand: str, transfer: float, release: float, rng: np.random.Generator
+) -> float:
+    """The giver lets go and goes back to work; returns when the hand is home (s)."""
+    giver.rotate_forearm(hand, 0.0, transfer + 0.1, 0.5)
+    home = g_solo.knife_home if hand == g_solo.knife else g_solo.holder_home
+    g_back = giver.reach(
+        hand, home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]), release, tolerance=0.04
+    )
+    giver.look_at(scene.STATIONS["human"].board, transfer + 0.2)
+    return g_back
+
+
+def _receiver_places(
+    receiver: Actor, r_solo: SoloWork, hand: str, transfer: float, rng: np.random.Generator
+) -> tuple[np.ndarray, float, float]:
+    """The receiver puts the object down on their side; returns ``(place, placed_s, back_s)``."""
+    place = _uniform_in(rng, scene.HANDOVER_PLACE_ZONE)
+    # Put it down on the side of the receiving hand (the partner's right is +y).
+    place[1] = abs(place[1]) * (1.0 if hand == "R" else -1.0) + rng.normal(0.0, 0.03)
+    r_place = receiver.reach(hand, place, transfer, tolerance=0.04, lift=rng.uniform(0.02, 0.06))
+    receiver.look_at(place, transfer + 0.1)
+    receiver.pitch_hand(hand, 0.5, r_place - 0.2)
+    receiver.rotate_forearm(hand, 0.0, r_place, 0.5)
+    release = r_place + rng.uniform(0.15, 0.5)
+    receiver.pitch_hand(hand, 0.1, release)
+    r_home = r_solo.knife_home if hand == r_solo.knife else r_solo.holder_home
+    r_back = receiver.reach(
+        hand, r_home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]), release, tolerance=0.04
+    )
+    receiver.look_at(scene.STATIONS["partner"].board, release)
+    return place, r_place, r_back
+
+
+def _one_handover(
+    giver: Actor,
+    receiver: Actor,
+    solos: tuple[SoloWork, SoloWork],
+    onset: float,
+    tr: float,
+    rng: np.random.Generator,
+) -> tuple[dict[str, Any], float, float]:
+    """One handover from ``onset`` (s); returns its event and when giver and receiver are back (s)."""
+    offer = _giver_offers(giver, receiver, onset, rng)
+    got = _receiver_meets(receiver, solos[1], tr, offer, rng)
+    transfer, g_release = _exchange(giver, receiver, offer, got, rng)
+    g_back = _giver_returns(giver, solos[0], offer.hand, transfer, g_release, rng)
+    place, r_place, r_back = _receiver_places(receiver, solos[1], got.hand, transfer, rng)
+    event = {
+        "kind": "handover",
+        "giver": giver.name,
+        "receiver": receiver.name,
+        "onset_s": onset,
+        "grasp_s": offer.grasp,
+        "carry_s": offer.carry,
+        "giver_arrive_s": offer.arrive,
+        "receiver_notice_s": got.notice,
+        "receiver_arrive_s": got.arrive,
+        "transfer_s": transfer,
+        "giver_back_s": g_back,
+        "place_s": r_place,
+        "receiver_back_s": r_back,
+        "pick": offer.pick.round(4).tolist(),
+        "location": offer.spot.round(4).tolist(),
+        "place": place.round(4).tolist(),
+        "direction": "ltr" if place[1] > offer.pick[1] else "rtl",
+        "giver_hand": offer.hand,
+        "receiver_hand": got.hand,
+    }
+    return event, g_back, r_back
+
+
 def handover_episode(
     people: tuple[Person, Person],
     name: str,
     rng: np.random.Generator,
     *,
-    giver_index: int,
+    human_index: int,
     noise: MocapNoise,
     quick: bool = False,
 ) -> GeneratedEpisode:
@@ -744,18 +1001,17 @@ def handover_episode(
         people: the two participants.
         name: episode name (``handover_<i>``).
         rng: random stream.
-        giver_index: which of ``people`` gives (stands on the human side; the annotated ``name``).
+        human_index: which of ``people`` stands on the human side (gives; the annotated ``name``).
         noise: mocap artefacts.
         quick: a short episode (two handovers) for tests.
     """
-    giver, receiver = _place(people, giver_index, rng)
+    giver, receiver = _place(people, human_index, rng)
     g_solo = SoloWork(giver, "human", rng, _head_of(receiver))
     r_solo = SoloWork(receiver, "partner", rng, _head_of(giver))
     n = 2 if quick else int(rng.choice([2, 3, 4], p=[0.08, 0.78, 0.14]))
-    lengths = [5.5] * n
     first = (1.0, 3.0) if quick else (0.5, 5.0)
     gap = (3.0, 6.0) if quick else (7.0, 20.0)
-    starts = _event_times(rng, n, first, gap, lengths, latest=(9.0 if quick else 48.0))
+    starts = _event_times(rng, n, first, gap, [5.5] * n, latest=(9.0 if quick else 48.0))
     g_solo.to_work_pose(0.0)
     r_solo.to_work_pose(0.0)
     events: list[dict[str, Any]] = []
@@ -765,138 +1021,26 @@ def handover_episode(
     false_start = not quick and rng.random() < 0.3  # once in a while the giver starts to offer, then doesn't
     for onset in starts:
         if false_start and onset - tg > 6.0:
-            t_abort = tg + rng.uniform(1.5, onset - tg - 4.0)
-            g_solo.fill(tg, t_abort)
-            hand = _dominant(giver)
-            back = giver.aborted_reach(
-                hand, _uniform_in(rng, scene.HANDOVER_ZONE), t_abort, fraction=rng.uniform(0.25, 0.5)
-            )
-            events.append({"kind": "aborted_reach", "person": giver.name, "start_s": t_abort, "end_s": back})
-            tg = back + rng.uniform(0.3, 0.8)
+            tg = _handover_false_start(giver, g_solo, tg, onset, rng, events)
             false_start = False
         g_solo.fill(tg, onset)
         onset = max(onset, giver.free_at["L"], giver.free_at["R"])
-        pick = _uniform_in(rng, scene.HANDOVER_PICK_ZONE)
-        g_hand = "R" if pick[1] < 0.05 else "L"
-        if rng.random() < 0.15:
-            g_hand = _other(g_hand)
-        spot = _uniform_in(rng, scene.HANDOVER_ZONE)
-        # Giver: reach, grasp, carry to the handover spot (sometimes pausing to get attention).
-        at_pick = giver.reach(g_hand, pick, onset, tolerance=0.03, lift=rng.uniform(0.02, 0.06))
-        giver.pitch_hand(g_hand, 0.5, at_pick - 0.2)
-        carry = at_pick + rng.uniform(*GRASP_TO_CARRY_S)
-        grasp = at_pick + 0.6 * (carry - at_pick)
-        # The hand settles on the object (regrasp, slight lift) before the carry starts.
-        adjust = rng.normal(0.0, 1.0, 3) * np.array([1.0, 1.0, 0.3]) + np.array([0.0, 0.0, 0.5])
-        adjust *= rng.uniform(*GRASP_ADJUST_M) / float(np.linalg.norm(adjust))
-        giver.reach(g_hand, pick + adjust, at_pick + 0.05, duration=carry - at_pick - 0.05, look=False)
-        giver.pitch_hand(g_hand, 0.0, grasp)
-        giver.rotate_forearm(g_hand, rng.uniform(0.6, 1.3), grasp, 0.5)
-        if rng.random() < 0.12:
-            g_arrive = giver.hesitant_reach(
-                g_hand,
-                spot,
-                carry,
-                fraction=rng.uniform(0.4, 0.7),
-                pause=rng.uniform(0.2, 0.6),
-                tolerance=0.06,
-            )
-        else:
-            g_arrive = giver.reach(
-                g_hand,
-                spot,
-                carry,
-                tolerance=0.06,
-                lift=rng.uniform(0.0, 0.05),
-                duration=_handover_duration(giver, g_hand, spot, rng),
-            )
-        giver.look_at(_head_of(receiver), carry)
-        # Receiver: reads the giver's preparation and starts to reach about when the carry starts.
-        r_solo.fill(tr, grasp)
-        notice = max(carry + rng.uniform(*RECEIVER_ONSET_S), receiver.free_at["L"], receiver.free_at["R"])
-        r_hand = "R" if spot[1] > -0.05 else "L"  # the partner faces -x: their right is +y
-        meet = spot + np.array([0.05 + rng.uniform(0.0, 0.03), rng.normal(0, 0.02), rng.normal(0, 0.02)])
-        receiver.rotate_forearm(r_hand, rng.uniform(0.6, 1.3), notice, 0.5)
-        r_arrive = receiver.reach(
-            r_hand, meet, notice, tolerance=0.05, duration=_handover_duration(receiver, r_hand, meet, rng)
-        )
-        receiver.look_at(spot, notice - 0.1)
-        # Both hands hold the object and move on together towards the receiver: the exchange happens in
-        # motion, the giver's carry flowing into it (started before the carry has quite ended).
-        together = max(g_arrive, r_arrive)
-        transfer = together + rng.uniform(*HANDOFF_DWELL_S)
-        drift = (meet - giver.position(g_hand)) * np.array([1.0, 1.0, 0.0])
-        drift = drift / max(float(np.linalg.norm(drift)), 1e-6) * rng.uniform(*HANDOFF_DRIFT_M)
-        flow = min(g_arrive - CARRY_FLOW * (g_arrive - carry), together)
-        g_release = transfer + rng.uniform(*GIVER_RELEASE_S)
-        giver.reach(g_hand, spot + drift, flow, duration=g_release + 0.15 - flow, look=False)
-        joins = max(r_arrive - 0.1, together - 0.15)
-        receiver.reach(r_hand, meet + drift, joins, duration=transfer + 0.1 - joins, look=False)
-        # Giver lets go and goes back to work; receiver puts the object down on their side.
-        giver.rotate_forearm(g_hand, 0.0, transfer + 0.1, 0.5)
-        home = g_solo.knife_home if g_hand == g_solo.knife else g_solo.holder_home
-        g_back = giver.reach(
-            g_hand,
-            home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]),
-            g_release,
-            tolerance=0.04,
-        )
-        giver.look_at(scene.STATIONS["human"].board, transfer + 0.2)
-        place = _uniform_in(rng, scene.HANDOVER_PLACE_ZONE)
-        # Put it down on the side of the receiving hand (the partner's right is +y).
-        place[1] = abs(place[1]) * (1.0 if r_hand == "R" else -1.0) + rng.normal(0.0, 0.03)
-        r_place = receiver.reach(r_hand, place, transfer, tolerance=0.04, lift=rng.uniform(0.02, 0.06))
-        receiver.look_at(place, transfer + 0.1)
-        receiver.pitch_hand(r_hand, 0.5, r_place - 0.2)
-        receiver.rotate_forearm(r_hand, 0.0, r_place, 0.5)
-        release = r_place + rng.uniform(0.15, 0.5)
-        receiver.pitch_hand(r_hand, 0.1, release)
-        r_home = r_solo.knife_home if r_hand == r_solo.knife else r_solo.holder_home
-        r_back = receiver.reach(
-            r_hand, r_home + rng.normal(0, 0.015, 3) * np.array([1, 1, 0.3]), release, tolerance=0.04
-        )
-        receiver.look_at(scene.STATIONS["partner"].board, release)
-        end = max(g_back, r_back)
-        windows.append(annotate_window(rng, onset, end, 1e9, lead=(0.3, 1.2)))
-        direction = "ltr" if place[1] > pick[1] else "rtl"
-        directions.append(direction)
-        events.append(
-            {
-                "kind": "handover",
-                "giver": giver.name,
-                "receiver": receiver.name,
-                "onset_s": onset,
-                "grasp_s": grasp,
-                "carry_s": carry,
-                "giver_arrive_s": g_arrive,
-                "receiver_notice_s": notice,
-                "receiver_arrive_s": r_arrive,
-                "transfer_s": transfer,
-                "giver_back_s": g_back,
-                "place_s": r_place,
-                "receiver_back_s": r_back,
-                "pick": pick.round(4).tolist(),
-                "location": spot.round(4).tolist(),
-                "place": place.round(4).tolist(),
-                "direction": direction,
-                "giver_hand": g_hand,
-                "receiver_hand": r_hand,
-            }
-        )
+        event, g_back, r_back = _one_handover(giver, receiver, (g_solo, r_solo), onset, tr, rng)
+        windows.append(annotate_window(rng, onset, max(g_back, r_back), 1e9, lead=(0.3, 1.2)))
+        directions.append(event["direction"])
+        events.append(event)
         tg = g_back + rng.uniform(0.2, 0.8)
         tr = r_back + rng.uniform(0.2, 0.8)
-    t_end = max(tg, tr)
-    duration = min(60.0, max(15.0 if quick else 30.0, t_end + rng.uniform(2.0, 8.0)))
+    duration = min(60.0, max(15.0 if quick else 30.0, max(tg, tr) + rng.uniform(2.0, 8.0)))
     g_solo.fill(tg, duration)
     r_solo.fill(tr, duration)
-    windows = _clip_windows(windows, duration)
     majority = max(set(directions), key=directions.count) if directions else "ltr"
     return _render_episode(
         "handover",
         name,
         (giver, receiver),
         duration,
-        windows,
+        _clip_windows(windows, duration),
         rng,
         noise,
         reaching=giver.name,
@@ -934,6 +1078,115 @@ class _Occupancy:
     position: np.ndarray
 
 
+def _plan_move(
+    actor: Actor, side: str, t: float, low: np.ndarray, high: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, str, float]:
+    """Where the next object is and goes, with which hand, and where the person stands (y, m).
+
+    Steps sideways (at ``t`` s) when the object is far along the table, and drifts back towards home
+    later. Returns ``(pick, place, hand, stance_y)``.
+    """
+    stance = actor.pelvis.planned
+    x_range = scene.TABLE_SETTING_REACH_X[side]
+    _, ly = _facing(side)
+    home_y = scene.side_stance(side)[0][1]
+    pick = _table_spot(rng, low, high, x_range, stance[1], 0.25)
+    new_y = stance[1]
+    if abs(pick[1] - stance[1]) > 0.35:
+        new_y = float(np.clip(pick[1] - np.sign(pick[1] - stance[1]) * rng.uniform(0.12, 0.25), -0.45, 0.45))
+    elif abs(stance[1] - home_y) > 0.15 and rng.random() < 0.3:
+        new_y = float(home_y + rng.normal(0.0, 0.05))
+    if new_y != stance[1]:
+        actor.step_to((stance[0], new_y), t)
+    place = _table_spot(rng, low, high, x_range, pick[1], 0.22)
+    place[1] = np.clip(place[1], new_y - 0.4, new_y + 0.4)
+    # Hand on the side of the body where the object is (the person's left is +y on the human side).
+    lateral = (0.5 * (pick[1] + place[1]) - new_y) * ly
+    hand = "L" if lateral > 0.04 else ("R" if lateral < -0.04 else ("R" if rng.random() < 0.6 else "L"))
+    # Objects a hand handles stay on its side of the body (at most 10 cm across the midline).
+    hand_sign = (1.0 if hand == "L" else -1.0) * ly
+    for p in (pick, place):
+        p[1] = new_y + hand_sign * max(hand_sign * (p[1] - new_y), -0.1)
+    return pick, place, hand, new_y
+
+
+def _idle_hand_follows(
+    actor: Actor, side: str, hand: str, stance_y: float, t: float, rng: np.random.Generator
+) -> None:
+    """The idle hand comes along when the person moves away from where it was left."""
+    idle = _other(hand)
+    if abs(actor.position(idle)[1] - stance_y) > 0.3:
+        station = scene.STATIONS[side]
+        home_y = scene.side_stance(side)[0][1]
+        rest = np.asarray(station.rest_left if idle == "L" else station.rest_right)
+        rest = (
+            rest + np.array([0.0, stance_y - home_y, 0.0]) + rng.normal(0.0, 0.02, 3) * np.array([1, 1, 0.2])
+        )
+        actor.reach(idle, rest, t + rng.uniform(0.0, 0.3), tolerance=0.06, look=False)
+
+
+def _yield_to(
+    actor: Actor,
+    hand: str,
+    pick: np.ndarray,
+    t: float,
+    others: list[_Occupancy],
+    rng: np.random.Generator,
+    events: list[dict[str, Any]],
+) -> float:
+    """Yield: if the other person's hand is near ``pick`` around ``t``, wait; returns the new start (s)."""
+    for occ in others:
+        if occ.end > t and occ.start < t + 1.5 and np.linalg.norm(occ.position[:2] - pick[:2]) < 0.22:
+            wait = occ.end - t + rng.uniform(0.1, 0.5)
+            if rng.random() < 0.4:  # start, see the other hand, hold back: a hesitation
+                actor.hesitant_reach(
+                    hand,
+                    pick,
+                    t,
+                    fraction=rng.uniform(0.3, 0.5),
+                    pause=wait,
+                    tolerance=0.03,
+                    factor=rng.uniform(0.8, 1.0),
+                )
+                t_wait = actor.free_at[hand]
+                events.append({"kind": "yield", "person": actor.name, "time_s": t, "wait_s": wait})
+                return t_wait
+            t += wait
+            events.append({"kind": "yield", "person": actor.name, "time_s": t, "wait_s": wait})
+            return t
+    return t
+
+
+def _move_object(
+    actor: Actor, hand: str, pick: np.ndarray, place: np.ndarray, t: float, rng: np.random.Generator
+) -> tuple[float, float, float, float]:
+    """Reach, grasp, carry and put down; returns ``(at_pick, grasp, at_place, release)`` (s)."""
+    factor = rng.uniform(0.75, 1.0)
+    at_pick = max(t, actor.reach(hand, pick, t, tolerance=0.025, lift=rng.uniform(0.02, 0.08), factor=factor))
+    actor.pitch_hand(hand, 0.6, at_pick - 0.2)
+    grasp = at_pick + rng.uniform(0.12, 0.45)
+    actor.pitch_hand(hand, 0.1, grasp)
+    at_place = actor.reach(hand, place, grasp, tolerance=0.03, lift=rng.uniform(0.03, 0.10), factor=factor)
+    release = at_place + rng.uniform(0.1, 0.35)
+    return at_pick, grasp, at_place, release
+
+
+def _after_move(actor: Actor, side: str, hand: str, t: float, rng: np.random.Generator) -> float:
+    """Now and then a rest pose for a moment, or a small move of the other hand; returns the new time."""
+    if rng.random() < 0.3:  # back to a rest pose for a moment
+        station = scene.STATIONS[side]
+        home_y = scene.side_stance(side)[0][1]
+        rest = np.asarray(station.rest_left if hand == "L" else station.rest_right)
+        rest = rest + np.array([0.0, actor.pelvis.planned[1] - home_y, 0.0])
+        return actor.reach(hand, rest, t, tolerance=0.05, look=False) + rng.uniform(0.2, 1.2)
+    if rng.random() < 0.25:  # the other hand does something small meanwhile
+        other = _other(hand)
+        target = actor.position(other) + rng.normal(0, 0.05, 3) * np.array([1, 1, 0.2])
+        target[2] = max(target[2], scene.TABLE_TOP_Z + 0.05)
+        actor.reach(other, target, t - 0.3, tolerance=0.05, look=False)
+    return t
+
+
 def table_setting_episode(
     people: tuple[Person, Person],
     name: str,
@@ -962,77 +1215,13 @@ def table_setting_episode(
     occupancy: dict[int, list[_Occupancy]] = {0: [], 1: []}
     events: list[dict[str, Any]] = []
     clock = [rng.uniform(0.2, 1.0), rng.uniform(0.2, 1.0)]
-    moves = 0
     while min(clock) < duration - 2.5:
         i = int(np.argmin(clock))
         actor, side, t = actors[i], sides[i], clock[i]
-        stance = actor.pelvis.planned
-        x_range = scene.TABLE_SETTING_REACH_X[side]
-
-        _, ly = _facing(side)
-        home_y = scene.side_stance(side)[0][1]
-
-        pick = _table_spot(rng, low, high, x_range, stance[1], 0.25)
-        # Step sideways when the object is far along the table (and drift back towards home later).
-        new_y = stance[1]
-        if abs(pick[1] - stance[1]) > 0.35:
-            new_y = float(
-                np.clip(pick[1] - np.sign(pick[1] - stance[1]) * rng.uniform(0.12, 0.25), -0.45, 0.45)
-            )
-        elif abs(stance[1] - home_y) > 0.15 and rng.random() < 0.3:
-            new_y = float(home_y + rng.normal(0.0, 0.05))
-        if new_y != stance[1]:
-            actor.step_to((stance[0], new_y), t)
-        place = _table_spot(rng, low, high, x_range, pick[1], 0.22)
-        place[1] = np.clip(place[1], new_y - 0.4, new_y + 0.4)
-        # Hand on the side of the body where the object is (the person's left is +y on the human side).
-        lateral = (0.5 * (pick[1] + place[1]) - new_y) * ly
-        hand = "L" if lateral > 0.04 else ("R" if lateral < -0.04 else ("R" if rng.random() < 0.6 else "L"))
-        # Objects a hand handles stay on its side of the body (at most 10 cm across the midline).
-        hand_sign = (1.0 if hand == "L" else -1.0) * ly
-        for p in (pick, place):
-            p[1] = new_y + hand_sign * max(hand_sign * (p[1] - new_y), -0.1)
-        # The idle hand comes along when the person moves away from where it was left.
-        idle = _other(hand)
-        if abs(actor.position(idle)[1] - new_y) > 0.3:
-            station = scene.STATIONS[side]
-            rest = np.asarray(station.rest_left if idle == "L" else station.rest_right)
-            rest = (
-                rest + np.array([0.0, new_y - home_y, 0.0]) + rng.normal(0.0, 0.02, 3) * np.array([1, 1, 0.2])
-            )
-            actor.reach(idle, rest, t + rng.uniform(0.0, 0.3), tolerance=0.06, look=False)
-        # Yield: if the other person's hand is near this spot around then, wait.
-        for occ in occupancy[1 - i]:
-            if occ.end > t and occ.start < t + 1.5 and np.linalg.norm(occ.position[:2] - pick[:2]) < 0.22:
-                wait = occ.end - t + rng.uniform(0.1, 0.5)
-                if rng.random() < 0.4:  # start, see the other hand, hold back: a hesitation
-                    actor.hesitant_reach(
-                        hand,
-                        pick,
-                        t,
-                        fraction=rng.uniform(0.3, 0.5),
-                        pause=wait,
-                        tolerance=0.03,
-                        factor=rng.uniform(0.8, 1.0),
-                    )
-                    t_wait = actor.free_at[hand]
-                    events.append({"kind": "yield", "person": actor.name, "time_s": t, "wait_s": wait})
-                    t = t_wait
-                else:
-                    t += wait
-                    events.append({"kind": "yield", "person": actor.name, "time_s": t, "wait_s": wait})
-                break
-        factor = rng.uniform(0.75, 1.0)
-        at_pick = max(
-            t, actor.reach(hand, pick, t, tolerance=0.025, lift=rng.uniform(0.02, 0.08), factor=factor)
-        )
-        actor.pitch_hand(hand, 0.6, at_pick - 0.2)
-        grasp = at_pick + rng.uniform(0.12, 0.45)
-        actor.pitch_hand(hand, 0.1, grasp)
-        at_place = actor.reach(
-            hand, place, grasp, tolerance=0.03, lift=rng.uniform(0.03, 0.10), factor=factor
-        )
-        release = at_place + rng.uniform(0.1, 0.35)
+        pick, place, hand, stance_y = _plan_move(actor, side, t, low, high, rng)
+        _idle_hand_follows(actor, side, hand, stance_y, t, rng)
+        t = _yield_to(actor, hand, pick, t, occupancy[1 - i], rng, events)
+        at_pick, grasp, at_place, release = _move_object(actor, hand, pick, place, t, rng)
         occupancy[i].append(_Occupancy(t, at_pick + 0.3, pick))
         occupancy[i].append(_Occupancy(grasp, release + 0.2, place))
         events.append(
@@ -1047,19 +1236,7 @@ def table_setting_episode(
                 "place": place.round(4).tolist(),
             }
         )
-        moves += 1
-        t = release
-        if rng.random() < 0.3:  # back to a rest pose for a moment
-            station = scene.STATIONS[side]
-            rest = np.asarray(station.rest_left if hand == "L" else station.rest_right)
-            rest = rest + np.array([0.0, actor.pelvis.planned[1] - home_y, 0.0])
-            t = actor.reach(hand, rest, t, tolerance=0.05, look=False) + rng.uniform(0.2, 1.2)
-        elif rng.random() < 0.25:  # the other hand does something small meanwhile
-            other = _other(hand)
-            target = actor.position(other) + rng.normal(0, 0.05, 3) * np.array([1, 1, 0.2])
-            target[2] = max(target[2], scene.TABLE_TOP_Z + 0.05)
-            actor.reach(other, target, t - 0.3, tolerance=0.05, look=False)
-        clock[i] = t + rng.uniform(0.0, 0.3)
+        clock[i] = _after_move(actor, side, hand, release, rng) + rng.uniform(0.0, 0.3)
     return _render_episode(
         "table_setting",
         name,
@@ -1072,3 +1249,37 @@ def table_setting_episode(
         metadata={"all_transition": True},
         events=events,
     )
+
+
+class EpisodeScript(Protocol):
+    """The script of one task's episodes (:data:`EPISODE_SCRIPTS`).
+
+    Args:
+        people: the two participants.
+        name: episode name (``<task>_<i>``).
+        rng: the episode's random stream.
+        human_index: which of ``people`` stands on the human side (reaches, gives).
+        noise: mocap artefacts.
+        quick: a short episode for tests.
+    """
+
+    def __call__(
+        self,
+        people: tuple[Person, Person],
+        name: str,
+        rng: np.random.Generator,
+        *,
+        human_index: int,
+        noise: MocapNoise,
+        quick: bool = False,
+    ) -> GeneratedEpisode:
+        """Generate one episode."""
+        ...
+
+
+#: Task name (:data:`~manicast.conventions.TASK_NAMES`) -> the script that generates its episodes.
+EPISODE_SCRIPTS: dict[str, EpisodeScript] = {
+    "reactive_stirring": stirring_episode,
+    "handover": handover_episode,
+    "table_setting": table_setting_episode,
+}
