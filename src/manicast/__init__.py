@@ -6,3 +6,5 @@ one :class:`~manicast.data.Episode` type, cut into 25 Hz windows, forecast by an
 """
 
 __version__ = "0.1.0"
+
+__all__ = ["__version__"]

@@ -6,3 +6,8 @@
 * :mod:`~manicast.report.observations`: sanity rows and the paper's O1-O5, measured.
 * :mod:`~manicast.report.builder`: ``report.md``.
 """
+
+from manicast.report.builder import ReportInputs, build_report
+from manicast.report.tables import planning_csv, planning_markdown
+
+__all__ = ["ReportInputs", "build_report", "planning_csv", "planning_markdown"]

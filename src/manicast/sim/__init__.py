@@ -7,3 +7,25 @@
 * :mod:`~manicast.sim.rollout`: :func:`run_episode`.
 * :mod:`~manicast.sim.recording`: what a run records.
 """
+
+from manicast.sim.arm import KinematicArm, solve_ik
+from manicast.sim.clock import ClockConfig, SimClock
+from manicast.sim.forecasts import ForecastTrack, forecast_track
+from manicast.sim.playback import Playback
+from manicast.sim.recording import Recording
+from manicast.sim.rollout import ClosedLoopConfig, mpc_config, robot_config, run_episode
+
+__all__ = [
+    "ClockConfig",
+    "ClosedLoopConfig",
+    "ForecastTrack",
+    "KinematicArm",
+    "Playback",
+    "Recording",
+    "SimClock",
+    "forecast_track",
+    "mpc_config",
+    "robot_config",
+    "run_episode",
+    "solve_ik",
+]

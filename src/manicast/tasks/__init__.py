@@ -5,3 +5,20 @@
 * :mod:`~manicast.tasks.table_setting`: collaborative table setting, eq. (10).
 * :mod:`~manicast.tasks.metrics`: the planning metrics of Table 2 (and the release's offline ones).
 """
+
+from manicast.tasks.base import CollaborativeTask, TaskStatus
+from manicast.tasks.handover import HandoverTask
+from manicast.tasks.setup import Roles, Scenes, make_task
+from manicast.tasks.stirring import StirringTask
+from manicast.tasks.table_setting import TableSettingTask
+
+__all__ = [
+    "CollaborativeTask",
+    "HandoverTask",
+    "Roles",
+    "Scenes",
+    "StirringTask",
+    "TableSettingTask",
+    "TaskStatus",
+    "make_task",
+]

@@ -18,6 +18,21 @@ Modules:
 Parameters and their sources: ``docs/generator.md``.
 """
 
-from manicast.data.synth.generate import generate_corpus, generate_dataset, generate_episodes
+from manicast.data.synth.generate import (
+    generate_corpus,
+    generate_dataset,
+    generate_episode,
+    generate_episodes,
+    participants,
+)
+from manicast.data.synth.tasks import EPISODE_SCRIPTS, GeneratedEpisode
 
-__all__ = ["generate_corpus", "generate_dataset", "generate_episodes"]
+__all__ = [
+    "EPISODE_SCRIPTS",
+    "GeneratedEpisode",
+    "generate_corpus",
+    "generate_dataset",
+    "generate_episode",
+    "generate_episodes",
+    "participants",
+]
