@@ -4,10 +4,11 @@ Every ``import``/``from ... import`` of every module under ``src/manicast`` is r
 (lazy imports inside functions and ``TYPE_CHECKING`` blocks count too). The layers, lowest first::
 
     base (conventions, skeleton, world, rundirs, device, the package root)
-    data -> forecast | robot -> planner -> tasks -> sim -> runtime -> report -> reproduce -> cli
+    data -> forecast | robot -> planner -> tasks -> sim | runtime -> report -> reproduce -> cli
 
 A module may import its own part and any lower layer; ``forecast`` and ``robot`` share a layer and
-never import each other, and ``planner`` never imports ``forecast`` (they meet through the forecast
+never import each other (``sim`` and ``runtime`` share one and may: the control-loop seam), and
+``planner`` never imports ``forecast`` (they meet through the forecast
 array and the ``Forecaster`` protocol). The generator ``manicast.data.synth`` is imported only by
 itself, ``reproduce``, ``cli.data_synth`` and tests.
 
@@ -34,15 +35,18 @@ RANK: dict[str, int] = {
     "planner": 3,
     "tasks": 4,
     "sim": 5,
-    "runtime": 6,
-    "report": 7,
-    "reproduce": 8,
-    "cli": 9,
+    "runtime": 5,
+    "report": 6,
+    "reproduce": 7,
+    "cli": 8,
 }
 #: Modules directly under ``manicast`` that form the base layer.
 BASE_MODULES: frozenset[str] = frozenset({"conventions", "skeleton", "world", "rundirs", "device"})
 #: Pairs (importer part, imported part) refused although the ranks would allow them.
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset({("planner", "forecast")})
+#: Parts of one layer that may import each other: the offline playback and the live runtime share the
+#: control-loop seam (``Arm``/``HumanSource`` interfaces, issue 10 item 4).
+SIBLINGS: frozenset[tuple[str, str]] = frozenset({("sim", "runtime"), ("runtime", "sim")})
 GENERATOR = "manicast.data.synth"
 #: Modules outside the generator allowed to import it (tests are not under src and may).
 GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce", "manicast.cli.data_synth"})
@@ -114,7 +118,7 @@ def violation(importer: str, imported: str) -> str | None:
     if is_generator(imported) and not is_generator(importer) and importer not in GENERATOR_USERS:
         return "imports the generator"
     a, b = part(importer), part(imported)
-    if a == b:
+    if a == b or (a, b) in SIBLINGS:
         return None
     if a not in RANK or b not in RANK:
         return f"part {a if a not in RANK else b!r} has no layer in RANK"
@@ -166,6 +170,8 @@ def test_every_part_has_a_layer():
         ("manicast.data.synth.tasks", "manicast.data.episode", None),
         ("manicast.data.windows", "manicast.device", None),
         ("manicast.device", "manicast.data.windows", "imports go only downward"),
+        ("manicast.sim.arm", "manicast.runtime.interfaces", None),
+        ("manicast.runtime.view", "manicast.report.figures", "imports go only downward"),
     ],
 )
 def test_the_rule_itself(importer, imported, expected):
