@@ -210,159 +210,243 @@ BIMANUAL_CHANCE: float = 0.85
 
 
 def _activity(subject: _Subject, kind: str, t: float, side: str | None = None) -> float:
-    """Schedule one activity from ``t`` seconds (hand ``side``, or a random one); returns its end time."""
+    """Schedule one activity from ``t`` seconds (hand ``side``, or a random one); returns its end time.
+
+    The activity's script is :data:`ACTIVITY_SCRIPTS` ``[kind]`` (an unknown kind is a pause).
+    """
     a, rng = subject.actor, subject.rng
     if side is None:
         side = "R" if rng.random() < (0.65 if a.person.style.handedness > 0 else 0.35) else "L"
     other = "L" if side == "R" else "R"
     speed = math.exp(rng.normal(0.0, 0.3))
-    if kind == "reach":
-        target = subject.workspace_target(side)
-        if rng.random() < 0.1:
-            return a.aborted_reach(side, target, t, fraction=rng.uniform(0.3, 0.6), factor=speed)
-        if rng.random() < 0.1:
-            end = a.hesitant_reach(
-                side,
-                target,
-                t,
-                fraction=rng.uniform(0.3, 0.7),
-                pause=rng.uniform(0.15, 0.6),
-                factor=speed,
-                tolerance=0.04,
-            )
-        else:
-            t = _trunk_lead(subject, side, target, t)
-            end = a.reach(side, target, t, factor=speed, tolerance=rng.uniform(0.02, 0.08))
-            a.set_lean(0.0, end + rng.uniform(0.0, 0.3), rng.uniform(0.5, 0.9))
-            if rng.random() < 0.3:  # both hands at once
-                end = max(
-                    end,
-                    a.reach(other, subject.workspace_target(other), t + rng.uniform(0.0, 0.3), factor=speed),
-                )
-        end += rng.uniform(0.0, 0.6)
-        if rng.random() < 0.5:
-            end = a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.06, look=False)
-        return end
-    if kind == "pick_place":
-        pick = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
-        place = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
-        t = _trunk_lead(subject, side, pick, t)
-        at = a.reach(side, pick, t, factor=speed, tolerance=0.03, lift=rng.uniform(0.0, 0.06))
-        a.set_lean(0.0, at + rng.uniform(0.2, 0.8), rng.uniform(0.5, 0.9))
-        a.pitch_hand(side, 0.6, at - 0.2)
-        grasp = at + rng.uniform(0.15, 0.6)
-        a.pitch_hand(side, 0.1, grasp)
-        end = a.reach(side, place, grasp, factor=speed, tolerance=0.03, lift=rng.uniform(0.02, 0.08))
-        return end + rng.uniform(0.1, 0.6)
-    if kind == "point":
-        b = a.person.body
-        az = math.radians(rng.uniform(-20, 80)) * SIDE_SIGN[side]
-        el = math.radians(rng.uniform(-15, 35))
-        off = subject.shoulder_offset(side) + 0.97 * b.arm_length * np.array(
-            [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
-        )
-        target = subject.world(*off)
-        end = a.reach(side, target, t, factor=speed * 0.9, tolerance=0.06)
-        a.pitch_hand(side, -0.1, end - 0.3)
-        end += rng.uniform(0.2, 1.0)
-        return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
-    if kind == "wave":
-        b = a.person.body
-        up = subject.world(0.25, SIDE_SIGN[side] * (b.shoulder_half_width + 0.15), b.trunk_length + 0.12)
-        end = a.reach(side, up, t, factor=speed, tolerance=0.08)
-        length = rng.uniform(1.0, 3.0)
-        lateral = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
-        a.rotate_forearm(side, 1.4, end - 0.3)
-        a.overlay(
+    return ACTIVITY_SCRIPTS.get(kind, _do_pause)(subject, kind, side, other, t, speed)
+
+
+def _do_reach(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """A reach into the workspace (now and then aborted, hesitant or two-handed), maybe back to rest."""
+    a, rng = subject.actor, subject.rng
+    target = subject.workspace_target(side)
+    if rng.random() < 0.1:
+        return a.aborted_reach(side, target, t, fraction=rng.uniform(0.3, 0.6), factor=speed)
+    if rng.random() < 0.1:
+        end = a.hesitant_reach(
             side,
-            end,
-            end + length,
-            wave_overlay(rng, rng.uniform(0.06, 0.12), rng.uniform(1.5, 3.0), lateral),
-            fade=0.2,
+            target,
+            t,
+            fraction=rng.uniform(0.3, 0.7),
+            pause=rng.uniform(0.15, 0.6),
+            factor=speed,
+            tolerance=0.04,
         )
-        a.rotate_forearm(side, 0.0, end + length)
-        return a.reach(side, subject.rest(side), end + length, factor=speed, tolerance=0.08, look=False)
-    if kind == "talk":
-        b = a.person.body
-        end = t
-        for _ in range(int(rng.integers(2, 6))):
-            for hand in (side, other) if rng.random() < 0.4 else (side,):
-                target = subject.world(
-                    rng.uniform(0.25, 0.4),
-                    SIDE_SIGN[hand] * rng.uniform(0.05, 0.3),
-                    b.trunk_length * rng.uniform(0.3, 0.75),
-                )
-                end = max(end, a.reach(hand, target, t, factor=speed * 0.8, tolerance=0.1, look=False))
-            t = end + rng.uniform(0.05, 0.4)
-        return end + rng.uniform(0.2, 0.8)
-    if kind == "touch_head":
-        b = a.person.body
-        target = subject.world(0.1, SIDE_SIGN[side] * 0.08, b.trunk_length + 0.5 * b.neck)
-        end = a.reach(side, target, t, factor=speed, tolerance=0.04, look=False) + rng.uniform(0.2, 1.0)
-        return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
-    if kind == "stretch":
-        b = a.person.body
-        end = t
-        for hand in ("L", "R"):
+    else:
+        t = _trunk_lead(subject, side, target, t)
+        end = a.reach(side, target, t, factor=speed, tolerance=rng.uniform(0.02, 0.08))
+        a.set_lean(0.0, end + rng.uniform(0.0, 0.3), rng.uniform(0.5, 0.9))
+        if rng.random() < 0.3:  # both hands at once
+            end = max(
+                end,
+                a.reach(other, subject.workspace_target(other), t + rng.uniform(0.0, 0.3), factor=speed),
+            )
+    end += rng.uniform(0.0, 0.6)
+    if rng.random() < 0.5:
+        end = a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.06, look=False)
+    return end
+
+
+def _do_pick_place(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Pick an object up (table or workspace) and put it down elsewhere."""
+    a, rng = subject.actor, subject.rng
+    pick = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
+    place = subject.table_target(side) if rng.random() < 0.6 else subject.workspace_target(side)
+    t = _trunk_lead(subject, side, pick, t)
+    at = a.reach(side, pick, t, factor=speed, tolerance=0.03, lift=rng.uniform(0.0, 0.06))
+    a.set_lean(0.0, at + rng.uniform(0.2, 0.8), rng.uniform(0.5, 0.9))
+    a.pitch_hand(side, 0.6, at - 0.2)
+    grasp = at + rng.uniform(0.15, 0.6)
+    a.pitch_hand(side, 0.1, grasp)
+    end = a.reach(side, place, grasp, factor=speed, tolerance=0.03, lift=rng.uniform(0.02, 0.08))
+    return end + rng.uniform(0.1, 0.6)
+
+
+def _do_point(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Point with a stretched arm, then back to rest."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    az = math.radians(rng.uniform(-20, 80)) * SIDE_SIGN[side]
+    el = math.radians(rng.uniform(-15, 35))
+    off = subject.shoulder_offset(side) + 0.97 * b.arm_length * np.array(
+        [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+    )
+    target = subject.world(*off)
+    end = a.reach(side, target, t, factor=speed * 0.9, tolerance=0.06)
+    a.pitch_hand(side, -0.1, end - 0.3)
+    end += rng.uniform(0.2, 1.0)
+    return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
+
+
+def _do_wave(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Raise the hand and wave it for 1-3 s, then back to rest."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    up = subject.world(0.25, SIDE_SIGN[side] * (b.shoulder_half_width + 0.15), b.trunk_length + 0.12)
+    end = a.reach(side, up, t, factor=speed, tolerance=0.08)
+    length = rng.uniform(1.0, 3.0)
+    lateral = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+    a.rotate_forearm(side, 1.4, end - 0.3)
+    a.overlay(
+        side,
+        end,
+        end + length,
+        wave_overlay(rng, rng.uniform(0.06, 0.12), rng.uniform(1.5, 3.0), lateral),
+        fade=0.2,
+    )
+    a.rotate_forearm(side, 0.0, end + length)
+    return a.reach(side, subject.rest(side), end + length, factor=speed, tolerance=0.08, look=False)
+
+
+def _do_talk(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Gestures while talking: a few small movements of one or both hands in front of the body."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    end = t
+    for _ in range(int(rng.integers(2, 6))):
+        for hand in (side, other) if rng.random() < 0.4 else (side,):
             target = subject.world(
-                rng.uniform(0.0, 0.2), SIDE_SIGN[hand] * rng.uniform(0.15, 0.5), b.trunk_length + 0.45
+                rng.uniform(0.25, 0.4),
+                SIDE_SIGN[hand] * rng.uniform(0.05, 0.3),
+                b.trunk_length * rng.uniform(0.3, 0.75),
             )
-            end = max(end, a.reach(hand, target, t, factor=1.2 * speed, tolerance=0.1, look=False))
-        end += rng.uniform(0.3, 1.0)
-        return max(
-            a.reach(h, subject.rest(h), end, factor=speed, tolerance=0.08, look=False) for h in ("L", "R")
+            end = max(end, a.reach(hand, target, t, factor=speed * 0.8, tolerance=0.1, look=False))
+        t = end + rng.uniform(0.05, 0.4)
+    return end + rng.uniform(0.2, 0.8)
+
+
+def _do_touch_head(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Touch the head, then back to rest."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    target = subject.world(0.1, SIDE_SIGN[side] * 0.08, b.trunk_length + 0.5 * b.neck)
+    end = a.reach(side, target, t, factor=speed, tolerance=0.04, look=False) + rng.uniform(0.2, 1.0)
+    return a.reach(side, subject.rest(side), end, factor=speed, tolerance=0.08, look=False)
+
+
+def _do_stretch(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Both arms up and out, then back to rest."""
+    a, rng = subject.actor, subject.rng
+    b = a.person.body
+    end = t
+    for hand in ("L", "R"):
+        target = subject.world(
+            rng.uniform(0.0, 0.2), SIDE_SIGN[hand] * rng.uniform(0.15, 0.5), b.trunk_length + 0.45
         )
-    if kind in ("stir", "chop", "wipe"):
-        base = subject.table_target(side)
-        if kind == "stir":
-            base = base + np.array([0.0, 0.0, rng.uniform(0.12, 0.25)])
-        start = a.reach(side, base, t, factor=speed, tolerance=0.04)
-        length = rng.uniform(2.0, 8.0)
-        if kind == "stir":
-            fn = circle_overlay(
-                rng, rng.uniform(0.03, 0.08), rng.uniform(0.5, 1.4), direction=1 if rng.random() < 0.6 else -1
-            )
-        elif kind == "chop":
-            fn = chop_overlay(rng, rng.uniform(0.02, 0.06), rng.uniform(1.8, 4.5), (0.0, 0.0, 0.0))
-            a.reach(
-                other,
-                base + (subject.world(0.0, SIDE_SIGN[other] * 0.1, 0.0) - subject.world(0, 0, 0)),
-                t,
-                factor=speed,
-                tolerance=0.05,
-                look=False,
-            )
-        else:
-            direction = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
-            if rng.random() < 0.5:
-                direction = subject.world(1.0, 0.0, 0.0) - subject.world(0.0, 0.0, 0.0)
-            fn = wipe_overlay(
-                rng, rng.uniform(0.05, 0.15), rng.uniform(0.8, 1.8), direction[:2].tolist() + [0.0]
-            )
-        a.overlay(side, start, start + length, fn, fade=0.3)
-        return start + length + rng.uniform(0.1, 0.6)
-    if kind == "turn":
-        yaw = float(a.yaw.planned[0]) + rng.choice([-1, 1]) * math.radians(rng.uniform(20, 120))
-        return _turn_with_hands(subject, yaw, t) + rng.uniform(0.0, 0.5)
-    if kind == "step":
-        target = subject.world(rng.uniform(-0.25, 0.3), rng.uniform(-0.4, 0.4), 0.0)
-        return _step_with_hands(subject, target[:2], t) + rng.uniform(0.0, 0.4)
-    if kind == "walk":
-        return _walk(subject, t)
-    if kind == "bend_low":
-        return _bend_low(subject, t)
-    if kind == "overhead":
-        return _overhead(subject, t)
-    if kind == "climb":
-        return _climb(subject, t)
-    if kind == "exercise":
-        return _exercise(subject, t)
-    # pause
+        end = max(end, a.reach(hand, target, t, factor=1.2 * speed, tolerance=0.1, look=False))
+    end += rng.uniform(0.3, 1.0)
+    return max(a.reach(h, subject.rest(h), end, factor=speed, tolerance=0.08, look=False) for h in ("L", "R"))
+
+
+def _do_table_work(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Periodic work at the table: stirring circles, chopping (the other hand holds) or wiping."""
+    a, rng = subject.actor, subject.rng
+    base = subject.table_target(side)
+    if kind == "stir":
+        base = base + np.array([0.0, 0.0, rng.uniform(0.12, 0.25)])
+    start = a.reach(side, base, t, factor=speed, tolerance=0.04)
+    length = rng.uniform(2.0, 8.0)
+    if kind == "stir":
+        fn = circle_overlay(
+            rng, rng.uniform(0.03, 0.08), rng.uniform(0.5, 1.4), direction=1 if rng.random() < 0.6 else -1
+        )
+    elif kind == "chop":
+        fn = chop_overlay(rng, rng.uniform(0.02, 0.06), rng.uniform(1.8, 4.5), (0.0, 0.0, 0.0))
+        a.reach(
+            other,
+            base + (subject.world(0.0, SIDE_SIGN[other] * 0.1, 0.0) - subject.world(0, 0, 0)),
+            t,
+            factor=speed,
+            tolerance=0.05,
+            look=False,
+        )
+    else:
+        direction = subject.world(0.0, 1.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+        if rng.random() < 0.5:
+            direction = subject.world(1.0, 0.0, 0.0) - subject.world(0.0, 0.0, 0.0)
+        fn = wipe_overlay(rng, rng.uniform(0.05, 0.15), rng.uniform(0.8, 1.8), direction[:2].tolist() + [0.0])
+    a.overlay(side, start, start + length, fn, fade=0.3)
+    return start + length + rng.uniform(0.1, 0.6)
+
+
+def _do_turn(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Turn on the spot by 20-120 degrees, the hands carried along."""
+    a, rng = subject.actor, subject.rng
+    yaw = float(a.yaw.planned[0]) + rng.choice([-1, 1]) * math.radians(rng.uniform(20, 120))
+    return _turn_with_hands(subject, yaw, t) + rng.uniform(0.0, 0.5)
+
+
+def _do_step(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """A step to a nearby spot, the hands carried along."""
+    rng = subject.rng
+    target = subject.world(rng.uniform(-0.25, 0.3), rng.uniform(-0.4, 0.4), 0.0)
+    return _step_with_hands(subject, target[:2], t) + rng.uniform(0.0, 0.4)
+
+
+def _do_walk(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """A walk (see :func:`_walk`)."""
+    return _walk(subject, t)
+
+
+def _do_bend_low(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Bend down low (see :func:`_bend_low`)."""
+    return _bend_low(subject, t)
+
+
+def _do_overhead(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Reach overhead (see :func:`_overhead`)."""
+    return _overhead(subject, t)
+
+
+def _do_climb(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Climb a step (see :func:`_climb`)."""
+    return _climb(subject, t)
+
+
+def _do_exercise(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Arm exercises (see :func:`_exercise`)."""
+    return _exercise(subject, t)
+
+
+def _do_pause(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
+    """Stand still for 0.3-2 s, now and then letting both hands rest."""
+    a, rng = subject.actor, subject.rng
     end = t + rng.uniform(0.3, 2.0)
     if rng.random() < 0.3:
         for hand in ("L", "R"):
             a.reach(hand, subject.rest(hand), t, tolerance=0.08, look=False)
     return end
+
+
+#: An activity script: ``(subject, kind, side, other, t, speed) -> end time (s)``; ``side`` is the
+#: acting hand, ``other`` the free one, ``speed`` the movement-time factor of this activity.
+ActivityScript = Callable[[_Subject, str, str, str, float, float], float]
+#: Activity kind (:data:`ACTIVITIES`) -> its script.
+ACTIVITY_SCRIPTS: dict[str, ActivityScript] = {
+    "reach": _do_reach,
+    "pick_place": _do_pick_place,
+    "point": _do_point,
+    "wave": _do_wave,
+    "talk": _do_talk,
+    "touch_head": _do_touch_head,
+    "stretch": _do_stretch,
+    "stir": _do_table_work,
+    "chop": _do_table_work,
+    "wipe": _do_table_work,
+    "turn": _do_turn,
+    "step": _do_step,
+    "walk": _do_walk,
+    "bend_low": _do_bend_low,
+    "overhead": _do_overhead,
+    "climb": _do_climb,
+    "exercise": _do_exercise,
+}
 
 
 def _trunk_lead(subject: _Subject, side: str, target: np.ndarray, t: float) -> float:
