@@ -266,41 +266,95 @@ def solve_skeleton(body: Body, style: MotorStyle, cmd: PoseCommand, rate_hz: flo
         The :class:`Skeleton` (joint centres in metres, world frame).
     """
     f = cmd.num_frames
-    lead = int(round(POSTURE_LEAD_S * rate_hz))
-    arm = body.arm_length
     trunk = body.trunk_length
-    heading0 = rot_z(cmd.yaw)
     pelvis = cmd.pelvis
+    targets = _ahead_targets(body, cmd, int(round(POSTURE_LEAD_S * rate_hz)))
+    girdle_targets = _ahead_targets(body, cmd, int(round(GIRDLE_LEAD_S * rate_hz)))
+    twist = _twist_to_targets(body, cmd, girdle_targets)
+    lean, side, protraction, elevation = _posture(body, style, cmd, targets, girdle_targets, twist)
+    # Trunk and girdle are heavy and slow: their posture is smoothed over TRUNK_SMOOTH_S (twice, a
+    # triangular kernel), so a trunk movement lasts about as long as the reach it serves.
+    slow = max(1, int(round(TRUNK_SMOOTH_S * rate_hz)))
 
-    # The posture follows the hand targets a little ahead of time when they move away from the body
-    # (the trunk starts first), and the current targets when they come back (the trunk waits for them).
-    # The shoulder girdle and the trunk twist orient to the target earlier than the trunk leans.
-    def ahead_targets(lead_frames: int) -> dict[str, np.ndarray]:
-        out = {}
-        for s in SIDES:
-            now = cmd.arms[s].wrist
-            ahead = _lead(now, lead_frames)
-            shoulder0 = pelvis + apply(
-                heading0, np.array([0.0, SIDE_SIGN[s] * body.shoulder_half_width, body.trunk_length])
-            )
-            farther = np.linalg.norm(ahead - shoulder0, axis=-1) > np.linalg.norm(now - shoulder0, axis=-1)
-            out[s] = np.where(farther[:, None], ahead, now)
-        return out
+    def trunk_filter(x: np.ndarray) -> np.ndarray:
+        return _moving_average(_moving_average(x, slow), slow)
 
-    targets = ahead_targets(lead)
-    girdle_targets = ahead_targets(int(round(GIRDLE_LEAD_S * rate_hz)))
+    # The lean a target needs is held over the filter's support first, so smoothing never leaves a hand
+    # short of its target.
+    lean = trunk_filter(maximum_filter1d(lean, size=slow, mode="nearest"))
+    side = trunk_filter(side)
+    twist = trunk_filter(twist)
+    protraction = {s: trunk_filter(protraction[s]) for s in SIDES}
+    elevation = {s: trunk_filter(elevation[s]) for s in SIDES}
 
-    # Twist towards targets off to the side of their shoulder, weighted by how far the arm reaches out.
+    heading, trunk_rot = _trunk_frames(cmd.yaw, twist, lean, side)
+    zero = np.zeros(f)
+    back_shift = apply(heading, np.stack([-0.22 * trunk * np.sin(lean), zero, zero], axis=-1))
+    hip = pelvis + back_shift
+    neck = hip + apply(trunk_rot, np.array([0.0, 0.0, trunk]))
+    shoulders = _girdle(body, trunk_rot, neck, protraction, elevation)
+    pelvis_rot = (
+        rot_z(cmd.yaw + 0.3 * twist)
+        @ rot_y(0.4 * lean + cmd.pelvis_tilt[:, 1])
+        @ rot_x(cmd.pelvis_tilt[:, 0])
+    )
+    joints: dict[str, np.ndarray] = {"pelvis": hip, "neck": neck}
+    skel = Skeleton(joints=joints, pelvis_rot=pelvis_rot, trunk_rot=trunk_rot, head_rot=trunk_rot, lean=lean)
+    skel.protraction = protraction
+    _solve_arms(skel, body, style, cmd, shoulders, trunk_rot)
+    _solve_head(skel, body, cmd, heading, trunk_rot, lean, rate_hz)
+    return skel
+
+
+def _ahead_targets(body: Body, cmd: PoseCommand, lead_frames: int) -> dict[str, np.ndarray]:
+    """The wrist targets the posture follows, ``(F, 3)`` per side, metres.
+
+    The posture follows the hand targets a little ahead of time when they move away from the body
+    (the trunk starts first), and the current targets when they come back (the trunk waits for them).
+    The shoulder girdle and the trunk twist orient to the target earlier than the trunk leans.
+    """
+    heading0 = rot_z(cmd.yaw)
+    out = {}
+    for s in SIDES:
+        now = cmd.arms[s].wrist
+        ahead = _lead(now, lead_frames)
+        shoulder0 = cmd.pelvis + apply(
+            heading0, np.array([0.0, SIDE_SIGN[s] * body.shoulder_half_width, body.trunk_length])
+        )
+        farther = np.linalg.norm(ahead - shoulder0, axis=-1) > np.linalg.norm(now - shoulder0, axis=-1)
+        out[s] = np.where(farther[:, None], ahead, now)
+    return out
+
+
+def _twist_to_targets(body: Body, cmd: PoseCommand, girdle_targets: dict[str, np.ndarray]) -> np.ndarray:
+    """Trunk twist ``(F,)`` radians: towards targets off to the side of their shoulder, weighted by reach."""
+    heading0 = rot_z(cmd.yaw)
+    arm = body.arm_length
     twist = cmd.twist.copy()
     for s in SIDES:
-        rel = apply_inverse(heading0, girdle_targets[s] - pelvis)
+        rel = apply_inverse(heading0, girdle_targets[s] - cmd.pelvis)
         lateral = rel[:, 1] - SIDE_SIGN[s] * body.shoulder_half_width
         forward = np.maximum(rel[:, 0], 0.05)
         horizontal = np.hypot(lateral, forward)
         weight = _smoothstep((horizontal - 0.25 * arm) / (0.6 * arm))
         twist += 0.32 * weight * np.arctan2(lateral, forward)
-    twist = np.clip(twist, -0.7, 0.7)
+    return np.clip(twist, -0.7, 0.7)
 
+
+def _posture(
+    body: Body,
+    style: MotorStyle,
+    cmd: PoseCommand,
+    targets: dict[str, np.ndarray],
+    girdle_targets: dict[str, np.ndarray],
+    twist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Lean and side bend ``(F,)`` radians, girdle protraction and elevation per side (m), unsmoothed.
+
+    Five fixed-point rounds: the trunk leans and bends until the targets are within comfortable reach
+    of the shoulders, and the girdle follows the girdle targets.
+    """
+    f, arm, trunk = cmd.num_frames, body.arm_length, body.trunk_length
     lean = style.upright_lean + cmd.lean.copy()
     side = cmd.side_bend.copy()
     zero = np.zeros(f)
@@ -309,7 +363,7 @@ def solve_skeleton(body: Body, style: MotorStyle, cmd: PoseCommand, rate_hz: flo
     for _ in range(5):
         heading, trunk_rot = _trunk_frames(cmd.yaw, twist, lean, side)
         back_shift = apply(heading, np.stack([-0.22 * trunk * np.sin(lean), zero, zero], axis=-1))
-        neck = pelvis + back_shift + apply(trunk_rot, np.array([0.0, 0.0, trunk]))
+        neck = cmd.pelvis + back_shift + apply(trunk_rot, np.array([0.0, 0.0, trunk]))
         shoulders = _girdle(body, trunk_rot, neck, protraction, elevation)
         d_lean = np.zeros(f)
         d_side = np.zeros(f)
@@ -332,37 +386,20 @@ def solve_skeleton(body: Body, style: MotorStyle, cmd: PoseCommand, rate_hz: flo
         lean = np.clip(lean + d_lean, -0.15, MAX_LEAN)
         side = np.clip(side + d_side, -0.3, 0.3)
         protraction, elevation = new_prot, new_elev
-    smooth = max(1, int(round(0.08 * rate_hz)))
-    # Trunk and girdle are heavy and slow: their posture is smoothed over TRUNK_SMOOTH_S (twice, a
-    # triangular kernel), so a trunk movement lasts about as long as the reach it serves.
-    slow = max(1, int(round(TRUNK_SMOOTH_S * rate_hz)))
+    return lean, side, protraction, elevation
 
-    def trunk_filter(x: np.ndarray) -> np.ndarray:
-        return _moving_average(_moving_average(x, slow), slow)
 
-    # The lean a target needs is held over the filter's support first, so smoothing never leaves a hand
-    # short of its target.
-    lean = trunk_filter(maximum_filter1d(lean, size=slow, mode="nearest"))
-    side = trunk_filter(side)
-    twist = trunk_filter(twist)
-    protraction = {s: trunk_filter(protraction[s]) for s in SIDES}
-    elevation = {s: trunk_filter(elevation[s]) for s in SIDES}
-
-    heading, trunk_rot = _trunk_frames(cmd.yaw, twist, lean, side)
-    back_shift = apply(heading, np.stack([-0.22 * trunk * np.sin(lean), zero, zero], axis=-1))
-    hip = pelvis + back_shift
-    neck = hip + apply(trunk_rot, np.array([0.0, 0.0, trunk]))
-    shoulders = _girdle(body, trunk_rot, neck, protraction, elevation)
-    pelvis_rot = (
-        rot_z(cmd.yaw + 0.3 * twist)
-        @ rot_y(0.4 * lean + cmd.pelvis_tilt[:, 1])
-        @ rot_x(cmd.pelvis_tilt[:, 0])
-    )
-
-    joints: dict[str, np.ndarray] = {"pelvis": hip, "neck": neck}
-    skel = Skeleton(joints=joints, pelvis_rot=pelvis_rot, trunk_rot=trunk_rot, head_rot=trunk_rot, lean=lean)
-    skel.protraction = protraction
-    clamped = np.zeros((f, 2), dtype=bool)
+def _solve_arms(
+    skel: Skeleton,
+    body: Body,
+    style: MotorStyle,
+    cmd: PoseCommand,
+    shoulders: dict[str, np.ndarray],
+    trunk_rot: np.ndarray,
+) -> None:
+    """Arm IK of both sides into ``skel``: shoulder, elbow, wrist, and the hand's axes."""
+    clamped = np.zeros((cmd.num_frames, 2), dtype=bool)
+    joints = skel.joints
     for k, s in enumerate(SIDES):
         shoulder = shoulders[s]
         wrist, elbow, axis, was_clamped = _arm_ik(
@@ -388,7 +425,19 @@ def solve_skeleton(body: Body, style: MotorStyle, cmd: PoseCommand, rate_hz: flo
         skel.hand_dir[s] = np.cos(flex)[:, None] * forearm + np.sin(flex)[:, None] * palm
     skel.reach_clamped = clamped
 
-    # Head: turn (with the neck) towards the gaze target, led a little ahead of time.
+
+def _solve_head(
+    skel: Skeleton,
+    body: Body,
+    cmd: PoseCommand,
+    heading: np.ndarray,
+    trunk_rot: np.ndarray,
+    lean: np.ndarray,
+    rate_hz: float,
+) -> None:
+    """Head: turn (with the neck) towards the gaze target, led a little ahead of time."""
+    smooth = max(1, int(round(0.08 * rate_hz)))
+    neck = skel.joints["neck"]
     gaze = _lead(cmd.gaze, int(round(GAZE_LEAD_S * rate_hz)))
     head_base = neck + apply(trunk_rot, np.array([0.015, 0.0, body.neck]))
     g = apply_inverse(heading, gaze - head_base)
@@ -399,9 +448,8 @@ def solve_skeleton(body: Body, style: MotorStyle, cmd: PoseCommand, rate_hz: flo
     head_pitch = _moving_average(head_pitch, smooth)
     head_rot = trunk_rot @ rot_z(head_yaw) @ rot_y(head_pitch)
     half = trunk_rot @ rot_z(0.5 * head_yaw) @ rot_y(0.5 * head_pitch)
-    joints["head"] = neck + apply(half, np.array([0.02, 0.0, body.neck]))
+    skel.joints["head"] = neck + apply(half, np.array([0.02, 0.0, body.neck]))
     skel.head_rot = head_rot
-    return skel
 
 
 def _arm_ik(
