@@ -18,11 +18,11 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import torch
 
-from manicast.planner.costs.base import CostTerm, RolloutBatch, TaskCost
+from manicast.planner.costs.base import CostTerm, RolloutBatch
 
 logger = logging.getLogger(__name__)
 
@@ -97,9 +97,8 @@ class ArmRollout:
             ``sphere_radii (S,)``).
         limits: joint limits on the planner's device.
         durations: ``(H,)`` step durations, seconds.
-        costs: the cost terms (disabled ones are skipped).
-        task_costs: task terms, summed and weighted by ``task_weight``.
-        task_weight: alpha_t of eq. (7).
+        costs: the cost terms in summation order (disabled ones are skipped); the task terms
+            come as one of them (:class:`~manicast.planner.costs.task.TaskTerms`).
     """
 
     def __init__(
@@ -108,16 +107,12 @@ class ArmRollout:
         limits: Limits,
         durations: torch.Tensor,
         costs: Sequence[CostTerm],
-        task_costs: Sequence[TaskCost] = (),
-        task_weight: float = 1.0,
     ):
         self.kinematics = kinematics
         self.limits = limits
         self.durations = durations
         self.times = torch.cumsum(durations, dim=0)
         self.costs = [c for c in costs if c.enabled]
-        self.task_costs = list(task_costs) if task_weight != 0.0 else []
-        self.task_weight = float(task_weight)
         self.sphere_radii = kinematics.sphere_radii
         # Scene of the current control step, set by the MPC before each optimisation.
         self.human: Any = None
@@ -153,7 +148,9 @@ class ArmRollout:
     def _requests(self) -> tuple[bool, tuple[Any, ...]]:
         """What the active terms need from the kinematics: manipulability, more sphere models."""
         manipulability = any("manipulability" in t.requires for t in self.costs)
-        models = {t.sphere_model.name: t.sphere_model for t in self.costs if "other_spheres" in t.requires}
+        # A term requiring "other_spheres" has a ``sphere_model`` (see CostTerm.requires).
+        spheres = [cast(Any, t).sphere_model for t in self.costs if "other_spheres" in t.requires]
+        models = {m.name: m for m in spheres}
         return manipulability, tuple(models.values())
 
     def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:
@@ -177,6 +174,7 @@ class ArmRollout:
             other_spheres=fk.other_spheres,
             human=self.human,
             goal=self.goal,
+            forecast=self.forecast,
         )
 
     def evaluate(self, batch: RolloutBatch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -185,9 +183,6 @@ class ArmRollout:
         for term in self.costs:
             if term.active(batch):
                 terms[term.name] = term(batch)
-        if self.task_costs:
-            task = sum(c(batch, self.forecast) for c in self.task_costs)
-            terms["task"] = self.task_weight * task
         if not terms:
             return torch.zeros(batch.q.shape[:2], dtype=batch.q.dtype, device=batch.q.device), terms
         total = torch.stack(list(terms.values())).sum(dim=0) if len(terms) > 1 else next(iter(terms.values()))
