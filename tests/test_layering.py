@@ -3,7 +3,7 @@
 Every ``import``/``from ... import`` of every module under ``src/manicast`` is read with :mod:`ast`
 (lazy imports inside functions and ``TYPE_CHECKING`` blocks count too). The layers, lowest first::
 
-    base (conventions, skeleton, world, rundirs, device, the package root)
+    base (conventions, skeleton, world, rundirs, device, config_overrides, the package root)
     data -> forecast | robot -> planner -> tasks -> sim | runtime -> report -> reproduce -> cli
 
 A module may import its own part and any lower layer; ``forecast`` and ``robot`` share a layer and
@@ -41,7 +41,9 @@ RANK: dict[str, int] = {
     "cli": 8,
 }
 #: Modules directly under ``manicast`` that form the base layer.
-BASE_MODULES: frozenset[str] = frozenset({"conventions", "skeleton", "world", "rundirs", "device"})
+BASE_MODULES: frozenset[str] = frozenset(
+    {"conventions", "skeleton", "world", "rundirs", "device", "config_overrides"}
+)
 #: Pairs (importer part, imported part) refused although the ranks would allow them.
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset({("planner", "forecast")})
 #: Parts of one layer that may import each other: the offline playback and the live runtime share the
@@ -60,18 +62,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ("manicast.data.synth.forecastability", "manicast.forecast.baselines"): (
         "issue 10: the generator's forecastability check scores CUR/CVM; it belongs with the generator's "
         "users (a report of the generated data), not in data"
-    ),
-    ("manicast.forecast.transition_costs", "manicast.data.synth.scene"): (
-        "issue 10 item 1: the world frame moves to manicast/world.py (tasks branch)"
-    ),
-    ("manicast.tasks.base", "manicast.data.synth"): "issue 10 item 1: world frame -> manicast/world.py",
-    ("manicast.tasks.handover", "manicast.data.synth"): "issue 10 item 1: world frame -> manicast/world.py",
-    ("manicast.tasks.stirring", "manicast.data.synth"): "issue 10 item 1: world frame -> manicast/world.py",
-    ("manicast.tasks.table_setting", "manicast.data.synth"): (
-        "issue 10 item 1: world frame -> manicast/world.py"
-    ),
-    ("manicast.tasks.setup", "manicast.sim.playback"): (
-        "issue 10: tasks import fill_gaps from sim; it belongs below tasks (tasks branch)"
     ),
 }
 

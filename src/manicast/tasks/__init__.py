@@ -16,17 +16,23 @@ Adding a task: ``docs/adding_a_task.md``.
 
 from manicast.tasks.base import CollaborativeTask, TaskStatus
 from manicast.tasks.handover import HandoverTask
-from manicast.tasks.setup import Roles, Scenes, make_task
+from manicast.tasks.recording import Roles
+from manicast.tasks.registry import TASK_SPECS, make_task, register_task, task_spec
+from manicast.tasks.spec import TaskInputs, TaskSpec
 from manicast.tasks.stirring import StirringTask
 from manicast.tasks.table_setting import TableSettingTask
 
 __all__ = [
+    "TASK_SPECS",
     "CollaborativeTask",
     "HandoverTask",
     "Roles",
-    "Scenes",
     "StirringTask",
     "TableSettingTask",
+    "TaskInputs",
+    "TaskSpec",
     "TaskStatus",
     "make_task",
+    "register_task",
+    "task_spec",
 ]
