@@ -7,7 +7,7 @@ import torch
 
 from manicast.cli import check_device
 from manicast.device import DeviceError, DeviceSpec, parse_device, resolve_device
-from manicast.forecast.train import TrainConfig
+from manicast.forecast.training import TrainConfig
 from manicast.planner.config import MPPIConfig
 from manicast.planner.mppi import MPPI
 

@@ -154,7 +154,7 @@ def test_every_part_has_a_layer():
         ("manicast.planner.mpc", "manicast.robot.kinematics", None),
         ("manicast.robot.kinematics", "manicast.planner.mpc", "imports go only downward"),
         ("manicast.planner.mpc", "manicast.forecast.registry", "planner never imports forecast"),
-        ("manicast.forecast.train", "manicast.robot.kinematics", "imports go only downward"),
+        ("manicast.forecast.training.loop", "manicast.robot.kinematics", "imports go only downward"),
         ("manicast.sim.rollout", "manicast.data.synth.generate", "imports the generator"),
         ("manicast.reproduce", "manicast.data.synth.generate", None),
         ("manicast.data.synth.tasks", "manicast.data.episode", None),

@@ -14,7 +14,7 @@ from _forecast_data import reaching_episode
 from manicast.cli import main
 from manicast.data.comad import write_comad_directory
 from manicast.data.errors import DataError
-from manicast.forecast.train import default_run_dir
+from manicast.forecast.training.runlog import run_dir
 from manicast.rundirs import check_run_dir, new_run_dir
 
 REFUSAL = "the directory already holds files; a run never overwrites another"
@@ -78,7 +78,7 @@ def test_second_run_into_the_same_directory_is_refused_and_the_first_kept(data, 
 
 def test_default_run_directories_are_new_and_distinct(tmp_path):
     made = [new_run_dir(None, "calibrate", runs_root=tmp_path) for _ in range(3)]
-    made += [default_run_dir("base", runs_root=tmp_path) for _ in range(3)]
+    made += [run_dir(None, "base", runs_root=tmp_path) for _ in range(3)]
     assert len(set(made)) == 6 and all(p.is_dir() and not any(p.iterdir()) for p in made)
     assert {p.parent.name for p in made} == {"calibrate", "train-base"}
 

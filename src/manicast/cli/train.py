@@ -22,14 +22,7 @@ import os
 from manicast.cli import check_device
 from manicast.conventions import canonical_task
 from manicast.data.windows import HEADINGS
-from manicast.forecast.train import (
-    QUICK,
-    RECIPE_NAMES,
-    RECIPES,
-    TRANSITION_SOURCES,
-    recipe_config,
-    train,
-)
+from manicast.forecast.training import QUICK, RECIPE_NAMES, RECIPES, TRANSITION_SOURCES, recipe_config, train
 from manicast.rundirs import check_run_dir
 
 _HELP = {
