@@ -53,7 +53,8 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
 
 def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_path):
     # manicast stream (in process) -> manicast run --source natnet: --robot sim. Tolerances (wall
-    # clock, shared 2-core machine): the first rest step within 0.25 s of the offline run's, and
+    # clock, shared 2-core machine, where the MPC thread stalls for up to ~0.3 s): the first rest
+    # step within 0.5 s of the offline run's, and
     # the rest/stir modes agreeing on >= 85 % of the time-aligned steps.
     episode, path = stirring
     duration = 8.0
@@ -71,7 +72,7 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
     assert rec.meta["partner"] == roles.partner
     rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest")
     assert rest_off.any() and rest_live.any()
-    assert abs(rec.times[np.argmax(rest_live)] - offline.times[np.argmax(rest_off)]) <= 0.25
+    assert abs(rec.times[np.argmax(rest_live)] - offline.times[np.argmax(rest_off)]) <= 0.5
     aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
     assert np.mean(rest_off[aligned] == rest_live) >= 0.85
     # The planning metrics read the live recording as they read an offline one.
@@ -87,8 +88,9 @@ def test_run_with_the_live_view(stirring, capsys):
     assert "live view at http://127.0.0.1:" in out and "MPC steps" in out
 
 
-def test_bench_runtime_json(capsys):
-    assert main(["bench", "runtime", "--duration", "1.5", "--json", *SMALL]) == 0
+def test_bench_runtime_json(stirring, capsys):
+    _, path = stirring
+    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json", *SMALL]) == 0
     out = json.loads(capsys.readouterr().out)
     assert 0.0 <= out["mpc_deadline_miss_percent"] <= 100.0
     assert 0.0 <= out["forecast_deadline_miss_percent"] <= 100.0

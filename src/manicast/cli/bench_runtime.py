@@ -1,6 +1,7 @@
 """``manicast bench runtime``: a NatNet replay through the whole live loop on this machine.
 
-Starts ``manicast stream``'s server in this process (loopback), connects the NatNet source, and
+Starts ``manicast stream``'s server in this process (loopback) on ``--source`` (a stirring
+recording, e.g. one of ``manicast data generate``), connects the NatNet source, and
 runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for ``--duration``
 seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
@@ -12,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -24,22 +24,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p = groups["bench"].add_parser(
         "runtime", help="the live loop's deadlines and latency", description=__doc__
     )
-    p.add_argument("--source", type=Path, default=None, help="recording to stream (default: a generated one)")
+    p.add_argument("--source", type=Path, required=True, help="a stirring recording to stream (any format)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds of live loop")
     p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
     add_planner_arguments(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=run)
-
-
-def _source_file(path: Path | None, scratch: Path) -> Path:
-    if path is not None:
-        return path
-    from manicast.data.comad import write_comad_episode
-    from manicast.data.synth.generate import generate_episode, participants
-
-    episode = generate_episode("reactive_stirring", 0, participants(0), 0, quick=True).episode
-    return write_comad_episode(episode, scratch / "stirring.json")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,25 +43,24 @@ def run(args: argparse.Namespace) -> int:
     closed = planner_config(args)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    with tempfile.TemporaryDirectory() as scratch:
-        source = _source_file(args.source, Path(scratch))
-        episode = load_episode(source)
-        with NatNetServer(episode, StreamConfig(command_port=0)) as server:
-            spec = RunSpec(
-                source=f"natnet:127.0.0.1:{server.port}",
-                task="stirring",
-                forecaster=args.forecaster,
-                episode=str(source),
-                closed_loop=closed,
-                live=LiveConfig(duration_s=args.duration),
-            )
-            live, _ = open_run(spec)
-            cpu0, wall0 = os.times(), time.perf_counter()
-            try:
-                live.run()
-            finally:
-                close_run(live)
-            cpu1, wall = os.times(), time.perf_counter() - wall0
+    source = args.source
+    episode = load_episode(source)
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        spec = RunSpec(
+            source=f"natnet:127.0.0.1:{server.port}",
+            task="stirring",
+            forecaster=args.forecaster,
+            episode=str(source),
+            closed_loop=closed,
+            live=LiveConfig(duration_s=args.duration),
+        )
+        live, _ = open_run(spec)
+        cpu0, wall0 = os.times(), time.perf_counter()
+        try:
+            live.run()
+        finally:
+            close_run(live)
+        cpu1, wall = os.times(), time.perf_counter() - wall0
     summary = live.stats.summary()
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()

@@ -46,11 +46,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from manicast.device import resolve_device
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
 from manicast.planner.costs import CostContext, CostsConfig, CostTerm, TaskCost, default_costs
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
-from manicast.planner.mppi import MPPI, MPPIStep, resolve_device
+from manicast.planner.mppi import MPPI, MPPIStep
 from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
 from manicast.robot.config import NUM_JOINTS, FrankaConfig
 from manicast.robot.human_model import HumanBodyConfig, HumanCapsules

@@ -210,7 +210,7 @@ class FrankaArm:
         """The newest measured state (``q`` rad, ``qd`` rad/s, ``(7,)`` each; robot time in s)."""
         self._check()
         with self._shared.get_lock():
-            values = np.frombuffer(self._shared.get_obj(), dtype=np.float64).copy()
+            values = np.array(self._shared[:], dtype=np.float64)
         n = NUM_JOINTS
         return ArmState(time_s=float(values[0]), q=values[1 : 1 + n], qd=values[1 + n : 1 + 2 * n])
 

@@ -114,8 +114,8 @@ class Snapshot:
 class SafetyHook(Protocol):
     """The watchdog between the loop and the arm (``manicast.runtime.safety`` implements it)."""
 
-    def observe(self, observation: HumanObservation, arrival_s: float) -> None:
-        """Every observation, with its arrival time (``time.perf_counter()`` seconds)."""
+    def observe(self, observation: HumanObservation, now_s: float | None = None) -> bool:
+        """Every observation, with its arrival time (``time.perf_counter()`` seconds); True when usable."""
         ...
 
     def forecast_failed(self, error: BaseException) -> None:
@@ -324,9 +324,9 @@ class LiveRun:
         measured = self.arm.state()
         step = self.loop.step(time_s, self._plan_state(measured), forecast)
         now = time.perf_counter()
-        if self.safety is None:
-            q_target, acceleration = step.command.position, step.command.acceleration
-        else:
+        acceleration: np.ndarray | None = step.command.acceleration
+        q_target = step.command.position
+        if self.safety is not None:
             q_target, acceleration = self.safety.filter(step, now)
         q_target = np.clip(q_target, self._q_min, self._q_max)  # never an out-of-limit target
         self.arm.command(q_target, acceleration)
@@ -343,10 +343,9 @@ class LiveRun:
             obs = None if self._latest is None else self._latest[0]
         assert obs is not None  # a forecast implies an observation
         mode = self.loop.task.mode_index(step.status.mode)
+        extra: tuple[ArmState | None, np.ndarray | None] = (None, None)
         if self.config.plan_from_command:  # record what the arm did, not what was planned from
             extra = (measured, self.loop.end_effector(measured.q))
-        else:
-            extra = (None, None)
         self.recorder.add(step, mode, forecast.frame, obs.joints[:7], obs.joints[7], forecast.extra, *extra)
         if self.view is not None:
             state = "off" if self.safety is None else self.safety.state
@@ -522,7 +521,8 @@ class LiveRun:
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
     """The offline evaluation's control loop for ``task`` (planner from ``config``) and its robot."""
-    robot = robot_config(task.scene.robot_base, config.mpc.robot)
+    base = task.scene.robot_base  # type: ignore[attr-defined]  # every task has a scene
+    robot = robot_config(base, config.mpc.robot)
     return ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot), robot
 
 

@@ -50,6 +50,7 @@ from typing import Any
 
 from manicast.conventions import TASK_NAMES, canonical_task
 from manicast.data.windows import HEADINGS, WindowConfig
+from manicast.device import parse_device
 from manicast.forecast.checkpoint import architecture_for_config, architecture_names, get_architecture
 from manicast.forecast.transition_costs import TransitionCostConfig
 
@@ -107,7 +108,8 @@ class TrainConfig:
             iteration is one optimizer step, or a ``P`` step plus a ``P_T`` step under ``"alternate"``.
         val_stride: model frames between validation windows; None: ``stride``.
         eval_batch_size: windows per forward pass in validation.
-        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        device: ``"auto"`` (CUDA when present), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``
+            (:mod:`manicast.device`).
         quick: the run uses the quick profile (recorded for the record).
         architecture: the network trained from scratch, by its registered name
             (:func:`~manicast.forecast.checkpoint.architecture_names`): ``"stsgcn"`` (the paper's
@@ -161,8 +163,7 @@ class TrainConfig:
         _check_optimiser(self)
         _check_sampling(self)
         _check_data(self)
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ValueError(f"TrainConfig.device must be 'auto', 'cpu' or 'cuda' (got {self.device!r})")
+        object.__setattr__(self, "device", str(parse_device(self.device, "TrainConfig.device")))
         object.__setattr__(self, "model", _resolve_model(self.architecture, self.model))
         # Checked here so that a bad combination fails before any data is read.
         self.cost_config()

@@ -18,6 +18,8 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from manicast.device import parse_device
+
 
 @dataclass(frozen=True)
 class DistContext:
@@ -45,17 +47,17 @@ def setup_distributed(device_pref: str) -> DistContext:
     """The context from the environment (``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``), joining DDP if set.
 
     Args:
-        device_pref: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        device_pref: ``"auto"`` (CUDA when present), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``
+            (:mod:`manicast.device`).
 
     Raises:
-        ValueError: ``"cuda"`` was asked for and no CUDA device is available.
+        DeviceError: a CUDA device was asked for and this machine does not have it.
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    use_cuda = device_pref == "cuda" or (device_pref == "auto" and torch.cuda.is_available())
-    if device_pref == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device: expected an available CUDA device, found none (use --device cpu or auto)")
+    spec = parse_device(device_pref).check_available()
+    use_cuda = spec.uses_cuda
     if world <= 1:
-        return DistContext(device=torch.device("cuda" if use_cuda else "cpu"))
+        return DistContext(device=spec.resolve())
     rank = int(os.environ["RANK"])
     local_rank = int(os.environ.get("LOCAL_RANK", rank))
     owns = not dist.is_initialized()
