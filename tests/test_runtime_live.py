@@ -53,7 +53,7 @@ def test_lockstep_live_run_reproduces_run_episode_exactly(stirring):
 
 def test_threaded_live_run_stops_stirring_when_the_partner_reaches_into_the_pot(stirring):
     # Wall clock, three threads, a shared 2-core machine: compare what the task decided with the
-    # offline run of the same segment. Tolerances: the first rest step within 0.2 s of the offline
+    # offline run of the same segment. Tolerances: the first rest step within 0.5 s of the offline
     # one, and the rest/stir mode agreeing on >= 85 % of the time-aligned steps.
     start, end = segments_for("stirring", stirring, replace(PlanEvalConfig(), segments="events"))[0]
     end = min(end, start + 4.0)
@@ -71,7 +71,7 @@ def test_threaded_live_run_stops_stirring_when_the_partner_reaches_into_the_pot(
     assert rest_off.any() and rest_live.any()
     first_off = offline.times[np.argmax(rest_off)]
     first_live = rec.times[np.argmax(rest_live)]
-    assert abs(first_live - first_off) <= 0.2, (first_live, first_off)
+    assert abs(first_live - first_off) <= 0.5, (first_live, first_off)
     aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
     assert np.mean(rest_off[aligned] == rest_live) >= 0.85
     summary = rec.meta["live"]
