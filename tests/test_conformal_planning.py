@@ -13,7 +13,7 @@ from manicast.planner.bench import calibrated_person, human_term_ratio, reach_go
 from manicast.planner.config import MPPIConfig
 from manicast.planner.human import HumanForecast, capsule_inflation, capsules_over_horizon, inflate_capsules
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
-from manicast.robot.occupancy import HumanCapsules, sphere_capsule_distance
+from manicast.robot.occupancy import HumanBodyConfig, HumanCapsules, sphere_capsule_distance
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
 from manicast.tasks.setup import make_task
 
@@ -120,7 +120,9 @@ def test_closed_loop_with_split_and_adaptive_radii(table_episode, tmp_path):
     from manicast.data.windows import WindowConfig, make_window_set
 
     windows = make_window_set([table_episode], WindowConfig(stride=2))
-    calibrate(ConstantVelocity(), windows, (0.1,)).save(tmp_path / "cvm")
+    calibrate(ConstantVelocity(), windows, (0.1,), hand_length=HumanBodyConfig().hand_length).save(
+        tmp_path / "cvm"
+    )
     runs = {}
     for label, extra in (
         ("plain", {}),

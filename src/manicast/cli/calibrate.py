@@ -9,7 +9,10 @@ Usage::
 ``--data`` is a CoMaD-format directory (its ``--split``, default ``val``, is the calibration set:
 episodes disjoint from the ``test`` split that ``eval forecast`` and ``eval plan`` use) or a motion
 corpus without splits (all windows). ``--forecaster`` is ``cur``, ``cvm`` or a checkpoint path.
-Writes ``calibration.json`` (what it was calibrated on, counts, radii summary), ``radii.npz`` (the
+The two hand tips (wrist + ``--hand-length`` along the forearm, the far ends of the planner's hand
+capsules; default the robot's ``HumanBodyConfig.hand_length``) are calibrated after the seven joints
+unless ``--no-hand-tips``. Writes ``calibration.json`` (what it was calibrated on, counts, radii
+summary), ``radii.npz`` (the
 arrays, metres) and ``config.json`` into ``--out`` (default ``runs/calibrate/<timestamp>``); see
 :mod:`manicast.forecast.conformal` for the method. ``--check DIR ...`` also measures, on each other
 data set (e.g. real motion), split conformal's coverage and the adaptive version's long-run coverage
@@ -59,20 +62,22 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default="0.005,0.05",
         help="ACI step sizes of --check (default 0.005,0.05: G&C's and faster)",
     )
+    p.add_argument(
+        "--hand-length",
+        type=float,
+        default=None,
+        help="hand length of the calibrated hand tips, metres (default: the planner's, 0.12)",
+    )
+    p.add_argument("--no-hand-tips", action="store_true", help="calibrate the seven joints only")
     p.add_argument("--json", action="store_true", help="print the calibration summary as one JSON object")
     p.set_defaults(handler=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Calibrate and write the files; returns the exit code."""
+def _forecaster(spec: str) -> object:
+    """The forecaster to calibrate: ``cur``, ``cvm`` or a checkpoint path (``--forecaster``)."""
     from manicast.data.windows import WindowConfig
-    from manicast.forecast.conformal import CALIBRATION_JSON, calibrate, level_key
-    from manicast.forecast.evaluate import load_windows
     from manicast.forecast.registry import load_forecaster, make_forecaster
 
-    if args.stride < 1:
-        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
-    spec = str(args.forecaster).strip()
     if spec.lower() in ("fut", "worst"):
         raise ValueError(
             f"--forecaster: {spec!r} cannot be calibrated (FUT is the recorded future, WORST an occupancy)"
@@ -83,9 +88,78 @@ def run(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{path}: --forecaster: no such checkpoint file")
         from manicast.forecast.checkpoint import expected_for_windows
 
-        forecaster = load_forecaster(path, expected=expected_for_windows(WindowConfig()))
-    else:
-        forecaster = make_forecaster(spec)
+        return load_forecaster(path, expected=expected_for_windows(WindowConfig()))
+    return make_forecaster(spec)
+
+
+def _hand_length(args: argparse.Namespace) -> float | None:
+    """Hand length of the calibrated hand tips in metres, or None (``--no-hand-tips``)."""
+    from manicast.robot.occupancy import HumanBodyConfig
+
+    if args.no_hand_tips:
+        return None
+    hand = HumanBodyConfig().hand_length if args.hand_length is None else float(args.hand_length)
+    if not hand >= 0:
+        raise ValueError(f"--hand-length must be >= 0 metres (got {args.hand_length!r})")
+    return hand
+
+
+def _checks(args: argparse.Namespace, forecaster: object, cal: object, out: Path) -> dict[str, object]:
+    """``--check``: coverage of the calibration on other data sets, written to ``check.json``."""
+    from manicast.forecast.conformal import check_calibration
+    from manicast.forecast.evaluate import load_windows
+
+    if not args.check:
+        return {}
+    gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
+    if not gammas or min(gammas) <= 0:
+        raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
+    checks = {
+        str(d): check_calibration(forecaster, load_windows(d, split="all"), cal, gammas) for d in args.check
+    }
+    (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
+    return checks
+
+
+def _print_summary(args: argparse.Namespace, cal: object, checks: dict, paths: dict) -> None:
+    """The human-readable summary of a calibration and its checks."""
+    from manicast.forecast.conformal import level_key
+
+    g = cal.groups["all"]
+    print(
+        f"calibrated {cal.forecaster} on {g.windows} windows from {g.episodes} episodes "
+        f"({args.data}, split {args.split}; {g.independent_windows} non-overlapping)"
+    )
+    for i, a in enumerate(cal.alphas):
+        tips = (
+            f", hand tips {g.marginal[i, -1, 7:].mean() * 100:.1f} cm" if cal.hand_length is not None else ""
+        )
+        print(
+            f"  alpha {level_key(a):>5}: radius at 1 s (mean over joints) "
+            f"{g.marginal[i, -1, :7].mean() * 100:6.1f} cm marginal, "
+            f"{g.whole_horizon()[i, -1, :7].mean() * 100:6.1f} cm whole-horizon{tips}"
+        )
+    for data, check in checks.items():
+        print(f"check on {data} ({check['windows']} windows, {check['tracks']} tracks): coverage %")
+        for level, e in check["levels"].items():
+            ada = ", ".join(f"ACI gamma {g} {100 * a['mean']:.1f}" for g, a in e["adaptive"].items())
+            print(
+                f"  alpha {level:>5}: nominal {100 * e['nominal']:.1f}, "
+                f"split {100 * e['split']['mean']:.1f}, {ada}"
+            )
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate and write the files; returns the exit code."""
+    from manicast.forecast.conformal import CALIBRATION_JSON, calibrate, level_key
+    from manicast.forecast.evaluate import load_windows
+
+    if args.stride < 1:
+        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
+    hand = _hand_length(args)
+    spec = str(args.forecaster).strip()
+    forecaster = _forecaster(spec)
     out = args.out or Path("runs") / "calibrate" / dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     if (out / CALIBRATION_JSON).exists():
         raise ValueError(f"{out}: --out: already holds a calibration (no run overwrites another)")
@@ -98,47 +172,20 @@ def run(args: argparse.Namespace) -> int:
         "forecaster_spec": spec,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
     }
-    cal = calibrate(forecaster, windows, args.alpha, info)
+    cal = calibrate(forecaster, windows, args.alpha, info, hand_length=hand)
     paths = cal.save(out)
     config = {
         "command": "calibrate",
         **info,
         "alpha": [level_key(a) for a in args.alpha],
         "stride": args.stride,
+        "hand_length_m": hand,
     }
     (out / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
-    summary = json.loads(paths["json"].read_text(encoding="utf-8"))
-    checks = {}
-    if args.check:
-        from manicast.forecast.conformal import check_calibration
-
-        gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
-        if not gammas or min(gammas) <= 0:
-            raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
-        for data in args.check:
-            checks[str(data)] = check_calibration(forecaster, load_windows(data, split="all"), cal, gammas)
-        (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
+    checks = _checks(args, forecaster, cal, out)
     if args.json:
+        summary = json.loads(paths["json"].read_text(encoding="utf-8"))
         print(json.dumps({**{k: v for k, v in summary.items() if k != "episodes"}, "check": checks}))
         return 0
-    g = cal.groups["all"]
-    print(
-        f"calibrated {cal.forecaster} on {g.windows} windows from {g.episodes} episodes "
-        f"({args.data}, split {args.split}; {g.independent_windows} non-overlapping)"
-    )
-    for i, a in enumerate(cal.alphas):
-        print(
-            f"  alpha {level_key(a):>5}: radius at 1 s (mean over joints) "
-            f"{g.marginal[i, -1].mean() * 100:6.1f} cm marginal, "
-            f"{g.whole_horizon()[i, -1].mean() * 100:6.1f} cm whole-horizon"
-        )
-    for data, check in checks.items():
-        print(f"check on {data} ({check['windows']} windows, {check['tracks']} tracks): coverage %")
-        for level, e in check["levels"].items():
-            ada = ", ".join(f"ACI gamma {g} {100 * a['mean']:.1f}" for g, a in e["adaptive"].items())
-            print(
-                f"  alpha {level:>5}: nominal {100 * e['nominal']:.1f}, "
-                f"split {100 * e['split']['mean']:.1f}, {ada}"
-            )
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    _print_summary(args, cal, checks, paths)
     return 0

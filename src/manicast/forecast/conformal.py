@@ -7,7 +7,10 @@ with probability at least ``1 - alpha`` (split conformal prediction; Vovk, Gamme
 for regression", JASA 2018).
 
 Scores (nonconformity), per window ``i``, horizon step ``t`` and joint ``j``: the L2 error
-``e[i, t, j]`` in metres (:func:`nonconformity`).
+``e[i, t, j]`` in metres (:func:`nonconformity`). With a ``hand_length`` the two hand tips are
+scored like joints after the seven forecast joints (:data:`HAND_TIPS`, points ``j = 7, 8``): the
+derived point ``wrist + hand_length * (wrist - elbow) / |wrist - elbow|`` of the forecast against
+the same point of the truth, the far end of the planner's hand capsule.
 
 * **Marginal** radii ``r[t, j]`` (per step and joint): the finite-sample conformal quantile of
   ``e[:, t, j]``, the ``k``-th smallest of the ``n`` calibration scores with
@@ -57,6 +60,7 @@ import numpy as np
 
 from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.windows import WindowSet
+from manicast.skeleton import ELBOW_INDICES, FORECAST_JOINTS, WRIST_INDICES
 
 logger = logging.getLogger(__name__)
 
@@ -64,6 +68,8 @@ logger = logging.getLogger(__name__)
 GROUPS: tuple[str, ...] = ("all", "transition")
 #: Radius variants: per step and joint, or simultaneous over the whole horizon.
 VARIANTS: tuple[str, ...] = ("marginal", "whole_horizon")
+#: The derived points scored after the forecast joints when a calibration has a hand length.
+HAND_TIPS: tuple[str, ...] = ("LHandTip", "RHandTip")
 #: File names of a saved calibration.
 CALIBRATION_JSON = "calibration.json"
 RADII_NPZ = "radii.npz"
@@ -97,15 +103,42 @@ def parse_alphas(text: str | Sequence[float]) -> tuple[float, ...]:
     return tuple(sorted(out))
 
 
-def nonconformity(forecast: np.ndarray, future: np.ndarray) -> np.ndarray:
-    """L2 error per window, step and joint.
+def hand_tips(joints: np.ndarray, hand_length: float) -> np.ndarray:
+    """The far ends of the hands, ``(..., 2, 3)`` metres, left then right.
+
+    Each is ``wrist + hand_length * (wrist - elbow) / |wrist - elbow|`` (the norm floored at 1e-6 m),
+    the far end of :meth:`manicast.robot.occupancy.HumanCapsules.from_joints`' hand capsule.
+
+    Args:
+        joints: ``(..., 7, 3)`` positions in the order of ``FORECAST_JOINTS``, metres.
+        hand_length: metres, >= 0.
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    wrist = joints[..., list(WRIST_INDICES), :]
+    forearm = wrist - joints[..., list(ELBOW_INDICES), :]
+    norm = np.maximum(np.linalg.norm(forearm, axis=-1, keepdims=True), 1e-6)
+    return wrist + float(hand_length) * forearm / norm
+
+
+def scored_points(joints: np.ndarray, hand_length: float | None = None) -> np.ndarray:
+    """The scored points: ``(..., 7, 3)`` joints, then the two :func:`hand_tips` with a ``hand_length``."""
+    joints = np.asarray(joints, dtype=np.float64)
+    if hand_length is None:
+        return joints
+    return np.concatenate((joints, hand_tips(joints, hand_length)), axis=-2)
+
+
+def nonconformity(forecast: np.ndarray, future: np.ndarray, hand_length: float | None = None) -> np.ndarray:
+    """L2 error per window, step and scored point (joints, and hand tips with a ``hand_length``).
 
     Args:
         forecast: ``(N, T_fut, J, 3)`` forecast positions, metres.
         future: ``(N, T_fut, J, 3)`` true positions, metres (same frame).
+        hand_length: metres; when given, ``J`` must be 7 and the two :func:`hand_tips` are scored
+            after the joints.
 
     Returns:
-        ``(N, T_fut, J)`` float64 errors, metres.
+        ``(N, T_fut, J)`` float64 errors, metres (``(N, T_fut, 9)`` with a ``hand_length``).
 
     Raises:
         ValueError: if the shapes differ or a value is not finite.
@@ -117,6 +150,13 @@ def nonconformity(forecast: np.ndarray, future: np.ndarray) -> np.ndarray:
             f"nonconformity: forecast and future must both be (N, T_fut, J, 3) "
             f"(got {forecast.shape} and {future.shape})"
         )
+    if hand_length is not None:
+        if forecast.shape[2] != len(FORECAST_JOINTS) or not (math.isfinite(hand_length) and hand_length >= 0):
+            raise ValueError(
+                f"nonconformity: hand tips need the 7 forecast joints and a hand_length >= 0 m "
+                f"(got {forecast.shape[2]} joints, hand_length={hand_length!r})"
+            )
+        forecast, future = scored_points(forecast, hand_length), scored_points(future, hand_length)
     scores = np.linalg.norm(forecast - future, axis=-1)
     if not np.isfinite(scores).all():
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(scores))[0])
@@ -230,6 +270,19 @@ class Calibration:
         """T_fut."""
         return int(self.groups["all"].scale.shape[0])
 
+    @property
+    def hand_length(self) -> float | None:
+        """Hand length of the scored hand tips, metres (None: the seven joints only)."""
+        value = self.info.get("hand_length_m")
+        return None if value is None else float(value)
+
+    def scores(self, forecast: np.ndarray, future: np.ndarray) -> np.ndarray:
+        """Scores ``(N, T_fut, P)`` of forecasts ``(N, T_fut, 7, 3)`` against truths, as calibrated.
+
+        ``P`` is 7, or 9 when the calibration scores the hand tips (:func:`nonconformity`).
+        """
+        return nonconformity(forecast, future, self.hand_length)
+
     def _index(self, alpha: float) -> int:
         for i, a in enumerate(self.alphas):
             if abs(a - alpha) < 1e-9:
@@ -240,7 +293,9 @@ class Calibration:
         )
 
     def radii(self, alpha: float, variant: str = "marginal", group: str = "all") -> np.ndarray:
-        """``(T_fut, J)`` radii in metres at one calibrated level.
+        """``(T_fut, P)`` radii in metres at one calibrated level.
+
+        ``P`` points: the 7 joints, then the 2 hand tips when :attr:`hand_length` is set.
 
         Raises:
             ValueError: for an uncalibrated level, an unknown variant or a missing group.
@@ -404,6 +459,7 @@ def calibrate(
     alphas: Sequence[float] = (0.05, 0.1, 0.2),
     info: dict[str, Any] | None = None,
     batch_size: int = 4096,
+    hand_length: float | None = None,
 ) -> Calibration:
     """Split-conformal calibration of a forecaster on a calibration window set.
 
@@ -413,6 +469,8 @@ def calibrate(
         alphas: miss levels in (0, 1).
         info: provenance to keep (data, split, ...); the forecaster's name and counts are added.
         batch_size: windows per forecaster call.
+        hand_length: metres; when given, the two hand tips are calibrated too (:func:`hand_tips`;
+            use the planner's ``HumanBodyConfig.hand_length``, whose hand capsules they bound).
 
     Raises:
         ValueError: too few windows for a level (overall or in a group), or a bad level.
@@ -422,7 +480,7 @@ def calibrate(
     alphas = parse_alphas(alphas)
     if len(windows) == 0:
         raise ValueError("calibrate: no calibration windows")
-    scores = nonconformity(predict(forecaster, windows, batch_size), windows.future)
+    scores = nonconformity(predict(forecaster, windows, batch_size), windows.future, hand_length)
     groups = {"all": calibrate_group(scores, windows, alphas)}
     tr = windows.is_transition
     need = math.ceil(1.0 / min(alphas)) * 2
@@ -443,6 +501,8 @@ def calibrate(
             "stride": int(windows.config.stride),
             "windows": int(len(windows)),
             "transition_windows": int(tr.sum()),
+            "hand_length_m": None if hand_length is None else float(hand_length),
+            "points": [*FORECAST_JOINTS, *(HAND_TIPS if hand_length is not None else ())],
             "episodes": list(windows.episode_names),
         }
     )
@@ -468,17 +528,23 @@ def coverage_of(scores: np.ndarray, radii: np.ndarray) -> dict[str, Any]:
 
     Returns:
         ``{"mean": fraction, "per_step": [T_fut fractions], "whole_horizon": fraction,
-        "windows": N}``: per step the share of (window, joint) pairs inside, the mean over steps,
-        and the share of windows whose whole horizon lies inside at once.
+        "windows": N}``: per step the share of (window, joint) pairs inside (the 7 joints), the
+        mean over steps, and the share of windows whose whole horizon lies inside at once (every
+        scored point). With hand-tip scores (9 points) also ``"hand_tips": {"mean", "per_step"}``.
     """
     inside = np.asarray(scores) <= np.asarray(radii)[None]
-    per_step = inside.mean(axis=(0, 2))
-    return {
+    j = len(FORECAST_JOINTS)
+    per_step = inside[..., :j].mean(axis=(0, 2))
+    out: dict[str, Any] = {
         "mean": float(per_step.mean()),
         "per_step": [float(x) for x in per_step],
         "whole_horizon": float(inside.all(axis=(1, 2)).mean()),
         "windows": int(len(inside)),
     }
+    if inside.shape[2] > j:
+        tips = inside[..., j:].mean(axis=(0, 2))
+        out["hand_tips"] = {"mean": float(tips.mean()), "per_step": [float(x) for x in tips]}
+    return out
 
 
 def coverage_table(
@@ -540,7 +606,7 @@ def adaptive_coverage(
         aci.issue(radii)
         aci.observe_delayed(scores[i], delay=horizon)
     aci.flush()
-    per_step = covered.mean(axis=(0, 2))
+    per_step = covered[..., : len(FORECAST_JOINTS)].mean(axis=(0, 2))  # joints (hand tips excluded)
     split = coverage_of(scores, calibration.radii(alpha, variant, group))
     return {
         "mean": float(per_step.mean()) if variant == "marginal" else float(covered.all(axis=(1, 2)).mean()),
@@ -726,7 +792,7 @@ def evaluation_coverage(
         if cal is None:
             logger.warning("coverage: no calibration of %r (calibrated: %s)", name, sorted(calibrations))
             continue
-        scores = nonconformity(predict(forecaster, windows, batch_size), windows.future)
+        scores = cal.scores(predict(forecaster, windows, batch_size), windows.future)
         marginal = coverage_table(scores, cal, levels, "marginal")
         whole = coverage_table(scores, cal, levels, "whole_horizon")
         tr = windows.is_transition
@@ -785,7 +851,7 @@ def check_calibration(
     """
     from manicast.forecast.evaluate import predict
 
-    scores = nonconformity(predict(forecaster, windows, batch_size), windows.future)
+    scores = calibration.scores(predict(forecaster, windows, batch_size), windows.future)
     tracks = {(int(e), str(p)) for e, p in zip(windows.episode, windows.person, strict=True)}
     out: dict[str, Any] = {"windows": len(windows), "tracks": len(tracks), "variant": variant, "levels": {}}
     for alpha in calibration.alphas:

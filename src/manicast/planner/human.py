@@ -7,11 +7,13 @@ pose ``(k + 1) / rate_hz`` seconds from now. A :class:`WorstOccupancy` is the pa
 baseline: spheres (one per shoulder, arm-length radius) held for the whole horizon. Both become
 the robot's :class:`~manicast.robot.occupancy.HumanCapsules` at the horizon's step times.
 
-Risk-bounded planning: a forecast may carry calibrated radii ``(T_fut, J)`` (metres; e.g. the
-split-conformal radii of :mod:`manicast.forecast.conformal`: the true joint lies within that
-distance of the forecast with probability ``1 - alpha``). They are interpolated to the MPC's step
-times and every capsule grows by the radius of its end joints (:func:`capsule_inflation`), so the
-inflated capsules contain the capsules of any pose whose joints lie inside their balls. Capsule
+Risk-bounded planning: a forecast may carry calibrated radii ``(T_fut, 7)`` or ``(T_fut, 9)``
+(metres; e.g. the split-conformal radii of :mod:`manicast.forecast.conformal`: the true point lies
+within that distance of the forecast with probability ``1 - alpha``; the 9-point form adds the two
+hand tips, ``wrist + hand_length * forearm direction``, after the joints). They are interpolated to
+the MPC's step times and every capsule grows by the radius of its end points
+(:func:`capsule_inflation`), so the inflated capsules contain the capsules of any pose whose points
+lie inside their balls. Capsule
 radii are one per capsule in :class:`~manicast.robot.occupancy.HumanCapsules`, so a radius that
 grows along the horizon is represented by ``radius_segments`` copies of each capsule, each present
 in one time segment of the horizon with the largest radius of that segment, and parked far away
@@ -59,8 +61,9 @@ class HumanForecast:
         joints: ``(T_fut, 7, 3)`` positions in metres, joint order of ``FORECAST_JOINTS``.
         waist: ``(3,)`` waist reference (``WaistLBack``) at the last observed frame, metres.
         rate_hz: frame rate of ``joints``; frame k lies ``(k + 1) / rate_hz`` s ahead.
-        radii: optional ``(T_fut, 7)`` calibrated radius of each forecast joint and frame, metres
-            (None: the point forecast alone, today's capsules).
+        radii: optional ``(T_fut, 7)`` calibrated radius of each forecast joint and frame, or
+            ``(T_fut, 9)`` with the left and right hand tips after the joints (calibrated with the
+            planner's ``HumanBodyConfig.hand_length``), metres (None: the point forecast alone).
         radius_segments: time segments of the horizon for the inflated capsules (see the module
             docstring); more is tighter and costs more capsules.
     """
@@ -79,9 +82,12 @@ class HumanForecast:
         if not self.rate_hz > 0:
             raise ValueError(f"HumanForecast.rate_hz={self.rate_hz!r}: must be > 0 Hz")
         if self.radii is not None:
-            radii = _finite_array(
-                self.radii, (joints.shape[0], len(FORECAST_JOINTS)), "HumanForecast", "radii"
-            )
+            radii = _finite_array(self.radii, (joints.shape[0], None), "HumanForecast", "radii")
+            if radii.shape[1] not in (len(FORECAST_JOINTS), len(FORECAST_JOINTS) + 2):
+                raise ValueError(
+                    f"HumanForecast.radii: expected (T_fut, 7) joints or (T_fut, 9) joints and hand tips "
+                    f"(got {radii.shape})"
+                )
             if np.any(radii < 0):
                 raise ValueError(f"HumanForecast.radii: must be >= 0 metres (smallest {radii.min()!r})")
             object.__setattr__(self, "radii", radii)
@@ -101,7 +107,7 @@ class HumanForecast:
         return None
 
     def radii_at(self, times: np.ndarray) -> np.ndarray | None:
-        """Calibrated radii ``(H, 7)`` at ``times (H,)`` seconds (linear in time; ends held), metres."""
+        """Calibrated radii ``(H, 7 or 9)`` at ``times (H,)`` seconds (linear in time; ends held), metres."""
         if self.radii is None:
             return None
         weights = interpolation_weights(np.asarray(times, dtype=np.float64), self.frame_times())
@@ -227,20 +233,22 @@ def capsule_inflation(
 ) -> torch.Tensor:
     """How much each capsule of :meth:`HumanCapsules.from_joints` must grow, ``(H, C)`` metres.
 
-    If every true joint lies within its radius of the forecast joint, every true capsule lies
+    If every true point lies within its radius of the forecast point, every true capsule lies
     inside the forecast capsule grown by:
 
     * torso (BackTop to the waist reference): the BackTop radius (the waist end is the observed
       reference; its motion is inside the score, which is measured from it);
     * upper arm, forearm: the larger radius of its two joints (a segment's points are convex
       combinations of its ends);
-    * hand (wrist to ``hand_length`` beyond it, along the forearm): the wrist radius plus
-      ``hand_length`` times the largest change of the forearm's direction, ``min(2, 2 (r_e + r_w)
-      / |w - e|)``.
+    * hand (wrist to its tip ``hand_length`` beyond it, along the forearm): with hand-tip radii
+      (9 columns), the larger of the wrist's and the tip's, like any other segment; with joint
+      radii alone (7 columns), the wrist radius plus ``hand_length`` times the largest change of
+      the forearm's direction, ``min(2, 2 (r_e + r_w) / |w - e|)`` (a worst-case bound).
 
     Args:
         joints: ``(H, 7, 3)`` forecast joints on the MPC clock, metres.
-        radii: ``(H, 7)`` their radii, metres.
+        radii: ``(H, 7)`` their radii, or ``(H, 9)`` with the left and right hand tips' radii
+            (calibrated with ``body.hand_length``) after them, metres.
         body: hand length (robot default when None).
     """
     body = body or HumanBodyConfig()
@@ -248,9 +256,12 @@ def capsule_inflation(
     sh = radii[:, list(SHOULDER_INDICES)]
     el = radii[:, list(ELBOW_INDICES)]
     wr = radii[:, list(WRIST_INDICES)]
-    length = (joints[:, list(WRIST_INDICES)] - joints[:, list(ELBOW_INDICES)]).norm(dim=-1)
-    turn = torch.clamp(2.0 * (el + wr) / length.clamp(min=1e-6), max=2.0)
-    hand = torch.maximum(wr, wr + body.hand_length * turn)
+    if radii.shape[1] == len(FORECAST_JOINTS) + 2:
+        hand = torch.maximum(wr, radii[:, len(FORECAST_JOINTS) :])
+    else:
+        length = (joints[:, list(WRIST_INDICES)] - joints[:, list(ELBOW_INDICES)]).norm(dim=-1)
+        turn = torch.clamp(2.0 * (el + wr) / length.clamp(min=1e-6), max=2.0)
+        hand = torch.maximum(wr, wr + body.hand_length * turn)
     return torch.stack(
         (
             back,

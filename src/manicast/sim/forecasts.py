@@ -32,6 +32,7 @@ import numpy as np
 
 from manicast.forecast.protocol import Forecaster, WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
+from manicast.robot.occupancy import HumanBodyConfig
 from manicast.sim.playback import Playback
 
 logger = logging.getLogger(__name__)
@@ -123,6 +124,11 @@ class RiskBound:
         adaptive: adapt the level online (Gibbs and Candes 2021) instead of fixed radii.
         gamma: ACI step size.
         variant: ``"marginal"`` or ``"whole_horizon"`` radii.
+        hand_length: the planner's hand length, metres (default: ``HumanBodyConfig``'s); a
+            calibration with hand tips must have been calibrated with the same length.
+
+    Raises:
+        ValueError: for a calibration whose hand tips were calibrated with another hand length.
     """
 
     def __init__(
@@ -134,7 +140,16 @@ class RiskBound:
         adaptive: bool = False,
         gamma: float = 0.005,
         variant: str = "marginal",
+        hand_length: float | None = None,
     ) -> None:
+        planner_hand = HumanBodyConfig().hand_length if hand_length is None else float(hand_length)
+        tips = calibration.hand_length
+        if tips is not None and abs(tips - planner_hand) > 1e-9:
+            raise ValueError(
+                f"calibration of {calibration.forecaster!r}: hand_length_m={tips!r} differs from the "
+                f"planner's hand_length={planner_hand!r} (recalibrate with --hand-length {planner_hand})"
+            )
+        self.calibration = calibration
         self.playback, self.track = playback, track
         self.alpha, self.adaptive, self.variant = float(alpha), bool(adaptive), variant
         self.delay_frames = int(round(playback.horizon * playback.rate_hz / playback.model_rate_hz))
@@ -153,9 +168,9 @@ class RiskBound:
         else:
             while self._pending and self._pending[0][0] + self.delay_frames <= frame:
                 issued, used = self._pending.pop(0)
-                score = np.linalg.norm(
-                    self.track.joints[issued] - self.playback.futures([issued])[0], axis=-1
-                )
+                score = self.calibration.scores(
+                    self.track.joints[issued][None], self.playback.futures([issued])
+                )[0]
                 self.aci.update(score, used)
             radii = self.aci.radii()
             if not self._pending or self._pending[-1][0] != frame:  # each forecast counts once

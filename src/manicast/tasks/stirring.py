@@ -70,6 +70,9 @@ class StirringScene:
             evaluation's signal). Under ``"any"`` the task leaves rest only once the whole
             forecast horizon is clear, so a restart cannot be anticipated by more than one
             forecast step; ``"final"`` lets it anticipate by up to the horizon.
+        inflated_trigger: with a forecast that carries calibrated radii (risk-bounded planning),
+            rest as soon as a forecast wrist's ball (its calibrated radius at that step) reaches
+            the ``epsilon`` cylinder, instead of the wrist itself (off: the point forecast decides).
     """
 
     pot_center: tuple[float, float, float] = world.POT_CENTER
@@ -86,6 +89,7 @@ class StirringScene:
     position_weight: float = 100.0
     orientation_weight: float = 10.0
     trigger: str = "any"
+    inflated_trigger: bool = False
 
     def __post_init__(self) -> None:
         name = "StirringScene"
@@ -123,7 +127,9 @@ def pot_distance(points: np.ndarray, pot_center: np.ndarray | tuple[float, ...])
 def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
     """Eq. (8)'s indicator over the horizon: any forecast wrist within ``epsilon`` of the pot.
 
-    With ``scene.trigger == "final"`` only the last forecast step is looked at.
+    With ``scene.trigger == "final"`` only the last forecast step is looked at. With
+    ``scene.inflated_trigger`` and a forecast carrying radii ``(T_fut, 7 or 9)`` metres, a wrist
+    counts when its ball reaches the cylinder: ``distance - radius <= epsilon``.
 
     Args:
         forecast: a pose forecast (its wrists at every step are checked), a WORST occupancy (a
@@ -136,9 +142,13 @@ def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
         gap = pot_distance(forecast.centres, scene.pot_center) - forecast.radii
         return bool((gap <= scene.epsilon).any())
     wrists = np.asarray(forecast.joints)[:, list(WRIST_INDICES)]  # (T_fut, 2, 3)
+    gap = pot_distance(wrists, scene.pot_center)  # (T_fut, 2)
+    radii = getattr(forecast, "radii", None)
+    if scene.inflated_trigger and radii is not None:
+        gap = gap - np.asarray(radii)[:, list(WRIST_INDICES)]
     if scene.trigger == "final":
-        wrists = wrists[-1:]
-    return bool((pot_distance(wrists, scene.pot_center) <= scene.epsilon).any())
+        gap = gap[-1:]
+    return bool((gap <= scene.epsilon).any())
 
 
 class StirringTask(CollaborativeTask):
