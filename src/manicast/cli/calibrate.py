@@ -25,8 +25,9 @@ import argparse
 import datetime as dt
 import json
 from pathlib import Path
+from typing import Any
 
-from manicast.forecast.conformal import parse_alphas
+from manicast.forecast.conformal import Calibration, parse_alphas
 
 
 def _alphas(text: str) -> tuple[float, ...]:
@@ -73,7 +74,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.set_defaults(handler=run)
 
 
-def _forecaster(spec: str) -> object:
+def _forecaster(spec: str) -> Any:
     """The forecaster to calibrate: ``cur``, ``cvm`` or a checkpoint path (``--forecaster``)."""
     from manicast.data.windows import WindowConfig
     from manicast.forecast.registry import load_forecaster, make_forecaster
@@ -104,7 +105,7 @@ def _hand_length(args: argparse.Namespace) -> float | None:
     return hand
 
 
-def _checks(args: argparse.Namespace, forecaster: object, cal: object, out: Path) -> dict[str, object]:
+def _checks(args: argparse.Namespace, forecaster: Any, cal: Calibration, out: Path) -> dict[str, Any]:
     """``--check``: coverage of the calibration on other data sets, written to ``check.json``."""
     from manicast.forecast.conformal import check_calibration
     from manicast.forecast.evaluate import load_windows
@@ -121,7 +122,9 @@ def _checks(args: argparse.Namespace, forecaster: object, cal: object, out: Path
     return checks
 
 
-def _print_summary(args: argparse.Namespace, cal: object, checks: dict, paths: dict) -> None:
+def _print_summary(
+    args: argparse.Namespace, cal: Calibration, checks: dict[str, Any], paths: dict[str, Path]
+) -> None:
     """The human-readable summary of a calibration and its checks."""
     from manicast.forecast.conformal import level_key
 
