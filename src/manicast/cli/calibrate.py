@@ -9,9 +9,12 @@ Usage::
 ``--data`` is a CoMaD-format directory (its ``--split``, default ``val``, is the calibration set:
 episodes disjoint from the ``test`` split that ``eval forecast`` and ``eval plan`` use) or a motion
 corpus without splits (all windows). ``--forecaster`` is ``cur``, ``cvm`` or a checkpoint path.
-Writes ``calibration.json`` (what it was calibrated on, counts, radii summary), ``radii.npz`` (the
-arrays, metres) and ``config.json`` into ``--out`` (default ``runs/calibrate/<UTC timestamp>``; an
-``--out`` that holds files is refused: no run overwrites another); see
+The two hand tips (wrist + ``--hand-length`` along the forearm, the far ends of the planner's hand
+capsules; default the robot's ``HumanBodyConfig.hand_length``) are calibrated after the seven joints
+unless ``--no-hand-tips``. Writes ``calibration.json`` (what it was calibrated on, counts, radii
+summary), ``radii.npz`` (the arrays, metres) and ``config.json`` into ``--out`` (default
+``runs/calibrate/<UTC timestamp>``; an ``--out`` that holds files is refused: no run overwrites
+another); see
 :mod:`manicast.forecast.conformal` for the method. ``--check DIR ...`` also measures, on each other
 data set (e.g. real motion), split conformal's coverage and the adaptive version's long-run coverage
 (windows replayed in time order, each truth arriving 1 s later) into ``check.json``.
@@ -63,16 +66,22 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default="0.005,0.05",
         help="ACI step sizes of --check (default 0.005,0.05: G&C's and faster)",
     )
+    p.add_argument(
+        "--hand-length",
+        type=float,
+        default=None,
+        help="hand length of the calibrated hand tips, metres (default: the planner's, 0.12)",
+    )
+    p.add_argument("--no-hand-tips", action="store_true", help="calibrate the seven joints only")
     p.add_argument("--json", action="store_true", help="print the calibration summary as one JSON object")
     p.set_defaults(handler=run)
 
 
-def _forecaster(text: str) -> Forecaster:
-    """``cur``/``cvm`` or a checkpoint path -> the forecaster (FUT and WORST cannot be calibrated)."""
+def _forecaster(spec: str) -> Forecaster:
+    """The forecaster to calibrate: ``cur``, ``cvm`` or a checkpoint path (``--forecaster``)."""
     from manicast.data.windows import WindowConfig
     from manicast.forecast.registry import load_forecaster, make_forecaster
 
-    spec = text.strip()
     if spec.lower() in ("fut", "worst"):
         raise ValueError(
             f"--forecaster: {spec!r} cannot be calibrated (FUT is the recorded future, WORST an occupancy)"
@@ -87,63 +96,39 @@ def _forecaster(text: str) -> Forecaster:
     return make_forecaster(spec)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Calibrate and write the files; returns the exit code."""
-    from manicast.forecast.conformal import calibrate, level_key
-    from manicast.forecast.evaluate import load_windows
+def _hand_length(args: argparse.Namespace) -> float | None:
+    """Hand length of the calibrated hand tips in metres, or None (``--no-hand-tips``)."""
+    from manicast.robot.human_model import HumanBodyConfig
 
-    if args.stride < 1:
-        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
-    if args.out is not None:
-        check_run_dir(args.out)  # refused before any work: no run overwrites another
-    spec = str(args.forecaster).strip()
-    forecaster = _forecaster(spec)
-    tasks = None if args.tasks is None else [t for t in args.tasks.split(",") if t.strip()]
-    windows = load_windows(args.data, split=args.split, tasks=tasks, stride=args.stride)
-    info = {
-        "data": str(args.data),
-        "split": args.split,
-        "tasks": tasks,
-        "forecaster_spec": spec,
-        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-    }
-    cal = calibrate(forecaster, windows, args.alpha, info)
-    out = new_run_dir(args.out, "calibrate")
-    paths = cal.save(out)
-    config = {
-        "command": "calibrate",
-        **info,
-        "alpha": [level_key(a) for a in args.alpha],
-        "stride": args.stride,
-    }
-    (out / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
-    summary = json.loads(paths["json"].read_text(encoding="utf-8"))
-    checks = _checks(args, forecaster, cal, out) if args.check else {}
-    if args.json:
-        print(json.dumps({**{k: v for k, v in summary.items() if k != "episodes"}, "check": checks}))
-        return 0
-    _print_summary(args, cal, checks)
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0
+    if args.no_hand_tips:
+        return None
+    hand = HumanBodyConfig().hand_length if args.hand_length is None else float(args.hand_length)
+    if not hand >= 0:
+        raise ValueError(f"--hand-length must be >= 0 metres (got {args.hand_length!r})")
+    return hand
 
 
 def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, out: Path) -> dict[str, Any]:
-    """Coverage of ``cal`` on each ``--check`` data set, also written to ``out/check.json``."""
+    """``--check``: coverage of the calibration on other data sets, written to ``check.json``."""
     from manicast.forecast.conformal import check_calibration
     from manicast.forecast.evaluate import load_windows
 
+    if not args.check:
+        return {}
     gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
     if not gammas or min(gammas) <= 0:
         raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
-    checks = {}
-    for data in args.check:
-        checks[str(data)] = check_calibration(forecaster, load_windows(data, split="all"), cal, gammas)
+    checks = {
+        str(d): check_calibration(forecaster, load_windows(d, split="all"), cal, gammas) for d in args.check
+    }
     (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
     return checks
 
 
-def _print_summary(args: argparse.Namespace, cal: Calibration, checks: dict[str, Any]) -> None:
-    """The radii at 1 s per miss level and the coverage of each check, as text."""
+def _print_summary(
+    args: argparse.Namespace, cal: Calibration, checks: dict[str, Any], paths: dict[str, Path]
+) -> None:
+    """The human-readable summary of a calibration and its checks."""
     from manicast.forecast.conformal import level_key
 
     g = cal.groups["all"]
@@ -152,10 +137,13 @@ def _print_summary(args: argparse.Namespace, cal: Calibration, checks: dict[str,
         f"({args.data}, split {args.split}; {g.independent_windows} non-overlapping)"
     )
     for i, a in enumerate(cal.alphas):
+        tips = (
+            f", hand tips {g.marginal[i, -1, 7:].mean() * 100:.1f} cm" if cal.hand_length is not None else ""
+        )
         print(
             f"  alpha {level_key(a):>5}: radius at 1 s (mean over joints) "
-            f"{g.marginal[i, -1].mean() * 100:6.1f} cm marginal, "
-            f"{g.whole_horizon()[i, -1].mean() * 100:6.1f} cm whole-horizon"
+            f"{g.marginal[i, -1, :7].mean() * 100:6.1f} cm marginal, "
+            f"{g.whole_horizon()[i, -1, :7].mean() * 100:6.1f} cm whole-horizon{tips}"
         )
     for data, check in checks.items():
         print(f"check on {data} ({check['windows']} windows, {check['tracks']} tracks): coverage %")
@@ -165,3 +153,45 @@ def _print_summary(args: argparse.Namespace, cal: Calibration, checks: dict[str,
                 f"  alpha {level:>5}: nominal {100 * e['nominal']:.1f}, "
                 f"split {100 * e['split']['mean']:.1f}, {ada}"
             )
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate and write the files; returns the exit code."""
+    from manicast.forecast.conformal import calibrate, level_key
+    from manicast.forecast.evaluate import load_windows
+
+    if args.stride < 1:
+        raise ValueError(f"--stride must be >= 1 (got {args.stride})")
+    hand = _hand_length(args)
+    spec = str(args.forecaster).strip()
+    forecaster = _forecaster(spec)
+    if args.out is not None:
+        check_run_dir(args.out)  # refused before any work: no run overwrites another
+    tasks = None if args.tasks is None else [t for t in args.tasks.split(",") if t.strip()]
+    windows = load_windows(args.data, split=args.split, tasks=tasks, stride=args.stride)
+    info = {
+        "data": str(args.data),
+        "split": args.split,
+        "tasks": tasks,
+        "forecaster_spec": spec,
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+    cal = calibrate(forecaster, windows, args.alpha, info, hand_length=hand)
+    out = new_run_dir(args.out, "calibrate")
+    paths = cal.save(out)
+    config = {
+        "command": "calibrate",
+        **info,
+        "alpha": [level_key(a) for a in args.alpha],
+        "stride": args.stride,
+        "hand_length_m": hand,
+    }
+    (out / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
+    checks = _checks(args, forecaster, cal, out)
+    if args.json:
+        summary = json.loads(paths["json"].read_text(encoding="utf-8"))
+        print(json.dumps({**{k: v for k, v in summary.items() if k != "episodes"}, "check": checks}))
+        return 0
+    _print_summary(args, cal, checks, paths)
+    return 0

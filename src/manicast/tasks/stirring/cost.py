@@ -42,7 +42,9 @@ DOWN = np.array([0.0, 0.0, -1.0])
 def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
     """Eq. (8)'s indicator over the horizon: any forecast wrist within ``epsilon`` of the pot.
 
-    With ``scene.trigger == "final"`` only the last forecast step is looked at.
+    With ``scene.trigger == "final"`` only the last forecast step is looked at. With
+    ``scene.inflated_trigger`` and a forecast carrying radii ``(T_fut, 7 or 9)`` metres, a wrist
+    counts when its ball reaches the cylinder: ``distance - radius <= epsilon``.
 
     Args:
         forecast: a pose forecast (its wrists at every step are checked), a WORST occupancy (a
@@ -55,9 +57,13 @@ def human_near_pot(forecast: Forecast | None, scene: StirringScene) -> bool:
         gap = pot_distance(forecast.centres, scene.pot_center) - forecast.radii
         return bool((gap <= scene.epsilon).any())
     wrists = np.asarray(forecast.joints)[:, list(WRIST_INDICES)]  # (T_fut, 2, 3)
+    gap = pot_distance(wrists, scene.pot_center)  # (T_fut, 2)
+    radii = getattr(forecast, "radii", None)
+    if scene.inflated_trigger and radii is not None:
+        gap = gap - np.asarray(radii)[:, list(WRIST_INDICES)]
     if scene.trigger == "final":
-        wrists = wrists[-1:]
-    return bool((pot_distance(wrists, scene.pot_center) <= scene.epsilon).any())
+        gap = gap[-1:]
+    return bool((gap <= scene.epsilon).any())
 
 
 class StirringTask(CollaborativeTask):

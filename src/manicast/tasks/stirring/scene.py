@@ -38,6 +38,9 @@ class StirringScene:
             evaluation's signal). Under ``"any"`` the task leaves rest only once the whole
             forecast horizon is clear, so a restart cannot be anticipated by more than one
             forecast step; ``"final"`` lets it anticipate by up to the horizon.
+        inflated_trigger: with a forecast that carries calibrated radii (risk-bounded planning),
+            rest as soon as a forecast wrist's ball (its calibrated radius at that step) reaches
+            the ``epsilon`` cylinder, instead of the wrist itself (off: the point forecast decides).
     """
 
     pot_center: tuple[float, float, float] = world.POT_CENTER
@@ -54,6 +57,7 @@ class StirringScene:
     position_weight: float = 100.0
     orientation_weight: float = 10.0
     trigger: str = "any"
+    inflated_trigger: bool = False
 
     def __post_init__(self) -> None:
         name = "StirringScene"
