@@ -27,23 +27,17 @@ import time
 import numpy as np
 import torch
 
+from bench_stsgcn import ReferenceSTSGCN
 from manicast.forecast.inference import FastForecaster
-from manicast.forecast.stsgcn import STSGCN, SpaceTimeGraphConv
+from manicast.forecast.stsgcn import STSGCN
 from manicast.forecast.train import measure_train_throughput
 
 
-class TwoEinsumGraphConv(SpaceTimeGraphConv):
-    """The original formulation: temporal adjacency per joint, then spatial adjacency per frame."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = torch.einsum("bctj,jts->bcsj", x, self.temporal)
-        return torch.einsum("bctj,tjk->bctk", x, self.spatial)
-
-
 def two_einsum_copy(model: STSGCN) -> STSGCN:
+    """A copy of ``model`` running the original formulation (:func:`bench_stsgcn.reference_forward`)."""
     out = copy.deepcopy(model)
-    for layer in out.encoder:
-        layer.graph.__class__ = TwoEinsumGraphConv
+    out.__class__ = ReferenceSTSGCN
+    out.two_einsum = True
     return out
 
 

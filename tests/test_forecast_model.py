@@ -107,7 +107,9 @@ def test_graph_operator_equals_temporal_then_spatial_einsums():
     x = torch.randn(4, 5, 10, 7)
     two_step = torch.einsum("bctj,jts->bcsj", x, g.temporal)
     two_step = torch.einsum("bctj,tjk->bctk", two_step, g.spatial)
-    torch.testing.assert_close(g(x), two_step, atol=1e-5, rtol=1e-5)
+    nodes_first = x.permute(2, 3, 0, 1).reshape(70, 20)  # the module's (T*J, R) layout
+    got = g(nodes_first).reshape(10, 7, 4, 5).permute(2, 3, 0, 1)
+    torch.testing.assert_close(got, two_step, atol=1e-5, rtol=1e-5)
 
 
 def test_offset_variant_adds_the_last_observed_pose():

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -90,7 +91,7 @@ class STSGCNConfig:
 class SpaceTimeGraphConv(nn.Module):
     """Separable graph convolution: mix frames per joint, then joints per frame.
 
-    Input and output ``(B, C, T, J)``.
+    Input and output ``(T*J, R)``: the ``T*J`` space-time nodes (frame-major) as rows.
     """
 
     def __init__(self, frames: int, joints: int) -> None:
@@ -110,20 +111,25 @@ class SpaceTimeGraphConv(nn.Module):
         return combined.reshape(frames * joints, frames * joints)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, C, T, J)`` -> ``(B, C, T, J)``.
+        """``(T*J, R)`` -> ``(T*J, R)``: rows are the frame-major ``(t, j)`` nodes, columns anything.
 
         Applying the temporal then the spatial adjacency (the original two einsums) equals one product
-        with :meth:`operator`; one ``(T*J) x (T*J)`` matrix product is several times faster on a CPU
-        than two batched products of tiny matrices.
+        with :meth:`operator`. With the nodes as rows, the whole batch (``R = B*C``) is one
+        ``(T*J) x (T*J)`` by ``(T*J) x R`` matrix product.
         """
-        b, c, t, j = x.shape
-        return (x.reshape(b, c, t * j) @ self.operator()).reshape(b, c, t, j)
+        return self.operator().t() @ x
 
 
 class STGCNLayer(nn.Module):
     """Graph convolution, 1x1 channel convolution, BatchNorm, dropout, residual, PReLU.
 
-    Input ``(B, C_in, T, J)``, output ``(B, C_out, T, J)``.
+    The modules (and so the state dict) are the original ``(B, C, T, J)`` network's. The forward runs
+    in a node-major layout, ``(T*J, B, C)``, in which each step is a single matrix product or a
+    contiguous per-channel reduction: the graph convolution multiplies ``(T*J, B*C)`` from the left,
+    the 1x1 convolutions are linear maps of ``(T*J*B, C)`` rows, and BatchNorm reduces those rows per
+    channel. Dropout draws its mask in the original ``(B, C, T, J)`` order, so a seeded training run
+    draws the same masks as the original layout (and leaves the generator in the same state).
+    Input ``(T*J, B, C_in)``, output ``(T*J, B, C_out)``.
     """
 
     def __init__(self, in_channels: int, out_channels: int, frames: int, joints: int, dropout: float) -> None:
@@ -143,8 +149,48 @@ class STGCNLayer(nn.Module):
         self.act = nn.PReLU()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, C_in, T, J)`` -> ``(B, C_out, T, J)``."""
-        return self.act(self.mix(self.graph(x)) + self.residual(x))
+        """``(T*J, B, C_in)`` -> ``(T*J, B, C_out)``."""
+        nodes, batch, _ = x.shape
+        conv, norm, drop = self.mix
+        h = self.graph(x.reshape(nodes, -1)).reshape(nodes * batch, -1)
+        h = _batch_norm(norm, F.linear(h, conv.weight.flatten(1), conv.bias))
+        if drop.p > 0 and self.training:
+            h = h * _dropout_noise(drop.p, (batch, h.shape[1], nodes), h).permute(2, 0, 1).reshape(h.shape)
+        rows = x.reshape(nodes * batch, -1)
+        if isinstance(self.residual, nn.Identity):
+            res = rows
+        else:
+            res_conv, res_norm = self.residual
+            res = _batch_norm(res_norm, F.linear(rows, res_conv.weight.flatten(1), res_conv.bias))
+        return F.prelu(h + res, self.act.weight).reshape(nodes, batch, -1)
+
+
+def _batch_norm(norm: nn.BatchNorm2d, rows: torch.Tensor) -> torch.Tensor:
+    """``norm`` applied to ``(N, C)`` rows (the ``N = B*T*J`` positions of a ``(B, C, T, J)`` map).
+
+    The same statistics, running-average update and ``num_batches_tracked`` count as calling ``norm``
+    on the ``(B, C, T, J)`` map.
+    """
+    momentum = 0.0 if norm.momentum is None else norm.momentum
+    if norm.training and norm.track_running_stats:
+        norm.num_batches_tracked.add_(1)
+        if norm.momentum is None:  # a cumulative average, as nn.BatchNorm2d keeps it
+            momentum = 1.0 / float(norm.num_batches_tracked)
+    use_batch = norm.training or norm.running_mean is None
+    return F.batch_norm(
+        rows, norm.running_mean, norm.running_var, norm.weight, norm.bias, use_batch, momentum, norm.eps
+    )
+
+
+def _dropout_noise(p: float, shape: tuple[int, int, int], like: torch.Tensor) -> torch.Tensor:
+    """Dropout's scaled keep-mask ``(B, C, T*J)`` drawn as ``nn.Dropout`` draws it on the CPU.
+
+    ``nn.Dropout`` on a CPU tensor fills ``empty_like(input).bernoulli_(1 - p)`` in memory order and
+    divides by ``1 - p``; drawing it for the original contiguous ``(B, C, T, J)`` map gives the same
+    mask, element for element, whatever layout the forward uses.
+    """
+    noise = torch.empty(shape, dtype=like.dtype, device=like.device).bernoulli_(1.0 - p)
+    return noise.div_(1.0 - p)
 
 
 class TemporalCNNLayer(nn.Module):
@@ -216,10 +262,11 @@ class STSGCN(nn.Module):
         """
         c = self.config
         check_history_shape(history, c.history, c.joints, "STSGCN")
-        x = history.permute(0, 3, 1, 2)  # (B, T, J, C) -> (B, C, T, J): coordinates as channels
+        b, t, j, _ = history.shape
+        x = history.permute(1, 2, 0, 3).reshape(t * j, b, 3)  # (B, T, J, C) -> (T*J, B, C): nodes first
         for layer in self.encoder:
             x = layer(x)
-        x = x.permute(0, 2, 1, 3)  # (B, C, T, J) -> (B, T, C, J): frames as channels
+        x = x.reshape(t, j, b, -1).permute(2, 0, 3, 1)  # (T*J, B, C) -> (B, T, C, J): frames as channels
         x = self.decoder[0](x)
         for layer in self.decoder[1:]:
             x = layer(x) + x
