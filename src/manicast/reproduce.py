@@ -47,7 +47,10 @@ FAMILY: tuple[str, ...] = ("base", "scratch", "finetuned", "manicast-t", "manica
 CONTROLS: dict[str, str] = {"manicast-random": "random", "manicast-shuffled": "shuffled"}
 #: The baselines of the planning table, in the paper's column order.
 BASELINES: tuple[str, ...] = ("cur", "fut", "cvm", "worst")
-#: Tasks of the planning evaluation.
+#: Prefix of the models fine-tuned from a Base given with ``--base`` (``given:manicast``, ...).
+GIVEN_PREFIX = "given:"
+#: The recipes fine-tuned from a given Base (the family's fine-tunes).
+GIVEN_FAMILY: tuple[str, ...] = ("finetuned", "manicast-t", "manicast", "manicast-w")
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,12 @@ class ReproduceProfile:
         settle_s: planner time before each closed loop's first recorded step, seconds.
         eval_stride: model frames between the test windows of the forecasting evaluation (1: every
             window, the paper's protocol).
+        given_seeds: training seeds of the family fine-tuned from a Base given with ``--base`` (the
+            first ``given_seeds`` of :attr:`train_seeds`; None: all of them). The quick profile uses 1:
+            a given release Base is an STS-GCN, whose training steps cost several times those of the
+            quick profile's residual MLP (the report's deviations give both measured times).
+        given_plan: models of the given-Base family planned in closed loop beside ours (recipe names;
+            ``"base"`` is the given Base itself; None: all of them).
     """
 
     name: str
@@ -103,11 +112,24 @@ class ReproduceProfile:
     plan_models: tuple[str, ...] | None = None
     settle_s: float = 1.0
     eval_stride: int = 1
+    given_seeds: int | None = None
+    given_plan: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("jobs", "seeds", "eval_stride"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ReproduceProfile.{name} must be >= 1 (got {getattr(self, name)!r})")
+        if self.given_seeds is not None and not 1 <= self.given_seeds <= self.seeds:
+            raise ValueError(
+                f"ReproduceProfile.given_seeds must be in [1, seeds={self.seeds}] or None "
+                f"(got {self.given_seeds!r})"
+            )
+        unknown = sorted(set(self.given_plan or ()) - {"base", *GIVEN_FAMILY})
+        if unknown:
+            raise ValueError(
+                f"ReproduceProfile.given_plan: unknown model(s) {unknown}; expected some of "
+                f"{('base', *GIVEN_FAMILY)}"
+            )
         if self.bootstrap < 0:
             raise ValueError(f"ReproduceProfile.bootstrap must be >= 0 (got {self.bootstrap!r})")
 
@@ -115,6 +137,17 @@ class ReproduceProfile:
     def train_seeds(self) -> tuple[int, ...]:
         """The training seeds of the learned models (Base: the first only)."""
         return tuple(self.seed + k for k in range(self.seeds))
+
+    @property
+    def given_train_seeds(self) -> tuple[int, ...]:
+        """The training seeds of the family fine-tuned from a given Base (a prefix of :attr:`train_seeds`)."""
+        return self.train_seeds[: self.seeds if self.given_seeds is None else self.given_seeds]
+
+    @property
+    def given_planned(self) -> tuple[str, ...]:
+        """Models of the given-Base family planned (``given:`` names), in family order."""
+        chosen = ("base", *GIVEN_FAMILY) if self.given_plan is None else self.given_plan
+        return tuple(GIVEN_PREFIX + m for m in ("base", *GIVEN_FAMILY) if m in chosen)
 
     def describe(self) -> str:
         """A sentence for the report."""
@@ -132,7 +165,17 @@ class ReproduceProfile:
 
 
 PROFILES: dict[str, ReproduceProfile] = {
-    "quick": ReproduceProfile("quick", False, 0.3, True, 128, "events", 2),
+    "quick": ReproduceProfile(
+        "quick",
+        False,
+        0.3,
+        True,
+        128,
+        "events",
+        2,
+        given_seeds=1,
+        given_plan=("base", "finetuned", "manicast"),
+    ),
     "full": ReproduceProfile("full", False, 1.0, False, 500, "episode", 2, animation_s=20.0),
 }
 
@@ -260,12 +303,6 @@ def _worker_init() -> None:
     torch.set_num_threads(1)
 
 
-#: Prefix of the models fine-tuned from a Base given with ``--base`` (``given:manicast``, ...).
-GIVEN_PREFIX = "given:"
-#: The recipes fine-tuned from a given Base (the family's fine-tunes).
-GIVEN_FAMILY: tuple[str, ...] = ("finetuned", "manicast-t", "manicast", "manicast-w")
-
-
 def training_jobs(
     out: Path, profile: ReproduceProfile, controls: Sequence[str], given_base: bool = False
 ) -> list[TrainJob]:
@@ -296,7 +333,7 @@ def training_jobs(
                     needs_base=True,
                 )
             )
-        if given_base:
+        if given_base and seed in profile.given_train_seeds:
             for recipe in GIVEN_FAMILY:
                 jobs.append(
                     TrainJob(
@@ -590,8 +627,40 @@ def _control_lines(paired: dict[str, Any], supported: dict[str, bool]) -> list[s
     return lines
 
 
+def _given_lines(base: Path, profile: ReproduceProfile) -> list[str]:
+    """The report's data lines on the family fine-tuned from a given Base."""
+    seeds = ", ".join(map(str, profile.given_train_seeds))
+    planned = ", ".join(profile.given_planned)
+    return [
+        f"Given Base (columns given:...): {_origin(base)}.",
+        f"The family fine-tuned from it (given:...) is trained with seed(s) {seeds} and compared with ours "
+        f"on every forecasting table, in the paired comparisons and in the planning tables ({planned}).",
+    ]
+
+
+def _budget_line(profile: ReproduceProfile, records: Sequence[dict[str, Any]]) -> str:
+    """The given-Base family's budget, with the measured fine-tune times of both families."""
+
+    def mean_s(given: bool) -> str:
+        names = {GIVEN_PREFIX + m for m in GIVEN_FAMILY} if given else set(GIVEN_FAMILY)
+        times = [r["seconds"] for r in records if r["model"] in names]
+        return f"{sum(times) / len(times):.0f} s" if times else "not measured"
+
+    return (
+        f"Given-Base family: {len(profile.given_train_seeds)} training seed(s) of {profile.seeds} "
+        "(same recipes and iteration budgets as ours); planned: "
+        + (", ".join(profile.given_planned) or "none")
+        + f". A fine-tune from the given Base took {mean_s(True)} on average against {mean_s(False)} "
+        "for ours (the given Base's architecture, e.g. the release's STS-GCN, costs more per step than "
+        "the quick profile's residual MLP)."
+    )
+
+
 def _deviations(
-    profile: ReproduceProfile, checkpoints: dict[str, dict[int, Path]], base: Path | None
+    profile: ReproduceProfile,
+    checkpoints: dict[str, dict[int, Path]],
+    base: Path | None,
+    records: Sequence[dict[str, Any]] = (),
 ) -> list[str]:
     out = [
         "Data: generated CoMaD-format episodes and a generated single-person corpus stand in for the real "
@@ -602,6 +671,8 @@ def _deviations(
         f"Training seeds: {profile.seeds} per learned model (the paper reports one training); Base once"
         + (f"; the fine-tunes also from the given Base {base}." if base is not None else "."),
     ]
+    if base is not None:
+        out.append(_budget_line(profile, records))
     from manicast.forecast.checkpoint import read_metadata
 
     for name, by_seed in checkpoints.items():
@@ -674,7 +745,8 @@ def reproduce(
     )
     forecast = result.to_dict()
     paired = paired_section(result)
-    plan_models = {name: by_seed[profile.seed] for name, by_seed in checkpoints.items() if name in FAMILY}
+    planned = (*FAMILY, *profile.given_planned)
+    plan_models = {name: checkpoints[name][profile.seed] for name in planned if name in checkpoints}
     tables, recordings, config = _timed(
         timings, "evaluate planning", lambda: _plan(out, plan_models, profile, progress)
     )
@@ -705,11 +777,7 @@ def reproduce(
         )
     lines.append(f"Base of the family: {_origin(checkpoints['base'][profile.seed])}.")
     if base is not None:
-        lines.append(f"Given Base (columns given:...): {_origin(Path(base))}.")
-        lines.append(
-            "Planning uses the family fine-tuned from our Base; the family fine-tuned from the given Base "
-            "(given:...) is compared with it on every forecasting table and in the paired comparisons."
-        )
+        lines += _given_lines(Path(base), profile)
     by_model: dict[str, list[str]] = {}
     for rec in train_records:
         by_model.setdefault(rec["model"], []).append(
@@ -750,7 +818,7 @@ def reproduce(
         planning=tables,
         figures=figures,
         settings=settings,
-        deviations=_deviations(profile, checkpoints, None if base is None else Path(base)),
+        deviations=_deviations(profile, checkpoints, None if base is None else Path(base), train_records),
         paired=paired,
         controls=_control_lines(paired, supported),
         statistics=_statistics_lines(profile, result),
