@@ -18,6 +18,13 @@ ManiCast controls; 128 MPPI particles; closed loops around each interaction with
 first seed; two processes of one torch thread each) is sized for 20 minutes on 2 idle cores;
 ``full`` uses the paper's settings (50 + 50 epochs, 500 particles, whole test episodes; 3 seeds)
 and takes hours on a CPU. Both write ``OUT/results.json`` (see :mod:`manicast.report.results`).
+
+With ``base`` (``--base CKPT``) the four fine-tunes are also trained from that Base (models
+``given:<recipe>``, under ``OUT/runs/given-base/``) and compared with ours on every forecasting
+table, in the paired comparisons and in the planning tables. The quick profile trains that family
+with the first seed only and plans its Base, FineTuned and ManiCast (``given_seeds``,
+``given_plan``): a release Base is an STS-GCN, several times slower per training step than the quick
+profile's residual MLP, and this keeps ``--quick --base`` within the quick budget.
 """
 
 from __future__ import annotations

@@ -45,7 +45,8 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         type=Path,
         default=None,
         help="a Base checkpoint (ours or an imported release one): the fine-tunes are trained from it as "
-        "well as from our Base, and the report shows both families side by side (columns given:...)",
+        "well as from our Base, and the report shows both families side by side (columns given:...) on "
+        "every table; --quick trains the given family with the first seed only",
     )
     p.add_argument("--no-controls", action="store_true", help="leave out the two ManiCast controls")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

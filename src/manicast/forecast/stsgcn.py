@@ -7,8 +7,11 @@ convolution, 1x1 convolution, BatchNorm, dropout, a residual branch and PReLU), 
 in time with four 3x3 convolutions that treat the frames as channels (10 -> 25 -> 25 -> 25 -> 25,
 PReLU, residuals after the first). About 34k parameters for 7 joints.
 
-Inside, tensors are ``(B, C, T, J)`` (coordinates as channels), as in the original code; the public
-interface is the project's ``(B, T, J, 3)`` in metres. ``predict_offsets=True`` (off by default, not in
+The modules and parameter names are the original code's, whose tensors are ``(B, C, T, J)``
+(coordinates as channels). The ST-GCN layers run them in a node-major ``(T*J, B, C)`` layout, where the
+graph convolution, the 1x1 convolutions and BatchNorm are each one matrix product or one contiguous
+reduction (about 1.3x faster training on a CPU; same outputs, gradients and dropout masks, see
+``benchmarks/bench_stsgcn.py``). The public interface is the project's ``(B, T, J, 3)`` in metres. ``predict_offsets=True`` (off by default, not in
 the paper) adds the last observed pose to the output and starts the network at CUR (see
 :class:`STSGCNConfig`).
 """
