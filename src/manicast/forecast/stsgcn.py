@@ -11,9 +11,9 @@ The modules and parameter names are the original code's, whose tensors are ``(B,
 (coordinates as channels). The ST-GCN layers run them in a node-major ``(T*J, B, C)`` layout, where the
 graph convolution, the 1x1 convolutions and BatchNorm are each one matrix product or one contiguous
 reduction (about 1.3x faster training on a CPU; same outputs, gradients and dropout masks, see
-``benchmarks/bench_stsgcn.py``). The public interface is the project's ``(B, T, J, 3)`` in metres. ``predict_offsets=True`` (off by default, not in
-the paper) adds the last observed pose to the output and starts the network at CUR (see
-:class:`STSGCNConfig`).
+``benchmarks/bench_stsgcn.py``). The public interface is the project's ``(B, T, J, 3)`` in metres.
+``predict_offsets=True`` (off by default, not in the paper) adds the last observed pose to the output
+and starts the network at CUR (see :class:`STSGCNConfig`).
 """
 
 from __future__ import annotations
