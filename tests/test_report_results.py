@@ -84,7 +84,7 @@ def test_given_base_jobs_fine_tune_the_family_from_it():
     assert {j.name for j in given} == {
         GIVEN_PREFIX + r for r in ("finetuned", "manicast-t", "manicast", "manicast-w")
     }
-    assert all(j.needs_base for j in given) and len(given) == 4 * PROFILES["quick"].seeds
+    assert all(j.needs_base for j in given) and len(given) == 4 * len(PROFILES["quick"].given_train_seeds)
     plain = training_jobs(Path("/tmp/x"), PROFILES["quick"], ["manicast-random"])
     assert not any(j.given_base for j in plain)
     assert [j.name for j in plain].count("base") == 1
