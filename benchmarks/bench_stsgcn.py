@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_stsgcn.py [--batch 128] [--steps 40] [--threads 1 2] [--json]
 
 :func:`reference_forward` is the implementation :class:`~manicast.forecast.stsgcn.STSGCN` had before
-(kept here as the baseline of the ratio, and by ``tests/test_forecast_stsgcn.py`` as the reference of
+(kept here as the baseline of the ratio, and by ``tests/forecast/test_forecast_stsgcn.py`` as the reference of
 its outputs and gradients): the ``(B, C, T, J)`` layout with the graph convolution as one
 ``(B*C, T*J) @ (T*J, T*J)`` product (``two_einsum=True``: the release's two einsums) and the 1x1
 convolutions, BatchNorm and dropout as ``nn`` modules. The current forward runs the same modules in a

@@ -1,10 +1,21 @@
-"""Shared fixtures: the read-only reference data in ``../shared/data`` (skip cleanly if absent)."""
+"""Shared fixtures: the read-only reference data in ``../shared/data`` (skip cleanly if absent).
+
+``tests/`` mirrors ``src/manicast/`` (``tests/<part>/test_<part>_<module>.py``). Test modules share
+helpers by module name (e.g. ``from test_data_comad import make_episode``): every test file name is
+unique, and each test folder is put on ``sys.path`` here so such an import works from any folder.
+"""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
+
+TESTS = Path(__file__).resolve().parent
+for _folder in sorted({p.parent for p in TESTS.rglob("test_*.py")} | {TESTS}, reverse=True):
+    if str(_folder) not in sys.path:
+        sys.path.insert(0, str(_folder))
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"

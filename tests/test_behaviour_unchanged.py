@@ -2,7 +2,7 @@
 
 The golden files in ``tests/golden/`` were written by the code at commit 820516a (before the issue-10
 redesign). A change that is meant to change a number regenerates them on purpose:
-``MANICAST_REGEN_GOLDEN=1 python -m pytest tests/test_behaviour_unchanged.py tests/test_reproduce.py``
+``MANICAST_REGEN_GOLDEN=1 python -m pytest tests/test_behaviour_unchanged.py tests/reproduce``
 and says so in its commit message.
 """
 

@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-import test_data_bvh as _toy_bvh  # tests/ is on sys.path (tests/conftest.py)
+import test_data_bvh as _toy_bvh  # every test folder is on sys.path (tests/conftest.py)
 import test_data_cmu as _toy_cmu
+
 from manicast.data.amass import save_smpl_skeleton
 from manicast.data.bvh import write_bvh
 from manicast.data.comad import write_comad_episode

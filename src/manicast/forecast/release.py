@@ -21,7 +21,7 @@ temporal CNN layers); only the parameter names differ::
 The release applies ``T`` over time (``'nctv,vtq->ncqv'``) and then ``A`` over joints
 (``'nctv,tvw->nctw'``); our graph convolution multiplies by the product of the same two tensors,
 ``M[(t, j), (s, k)] = T[j, t, s] * A[s, j, k]``, which is the same map, so the tensors are copied
-unchanged (``tests/test_forecast_release.py`` checks the outputs against the two einsums).
+unchanged (``tests/forecast/test_forecast_release.py`` checks the outputs against the two einsums).
 
 The release's input is ``(N, 3, T_hist, J)`` and its output ``(N, T_fut, 3, J)``; ours are
 ``(B, T_hist, J, 3)`` and ``(B, T_fut, J, 3)``: the same numbers, permuted. Positions are metres in

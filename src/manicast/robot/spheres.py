@@ -4,7 +4,7 @@ A robot made of spheres makes every distance query a point-to-primitive distance
 which vectorises over thousands of sampled plans. STORM and cuRobo model the Franka this way; the
 numbers here are our own: each set was fitted by a minimax cover (k-means seeds refined towards the
 farthest point) of the surface of the collision meshes that ship with pybullet's ``panda.urdf``
-(fingers included, fully open), with radii rounded up to 5 mm. ``tests/test_robot_spheres.py``
+(fingers included, fully open), with radii rounded up to 5 mm. ``tests/robot/test_robot_spheres.py``
 checks that every mesh vertex lies inside a sphere of its link.
 
 Two sets: :data:`FRANKA_SPHERES` (38 spheres, 3-6 per link, snug) for self-collision and
@@ -39,7 +39,7 @@ SPHERE_LINKS: tuple[str, ...] = (
 #: non-adjacent pair either never touched (e.g. ``link3``-``link6``, >= 0.1 m apart) or stayed
 #: within 5 cm all the time (``link5``-``link7``, ``link5``-``hand``, ``link6``-``hand`` share the
 #: wrist), where a distance carries no information, only a constant penalty.
-#: ``tests/test_robot_spheres.py`` re-checks both claims.
+#: ``tests/robot/test_robot_spheres.py`` re-checks both claims.
 SELF_COLLISION_LINK_PAIRS: tuple[tuple[str, str], ...] = tuple(
     (a, b) for a in ("link0", "link1", "link2") for b in ("link5", "link6", "link7", "hand")
 )

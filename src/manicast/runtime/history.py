@@ -16,7 +16,7 @@ not reach float32).
 **Why not the windows of** :mod:`manicast.data.windows`: those resample a whole recording with
 ``round(linspace(0, n - 1, round(n * 25 / 120)))``, whose spacing ``(n - 1) / (round(n / 4.8) - 1)``
 source frames depends on the recording's length ``n``: the same moment of the same recording gets
-other source frames when the recording is cut shorter (``tests/test_runtime_history.py`` shows it),
+other source frames when the recording is cut shorter (``tests/runtime/test_runtime_history.py`` shows it),
 so no causal buffer can reproduce it. Those windows train and score the forecasters (the release's
 protocol); the closed loop, offline and live, uses the rule above.
 

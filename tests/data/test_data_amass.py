@@ -23,7 +23,7 @@ from manicast.skeleton import REQUIRED_JOINTS
 def _synthetic_motion_is_not_a_body():
     """These tests write format-level toy motion (random walks, unit cubes, teleports, -123 m values):
     only finiteness is checked here; the plausibility limits have their own tests
-    (tests/test_data_plausibility.py)."""
+    (tests/data/test_data_plausibility.py)."""
     with using_limits(PlausibilityLimits.off()):
         yield
 

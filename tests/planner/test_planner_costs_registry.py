@@ -30,7 +30,7 @@ from manicast.planner.costs import (
 )
 from manicast.robot import READY_POSE
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "adding_a_cost.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "adding_a_cost.md"
 
 
 @pytest.fixture(autouse=True)

@@ -16,7 +16,7 @@ from manicast.forecast.checkpoint import architecture_names, get_architecture, l
 from manicast.forecast.registry import load_forecaster
 from manicast.forecast.training import measure_train_throughput, recipe_config, train
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "adding_a_forecaster.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "adding_a_forecaster.md"
 FAST = {"batch_size": 64, "eval_batch_size": 512}
 
 

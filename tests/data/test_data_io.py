@@ -6,12 +6,12 @@ import shutil
 
 import numpy as np
 import pytest
+from test_data_comad import assert_same_episode, make_episode
 
 from manicast.data.comad import read_comad_directory, write_comad_directory, write_comad_episode
 from manicast.data.errors import DataError
 from manicast.data.io import FORMATS, detect_format, read_episodes
 from manicast.skeleton import REQUIRED_JOINTS
-from test_data_comad import assert_same_episode, make_episode
 
 
 @pytest.fixture

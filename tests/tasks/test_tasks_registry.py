@@ -35,7 +35,7 @@ from manicast.tasks.segments import Segment, SegmentSettings
 from manicast.tasks.spec import TaskInputs, TaskSpec
 from manicast.tasks.stirring.scene import StirringScene
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "adding_a_task.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "adding_a_task.md"
 FAST = apply_values(
     ClosedLoopConfig(settle_s=0.2, threads=1), {"mpc.mppi.num_particles": 16, "mpc.mppi.horizon": 10}
 )

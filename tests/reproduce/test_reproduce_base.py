@@ -1,7 +1,8 @@
 """``reproduce --base``: the family fine-tuned from an imported release-layout Base, beside ours.
 
 The release's files are not ours to ship, so the Base is a random-weight state dict in the release's
-key layout (tests/test_forecast_release.py), imported with :func:`manicast.forecast.release.import_release`.
+key layout (tests/forecast/test_forecast_release.py), imported with
+:func:`manicast.forecast.release.import_release`.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ import torch
 
 from manicast.forecast.stsgcn import STSGCN, STSGCNConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from bench_stsgcn import reference_forward  # noqa: E402
 
 

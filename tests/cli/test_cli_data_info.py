@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from test_data_comad import make_episode
 
 from manicast.cli import main
 from manicast.data.comad import write_comad_directory
 from manicast.data.episode import TransitionWindow
 from manicast.skeleton import COMAD_MARKERS
-from test_data_comad import make_episode
 
 SECONDS = 10.0
 MISSING_FRAMES = range(100, 220)  # LWristOut of Kushal unseen for 1 s

@@ -17,7 +17,7 @@ import pytest
 
 from manicast.runtime.interfaces import Arm
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SIM_VENV = Path(os.environ.get("MANICAST_FRANKA_SIM_VENV", REPO / ".venv-franka-sim"))
 
 pytest.importorskip("pylibfranka", reason="the Franka arm needs pylibfranka (extra 'live')")
