@@ -85,7 +85,7 @@ def _store(cache: Path, stamp: np.ndarray, tracks: dict[str, PersonTrack]) -> No
         arrays[f"positions_{i}"] = track.positions
         arrays[f"missing_{i}"] = track.missing
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
+    np.savez(buffer, **arrays)  # type: ignore[arg-type]  # numpy's stub matches **kwds to allow_pickle
     try:
         fd, tmp = tempfile.mkstemp(prefix=cache.name, suffix=".tmp", dir=cache.parent)
         with os.fdopen(fd, "wb") as fh:
@@ -96,7 +96,7 @@ def _store(cache: Path, stamp: np.ndarray, tracks: dict[str, PersonTrack]) -> No
 
 
 def read_tracks_cached(
-    path: str | Path, read: Callable[..., dict[str, PersonTrack]] = read_comad_tracks, **options
+    path: str | Path, read: Callable[..., dict[str, PersonTrack]] = read_comad_tracks, **options: object
 ) -> dict[str, PersonTrack]:
     """The persons of one episode file, from its cache when fresh, else from ``read`` (and cached).
 

@@ -159,12 +159,9 @@ def read_episodes(
         raise ValueError(f"up_axis applies to {_UP_AXIS_FORMATS} only, not to {fmt!r} (got {up_axis!r})")
     if smpl_skeleton is not None and fmt != "amass":
         raise ValueError(f"smpl_skeleton applies to AMASS only, not to {fmt!r}")
-    if fmt == "amass" and smpl_skeleton is None:
-        raise DataError(
-            path, "smpl_skeleton", "AMASS motion needs a SMPL skeleton file (--smpl-skeleton)", None
-        )
+    skeleton = None if smpl_skeleton is None else Path(smpl_skeleton)
     with using_limits(plausibility):
-        episodes = _READERS[fmt](path, up_axis, smpl_skeleton, progress, cache)
+        episodes = _READERS[fmt](path, up_axis, skeleton, progress, cache)
     logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
     return episodes
 
@@ -195,9 +192,11 @@ def _read_bvh(
 ) -> list[Episode]:
     from manicast.data.bvh import read_bvh
 
-    options = {} if up_axis is None else {"up_axis": up_axis}
+    def read(f: Path) -> Episode:
+        return read_bvh(f) if up_axis is None else read_bvh(f, up_axis=up_axis)
+
     files = sorted(path.rglob("*.bvh")) if path.is_dir() else [path]
-    return [read_bvh(f, **options) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
+    return [read(f) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
 
 
 def _read_amass(
@@ -205,6 +204,10 @@ def _read_amass(
 ) -> list[Episode]:
     from manicast.data.amass import read_amass_directory, read_amass_npz
 
+    if skeleton is None:
+        raise DataError(
+            path, "smpl_skeleton", "AMASS motion needs a SMPL skeleton file (--smpl-skeleton)", None
+        )
     if path.is_dir():
         return read_amass_directory(path, skeleton, progress=progress)
     return [read_amass_npz(path, skeleton)]

@@ -143,7 +143,7 @@ def quaternion_order(parent: np.ndarray, child: np.ndarray) -> str:
         rot = quaternion_to_matrix(parent[:, 3:], scalar_first=scalar_first)
         local = np.einsum("fji,fj->fi", rot, delta)
         spread[order] = float(np.linalg.norm(local.std(axis=0)))
-    return min(spread, key=spread.get)
+    return min(spread, key=lambda order: spread[order])
 
 
 def _detect_up_axis(directory: Path, persons: dict[str, dict[str, np.ndarray]]) -> str:
@@ -253,7 +253,7 @@ def _read_pose_files(
             continue
         table = read_pose_csv(csv)  # a pose file with a bad header or rows is an error, never dropped
         frames[csv.name] = table.shape[0]
-        name = _STEM.match(csv.stem)["name"]
+        name = _stem_name(csv)
         person, _, segment = name.partition("_")
         if segment.lower() in SEGMENTS:
             persons.setdefault(person, {})[segment.lower()] = table
@@ -262,9 +262,17 @@ def _read_pose_files(
     return persons, objects, ignored, frames
 
 
+def _stem_name(csv: Path) -> str:
+    """The name part of a CSV's stem (without ``_pose`` / ``_saved``)."""
+    match = _STEM.match(csv.stem)
+    if match is None:  # the pattern matches every non-empty stem
+        raise DataError(csv, "file name", "has no name before .csv", csv.name)
+    return match["name"]
+
+
 def _is_pose_file(csv: Path) -> bool:
     """Named as a pose file (``*_pose.csv`` or ``<person>_<segment>``), or with a pose header."""
-    stem_name = _STEM.match(csv.stem)["name"]
+    stem_name = _stem_name(csv)
     named_segment = stem_name.partition("_")[2].lower() in SEGMENTS
     if csv.name.lower().endswith(_POSE_SUFFIX) or named_segment:
         return True

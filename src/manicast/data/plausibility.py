@@ -26,10 +26,14 @@ import contextvars
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from manicast.data.errors import DataError
+
+if TYPE_CHECKING:  # episode.py imports this module
+    from manicast.data.episode import Episode
 
 #: Named bones whose length is checked when both ends are among an episode's joints.
 BONES: tuple[tuple[str, str], ...] = (
@@ -203,7 +207,7 @@ def _check_speeds(
         )
 
 
-def check_episode(episode, limits: PlausibilityLimits | None = None):  # noqa: ANN001, ANN201
+def check_episode(episode: Episode, limits: PlausibilityLimits | None = None) -> Episode:
     """Check every person and object track of an :class:`~manicast.data.episode.Episode` in place.
 
     Args:

@@ -155,21 +155,33 @@ def _observations(
     tables: dict[str, PlanningTable], forecast: dict[str, Any] | None, paired: dict[str, Any] | None
 ) -> list[dict[str, Any]]:
     stir, hand = tables.get("reactive_stirring"), tables.get("handover")
-    out: list[str] = []
-    oks: list[bool | None] = []
-    # O1: ManiCast beats current-pose tracking in planning.
+    checks = [
+        _o1(stir, hand),
+        _o2(stir, hand),
+        _o3(stir, forecast),
+        _o4(stir, hand, forecast, paired),
+        _o5(stir, forecast, paired),
+    ]
+    return [{"ok": ok, "sentence": sentence} for ok, sentence in checks]
+
+
+def _o1(stir: PlanningTable | None, hand: PlanningTable | None) -> tuple[bool | None, str]:
+    """O1: ManiCast beats current-pose tracking in planning."""
     stop = _value(stir, "stop_time_ms", "manicast")
     gain = _value(hand, "goal_detection_ms", "manicast")
     path_m, path_c = _value(hand, "path_length_mm", "manicast"), _value(hand, "path_length_mm", "cur")
     checks = [v for v in (stop, gain) if v is not None]
     ok = None if not checks else all(v > 0 for v in checks)
-    oks.append(ok)
-    out.append(
+    sentence = (
         f"O1 (ManiCast forecasts outperform current pose tracking) {_verdict(ok)}: stop-time gain "
         f"{_fmt(stop, ' ms')}, goal-detection gain {_fmt(gain, ' ms')}; handover path {_fmt(path_m, ' mm')} "
         f"vs CUR {_fmt(path_c, ' mm')}."
     )
-    # O2: CVM / WORST suboptimal.
+    return ok, sentence
+
+
+def _o2(stir: PlanningTable | None, hand: PlanningTable | None) -> tuple[bool | None, str]:
+    """O2: CVM / WORST suboptimal."""
     fdr_cvm, fdr_m = _value(stir, "fdr", "cvm"), _value(stir, "fdr", "manicast")
     cg_cvm, cg_m = _value(hand, "correct_goal_rate", "cvm"), _value(hand, "correct_goal_rate", "manicast")
     rest_w = _value(stir, "rest_share_pct", "worst")
@@ -181,33 +193,46 @@ def _observations(
     if rest_w is not None:
         parts.append(rest_w > 90.0)
     ok = None if not parts else all(parts)
-    oks.append(ok)
-    out.append(
+    sentence = (
         f"O2 (baselines plan worse: CVM over-predicts, WORST stays retracted) {_verdict(ok)}: FDR CVM "
         f"{_fmt(None if fdr_cvm is None else 100 * fdr_cvm, ' %')} vs ManiCast "
         f"{_fmt(None if fdr_m is None else 100 * fdr_m, ' %')}; correct goal CVM "
         f"{_fmt(None if cg_cvm is None else 100 * cg_cvm, ' %')} vs ManiCast "
         f"{_fmt(None if cg_m is None else 100 * cg_m, ' %')}; WORST at rest {_fmt(rest_w, ' %')}."
     )
-    # O3: Base and Scratch alone are not enough (worse than CUR).
+    return ok, sentence
+
+
+def _o3(stir: PlanningTable | None, forecast: dict[str, Any] | None) -> tuple[bool | None, str]:
+    """O3: Base and Scratch alone are not enough (worse than CUR)."""
     fde = {m: _fde(forecast, m, "all_joints_fde") for m in ("cur", "base", "scratch", "finetuned")}
     stops = {m: _value(stir, "stop_time_ms", m) for m in ("base", "scratch")}
     parts = []
+    reference = fde["finetuned"]
     for m in ("base", "scratch"):
-        if fde[m] is not None and fde["finetuned"] is not None:
-            parts.append(fde[m] > fde["finetuned"])
+        value = fde[m]
+        if value is not None and reference is not None:
+            parts.append(value > reference)
     ok = None if not parts else all(parts)
-    oks.append(ok)
-    out.append(
+    sentence = (
         f"O3 (training on the corpus or on CoMaD alone is not enough) {_verdict(ok)}: all-joints FDE Base "
         f"{_fmt(fde['base'], ' mm')}, Scratch {_fmt(fde['scratch'], ' mm')}, FineTuned "
         f"{_fmt(fde['finetuned'], ' mm')}, CUR {_fmt(fde['cur'], ' mm')}; stop-time gain Base "
         f"{_fmt(stops['base'], ' ms')}, Scratch {_fmt(stops['scratch'], ' ms')}."
     )
-    # O4: ManiCast vs FineTuned: transitions better (T-wrist FDE, stop time, goal detection).
+    return ok, sentence
+
+
+def _o4(
+    stir: PlanningTable | None,
+    hand: PlanningTable | None,
+    forecast: dict[str, Any] | None,
+    paired: dict[str, Any] | None,
+) -> tuple[bool | None, str]:
+    """O4: ManiCast vs FineTuned: transitions better (T-wrist FDE, stop time, goal detection)."""
     t_m, t_f = _fde(forecast, "manicast", "t_wrists_fde"), _fde(forecast, "finetuned", "t_wrists_fde")
     s_m, s_f = _value(stir, "stop_time_ms", "manicast"), _value(stir, "stop_time_ms", "finetuned")
-    g_m, g_f = gain, _value(hand, "goal_detection_ms", "finetuned")
+    g_m, g_f = _value(hand, "goal_detection_ms", "manicast"), _value(hand, "goal_detection_ms", "finetuned")
     pair = {
         t: _paired_cell(paired, t, "manicast_vs_finetuned", "t_wrists_fde")
         for t in ("reactive_stirring", "handover")
@@ -222,8 +247,7 @@ def _observations(
     if g_m is not None and g_f is not None:
         parts.append(g_m > g_f)
     ok = None if not parts else all(parts)
-    oks.append(ok)
-    out.append(
+    sentence = (
         f"O4 (upsampling transitions helps where it matters) {_verdict(ok)}: T-wrists FDE ManiCast "
         f"{_fmt(t_m, ' mm')} vs FineTuned {_fmt(t_f, ' mm')} (all tasks); paired ManiCast - FineTuned "
         f"T-wrists FDE, 95 % CI: stirring {_fmt_paired(pair['reactive_stirring'])}, handover "
@@ -231,8 +255,16 @@ def _observations(
         f"{_fmt(s_m, ' ms')} vs {_fmt(s_f, ' ms')}; goal-detection gain {_fmt(g_m, ' ms')} vs "
         f"{_fmt(g_f, ' ms')}."
     )
-    # O5: wrist weighting: lowest wrist error, good planning.
+    return ok, sentence
+
+
+def _o5(
+    stir: PlanningTable | None, forecast: dict[str, Any] | None, paired: dict[str, Any] | None
+) -> tuple[bool | None, str]:
+    """O5: wrist weighting: lowest wrist error, good planning."""
+    s_m = _value(stir, "stop_time_ms", "manicast")
     w = {m: _fde(forecast, m, "wrists_fde") for m in ("manicast-w", "manicast", "finetuned")}
+    w_w, w_m, w_f = w["manicast-w"], w["manicast"], w["finetuned"]
     s_w = _value(stir, "stop_time_ms", "manicast-w")
     pw = {
         t: _paired_cell(paired, t, "manicast-w_vs_finetuned", "wrists_fde")
@@ -241,20 +273,19 @@ def _observations(
     parts = []
     if paired:
         parts += [c is not None and c[2] < 0.0 for c in pw.values()]
-    elif all(v is not None for v in w.values()):
-        parts.append(w["manicast-w"] <= min(w["manicast"], w["finetuned"]))
+    elif w_w is not None and w_m is not None and w_f is not None:
+        parts.append(w_w <= min(w_m, w_f))
     if s_w is not None and s_m is not None:
         parts.append(s_w >= s_m)
     ok = None if not parts else all(parts)
-    oks.append(ok)
-    out.append(
+    sentence = (
         f"O5 (up-weighting wrists helps planning) {_verdict(ok)}: wrists FDE ManiCast-W "
         f"{_fmt(w['manicast-w'], ' mm')} vs ManiCast {_fmt(w['manicast'], ' mm')} and FineTuned "
         f"{_fmt(w['finetuned'], ' mm')} (all tasks); paired ManiCast-W - FineTuned wrists FDE, 95 % CI: "
         f"stirring {_fmt_paired(pw['reactive_stirring'])}, handover {_fmt_paired(pw['handover'])}; "
         f"stop-time gain ManiCast-W {_fmt(s_w, ' ms')} vs ManiCast {_fmt(s_m, ' ms')}."
     )
-    return [{"ok": ok, "sentence": sentence} for ok, sentence in zip(oks, out, strict=True)]
+    return ok, sentence
 
 
 def label_models(models: list[str]) -> str:

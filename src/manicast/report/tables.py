@@ -81,12 +81,12 @@ def best_model(row: MetricRow, models: list[str]) -> str | None:
     if row.better is None:
         return None
     values = {m: cell_value(row.cells.get(m)) for m in models if m not in ORACLES}
-    values = {m: v for m, v in values.items() if v is not None}
-    if len(values) < 2:
+    defined = {m: v for m, v in values.items() if v is not None}
+    if len(defined) < 2:
         return None
     pick = max if row.better == "higher" else min
-    target = pick(values.values())
-    winners = [m for m, v in values.items() if v == target]
+    target = pick(defined.values())
+    winners = [m for m, v in defined.items() if v == target]
     return winners[0] if len(winners) == 1 else None
 
 

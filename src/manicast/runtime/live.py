@@ -521,7 +521,7 @@ class LiveRun:
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
     """The offline evaluation's control loop for ``task`` (planner from ``config``) and its robot."""
-    base = task.scene.robot_base  # type: ignore[attr-defined]  # every task has a scene
+    base = task.scene.robot_base
     robot = robot_config(base, config.mpc.robot)
     return ControlLoop(task, ArmMPC(mpc_config(config, robot), task_costs=[task]), robot), robot
 

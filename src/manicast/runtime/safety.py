@@ -270,9 +270,13 @@ class CommandGuard:
 
     def reset(self, q: np.ndarray, v: np.ndarray | None = None, a: np.ndarray | None = None) -> None:
         """Set the commanded state (``q`` clamped into the position limits; ``v``, ``a`` default 0)."""
-        self.q = np.clip(np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS), self._q_min, self._q_max)
+        self.q = self._clamped(q)
         self.v = np.zeros(NUM_JOINTS) if v is None else np.asarray(v, dtype=np.float64).copy()
         self.a = np.zeros(NUM_JOINTS) if a is None else np.asarray(a, dtype=np.float64).copy()
+
+    def _clamped(self, q: np.ndarray) -> np.ndarray:
+        """``(D,)`` copy of ``q`` clamped into the position limits, rad."""
+        return np.clip(np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS), self._q_min, self._q_max)
 
     def _stoppable_velocity(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lowest and highest velocity after which the joint can still stop before its limits."""
@@ -292,8 +296,9 @@ class CommandGuard:
         """
         q_target = np.asarray(q_target, dtype=np.float64)
         if self.q is None:
-            self.reset(q_target)
-            return self.q.copy(), bool(np.any(self.q != q_target))
+            q0 = self._clamped(q_target)
+            self.reset(q0)
+            return q0.copy(), bool(np.any(q0 != q_target))
         p = self.period_s
         v_des = (q_target - self.q) / p
         a_des = (v_des - self.v) / p

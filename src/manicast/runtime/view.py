@@ -274,7 +274,7 @@ class LiveView:
         if s.human is None:
             return
         joints = np.asarray(s.human, dtype=np.float32).reshape(len(OBSERVATION_JOINTS), 3)
-        drawn = np.isfinite(joints).all(axis=1)
+        drawn = np.asarray(np.isfinite(joints).all(axis=1))
         if s.human_missing is not None:
             drawn &= ~np.asarray(s.human_missing, dtype=bool)
         points = np.ascontiguousarray(joints[drawn])

@@ -125,10 +125,14 @@ def solve_ik(
     Returns:
         ``(q, position_error_m)``.
     """
-    kw = {"dtype": kinematics.dtype, "device": kinematics.device}
-    q = torch.as_tensor(np.asarray(q0, dtype=np.float64), **kw).reshape(1, NUM_JOINTS).clone()
-    target = torch.as_tensor(np.asarray(position, dtype=np.float64), **kw)
-    axis = None if tool_axis is None else torch.as_tensor(np.asarray(tool_axis, dtype=np.float64), **kw)
+    dtype, device = kinematics.dtype, kinematics.device
+
+    def tensor(values: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(values, dtype=np.float64), dtype=dtype, device=device)
+
+    q = tensor(q0).reshape(1, NUM_JOINTS).clone()
+    target = tensor(position)
+    axis = None if tool_axis is None else tensor(tool_axis)
     lim = kinematics.limits
     err_pos = float("inf")
     for _ in range(iterations):
@@ -145,7 +149,7 @@ def solve_ik(
             j = jac
         if err_pos < tolerance and (axis is None or float(err[3:].norm()) < 1e-3):
             break
-        jjt = j @ j.T + damping**2 * torch.eye(j.shape[0], **kw)
+        jjt = j @ j.T + damping**2 * torch.eye(j.shape[0], dtype=dtype, device=device)
         dq = j.T @ torch.linalg.solve(jjt, err)
         q = torch.clamp(q + dq.reshape(1, -1), lim.q_min, lim.q_max)
     return q[0].cpu().numpy().astype(np.float64), err_pos

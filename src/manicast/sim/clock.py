@@ -100,9 +100,8 @@ class SimClock:
         steps = self.num_mpc_steps(num_frames)
         frame = step = 0
         while frame < num_frames or step < steps:
-            ft = frame * self.human_ticks if frame < num_frames else None
-            st = step * self.mpc_ticks if step < steps else None
-            if st is None or (ft is not None and ft <= st):
+            ft, st = frame * self.human_ticks, step * self.mpc_ticks
+            if step >= steps or (frame < num_frames and ft <= st):
                 yield ft, HUMAN_FRAME, frame
                 frame += 1
             else:

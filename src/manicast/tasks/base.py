@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, is_dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import torch
@@ -35,7 +35,13 @@ def check_point(value: Any, owner: str, field: str) -> tuple[float, float, float
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (3,) or not np.isfinite(arr).all():
         raise ValueError(f"{owner}.{field}: expected 3 finite numbers in metres (got {value!r})")
-    return tuple(float(v) for v in arr)
+    return as_point(arr)
+
+
+def as_point(values: Any) -> tuple[float, float, float]:
+    """Three numbers (a ``(3,)`` array or sequence, metres) as a tuple of three floats."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
 
 
 def check_positive(value: float, owner: str, field: str, allow_zero: bool = False) -> None:
@@ -65,16 +71,27 @@ class TaskStatus:
 Forecast = HumanForecast | WorstOccupancy
 
 
+class TaskScene(Protocol):
+    """What the closed loop reads of every task's scene (a frozen dataclass per task)."""
+
+    @property
+    def robot_base(self) -> tuple[float, float, float]:
+        """The Franka base (``link0`` origin), world frame, metres."""
+        ...
+
+
 class CollaborativeTask(ABC):
     """Base of the three tasks: a :class:`~manicast.planner.costs.TaskCost` with a mode per step.
 
     Attributes:
         name: the task's name (``"stirring"``, ``"handover"``, ``"table_setting"``).
         modes: the modes :meth:`prepare` can return, in a fixed order (recorded as indices).
+        scene: the task's scene (set by each task's constructor).
     """
 
     name: ClassVar[str] = "task"
     modes: ClassVar[tuple[str, ...]] = ()
+    scene: TaskScene
 
     def __init__(self) -> None:
         self.status: TaskStatus | None = None
@@ -121,7 +138,7 @@ class CollaborativeTask(ABC):
     def describe(self) -> dict[str, Any]:
         """JSON-ready description of the task for a recording's metadata (its scene, at least)."""
         scene = getattr(self, "scene", None)
-        return {"scene": asdict(scene) if is_dataclass(scene) else None}
+        return {"scene": asdict(scene) if is_dataclass(scene) and not isinstance(scene, type) else None}
 
     def mode_index(self, mode: str) -> int:
         """Index of ``mode`` in :attr:`modes`."""

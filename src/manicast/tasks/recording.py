@@ -52,7 +52,7 @@ def assign_roles(episode: Episode, robot_base: tuple[float, float, float]) -> Ro
         if seen.size == 0:
             raise DataError(episode.source, f"persons[{name!r}]", "waist never observed", WAIST_JOINT)
         dist[name] = float(np.linalg.norm(seen[:, :2].mean(axis=0) - np.asarray(robot_base[:2])))
-    replaced = min(dist, key=dist.get)
+    replaced = min(dist, key=lambda n: dist[n])
     partner = next(n for n in episode.person_names if n != replaced)
     return Roles(partner, replaced)
 

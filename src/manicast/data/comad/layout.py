@@ -168,8 +168,8 @@ def _jobs(
         listed_as = [(t, s) for (t, name), s in listed_split.items() if name == f.name]
         if task is None and len(listed_as) == 1:
             task = listed_as[0][0]  # splits.txt names the task of a file named otherwise
-        split = next((s for t, s in listed_as if t == task), None)
-        jobs.append((task, split, f, (root,)))
+        listed = next((s for t, s in listed_as if t == task), None)
+        jobs.append((task, listed, f, (root,)))
     jobs.sort(
         key=lambda job: (job[0] or "", SPLITS.index(job[1]) if job[1] else -1, natural_key(job[2].name))
     )
@@ -196,7 +196,6 @@ def _check_jobs(
         if (task, f.name) in seen:
             raise DataError(f, "split", f"the same episode is also in {seen[task, f.name]}", split)
         seen[task, f.name] = f
-        if layout != "flat" and (task, f.name) in listed_split and listed_split[task, f.name] != split:
-            raise DataError(
-                splits_path, f.name, f"lists it in {listed_split[task, f.name]!r}, but it is in", split
-            )
+        listed = None if task is None else listed_split.get((task, f.name))
+        if layout != "flat" and listed is not None and listed != split:
+            raise DataError(splits_path, f.name, f"lists it in {listed!r}, but it is in", split)

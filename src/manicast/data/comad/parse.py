@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -24,8 +25,11 @@ from manicast.data.episode import PersonTrack
 from manicast.data.errors import DataError
 from manicast.skeleton import COMAD_MARKERS
 
+_orjson: ModuleType | None
 try:  # optional accelerator: same numbers as the standard library, faster on large files
-    import orjson as _orjson
+    import orjson
+
+    _orjson = orjson
 except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -24,8 +25,11 @@ from manicast.data.episode import Episode, PersonTrack
 from manicast.data.errors import DataError
 from manicast.skeleton import COMAD_MARKER_INDEX, COMAD_MARKERS
 
+_orjson: ModuleType | None
 try:  # optional accelerator: same numbers as the standard library, faster on large files
-    import orjson as _orjson
+    import orjson
+
+    _orjson = orjson
 except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None
 
@@ -225,6 +229,21 @@ def write_comad_directory(
     return written
 
 
+def _placement(ep: Episode) -> tuple[str, str]:
+    """``(task, split)`` of an episode to write.
+
+    Raises:
+        DataError: for an episode without task, name or split, or with a split not in SPLITS.
+    """
+    split = ep.metadata.get("split")
+    for field, value in (("task", ep.task), ("name", ep.name), ("metadata.split", split)):
+        if not value:
+            raise DataError(ep.source, field, "needed to place the episode in a CoMaD directory", value)
+    if split not in SPLITS:
+        raise DataError(ep.source, "metadata.split", f"must be one of {SPLITS}", split)
+    return str(ep.task), str(split)
+
+
 def _annotation_entries(
     episodes: Sequence[Episode],
 ) -> tuple[list[tuple[str, str, str]], dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
@@ -239,24 +258,19 @@ def _annotation_entries(
     lines: list[tuple[str, str, str]] = []
     seen: set[tuple[str, str]] = set()
     for ep in episodes:
-        split = ep.metadata.get("split")
-        for field, value in (("task", ep.task), ("name", ep.name), ("metadata.split", split)):
-            if not value:
-                raise DataError(ep.source, field, "needed to place the episode in a CoMaD directory", value)
-        if split not in SPLITS:
-            raise DataError(ep.source, "metadata.split", f"must be one of {SPLITS}", split)
+        task, split = _placement(ep)
         filename = f"{ep.name}.json"
-        if (ep.task, filename) in seen:
-            raise DataError(ep.source, "name", f"two episodes of task {ep.task!r} share this name", ep.name)
-        seen.add((ep.task, filename))
-        lines.append((ep.task, split, filename))
+        if (task, filename) in seen:
+            raise DataError(ep.source, "name", f"two episodes of task {task!r} share this name", ep.name)
+        seen.add((task, filename))
+        lines.append((task, split, filename))
         if ep.metadata.get("all_transition"):
-            if ep.task != ALL_TRANSITION_TASK or ep.reaching_person is not None:
+            if task != ALL_TRANSITION_TASK or ep.reaching_person is not None:
                 raise DataError(
                     ep.source,
                     "metadata.all_transition",
                     f"only {ALL_TRANSITION_TASK} episodes without a reaching person can be stored so",
-                    ep.task,
+                    task,
                 )
             continue
         entry: dict[str, Any] = {
@@ -266,7 +280,7 @@ def _annotation_entries(
             entry["name"] = ep.reaching_person
         if ep.metadata.get("direction") is not None:
             entry["direction"] = ep.metadata["direction"]
-        transitions.setdefault(ep.task, {})[filename] = entry
-        if ep.task == "reactive_stirring" and ep.reaching_person is not None:
-            reaching.setdefault(ep.task, {})[filename] = {"reaching_human": ep.reaching_person}
+        transitions.setdefault(task, {})[filename] = entry
+        if task == "reactive_stirring" and ep.reaching_person is not None:
+            reaching.setdefault(task, {})[filename] = {"reaching_human": ep.reaching_person}
     return lines, transitions, reaching

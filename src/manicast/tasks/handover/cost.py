@@ -37,7 +37,7 @@ import torch
 from manicast.planner.costs.base import RolloutBatch
 from manicast.planner.human import WorstOccupancy
 from manicast.skeleton import WRIST_INDICES
-from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, axis_alignment
+from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, as_point, axis_alignment
 from manicast.tasks.handover.metrics import HandoverEvent
 from manicast.tasks.handover.scene import HandoverScene
 
@@ -60,6 +60,7 @@ class HandoverTask(CollaborativeTask):
 
     name: ClassVar[str] = "handover"
     modes: ClassVar[tuple[str, ...]] = ("wait", "reach", "finish")
+    scene: HandoverScene
 
     def __init__(self, scene: HandoverScene | None = None, events: Sequence[HandoverEvent] = ()) -> None:
         super().__init__()
@@ -93,10 +94,10 @@ class HandoverTask(CollaborativeTask):
         s = self.scene
         ee = np.asarray(ee_position, dtype=np.float64)
         event = object_in_hand(self.events, time_s)
-        has_wrist = forecast is not None and not isinstance(forecast, WorstOccupancy)
+        human = None if isinstance(forecast, WorstOccupancy) else forecast
         previous = self.status.mode if self.status is not None else "wait"
-        if event is not None and has_wrist:
-            wrist = np.asarray(forecast.joints)[-1, WRIST_INDICES[event.wrist]]
+        if event is not None and human is not None:
+            wrist = np.asarray(human.joints)[-1, WRIST_INDICES[event.wrist]]
             self._target = s.grasp_position(wrist)
             mode = "reach"
             self._finish_until = event.exchange_s + s.finish_timeout_s
@@ -116,7 +117,7 @@ class HandoverTask(CollaborativeTask):
         dist = float(np.linalg.norm(line))
         if mode != "wait" and dist > s.min_approach:
             self._direction = line / dist
-        self.status = TaskStatus(mode, tuple(float(v) for v in self._target), {"distance_m": dist})
+        self.status = TaskStatus(mode, as_point(self._target), {"distance_m": dist})
         return self.status
 
     def cost(self, batch: RolloutBatch) -> torch.Tensor:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from manicast.tasks.base import as_point
 from manicast.tasks.metrics.common import Rate, Summary, check_times, summarize
 
 
@@ -98,7 +99,7 @@ def exchange_from_hands(
     best = int(np.argmin(flat))
     gw = int(np.argmin(d[best].min(axis=1)))
     frame = idx[best]
-    return HandoverEvent(float(start_s), float(t[frame]), tuple(float(v) for v in g[frame, gw]), gw)
+    return HandoverEvent(float(start_s), float(t[frame]), as_point(g[frame, gw]), gw)
 
 
 def exchange_from_object(
@@ -140,7 +141,7 @@ def exchange_from_object(
     best = int(np.argmin(both))
     gw = int(np.argmin(dg[best]))
     frame = idx[best]
-    return HandoverEvent(float(start_s), float(t[frame]), tuple(float(v) for v in g[frame, gw]), gw)
+    return HandoverEvent(float(start_s), float(t[frame]), as_point(g[frame, gw]), gw)
 
 
 def detection_time(

@@ -33,7 +33,7 @@ import torch
 from manicast.planner.costs.base import RolloutBatch
 from manicast.planner.human import WorstOccupancy
 from manicast.skeleton import WRIST_INDICES
-from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, axis_alignment
+from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, as_point, axis_alignment
 from manicast.tasks.stirring.scene import StirringScene, pot_distance
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -69,6 +69,7 @@ class StirringTask(CollaborativeTask):
 
     name: ClassVar[str] = "stirring"
     modes: ClassVar[tuple[str, ...]] = ("stir", "rest")
+    scene: StirringScene
 
     def __init__(self, scene: StirringScene | None = None) -> None:
         super().__init__()
@@ -84,13 +85,13 @@ class StirringTask(CollaborativeTask):
         if rest:
             target = s.rest_position
         else:
-            target = tuple(float(v) for v in s.circle_point(self._phase + s.omega * 1.0))
+            target = as_point(s.circle_point(self._phase + s.omega * 1.0))
         self.status = TaskStatus("rest" if rest else "stir", target, {"phase": self._phase})
         return self.status
 
     def start_position(self) -> tuple[float, float, float]:
         """Where the end effector starts an episode: on the circle, at angle 0."""
-        return tuple(float(v) for v in self.scene.circle_point(0.0))
+        return as_point(self.scene.circle_point(0.0))
 
     def references(self, times: torch.Tensor) -> torch.Tensor:
         """End-effector references ``(H, 3)`` at plan ``times (H,)`` for the current mode."""

@@ -139,6 +139,7 @@ def event_timing(
     m = check_mask(rest, t, "rest")
     c, r = event.stop_s, event.restart_s
     end = r if r is not None else float(t[-1])
+    stop: float | None
     if value_at(t, m, c):
         stop = _run_start(t, m, c)
     else:
@@ -150,6 +151,7 @@ def event_timing(
     stop_gain = min(c - stop, horizon_s) * 1000.0
     restart_gain = None
     if r is not None:
+        resume: float | None
         if not value_at(t, m, r):
             resume = _run_start(t, m, r)  # after ``stop``: the model was at rest from there
         else:

@@ -7,6 +7,8 @@ until the end of the recording.
 
 from __future__ import annotations
 
+import numpy as np
+
 from manicast.data.episode import Episode
 from manicast.tasks.recording import assign_roles, person_wrists
 from manicast.tasks.segments import Segment, SegmentSettings, event_segments, last_frame_s
@@ -19,7 +21,7 @@ def stirring_segments(episode: Episode, scene: StirringScene, settings: SegmentS
     duration = last_frame_s(episode)
     partner = assign_roles(episode, scene.robot_base).partner
     wrists = person_wrists(episode, partner)  # (F, 2, 3)
-    near = (pot_distance(wrists, scene.pot_center) <= scene.epsilon).any(axis=1)
+    near = np.asarray((pot_distance(wrists, scene.pot_center) <= scene.epsilon).any(axis=1))
     events = reference_events(episode.times_s(), near)
     spans = [(e.stop_s, duration if e.restart_s is None else e.restart_s) for e in events]
     return event_segments(spans, duration, settings)

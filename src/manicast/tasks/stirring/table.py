@@ -42,7 +42,7 @@ ROWS: tuple[tuple[str, str, str | None], ...] = (
 def reference_rest(rec: Any, scene: StirringScene) -> np.ndarray:
     """CUR's mode decision ``(N,)`` at every MPC step: a current wrist within epsilon of the pot."""
     wrists = rec.human[:, list(WRIST_INDICES)]
-    return (pot_distance(wrists, scene.pot_center) <= scene.epsilon).any(axis=1)
+    return np.asarray((pot_distance(wrists, scene.pot_center) <= scene.epsilon).any(axis=1))
 
 
 def _off_circle(rec: Any, scene: StirringScene, settings: TableSettings) -> np.ndarray:

@@ -28,7 +28,7 @@ import torch
 from manicast.planner.costs.base import RolloutBatch
 from manicast.robot.distances import SphereCapsuleDistance
 from manicast.robot.spheres import FRANKA_COARSE_SPHERES, SphereModel
-from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, axis_alignment
+from manicast.tasks.base import CollaborativeTask, Forecast, TaskStatus, as_point, axis_alignment
 from manicast.tasks.table_setting.scene import TableSettingScene
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -45,6 +45,7 @@ class TableSettingTask(CollaborativeTask):
 
     name: ClassVar[str] = "table_setting"
     modes: ClassVar[tuple[str, ...]] = ("goal", "done")
+    scene: TableSettingScene
 
     def __init__(
         self,
@@ -100,9 +101,7 @@ class TableSettingTask(CollaborativeTask):
                 self.goal_index += 1
                 self._arrived_at = None
         mode = "goal" if self.goal_index < len(self.goals) else "done"
-        self.status = TaskStatus(
-            mode, tuple(float(v) for v in self.target), {"progress": float(self.goal_index)}
-        )
+        self.status = TaskStatus(mode, as_point(self.target), {"progress": float(self.goal_index)})
         return self.status
 
     def cost(self, batch: RolloutBatch) -> torch.Tensor:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from manicast.data.episode import Episode
+from manicast.tasks.base import as_point
 from manicast.tasks.recording import Roles, person_wrists, smoothed_speed
 from manicast.tasks.segments import Segment, SegmentSettings, last_frame_s
 from manicast.tasks.spec import TaskInputs
@@ -57,7 +58,7 @@ def goals_from_track(
             if not goals or np.linalg.norm(goal - goals[-1]) >= min_separation:
                 goals.append(goal)
         start = None
-    return tuple(tuple(float(v) for v in g) for g in goals[:max_goals])
+    return tuple(as_point(g) for g in goals[:max_goals])
 
 
 def table_goals(
@@ -73,7 +74,7 @@ def table_goals(
     busy = int(np.argmax(path))
     goals = goals_from_track(t[keep], wrists[keep, busy], scene)
     if not goals:
-        goals = (tuple(float(v) for v in scene.reachable(wrists[keep, busy].mean(axis=0))),)
+        goals = (as_point(scene.reachable(wrists[keep, busy].mean(axis=0))),)
     return goals
 
 
