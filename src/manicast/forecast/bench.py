@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from manicast.forecast.checkpoint import architecture_names, get_architecture
+from manicast.forecast.checkpoint import architecture_names, get_architecture, network_shape
 from manicast.forecast.inference import BACKENDS, FastForecaster
 from manicast.forecast.stsgcn import count_parameters
 from manicast.forecast.training.config import PAPER_ARCHITECTURE
@@ -104,7 +104,7 @@ def bench_forecast(config: BenchConfig | None = None, model: nn.Module | None = 
     try:
         torch.manual_seed(config.seed)
         model = (model or get_architecture(config.architecture).build()).eval()
-        c = model.config
+        c = network_shape(model)
         fast = FastForecaster(model, backend=config.backend, threads=config.threads)
         rng = np.random.default_rng(config.seed)
         inputs = rng.normal(0.0, 0.3, size=(64, 1, c.history, c.joints, 3)).astype(np.float32)
@@ -208,7 +208,7 @@ def compare_train_loops(
             f"need steps >= 1 and 1 <= batch_size <= num_windows (got {steps}, {batch_size}, {num_windows})"
         )
     device = torch.device(device)
-    c = model.config
+    c = network_shape(model)
     rng = np.random.default_rng(seed)
     length = c.history + c.horizon
     joints = np.arange(c.joints) * 3 % _RELEASE_MARKERS  # where "our" joints sit among the 25 markers
@@ -248,7 +248,7 @@ def _release_style_step(
     error and FDE it logs from the undetached prediction. ``markers`` are ``(N, T_hist + T_fut, 25, 3)``
     float64 metres; ``joints`` the forecast joints' columns.
     """
-    c = model.config
+    c = network_shape(model)
     length = c.history + c.horizon
     release_model = copy.deepcopy(model).to(device).train()
     release_opt = torch.optim.Adam(release_model.parameters(), lr=1e-4, weight_decay=1e-5)
@@ -299,7 +299,7 @@ def _our_step(
     One pre-stacked float32 tensor of the forecast joints, index batches,
     :func:`~manicast.forecast.training.steps.train_step`.
     """
-    c = model.config
+    c = network_shape(model)
     ours_model = copy.deepcopy(model).to(device).train()
     ours_opt = torch.optim.Adam(ours_model.parameters(), lr=1e-4, weight_decay=1e-5)
     stacked = torch.from_numpy(markers[:, :, joints].astype(np.float32)).to(device)

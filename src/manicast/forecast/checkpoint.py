@@ -29,7 +29,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -165,14 +165,60 @@ def architecture_of(model: nn.Module) -> tuple[str, dict[str, Any]]:
         except ImportError:
             continue
         if arch is not None and type(model) is arch.model_cls:
-            config = getattr(model, "config", None)
-            if not dataclasses.is_dataclass(config):
-                raise ValueError(f"{type(model).__name__} has no dataclass .config to store in a checkpoint")
-            return name, dataclasses.asdict(config)
+            return name, config_fields(model)
     raise ValueError(
         f"model class {type(model).__qualname__} is not a registered forecaster architecture; "
         "call manicast.forecast.checkpoint.register_architecture first"
     )
+
+
+def config_fields(model: nn.Module) -> dict[str, Any]:
+    """The fields of a model's dataclass ``config`` (unwraps DDP / ``torch.compile`` wrappers).
+
+    Raises:
+        ValueError: if the model has no dataclass ``config``.
+    """
+    model = unwrap_model(model)
+    config = getattr(model, "config", None)
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
+        raise ValueError(f"{type(model).__name__} has no dataclass .config to store in a checkpoint")
+    return dataclasses.asdict(config)
+
+
+@runtime_checkable
+class NetworkShape(Protocol):
+    """The window shape every forecaster network's ``config`` states (frames at the model rate)."""
+
+    @property
+    def joints(self) -> int:
+        """Joints ``J`` per pose."""
+        ...
+
+    @property
+    def history(self) -> int:
+        """Observed frames ``T_hist``."""
+        ...
+
+    @property
+    def horizon(self) -> int:
+        """Forecast frames ``T_fut``."""
+        ...
+
+
+def network_shape(model: nn.Module) -> NetworkShape:
+    """A network's ``config`` as its window shape (unwraps DDP / ``torch.compile`` wrappers).
+
+    Raises:
+        ValueError: if ``model.config`` lacks int ``joints``, ``history`` or ``horizon``.
+    """
+    config = getattr(unwrap_model(model), "config", None)
+    names = ("joints", "history", "horizon")
+    if not isinstance(config, NetworkShape) or not all(isinstance(getattr(config, n), int) for n in names):
+        raise ValueError(
+            f"{type(unwrap_model(model)).__name__}.config: expected int joints, history and horizon "
+            f"(got {config!r})"
+        )
+    return config
 
 
 def unwrap_model(model: nn.Module) -> nn.Module:

@@ -696,6 +696,10 @@ def write_report(result: EvaluationResult, out_dir: str | Path) -> dict[str, Pat
     arrays = {f"{m}/{k}": v.astype(np.float32) for m, by in result.values.items() for k, v in by.items()}
     masks = {f"group/{g}": m for g, m in result.group_masks.items()}
     np.savez_compressed(
-        paths["values"], episode=result.episode, is_transition=result.is_transition, **masks, **arrays
+        paths["values"],
+        episode=result.episode,
+        is_transition=result.is_transition,
+        **masks,  # type: ignore[arg-type]  # numpy's stub matches **kwds to allow_pickle
+        **arrays,  # type: ignore[arg-type]  # (as above)
     )
     return paths

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from manicast.forecast.checkpoint import network_shape
 from manicast.forecast.protocol import check_history
 
 logger = logging.getLogger(__name__)
@@ -60,7 +61,7 @@ class ModelForecaster:
 
     def forecast(self, history: np.ndarray) -> np.ndarray:
         """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
-        c = self.model.config
+        c = network_shape(self.model)
         history = check_history(history, c.history, c.joints)
         out = np.empty((history.shape[0], c.horizon, c.joints, 3), np.float32)
         with torch.inference_mode():
@@ -73,7 +74,7 @@ class ModelForecaster:
 def export_onnx(model: nn.Module) -> bytes:
     """The network as an ONNX model (opset 17) with a dynamic batch axis, in memory."""
     model = _frozen_copy(model)
-    c = model.config
+    c = network_shape(model)
     example = torch.zeros(1, c.history, c.joints, 3)
     buffer = io.BytesIO()
     with warnings.catch_warnings():
@@ -81,7 +82,7 @@ def export_onnx(model: nn.Module) -> bytes:
         torch.onnx.export(
             model,
             (example,),
-            buffer,
+            buffer,  # type: ignore[arg-type]  # torch's stub omits the file objects export accepts
             dynamo=False,
             input_names=["history"],
             output_names=["future"],
@@ -153,7 +154,7 @@ class FastForecaster:
         self.name = name
         self.heading = heading
         self.backend = backend
-        self.config = model.config
+        self.config = network_shape(model)
         eager = _frozen_copy(model)
         if backend == "onnxruntime":
             import onnxruntime as ort

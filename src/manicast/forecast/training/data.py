@@ -249,7 +249,7 @@ def _fingerprint(*arrays: np.ndarray) -> str:
     for array in arrays:
         array = np.ascontiguousarray(array)
         digest.update(str((array.dtype.str, array.shape)).encode())
-        digest.update(memoryview(array.reshape(-1).view(np.uint8)))  # no copy of the (large) arrays
+        digest.update(array.reshape(-1).view(np.uint8).data)  # a memoryview: no copy of the (large) arrays
     return digest.hexdigest()
 
 

@@ -21,7 +21,7 @@ from torch import nn
 
 from manicast import __version__
 from manicast.data.windows import WindowConfig
-from manicast.forecast.checkpoint import unwrap_model
+from manicast.forecast.checkpoint import config_fields, unwrap_model
 from manicast.forecast.training.config import TrainConfig
 from manicast.forecast.training.data import TrainingData
 from manicast.forecast.training.distributed import DistContext
@@ -121,10 +121,10 @@ def checkpoint_metadata(
         extra: the run's counts and settings, stored under ``extra`` with ``init``, the model's
             ``predict_offsets`` and :func:`~manicast.forecast.training.recipes.deviations`.
     """
-    model_config = unwrap_model(model).config
+    model_config = getattr(unwrap_model(model), "config", None)
     return {
         "architecture": config.architecture,
-        "model_config": dataclasses.asdict(model_config),
+        "model_config": config_fields(model),
         "joints": tuple(window_config.joints),
         "model_rate_hz": window_config.model_rate_hz,
         "history": window_config.history,

@@ -7,7 +7,7 @@ import time
 import torch
 from torch import nn
 
-from manicast.forecast.checkpoint import get_architecture, unwrap_model
+from manicast.forecast.checkpoint import get_architecture, network_shape
 from manicast.forecast.training.config import PAPER_ARCHITECTURE
 from manicast.forecast.training.loss import joint_weights
 from manicast.forecast.training.steps import train_step
@@ -52,12 +52,7 @@ def measure_train_throughput(
     device = torch.device(device)
     generator = torch.Generator().manual_seed(seed)
     model = (model if model is not None else get_architecture(architecture).build()).to(device).train()
-    config = getattr(unwrap_model(model), "config", None)
-    if not all(isinstance(getattr(config, name, None), int) for name in ("joints", "history", "horizon")):
-        raise ValueError(
-            f"{type(unwrap_model(model)).__name__}.config: expected int joints, history and horizon "
-            f"(got {config!r})"
-        )
+    config = network_shape(model)
     j = config.joints
     history = (torch.randn(num_windows, config.history, j, 3, generator=generator) * 0.3).to(device)
     future = (torch.randn(num_windows, config.horizon, j, 3, generator=generator) * 0.3).to(device)
