@@ -6,6 +6,7 @@ import threading
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -19,6 +20,10 @@ from manicast.runtime.safety import (
     SafetyState,
     SafetyWatchdog,
 )
+
+if TYPE_CHECKING:  # the NatNet test imports them once natnet is known to be installed
+    from manicast.runtime.natnet_server import NatNetServer
+    from manicast.runtime.natnet_source import NatNetHumanSource
 
 LIMITS = JointLimits()
 V_MAX, A_MAX, J_MAX = (np.asarray(x) for x in (LIMITS.v_max, LIMITS.a_max, LIMITS.j_max))
@@ -439,20 +444,11 @@ def divided_differences_within_limits(times: np.ndarray, q: np.ndarray) -> None:
     assert (6 * np.abs(d3) <= J_MAX * (1 + 1e-6)).all()
 
 
-def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
-    pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
-    from manicast.data.synth.generate import generate_episode, participants
-    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
-    from manicast.runtime.natnet_source import NatNetHumanSource, NatNetSourceConfig
-
-    episode = generate_episode("handover", 3, participants(0), 0, quick=True).episode
-    person = next(iter(episode.persons))
-    clock = StampedClock()
-    arm = RecordingArm(clock.target_time)  # each target stamped with the time it is for
+def run_then_kill_the_stream(
+    server: NatNetServer, source: NatNetHumanSource, dog: SafetyWatchdog, arm: RecordingArm
+) -> None:
+    """Run the human and planner threads until the arm moves, close the server, wait for HOLDING."""
     stop = threading.Event()
-    server = NatNetServer(episode, StreamConfig(command_port=0)).start()
-    source = NatNetHumanSource(NatNetSourceConfig(command_port=server.port, marker_set=person)).connect()
-    dog = SafetyWatchdog(arm, clock=clock).start()
 
     def stream() -> None:  # the human thread: every frame to the watchdog
         while not stop.is_set():
@@ -489,6 +485,22 @@ def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
         dog.close()
         source.close()
         server.close()
+
+
+def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
+    pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
+    from manicast.data.synth.generate import generate_episode, participants
+    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.natnet_source import NatNetHumanSource, NatNetSourceConfig
+
+    episode = generate_episode("handover", 3, participants(0), 0, quick=True).episode
+    person = next(iter(episode.persons))
+    clock = StampedClock()
+    arm = RecordingArm(clock.target_time)  # each target stamped with the time it is for
+    server = NatNetServer(episode, StreamConfig(command_port=0)).start()
+    source = NatNetHumanSource(NatNetSourceConfig(command_port=server.port, marker_set=person)).connect()
+    dog = SafetyWatchdog(arm, clock=clock).start()
+    run_then_kill_the_stream(server, source, dog, arm)
     kinds = [e.kind for e in dog.events]
     assert kinds[-3:] == ["stale", "braking", "holding"], kinds
     braking = next(e.time_s for e in dog.events if e.kind == "braking")

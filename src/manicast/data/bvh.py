@@ -175,6 +175,20 @@ class _Tokens:
 MAX_HIERARCHY_DEPTH: int = 256
 
 
+def _read_channels(tokens: _Tokens, name: str, line: int) -> tuple[str, ...]:
+    """The channel names after a joint's ``CHANNELS`` keyword (count, then distinct names)."""
+    count = tokens.number(f"{name} CHANNELS count")
+    if count != int(count) or count < 0:
+        raise DataError(tokens.path, f"line {line}: {name} CHANNELS", "bad count", count)
+    channels = tuple(tokens.next("a channel name") for _ in range(int(count)))
+    allowed = POSITION_CHANNELS + ROTATION_CHANNELS
+    bad = [c for c in channels if c not in allowed]
+    if bad or len(set(channels)) != len(channels):
+        where = f"line {line}: {name} CHANNELS"
+        raise DataError(tokens.path, where, f"expected distinct {allowed}", channels)
+    return channels
+
+
 def _parse_hierarchy(tokens: _Tokens) -> list[BvhJoint]:
     joints: list[BvhJoint] = []
 
@@ -198,16 +212,7 @@ def _parse_hierarchy(tokens: _Tokens) -> list[BvhJoint]:
             if key == "OFFSET":
                 offset = np.array([tokens.number(f"{name} OFFSET") for _ in range(3)])
             elif key == "CHANNELS" and not end_site:
-                count = tokens.number(f"{name} CHANNELS count")
-                if count != int(count) or count < 0:
-                    raise DataError(tokens.path, f"line {line}: {name} CHANNELS", "bad count", count)
-                channels = tuple(tokens.next("a channel name") for _ in range(int(count)))
-                allowed = POSITION_CHANNELS + ROTATION_CHANNELS
-                bad = [c for c in channels if c not in allowed]
-                if bad or len(set(channels)) != len(channels):
-                    raise DataError(
-                        tokens.path, f"line {line}: {name} CHANNELS", f"expected distinct {allowed}", channels
-                    )
+                channels = _read_channels(tokens, name, line)
             elif key == "JOINT" and not end_site:
                 block(tokens.next("a joint name"), index, False, depth + 1)
             elif key == "END" and not end_site:

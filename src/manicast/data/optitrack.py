@@ -74,6 +74,18 @@ _POSE_SUFFIX = "_pose_saved.csv"
 _STEM = re.compile(r"^(?P<name>.+?)(?:_pose)?(?:_saved)?$", flags=re.IGNORECASE)
 
 
+def _text_lines(path: Path) -> list[str]:
+    """The lines of a UTF-8 text file (a byte-order mark dropped); :class:`DataError` if unreadable."""
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise DataError(path, "file", "cannot be read", err.strerror or str(err)) from None
+    try:
+        return raw.decode("utf-8-sig").splitlines()
+    except UnicodeDecodeError as err:
+        raise DataError(path, f"byte {err.start}", "not UTF-8 text", raw[err.start : err.start + 8]) from None
+
+
 def read_pose_csv(path: str | Path) -> np.ndarray:
     """Read one ``x,y,z,q0,q1,q2,q3`` file.
 
@@ -88,14 +100,7 @@ def read_pose_csv(path: str | Path) -> np.ndarray:
             a NaN/inf, naming the row and column.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise DataError(path, "file", "cannot be read", err.strerror or str(err)) from None
-    try:
-        lines = raw.decode("utf-8-sig").splitlines()
-    except UnicodeDecodeError as err:
-        raise DataError(path, f"byte {err.start}", "not UTF-8 text", raw[err.start : err.start + 8]) from None
+    lines = _text_lines(path)
     if not lines:
         raise DataError(path, "header", f"empty file; expected the header {','.join(POSE_COLUMNS)}", "")
     header = tuple(c.strip() for c in lines[0].split(","))

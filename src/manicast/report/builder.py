@@ -126,6 +126,17 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    lines = _head_lines(inputs)
+    lines += _forecast_lines(inputs, out)
+    lines += _planning_lines(inputs, out)
+    lines += _tail_lines(inputs, out)
+    path = out / "report.md"
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def _head_lines(inputs: ReportInputs) -> list[str]:
+    """Title, timings, deviations, data and statistics sections of the report."""
     lines = [f"# {inputs.title}", "", f"Profile: {inputs.profile}", "", f"Command: `{inputs.command}`", ""]
     if inputs.timings_s:
         total = sum(inputs.timings_s.values())
@@ -140,7 +151,12 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
         lines += [*[f"- {d}" for d in inputs.data], ""]
     if inputs.statistics:
         lines += ["## How the statistics are computed", "", *[f"- {d}" for d in inputs.statistics], ""]
-    lines += ["## Forecasting (Table 1 layout, per task)", ""]
+    return lines
+
+
+def _forecast_lines(inputs: ReportInputs, out: Path) -> list[str]:
+    """Forecasting, paired-comparison, control and event-aligned sections."""
+    lines = ["## Forecasting (Table 1 layout, per task)", ""]
     lines += [inputs.forecast_markdown.strip(), ""] if inputs.forecast_markdown else ["Not run.", ""]
     if inputs.paired:
         lines += [
@@ -162,7 +178,12 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
             f"*{FIGURE_CAPTIONS['event_aligned']}*",
             "",
         ]
-    lines += ["## Planning (Table 2 layout)", ""]
+    return lines
+
+
+def _planning_lines(inputs: ReportInputs, out: Path) -> list[str]:
+    """Planning tables (each also written to ``out/planning_<task>.csv``), sanity rows, O1-O5, checks."""
+    lines = ["## Planning (Table 2 layout)", ""]
     if not inputs.planning:
         lines += ["Not run.", ""]
     for task, table in inputs.planning.items():
@@ -186,6 +207,12 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
         ]
         lines += [f"| {c['check']} | {'yes' if c['holds'] else 'no'} | {c['why']} |" for c in inputs.checks]
         lines += [""]
+    return lines
+
+
+def _tail_lines(inputs: ReportInputs, out: Path) -> list[str]:
+    """Figures, notes and settings sections."""
+    lines: list[str] = []
     if inputs.figures:
         lines += ["## Figures", ""]
         for key, caption in FIGURE_CAPTIONS.items():
@@ -195,6 +222,4 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
         lines += ["## Notes", "", *[f"- {n}" for n in inputs.notes], ""]
     if inputs.settings:
         lines += ["## Settings", "", "```json", json.dumps(inputs.settings, indent=1, default=str), "```", ""]
-    path = out / "report.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    return lines

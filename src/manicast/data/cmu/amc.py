@@ -147,6 +147,37 @@ def _parse_amc_regular(
     return AmcMotion(source=str(path), frame_numbers=frame_numbers, values=values, degrees=degrees)
 
 
+def _bone_row(
+    path: Path,
+    skeleton: AsfSkeleton,
+    expected: set[str],
+    frame: dict[str, list[float]],
+    tokens: list[str],
+    where: str,
+) -> list[float]:
+    """The values of one bone line ``<bone> <v1> ... <vn>`` of the frame being read (degrees or rad)."""
+    bname, raw_values = tokens[0], tokens[1:]
+    if bname != "root" and bname not in skeleton.bones:
+        raise DataError(path, where, f"bone not in the ASF {skeleton.source}", bname)
+    if bname not in expected:
+        raise DataError(path, where, "bone has no dof in the ASF", raw_values)
+    if bname in frame:
+        raise DataError(path, where, "bone listed twice in one frame", bname)
+    count = skeleton.dof_count(bname)
+    if len(raw_values) != count:
+        raise DataError(path, where, f"expected {count} values", raw_values)
+    row = []
+    for token in raw_values:
+        try:
+            value = float(token)
+        except ValueError:
+            raise DataError(path, where, "malformed number", token) from None
+        if not math.isfinite(value):
+            raise DataError(path, where, "must be finite", token)
+        row.append(value)
+    return row
+
+
 def _parse_amc_lines(
     path: Path, skeleton: AsfSkeleton, lines: list[str], start: int, degrees: bool
 ) -> AmcMotion:
@@ -179,27 +210,8 @@ def _parse_amc_lines(
             continue
         if not frames:
             raise DataError(path, f"line {lineno}", "expected a frame number", lines[lineno - 1])
-        bname, raw_values = tokens[0], tokens[1:]
-        where = f"line {lineno}: frame {numbers[-1]} bone {bname!r}"
-        if bname != "root" and bname not in skeleton.bones:
-            raise DataError(path, where, f"bone not in the ASF {skeleton.source}", bname)
-        if bname not in expected:
-            raise DataError(path, where, "bone has no dof in the ASF", raw_values)
-        if bname in frames[-1]:
-            raise DataError(path, where, "bone listed twice in one frame", bname)
-        count = skeleton.dof_count(bname)
-        if len(raw_values) != count:
-            raise DataError(path, where, f"expected {count} values", raw_values)
-        row = []
-        for token in raw_values:
-            try:
-                value = float(token)
-            except ValueError:
-                raise DataError(path, where, "malformed number", token) from None
-            if not math.isfinite(value):
-                raise DataError(path, where, "must be finite", token)
-            row.append(value)
-        frames[-1][bname] = row
+        where = f"line {lineno}: frame {numbers[-1]} bone {tokens[0]!r}"
+        frames[-1][tokens[0]] = _bone_row(path, skeleton, expected, frames[-1], tokens, where)
     close_frame()
     if not frames:
         raise DataError(path, "frames", "the file has no frames", 0)

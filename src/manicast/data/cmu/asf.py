@@ -166,26 +166,34 @@ def _read_bonedata(path: Path, lines: list[_Line]) -> dict[str, dict]:
             blocks.append(current)
         elif key == "end":
             current = None
-        elif current is None:
-            continue
-        elif key == "name":
-            current["name"] = tokens[1] if len(tokens) > 1 else ""
-        elif key == "direction":
-            current["direction"] = _asf_vector(path, lineno, "bone direction", tokens[1:], 3)
-        elif key == "length":
-            current["length"] = _asf_vector(path, lineno, "bone length", tokens[1:], 1)[0]
-        elif key == "axis":
-            current["axis"] = _asf_vector(path, lineno, "bone axis", tokens[1:], 3)
-            order = tokens[4] if len(tokens) > 4 else "XYZ"
-            current["axis_order"] = _axis_order(path, lineno, "bone axis order", order)
-        elif key == "dof":
-            dof = tuple(t.lower() for t in tokens[1:])
-            if any(d not in ROTATION_DOFS for d in dof) or len(set(dof)) != len(dof):
-                where = f"line {lineno}: bone {current.get('name', '?')!r} dof"
-                raise DataError(
-                    path, where, "only distinct rotational dof rx/ry/rz are supported", tokens[1:]
-                )
-            current["dof"] = dof
+        elif current is not None:
+            _read_bone_field(path, lineno, tokens, current)
+    return _named_bones(path, blocks)
+
+
+def _read_bone_field(path: Path, lineno: int, tokens: list[str], current: dict) -> None:
+    """Store one field line of a ``begin ... end`` block in ``current`` (other keys are ignored)."""
+    key = tokens[0].lower()
+    if key == "name":
+        current["name"] = tokens[1] if len(tokens) > 1 else ""
+    elif key == "direction":
+        current["direction"] = _asf_vector(path, lineno, "bone direction", tokens[1:], 3)
+    elif key == "length":
+        current["length"] = _asf_vector(path, lineno, "bone length", tokens[1:], 1)[0]
+    elif key == "axis":
+        current["axis"] = _asf_vector(path, lineno, "bone axis", tokens[1:], 3)
+        order = tokens[4] if len(tokens) > 4 else "XYZ"
+        current["axis_order"] = _axis_order(path, lineno, "bone axis order", order)
+    elif key == "dof":
+        dof = tuple(t.lower() for t in tokens[1:])
+        if any(d not in ROTATION_DOFS for d in dof) or len(set(dof)) != len(dof):
+            where = f"line {lineno}: bone {current.get('name', '?')!r} dof"
+            raise DataError(path, where, "only distinct rotational dof rx/ry/rz are supported", tokens[1:])
+        current["dof"] = dof
+
+
+def _named_bones(path: Path, blocks: list[dict]) -> dict[str, dict]:
+    """The blocks by bone name; :class:`DataError` for a block without name, direction or length."""
     bones: dict[str, dict] = {}
     for block in blocks:
         name = block.get("name")
