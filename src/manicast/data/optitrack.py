@@ -74,6 +74,18 @@ _POSE_SUFFIX = "_pose_saved.csv"
 _STEM = re.compile(r"^(?P<name>.+?)(?:_pose)?(?:_saved)?$", flags=re.IGNORECASE)
 
 
+def _text_lines(path: Path) -> list[str]:
+    """The lines of a UTF-8 text file (a byte-order mark dropped); :class:`DataError` if unreadable."""
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise DataError(path, "file", "cannot be read", err.strerror or str(err)) from None
+    try:
+        return raw.decode("utf-8-sig").splitlines()
+    except UnicodeDecodeError as err:
+        raise DataError(path, f"byte {err.start}", "not UTF-8 text", raw[err.start : err.start + 8]) from None
+
+
 def read_pose_csv(path: str | Path) -> np.ndarray:
     """Read one ``x,y,z,q0,q1,q2,q3`` file.
 
@@ -88,14 +100,7 @@ def read_pose_csv(path: str | Path) -> np.ndarray:
             a NaN/inf, naming the row and column.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise DataError(path, "file", "cannot be read", err.strerror or str(err)) from None
-    try:
-        lines = raw.decode("utf-8-sig").splitlines()
-    except UnicodeDecodeError as err:
-        raise DataError(path, f"byte {err.start}", "not UTF-8 text", raw[err.start : err.start + 8]) from None
+    lines = _text_lines(path)
     if not lines:
         raise DataError(path, "header", f"empty file; expected the header {','.join(POSE_COLUMNS)}", "")
     header = tuple(c.strip() for c in lines[0].split(","))
@@ -143,7 +148,7 @@ def quaternion_order(parent: np.ndarray, child: np.ndarray) -> str:
         rot = quaternion_to_matrix(parent[:, 3:], scalar_first=scalar_first)
         local = np.einsum("fji,fj->fi", rot, delta)
         spread[order] = float(np.linalg.norm(local.std(axis=0)))
-    return min(spread, key=spread.get)
+    return min(spread, key=lambda order: spread[order])
 
 
 def _detect_up_axis(directory: Path, persons: dict[str, dict[str, np.ndarray]]) -> str:
@@ -253,7 +258,7 @@ def _read_pose_files(
             continue
         table = read_pose_csv(csv)  # a pose file with a bad header or rows is an error, never dropped
         frames[csv.name] = table.shape[0]
-        name = _STEM.match(csv.stem)["name"]
+        name = _stem_name(csv)
         person, _, segment = name.partition("_")
         if segment.lower() in SEGMENTS:
             persons.setdefault(person, {})[segment.lower()] = table
@@ -262,9 +267,17 @@ def _read_pose_files(
     return persons, objects, ignored, frames
 
 
+def _stem_name(csv: Path) -> str:
+    """The name part of a CSV's stem (without ``_pose`` / ``_saved``)."""
+    match = _STEM.match(csv.stem)
+    if match is None:  # the pattern matches every non-empty stem
+        raise DataError(csv, "file name", "has no name before .csv", csv.name)
+    return match["name"]
+
+
 def _is_pose_file(csv: Path) -> bool:
     """Named as a pose file (``*_pose.csv`` or ``<person>_<segment>``), or with a pose header."""
-    stem_name = _STEM.match(csv.stem)["name"]
+    stem_name = _stem_name(csv)
     named_segment = stem_name.partition("_")[2].lower() in SEGMENTS
     if csv.name.lower().endswith(_POSE_SUFFIX) or named_segment:
         return True
