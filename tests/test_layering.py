@@ -42,7 +42,7 @@ RANK: dict[str, int] = {
 }
 #: Modules directly under ``manicast`` that form the base layer.
 BASE_MODULES: frozenset[str] = frozenset(
-    {"conventions", "skeleton", "world", "rundirs", "device", "config_overrides"}
+    {"conventions", "skeleton", "world", "rundirs", "device", "config_overrides", "errors"}
 )
 #: Pairs (importer part, imported part) refused although the ranks would allow them.
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset({("planner", "forecast")})
@@ -55,10 +55,6 @@ GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce", "manicast.cli
 
 #: Known violations, (importer module, imported module) -> why it is still here.
 KNOWN: dict[tuple[str, str], str] = {
-    ("manicast.rundirs", "manicast.data.errors"): (
-        "issue 10: rundirs raises DataError (file: field: problem) so the CLI reports it as one line; "
-        "moving DataError to the base layer is left to the lead (data/ belongs to the split branch)"
-    ),
     ("manicast.data.synth.forecastability", "manicast.forecast.baselines"): (
         "issue 10: the generator's forecastability check scores CUR/CVM; it belongs with the generator's "
         "users (a report of the generated data), not in data"

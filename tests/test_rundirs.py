@@ -13,7 +13,7 @@ import pytest
 from _forecast_data import reaching_episode
 from manicast.cli import main
 from manicast.data.comad import write_comad_directory
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.forecast.training.runlog import run_dir
 from manicast.rundirs import check_run_dir, new_run_dir
 

@@ -33,7 +33,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

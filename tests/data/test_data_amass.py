@@ -14,8 +14,8 @@ from manicast.data.amass import (
     read_amass_npz,
     save_smpl_skeleton,
 )
-from manicast.data.errors import DataError
 from manicast.data.plausibility import PlausibilityLimits, using_limits
+from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 
 

@@ -18,8 +18,8 @@ from manicast.data.bvh import (
     write_cmu_trial_bvh,
 )
 from manicast.data.cmu import read_cmu_trial
-from manicast.data.errors import DataError
 from manicast.data.plausibility import PlausibilityLimits, using_limits
+from manicast.errors import DataError
 from manicast.skeleton import FORECAST_BONES, REQUIRED_JOINTS
 
 

@@ -16,7 +16,7 @@ from manicast.data.cmu import (
     read_cmu_directory,
     read_cmu_trial,
 )
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import FORECAST_BONES, REQUIRED_JOINTS
 
 # A tiny skeleton along the axes (y up): thorax up, clavicles/arms along +-x. Unit = 0.1 m.

@@ -30,8 +30,8 @@ from manicast.data.comad import (
 from manicast.data.comad import parse as comad_parse
 from manicast.data.comad import writer as comad_writer
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
-from manicast.data.errors import DataError
 from manicast.data.plausibility import PlausibilityLimits, using_limits
+from manicast.errors import DataError
 from manicast.skeleton import COMAD_MARKERS, REQUIRED_JOINTS
 
 

@@ -9,8 +9,8 @@ import pytest
 from test_data_comad import assert_same_episode, make_episode
 
 from manicast.data.comad import read_comad_directory, write_comad_directory, write_comad_episode
-from manicast.data.errors import DataError
 from manicast.data.io import FORMATS, detect_format, read_episodes
+from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 
 

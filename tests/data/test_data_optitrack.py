@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from manicast.data.errors import DataError
 from manicast.data.optitrack import POSE_COLUMNS, quaternion_order, read_optitrack_segments, read_pose_csv
 from manicast.data.rotations import quaternion_to_matrix
+from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
 from manicast.data.gaps import fill_gaps
+from manicast.errors import DataError
 from manicast.forecast.baselines import ConstantVelocity, CurrentPose, WorstCase
 from manicast.sim.clock import HUMAN_FRAME, MPC_STEP, ClockConfig, SimClock
 from manicast.sim.forecasts import PlaybackFuture, forecast_track

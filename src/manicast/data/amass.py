@@ -31,9 +31,9 @@ import numpy as np
 from tqdm import tqdm
 
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import axis_angle_to_matrix
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

@@ -35,9 +35,9 @@ from manicast.data.cmu import (
     parse_asf,
 )
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import euler_to_matrix, matrix_to_euler, up_axis_rotation
+from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 
 #: Output joint name -> BVH joint of CMU's BVH release.

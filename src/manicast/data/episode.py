@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import joint_indices
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 
 def fill_gaps(positions: np.ndarray, missing: np.ndarray, where: str | None = None) -> np.ndarray:

@@ -27,8 +27,8 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from manicast.data.episode import Episode
-from manicast.data.errors import DataError
 from manicast.data.plausibility import PlausibilityLimits, using_limits
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

@@ -33,9 +33,9 @@ import numpy as np
 
 from manicast.conventions import MOCAP_RATE_HZ
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import UP_AXES, quaternion_to_matrix, up_axis_rotation
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

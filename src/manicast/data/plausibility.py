@@ -2,7 +2,7 @@
 
 Every reader (CoMaD, CMU, BVH, AMASS, OptiTrack) passes its episode through :func:`check_episode`
 before returning it, so no reader returns a non-finite or absurd position: a value beyond the
-limits is a :class:`~manicast.data.errors.DataError` naming the file, the person, the frame, the
+limits is a :class:`~manicast.errors.DataError` naming the file, the person, the frame, the
 joint and the value. Missing entries (``missing=True``) are not checked; whatever non-finite value
 a source left there is replaced by 0 so that no array a reader returns holds NaN/inf.
 
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 if TYPE_CHECKING:  # episode.py imports this module
     from manicast.data.episode import Episode

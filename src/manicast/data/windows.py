@@ -30,7 +30,7 @@ import numpy as np
 
 from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import FORECAST_JOINTS, SHOULDER_INDICES, WAIST_JOINT
 
 logger = logging.getLogger(__name__)

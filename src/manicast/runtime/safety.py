@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 
 from manicast.conventions import MPC_RATE_HZ
-from manicast.data.errors import DataError
 from manicast.data.plausibility import BONES, PlausibilityLimits, check_positions
+from manicast.errors import DataError
 from manicast.robot.config import NUM_JOINTS, FrankaConfig, JointLimits
 from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, HumanObservation
 

@@ -15,7 +15,7 @@ A :class:`Playback` holds the partner's forecast joints and waist at the recordi
 Dropped markers (``missing`` in the episode) are filled by linear interpolation in time between the
 nearest observed frames (held at the ends), as an online tracker holding its last estimate would;
 how many frames were filled is kept in :attr:`Playback.filled_fraction`. A joint that is never
-observed raises :class:`~manicast.data.errors.DataError`.
+observed raises :class:`~manicast.errors.DataError`.
 """
 
 from __future__ import annotations

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from manicast.data.episode import Episode
-from manicast.data.errors import DataError
 from manicast.data.gaps import fill_gaps
+from manicast.errors import DataError
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT, WRIST_INDICES
 
 

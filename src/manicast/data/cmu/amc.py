@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from manicast.data.cmu.asf import AsfSkeleton
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

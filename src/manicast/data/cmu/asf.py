@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 #: Rotational channels of the ASF ``dof`` and the root ``order``.
 ROTATION_DOFS = ("rx", "ry", "rz")

@@ -19,9 +19,9 @@ from manicast.data.cmu.amc import parse_amc
 from manicast.data.cmu.asf import AsfSkeleton, parse_asf
 from manicast.data.cmu.kinematics import CMU_LENGTH_TO_METRES, AsfPose, asf_forward_kinematics
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import up_axis_rotation
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

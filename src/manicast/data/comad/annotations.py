@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from manicast.data.episode import TransitionWindow
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import COMAD_MARKER_INDEX, COMAD_MARKERS
 
 logger = logging.getLogger(__name__)

@@ -19,8 +19,8 @@ from manicast.data.comad.annotations import (
 )
 from manicast.data.comad.parse import check_up_axis, read_comad_tracks
 from manicast.data.episode import Episode, PersonTrack, TransitionWindow
-from manicast.data.errors import DataError
 from manicast.data.plausibility import check_episode
+from manicast.errors import DataError
 from manicast.skeleton import COMAD_MARKERS
 
 logger = logging.getLogger(__name__)

@@ -14,7 +14,7 @@ from manicast.data.comad.annotations import SPLITS, TaskAnnotations, load_annota
 from manicast.data.comad.episode import build_episode, infer_task, read_tracks
 from manicast.data.comad.parse import check_up_axis
 from manicast.data.episode import Episode
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 
 logger = logging.getLogger(__name__)
 

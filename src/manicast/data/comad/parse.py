@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from manicast.data.episode import PersonTrack
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import COMAD_MARKERS
 
 _orjson: ModuleType | None

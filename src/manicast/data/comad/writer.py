@@ -22,7 +22,7 @@ from manicast.data.comad.annotations import ALL_TRANSITION_TASK, SPLITS, format_
 from manicast.data.comad.layout import natural_key
 from manicast.data.comad.parse import check_up_axis, from_z_up
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.errors import DataError
+from manicast.errors import DataError
 from manicast.skeleton import COMAD_MARKER_INDEX, COMAD_MARKERS
 
 _orjson: ModuleType | None
