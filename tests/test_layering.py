@@ -55,10 +55,6 @@ GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce", "manicast.cli
 
 #: Known violations, (importer module, imported module) -> why it is still here.
 KNOWN: dict[tuple[str, str], str] = {
-    ("manicast.data.synth.forecastability", "manicast.forecast.baselines"): (
-        "issue 10: the generator's forecastability check scores CUR/CVM; it belongs with the generator's "
-        "users (a report of the generated data), not in data"
-    ),
 }
 
 

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from manicast.data.io import read_episodes
-from manicast.data.synth.forecastability import forecastability_statistics, format_groups
+from manicast.data.synth.forecastability import PoseForecaster, forecastability_statistics, format_groups
 from manicast.data.synth.generate import generate_corpus, generate_dataset
 from manicast.data.synth.realism import compare_table, format_table, realism_statistics, transition_segments
 
@@ -134,9 +134,14 @@ def run_compare(args: argparse.Namespace) -> int:
     episodes_a = _load(args.a, args.task, args.transitions_only)
     episodes_b = _load(args.b, args.task, args.transitions_only)
     rows = compare_table(realism_statistics(episodes_a), realism_statistics(episodes_b), names)
+    from manicast.data.windows import WindowConfig
+    from manicast.forecast.baselines import ConstantVelocity, CurrentPose
+
+    horizon = WindowConfig().horizon
+    baselines: dict[str, PoseForecaster] = {"cur": CurrentPose(horizon), "cvm": ConstantVelocity(horizon)}
     forecastability = {
-        names[0]: forecastability_statistics(episodes_a),
-        names[1]: forecastability_statistics(episodes_b),
+        names[0]: forecastability_statistics(episodes_a, baselines=baselines),
+        names[1]: forecastability_statistics(episodes_b, baselines=baselines),
     }
     if args.json:
 

@@ -14,6 +14,7 @@ from manicast.data.synth.forecastability import (
     onset_auc,
     rank_auc,
 )
+from manicast.forecast.baselines import ConstantVelocity, CurrentPose
 from manicast.skeleton import REQUIRED_JOINTS
 
 RATE = 120.0
@@ -99,7 +100,8 @@ def test_cur_and_cvm_errors_of_a_constant_velocity_motion():
     t = np.arange(int(4 * RATE)) / RATE
     pos = np.repeat(_BASE[None], t.size, axis=0)
     pos[:, :, 1] += 0.3 * t[:, None]  # the whole body walks at 0.3 m/s
-    stats = forecastability_statistics([_episode(pos, task="walk")])
+    baselines = {"cur": CurrentPose(25), "cvm": ConstantVelocity(25)}
+    stats = forecastability_statistics([_episode(pos, task="walk")], baselines=baselines)
     assert set(stats) == {"all", "walk"}
     s = stats["walk"]
     # the release's resampling spaces 25 Hz frames by (n - 1) / (count - 1) source frames (4.84 here,

@@ -35,14 +35,16 @@ whether a learned forecaster can beat holding the current pose:
   range, with the share of movements in which the segment took part.
 * **CUR and CVM error at 1 s**: all-joints ADE (mean over the 25 future frames and 7 joints), all-joints
   FDE (at 1 s) and wrist FDE, millimetres, of :class:`~manicast.forecast.baselines.CurrentPose` and
-  :class:`~manicast.forecast.baselines.ConstantVelocity` on the same windows.
+  :class:`~manicast.forecast.baselines.ConstantVelocity` on the same windows (the caller hands the
+  forecasters in, ``baselines=``: the data layer does not import the forecast layer).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -103,6 +105,17 @@ def rank_auc(scores: np.ndarray, labels: np.ndarray) -> float:
     return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
+class PoseForecaster(Protocol):
+    """What the error columns need of a forecaster (e.g. :mod:`manicast.forecast.baselines`' CUR, CVM).
+
+    The data layer does not import the forecasters; the caller hands them in.
+    """
+
+    def forecast(self, history: np.ndarray) -> np.ndarray:
+        """``(N, T_hist, J, 3)`` metres -> ``(N, T_fut, J, 3)`` metres."""
+        ...
+
+
 @dataclass
 class _WindowParts:
     """Per-window quantities of one group of windows (all ``(N,)``)."""
@@ -115,9 +128,9 @@ class _WindowParts:
     errors: dict[str, np.ndarray]
 
 
-def _window_parts(episode: Episode, config: WindowConfig) -> _WindowParts | None:
-    from manicast.forecast.baselines import ConstantVelocity, CurrentPose  # heavy import, only when used
-
+def _window_parts(
+    episode: Episode, config: WindowConfig, baselines: Mapping[str, PoseForecaster]
+) -> _WindowParts | None:
     ws = make_windows(episode, config)
     if len(ws) == 0:
         return None
@@ -131,7 +144,7 @@ def _window_parts(episode: Episode, config: WindowConfig) -> _WindowParts | None
     back = np.linalg.norm(hist[:, :, _WRISTS] - last[:, None, _WRISTS], axis=-1)  # (N, T_hist, 2)
     still = back.max(axis=(1, 2)) < STILL_RADIUS_M
     errors = {}
-    for name, model in (("cur", CurrentPose(config.horizon)), ("cvm", ConstantVelocity(config.horizon))):
+    for name, model in baselines.items():
         pred = model.forecast(ws.history).astype(np.float64)
         err = np.linalg.norm(pred - fut, axis=-1)  # (N, T_fut, J)
         errors[f"{name}_ade_all"] = err.mean(axis=(1, 2))
@@ -170,7 +183,7 @@ def onset_auc(episodes: Sequence[Episode], config: WindowConfig | None = None) -
         "still_history_share", "move_coming_share", "windows"}``.
     """
     config = config or WindowConfig()
-    parts = [p for p in (_window_parts(ep, config) for ep in episodes) if p is not None]
+    parts = [p for p in (_window_parts(ep, config, {}) for ep in episodes) if p is not None]
     if not parts:
         raise ValueError("onset_auc: no window of 0.4 s + 1 s without missing joints in the episodes")
     return _auc_values(_concat(parts))
@@ -267,13 +280,17 @@ def _groups(episodes: Sequence[Episode]) -> dict[str, list[Episode]]:
 
 
 def forecastability_statistics(
-    episodes: Sequence[Episode], config: WindowConfig | None = None
+    episodes: Sequence[Episode],
+    config: WindowConfig | None = None,
+    baselines: Mapping[str, PoseForecaster] | None = None,
 ) -> dict[str, RealismStats]:
     """The statistics of the module docstring, for all episodes and for each task among them.
 
     Args:
         episodes: episodes with the joints of :data:`~manicast.skeleton.REQUIRED_JOINTS`.
         config: windowing (default: the paper's 10 in / 25 out at 25 Hz, heading "none").
+        baselines: name -> forecaster whose errors become the ``<name>_*_mm`` columns (``manicast data
+            compare`` passes CUR and CVM as ``cur``, ``cvm``); None: no error columns.
 
     Returns:
         Group name (``"all"`` and each task) -> :class:`~manicast.data.synth.realism.RealismStats`
@@ -283,7 +300,7 @@ def forecastability_statistics(
         ValueError: if no episode has a window without missing joints.
     """
     config = config or WindowConfig()
-    per_episode = [_window_parts(ep, config) for ep in episodes]
+    per_episode = [_window_parts(ep, config, baselines or {}) for ep in episodes]
     if all(p is None for p in per_episode):
         raise ValueError("forecastability_statistics: no window of 0.4 s + 1 s without missing joints")
     out: dict[str, RealismStats] = {}
