@@ -82,6 +82,22 @@ def apply_values(config: T, values: Mapping[str, Any]) -> T:
     return _rebuild(config, tree, "")
 
 
+def apply_flags(config: T, flags: Mapping[str, Any], overrides: Sequence[str] = ()) -> T:
+    """A CLI's config: its sugar flags first (a flag left at ``None`` keeps the field), then every ``--set``.
+
+    Args:
+        config: the defaults (a frozen dataclass).
+        flags: dotted key -> the value of a shorthand flag (e.g. ``--particles`` ->
+            ``"mpc.mppi.num_particles"``), ``None`` where the flag was not given.
+        overrides: ``KEY=VALUE`` texts of ``--set``, applied last so they win.
+
+    Raises:
+        ValueError: for an unknown key or a bad value (named).
+    """
+    given = {key: value for key, value in flags.items() if value is not None}
+    return apply_overrides(apply_values(config, given), overrides)
+
+
 def _rebuild(obj: Any, tree: dict[str, Any], prefix: str) -> Any:
     """``obj`` (a dataclass or a mapping) with the changes of ``tree`` (name -> subtree or leaf)."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
@@ -227,3 +243,4 @@ def _coerce_number(value: Any, kind: type) -> Any:
     if kind is float and isinstance(value, (int, float)):
         return float(value)
     raise TypeError(f"expected {kind.__name__} (got {type(value).__name__})")
+

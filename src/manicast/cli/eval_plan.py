@@ -107,7 +107,7 @@ def closed_loop_config(args: argparse.Namespace) -> ClosedLoopConfig:
     Raises:
         ValueError: for an unknown key or a bad value (named).
     """
-    from manicast.config_overrides import apply_overrides, apply_values
+    from manicast.config_overrides import apply_flags
     from manicast.sim.rollout import ClosedLoopConfig
 
     sugar = {
@@ -119,8 +119,7 @@ def closed_loop_config(args: argparse.Namespace) -> ClosedLoopConfig:
         "adaptive": args.adaptive,
         "aci_gamma": args.aci_gamma,
     }
-    config = apply_values(ClosedLoopConfig(), {k: v for k, v in sugar.items() if v is not None})
-    return apply_overrides(config, args.set)
+    return apply_flags(ClosedLoopConfig(), sugar, args.set)
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:

@@ -84,7 +84,7 @@ def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
     Raises:
         ValueError: for an unknown key or a bad value (named).
     """
-    from manicast.config_overrides import apply_overrides, apply_values
+    from manicast.config_overrides import apply_flags
     from manicast.sim.rollout import ClosedLoopConfig
 
     sugar = {
@@ -93,8 +93,7 @@ def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
         "mpc.mppi.seed": args.seed,
         "threads": args.threads,
     }
-    config = apply_values(ClosedLoopConfig(), {k: v for k, v in sugar.items() if v is not None})
-    return apply_overrides(config, args.set)
+    return apply_flags(ClosedLoopConfig(), sugar, args.set)
 
 
 def run(args: argparse.Namespace) -> int:
