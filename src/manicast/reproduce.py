@@ -426,10 +426,11 @@ def _evaluate_forecasts(
     from manicast.forecast.baselines import ConstantVelocity, CurrentPose, RecordedFuture
     from manicast.forecast.evaluate import evaluate, load_eval_set, write_report
     from manicast.forecast.metrics import BootstrapConfig
+    from manicast.forecast.protocol import Forecaster
     from manicast.forecast.registry import load_forecaster
 
     windows, onsets = load_eval_set(out / "data" / "comad", split="test", stride=profile.eval_stride)
-    forecasters = [CurrentPose(), RecordedFuture(windows), ConstantVelocity()]
+    forecasters: list[Forecaster] = [CurrentPose(), RecordedFuture(windows), ConstantVelocity()]
     # Our family first, then the family from a given Base (side by side in that order).
     rank = [*FAMILY, *CONTROLS]
     order = sorted(
@@ -726,6 +727,78 @@ def _deviations(
     return out
 
 
+def _check_base(base: str | Path) -> None:
+    """Refuse a ``--base`` that is no file or no readable manicast checkpoint, before anything runs.
+
+    Raises:
+        ValueError: if ``base`` is no file, or (from :func:`read_metadata`) no manicast checkpoint.
+    """
+    if not Path(base).is_file():
+        raise ValueError(f"--base: {base}: no such checkpoint file")
+    from manicast.forecast.checkpoint import read_metadata
+
+    read_metadata(base)  # fail now, not after the data and Base: a raw release file is refused here
+
+
+def _data_lines(
+    comad: dict[str, Any],
+    profile: ReproduceProfile,
+    base: str | Path | None,
+    recordings: dict[str, Any],
+    checkpoints: dict[str, dict[int, Path]],
+    train_records: Sequence[dict[str, Any]],
+) -> list[str]:
+    """The report's data section: the episodes, closed-loop runs, the family's Base and the trainings."""
+    lines = [
+        f"{len(comad['episodes'])} generated CoMaD-format episodes (seed {profile.seed}); pre-training "
+        f"corpus: {profile.corpus_hours:g} h of generated single-person motion"
+        + (
+            f"; the family is also fine-tuned from the given Base {base} (columns given:...)."
+            if base is not None
+            else "."
+        ),
+    ]
+    for task, recs in recordings.items():
+        n = len(next(iter(recs.values()), []))
+        lines.append(
+            f"{task}: {n} closed-loop run(s) per forecaster on the test split (models of training seed "
+            f"{profile.seed}; the controls are not planned)."
+        )
+    lines.append(f"Base of the family: {_origin(checkpoints['base'][profile.seed])}.")
+    if base is not None:
+        lines += _given_lines(Path(base), profile)
+    by_model: dict[str, list[str]] = {}
+    for rec in train_records:
+        by_model.setdefault(rec["model"], []).append(
+            f"seed {rec['seed']}: {rec['best_val_loss_mm']:.1f} mm in {rec['seconds']:.0f} s"
+        )
+    lines += [f"Training {m}: " + "; ".join(v) + "." for m, v in by_model.items()]
+    return lines
+
+
+def _command(profile: ReproduceProfile, base: str | Path | None, overrides: Sequence[str], out: Path) -> str:
+    """The ``manicast reproduce`` command line that reruns this run."""
+    return (
+        "manicast reproduce"
+        + (" --quick" if profile.name == "quick" else "")
+        + f" --seed {profile.seed}"
+        + (f" --base {base}" if base is not None else "")
+        + "".join(f" --set {item}" for item in overrides)
+        + f" --out {out}"
+    )
+
+
+def _forecast_markdown(result: Any) -> str:
+    """The forecasting tables: one per task (:data:`TASK_NAMES` order), then all tasks together if several."""
+    groups = [g for g in TASK_NAMES if g in result.groups] or list(result.groups)
+    if len(result.groups) > 1:
+        forecast_md = "\n".join(f"### {g}\n\n" + result.to_markdown(groups=[g]) for g in groups)
+        forecast_md += "\n### All tasks together\n\n" + result.to_markdown(groups=["all"])
+    else:
+        forecast_md = result.to_markdown()
+    return forecast_md
+
+
 def reproduce(
     out: str | Path,
     profile: ReproduceProfile,
@@ -760,11 +833,7 @@ def reproduce(
     overrides = tuple(overrides)
     plan_eval = plan_config(profile, overrides)  # a bad --set fails now, not after training
     if base is not None:
-        if not Path(base).is_file():
-            raise ValueError(f"--base: {base}: no such checkpoint file")
-        from manicast.forecast.checkpoint import read_metadata
-
-        read_metadata(base)  # fail now, not after the data and Base: a raw release file is refused here
+        _check_base(base)
     out = new_run_dir(out, "reproduce")
     timings: dict[str, float] = {}
     supported = controls_supported() if profile.controls else {}
@@ -800,30 +869,7 @@ def reproduce(
 
     figures = _timed(timings, "figures", make_figures)
     comad = data["comad"]
-    lines = [
-        f"{len(comad['episodes'])} generated CoMaD-format episodes (seed {profile.seed}); pre-training "
-        f"corpus: {profile.corpus_hours:g} h of generated single-person motion"
-        + (
-            f"; the family is also fine-tuned from the given Base {base} (columns given:...)."
-            if base is not None
-            else "."
-        ),
-    ]
-    for task, recs in recordings.items():
-        n = len(next(iter(recs.values()), []))
-        lines.append(
-            f"{task}: {n} closed-loop run(s) per forecaster on the test split (models of training seed "
-            f"{profile.seed}; the controls are not planned)."
-        )
-    lines.append(f"Base of the family: {_origin(checkpoints['base'][profile.seed])}.")
-    if base is not None:
-        lines += _given_lines(Path(base), profile)
-    by_model: dict[str, list[str]] = {}
-    for rec in train_records:
-        by_model.setdefault(rec["model"], []).append(
-            f"seed {rec['seed']}: {rec['best_val_loss_mm']:.1f} mm in {rec['seconds']:.0f} s"
-        )
-    lines += [f"Training {m}: " + "; ".join(v) + "." for m, v in by_model.items()]
+    lines = _data_lines(comad, profile, base, recordings, checkpoints, train_records)
     settings = {
         "profile": asdict(profile),
         "closed_loop": asdict(config.closed_loop),
@@ -832,20 +878,8 @@ def reproduce(
         "checkpoints": {k: {str(s): str(p) for s, p in v.items()} for k, v in checkpoints.items()},
         "base": None if base is None else str(base),
     }
-    command = (
-        "manicast reproduce"
-        + (" --quick" if profile.name == "quick" else "")
-        + f" --seed {profile.seed}"
-        + (f" --base {base}" if base is not None else "")
-        + "".join(f" --set {item}" for item in overrides)
-        + f" --out {out}"
-    )
-    groups = [g for g in TASK_NAMES if g in result.groups] or list(result.groups)
-    if len(result.groups) > 1:
-        forecast_md = "\n".join(f"### {g}\n\n" + result.to_markdown(groups=[g]) for g in groups)
-        forecast_md += "\n### All tasks together\n\n" + result.to_markdown(groups=["all"])
-    else:
-        forecast_md = result.to_markdown()
+    command = _command(profile, base, overrides, out)
+    forecast_md = _forecast_markdown(result)
     verdicts = observation_verdicts(tables, forecast, paired)
     checks = acceptance_checks(tables, forecasting_section(result)["forecasting"], paired)
     inputs = ReportInputs(

@@ -365,7 +365,7 @@ class Calibration:
         }
         paths = {"json": out / CALIBRATION_JSON, "arrays": out / RADII_NPZ}
         paths["json"].write_text(json.dumps(meta, indent=1), encoding="utf-8")
-        np.savez_compressed(paths["arrays"], **arrays)
+        np.savez_compressed(paths["arrays"], **arrays)  # type: ignore[arg-type]  # numpy's stub matches **kwds to allow_pickle
         return paths
 
     @classmethod

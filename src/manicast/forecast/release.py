@@ -132,6 +132,22 @@ def release_state_to_stsgcn(state: Mapping[str, Any], source: str = "release sta
     if state.get("format") == CHECKPOINT_FORMAT:
         raise ValueError(f"{source}: is already a manicast checkpoint; load it directly, no import needed")
     config = RELEASE_CONFIG
+    _check_release_probe(state, config, source)
+    mapping = release_key_map(config)
+    _check_release_keys(state, mapping, source)
+    model = STSGCN(config)
+    own = model.state_dict()
+    ours = {key: _release_tensor(state[theirs], own[key], theirs, source) for theirs, key in mapping.items()}
+    model.load_state_dict(ours, strict=True)
+    return model.eval()
+
+
+def _check_release_probe(state: Mapping[str, Any], config: STSGCNConfig, source: str) -> None:
+    """Refuse a release state whose spatial adjacency is for another joint count or history.
+
+    Raises:
+        ValueError: naming :data:`_PROBE_KEY`, its shape and what the release expects.
+    """
     probe = state.get(_PROBE_KEY)
     if isinstance(probe, torch.Tensor) and probe.ndim == 3:
         frames, joints = int(probe.shape[0]), int(probe.shape[-1])
@@ -146,7 +162,14 @@ def release_state_to_stsgcn(state: Mapping[str, Any], source: str = "release sta
                 f"{source}: {_PROBE_KEY}: a spatial adjacency for T_hist = {frames} frames "
                 f"(shape {tuple(probe.shape)}); the release observes {config.history} frames (0.4 s at 25 Hz)"
             )
-    mapping = release_key_map(config)
+
+
+def _check_release_keys(state: Mapping[str, Any], mapping: Mapping[str, str], source: str) -> None:
+    """Refuse a release state with a key missing from, or extra to, ``mapping`` (release key -> ours).
+
+    Raises:
+        ValueError: naming the first missing (then the first extra) key and how many there are.
+    """
     missing = [k for k in mapping if k not in state]
     if missing:
         raise ValueError(
@@ -159,31 +182,27 @@ def release_state_to_stsgcn(state: Mapping[str, Any], source: str = "release sta
             f"{source}: state_dict.{extra[0]}: not a parameter of the ManiCast release network "
             f"({len(extra)} extra key(s))"
         )
-    model = STSGCN(config)
-    own = model.state_dict()
-    ours: dict[str, torch.Tensor] = {}
-    for theirs, key in mapping.items():
-        value = state[theirs]
-        if not isinstance(value, torch.Tensor):
-            raise ValueError(
-                f"{source}: state_dict.{theirs}: expected a tensor, found {type(value).__name__}"
-            )
-        want = own[key]
-        if tuple(value.shape) != tuple(want.shape):
-            raise ValueError(
-                f"{source}: state_dict.{theirs}: expected shape {tuple(want.shape)}, "
-                f"found {tuple(value.shape)}"
-            )
-        if want.is_floating_point():
-            if not value.is_floating_point():
-                raise ValueError(
-                    f"{source}: state_dict.{theirs}: expected floating point, found {value.dtype}"
-                )
-            if not bool(torch.isfinite(value).all()):
-                raise ValueError(f"{source}: state_dict.{theirs}: holds non-finite values")
-        ours[key] = value.detach().to(device="cpu", dtype=want.dtype)
-    model.load_state_dict(ours, strict=True)
-    return model.eval()
+
+
+def _release_tensor(value: Any, want: torch.Tensor, theirs: str, source: str) -> torch.Tensor:
+    """Release value ``theirs`` checked against our entry ``want``, as a CPU tensor of ``want``'s dtype.
+
+    Raises:
+        ValueError: naming the key, when the value is not a tensor, its shape differs, or a floating
+            point entry is not floating point or not finite.
+    """
+    if not isinstance(value, torch.Tensor):
+        raise ValueError(f"{source}: state_dict.{theirs}: expected a tensor, found {type(value).__name__}")
+    if tuple(value.shape) != tuple(want.shape):
+        raise ValueError(
+            f"{source}: state_dict.{theirs}: expected shape {tuple(want.shape)}, found {tuple(value.shape)}"
+        )
+    if want.is_floating_point():
+        if not value.is_floating_point():
+            raise ValueError(f"{source}: state_dict.{theirs}: expected floating point, found {value.dtype}")
+        if not bool(torch.isfinite(value).all()):
+            raise ValueError(f"{source}: state_dict.{theirs}: holds non-finite values")
+    return value.detach().to(device="cpu", dtype=want.dtype)
 
 
 def read_release_state(path: str | Path) -> dict[str, torch.Tensor]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 import torch.nn.functional as F
@@ -144,7 +144,7 @@ class STGCNLayer(nn.Module):
             nn.Dropout(dropout),
         )
         if in_channels == out_channels:
-            self.residual: nn.Module = nn.Identity()
+            self.residual: nn.Identity | nn.Sequential = nn.Identity()
         else:
             self.residual = nn.Sequential(
                 nn.Conv2d(in_channels, out_channels, kernel_size=1), nn.BatchNorm2d(out_channels)
@@ -154,7 +154,9 @@ class STGCNLayer(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``(T*J, B, C_in)`` -> ``(T*J, B, C_out)``."""
         nodes, batch, _ = x.shape
-        conv, norm, drop = self.mix
+        conv = _child(self.mix, 0, nn.Conv2d)
+        norm = _child(self.mix, 1, nn.BatchNorm2d)
+        drop = _child(self.mix, 2, nn.Dropout)
         h = self.graph(x.reshape(nodes, -1)).reshape(nodes * batch, -1)
         h = _batch_norm(norm, F.linear(h, conv.weight.flatten(1), conv.bias))
         if drop.p > 0 and self.training:
@@ -163,7 +165,8 @@ class STGCNLayer(nn.Module):
         if isinstance(self.residual, nn.Identity):
             res = rows
         else:
-            res_conv, res_norm = self.residual
+            res_conv = _child(self.residual, 0, nn.Conv2d)
+            res_norm = _child(self.residual, 1, nn.BatchNorm2d)
             res = _batch_norm(res_norm, F.linear(rows, res_conv.weight.flatten(1), res_conv.bias))
         return F.prelu(h + res, self.act.weight).reshape(nodes, batch, -1)
 
@@ -175,7 +178,7 @@ def _batch_norm(norm: nn.BatchNorm2d, rows: torch.Tensor) -> torch.Tensor:
     on the ``(B, C, T, J)`` map.
     """
     momentum = 0.0 if norm.momentum is None else norm.momentum
-    if norm.training and norm.track_running_stats:
+    if norm.training and norm.track_running_stats and norm.num_batches_tracked is not None:
         norm.num_batches_tracked.add_(1)
         if norm.momentum is None:  # a cumulative average, as nn.BatchNorm2d keeps it
             momentum = 1.0 / float(norm.num_batches_tracked)
@@ -194,6 +197,17 @@ def _dropout_noise(p: float, shape: tuple[int, int, int], like: torch.Tensor) ->
     """
     noise = torch.empty(shape, dtype=like.dtype, device=like.device).bernoulli_(1.0 - p)
     return noise.div_(1.0 - p)
+
+
+_M = TypeVar("_M", bound=nn.Module)
+
+
+def _child(block: nn.Sequential, index: int, kind: type[_M]) -> _M:
+    """Submodule ``index`` of ``block``, typed as (and checked to be) a ``kind``."""
+    module = block[index]
+    if not isinstance(module, kind):
+        raise TypeError(f"expected a {kind.__name__} at index {index}, found {type(module).__name__}")
+    return module
 
 
 class TemporalCNNLayer(nn.Module):
@@ -245,14 +259,16 @@ class STSGCN(nn.Module):
             STGCNLayer(cin, cout, c.history, c.joints, c.dropout) for cin, cout in pairs
         )
         frames = [c.history] + [c.horizon] * c.tcn_layers
-        self.decoder = nn.ModuleList(
+        decoder = [
             TemporalCNNLayer(frames[i], frames[i + 1], c.tcn_kernel, c.tcn_dropout)
             for i in range(c.tcn_layers)
-        )
+        ]
+        self.decoder = nn.ModuleList(decoder)
         if c.predict_offsets:
-            for layer in self.decoder:  # every temporal CNN block outputs PReLU(0) = 0 at first
-                nn.init.zeros_(layer.block[1].weight)
-                nn.init.zeros_(layer.block[1].bias)
+            for layer in decoder:  # every temporal CNN block outputs PReLU(0) = 0 at first
+                norm = _child(layer.block, 1, nn.BatchNorm2d)
+                nn.init.zeros_(norm.weight)
+                nn.init.zeros_(norm.bias)
 
     def forward(self, history: torch.Tensor) -> torch.Tensor:
         """Forecast the future.

@@ -26,7 +26,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
@@ -50,7 +50,15 @@ class PlaybackFuture:
         raise ValueError("FUT is an oracle: it needs the recording (use it through manicast.sim)")
 
 
-def is_occupancy(forecaster: Any) -> bool:
+class OccupancyForecaster(Protocol):
+    """What :func:`is_occupancy` recognises (WORST): shoulder spheres instead of a pose forecast."""
+
+    def occupancy(self, history: np.ndarray) -> tuple[Any, Any]:
+        """``(centres (B, 2, 3), radius (B,))`` array-likes in metres for a ``(B, T_hist, J, 3)`` history."""
+        ...
+
+
+def is_occupancy(forecaster: Any) -> TypeGuard[OccupancyForecaster]:
     """True for occupancy forecasters (WORST): no pose forecast, an ``occupancy`` method."""
     return getattr(forecaster, "pose_forecast", True) is False and hasattr(forecaster, "occupancy")
 
@@ -156,7 +164,7 @@ class RiskBound:
         self.aci = (
             calibration.adaptive(alpha, gamma, variant, max_radius=MAX_PLANNING_RADIUS) if adaptive else None
         )
-        self.fixed = None if adaptive else calibration.radii(alpha, variant)
+        self.fixed: np.ndarray | None = None if adaptive else calibration.radii(alpha, variant)
         self._pending: list[tuple[int, np.ndarray]] = []
         self.alphas: list[float] = []
         self.issued: list[float] = []
@@ -164,6 +172,7 @@ class RiskBound:
     def radii(self, frame: int) -> np.ndarray:
         """Radii ``(T_fut, J)`` metres for the forecast made at ``frame``; learns from truths that arrived."""
         if self.aci is None:
+            assert self.fixed is not None  # without ACI, __init__ set the fixed radii
             radii = self.fixed
         else:
             while self._pending and self._pending[0][0] + self.delay_frames <= frame:
