@@ -1,4 +1,4 @@
-"""The README's "A closed loop from the library" snippet runs as it is written."""
+"""The README's library snippets ("Using the library", "A closed loop from the library") run as written."""
 
 import contextlib
 import io
@@ -44,3 +44,14 @@ def test_closed_loop_snippet_runs(tmp_path, monkeypatch):
     assert np.isfinite(command.cost) and not command.stopped
     assert namespace["ik_error"] < 0.01  # the arm starts where the task wants it (metres)
     assert np.all(np.isfinite(arm.q)) and list(tmp_path.iterdir()) == []
+
+
+def test_forecasting_snippet_runs(tmp_path, monkeypatch):
+    [code] = python_blocks(README.read_text(encoding="utf-8"), "## Using the library")
+    monkeypatch.chdir(tmp_path)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "README.md:using-the-library", "exec"), {})
+    match = re.fullmatch(r"(\d+) windows, CVM all-joints FDE at 1 s: (\d+) mm", out.getvalue().strip())
+    assert match, out.getvalue()
+    assert int(match.group(1)) > 100 and 10 < int(match.group(2)) < 1000

@@ -16,10 +16,10 @@ MOCAP_RATE_HZ: Final[float] = 120.0
 MODEL_RATE_HZ: Final[float] = 25.0
 #: The MPC's control rate, Hz (STORM's 50 Hz).
 MPC_RATE_HZ: Final[float] = 50.0
-#: Observed frames at :data:`MODEL_RATE_HZ` (0.4 s).
+#: Observed frames at :data:`MODEL_RATE_HZ` (0.4 s): every forecaster's input.
 HISTORY_FRAMES: Final[int] = 10
-#: Forecast frames at :data:`MODEL_RATE_HZ` (1 s).
-FUTURE_FRAMES: Final[int] = 25
+#: Forecast frames at :data:`MODEL_RATE_HZ` (1 s): every forecaster's output.
+HORIZON_FRAMES: Final[int] = 25
 
 #: The CoMaD tasks, as the data's directories name them.
 TASK_NAMES: Final[tuple[str, ...]] = ("reactive_stirring", "handover", "table_setting")

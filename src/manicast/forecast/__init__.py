@@ -9,6 +9,7 @@
 * :mod:`~manicast.forecast.checkpoint` and :mod:`~manicast.forecast.training`: training recipes.
 """
 
+from manicast.conventions import HISTORY_FRAMES, HORIZON_FRAMES
 from manicast.forecast.baselines import (
     ConstantVelocity,
     CurrentPose,
@@ -17,7 +18,7 @@ from manicast.forecast.baselines import (
     worst_case_spheres,
 )
 from manicast.forecast.inference import FastForecaster, ModelForecaster
-from manicast.forecast.protocol import HISTORY_FRAMES, HORIZON_FRAMES, Forecaster, WorldForecaster
+from manicast.forecast.protocol import Forecaster, WorldForecaster
 from manicast.forecast.registry import forecaster_names, load_forecaster, make_forecaster, register_forecaster
 from manicast.forecast.stsgcn import STSGCN, STSGCNConfig, count_parameters
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from manicast.conventions import HORIZON_FRAMES
 from manicast.data.windows import WindowSet
-from manicast.forecast.protocol import HORIZON_FRAMES, check_history
+from manicast.forecast.protocol import check_history
 from manicast.skeleton import ELBOW_INDICES, SHOULDER_INDICES, WRIST_INDICES
 
 

@@ -14,10 +14,6 @@ import numpy as np
 
 from manicast.data.windows import HEADINGS, to_local, to_world
 
-#: Frames in and out of every forecaster at 25 Hz (0.4 s in, 1 s out).
-HISTORY_FRAMES = 10
-HORIZON_FRAMES = 25
-
 
 @runtime_checkable
 class Forecaster(Protocol):

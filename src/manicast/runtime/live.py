@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from manicast.conventions import FUTURE_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
+from manicast.conventions import HORIZON_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
 from manicast.forecast.protocol import WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.planner.mpc import ArmMPC
@@ -174,7 +174,7 @@ def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int =
         centres, radius = forecaster.occupancy(history.world[None])
         centres = np.asarray(centres, np.float32)[0]
         radius = float(np.asarray(radius, np.float32).reshape(-1)[0])
-        joints = np.repeat(history.world[-1:], FUTURE_FRAMES, axis=0)
+        joints = np.repeat(history.world[-1:], HORIZON_FRAMES, axis=0)
         return WorstOccupancy(centres, np.full(centres.shape[0], radius, np.float32)), joints
     world = WorldForecaster(forecaster)
     joints = np.asarray(world.forecast(history.world[None], history.waist[None]), np.float32)[0]

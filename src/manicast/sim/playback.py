@@ -26,10 +26,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from manicast.conventions import MODEL_RATE_HZ
+from manicast.conventions import HISTORY_FRAMES, HORIZON_FRAMES, MODEL_RATE_HZ
 from manicast.data.episode import Episode
 from manicast.data.gaps import fill_gaps
-from manicast.forecast.protocol import HISTORY_FRAMES, HORIZON_FRAMES
 from manicast.runtime.history import history_offsets_s, interpolate_frames
 from manicast.runtime.interfaces import HumanObservation
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
