@@ -11,7 +11,10 @@ episodes disjoint from the ``test`` split that ``eval forecast`` and ``eval plan
 corpus without splits (all windows). ``--forecaster`` is ``cur``, ``cvm`` or a checkpoint path.
 The two hand tips (wrist + ``--hand-length`` along the forearm, the far ends of the planner's hand
 capsules; default the robot's ``HumanBodyConfig.hand_length``) are calibrated after the seven joints
-unless ``--no-hand-tips``. Writes ``calibration.json`` (what it was calibrated on, counts, radii
+unless ``--no-hand-tips``. ``--score normalized`` divides each error by a scale computed from the
+observed history (locally weighted split conformal: radii ``q * sigma(history)``, small while the
+partner is still; the default ``absolute`` is the plain L2 error). Writes ``calibration.json`` (what
+it was calibrated on, counts, radii
 summary), ``radii.npz`` (the arrays, metres) and ``config.json`` into ``--out`` (default
 ``runs/calibrate/<UTC timestamp>``; an ``--out`` that holds files is refused: no run overwrites
 another); see
@@ -28,7 +31,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from manicast.forecast.conformal import Calibration, parse_alphas
+from manicast.forecast.conformal import SCORES, Calibration, parse_alphas
 from manicast.forecast.protocol import Forecaster
 from manicast.rundirs import check_run_dir, new_run_dir
 
@@ -73,6 +76,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="hand length of the calibrated hand tips, metres (default: the planner's, 0.12)",
     )
     p.add_argument("--no-hand-tips", action="store_true", help="calibrate the seven joints only")
+    p.add_argument(
+        "--score",
+        choices=SCORES,
+        default="absolute",
+        help="nonconformity score: absolute (L2 error, default) or normalized (error / sigma(history))",
+    )
     p.add_argument("--json", action="store_true", help="print the calibration summary as one JSON object")
     p.set_defaults(handler=run)
 
@@ -132,18 +141,18 @@ def _print_summary(
     from manicast.forecast.conformal import level_key
 
     g = cal.groups["all"]
+    what = "windows" if cal.score == "absolute" else "windows (the quantile half; normalized scores)"
     print(
-        f"calibrated {cal.forecaster} on {g.windows} windows from {g.episodes} episodes "
+        f"calibrated {cal.forecaster} on {g.windows} {what} from {g.episodes} episodes "
         f"({args.data}, split {args.split}; {g.independent_windows} non-overlapping)"
     )
     for i, a in enumerate(cal.alphas):
-        tips = (
-            f", hand tips {g.marginal[i, -1, 7:].mean() * 100:.1f} cm" if cal.hand_length is not None else ""
-        )
+        marginal, whole = g.mean_radii(i), g.mean_radii(i, "whole_horizon")
+        tips = f", hand tips {marginal[-1, 7:].mean() * 100:.1f} cm" if cal.hand_length is not None else ""
         print(
             f"  alpha {level_key(a):>5}: radius at 1 s (mean over joints) "
-            f"{g.marginal[i, -1, :7].mean() * 100:6.1f} cm marginal, "
-            f"{g.whole_horizon()[i, -1, :7].mean() * 100:6.1f} cm whole-horizon{tips}"
+            f"{marginal[-1, :7].mean() * 100:6.1f} cm marginal, "
+            f"{whole[-1, :7].mean() * 100:6.1f} cm whole-horizon{tips}"
         )
     for data, check in checks.items():
         print(f"check on {data} ({check['windows']} windows, {check['tracks']} tracks): coverage %")
@@ -177,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
         "forecaster_spec": spec,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
     }
-    cal = calibrate(forecaster, windows, args.alpha, info, hand_length=hand)
+    cal = calibrate(forecaster, windows, args.alpha, info, hand_length=hand, score=args.score)
     out = new_run_dir(args.out, "calibrate")
     paths = cal.save(out)
     config = {
@@ -186,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
         "alpha": [level_key(a) for a in args.alpha],
         "stride": args.stride,
         "hand_length_m": hand,
+        "score": args.score,
     }
     (out / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
     checks = _checks(args, forecaster, cal, out)

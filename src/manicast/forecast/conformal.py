@@ -26,6 +26,21 @@ the same point of the truth, the far end of the planner's hand capsule.
 * Both are also computed on the transition windows alone (group ``"transition"``), which are
   harder than the average window.
 
+**Normalised (locally weighted) scores** (``score="normalized"``; Papadopoulos et al. 2002/2008,
+Lei et al. JASA 2018 sec. 5.2): the score is ``e[i, t, j] / sigma(x_i)[t, j]``, where the scale
+``sigma`` is computed from the observed history ``x_i`` alone (:func:`history_features`: per point,
+a constant, its recent speed and its peak speed over the 0.4 s history;
+``sigma = c0 + c1 * recent + c2 * peak`` with non-negative coefficients per step and point, fitted by
+least squares to the errors of one half of the calibration episodes, :func:`fit_sigma`). On the
+other half, the conformal quantile ``q`` of the normalised scores (per step and point, or of their
+maximum for the whole horizon); a forecast's radius is ``q * sigma(x)``: small while the partner is
+still, large while they move. As the scale is fixed before the quantile half is scored, the
+normalised scores of that half and of a test window are exchangeable, so the same finite-sample
+guarantees hold: ``P(e[t, j] <= q[t, j] sigma(x)[t, j]) >= 1 - alpha`` (marginal over windows, not
+conditional on the history), and the simultaneous one for the whole-horizon variant. Such a
+calibration's stored radii are in units of ``sigma`` (:meth:`Calibration.radii` multiplies them
+by ``sigma(history)``), and the adaptive version runs on the normalised scores.
+
 **Exchangeability.** Windows at stride 1 overlap (35 frames each, shifted by one), so the scores of
 one episode are dependent. Calibration uses whole episodes disjoint from the evaluation (the
 ``val`` split of a CoMaD directory, while evaluation uses ``test``), so a test window and the
@@ -75,6 +90,14 @@ CALIBRATION_JSON = "calibration.json"
 RADII_NPZ = "radii.npz"
 #: Format version of a saved calibration.
 FORMAT_VERSION = 1
+#: Nonconformity scores: the L2 error in metres, or that error over a scale ``sigma(history)``.
+SCORES: tuple[str, ...] = ("absolute", "normalized")
+#: The features of the normalised score's scale, per scored point (:func:`history_features`).
+SIGMA_FEATURES: tuple[str, ...] = ("one_m", "recent_speed_m_per_s", "peak_speed_m_per_s")
+#: History intervals (model frames) averaged into the recent speed (2: the last 0.08 s at 25 Hz).
+RECENT_INTERVALS: int = 2
+#: Smallest scale ``sigma(history)``, metres (a still point at the first step).
+MIN_SIGMA: float = 1e-3
 
 
 def level_key(alpha: float) -> str:
@@ -194,6 +217,67 @@ def conformal_quantile(scores: np.ndarray, alpha: float) -> np.ndarray:
     return np.partition(scores, k - 1, axis=0)[k - 1]
 
 
+def history_features(
+    history: np.ndarray, hand_length: float | None, rate_hz: float = MODEL_RATE_HZ
+) -> np.ndarray:
+    """Features of the normalised score's scale, from the observed history alone.
+
+    Args:
+        history: ``(N, T_hist, 7, 3)`` observed joints in metres (any rigid frame: only speeds are used).
+        hand_length: metres, as calibrated (the hand tips' features follow the joints'), or None.
+        rate_hz: frame rate of the history (25 Hz).
+
+    Returns:
+        ``(N, P, 3)`` per scored point: 1, its mean speed over the last :data:`RECENT_INTERVALS`
+        frame intervals and its largest speed over the history, m/s (:data:`SIGMA_FEATURES`).
+
+    Raises:
+        ValueError: for a history of another shape or too few frames.
+    """
+    history = np.asarray(history, dtype=np.float64)
+    if (
+        history.ndim != 4
+        or history.shape[2:] != (len(FORECAST_JOINTS), 3)
+        or history.shape[1] <= RECENT_INTERVALS
+    ):
+        raise ValueError(
+            f"history_features: history must be (N, T_hist > {RECENT_INTERVALS}, 7, 3) metres "
+            f"(got {history.shape})"
+        )
+    points = scored_points(history, hand_length)
+    speed = np.linalg.norm(np.diff(points, axis=1), axis=-1) * float(rate_hz)  # (N, T_hist - 1, P)
+    recent = speed[:, -RECENT_INTERVALS:].mean(axis=1)
+    return np.stack((np.ones_like(recent), recent, speed.max(axis=1)), axis=-1)
+
+
+def fit_sigma(scores: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """Non-negative least-squares fit of the scale ``sigma = features @ coef`` to the errors.
+
+    Args:
+        scores: ``(n, T_fut, P)`` errors, metres (the scale half of the calibration windows).
+        features: ``(n, P, F)`` their :func:`history_features`.
+
+    Returns:
+        ``(T_fut, P, F)`` coefficients, each >= 0 (metres per unit of the feature).
+    """
+    from scipy.optimize import nnls
+
+    n, horizon, points = scores.shape
+    if features.shape[:2] != (n, points):
+        raise ValueError(f"fit_sigma: features {features.shape} do not match scores {scores.shape}")
+    coef = np.zeros((horizon, points, features.shape[-1]))
+    for j in range(points):
+        design = features[:, j]
+        for t in range(horizon):
+            coef[t, j] = nnls(design, scores[:, t, j])[0]
+    return coef
+
+
+def sigma_of(coef: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """The scale ``(N, T_fut, P)`` metres of histories' ``features (N, P, F)``, >= :data:`MIN_SIGMA`."""
+    return np.maximum(np.einsum("npf,tpf->ntp", features, coef), MIN_SIGMA)
+
+
 def independent_windows(windows: WindowSet) -> int:
     """Number of non-overlapping windows the calibration pool holds (its effective size).
 
@@ -226,6 +310,11 @@ class GroupCalibration:
         scores: ``(n, T_fut, J)`` the marginal calibration scores, metres (kept for the adaptive
             version, which needs every quantile).
         whole_scores: ``(m,)`` normalised whole-horizon scores of the quantile half.
+        sigma_coef: ``(T_fut, J, F)`` coefficients of the scale ``sigma(history)`` (normalised
+            scores, :func:`fit_sigma`), or None (absolute scores). With it, ``marginal``,
+            ``scores`` and the whole-horizon radii are in units of ``sigma``, ``scale`` is ones and
+            ``windows`` counts the quantile half.
+        mean_sigma: ``(T_fut, J)`` mean ``sigma`` over the quantile half, metres (normalised only).
     """
 
     marginal: np.ndarray
@@ -238,10 +327,17 @@ class GroupCalibration:
     independent_windows: int
     scores: np.ndarray
     whole_scores: np.ndarray
+    sigma_coef: np.ndarray | None = None
+    mean_sigma: np.ndarray | None = None
 
     def whole_horizon(self) -> np.ndarray:
-        """``(A, T_fut, J)`` whole-horizon radii, metres."""
+        """``(A, T_fut, J)`` whole-horizon radii, metres (units of ``sigma`` for normalised scores)."""
         return self.whole_quantile[:, None, None] * self.scale[None]
+
+    def mean_radii(self, index: int, variant: str = "marginal") -> np.ndarray:
+        """``(T_fut, J)`` radii in metres at level ``index``, averaged over the calibration windows."""
+        radii = self.marginal[index] if variant == "marginal" else self.whole_horizon()[index]
+        return radii if self.mean_sigma is None else radii * self.mean_sigma
 
 
 @dataclass
@@ -276,6 +372,31 @@ class Calibration:
         value = self.info.get("hand_length_m")
         return None if value is None else float(value)
 
+    @property
+    def score(self) -> str:
+        """``"absolute"`` (radii in metres) or ``"normalized"`` (radii ``q * sigma(history)``)."""
+        return "absolute" if self.groups["all"].sigma_coef is None else "normalized"
+
+    def sigma(self, history: np.ndarray, group: str = "all") -> np.ndarray:
+        """The scale ``(N, T_fut, P)`` metres of histories ``(N, T_hist, 7, 3)`` (normalised scores).
+
+        Raises:
+            ValueError: for a calibration with absolute scores.
+        """
+        coef = self._group(group).sigma_coef
+        if coef is None:
+            raise ValueError(
+                f"calibration of {self.forecaster!r}: absolute scores have no scale sigma(history)"
+            )
+        return sigma_of(coef, history_features(history, self.hand_length, self.rate_hz))
+
+    def _group(self, group: str) -> GroupCalibration:
+        if group not in self.groups:
+            raise ValueError(
+                f"calibration of {self.forecaster!r}: no group {group!r} (groups: {sorted(self.groups)})"
+            )
+        return self.groups[group]
+
     def scores(self, forecast: np.ndarray, future: np.ndarray) -> np.ndarray:
         """Scores ``(N, T_fut, P)`` of forecasts ``(N, T_fut, 7, 3)`` against truths, as calibrated.
 
@@ -292,23 +413,35 @@ class Calibration:
             f"(levels: {[level_key(a) for a in self.alphas]})"
         )
 
-    def radii(self, alpha: float, variant: str = "marginal", group: str = "all") -> np.ndarray:
+    def radii(
+        self, alpha: float, variant: str = "marginal", group: str = "all", history: np.ndarray | None = None
+    ) -> np.ndarray:
         """``(T_fut, P)`` radii in metres at one calibrated level.
 
-        ``P`` points: the 7 joints, then the 2 hand tips when :attr:`hand_length` is set.
+        ``P`` points: the 7 joints, then the 2 hand tips when :attr:`hand_length` is set. With
+        normalised scores the radii are ``q * sigma(history)``: ``history`` ``(T_hist, 7, 3)`` gives
+        ``(T_fut, P)``, ``(N, T_hist, 7, 3)`` gives ``(N, T_fut, P)`` (ignored for absolute scores).
 
         Raises:
-            ValueError: for an uncalibrated level, an unknown variant or a missing group.
+            ValueError: for an uncalibrated level, an unknown variant, a missing group, or
+                normalised scores without a history.
         """
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS} (got {variant!r})")
-        if group not in self.groups:
-            raise ValueError(
-                f"calibration of {self.forecaster!r}: no group {group!r} (groups: {sorted(self.groups)})"
-            )
-        g = self.groups[group]
+        g = self._group(group)
         i = self._index(alpha)
-        return g.marginal[i] if variant == "marginal" else g.whole_horizon()[i]
+        radii = g.marginal[i] if variant == "marginal" else g.whole_horizon()[i]
+        if g.sigma_coef is None:
+            return radii
+        if history is None:
+            raise ValueError(
+                f"calibration of {self.forecaster!r}: normalized scores: radii need the observed "
+                f"history (T_hist, 7, 3) or (N, T_hist, 7, 3)"
+            )
+        hist = np.asarray(history, dtype=np.float64)
+        single = hist.ndim == 3
+        out = radii[None] * self.sigma(hist[None] if single else hist, group)
+        return out[0] if single else out
 
     def adaptive(
         self,
@@ -339,6 +472,9 @@ class Calibration:
             arrays[f"{name}/whole_quantile"] = g.whole_quantile
             arrays[f"{name}/scores"] = g.scores.astype(np.float32)
             arrays[f"{name}/whole_scores"] = g.whole_scores
+            if g.sigma_coef is not None and g.mean_sigma is not None:
+                arrays[f"{name}/sigma_coef"] = g.sigma_coef
+                arrays[f"{name}/mean_sigma"] = g.mean_sigma
             summary[name] = {
                 "windows": g.windows,
                 "episodes": g.episodes,
@@ -347,16 +483,17 @@ class Calibration:
                 "independent_windows": g.independent_windows,
                 "radii_m": {
                     level_key(a): {
-                        "marginal_mean": float(g.marginal[i].mean()),
-                        "marginal_final_step_max": float(g.marginal[i, -1].max()),
-                        "whole_horizon_mean": float(g.whole_horizon()[i].mean()),
+                        "marginal_mean": float(g.mean_radii(i).mean()),
+                        "marginal_final_step_max": float(g.mean_radii(i)[-1].max()),
+                        "whole_horizon_mean": float(g.mean_radii(i, "whole_horizon").mean()),
                     }
                     for i, a in enumerate(self.alphas)
                 },
             }
         meta = {
             "format_version": FORMAT_VERSION,
-            "method": "split conformal; scores = L2 error per step and joint (metres)",
+            "method": _METHODS[self.score],
+            **self._score_meta(),
             "alphas": [level_key(a) for a in self.alphas],
             "rate_hz": self.rate_hz,
             "horizon": self.horizon,
@@ -367,6 +504,16 @@ class Calibration:
         paths["json"].write_text(json.dumps(meta, indent=1), encoding="utf-8")
         np.savez_compressed(paths["arrays"], **arrays)  # type: ignore[arg-type]  # numpy's stub matches **kwds to allow_pickle
         return paths
+
+    def _score_meta(self) -> dict[str, Any]:
+        """The score's entries of ``calibration.json`` (none for absolute scores: files as before)."""
+        if self.score == "absolute":
+            return {}
+        return {
+            "score": self.score,
+            "sigma_features": list(SIGMA_FEATURES),
+            "recent_intervals": RECENT_INTERVALS,
+        }
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:
@@ -405,10 +552,22 @@ class Calibration:
                 independent_windows=int(counts["independent_windows"]),
                 scores=arrays[f"{name}/scores"].astype(np.float64),
                 whole_scores=arrays[f"{name}/whole_scores"],
+                sigma_coef=arrays.get(f"{name}/sigma_coef"),
+                mean_sigma=arrays.get(f"{name}/mean_sigma"),
             )
-        skip = {"format_version", "method", "alphas", "rate_hz", "horizon", "groups"}
+        skip = {"format_version", "method", "alphas", "rate_hz", "horizon", "groups", "score"}
+        skip |= {"sigma_features", "recent_intervals"}
         info = {k: v for k, v in meta.items() if k not in skip}
         return cls(alphas, groups, float(meta["rate_hz"]), info)
+
+
+_METHODS = {
+    "absolute": "split conformal; scores = L2 error per step and joint (metres)",
+    "normalized": (
+        "split conformal, normalised scores: L2 error / sigma(history) per step and point; "
+        "sigma fitted on one half of the episodes, quantiles on the other; radii in units of sigma"
+    ),
+}
 
 
 def _halves(windows: WindowSet) -> tuple[np.ndarray, np.ndarray]:
@@ -453,6 +612,41 @@ def calibrate_group(scores: np.ndarray, windows: WindowSet, alphas: Sequence[flo
     )
 
 
+def calibrate_group_normalized(
+    scores: np.ndarray, features: np.ndarray, windows: WindowSet, alphas: Sequence[float]
+) -> GroupCalibration:
+    """Normalised-score radii of one group: ``sigma`` fitted on one half, quantiles on the other.
+
+    Args:
+        scores: ``(n, T_fut, P)`` scores of the group's windows, metres.
+        features: ``(n, P, F)`` their :func:`history_features`.
+        windows: the same windows (episodes for the halves and counts).
+        alphas: miss levels.
+
+    Returns:
+        The group, its radii in units of ``sigma`` (see :class:`GroupCalibration`).
+    """
+    first, second = _halves(windows)
+    coef = fit_sigma(scores[first], features[first])
+    sigma = sigma_of(coef, features[second])
+    normalised = scores[second] / sigma
+    whole = normalised.max(axis=(1, 2))
+    return GroupCalibration(
+        marginal=np.stack([conformal_quantile(normalised, a) for a in alphas]),
+        scale=np.ones(scores.shape[1:]),
+        whole_quantile=np.array([float(conformal_quantile(whole, a)) for a in alphas]),
+        windows=int(second.sum()),
+        episodes=int(len(np.unique(windows.episode))),
+        scale_windows=int(first.sum()),
+        quantile_windows=int(second.sum()),
+        independent_windows=independent_windows(windows.subset(second)),
+        scores=normalised,
+        whole_scores=whole,
+        sigma_coef=coef,
+        mean_sigma=sigma.mean(axis=0),
+    )
+
+
 def calibrate(
     forecaster: Any,
     windows: WindowSet,
@@ -460,6 +654,7 @@ def calibrate(
     info: dict[str, Any] | None = None,
     batch_size: int = 4096,
     hand_length: float | None = None,
+    score: str = "absolute",
 ) -> Calibration:
     """Split-conformal calibration of a forecaster on a calibration window set.
 
@@ -471,21 +666,35 @@ def calibrate(
         batch_size: windows per forecaster call.
         hand_length: metres; when given, the two hand tips are calibrated too (:func:`hand_tips`;
             use the planner's ``HumanBodyConfig.hand_length``, whose hand capsules they bound).
+        score: ``"absolute"`` (the L2 error, radii in metres) or ``"normalized"`` (the error over
+            ``sigma(history)``, :func:`calibrate_group_normalized`; radii ``q * sigma(history)``).
 
     Raises:
-        ValueError: too few windows for a level (overall or in a group), or a bad level.
+        ValueError: too few windows for a level (overall or in a group), a bad level or score.
     """
     from manicast.forecast.evaluate import predict
 
     alphas = parse_alphas(alphas)
+    if score not in SCORES:
+        raise ValueError(f"calibrate: score must be one of {SCORES} (got {score!r})")
     if len(windows) == 0:
         raise ValueError("calibrate: no calibration windows")
     scores = nonconformity(predict(forecaster, windows, batch_size), windows.future, hand_length)
-    groups = {"all": calibrate_group(scores, windows, alphas)}
+    features = None
+    if score == "normalized":
+        features = history_features(windows.history, hand_length, windows.config.model_rate_hz)
+
+    def group_of(mask: np.ndarray) -> GroupCalibration:
+        subset = windows if mask.all() else windows.subset(mask)
+        if features is None:
+            return calibrate_group(scores[mask], subset, alphas)
+        return calibrate_group_normalized(scores[mask], features[mask], subset, alphas)
+
+    groups = {"all": group_of(np.ones(len(windows), dtype=bool))}
     tr = windows.is_transition
-    need = math.ceil(1.0 / min(alphas)) * 2
+    need = math.ceil(1.0 / min(alphas)) * 2 * (2 if features is not None else 1)
     if tr.sum() >= need:
-        groups["transition"] = calibrate_group(scores[tr], windows.subset(tr), alphas)
+        groups["transition"] = group_of(tr)
     elif tr.any():
         logger.warning(
             "calibrate: only %d transition windows (need %d for alpha=%g): no transition group",
@@ -508,12 +717,13 @@ def calibrate(
     )
     cal = Calibration(alphas, groups, float(windows.config.model_rate_hz), meta)
     logger.info(
-        "calibrated %s on %d windows (%d episodes): marginal radius at 1 s, alpha=%g: %.3f m (mean)",
+        "calibrated %s (%s scores) on %d windows (%d episodes): mean radius at 1 s, alpha=%g: %.3f m",
         cal.forecaster,
+        score,
         len(windows),
         groups["all"].episodes,
         alphas[len(alphas) // 2],
-        float(groups["all"].marginal[len(alphas) // 2, -1].mean()),
+        float(groups["all"].mean_radii(len(alphas) // 2)[-1].mean()),
     )
     return cal
 
@@ -524,7 +734,7 @@ def coverage_of(scores: np.ndarray, radii: np.ndarray) -> dict[str, Any]:
 
     Args:
         scores: ``(N, T_fut, J)`` test errors, metres.
-        radii: ``(T_fut, J)`` radii, metres.
+        radii: ``(T_fut, J)`` radii, metres, or ``(N, T_fut, J)`` one set per window (normalised scores).
 
     Returns:
         ``{"mean": fraction, "per_step": [T_fut fractions], "whole_horizon": fraction,
@@ -532,7 +742,8 @@ def coverage_of(scores: np.ndarray, radii: np.ndarray) -> dict[str, Any]:
         mean over steps, and the share of windows whose whole horizon lies inside at once (every
         scored point). With hand-tip scores (9 points) also ``"hand_tips": {"mean", "per_step"}``.
     """
-    inside = np.asarray(scores) <= np.asarray(radii)[None]
+    radii = np.asarray(radii)
+    inside = np.asarray(scores) <= (radii[None] if radii.ndim == 2 else radii)
     j = len(FORECAST_JOINTS)
     per_step = inside[..., :j].mean(axis=(0, 2))
     out: dict[str, Any] = {
@@ -553,14 +764,16 @@ def coverage_table(
     levels: Sequence[float],
     variant: str = "marginal",
     group: str = "all",
+    history: np.ndarray | None = None,
 ) -> dict[str, dict[str, Any]]:
     """``level string -> coverage_of(...)`` of a calibration on test scores (see :func:`coverage_of`).
 
-    Each entry also carries ``"nominal"`` (``1 - alpha``) and ``"variant"``.
+    ``history`` ``(N, T_hist, 7, 3)`` metres: the test windows' observed joints (needed for
+    normalised scores). Each entry also carries ``"nominal"`` (``1 - alpha``) and ``"variant"``.
     """
     out = {}
     for alpha in levels:
-        entry = coverage_of(scores, calibration.radii(alpha, variant, group))
+        entry = coverage_of(scores, calibration.radii(alpha, variant, group, history))
         entry["nominal"] = 1.0 - float(alpha)
         entry["variant"] = variant
         out[level_key(alpha)] = entry
@@ -585,6 +798,8 @@ def adaptive_coverage(
 
     The windows are replayed in time order per track (:func:`stream_order`); the truth of each
     forecast arrives ``T_fut`` model frames (1 s) later, so each track's updates lag by that delay.
+    With normalised scores the level adapts on the normalised score and each window's radii are
+    the threshold times its ``sigma(history)`` (``windows.history``).
 
     Returns:
         ``{"mean": coverage, "per_step": [...], "split_mean": ..., "windows": N, "gamma": gamma,
@@ -594,6 +809,8 @@ def adaptive_coverage(
     order = stream_order(windows)
     horizon = scores.shape[1]
     aci = calibration.adaptive(alpha, gamma, variant, group)
+    normalized = calibration.score == "normalized"
+    sigma = calibration.sigma(windows.history, group) if normalized else None
     covered = np.zeros(scores.shape, dtype=bool)
     prev_track = None
     for i in order:
@@ -601,13 +818,15 @@ def adaptive_coverage(
         if track != prev_track:
             aci.flush()  # a new person: no truth of the last one is pending
             prev_track = track
-        radii = aci.radii()
+        radii = aci.radii() if sigma is None else aci.radii(scale=sigma[i])
         covered[i] = scores[i] <= radii
         aci.issue(radii)
         aci.observe_delayed(scores[i], delay=horizon)
     aci.flush()
     per_step = covered[..., : len(FORECAST_JOINTS)].mean(axis=(0, 2))  # joints (hand tips excluded)
-    split = coverage_of(scores, calibration.radii(alpha, variant, group))
+    split = coverage_of(
+        scores, calibration.radii(alpha, variant, group, windows.history if normalized else None)
+    )
     return {
         "mean": float(per_step.mean()) if variant == "marginal" else float(covered.all(axis=(1, 2)).mean()),
         "per_step": [float(x) for x in per_step],
@@ -675,11 +894,17 @@ class AdaptiveConformal:
         value = np.where(k > self.n, np.inf, value)
         return np.where(k < 1, 0.0, value)
 
-    def radii(self) -> np.ndarray:
-        """Radii in metres at the current level (``(T_fut, J)``, or the scores' shape)."""
+    def radii(self, scale: np.ndarray | None = None) -> np.ndarray:
+        """Radii in metres at the current level (``(T_fut, J)``, or the scores' shape).
+
+        Args:
+            scale: ``(T_fut, J)`` metres multiplying the threshold in place of the constructor's
+                ``scale``: the forecast's ``sigma(history)`` for normalised scores.
+        """
         thr = self.threshold()
-        if self.scale is not None:
-            thr = thr * self.scale
+        factor = self.scale if scale is None else np.asarray(scale, dtype=np.float64)
+        if factor is not None:
+            thr = thr * factor
         return np.minimum(thr, self.max_radius)
 
     def update(self, score: np.ndarray, radii: np.ndarray | None = None) -> np.ndarray:
@@ -793,13 +1018,17 @@ def evaluation_coverage(
             logger.warning("coverage: no calibration of %r (calibrated: %s)", name, sorted(calibrations))
             continue
         scores = cal.scores(predict(forecaster, windows, batch_size), windows.future)
-        marginal = coverage_table(scores, cal, levels, "marginal")
-        whole = coverage_table(scores, cal, levels, "whole_horizon")
+        history = windows.history if cal.score == "normalized" else None
+        marginal = coverage_table(scores, cal, levels, "marginal", history=history)
+        whole = coverage_table(scores, cal, levels, "whole_horizon", history=history)
         tr = windows.is_transition
         for level, entry in marginal.items():
             entry["whole_horizon"] = whole[level]["whole_horizon"]
+            if cal.score != "absolute":
+                entry["score"] = cal.score
             if tr.any() and "transition" in cal.groups:
-                t = coverage_of(scores[tr], cal.radii(float(level), "marginal", "transition"))
+                tr_history = None if history is None else history[tr]
+                t = coverage_of(scores[tr], cal.radii(float(level), "marginal", "transition", tr_history))
                 entry["transition"] = {"mean": t["mean"], "per_step": t["per_step"], "windows": t["windows"]}
             entry["calibrated_on"] = {
                 k: cal.info.get(k) for k in ("data", "split", "forecaster", "windows") if k in cal.info
@@ -854,8 +1083,9 @@ def check_calibration(
     scores = calibration.scores(predict(forecaster, windows, batch_size), windows.future)
     tracks = {(int(e), str(p)) for e, p in zip(windows.episode, windows.person, strict=True)}
     out: dict[str, Any] = {"windows": len(windows), "tracks": len(tracks), "variant": variant, "levels": {}}
+    history = windows.history if calibration.score == "normalized" else None
     for alpha in calibration.alphas:
-        split = coverage_of(scores, calibration.radii(alpha, variant))
+        split = coverage_of(scores, calibration.radii(alpha, variant, history=history))
         split_mean = split["mean"] if variant == "marginal" else split["whole_horizon"]
         entry: dict[str, Any] = {
             "nominal": 1.0 - alpha,

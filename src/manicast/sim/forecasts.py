@@ -18,7 +18,9 @@ Three kinds of forecaster plug in:
 Risk-bounded planning (:class:`RiskBound`): a pose forecast can carry calibrated radii per step and
 joint (:mod:`manicast.forecast.conformal`), fixed (split conformal at a level ``alpha``) or adapted
 online (adaptive conformal inference: the truth of the forecast made at frame ``k`` is known at
-frame ``k + T_fut * 120 / 25``, 1 s later, and updates the level).
+frame ``k + T_fut * 120 / 25``, 1 s later, and updates the level). A calibration with normalised
+scores gives each forecast the radii ``q * sigma(history)``, its scale computed from the partner's
+observed history up to that frame only (the 0.4 s the forecaster saw).
 """
 
 from __future__ import annotations
@@ -135,6 +137,11 @@ class RiskBound:
         hand_length: the planner's hand length, metres (default: ``HumanBodyConfig``'s); a
             calibration with hand tips must have been calibrated with the same length.
 
+    With normalised scores (``calibration.score == "normalized"``) the radii of the forecast made
+    at frame ``k`` are ``q * sigma(history_k)`` (split) or the adaptive threshold times
+    ``sigma(history_k)`` (ACI on the normalised score), ``history_k`` the playback's
+    ``(T_hist, 7, 3)`` history ending at ``k``: nothing after frame ``k`` is read.
+
     Raises:
         ValueError: for a calibration whose hand tips were calibrated with another hand length.
     """
@@ -164,16 +171,23 @@ class RiskBound:
         self.aci = (
             calibration.adaptive(alpha, gamma, variant, max_radius=MAX_PLANNING_RADIUS) if adaptive else None
         )
-        self.fixed: np.ndarray | None = None if adaptive else calibration.radii(alpha, variant)
+        self.normalized = getattr(calibration, "score", "absolute") == "normalized"
+        self.fixed: np.ndarray | None = (
+            None if adaptive or self.normalized else calibration.radii(alpha, variant)
+        )
         self._pending: list[tuple[int, np.ndarray]] = []
         self.alphas: list[float] = []
         self.issued: list[float] = []
 
     def radii(self, frame: int) -> np.ndarray:
         """Radii ``(T_fut, J)`` metres for the forecast made at ``frame``; learns from truths that arrived."""
+        history = self.playback.histories([frame]) if self.normalized else None
         if self.aci is None:
-            assert self.fixed is not None  # without ACI, __init__ set the fixed radii
-            radii = self.fixed
+            if history is not None:
+                radii = self.calibration.radii(self.alpha, self.variant, history=history[0])
+            else:
+                assert self.fixed is not None  # absolute scores without ACI: __init__ set the radii
+                radii = self.fixed
         else:
             while self._pending and self._pending[0][0] + self.delay_frames <= frame:
                 issued, used = self._pending.pop(0)
@@ -181,7 +195,8 @@ class RiskBound:
                     self.track.joints[issued][None], self.playback.futures([issued])
                 )[0]
                 self.aci.update(score, used)
-            radii = self.aci.radii()
+            scale = None if history is None else self.calibration.sigma(history)[0]
+            radii = self.aci.radii(scale=scale)
             if not self._pending or self._pending[-1][0] != frame:  # each forecast counts once
                 self._pending.append((frame, radii))
             self.alphas.append(float(np.mean(self.aci.alpha_t)))
@@ -194,6 +209,7 @@ class RiskBound:
             "alpha": self.alpha,
             "adaptive": self.adaptive,
             "variant": self.variant,
+            **({"score": "normalized"} if self.normalized else {}),
             "mean_radius_1s_m": float(np.mean(self.issued)) if self.issued else None,
         }
         if self.aci is not None:
