@@ -17,7 +17,9 @@ with each forecaster (``--forecasters``, default ``cur,cvm``) three ways, on the
 The mode (rest or stir) depends on the forecast alone, not on the arm, so few particles
 (``--particles``) give the same stop and restart times and false detections as the paper's 500.
 Prints one planning table per configuration (stop-time gain, restart-time gain, false detection
-rate) and writes them to ``--out/tables.json``.
+rate) and writes them to ``--out/tables.json``. ``--only inflated+trigger`` runs the named
+configurations alone. A calibration with normalised scores (``manicast calibrate --score normalized``)
+gives each forecast its own radii ``q * sigma(history)``, the trigger included.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ def main() -> None:
     p.add_argument("--particles", type=int, default=32, help="MPPI particles (32)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes (1)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--only", default=None, help="comma-separated configurations to run (default: all three)")
     args = p.parse_args()
     episodes = [
         e
@@ -68,7 +71,14 @@ def main() -> None:
     names = [n.strip() for n in args.forecasters.split(",") if n.strip()]
     args.out.mkdir(parents=True, exist_ok=True)
     tables = {}
-    for label, config in configurations(args).items():
+    chosen = configurations(args)
+    if args.only is not None:
+        wanted = [c.strip() for c in args.only.split(",") if c.strip()]
+        unknown = sorted(set(wanted) - set(chosen))
+        if unknown:
+            raise SystemExit(f"--only: unknown configurations {unknown} (choose from {sorted(chosen)})")
+        chosen = {k: v for k, v in chosen.items() if k in wanted}
+    for label, config in chosen.items():
         recordings = run_planning(episodes, "stirring", {n: n for n in names}, config)
         table = planning_table("stirring", recordings, config)
         tables[label] = table.to_dict()
