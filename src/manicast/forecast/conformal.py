@@ -647,6 +647,32 @@ def calibrate_group_normalized(
     )
 
 
+def _groups(
+    scores: np.ndarray, features: np.ndarray | None, windows: WindowSet, alphas: Sequence[float]
+) -> dict[str, GroupCalibration]:
+    """The ``all`` group and, with enough transition windows, the ``transition`` group."""
+
+    def group_of(mask: np.ndarray) -> GroupCalibration:
+        subset = windows if mask.all() else windows.subset(mask)
+        if features is None:
+            return calibrate_group(scores[mask], subset, alphas)
+        return calibrate_group_normalized(scores[mask], features[mask], subset, alphas)
+
+    groups = {"all": group_of(np.ones(len(windows), dtype=bool))}
+    tr = windows.is_transition
+    need = math.ceil(1.0 / min(alphas)) * 2 * (2 if features is not None else 1)
+    if tr.sum() >= need:
+        groups["transition"] = group_of(tr)
+    elif tr.any():
+        logger.warning(
+            "calibrate: only %d transition windows (need %d for alpha=%g): no transition group",
+            int(tr.sum()),
+            need,
+            min(alphas),
+        )
+    return groups
+
+
 def calibrate(
     forecaster: Any,
     windows: WindowSet,
@@ -683,25 +709,7 @@ def calibrate(
     features = None
     if score == "normalized":
         features = history_features(windows.history, hand_length, windows.config.model_rate_hz)
-
-    def group_of(mask: np.ndarray) -> GroupCalibration:
-        subset = windows if mask.all() else windows.subset(mask)
-        if features is None:
-            return calibrate_group(scores[mask], subset, alphas)
-        return calibrate_group_normalized(scores[mask], features[mask], subset, alphas)
-
-    groups = {"all": group_of(np.ones(len(windows), dtype=bool))}
-    tr = windows.is_transition
-    need = math.ceil(1.0 / min(alphas)) * 2 * (2 if features is not None else 1)
-    if tr.sum() >= need:
-        groups["transition"] = group_of(tr)
-    elif tr.any():
-        logger.warning(
-            "calibrate: only %d transition windows (need %d for alpha=%g): no transition group",
-            int(tr.sum()),
-            need,
-            min(alphas),
-        )
+    groups = _groups(scores, features, windows, alphas)
     meta = dict(info or {})
     meta.update(
         {
@@ -709,7 +717,7 @@ def calibrate(
             "heading": str(getattr(forecaster, "heading", "none")),
             "stride": int(windows.config.stride),
             "windows": int(len(windows)),
-            "transition_windows": int(tr.sum()),
+            "transition_windows": int(windows.is_transition.sum()),
             "hand_length_m": None if hand_length is None else float(hand_length),
             "points": [*FORECAST_JOINTS, *(HAND_TIPS if hand_length is not None else ())],
             "episodes": list(windows.episode_names),
