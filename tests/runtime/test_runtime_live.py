@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
-from manicast.runtime.live import LiveConfig, LiveRun, ManualClock, build_loop, forecast_now
+from manicast.runtime.interfaces import ArmState
+from manicast.runtime.live import LiveConfig, LiveRun, ManualClock, build_loop, forecast_now, live_threading
+from manicast.runtime.safety import SafetyConfig, SafetyState, SafetyWatchdog
 from manicast.sim.evaluate import PlanEvalConfig, segments_for
 from manicast.sim.forecasts import PlaybackFuture
 from manicast.sim.playback import Playback, PlaybackSource
@@ -89,3 +94,78 @@ def test_forecast_now_refuses_the_oracle(stirring):
         forecast_now(PlaybackFuture(), history)
     with pytest.raises(ValueError, match="duration_s"):
         LiveConfig(duration_s=0.0)
+
+
+class PositionControlledArm:
+    """The kinematic arm as a position-controlled arm reports it: no measured acceleration (as the Franka)."""
+
+    def __init__(self, arm) -> None:
+        self.arm = arm
+        self.sent: list[tuple[np.ndarray, np.ndarray | None]] = []
+
+    def state(self) -> ArmState:
+        s = self.arm.state()
+        return ArmState(s.time_s, s.q, s.qd)
+
+    def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
+        self.sent.append((np.array(q_target), acceleration))
+        self.arm.command(q_target, acceleration)
+
+    def close(self) -> None:
+        self.arm.close()
+
+
+def _running_live_run(episode):
+    """A LiveRun with a real watchdog (not ticking on its own) driven by hand to running."""
+    task, roles = make_task("stirring", episode)
+    loop, robot = build_loop(task, PLANNER)
+    sim, _ = start_arm(task, robot, 0.02)
+    arm = PositionControlledArm(sim)
+    clock = ManualClock()
+    source = PlaybackSource(Playback(episode, roles.partner), clock)
+    # Deadlines are not what this test is about: a loaded machine must not brake it.
+    dog = SafetyWatchdog(arm, SafetyConfig(mpc_deadline_s=10.0, planner_timeout_s=10.0), robot=robot)
+    live = LiveRun(loop, source, arm, ConstantVelocity(), LiveConfig(plan_from_command=True), safety=dog)
+    loop.reset()
+    for k in range(30):  # 12 fresh frames resume the watchdog
+        clock.now_s = k / 120
+        live.on_frames(source.poll(), time.perf_counter())
+        live.forecast_newest()
+    assert dog.mode is SafetyState.RUNNING
+    return live, arm, dog
+
+
+def test_after_a_braking_target_the_next_step_plans_from_the_measured_state(stirring):
+    live, arm, dog = _running_live_run(stirring)
+    t = 30 / 120
+    first = live.control_tick(t)
+    second = live.control_tick(t + 0.02)
+    assert first is not None and second is not None
+    # Running, tracking: planned from the previous command (position, velocity, acceleration).
+    np.testing.assert_array_equal(second.state[0], first.command.position)
+    np.testing.assert_array_equal(second.state[2], first.command.acceleration)
+    dog.fault("forecast_failure", "test: the forecaster failed")
+    braking = live.control_tick(t + 0.04)
+    assert braking is not None and dog.mode is SafetyState.BRAKING
+    sent, acceleration = arm.sent[-1]
+    assert acceleration is None and not np.array_equal(sent, braking.command.position)  # the watchdog's
+    measured = arm.state()
+    after = live.control_tick(t + 0.06)
+    assert after is not None
+    # The measured state, with zero acceleration (the arm measures none; the planner's was not applied).
+    np.testing.assert_array_equal(after.state[0], measured.q)
+    np.testing.assert_array_equal(after.state[1], measured.qd)
+    np.testing.assert_array_equal(after.state[2], np.zeros(7))
+    assert np.abs(after.state[2] - braking.command.acceleration).max() > 0  # not the planner's last one
+
+
+def test_live_threading_sets_and_restores_torch_threads_and_the_switch_interval():
+    torch_threads, switch = torch.get_num_threads(), sys.getswitchinterval()
+    with live_threading(LiveConfig(torch_threads=1, switch_interval_s=0.002)):
+        assert torch.get_num_threads() == 1 and sys.getswitchinterval() == pytest.approx(0.002)
+    assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
+    with live_threading(LiveConfig(torch_threads=None, switch_interval_s=None)):
+        assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
+    for bad in ({"torch_threads": 0}, {"switch_interval_s": 0.0}, {"switch_interval_s": 2.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            LiveConfig(**bad)

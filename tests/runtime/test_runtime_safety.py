@@ -290,9 +290,10 @@ def step(q: np.ndarray, compute_ms: float = 12.0) -> Step:
 
 def test_mpc_overrun_forecast_failure_and_bad_commands_are_faults():
     for fault in (
-        lambda d: d.report_mpc_step(0.035),
+        lambda d: d.report_mpc_step(0.065),  # longer than the 3 periods a late step may take
         lambda d: d.report_mpc_step(float("nan")),
-        lambda d: d.filter(step(READY, compute_ms=25.0), d.clock()),
+        lambda d: d.filter(step(READY, compute_ms=65.0), d.clock()),
+        lambda d: [d.report_mpc_step(0.025) for _ in range(3)],  # 3 late in a row
         lambda d: d.report_forecast_failure("forecast is not finite"),
         lambda d: d.forecast_failed(RuntimeError("boom")),
         lambda d: d.guard_command(np.full(7, np.nan)),
@@ -511,3 +512,24 @@ def test_killing_a_natnet_stream_mid_run_stops_the_arm_within_limits():
     stop_q, stop_v, _ = profile.sample(profile.t0 + profile.duration_s)
     np.testing.assert_array_equal(q[-1], stop_q)  # the last target is the stop ...
     assert np.all(stop_v == 0.0) and times[-1] >= profile.t0 + profile.duration_s  # ... at rest
+
+
+def test_late_mpc_steps_are_tolerated_while_the_shifted_plan_covers_them():
+    dog, _ = running_watchdog()
+    for _ in range(3):  # late, on time, late, ...: never two in a row
+        dog.report_mpc_step(0.035)
+        dog.report_mpc_step(0.012)
+    assert dog.mode is SafetyState.RUNNING and dog.mpc_late_steps == 3
+    assert [e.kind for e in dog.events[-3:]] == ["mpc_late"] * 3
+    assert "35.0 ms (deadline 20.0 ms); 1 late in a row" in dog.events[-1].detail
+    dog.report_mpc_step(0.021)
+    dog.report_mpc_step(0.059)  # 2 late in a row, each within 3 periods: tolerated
+    assert dog.mode is SafetyState.RUNNING
+    dog.report_mpc_step(0.021)  # the third in a row
+    assert dog.mode is SafetyState.BRAKING
+    assert dog.events[-2].kind == "mpc_overrun" and "3 late in a row" in dog.events[-2].detail
+    strict, _ = running_watchdog(SafetyConfig(mpc_late_allowed=0))  # every late step brakes
+    strict.report_mpc_step(0.0201)
+    assert strict.mode is SafetyState.BRAKING
+    with pytest.raises(ValueError, match="mpc_late_allowed"):
+        SafetyConfig(mpc_late_allowed=-1)

@@ -16,7 +16,7 @@ import os
 import time
 from pathlib import Path
 
-from manicast.cli.run import add_planner_arguments, planner_config
+from manicast.cli.run import add_planner_arguments, live_config, planner_config
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -34,15 +34,10 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
-    import torch
-
-    from manicast.runtime.live import LiveConfig
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
     closed = planner_config(args)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
     source = args.source
     episode = load_episode(source)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
@@ -52,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
             forecaster=args.forecaster,
             episode=str(source),
             closed_loop=closed,
-            live=LiveConfig(duration_s=args.duration),
+            live=live_config(args, args.duration),
         )
         live, _ = open_run(spec)
         cpu0, wall0 = os.times(), time.perf_counter()

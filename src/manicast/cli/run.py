@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 from manicast.conventions import TASK_CLI_NAMES
 
 if TYPE_CHECKING:
+    from manicast.runtime.live import LiveConfig
     from manicast.sim.rollout import ClosedLoopConfig
 
 
@@ -65,10 +66,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     """The planner's flags of ``run`` and ``bench runtime`` (``--set`` as in ``eval plan``)."""
-    p.add_argument("--particles", type=int, default=None, help="MPPI particles K (default 500)")
-    p.add_argument("--horizon", type=int, default=None, help="MPC horizon steps H, 20 ms each (default 30)")
+    p.add_argument(
+        "--particles", type=int, default=None, help="MPPI particles K (live default 48; the paper: 500)"
+    )
+    p.add_argument(
+        "--horizon", type=int, default=None, help="MPC horizon steps H of 20 ms (live default 10; paper: 30)"
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of the MPPI sampling (default 0)")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads in the run (default 1)")
     p.add_argument(
         "--set",
         action="append",
@@ -79,28 +84,39 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
-    """The closed-loop config of the flags: the sugar flags first, then every ``--set``.
+    """The closed-loop config of the flags: the live planner size, the sugar flags, then every ``--set``.
+
+    Without ``--particles`` / ``--horizon`` (or a ``--set`` of them) the planner has the live size
+    (:data:`manicast.runtime.live.LIVE_NUM_PARTICLES`, :data:`~manicast.runtime.live.LIVE_HORIZON`),
+    not the paper's 500 particles and horizon 30 (docs/live.md: too slow for 50 Hz on 2 CPU cores).
 
     Raises:
         ValueError: for an unknown key or a bad value (named).
     """
     from manicast.config_overrides import apply_flags
+    from manicast.runtime.live import LIVE_HORIZON, LIVE_NUM_PARTICLES
     from manicast.sim.rollout import ClosedLoopConfig
 
     sugar = {
-        "mpc.mppi.num_particles": args.particles,
-        "mpc.mppi.horizon": args.horizon,
+        "mpc.mppi.num_particles": LIVE_NUM_PARTICLES if args.particles is None else args.particles,
+        "mpc.mppi.horizon": LIVE_HORIZON if args.horizon is None else args.horizon,
         "mpc.mppi.seed": args.seed,
         "threads": args.threads,
     }
     return apply_flags(ClosedLoopConfig(), sugar, args.set)
 
 
+def live_config(args: argparse.Namespace, duration_s: float | None) -> LiveConfig:
+    """The live run's pacing for ``duration_s`` seconds; ``--threads`` sets its torch threads."""
+    from manicast.runtime.live import LiveConfig
+
+    if args.threads is None:
+        return LiveConfig(duration_s=duration_s)
+    return LiveConfig(duration_s=duration_s, torch_threads=args.threads)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``run``."""
-    import torch
-
-    from manicast.runtime.live import LiveConfig
     from manicast.runtime.session import RunSpec, close_run, open_run
 
     if args.record is not None and (args.record / "run.npz").exists():
@@ -114,10 +130,8 @@ def run(args: argparse.Namespace) -> int:
         episode=args.episode,
         person=args.person,
         closed_loop=closed,
-        live=LiveConfig(duration_s=args.duration),
+        live=live_config(args, args.duration),
     )
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
     from manicast.runtime.safety import SafetyConfig
 
     knobs = {"stale_after_s": args.stale_after, "mpc_deadline_s": args.mpc_deadline}

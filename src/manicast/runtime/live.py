@@ -28,12 +28,16 @@ braking); the view gets a :class:`Snapshot` after every MPC step.
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 
 from manicast.conventions import HORIZON_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
 from manicast.forecast.protocol import WorldForecaster
@@ -51,6 +55,14 @@ from manicast.skeleton import WRIST_INDICES
 from manicast.tasks.base import CollaborativeTask
 
 logger = logging.getLogger(__name__)
+
+#: MPPI particles of a live run by default (``manicast run``, ``manicast bench runtime``): a
+#: deviation from the paper's 500, which ran STORM on a GPU. Chosen from the sweep of
+#: docs/live.md ("Measured"): on 2 CPU cores one step of 500 particles, horizon 30, takes
+#: 52-57 ms alone, past the 20 ms period, while 48 particles, horizon 10, take 7-9 ms (p50).
+LIVE_NUM_PARTICLES = 48
+#: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
+LIVE_HORIZON = 10
 
 
 @dataclass(frozen=True)
@@ -72,6 +84,15 @@ class LiveConfig:
             measured state. For position-controlled arms (the Franka).
         tracking_tolerance_rad: largest per-joint distance, rad, between the measured and the
             commanded position for which the command's state is planned from.
+        torch_threads: torch intra-op threads while :meth:`LiveRun.run` runs (restored after;
+            None: leave torch's setting). 1 by default: the planner's tensors are small and three
+            Python threads share two cores; with two intra-op threads one step of 48 particles
+            took 10 ms p50 / 41 ms p99 against 8.5 / 31 ms with one, and 500 particles 333 ms
+            against 57 ms p50 (measured under load 3-5, docs/live.md).
+        switch_interval_s: Python's thread switch interval while :meth:`LiveRun.run` runs, seconds
+            (restored after; None: leave it, 5 ms by default). 1 ms by default: a thread woken for
+            a frame waits at most this long for the interpreter, so the stream and forecaster do
+            not hold up the MPC (and it does not hold them up) for 5 ms slices.
     """
 
     mpc_rate_hz: int = int(MPC_RATE_HZ)
@@ -83,11 +104,20 @@ class LiveConfig:
     radius_segments: int = 5
     plan_from_command: bool = False
     tracking_tolerance_rad: float = 0.05
+    torch_threads: int | None = 1
+    switch_interval_s: float | None = 0.001
 
     def __post_init__(self) -> None:
         for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LiveConfig.{name} must be > 0 (got {getattr(self, name)!r})")
+        threads = self.torch_threads
+        if threads is not None and not (isinstance(threads, int) and threads >= 1):
+            raise ValueError(f"LiveConfig.torch_threads must be an int >= 1 or None (got {threads!r})")
+        if self.switch_interval_s is not None and not 0 < self.switch_interval_s <= 1:
+            raise ValueError(
+                f"LiveConfig.switch_interval_s must be in (0, 1] s or None (got {self.switch_interval_s!r})"
+            )
         if self.duration_s is not None and not self.duration_s > 0:
             raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
         if self.settle_s < 0:
@@ -254,6 +284,7 @@ class LiveRun:
         self._frame_forecast: dict[int, np.ndarray] = {}
         self.errors: list[BaseException] = []
         self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._overridden = False  # the last target sent was not the planner's
         limits = loop.kinematics.limits
         self._q_min = limits.q_min.cpu().numpy()
         self._q_max = limits.q_max.cpu().numpy()
@@ -335,6 +366,7 @@ class LiveRun:
         self._commanded = (
             (step.command.position, step.command.velocity, step.command.acceleration) if planned else None
         )
+        self._overridden = not planned
         if not record:
             return step
         if forecast.arrival_s is not None:
@@ -353,7 +385,14 @@ class LiveRun:
         return step
 
     def _plan_state(self, measured: ArmState) -> ArmState:
-        """The state to plan from (see :attr:`LiveConfig.plan_from_command`)."""
+        """The state to plan from (see :attr:`LiveConfig.plan_from_command`).
+
+        After a target that was not the planner's (the watchdog's braking or holding, a clipped
+        one) it is the measured state, with zero acceleration where the arm measures none (the
+        loop would otherwise take the planner's last acceleration, which the arm never got).
+        """
+        if self._overridden and measured.qdd is None:
+            return ArmState(measured.time_s, measured.q, measured.qd, np.zeros(len(measured.q)))
         if not self.config.plan_from_command or self._commanded is None:
             return measured
         q, qd, qdd = self._commanded
@@ -431,6 +470,10 @@ class LiveRun:
         Raises:
             TimeoutError: when no first frame arrives in time; the first error of a part otherwise.
         """
+        with live_threading(self.config):
+            self._run_threads()
+
+    def _run_threads(self) -> None:
         self.loop.reset()
         self._first_forecast()
         t0 = self.stream_time(time.perf_counter())
@@ -517,6 +560,21 @@ class LiveRun:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
                 scheduled += period
+
+
+@contextmanager
+def live_threading(config: LiveConfig) -> Iterator[None]:
+    """Set torch's intra-op threads and Python's switch interval of ``config`` for a block; restore after."""
+    old_threads, old_switch = torch.get_num_threads(), sys.getswitchinterval()
+    if config.torch_threads is not None:
+        torch.set_num_threads(config.torch_threads)
+    if config.switch_interval_s is not None:
+        sys.setswitchinterval(config.switch_interval_s)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old_threads)
+        sys.setswitchinterval(old_switch)
 
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:

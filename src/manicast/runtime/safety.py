@@ -16,8 +16,10 @@ The watchdog sits between the planner and the arm and is independent of the plan
 Faults: **stale** (no fresh frame, i.e. a frame with a later stream time, every joint observed
 and plausible, for longer than :attr:`SafetyConfig.stale_after_s`), **implausible** (an observed
 joint non-finite, beyond :mod:`manicast.data.plausibility`'s position or bone limits, a bone
-whose length jumps, a joint that teleports), **forecast_failure**, **mpc_overrun** (a step longer
-than its deadline), **planner_silent** (no command for :attr:`SafetyConfig.planner_timeout_s`)
+whose length jumps, a joint that teleports), **forecast_failure**, **mpc_overrun** (more
+consecutive MPC steps past their deadline than :attr:`SafetyConfig.mpc_late_allowed`, whose
+commands the previous plan, shifted, still covers; or one step so long that it does not),
+**planner_silent** (no command for :attr:`SafetyConfig.planner_timeout_s`)
 and **command_rejected** (a non-finite or wrongly shaped planner command). On any fault the arm
 brakes: every joint decelerates from the guard's last commanded state to zero velocity along a
 jerk-limited profile (:class:`BrakeProfile`, within the FR3's acceleration and jerk limits), then
@@ -74,7 +76,14 @@ class SafetyConfig:
         max_speed_m_s: largest joint speed between plausible frames before it counts as a teleport,
             m/s (10: above the 7 m/s of real recordings and the 2.1 m/s of generated ones, below
             the real recordings' 82 m/s tracking glitches).
-        mpc_deadline_s: an MPC step longer than this is a fault, seconds (one 50 Hz period).
+        mpc_deadline_s: an MPC step longer than this is late, seconds (one 50 Hz period).
+        mpc_late_allowed: consecutive late MPC steps tolerated (each recorded as ``mpc_late``):
+            the next late one in a row, or one step longer than ``(mpc_late_allowed + 1) *
+            mpc_deadline_s``, is the fault ``mpc_overrun``. 2 by default: the planner shifts its
+            previous plan (as STORM does), so a step that comes late plans on from a plan that
+            still covers the missed periods (the live horizon has 10 steps); a stalled planner is
+            stopped by ``planner_timeout_s`` on the watchdog's own thread whatever this says.
+            0: every late step brakes.
         planner_timeout_s: no planner command for this long while running is a fault, seconds.
         command_period_s: the planner's command period, seconds; the guard limits the finite
             differences of the commands at this period.
@@ -88,6 +97,7 @@ class SafetyConfig:
     max_bone_change_m: float = 0.1
     max_speed_m_s: float = 10.0
     mpc_deadline_s: float = 1.0 / MPC_RATE_HZ
+    mpc_late_allowed: int = 2
     planner_timeout_s: float = 0.1
     command_period_s: float = 1.0 / MPC_RATE_HZ
     brake_accel_fraction: float = 1.0
@@ -106,6 +116,10 @@ class SafetyConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"SafetyConfig.{name} must be a finite number > 0 (got {value!r})")
+        if not (isinstance(self.mpc_late_allowed, int) and self.mpc_late_allowed >= 0):
+            raise ValueError(
+                f"SafetyConfig.mpc_late_allowed must be an int >= 0 (got {self.mpc_late_allowed!r})"
+            )
         if not (isinstance(self.resume_after_frames, int) and self.resume_after_frames >= 1):
             raise ValueError(
                 f"SafetyConfig.resume_after_frames must be an int >= 1 (got {self.resume_after_frames!r})"
@@ -131,7 +145,8 @@ class SafetyEvent:
     Attributes:
         time_s: when it happened, seconds of the watchdog's clock.
         kind: ``stale``, ``implausible``, ``forecast_failure``, ``mpc_overrun``, ``planner_silent``,
-            ``command_rejected``, ``command_clipped``, ``braking``, ``holding`` or ``resumed``.
+            ``command_rejected``, ``command_clipped``, ``mpc_late`` (a tolerated late MPC step),
+            ``braking``, ``holding`` or ``resumed``.
         detail: what and why, in words.
     """
 
@@ -434,6 +449,8 @@ class SafetyWatchdog:
         self.events: list[SafetyEvent] = []
         self.mode = SafetyState.HOLDING
         self.commands_clipped = 0
+        self.mpc_late_steps = 0
+        self._late_in_a_row = 0
         self._lock = threading.RLock()
         self._brake: BrakeProfile | None = None
         self._good = 0
@@ -465,6 +482,8 @@ class SafetyWatchdog:
             now_s = max(float(now_s), self.events[-1].time_s)
         self.events.append(SafetyEvent(float(now_s), kind, detail))
         level = logging.WARNING if kind in FAULT_KINDS else logging.INFO
+        if kind == "mpc_late":  # tolerated, and frequent under load: recorded, logged quietly
+            level = logging.DEBUG
         logger.log(level, "safety %s at %.3f s: %s", kind, now_s, detail)
 
     def records(self) -> list[dict[str, object]]:
@@ -530,11 +549,25 @@ class SafetyWatchdog:
         self.report_forecast_failure(f"{type(error).__name__}: {error}")
 
     def report_mpc_step(self, duration_s: float, now_s: float | None = None) -> None:
-        """The loop's MPC step took ``duration_s`` s; past ``mpc_deadline_s`` (or not finite) it brakes."""
-        deadline = self.config.mpc_deadline_s
-        if not duration_s <= deadline:
-            detail = f"MPC step took {duration_s * 1e3:.1f} ms (deadline {deadline * 1e3:.1f} ms)"
-            self.fault("mpc_overrun", detail, now_s)
+        """The loop's MPC step took ``duration_s`` s: late past ``mpc_deadline_s``; a fault or not.
+
+        It is ``mpc_overrun`` as :attr:`SafetyConfig.mpc_late_allowed` says; a non-finite
+        duration at once.
+        """
+        c = self.config
+        with self._lock:
+            if duration_s <= c.mpc_deadline_s:
+                self._late_in_a_row = 0
+                return
+            self._late_in_a_row += 1
+            self.mpc_late_steps += 1
+            detail = f"MPC step took {duration_s * 1e3:.1f} ms (deadline {c.mpc_deadline_s * 1e3:.1f} ms)"
+            covered = duration_s <= (c.mpc_late_allowed + 1) * c.mpc_deadline_s  # False for NaN
+            if covered and self._late_in_a_row <= c.mpc_late_allowed:
+                self._event(self._now(now_s), "mpc_late", f"{detail}; {self._late_in_a_row} late in a row")
+                return
+            in_a_row, self._late_in_a_row = self._late_in_a_row, 0
+            self.fault("mpc_overrun", f"{detail}; {in_a_row} late in a row", now_s)
 
     # -- the commands ---------------------------------------------------------------------
     def guard_command(
