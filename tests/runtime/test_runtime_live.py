@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from dataclasses import replace
@@ -159,13 +160,17 @@ def test_after_a_braking_target_the_next_step_plans_from_the_measured_state(stir
     assert np.abs(after.state[2] - braking.command.acceleration).max() > 0  # not the planner's last one
 
 
-def test_live_threading_sets_and_restores_torch_threads_and_the_switch_interval():
-    torch_threads, switch = torch.get_num_threads(), sys.getswitchinterval()
+def test_live_threading_sets_and_restores_torch_threads_the_gc_and_the_switch_interval():
+    torch_threads, switch, threshold = torch.get_num_threads(), sys.getswitchinterval(), gc.get_threshold()
     with live_threading(LiveConfig(torch_threads=1, switch_interval_s=0.002)):
         assert torch.get_num_threads() == 1 and sys.getswitchinterval() == pytest.approx(0.002)
+        assert gc.get_freeze_count() > 1000  # the objects of the imports: never scanned in the run
+        assert gc.get_threshold()[:2] == threshold[:2] and gc.get_threshold()[2] >= 2**30  # young only
     assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
-    with live_threading(LiveConfig(torch_threads=None, switch_interval_s=None)):
+    assert gc.get_threshold() == threshold and gc.get_freeze_count() == 0
+    with live_threading(LiveConfig(torch_threads=None, switch_interval_s=None, defer_full_gc=False)):
         assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
+        assert gc.get_threshold() == threshold and gc.get_freeze_count() == 0
     for bad in ({"torch_threads": 0}, {"switch_interval_s": 0.0}, {"switch_interval_s": 2.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             LiveConfig(**bad)

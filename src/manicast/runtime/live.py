@@ -27,6 +27,7 @@ braking); the view gets a :class:`Snapshot` after every MPC step.
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 import threading
@@ -63,6 +64,7 @@ logger = logging.getLogger(__name__)
 LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
 LIVE_HORIZON = 10
+_NEVER = 2**30  # a generation-2 threshold no run reaches
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,12 @@ class LiveConfig:
             Python threads share two cores; with two intra-op threads one step of 48 particles
             took 10 ms p50 / 41 ms p99 against 8.5 / 31 ms with one, and 500 particles 333 ms
             against 57 ms p50 (measured under load 3-5, docs/live.md).
+        defer_full_gc: while :meth:`LiveRun.run` runs, freeze the objects that exist at its start
+            (``gc.freeze``) and defer the garbage collector's full (generation 2) collections to
+            its end; the young collections still run and free the run's cyclic garbage (measured:
+            about 20 objects a second, all freed young). A full collection scans every
+            long-lived object (about 240,000 after the imports) and held the interpreter for
+            96-495 ms under load, more than the 100 ms planner timeout of the watchdog.
         switch_interval_s: Python's thread switch interval while :meth:`LiveRun.run` runs, seconds
             (restored after; None: leave it, 5 ms by default). 1 ms by default: a thread woken for
             a frame waits at most this long for the interpreter, so the stream and forecaster do
@@ -105,6 +113,7 @@ class LiveConfig:
     plan_from_command: bool = False
     tracking_tolerance_rad: float = 0.05
     torch_threads: int | None = 1
+    defer_full_gc: bool = True
     switch_interval_s: float | None = 0.001
 
     def __post_init__(self) -> None:
@@ -479,6 +488,7 @@ class LiveRun:
         t0 = self.stream_time(time.perf_counter())
         assert t0 is not None
         self.settle(t0)
+        self._catch_up()
         stop = threading.Event()
         parts = [
             threading.Thread(target=self._guard, args=(self._stream_loop, stop), name="live-stream"),
@@ -512,6 +522,21 @@ class LiveRun:
                 self.forecast_newest()
             else:
                 time.sleep(0.001)
+
+    def _catch_up(self) -> None:
+        """After the settle: take the frames that came meanwhile and forecast the newest.
+
+        The MPC thread's first step then plans with a fresh forecast (not the one from before
+        the settle, which was a settle's length old). The timing statistics start here: the
+        frames that waited in the source during the first frame's wait and the settle were never
+        meant to be forecast one by one.
+        """
+        frames = self.source.poll()
+        if frames:
+            self.on_frames(frames, time.perf_counter())
+        with self._lock:
+            self.stats = RunStats()
+        self.forecast_newest()
 
     def _guard(self, part: Any, stop: threading.Event) -> None:
         try:
@@ -564,17 +589,27 @@ class LiveRun:
 
 @contextmanager
 def live_threading(config: LiveConfig) -> Iterator[None]:
-    """Set torch's intra-op threads and Python's switch interval of ``config`` for a block; restore after."""
-    old_threads, old_switch = torch.get_num_threads(), sys.getswitchinterval()
+    """Torch's intra-op threads, the garbage collector and the switch interval of ``config`` for a block.
+
+    Each setting is restored after the block (see :class:`LiveConfig`).
+    """
+    old_threads, old_switch, old_gc = torch.get_num_threads(), sys.getswitchinterval(), gc.get_threshold()
     if config.torch_threads is not None:
         torch.set_num_threads(config.torch_threads)
     if config.switch_interval_s is not None:
         sys.setswitchinterval(config.switch_interval_s)
+    if config.defer_full_gc:
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(old_gc[0], old_gc[1], _NEVER)
     try:
         yield
     finally:
         torch.set_num_threads(old_threads)
         sys.setswitchinterval(old_switch)
+        if config.defer_full_gc:
+            gc.set_threshold(*old_gc)
+            gc.unfreeze()
 
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
