@@ -34,6 +34,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
+    from manicast.runtime.live import LiveConfig
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
@@ -41,6 +42,13 @@ def run(args: argparse.Namespace) -> int:
     source = args.source
     episode = load_episode(source)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        length_s = server.num_stream_frames / server.rate_hz
+        if args.duration + LiveConfig().settle_s > length_s:
+            raise ValueError(
+                f"--duration {args.duration:g} s: the recording {source} streams {length_s:.2f} s, less "
+                f"than the duration plus the {LiveConfig().settle_s:g} s settle (after its end every "
+                "command would plan with an ever older forecast); use a shorter duration"
+            )
         spec = RunSpec(
             source=f"natnet:127.0.0.1:{server.port}",
             task="stirring",

@@ -58,7 +58,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         type=float,
         default=None,
         metavar="S",
-        help="safety: brake on an MPC step over S s (0.02)",
+        help="safety: an MPC step over S s is late (0.02)",
+    )
+    p.add_argument(
+        "--mpc-late-allowed",
+        type=int,
+        default=None,
+        metavar="N",
+        help="safety: brake on the (N+1)-th late MPC step in a row, or one over N+1 deadlines (2)",
     )
     p.add_argument("--json", action="store_true", help="print the timing summary as JSON")
     p.set_defaults(handler=run)
@@ -134,7 +141,11 @@ def run(args: argparse.Namespace) -> int:
     )
     from manicast.runtime.safety import SafetyConfig
 
-    knobs = {"stale_after_s": args.stale_after, "mpc_deadline_s": args.mpc_deadline}
+    knobs = {
+        "stale_after_s": args.stale_after,
+        "mpc_deadline_s": args.mpc_deadline,
+        "mpc_late_allowed": args.mpc_late_allowed,
+    }
     safety = SafetyConfig(**{k: v for k, v in knobs.items() if v is not None})
     live, meta = open_run(spec, safety=safety, view_port=args.view)
     if live.view is not None:
