@@ -45,7 +45,7 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
     events = rec.meta["safety_events"]  # the watchdog sat between the loop and the arm
     assert events and events[0]["kind"] == "holding"  # it starts holding, resumes on clean data
     kinds = {"stale", "implausible", "forecast_failure", "mpc_overrun", "planner_silent"}
-    kinds |= {"command_rejected", "command_clipped", "braking", "holding", "resumed"}
+    kinds |= {"command_rejected", "command_clipped", "mpc_late", "braking", "holding", "resumed"}
     assert {e["kind"] for e in events} <= kinds
     assert main([*args, "--record", str(out)]) == 1
     assert "never overwritten" in capsys.readouterr().err
@@ -90,12 +90,15 @@ def test_run_with_the_live_view(stirring, capsys):
 
 def test_bench_runtime_json(stirring, capsys):
     _, path = stirring
-    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json", *SMALL]) == 0
+    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert 0.0 <= out["mpc_deadline_miss_percent"] <= 100.0
     assert 0.0 <= out["forecast_deadline_miss_percent"] <= 100.0
     assert out["frame_to_command_ms"]["p50"] <= out["frame_to_command_ms"]["p99"]
     assert out["mpc_ticks"] > 0 and out["cpu_share"] > 0
+    assert out["mpc_step_ms"]["p50"] <= out["mpc_step_ms"]["p99"]
+    assert out["particles"] == 48 and out["horizon"] == 10  # the live planner size (no flags)
+    assert out["safety_stopped_percent"] is None or 0.0 <= out["safety_stopped_percent"] <= 100.0
 
 
 def test_run_errors(stirring, capsys):
@@ -106,3 +109,5 @@ def test_run_errors(stirring, capsys):
     assert "--episode FILE" in capsys.readouterr().err
     assert main(["run", "--source", f"replay:{path}", "--robot", "ur5", "--task", "stirring"]) == 1
     assert "sim or franka" in capsys.readouterr().err
+    assert main(["bench", "runtime", "--source", str(path), "--duration", "60"]) == 1
+    assert "--duration 60 s" in capsys.readouterr().err

@@ -533,3 +533,17 @@ def test_late_mpc_steps_are_tolerated_while_the_shifted_plan_covers_them():
     assert strict.mode is SafetyState.BRAKING
     with pytest.raises(ValueError, match="mpc_late_allowed"):
         SafetyConfig(mpc_late_allowed=-1)
+
+
+def test_stopped_share_counts_braking_and_holding_after_the_first_resume():
+    dog, k = running_watchdog()  # resumed at (n - 1) frames
+    first = dog.events[-1].time_s
+    assert dog.stopped_share(first) is None  # no time since the resume yet
+    dog.fault("forecast_failure", "test", first + 1.0)  # running for 1 s, then stopped
+    assert dog.stopped_share(first + 2.0) == pytest.approx(0.5)
+    dog.tick(first + 2.0)  # the stop is long done: holding
+    for i in range(dog.config.resume_after_frames):  # 0.1 s of fresh frames resume it at first + 2.1 s
+        dog.observe(obs(k + i), first + 2.0 + (i + 1) * FRAME_S)
+    assert dog.mode is SafetyState.RUNNING
+    resumed = dog.events[-1].time_s
+    assert dog.stopped_share(first + 4.0) == pytest.approx((resumed - first - 1.0) / 4.0)

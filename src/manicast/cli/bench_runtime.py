@@ -5,7 +5,9 @@ recording, e.g. one of ``manicast data generate``), connects the NatNet source, 
 runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for ``--duration``
 seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
-process's CPU share (CPU seconds per wall second, all threads).
+process's CPU share (CPU seconds per wall second, all threads), the planner's step time (p50/p99,
+ms) and the share of the run (from the watchdog's first resume) the watchdog kept the arm braking
+or holding (``safety_stopped_percent``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
     from manicast.runtime.live import LiveConfig
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.safety import SafetyWatchdog
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
     closed = planner_config(args)
@@ -65,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
             close_run(live)
         cpu1, wall = os.times(), time.perf_counter() - wall0
     summary = live.stats.summary()
+    stopped = live.safety.stopped_share() if isinstance(live.safety, SafetyWatchdog) else None
+    summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
     summary["particles"], summary["horizon"] = closed.mpc.mppi.num_particles, closed.mpc.mppi.horizon

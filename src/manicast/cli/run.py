@@ -94,23 +94,22 @@ def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
     """The closed-loop config of the flags: the live planner size, the sugar flags, then every ``--set``.
 
     Without ``--particles`` / ``--horizon`` (or a ``--set`` of them) the planner has the live size
-    (:data:`manicast.runtime.live.LIVE_NUM_PARTICLES`, :data:`~manicast.runtime.live.LIVE_HORIZON`),
-    not the paper's 500 particles and horizon 30 (docs/live.md: too slow for 50 Hz on 2 CPU cores).
+    (:func:`manicast.runtime.live.live_planner`: 48 particles, horizon 10), not the paper's 500
+    particles and horizon 30 (docs/live.md: too slow for 50 Hz on 2 CPU cores).
 
     Raises:
         ValueError: for an unknown key or a bad value (named).
     """
     from manicast.config_overrides import apply_flags
-    from manicast.runtime.live import LIVE_HORIZON, LIVE_NUM_PARTICLES
-    from manicast.sim.rollout import ClosedLoopConfig
+    from manicast.runtime.live import live_planner
 
     sugar = {
-        "mpc.mppi.num_particles": LIVE_NUM_PARTICLES if args.particles is None else args.particles,
-        "mpc.mppi.horizon": LIVE_HORIZON if args.horizon is None else args.horizon,
+        "mpc.mppi.num_particles": args.particles,
+        "mpc.mppi.horizon": args.horizon,
         "mpc.mppi.seed": args.seed,
         "threads": args.threads,
     }
-    return apply_flags(ClosedLoopConfig(), sugar, args.set)
+    return apply_flags(live_planner(), sugar, args.set)
 
 
 def live_config(args: argparse.Namespace, duration_s: float | None) -> LiveConfig:

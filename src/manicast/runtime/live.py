@@ -40,6 +40,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from manicast.config_overrides import apply_values
 from manicast.conventions import HORIZON_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
 from manicast.forecast.protocol import WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
@@ -227,7 +228,10 @@ def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int =
 
 @dataclass
 class RunStats:
-    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds)."""
+    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds).
+
+    ``step_ms`` is the planner's time of each recorded step (:attr:`~manicast.sim.loop.LoopStep.compute_ms`).
+    """
 
     mpc_ticks: int = 0
     mpc_missed: int = 0
@@ -237,11 +241,15 @@ class RunStats:
     forecast_failures: int = 0
     frame_to_command_ms: list[float] = field(default_factory=list)
     forecast_ms: list[float] = field(default_factory=list)
+    step_ms: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """Deadline-miss percentages and latency percentiles (JSON-ready)."""
-        lat = np.asarray(self.frame_to_command_ms, dtype=np.float64)
-        pct = lambda q: float(np.percentile(lat, q)) if lat.size else None  # noqa: E731
+
+        def pct(values: list[float], q: float) -> float | None:
+            return float(np.percentile(values, q)) if values else None
+
+        lat = self.frame_to_command_ms
         return {
             "mpc_ticks": self.mpc_ticks,
             "mpc_deadline_miss_percent": 100.0 * self.mpc_missed / max(self.mpc_ticks, 1),
@@ -249,8 +257,9 @@ class RunStats:
             "forecasts": self.forecasts,
             "forecast_deadline_miss_percent": 100.0 * self.forecast_missed / max(self.frames, 1),
             "forecast_failures": self.forecast_failures,
-            "frame_to_command_ms": {"p50": pct(50), "p99": pct(99)},
-            "forecast_ms_p50": float(np.median(self.forecast_ms)) if self.forecast_ms else None,
+            "frame_to_command_ms": {"p50": pct(lat, 50), "p99": pct(lat, 99)},
+            "mpc_step_ms": {"p50": pct(self.step_ms, 50), "p99": pct(self.step_ms, 99)},
+            "forecast_ms_p50": pct(self.forecast_ms, 50),
         }
 
 
@@ -378,6 +387,7 @@ class LiveRun:
         self._overridden = not planned
         if not record:
             return step
+        self.stats.step_ms.append(step.compute_ms)
         if forecast.arrival_s is not None:
             self.stats.frame_to_command_ms.append((time.perf_counter() - forecast.arrival_s) * 1000.0)
         with self._lock:
@@ -585,6 +595,16 @@ class LiveRun:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
                 scheduled += period
+
+
+def live_planner(config: ClosedLoopConfig | None = None) -> ClosedLoopConfig:
+    """``config`` (default: the paper's) with the live planner size.
+
+    :data:`LIVE_NUM_PARTICLES` particles and :data:`LIVE_HORIZON` horizon steps: what
+    ``manicast run`` and ``manicast bench runtime`` plan with unless told otherwise.
+    """
+    size = {"mpc.mppi.num_particles": LIVE_NUM_PARTICLES, "mpc.mppi.horizon": LIVE_HORIZON}
+    return apply_values(config or ClosedLoopConfig(), size)
 
 
 @contextmanager

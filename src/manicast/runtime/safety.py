@@ -491,6 +491,26 @@ class SafetyWatchdog:
         with self._lock:
             return [asdict(e) for e in self.events]
 
+    def stopped_share(self, now_s: float | None = None) -> float | None:
+        """The share of the time since the first resume spent braking or holding (0-1); None before it."""
+        now = self._now(now_s)
+        with self._lock:
+            events = list(self.events)
+        first = next((e.time_s for e in events if e.kind == "resumed"), None)
+        if first is None or now <= first:
+            return None
+        stopped, since = 0.0, None
+        for e in events:
+            if e.time_s < first:
+                continue
+            if e.kind in ("braking", "holding") and since is None:
+                since = e.time_s
+            elif e.kind == "resumed" and since is not None:
+                stopped, since = stopped + e.time_s - since, None
+        if since is not None:
+            stopped += max(0.0, now - since)
+        return stopped / (now - first)
+
     def _now(self, now_s: float | None) -> float:
         return self.clock() if now_s is None else float(now_s)
 
