@@ -15,7 +15,15 @@ from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
 from manicast.runtime.interfaces import ArmState
-from manicast.runtime.live import LiveConfig, LiveRun, ManualClock, build_loop, forecast_now, live_threading
+from manicast.runtime.live import (
+    MIN_STEP_ADVANCE_S,
+    LiveConfig,
+    LiveRun,
+    ManualClock,
+    build_loop,
+    forecast_now,
+    live_threading,
+)
 from manicast.runtime.safety import SafetyConfig, SafetyState, SafetyWatchdog
 from manicast.sim.evaluate import PlanEvalConfig, segments_for
 from manicast.sim.forecasts import PlaybackFuture
@@ -174,3 +182,19 @@ def test_live_threading_sets_and_restores_torch_threads_the_gc_and_the_switch_in
     for bad in ({"torch_threads": 0}, {"switch_interval_s": 0.0}, {"switch_interval_s": 2.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             LiveConfig(**bad)
+
+
+def test_step_times_never_go_back_when_a_frame_is_stamped_late(stirring):
+    clock = ManualClock(0.1)
+    live, _ = _live(stirring, clock)
+    with pytest.raises(RuntimeError, match="no frame yet"):
+        live.step_time(99.0)
+    live.on_frames(live.source.poll(), 100.0)  # frames 0..12, the newest at 0.1 s
+    first = live.step_time(100.02)
+    assert first == pytest.approx(0.12) == live.stream_time(100.02)  # the stream's clock as it is
+    clock.now_s = 0.1 + 1 / 120
+    live.on_frames(live.source.poll(), 100.03)  # frame 13 (0.1083 s) stamped 22 ms late
+    assert live.stream_time(100.031) == pytest.approx(0.1 + 1 / 120 + 0.001)  # the estimate went back
+    second = live.step_time(100.031)
+    assert second == pytest.approx(first + MIN_STEP_ADVANCE_S)
+    assert live.step_time(100.06) == pytest.approx(0.1 + 1 / 120 + 0.03)  # ahead again: the stream clock

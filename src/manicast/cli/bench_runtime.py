@@ -1,6 +1,6 @@
 """``manicast bench runtime``: a NatNet replay through the whole live loop on this machine.
 
-Starts ``manicast stream``'s server in this process (loopback) on ``--source`` (a stirring
+Starts ``manicast stream``'s server in a child process (loopback) on ``--source`` (a stirring
 recording, e.g. one of ``manicast data generate``), connects the NatNet source, and
 runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for ``--duration``
 seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
@@ -14,11 +14,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from manicast.cli.run import add_planner_arguments, live_config, planner_config
+
+#: How long the stream's child process may take to start serving (it imports manicast), seconds.
+STREAM_START_TIMEOUT_S = 120.0
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -34,18 +41,55 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.set_defaults(handler=run)
 
 
+def serve_stream(source: str, port_out: Any, stop: Any) -> None:
+    """A child process's body: ``manicast stream`` of ``source`` on loopback until ``stop`` is set.
+
+    Sends ``(command port, stream length s)`` through ``port_out`` once it serves.
+    """
+    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.session import load_episode
+
+    with NatNetServer(load_episode(source), StreamConfig(command_port=0)) as server:
+        port_out.send((server.port, server.num_stream_frames / server.rate_hz))
+        stop.wait()
+
+
+@contextmanager
+def stream_process(source: Path) -> Iterator[tuple[int, float]]:
+    """``manicast stream`` of ``source`` in a child process: ``(port, stream length s)``; stopped after.
+
+    Its own process, as a real mocap system is its own machine: encoding a frame takes about
+    0.3 ms of Python, which in the loop's process would take the interpreter from the loop.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    receive, send = ctx.Pipe(duplex=False)
+    stop = ctx.Event()
+    child = ctx.Process(
+        target=serve_stream, args=(str(source), send, stop), name="manicast-stream", daemon=True
+    )
+    child.start()
+    try:
+        if not receive.poll(STREAM_START_TIMEOUT_S):
+            raise TimeoutError(f"manicast stream of {source} did not start in {STREAM_START_TIMEOUT_S:g} s")
+        yield receive.recv()
+    finally:
+        stop.set()
+        child.join(5.0)
+        if child.is_alive():
+            child.terminate()
+            child.join(5.0)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
     from manicast.runtime.live import LiveConfig
-    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.safety import SafetyWatchdog
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
     closed = planner_config(args)
     source = args.source
-    episode = load_episode(source)
-    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
-        length_s = server.num_stream_frames / server.rate_hz
+    load_episode(source)  # a bad file fails here, with its own message
+    with stream_process(source) as (port, length_s):
         if args.duration + LiveConfig().settle_s > length_s:
             raise ValueError(
                 f"--duration {args.duration:g} s: the recording {source} streams {length_s:.2f} s, less "
@@ -53,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
                 "command would plan with an ever older forecast); use a shorter duration"
             )
         spec = RunSpec(
-            source=f"natnet:127.0.0.1:{server.port}",
+            source=f"natnet:127.0.0.1:{port}",
             task="stirring",
             forecaster=args.forecaster,
             episode=str(source),

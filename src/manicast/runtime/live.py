@@ -66,6 +66,8 @@ LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
 LIVE_HORIZON = 10
 _NEVER = 2**30  # a generation-2 threshold no run reaches
+#: Least stream time, seconds, between two live MPC steps' task times (:meth:`LiveRun.step_time`).
+MIN_STEP_ADVANCE_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -303,6 +305,7 @@ class LiveRun:
         self.errors: list[BaseException] = []
         self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._overridden = False  # the last target sent was not the planner's
+        self._last_step_time: float | None = None
         limits = loop.kinematics.limits
         self._q_min = limits.q_min.cpu().numpy()
         self._q_max = limits.q_max.cpu().numpy()
@@ -364,6 +367,25 @@ class LiveRun:
                 return None
             obs, arrival = self._latest
         return obs.time_s + (now_s - arrival)
+
+    def step_time(self, now_s: float) -> float:
+        """The next MPC step's task time at ``now_s``: :meth:`stream_time`, never going back.
+
+        The stream time is estimated from the newest frame's arrival stamp; a frame stamped late
+        (its thread waited for a core) estimates it earlier than the frame before did, and the
+        recording's step times must increase. So a step is at least :data:`MIN_STEP_ADVANCE_S`
+        after the previous one (measured: 3 ms back once, in a run with 75 % missed deadlines).
+
+        Raises:
+            RuntimeError: before the first frame.
+        """
+        t = self.stream_time(now_s)
+        if t is None:
+            raise RuntimeError("LiveRun.step_time: no frame yet")
+        if self._last_step_time is not None:
+            t = max(t, self._last_step_time + MIN_STEP_ADVANCE_S)
+        self._last_step_time = t
+        return t
 
     def control_tick(self, time_s: float, record: bool = True) -> LoopStep | None:
         """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast."""
@@ -585,9 +607,7 @@ class LiveRun:
                 time.sleep(scheduled - now)
             if self.config.duration_s is not None and scheduled - start >= self.config.duration_s:
                 return
-            t = self.stream_time(time.perf_counter())
-            assert t is not None
-            self.control_tick(t)
+            self.control_tick(self.step_time(time.perf_counter()))
             done = time.perf_counter()
             self.stats.mpc_ticks += 1
             if done > scheduled + period:
