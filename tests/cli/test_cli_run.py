@@ -51,17 +51,32 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
     assert "never overwritten" in capsys.readouterr().err
 
 
+def rest_onsets(times: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Times of the steps where stirring turns to rest (not a recording that starts at rest)."""
+    return times[1:][rest[1:] & ~rest[:-1]]
+
+
+#: The live recording may start this late into the stream (its 1 s settle takes wall time while
+#: the stream plays on: 0.7-3.1 s measured at load 9-12, nice 19); the offline run covers it.
+LATE_START_S = 6.0
+
+
 def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_path):
-    # manicast stream (in process) -> manicast run --source natnet: --robot sim. Tolerances (wall
-    # clock, shared 2-core machine, where the MPC thread stalls for up to ~0.3 s): the first rest
-    # step within 0.5 s of the offline run's, and
-    # the rest/stir modes agreeing on >= 85 % of the time-aligned steps.
+    # manicast stream (in process) -> manicast run --source natnet: --robot sim, against the offline
+    # run of the same stream times. Wall clock, shared 2-core machine. Measured (21 runs, nice 19,
+    # load 9-12, 22-87 % of the MPC steps late): the first live rest step within 0.02 s of the
+    # offline one, the modes agreeing on 89-100 % of the time-aligned steps (comparing past the
+    # offline run's end, as this test did then). Tolerances: onsets within 0.5 s (an MPC thread
+    # stall; one of 0.3 s was seen), >= 85 % agreement. The comparison is per
+    # onset inside the live recording, as its start depends on the load (a run that started 5.6 s
+    # in, past the first onset at 5.08 s, once failed a check of its first rest step).
     episode, path = stirring
     duration = 8.0
     out = tmp_path / "natnet"
     task, roles = make_task("stirring", episode)
     config = apply_values(
-        ClosedLoopConfig(threads=1, end_s=duration), {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10}
+        ClosedLoopConfig(threads=1, end_s=duration + LATE_START_S),
+        {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10},
     )
     offline = run_episode(episode, roles.partner, task, ConstantVelocity(), config)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
@@ -70,11 +85,18 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
         assert main([*args, "--duration", str(duration), "--record", str(out), *SMALL]) == 0
     rec = Recording.load(out / "run.npz")
     assert rec.meta["partner"] == roles.partner
+    assert rec.times[0] < LATE_START_S, f"the live recording started {rec.times[0]:.2f} s into the stream"
+    assert np.all(np.diff(rec.times) > 0)
     rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest")
-    assert rest_off.any() and rest_live.any()
-    assert abs(rec.times[np.argmax(rest_live)] - offline.times[np.argmax(rest_off)]) <= 0.5
-    aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
-    assert np.mean(rest_off[aligned] == rest_live) >= 0.85
+    onsets_off, onsets_live = rest_onsets(offline.times, rest_off), rest_onsets(rec.times, rest_live)
+    assert len(onsets_live) >= 1, (rec.times[0], rec.times[-1], onsets_off)
+    for t in onsets_live:  # every live onset is an offline one
+        assert np.abs(onsets_off - t).min() <= 0.5, (t, onsets_off)
+    for t in onsets_off[(onsets_off > rec.times[0] + 0.5) & (onsets_off < rec.times[-1] - 0.5)]:
+        assert np.abs(onsets_live - t).min() <= 0.5, (t, onsets_live)  # and every offline one inside
+    inside = rec.times <= offline.times[-1]
+    aligned = np.searchsorted(offline.times, rec.times[inside]).clip(0, offline.num_steps - 1)
+    assert np.mean(rest_off[aligned] == rest_live[inside]) >= 0.85
     # The planning metrics read the live recording as they read an offline one.
     assert len(reference_events(rec.times, rest_live)) >= 1
 
