@@ -68,8 +68,8 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
     # offline one, the modes agreeing on 89-100 % of the time-aligned steps (comparing past the
     # offline run's end, as this test did then). Tolerances: onsets within 0.5 s (an MPC thread
     # stall; one of 0.3 s was seen), >= 85 % agreement. The comparison is per
-    # onset inside the live recording, as its start depends on the load (a run that started 5.6 s
-    # in, past the first onset at 5.08 s, once failed a check of its first rest step).
+    # onset inside the live recording, as its start depends on the load (a run whose first rest
+    # step came at 5.64 s, likely a start past the first onset at 5.08 s, failed the older check).
     episode, path = stirring
     duration = 8.0
     out = tmp_path / "natnet"
