@@ -446,9 +446,25 @@ class LiveRun:
         return ArmState(measured.time_s, q, qd, qdd)
 
     def settle(self, time_s: float) -> None:
-        """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the newest forecast."""
+        """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the first forecast.
+
+        The stream's frames keep going to the history and the watchdog meanwhile (else it finds
+        the stream stale and holds the arm through the settle); they are forecast after it.
+        """
         for _ in range(int(round(self.config.settle_s * self.config.mpc_rate_hz))):
+            frames = self.source.poll()
+            if frames:
+                self.on_frames(frames, time.perf_counter())
             self.control_tick(time_s, record=False)
+
+    def _warm_up(self) -> None:
+        """One planner step that is not sent (no person known yet), then the loop reset.
+
+        A process's first planner step allocates (measured 153 ms, against 8 ms for the next at
+        load 1): done before the stream is read, it is no late step of the run and no stream gap.
+        """
+        self.loop.step(0.0, self.arm.state(), None)
+        self.loop.reset()
 
     def frame_arrays(self) -> dict[str, np.ndarray]:
         """The per-frame arrays of a :class:`~manicast.sim.recording.Recording` (every received frame).
@@ -515,7 +531,7 @@ class LiveRun:
             self._run_threads()
 
     def _run_threads(self) -> None:
-        self.loop.reset()
+        self._warm_up()
         self._first_forecast()
         t0 = self.stream_time(time.perf_counter())
         assert t0 is not None
