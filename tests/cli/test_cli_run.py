@@ -45,23 +45,38 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
     events = rec.meta["safety_events"]  # the watchdog sat between the loop and the arm
     assert events and events[0]["kind"] == "holding"  # it starts holding, resumes on clean data
     kinds = {"stale", "implausible", "forecast_failure", "mpc_overrun", "planner_silent"}
-    kinds |= {"command_rejected", "command_clipped", "braking", "holding", "resumed"}
+    kinds |= {"command_rejected", "command_clipped", "mpc_late", "braking", "holding", "resumed"}
     assert {e["kind"] for e in events} <= kinds
     assert main([*args, "--record", str(out)]) == 1
     assert "never overwritten" in capsys.readouterr().err
 
 
+def rest_onsets(times: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Times of the steps where stirring turns to rest (not a recording that starts at rest)."""
+    return times[1:][rest[1:] & ~rest[:-1]]
+
+
+#: The live recording may start this late into the stream (its 1 s settle takes wall time while
+#: the stream plays on: 0.7-3.1 s measured at load 9-12, nice 19); the offline run covers it.
+LATE_START_S = 6.0
+
+
 def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_path):
-    # manicast stream (in process) -> manicast run --source natnet: --robot sim. Tolerances (wall
-    # clock, shared 2-core machine, where the MPC thread stalls for up to ~0.3 s): the first rest
-    # step within 0.5 s of the offline run's, and
-    # the rest/stir modes agreeing on >= 85 % of the time-aligned steps.
+    # manicast stream (in process) -> manicast run --source natnet: --robot sim, against the offline
+    # run of the same stream times. Wall clock, shared 2-core machine. Measured (21 runs, nice 19,
+    # load 9-12, 22-87 % of the MPC steps late): the first live rest step within 0.02 s of the
+    # offline one, the modes agreeing on 89-100 % of the time-aligned steps (comparing past the
+    # offline run's end, as this test did then). Tolerances: onsets within 0.5 s (an MPC thread
+    # stall; one of 0.3 s was seen), >= 85 % agreement. The comparison is per
+    # onset inside the live recording, as its start depends on the load (a run whose first rest
+    # step came at 5.64 s, likely a start past the first onset at 5.08 s, failed the older check).
     episode, path = stirring
     duration = 8.0
     out = tmp_path / "natnet"
     task, roles = make_task("stirring", episode)
     config = apply_values(
-        ClosedLoopConfig(threads=1, end_s=duration), {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10}
+        ClosedLoopConfig(threads=1, end_s=duration + LATE_START_S),
+        {"mpc.mppi.num_particles": 48, "mpc.mppi.horizon": 10},
     )
     offline = run_episode(episode, roles.partner, task, ConstantVelocity(), config)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
@@ -70,11 +85,18 @@ def test_natnet_stream_to_run_stops_stirring_like_the_offline_run(stirring, tmp_
         assert main([*args, "--duration", str(duration), "--record", str(out), *SMALL]) == 0
     rec = Recording.load(out / "run.npz")
     assert rec.meta["partner"] == roles.partner
+    assert rec.times[0] < LATE_START_S, f"the live recording started {rec.times[0]:.2f} s into the stream"
+    assert np.all(np.diff(rec.times) > 0)
     rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest")
-    assert rest_off.any() and rest_live.any()
-    assert abs(rec.times[np.argmax(rest_live)] - offline.times[np.argmax(rest_off)]) <= 0.5
-    aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
-    assert np.mean(rest_off[aligned] == rest_live) >= 0.85
+    onsets_off, onsets_live = rest_onsets(offline.times, rest_off), rest_onsets(rec.times, rest_live)
+    assert len(onsets_live) >= 1, (rec.times[0], rec.times[-1], onsets_off)
+    for t in onsets_live:  # every live onset is an offline one
+        assert np.abs(onsets_off - t).min() <= 0.5, (t, onsets_off)
+    for t in onsets_off[(onsets_off > rec.times[0] + 0.5) & (onsets_off < rec.times[-1] - 0.5)]:
+        assert np.abs(onsets_live - t).min() <= 0.5, (t, onsets_live)  # and every offline one inside
+    inside = rec.times <= offline.times[-1]
+    aligned = np.searchsorted(offline.times, rec.times[inside]).clip(0, offline.num_steps - 1)
+    assert np.mean(rest_off[aligned] == rest_live[inside]) >= 0.85
     # The planning metrics read the live recording as they read an offline one.
     assert len(reference_events(rec.times, rest_live)) >= 1
 
@@ -90,12 +112,15 @@ def test_run_with_the_live_view(stirring, capsys):
 
 def test_bench_runtime_json(stirring, capsys):
     _, path = stirring
-    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json", *SMALL]) == 0
+    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert 0.0 <= out["mpc_deadline_miss_percent"] <= 100.0
     assert 0.0 <= out["forecast_deadline_miss_percent"] <= 100.0
     assert out["frame_to_command_ms"]["p50"] <= out["frame_to_command_ms"]["p99"]
     assert out["mpc_ticks"] > 0 and out["cpu_share"] > 0
+    assert out["mpc_step_ms"]["p50"] <= out["mpc_step_ms"]["p99"]
+    assert out["particles"] == 48 and out["horizon"] == 10  # the live planner size (no flags)
+    assert out["safety_stopped_percent"] is None or 0.0 <= out["safety_stopped_percent"] <= 100.0
 
 
 def test_run_errors(stirring, capsys):
@@ -106,3 +131,5 @@ def test_run_errors(stirring, capsys):
     assert "--episode FILE" in capsys.readouterr().err
     assert main(["run", "--source", f"replay:{path}", "--robot", "ur5", "--task", "stirring"]) == 1
     assert "sim or franka" in capsys.readouterr().err
+    assert main(["bench", "runtime", "--source", str(path), "--duration", "60"]) == 1
+    assert "--duration 60 s" in capsys.readouterr().err

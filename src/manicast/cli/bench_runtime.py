@@ -1,22 +1,31 @@
 """``manicast bench runtime``: a NatNet replay through the whole live loop on this machine.
 
-Starts ``manicast stream``'s server in this process (loopback) on ``--source`` (a stirring
+Starts ``manicast stream``'s server in a child process (loopback) on ``--source`` (a stirring
 recording, e.g. one of ``manicast data generate``), connects the NatNet source, and
 runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for ``--duration``
 seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
-process's CPU share (CPU seconds per wall second, all threads).
+process's CPU share (CPU seconds per wall second, all threads), the planner's step time (p50/p99,
+ms) and the share of the run (from the watchdog's first resume) the watchdog kept the arm braking
+or holding (``safety_stopped_percent``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
-from manicast.cli.run import add_planner_arguments, planner_config
+from manicast.cli.run import add_planner_arguments, live_config, planner_config
+
+#: How long the stream's child process may take to start serving (it imports manicast), seconds.
+STREAM_START_TIMEOUT_S = 120.0
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -32,27 +41,68 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.set_defaults(handler=run)
 
 
+def serve_stream(source: str, port_out: Any, stop: Any) -> None:
+    """A child process's body: ``manicast stream`` of ``source`` on loopback until ``stop`` is set.
+
+    Sends ``(command port, stream length s)`` through ``port_out`` once it serves.
+    """
+    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.session import load_episode
+
+    with NatNetServer(load_episode(source), StreamConfig(command_port=0)) as server:
+        port_out.send((server.port, server.num_stream_frames / server.rate_hz))
+        stop.wait()
+
+
+@contextmanager
+def stream_process(source: Path) -> Iterator[tuple[int, float]]:
+    """``manicast stream`` of ``source`` in a child process: ``(port, stream length s)``; stopped after.
+
+    Its own process, as a real mocap system is its own machine: encoding a frame takes about
+    0.3 ms of Python, which in the loop's process would take the interpreter from the loop.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    receive, send = ctx.Pipe(duplex=False)
+    stop = ctx.Event()
+    child = ctx.Process(
+        target=serve_stream, args=(str(source), send, stop), name="manicast-stream", daemon=True
+    )
+    child.start()
+    try:
+        if not receive.poll(STREAM_START_TIMEOUT_S):
+            raise TimeoutError(f"manicast stream of {source} did not start in {STREAM_START_TIMEOUT_S:g} s")
+        yield receive.recv()
+    finally:
+        stop.set()
+        child.join(5.0)
+        if child.is_alive():
+            child.terminate()
+            child.join(5.0)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
-    import torch
-
     from manicast.runtime.live import LiveConfig
-    from manicast.runtime.natnet_server import NatNetServer, StreamConfig
+    from manicast.runtime.safety import SafetyWatchdog
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
     closed = planner_config(args)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
     source = args.source
-    episode = load_episode(source)
-    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+    load_episode(source)  # a bad file fails here, with its own message
+    with stream_process(source) as (port, length_s):
+        if args.duration + LiveConfig().settle_s > length_s:
+            raise ValueError(
+                f"--duration {args.duration:g} s: the recording {source} streams {length_s:.2f} s, less "
+                f"than the duration plus the {LiveConfig().settle_s:g} s settle (after its end every "
+                "command would plan with an ever older forecast); use a shorter duration"
+            )
         spec = RunSpec(
-            source=f"natnet:127.0.0.1:{server.port}",
+            source=f"natnet:127.0.0.1:{port}",
             task="stirring",
             forecaster=args.forecaster,
             episode=str(source),
             closed_loop=closed,
-            live=LiveConfig(duration_s=args.duration),
+            live=live_config(args, args.duration),
         )
         live, _ = open_run(spec)
         cpu0, wall0 = os.times(), time.perf_counter()
@@ -62,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
             close_run(live)
         cpu1, wall = os.times(), time.perf_counter() - wall0
     summary = live.stats.summary()
+    stopped = live.safety.stopped_share() if isinstance(live.safety, SafetyWatchdog) else None
+    summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
     summary["particles"], summary["horizon"] = closed.mpc.mppi.num_particles, closed.mpc.mppi.horizon

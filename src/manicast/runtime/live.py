@@ -27,14 +27,20 @@ braking); the view gets a :class:`Snapshot` after every MPC step.
 
 from __future__ import annotations
 
+import gc
 import logging
+import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 
+from manicast.config_overrides import apply_values
 from manicast.conventions import HORIZON_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
 from manicast.forecast.protocol import WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
@@ -51,6 +57,17 @@ from manicast.skeleton import WRIST_INDICES
 from manicast.tasks.base import CollaborativeTask
 
 logger = logging.getLogger(__name__)
+
+#: MPPI particles of a live run by default (``manicast run``, ``manicast bench runtime``): a
+#: deviation from the paper's 500, which ran STORM on a GPU. Chosen from the sweep of
+#: docs/live.md ("Measured"): on 2 CPU cores one step of 500 particles, horizon 30, takes
+#: 52-57 ms alone, past the 20 ms period, while 48 particles, horizon 10, take 7-9 ms (p50).
+LIVE_NUM_PARTICLES = 48
+#: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
+LIVE_HORIZON = 10
+_NEVER = 2**30  # a generation-2 threshold no run reaches
+#: Least stream time, seconds, between two live MPC steps' task times (:meth:`LiveRun.step_time`).
+MIN_STEP_ADVANCE_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -72,6 +89,21 @@ class LiveConfig:
             measured state. For position-controlled arms (the Franka).
         tracking_tolerance_rad: largest per-joint distance, rad, between the measured and the
             commanded position for which the command's state is planned from.
+        torch_threads: torch intra-op threads while :meth:`LiveRun.run` runs (restored after;
+            None: leave torch's setting). 1 by default: the planner's tensors are small and three
+            Python threads share two cores; with two intra-op threads one step of 48 particles
+            took 10 ms p50 / 41 ms p99 against 8.5 / 31 ms with one, and 500 particles 333 ms
+            against 57 ms p50 (measured under load 3-5, docs/live.md).
+        defer_full_gc: while :meth:`LiveRun.run` runs, freeze the objects that exist at its start
+            (``gc.freeze``) and defer the garbage collector's full (generation 2) collections to
+            its end; the young collections still run and free the run's cyclic garbage (measured:
+            about 20 objects a second, all freed young). A full collection scans every
+            long-lived object (about 240,000 after the imports) and held the interpreter for
+            96-495 ms under load, more than the 100 ms planner timeout of the watchdog.
+        switch_interval_s: Python's thread switch interval while :meth:`LiveRun.run` runs, seconds
+            (restored after; None: leave it, 5 ms by default). 1 ms by default: a thread woken for
+            a frame waits at most this long for the interpreter, so the stream and forecaster do
+            not hold up the MPC (and it does not hold them up) for 5 ms slices.
     """
 
     mpc_rate_hz: int = int(MPC_RATE_HZ)
@@ -83,11 +115,21 @@ class LiveConfig:
     radius_segments: int = 5
     plan_from_command: bool = False
     tracking_tolerance_rad: float = 0.05
+    torch_threads: int | None = 1
+    defer_full_gc: bool = True
+    switch_interval_s: float | None = 0.001
 
     def __post_init__(self) -> None:
         for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LiveConfig.{name} must be > 0 (got {getattr(self, name)!r})")
+        threads = self.torch_threads
+        if threads is not None and not (isinstance(threads, int) and threads >= 1):
+            raise ValueError(f"LiveConfig.torch_threads must be an int >= 1 or None (got {threads!r})")
+        if self.switch_interval_s is not None and not 0 < self.switch_interval_s <= 1:
+            raise ValueError(
+                f"LiveConfig.switch_interval_s must be in (0, 1] s or None (got {self.switch_interval_s!r})"
+            )
         if self.duration_s is not None and not self.duration_s > 0:
             raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
         if self.settle_s < 0:
@@ -188,7 +230,10 @@ def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int =
 
 @dataclass
 class RunStats:
-    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds)."""
+    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds).
+
+    ``step_ms`` is the planner's time of each recorded step (:attr:`~manicast.sim.loop.LoopStep.compute_ms`).
+    """
 
     mpc_ticks: int = 0
     mpc_missed: int = 0
@@ -198,11 +243,15 @@ class RunStats:
     forecast_failures: int = 0
     frame_to_command_ms: list[float] = field(default_factory=list)
     forecast_ms: list[float] = field(default_factory=list)
+    step_ms: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """Deadline-miss percentages and latency percentiles (JSON-ready)."""
-        lat = np.asarray(self.frame_to_command_ms, dtype=np.float64)
-        pct = lambda q: float(np.percentile(lat, q)) if lat.size else None  # noqa: E731
+
+        def pct(values: list[float], q: float) -> float | None:
+            return float(np.percentile(values, q)) if values else None
+
+        lat = self.frame_to_command_ms
         return {
             "mpc_ticks": self.mpc_ticks,
             "mpc_deadline_miss_percent": 100.0 * self.mpc_missed / max(self.mpc_ticks, 1),
@@ -210,8 +259,9 @@ class RunStats:
             "forecasts": self.forecasts,
             "forecast_deadline_miss_percent": 100.0 * self.forecast_missed / max(self.frames, 1),
             "forecast_failures": self.forecast_failures,
-            "frame_to_command_ms": {"p50": pct(50), "p99": pct(99)},
-            "forecast_ms_p50": float(np.median(self.forecast_ms)) if self.forecast_ms else None,
+            "frame_to_command_ms": {"p50": pct(lat, 50), "p99": pct(lat, 99)},
+            "mpc_step_ms": {"p50": pct(self.step_ms, 50), "p99": pct(self.step_ms, 99)},
+            "forecast_ms_p50": pct(self.forecast_ms, 50),
         }
 
 
@@ -254,6 +304,8 @@ class LiveRun:
         self._frame_forecast: dict[int, np.ndarray] = {}
         self.errors: list[BaseException] = []
         self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._overridden = False  # the last target sent was not the planner's
+        self._last_step_time: float | None = None
         limits = loop.kinematics.limits
         self._q_min = limits.q_min.cpu().numpy()
         self._q_max = limits.q_max.cpu().numpy()
@@ -316,6 +368,25 @@ class LiveRun:
             obs, arrival = self._latest
         return obs.time_s + (now_s - arrival)
 
+    def step_time(self, now_s: float) -> float:
+        """The next MPC step's task time at ``now_s``: :meth:`stream_time`, never going back.
+
+        The stream time is estimated from the newest frame's arrival stamp; a frame stamped late
+        (its thread waited for a core) estimates it earlier than the frame before did, and the
+        recording's step times must increase. So a step is at least :data:`MIN_STEP_ADVANCE_S`
+        after the previous one (measured: 3 ms back once, in a run with 75 % missed deadlines).
+
+        Raises:
+            RuntimeError: before the first frame.
+        """
+        t = self.stream_time(now_s)
+        if t is None:
+            raise RuntimeError("LiveRun.step_time: no frame yet")
+        if self._last_step_time is not None:
+            t = max(t, self._last_step_time + MIN_STEP_ADVANCE_S)
+        self._last_step_time = t
+        return t
+
     def control_tick(self, time_s: float, record: bool = True) -> LoopStep | None:
         """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast."""
         forecast = self.loop.newest()
@@ -335,8 +406,10 @@ class LiveRun:
         self._commanded = (
             (step.command.position, step.command.velocity, step.command.acceleration) if planned else None
         )
+        self._overridden = not planned
         if not record:
             return step
+        self.stats.step_ms.append(step.compute_ms)
         if forecast.arrival_s is not None:
             self.stats.frame_to_command_ms.append((time.perf_counter() - forecast.arrival_s) * 1000.0)
         with self._lock:
@@ -353,7 +426,14 @@ class LiveRun:
         return step
 
     def _plan_state(self, measured: ArmState) -> ArmState:
-        """The state to plan from (see :attr:`LiveConfig.plan_from_command`)."""
+        """The state to plan from (see :attr:`LiveConfig.plan_from_command`).
+
+        After a target that was not the planner's (the watchdog's braking or holding, a clipped
+        one) it is the measured state, with zero acceleration where the arm measures none (the
+        loop would otherwise take the planner's last acceleration, which the arm never got).
+        """
+        if self._overridden and measured.qdd is None:
+            return ArmState(measured.time_s, measured.q, measured.qd, np.zeros(len(measured.q)))
         if not self.config.plan_from_command or self._commanded is None:
             return measured
         q, qd, qdd = self._commanded
@@ -366,9 +446,25 @@ class LiveRun:
         return ArmState(measured.time_s, q, qd, qdd)
 
     def settle(self, time_s: float) -> None:
-        """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the newest forecast."""
+        """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the first forecast.
+
+        The stream's frames keep going to the history and the watchdog meanwhile (else it finds
+        the stream stale and holds the arm through the settle); they are forecast after it.
+        """
         for _ in range(int(round(self.config.settle_s * self.config.mpc_rate_hz))):
+            frames = self.source.poll()
+            if frames:
+                self.on_frames(frames, time.perf_counter())
             self.control_tick(time_s, record=False)
+
+    def _warm_up(self) -> None:
+        """One planner step that is not sent (no person known yet), then the loop reset.
+
+        A process's first planner step allocates (measured 153 ms, against 8 ms for the next at
+        load 1): done before the stream is read, it is no late step of the run and no stream gap.
+        """
+        self.loop.step(0.0, self.arm.state(), None)
+        self.loop.reset()
 
     def frame_arrays(self) -> dict[str, np.ndarray]:
         """The per-frame arrays of a :class:`~manicast.sim.recording.Recording` (every received frame).
@@ -431,11 +527,16 @@ class LiveRun:
         Raises:
             TimeoutError: when no first frame arrives in time; the first error of a part otherwise.
         """
-        self.loop.reset()
+        with live_threading(self.config):
+            self._run_threads()
+
+    def _run_threads(self) -> None:
+        self._warm_up()
         self._first_forecast()
         t0 = self.stream_time(time.perf_counter())
         assert t0 is not None
         self.settle(t0)
+        self._catch_up()
         stop = threading.Event()
         parts = [
             threading.Thread(target=self._guard, args=(self._stream_loop, stop), name="live-stream"),
@@ -469,6 +570,21 @@ class LiveRun:
                 self.forecast_newest()
             else:
                 time.sleep(0.001)
+
+    def _catch_up(self) -> None:
+        """After the settle: take the frames that came meanwhile and forecast the newest.
+
+        The MPC thread's first step then plans with a fresh forecast (not the one from before
+        the settle, which was a settle's length old). The timing statistics start here: the
+        frames that waited in the source during the first frame's wait and the settle were never
+        meant to be forecast one by one.
+        """
+        frames = self.source.poll()
+        if frames:
+            self.on_frames(frames, time.perf_counter())
+        with self._lock:
+            self.stats = RunStats()
+        self.forecast_newest()
 
     def _guard(self, part: Any, stop: threading.Event) -> None:
         try:
@@ -507,9 +623,7 @@ class LiveRun:
                 time.sleep(scheduled - now)
             if self.config.duration_s is not None and scheduled - start >= self.config.duration_s:
                 return
-            t = self.stream_time(time.perf_counter())
-            assert t is not None
-            self.control_tick(t)
+            self.control_tick(self.step_time(time.perf_counter()))
             done = time.perf_counter()
             self.stats.mpc_ticks += 1
             if done > scheduled + period:
@@ -517,6 +631,41 @@ class LiveRun:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
                 scheduled += period
+
+
+def live_planner(config: ClosedLoopConfig | None = None) -> ClosedLoopConfig:
+    """``config`` (default: the paper's) with the live planner size.
+
+    :data:`LIVE_NUM_PARTICLES` particles and :data:`LIVE_HORIZON` horizon steps: what
+    ``manicast run`` and ``manicast bench runtime`` plan with unless told otherwise.
+    """
+    size = {"mpc.mppi.num_particles": LIVE_NUM_PARTICLES, "mpc.mppi.horizon": LIVE_HORIZON}
+    return apply_values(config or ClosedLoopConfig(), size)
+
+
+@contextmanager
+def live_threading(config: LiveConfig) -> Iterator[None]:
+    """Torch's intra-op threads, the garbage collector and the switch interval of ``config`` for a block.
+
+    Each setting is restored after the block (see :class:`LiveConfig`).
+    """
+    old_threads, old_switch, old_gc = torch.get_num_threads(), sys.getswitchinterval(), gc.get_threshold()
+    if config.torch_threads is not None:
+        torch.set_num_threads(config.torch_threads)
+    if config.switch_interval_s is not None:
+        sys.setswitchinterval(config.switch_interval_s)
+    if config.defer_full_gc:
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(old_gc[0], old_gc[1], _NEVER)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old_threads)
+        sys.setswitchinterval(old_switch)
+        if config.defer_full_gc:
+            gc.set_threshold(*old_gc)
+            gc.unfreeze()
 
 
 def build_loop(task: CollaborativeTask, config: ClosedLoopConfig) -> tuple[ControlLoop, FrankaConfig]:
