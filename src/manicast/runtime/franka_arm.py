@@ -1,16 +1,20 @@
 """A Franka FR3 as an :class:`~manicast.runtime.interfaces.Arm`, through ``pylibfranka``.
 
 ``pylibfranka`` (PyPI, the official libfranka bindings) connects to the robot's FCI (TCP port
-1337). Commands go through libfranka's asynchronous joint-position handler
-(``AsyncPositionControlHandler``): each :meth:`FrankaArm.command` sets a new joint target, which
-the robot's own motion generator reaches within ``max_joint_velocities``; a 50 Hz MPC can set a
-target every step. The state is read continuously (``read_once`` blocks until the next 1 kHz state
-packet), because a single read after an idle gap can return a stale state; :meth:`FrankaArm.state`
-returns the newest one.
+1337). The arm runs libfranka's **external joint-position control**: every 1 ms the arm's process
+reads the robot state (``ActiveControl.readOnce``) and writes a joint-position command
+(``writeOnce``) that our own motion generator
+(:class:`~manicast.runtime.franka_motion.JointMotionGenerator`) computes: it moves toward the
+newest target that :meth:`FrankaArm.command` set, continuous in position, velocity and acceleration
+and within the FR3 velocity, acceleration and jerk limits, however often (the 50 Hz MPC) or far
+the target jumps. The robot rejects a command stream that is not; libfranka's own
+``AsyncPositionControlHandler`` (used before) re-planned from the measured state at every new target
+and, with a target every 20 ms, commanded joint-1 accelerations of 12,600 rad/s^2 and positions past
+the joint limits against franka-sim (docs/live.md).
 
-The connection lives in a **child process** that reads the state in a loop, publishes the newest
-one in shared memory and sets the targets it receives over a pipe. ``read_once`` keeps Python's
-GIL while it blocks, so a reading *thread* in the planner's process slows every torch call of the
+The connection lives in a **child process** that runs the 1 kHz loop, publishes the newest state
+in shared memory and takes the newest target from shared memory. ``readOnce`` keeps Python's GIL
+while it blocks, so a reading *thread* in the planner's process slows every torch call of the
 planner: measured with franka-sim on this (shared, loaded) 2-core machine, 2,000 small torch
 additions took 0.023 s alone and 16 s beside a reading thread.
 
@@ -30,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from manicast.robot.config import NUM_JOINTS, JointLimits
+from manicast.robot.config import NUM_JOINTS
+from manicast.runtime.franka_motion import JointMotionGenerator, MotionProfileConfig
 from manicast.runtime.interfaces import ArmState
 
 logger = logging.getLogger(__name__)
@@ -43,34 +48,27 @@ class FrankaArmConfig:
     Attributes:
         host: the robot's (or franka-sim's) address; libfranka uses TCP port 1337.
         realtime: ``"ignore"`` (non-realtime kernel) or ``"enforce"``.
-        limits: joint limits every target is checked against (FR3 datasheet).
-        velocity_fraction: the handler's per-joint velocity limit, as a fraction of ``limits.v_max``.
-        goal_tolerance_rad: the handler's goal tolerance in rad.
-        state_timeout_s: how long :meth:`FrankaArm.connect` waits for the first state.
+        motion: the 1 kHz motion generator's limits (fractions of the FR3 datasheet's joint limits,
+            which every target is also checked against).
+        state_timeout_s: how long :meth:`FrankaArm.connect` waits for the first state, seconds.
+        stop_timeout_s: how long :meth:`FrankaArm.close` waits for the arm to brake to rest, seconds.
     """
 
     host: str = "127.0.0.1"
     realtime: str = "ignore"
-    limits: JointLimits = field(default_factory=JointLimits)
-    velocity_fraction: float = 0.5
-    goal_tolerance_rad: float = 0.005
+    motion: MotionProfileConfig = field(default_factory=MotionProfileConfig)
     state_timeout_s: float = 5.0
+    stop_timeout_s: float = 5.0
 
     def __post_init__(self) -> None:
         if self.realtime not in ("ignore", "enforce"):
             raise ValueError(
                 f"FrankaArmConfig.realtime must be 'ignore' or 'enforce' (got {self.realtime!r})"
             )
-        if not 0 < self.velocity_fraction <= 1:
-            raise ValueError(
-                f"FrankaArmConfig.velocity_fraction must be in (0, 1] (got {self.velocity_fraction!r})"
-            )
-        if not (math.isfinite(self.goal_tolerance_rad) and self.goal_tolerance_rad > 0):
-            raise ValueError(
-                f"FrankaArmConfig.goal_tolerance_rad must be > 0 rad (got {self.goal_tolerance_rad!r})"
-            )
-        if not self.state_timeout_s > 0:
-            raise ValueError(f"FrankaArmConfig.state_timeout_s must be > 0 s (got {self.state_timeout_s!r})")
+        for name in ("state_timeout_s", "stop_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"FrankaArmConfig.{name} must be > 0 s (got {value!r})")
 
 
 def _import_pylibfranka() -> Any:
@@ -81,72 +79,109 @@ def _import_pylibfranka() -> Any:
     return pylibfranka
 
 
-#: Layout of the shared state: time (s), q (7, rad), dq (7, rad/s), states read.
-_STATE_SIZE = 2 + 2 * NUM_JOINTS
+#: Layout of the shared state: time (s), q (7, rad), dq (7, rad/s), q_c (7, rad: the command),
+#: late cycles (robot states that came more than 1 ms after the previous one), states read.
+_N = NUM_JOINTS
+_STATE_SIZE = 3 + 3 * _N
+_LATE = _STATE_SIZE - 2
+_COUNT = _STATE_SIZE - 1
+#: Layout of the shared target: sequence number, brake flag, q_target (7, rad).
+_TARGET_SIZE = 2 + _N
 
 
-def _connect(pf: Any, config: FrankaArmConfig) -> tuple[Any, Any]:
-    """Robot and joint-position handler (raises ConnectionError with the reason)."""
+def _start_control(pf: Any, config: FrankaArmConfig) -> tuple[Any, Any]:
+    """Robot and its joint-position control (raises ConnectionError with the reason)."""
     realtime = pf.RealtimeConfig.kIgnore if config.realtime == "ignore" else pf.RealtimeConfig.kEnforce
     try:
         robot = pf.Robot(config.host, realtime)
-        handler_type = pf.AsyncPositionControlHandler
-        velocities = [config.velocity_fraction * v for v in config.limits.v_max]
-        result = handler_type.configure(
-            robot, handler_type.Configuration(velocities, config.goal_tolerance_rad)
-        )
+        control = robot.start_joint_position_control(pf.ControllerMode.JointImpedance)
     except (pf.FrankaException, RuntimeError) as err:  # libfranka's exceptions derive from either
         raise ConnectionError(f"cannot drive the Franka at {config.host}:1337: {err}") from err
-    if result.error_message or result.handler is None:
-        raise ConnectionError(
-            f"Franka at {config.host}: joint-position control refused: {result.error_message}"
-        )
-    return robot, result.handler
+    return robot, control
 
 
-def _serve(config: FrankaArmConfig, conn: Any, shared: Any) -> None:
-    """The child process: read states into ``shared``, set the targets that come over ``conn``."""
+class _ChildLoop:
+    """The child process's 1 kHz loop: read a state, publish it, take the newest target, write a command."""
+
+    def __init__(self, pf: Any, control: Any, config: FrankaArmConfig, shared: Any, target: Any) -> None:
+        self.pf, self.control, self.shared, self.target = pf, control, shared, target
+        state, _ = control.readOnce()
+        # The first command must continue the robot's own commanded position.
+        self.generator = JointMotionGenerator(np.array(state.q_d, dtype=np.float64), config.motion)
+        self.seen = 0.0
+        self.count = 0
+        self.late = 0
+        self._publish(state)
+
+    def _publish(self, state: Any) -> None:
+        with self.shared.get_lock():
+            self.shared[0] = float(state.time.to_sec())
+            self.shared[1 : 1 + _N] = list(state.q)
+            self.shared[1 + _N : 1 + 2 * _N] = list(state.dq)
+            self.shared[1 + 2 * _N : 1 + 3 * _N] = self.generator.q.tolist()
+            self.shared[_LATE] = float(self.late)
+            self.shared[_COUNT] = float(self.count)
+
+    def _take_target(self) -> None:
+        with self.target.get_lock():
+            seq, brake, q = self.target[0], self.target[1], list(self.target[2:])
+        if seq == self.seen:
+            return
+        self.seen = seq
+        if brake:
+            self.generator.brake()
+        else:
+            self.generator.set_target(np.array(q))
+
+    def cycle(self, finish: bool) -> bool:
+        """One control cycle; with ``finish`` it brakes and ends the motion at rest (True: ended)."""
+        state, elapsed = self.control.readOnce()
+        elapsed_s = float(elapsed.to_sec())
+        self.count += 1
+        self.late += int(elapsed_s > 1.5e-3)
+        if finish:
+            self.generator.brake()
+        else:
+            self._take_target()
+        command = self.pf.JointPositions(self.generator.step(elapsed_s).tolist())
+        ended = finish and self.generator.at_rest()
+        if ended:
+            command.motion_finished = True
+        self.control.writeOnce(command)
+        self._publish(state)
+        return ended
+
+
+def _serve(config: FrankaArmConfig, conn: Any, shared: Any, target: Any) -> None:
+    """The child process: run :class:`_ChildLoop` until the parent says stop, then brake to rest."""
     pf = _import_pylibfranka()
     try:
-        robot, handler = _connect(pf, config)
-    except ConnectionError as err:
+        _, control = _start_control(pf, config)
+        loop = _ChildLoop(pf, control, config, shared, target)
+    except (ConnectionError, pf.FrankaException, RuntimeError) as err:
         conn.send(("error", str(err)))
         return
     conn.send(("ready", ""))
-    count = 0
+    finish = False
     try:
-        while True:
-            s = robot.read_once()  # blocks until the next state packet (1 kHz)
-            count += 1
-            with shared.get_lock():
-                shared[0] = float(s.time.to_sec())
-                shared[1 : 1 + NUM_JOINTS] = list(s.q)
-                shared[1 + NUM_JOINTS : 1 + 2 * NUM_JOINTS] = list(s.dq)
-                shared[_STATE_SIZE - 1] = float(count)
-            if conn.poll():
-                kind, value = conn.recv()
-                if kind == "stop":
-                    break
-                target = pf.AsyncPositionControlHandler.JointPositionTarget(value)
-                result = handler.set_joint_position_target(target)
-                conn.send(("ok", "") if result.was_successful else ("rejected", str(result.error_message)))
+        while not loop.cycle(finish):
+            if not finish and conn.poll():
+                finish = conn.recv()[0] == "stop"
+        conn.send(("stopped", ""))
     except Exception as err:  # noqa: BLE001 - reported to the parent, which raises it
-        conn.send(("error", f"state stream stopped: {err}"))
-    finally:
-        try:
-            handler.stop_control()
-        except Exception as err:  # noqa: BLE001 - closing must not raise
-            logger.warning("Franka stop_control failed: %s", err)
+        conn.send(("error", f"control loop stopped: {err}"))
 
 
 class FrankaArm:
     """A Franka FR3 over libfranka (see the module docstring); a context manager.
 
     Args:
-        config: address, realtime mode, limits.
+        config: address, realtime mode, motion limits.
 
     Attributes:
         states_read: robot states read so far (by the child process).
+        late_cycles: robot states that came more than 1.5 ms after the previous one (the loop
+            missed a cycle; the generator then advanced by the robot time that passed).
     """
 
     def __init__(self, config: FrankaArmConfig | None = None) -> None:
@@ -154,27 +189,38 @@ class FrankaArm:
         _import_pylibfranka()  # fail early, in this process, when it is missing
         self._ctx = mp.get_context("spawn")
         self._shared = self._ctx.Array("d", _STATE_SIZE)
+        self._target = self._ctx.Array("d", _TARGET_SIZE)
         self._conn: Any = None
         self._process: Any = None
         self._error: str | None = None
-        self._q_min = np.asarray(self.config.limits.q_min)
-        self._q_max = np.asarray(self.config.limits.q_max)
+        self._limits = self.config.motion.limits
+        self._q_min = np.asarray(self._limits.q_min)
+        self._q_max = np.asarray(self._limits.q_max)
 
     @property
     def states_read(self) -> int:
         """Robot states read so far."""
         with self._shared.get_lock():
-            return int(self._shared[_STATE_SIZE - 1])
+            return int(self._shared[_COUNT])
+
+    @property
+    def late_cycles(self) -> int:
+        """Robot states that came more than 1.5 ms after the previous one."""
+        with self._shared.get_lock():
+            return int(self._shared[_LATE])
 
     def connect(self) -> FrankaArm:
-        """Start the arm's process, joint-position control and the state stream (returns self).
+        """Start the arm's process, joint-position control and the 1 kHz loop (returns self).
 
         Raises:
             ConnectionError: when the robot cannot be reached or control cannot start.
         """
         self._conn, child = self._ctx.Pipe()
         self._process = self._ctx.Process(
-            target=_serve, args=(self.config, child, self._shared), name="franka-arm", daemon=True
+            target=_serve,
+            args=(self.config, child, self._shared, self._target),
+            name="franka-arm",
+            daemon=True,
         )
         self._process.start()
         timeout = self.config.state_timeout_s + 30.0  # the child imports libfranka first
@@ -185,14 +231,6 @@ class FrankaArm:
         if kind != "ready":
             self.close()
             raise ConnectionError(message)
-        deadline = time.monotonic() + self.config.state_timeout_s
-        while self.states_read == 0:
-            if time.monotonic() > deadline:
-                self.close()
-                raise ConnectionError(
-                    f"no state from the Franka at {self.config.host} in {self.config.state_timeout_s} s"
-                )
-            time.sleep(0.001)
         logger.info("Franka at %s: joint-position control started", self.config.host)
         return self
 
@@ -206,22 +244,36 @@ class FrankaArm:
         if self._process is None:
             raise RuntimeError("FrankaArm is not connected (call connect())")
 
+    def _values(self) -> np.ndarray:
+        with self._shared.get_lock():
+            return np.array(self._shared[:], dtype=np.float64)
+
     def state(self) -> ArmState:
         """The newest measured state (``q`` rad, ``qd`` rad/s, ``(7,)`` each; robot time in s)."""
         self._check()
-        with self._shared.get_lock():
-            values = np.array(self._shared[:], dtype=np.float64)
-        n = NUM_JOINTS
-        return ArmState(time_s=float(values[0]), q=values[1 : 1 + n], qd=values[1 + n : 1 + 2 * n])
+        values = self._values()
+        return ArmState(time_s=float(values[0]), q=values[1 : 1 + _N], qd=values[1 + _N : 1 + 2 * _N])
+
+    def commanded(self) -> np.ndarray:
+        """The newest joint-position command ``(7,)`` rad the motion generator sent."""
+        self._check()
+        return self._values()[1 + 2 * _N : 1 + 3 * _N]
+
+    def _send(self, brake: bool, q: np.ndarray) -> None:
+        self._check()
+        with self._target.get_lock():
+            self._target[1] = 1.0 if brake else 0.0
+            self._target[2:] = q.tolist()
+            self._target[0] = self._target[0] + 1.0
 
     def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
-        """Set a ``(7,)`` joint-position target in rad.
+        """Set a ``(7,)`` joint-position target in rad; the motion generator moves toward it.
 
-        ``acceleration`` is ignored: the robot's own motion generator reaches the target.
+        ``acceleration`` is ignored: the motion generator shapes the motion within the limits.
 
         Raises:
             ValueError: for a wrong shape, a non-finite value or a target outside the joint limits.
-            RuntimeError: when the robot rejects it or the connection failed.
+            RuntimeError: when the control loop failed (the robot's reason) or is not connected.
         """
         q = np.asarray(q_target, dtype=np.float64)
         if q.shape != (NUM_JOINTS,):
@@ -234,23 +286,22 @@ class FrankaArm:
             raise ValueError(
                 f"q_target[{j}] = {q[j]:.4f} rad is outside the limits [{self._q_min[j]}, {self._q_max[j]}]"
             )
-        self._check()
-        self._conn.send(("target", q.tolist()))
-        if not self._conn.poll(1.0):
-            raise RuntimeError(f"Franka at {self.config.host}: no answer to a target in 1 s")
-        kind, message = self._conn.recv()
-        if kind == "error":
-            self._error = message
-            self._check()
-        if kind == "rejected":
-            raise RuntimeError(f"Franka at {self.config.host} rejected the target: {message}")
+        self._send(False, q)
+
+    def brake(self) -> None:
+        """Decelerate to a stop within the motion limits and hold there (until the next target)."""
+        self._send(True, np.zeros(NUM_JOINTS))
 
     def close(self) -> None:
-        """Stop control and the arm's process (idempotent)."""
+        """Brake to rest, end the motion and stop the arm's process (idempotent)."""
         if self._process is not None:
             try:
                 self._conn.send(("stop", None))
-            except (OSError, ValueError):  # the child is gone already
+                if self._conn.poll(self.config.stop_timeout_s):
+                    kind, message = self._conn.recv()
+                    if kind == "error":
+                        logger.warning("Franka at %s: %s", self.config.host, message)
+            except (OSError, ValueError, EOFError):  # the child is gone already
                 pass
             self._process.join(timeout=5.0)
             if self._process.is_alive():

@@ -3,8 +3,15 @@
 ``franka-sim`` loads its FR3 model through ``robot_descriptions``, which downloads it on first use
 and fails offline. This script turns the URDF that ``franka-sim`` ships (``franka_sim/models/
 fr3.urdf``) into an MJCF without meshes: visual and collision geometry are removed, the inertials
-kept, and every joint gets armature 0.1 kg m^2 and damping 1 N m s/rad (the URDF has neither; without
-them the 1 ms simulation of the bare links is unstable). Point ``FR3_MJCF`` at the result.
+kept, and every joint gets armature 0.195 kg m^2 (the MuJoCo Menagerie ``franka_fr3_v2`` model's,
+the model franka-sim's gains are made for) and damping 1 N m s/rad; the URDF has neither. franka-sim
+servos a position command with an explicit PD torque (``kp`` 4,500-2,000 N m/rad, ``kd`` 450-200
+N m s/rad) at its 1 ms step, and an explicit damping torque is stable only while ``dt kd / m`` stays
+below 2 for every mode of the joint-space inertia ``m``: with armature 0.1 the largest eigenvalue of
+``dt M^-1 Kd`` is 3.44 at franka-sim's home pose (joints 1 and 3 coaxial; the discrete servo's
+spectral radius 2.46, so it diverges once a motion breaks the joints' 0.2 N m dry friction), with
+0.195 it is 1.89 there and at most 1.9 over 300 random configurations (spectral radius 0.990, the
+slow ``kp / kd`` pole). Point ``FR3_MJCF`` at the result.
 
 It runs with the Python of franka-sim's own virtual environment (it needs ``mujoco``, nothing of
 manicast)::
@@ -21,8 +28,9 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-#: Joint armature (kg m^2) and damping (N m s / rad) added to every joint.
-ARMATURE = 0.1
+#: Joint armature (kg m^2; the Menagerie fr3v2 value, see the module docstring) and damping (N m s / rad)
+#: added to every joint.
+ARMATURE = 0.195
 DAMPING = 1.0
 
 

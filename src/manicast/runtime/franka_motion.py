@@ -1,0 +1,180 @@
+"""A 1 kHz joint motion generator: moves toward the newest target within velocity, acceleration and jerk limits.
+
+libfranka's external joint-position control needs one joint-position command every 1 ms, and the
+robot rejects a command stream whose velocity, acceleration or jerk (its finite differences) leaves
+the FR3 limits. A 50 Hz MPC sets a new target every 20 ms, often while the arm is still moving to
+the previous one. :class:`JointMotionGenerator` turns that target stream into a command stream that
+is continuous in position, velocity and acceleration whatever the targets do: each 1 ms step picks a
+jerk within ``+-j_max`` that drives the velocity toward the fastest one from which the arm can still
+stop at the target (decelerating at ``a_max``, ramping the deceleration in at ``j_max``), never
+faster than ``v_max``, and integrates it exactly (constant jerk over the step).
+
+Pure numpy, no robot: the arm's child process (:mod:`manicast.runtime.franka_arm`) steps it after
+every robot state it reads, and its tests run it alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from manicast.robot.config import NUM_JOINTS, JointLimits
+
+#: The generator's step (s): libfranka's control period.
+STEP_S = 0.001
+
+
+@dataclass(frozen=True)
+class MotionProfileConfig:
+    """Limits of the generated motion, as fractions of the FR3 datasheet's (``limits``).
+
+    Attributes:
+        limits: the FR3 joint limits (rad, rad/s, rad/s^2, rad/s^3).
+        velocity_fraction: of ``limits.v_max`` (default 0.5: at most 1.31 rad/s on joints 1-4).
+        acceleration_fraction: of ``limits.a_max`` (default 0.5: 5 rad/s^2).
+        jerk_fraction: of ``limits.j_max`` (default 0.1: 500 rad/s^3).
+        bandwidth_rad_s: how fast the motion closes on a nearby target (rad/s; the triple pole of
+            the linear region: a small step settles in about 6 / bandwidth s, a target moving at
+            ``v`` rad/s is followed ``3 v / bandwidth`` rad behind).
+    """
+
+    limits: JointLimits = field(default_factory=JointLimits)
+    velocity_fraction: float = 0.5
+    acceleration_fraction: float = 0.5
+    jerk_fraction: float = 0.1
+    bandwidth_rad_s: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_fraction", "acceleration_fraction", "jerk_fraction"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 1):
+                raise ValueError(f"MotionProfileConfig.{name} must be in (0, 1] (got {value!r})")
+        if not (math.isfinite(self.bandwidth_rad_s) and 0 < self.bandwidth_rad_s <= 0.2 / STEP_S):
+            raise ValueError(
+                f"MotionProfileConfig.bandwidth_rad_s must be in (0, {0.2 / STEP_S:.0f}] rad/s "
+                f"(got {self.bandwidth_rad_s!r})"
+            )
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """Per-joint velocity limit ``(7,)`` rad/s."""
+        return self.velocity_fraction * np.asarray(self.limits.v_max, dtype=np.float64)
+
+    @property
+    def a_max(self) -> np.ndarray:
+        """Per-joint acceleration limit ``(7,)`` rad/s^2."""
+        return self.acceleration_fraction * np.asarray(self.limits.a_max, dtype=np.float64)
+
+    @property
+    def j_max(self) -> np.ndarray:
+        """Per-joint jerk limit ``(7,)`` rad/s^3."""
+        return self.jerk_fraction * np.asarray(self.limits.j_max, dtype=np.float64)
+
+
+class JointMotionGenerator:
+    """Joint positions ``(7,)`` rad every 1 ms toward the newest target (see the module docstring).
+
+    Args:
+        q0: the arm's measured joint positions ``(7,)`` rad when control starts (at rest).
+        config: the motion's limits.
+
+    Attributes:
+        q: commanded positions ``(7,)`` rad; ``qd`` rad/s, ``qdd`` rad/s^2 (the commanded derivatives).
+        target: the position ``(7,)`` rad the motion is heading to.
+    """
+
+    def __init__(self, q0: np.ndarray, config: MotionProfileConfig | None = None) -> None:
+        self.config = config or MotionProfileConfig()
+        # The velocity ceiling below is met to within ~4e-5 of v (the exact per-step integration
+        # lags the continuous ramp-out): aim 0.1 % under the limit so the limit itself holds.
+        self._v = (1.0 - 1e-3) * self.config.v_max
+        self._a = self.config.a_max
+        self._j = self.config.j_max
+        self._q_min = np.asarray(self.config.limits.q_min, dtype=np.float64)
+        self._q_max = np.asarray(self.config.limits.q_max, dtype=np.float64)
+        q = self._checked("q0", q0)
+        self.q = q.copy()
+        self.qd = np.zeros(NUM_JOINTS)
+        self.qdd = np.zeros(NUM_JOINTS)
+        self.target = q.copy()
+        self._braking = False
+        # Near the target the three nested loops (position -> velocity -> acceleration -> jerk) are
+        # linear with all three poles at -omega: s^3 + 3 w s^2 + 3 w^2 s + w^3.
+        omega = self.config.bandwidth_rad_s
+        self._kp, self._kv, self._ka = omega / 3.0, omega, 3.0 * omega
+
+    def _checked(self, name: str, q: np.ndarray) -> np.ndarray:
+        value = np.asarray(q, dtype=np.float64)
+        if value.shape != (NUM_JOINTS,):
+            raise ValueError(f"JointMotionGenerator: {name} must be ({NUM_JOINTS},) rad (got shape {value.shape})")
+        if not np.isfinite(value).all():
+            raise ValueError(f"JointMotionGenerator: {name} must be finite (got {value.tolist()})")
+        outside = np.flatnonzero((value < self._q_min) | (value > self._q_max))
+        if outside.size:
+            j = int(outside[0])
+            raise ValueError(
+                f"JointMotionGenerator: {name}[{j}] = {value[j]:.4f} rad is outside the limits "
+                f"[{self._q_min[j]}, {self._q_max[j]}]"
+            )
+        return value
+
+    def set_target(self, q_target: np.ndarray) -> None:
+        """Head for ``q_target`` ``(7,)`` rad from the current motion (ends a :meth:`brake`).
+
+        Raises:
+            ValueError: for a wrong shape, a non-finite value or a target outside the position limits.
+        """
+        self.target = self._checked("q_target", q_target).copy()
+        self._braking = False
+
+    def brake(self) -> None:
+        """Decelerate to a stop within the limits and hold where the arm stops (until the next target)."""
+        self._braking = True
+
+    @property
+    def braking(self) -> bool:
+        """Whether the generator is stopping (after :meth:`brake`, until the next target)."""
+        return self._braking
+
+    def at_rest(self, tolerance: float = 1e-6) -> bool:
+        """Whether the commanded velocity and acceleration are (within ``tolerance``) zero."""
+        return bool(np.abs(self.qd).max() <= tolerance and np.abs(self.qdd).max() <= tolerance)
+
+    def _desired_velocity(self) -> np.ndarray:
+        if self._braking:
+            return np.zeros(NUM_JOINTS)
+        error = self.target - self.q
+        # Far from the target: the speed from which the arm still stops within |error| at half the
+        # deceleration limit (the other half absorbs the jerk-limited ramp-in); near it: kp * error.
+        speed = np.minimum(np.sqrt(self._a * np.abs(error)), self._kp * np.abs(error))
+        return np.sign(error) * np.minimum(self._v, speed)
+
+    def _one_step(self) -> None:
+        v, a = self.qd, self.qdd
+        wanted = self._kv * (self._desired_velocity() - v)
+        # Leave room to ramp the acceleration out at j before the velocity limit: a^2 / (2j) <= v_max -+ v.
+        upper = np.sqrt(2.0 * self._j * np.maximum(self._v - v, 0.0))
+        lower = -np.sqrt(2.0 * self._j * np.maximum(self._v + v, 0.0))
+        wanted = np.clip(wanted, np.maximum(lower, -self._a), np.minimum(upper, self._a))
+        jerk = np.clip(self._ka * (wanted - a), -self._j, self._j)
+        dt = STEP_S
+        self.q = self.q + v * dt + a * dt * dt / 2.0 + jerk * dt**3 / 6.0
+        self.qd = v + a * dt + jerk * dt * dt / 2.0
+        self.qdd = a + jerk * dt
+        if self._braking and self.at_rest(1e-6):
+            self.qd = np.zeros(NUM_JOINTS)
+            self.qdd = np.zeros(NUM_JOINTS)
+            self.target = self.q.copy()
+
+    def step(self, elapsed_s: float = STEP_S) -> np.ndarray:
+        """Advance by ``elapsed_s`` (whole 1 ms steps, at least one) and return the command ``(7,)`` rad.
+
+        A robot state that comes late (a missed control cycle) says how much robot time passed; the
+        generator advances by that many steps so the command stays on the robot's clock.
+        """
+        steps = max(1, int(round(elapsed_s / STEP_S)))
+        for _ in range(steps):
+            self._one_step()
+        return self.q.copy()
