@@ -7,9 +7,11 @@ franka-sim lives in its own virtual environment (it pins numpy 1.26 and mujoco <
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -36,18 +38,24 @@ def test_unreachable_robot_is_a_connection_error():
         FrankaArm(FrankaArmConfig(host="127.0.0.2")).connect()
 
 
-@pytest.fixture(scope="module")
-def franka_sim(tmp_path_factory):
-    out = tmp_path_factory.mktemp("franka") / "fr3_mesh_free.xml"
+@contextlib.contextmanager
+def franka_sim_server(workdir: Path):
+    """franka-sim on 127.0.0.1:1337 with the mesh-free model, enforcing the FR3 motion limits.
+
+    ``--enforce-motion-limits`` makes it abort a motion whose commands break a limit (velocity,
+    acceleration, jerk, position of the commanded signal) as the robot does; the arm then raises.
+    """
+    out = workdir / "fr3_mesh_free.xml"
     python = SIM_VENV / "bin" / "python"
     script = REPO / "src" / "manicast" / "runtime" / "franka_sim_model.py"
     subprocess.run([str(python), str(script), str(out)], check=True, timeout=120)
     env = dict(os.environ, FR3_MJCF=str(out))
+    log = (workdir / "franka_sim.log").open("wb")
     server = subprocess.Popen(
-        [str(SIM_VENV / "bin" / "run-franka-sim-server"), "--no-gripper"],
+        [str(SIM_VENV / "bin" / "run-franka-sim-server"), "--no-gripper", "--enforce-motion-limits"],
         env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stdout=log,
+        stderr=subprocess.STDOUT,
         start_new_session=True,
     )
     try:
@@ -63,10 +71,25 @@ def franka_sim(tmp_path_factory):
         except subprocess.TimeoutExpired:
             server.kill()
             server.wait()
+        log.close()
+
+
+def limit_violations(workdir: Path) -> list[str]:
+    """The motion-limit violations franka-sim logged (its log in ``workdir``)."""
+    text = (workdir / "franka_sim.log").read_text(encoding="utf-8", errors="replace")
+    return [line for line in text.splitlines() if "motion limit violated" in line]
+
+
+@pytest.fixture(scope="module")
+def franka_sim(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("franka")
+    with franka_sim_server(workdir) as host:
+        yield host, workdir
 
 
 def test_arm_reads_state_and_reaches_a_target(franka_sim):
-    with FrankaArm(FrankaArmConfig(host=franka_sim)) as arm:
+    host, workdir = franka_sim
+    with FrankaArm(FrankaArmConfig(host=host)) as arm:
         assert isinstance(arm, Arm)
         s0 = arm.state()
         assert s0.q.shape == (7,) and s0.qd.shape == (7,) and np.isfinite(s0.q).all()
@@ -86,3 +109,35 @@ def test_arm_reads_state_and_reaches_a_target(franka_sim):
     arm.close()  # idempotent
     with pytest.raises(RuntimeError, match="not connected"):
         arm.state()
+    assert limit_violations(workdir) == []
+
+
+
+def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
+    # The 50 Hz MPC's pattern: a new target every 20 ms (a 0.2 rad, 0.5 Hz sine on joints 1 and
+    # 4) for 3 s. Before the arm's own motion generator this blew franka-sim's state up within
+    # 0.9 s. franka-sim enforces the motion limits (it would abort the motion and the arm raise).
+    host, workdir = franka_sim
+    limits = FrankaArmConfig().motion.limits
+    with FrankaArm(FrankaArmConfig(host=host)) as arm:
+        q0 = arm.state().q.copy()
+        start = time.monotonic()
+        measured, commanded = [], []
+        while (t := time.monotonic() - start) < 3.0:
+            target = q0 + np.sin(np.pi * t) * np.array([0.2, 0, 0, 0.1, 0, 0, 0])
+            arm.command(target)
+            time.sleep(0.02)
+            measured.append(arm.state())
+            commanded.append(arm.commanded())
+        arm.command(q0)
+        assert arm.wait_until(q0, 0.01, timeout_s=20.0), (arm.state().q - q0).round(3)
+        reads = arm.states_read
+    q = np.array([s.q for s in measured])
+    qd = np.array([s.qd for s in measured])
+    assert np.isfinite(q).all() and np.isfinite(qd).all()
+    assert (np.abs(qd) <= np.asarray(limits.v_max)).all()
+    # The servo follows the command: measured 2 mrad under the shared load (the MPC plans from
+    # its command while within 0.05 rad of it, LiveConfig.tracking_tolerance_rad).
+    assert np.abs(q - np.array(commanded)).max() < 0.02
+    assert np.ptp(q[:, 0]) > 0.2  # it moved (0.4 rad peak to peak asked)
+    assert reads > 1000 and limit_violations(workdir) == []

@@ -160,7 +160,8 @@ class JointMotionGenerator:
         wanted = np.clip(wanted, np.maximum(lower, -self._a), np.minimum(upper, self._a))
         jerk = np.clip(self._ka * (wanted - a), -self._j, self._j)
         dt = STEP_S
-        self.q = self.q + v * dt + a * dt * dt / 2.0 + jerk * dt**3 / 6.0
+        # The clip only guards against rounding (the motion stops at a target within the limits).
+        self.q = np.clip(self.q + v * dt + a * dt * dt / 2.0 + jerk * dt**3 / 6.0, self._q_min, self._q_max)
         self.qd = v + a * dt + jerk * dt * dt / 2.0
         self.qdd = a + jerk * dt
         if self._braking and self.at_rest(1e-6):

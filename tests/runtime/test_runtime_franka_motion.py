@@ -1,0 +1,124 @@
+"""The 1 kHz joint motion generator alone (pure numpy, no robot)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from manicast.robot.config import JointLimits
+from manicast.runtime.franka_motion import STEP_S, JointMotionGenerator, MotionProfileConfig
+
+LIMITS = JointLimits()
+Q_MIN, Q_MAX = np.asarray(LIMITS.q_min), np.asarray(LIMITS.q_max)
+Q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+
+
+def _run(generator: JointMotionGenerator, steps: int, targets: dict[int, np.ndarray]) -> np.ndarray:
+    """Commands ``(steps + 1, 7)`` rad (the start first); ``targets[k]`` is set before step ``k``."""
+    out = [generator.q.copy()]
+    for k in range(steps):
+        if k in targets:
+            generator.set_target(targets[k])
+        out.append(generator.step())
+    return np.array(out)
+
+
+def _derivatives(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    v = np.diff(q, axis=0) / STEP_S
+    a = np.diff(v, axis=0) / STEP_S
+    return v, a, np.diff(a, axis=0) / STEP_S
+
+
+def _random_targets(seed: int, every: int, until: int) -> dict[int, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {k: np.clip(Q0 + rng.uniform(-1.0, 1.0, 7), Q_MIN, Q_MAX) for k in range(0, until, every)}
+
+
+@pytest.mark.parametrize("every", [20, 1, 137])
+def test_limits_hold_for_jumping_targets(every):
+    # A new random target (up to 1 rad away per joint) every `every` ms for 4 s, then held.
+    config = MotionProfileConfig()
+    q = _run(JointMotionGenerator(Q0, config), 6000, _random_targets(every, every, 4000))
+    v, a, j = _derivatives(q)
+    # The finite differences are what the robot checks; 1e-9 is float rounding of the differences.
+    assert (np.abs(v) <= config.v_max * (1 + 1e-9)).all()
+    assert (np.abs(a) <= config.a_max * (1 + 1e-9)).all()
+    assert (np.abs(j) <= config.j_max * (1 + 1e-6)).all()
+    assert ((q >= Q_MIN) & (q <= Q_MAX)).all() and np.isfinite(q).all()
+    # Continuous when the target jumps: no step moves a joint more than v_max * dt.
+    assert (np.abs(np.diff(q, axis=0)) <= config.v_max * STEP_S * (1 + 1e-9)).all()
+    # It actually moves fast: the velocity limit is reached on some joint.
+    assert np.abs(v).max() > 0.9 * config.v_max.min()
+
+
+def test_reaches_a_held_target_without_overshoot():
+    generator = JointMotionGenerator(Q0)
+    target = Q0 + np.array([0.5, -0.3, 0.2, 0.4, 1.0, -0.5, 0.01])
+    q = _run(generator, 3000, {0: target})
+    assert np.abs(q[-1] - target).max() < 1e-9
+    assert generator.at_rest(1e-9)
+    # Overshoot (past the target, or backwards at the start), measured at most 6.4e-9 rad.
+    direction = np.sign(target - Q0)
+    assert ((q - target) * direction).max() < 1e-7 and ((q - Q0) * direction).min() > -1e-7
+    # 1 rad on joint 5 at 2.63 rad/s, 5 rad/s^2, 500 rad/s^3: measured 1.08 s to within 1e-4 rad.
+    settled = np.abs(q - target).max(axis=1) < 1e-4
+    assert 0.5 < np.argmax(settled) * STEP_S < 1.5
+
+
+def test_target_at_the_position_limit_is_reached_not_passed():
+    target = Q0.copy()
+    target[3] = Q_MAX[3]  # joint 4's upper limit, -0.1518 rad
+    q = _run(JointMotionGenerator(Q0), 4000, {0: target})
+    assert (q[:, 3] <= Q_MAX[3]).all() and abs(q[-1, 3] - Q_MAX[3]) < 1e-9
+
+
+def test_brake_stops_within_limits_and_holds():
+    config = MotionProfileConfig()
+    generator = JointMotionGenerator(Q0, config)
+    far = np.clip(Q0 + 1.5, Q_MIN, Q_MAX)
+    q = list(_run(generator, 400, {0: far}))
+    moving = np.abs(generator.qd)
+    assert moving.max() > 0.5
+    generator.brake()
+    for _ in range(2000):
+        q.append(generator.step())
+    v, a, j = _derivatives(np.array(q))
+    assert (np.abs(a) <= config.a_max * (1 + 1e-9)).all() and (np.abs(j) <= config.j_max * (1 + 1e-6)).all()
+    stopped = np.flatnonzero(np.abs(v).max(axis=1) < 1e-6)
+    # Decelerating at a_max, plus the jerk ramps (2 x 10 ms) and the linear tail from 0.05 to
+    # 1e-6 rad/s (velocity-loop poles at -150 +- 86j 1/s: ~70 ms); measured 0.464 s for 0.395 s.
+    braking_s = (moving / config.a_max).max()
+    assert stopped.size and (stopped[stopped > 400][0] - 400) * STEP_S < braking_s + 0.1
+    assert generator.at_rest() and generator.braking and np.array_equal(generator.target, generator.q)
+    assert np.abs(np.array(q[-1]) - np.array(q[-500])).max() < 1e-12  # holds where it stopped
+
+
+def test_late_states_advance_by_the_robot_time_that_passed():
+    one, late = JointMotionGenerator(Q0), JointMotionGenerator(Q0)
+    target = Q0 + 0.3
+    one.set_target(target)
+    late.set_target(target)
+    for _ in range(30):
+        one.step()
+    for _ in range(10):
+        late.step(3 * STEP_S)  # three cycles per state
+    np.testing.assert_array_equal(one.q, late.q)
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [(np.zeros(6), "shape"), (np.full(7, np.nan), "finite"), (np.where(np.arange(7) == 3, 0.5, Q0), r"\[3\]")],
+)
+def test_bad_targets_are_refused(bad, match):
+    generator = JointMotionGenerator(Q0)
+    with pytest.raises(ValueError, match=match):
+        generator.set_target(bad)
+    np.testing.assert_array_equal(generator.target, Q0)
+
+
+def test_profile_config_is_checked():
+    with pytest.raises(ValueError, match="jerk_fraction"):
+        MotionProfileConfig(jerk_fraction=0.0)
+    with pytest.raises(ValueError, match="bandwidth_rad_s"):
+        MotionProfileConfig(bandwidth_rad_s=1000.0)
+    assert MotionProfileConfig().a_max.tolist() == [5.0] * 7
