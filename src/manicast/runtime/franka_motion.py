@@ -24,6 +24,9 @@ from manicast.robot.config import NUM_JOINTS, JointLimits
 
 #: The generator's step (s): libfranka's control period.
 STEP_S = 0.001
+#: Per command, how much of a past gap (cycles without a command, minus one) the generator keeps
+#: counting on: after a 10-cycle gap it stays slower for a few hundred commands.
+GAP_DECAY = 0.99
 
 
 @dataclass(frozen=True)
@@ -81,7 +84,8 @@ class JointMotionGenerator:
         config: the motion's limits.
 
     Attributes:
-        q: commanded positions ``(7,)`` rad; ``qd`` rad/s, ``qdd`` rad/s^2 (the commanded derivatives).
+        q: the newest command ``(7,)`` rad; ``qd`` rad/s and ``qdd`` rad/s^2 its backward finite
+            differences (1 ms), the commanded velocity and acceleration the robot checks.
         target: the position ``(7,)`` rad the motion is heading to.
     """
 
@@ -102,8 +106,9 @@ class JointMotionGenerator:
         self._braking = False
         # Near the target the three nested loops (position -> velocity -> acceleration -> jerk) are
         # linear with all three poles at -omega: s^3 + 3 w s^2 + 3 w^2 s + w^3.
-        omega = self.config.bandwidth_rad_s
-        self._kp, self._kv, self._ka = omega / 3.0, omega, 3.0 * omega
+        self._omega = self.config.bandwidth_rad_s
+        # Recent cycles per command (1: every cycle answered); see step().
+        self._gap = 1.0
 
     def _checked(self, name: str, q: np.ndarray) -> np.ndarray:
         value = np.asarray(q, dtype=np.float64)
@@ -142,40 +147,79 @@ class JointMotionGenerator:
         """Whether the commanded velocity and acceleration are (within ``tolerance``) zero."""
         return bool(np.abs(self.qd).max() <= tolerance and np.abs(self.qdd).max() <= tolerance)
 
-    def _desired_velocity(self) -> np.ndarray:
+    def _desired_velocity(self, kp: float) -> np.ndarray:
         if self._braking:
             return np.zeros(NUM_JOINTS)
         error = self.target - self.q
         # Far from the target: the speed from which the arm still stops within |error| at half the
         # deceleration limit (the other half absorbs the jerk-limited ramp-in); near it: kp * error.
-        speed = np.minimum(np.sqrt(self._a * np.abs(error)), self._kp * np.abs(error))
+        speed = np.minimum(np.sqrt(self._a * np.abs(error)), kp * np.abs(error))
         return np.sign(error) * np.minimum(self._v, speed)
 
     def _one_step(self) -> None:
         v, a = self.qd, self.qdd
-        wanted = self._kv * (self._desired_velocity() - v)
-        # Leave room to ramp the acceleration out at j before the velocity limit: a^2 / (2j) <= v_max -+ v.
-        upper = np.sqrt(2.0 * self._j * np.maximum(self._v - v, 0.0))
-        lower = -np.sqrt(2.0 * self._j * np.maximum(self._v + v, 0.0))
+        # Near the target the three nested loops (position -> velocity -> acceleration -> jerk) are
+        # linear with all three poles at -omega (s^3 + 3 w s^2 + 3 w^2 s + w^3). When commands go
+        # out only every `gap` cycles the acceleration is held in between (_extrapolate): the loops
+        # slow down by that factor, and so does the jerk the velocity ceiling counts on.
+        omega, j_eff = self._omega / self._gap, self._j / self._gap
+        wanted = omega * (self._desired_velocity(omega / 3.0) - v)
+        # Leave room to ramp the acceleration out before the velocity limit: a^2 / (2j) <= v_max -+ v.
+        upper = np.sqrt(2.0 * j_eff * np.maximum(self._v - v, 0.0))
+        lower = -np.sqrt(2.0 * j_eff * np.maximum(self._v + v, 0.0))
         wanted = np.clip(wanted, np.maximum(lower, -self._a), np.minimum(upper, self._a))
-        jerk = np.clip(self._ka * (wanted - a), -self._j, self._j)
-        dt = STEP_S
+        jerk = np.clip(3.0 * omega * (wanted - a), -self._j, self._j)
+        # The robot's own integrator (see _extrapolate), with this cycle's jerk: the commands'
+        # finite differences are exactly (qd, qdd, jerk), the quantities the robot limits.
+        self.qdd = a + jerk * STEP_S
+        self.qd = v + self.qdd * STEP_S
         # The clip only guards against rounding (the motion stops at a target within the limits).
-        self.q = np.clip(self.q + v * dt + a * dt * dt / 2.0 + jerk * dt**3 / 6.0, self._q_min, self._q_max)
-        self.qd = v + a * dt + jerk * dt * dt / 2.0
-        self.qdd = a + jerk * dt
+        self.q = np.clip(self.q + self.qd * STEP_S, self._q_min, self._q_max)
         if self._braking and self.at_rest(1e-6):
             self.qd = np.zeros(NUM_JOINTS)
             self.qdd = np.zeros(NUM_JOINTS)
             self.target = self.q.copy()
 
-    def step(self, elapsed_s: float = STEP_S) -> np.ndarray:
-        """Advance by ``elapsed_s`` (whole 1 ms steps, at least one) and return the command ``(7,)`` rad.
+    def _extrapolate(self, cycles: int) -> None:
+        """The robot's extrapolation of ``cycles`` cycles without a command: acceleration held.
 
-        A robot state that comes late (a missed control cycle) says how much robot time passed; the
-        generator advances by that many steps so the command stays on the robot's clock.
+        libfranka's documented rule (``v += a dt; q += v dt`` from the last commands' finite
+        differences), as franka-sim implements it.
         """
-        steps = max(1, int(round(elapsed_s / STEP_S)))
-        for _ in range(steps):
-            self._one_step()
+        for _ in range(cycles):
+            self.qd = self.qd + self.qdd * STEP_S
+            self.q = self.q + self.qd * STEP_S
+
+    def _resync(self, reported: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+        """Continue from the command the robot reports it applied last (False: not usable)."""
+        q, qd, qdd = (np.asarray(x, dtype=np.float64) for x in reported)
+        shapes_ok = q.shape == qd.shape == qdd.shape == (NUM_JOINTS,)
+        if not (shapes_ok and np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
+            return False
+        self.q, self.qd, self.qdd = q, qd, qdd
+        return True
+
+    def step(
+        self,
+        elapsed_s: float = STEP_S,
+        reported: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Advance by ``elapsed_s`` (whole 1 ms cycles, at least one) and return the command ``(7,)`` rad.
+
+        A robot state that comes ``k > 1`` cycles after the previous one means the robot got no
+        command for ``k - 1`` cycles and extrapolated them (acceleration held). The generator then
+        continues from the robot's last applied command, ``reported = (q_d, dq_d, ddq_d)`` of the
+        robot state (``(7,)`` each: rad, rad/s, rad/s^2; libfranka documents them as the last
+        command and its derivatives "even in case of packet losses"), or, without it, from its own
+        copy of that extrapolation. Resuming from its own trajectory instead would step the
+        position by about ``j (k dt)^3 / 6`` (a jerk of ``j k^3 / 6``: 6,250 rad/s^3 measured
+        against franka-sim), and any mismatch with the robot's extrapolation grows by about
+        ``k^2 / 2`` per gap. Its gains slow down by the recent gap so the loop stays stable when
+        only every ``k``-th cycle is answered.
+        """
+        cycles = max(1, int(round(elapsed_s / STEP_S)))
+        if cycles > 1 and (reported is None or not self._resync(reported)):
+            self._extrapolate(cycles - 1)
+        self._gap = max(float(cycles), 1.0 + GAP_DECAY * (self._gap - 1.0))
+        self._one_step()
         return self.q.copy()

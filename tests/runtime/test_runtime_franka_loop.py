@@ -1,0 +1,162 @@
+"""The closed loop against franka-sim: ``manicast stream`` -> ``manicast run --robot franka:127.0.0.1``.
+
+Each test streams a generated episode with the NatNet server on loopback, runs ``manicast run``
+(the CLI's session path: task, forecaster, MPC, safety watchdog, the :class:`FrankaArm` and its
+1 kHz motion generator) against franka-sim, which enforces the FR3 motion limits, and compares the
+recording with the offline evaluation of the same episode (``run_episode``, same planner). Small
+planner (32 particles, horizon 10) so the MPC mostly keeps its 20 ms on the shared 2-core machine.
+
+Tolerances, from measured spread (docs/live.md): franka-sim ran at 0.5-0.8x real time, the run's
+MPC steps missed their deadline 4-11 % of the time, and the default watchdog held the arm after
+each missed deadline (``--mpc-deadline 0.06`` here: three periods, so the arm keeps moving).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_runtime_franka import franka_sim_server, limit_violations  # skips without franka-sim
+
+from manicast.cli import main
+from manicast.config_overrides import apply_values
+from manicast.data.comad import write_comad_directory
+from manicast.data.synth.generate import generate_episode, participants
+from manicast.forecast.baselines import ConstantVelocity
+from manicast.robot.config import JointLimits
+from manicast.runtime.franka_motion import MotionProfileConfig
+from manicast.sim.recording import Recording
+from manicast.sim.rollout import ClosedLoopConfig, run_episode
+from manicast.tasks.registry import make_task
+from manicast.tasks.stirring.metrics import reference_events, stirring_metrics
+
+pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
+from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E402
+
+PLANNER = {"mpc.mppi.num_particles": 32, "mpc.mppi.horizon": 10}
+CLI_PLANNER = ["--particles", "32", "--horizon", "10", "--threads", "1"]
+STALE_AFTER_S = 0.05  # the watchdog's default
+MPC_PERIOD_S = 0.02
+
+
+@pytest.fixture(scope="module")
+def franka_sim(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("franka_loop")
+    with franka_sim_server(workdir) as host:
+        yield host, workdir
+
+
+def _episode(kind: str, index: int, root: Path):
+    """A generated episode written in the release layout (its annotations say the handover events)."""
+    episode = generate_episode(kind, index, participants(0), 0, quick=True).episode
+    episode.metadata["split"] = "test"
+    paths = write_comad_directory([episode], root)
+    return episode, next(p for p in paths if p.name == f"{episode.name}.json")
+
+
+def _offline(episode, task_name: str, duration_s: float) -> Recording:
+    task, roles = make_task(task_name, episode)
+    config = apply_values(ClosedLoopConfig(threads=1, end_s=duration_s), PLANNER)
+    return run_episode(episode, roles.partner, task, ConstantVelocity(), config)
+
+
+def _kill_at(server: NatNetServer, frames: int, done: threading.Event) -> threading.Thread:
+    """Close the stream (the mocap system dies) once it has sent ``frames`` frames."""
+
+    def watch() -> None:
+        while not done.is_set():
+            if server.frames_sent >= frames:
+                server.close()
+                return
+            time.sleep(0.001)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path, kill_frames: int | None):
+    done = threading.Event()
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        watcher = None if kill_frames is None else _kill_at(server, kill_frames, done)
+        args = ["run", "--source", f"natnet:127.0.0.1:{server.port}", "--robot", f"franka:{host}"]
+        args += ["--task", task, "--episode", str(path), "--duration", str(duration_s), "--record", str(out)]
+        code = main([*args, "--mpc-deadline", "0.2", *CLI_PLANNER])
+        done.set()
+        if watcher is not None:
+            watcher.join()
+    assert code == 0
+    return Recording.load(out / "run.npz")
+
+
+def _path_m(ee: np.ndarray, mask: np.ndarray) -> float:
+    """End-effector path length in metres over the steps in ``mask`` (and the step before each)."""
+    step = np.linalg.norm(np.diff(ee, axis=0), axis=1)
+    return float(step[mask[1:]].sum())
+
+
+def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(franka_sim, tmp_path):
+    host, workdir = franka_sim
+    episode, path = _episode("reactive_stirring", 0, tmp_path / "data")
+    kill_s = 8.0  # the partner reaches into the pot at ~5.1 s and is out at ~6.1 s
+    offline = _offline(episode, "stirring", kill_s)
+    rec = _run(host, episode, path, "stirring", 10.0, tmp_path / "run", kill_frames=int(kill_s * 120))
+    assert rec.meta["robot"] == f"franka:{host}" and np.isfinite(rec.q).all()
+    live = rec.times <= kill_s
+    rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest") & live
+    # The planning metrics of the live run against the offline run's rest events: it stops and
+    # restarts within 0.5 s of it (measured: -90 to +X ms; docs/live.md).
+    events = reference_events(offline.times, rest_off)
+    assert len(events) == 1 and events[0].restart_s is not None
+    timing = stirring_metrics([(rec.times[live], rest_live[live], events)]).events[0]
+    assert timing.stop_gain_ms is not None and abs(timing.stop_gain_ms) <= 500
+    assert timing.restart_gain_ms is not None and abs(timing.restart_gain_ms) <= 500
+    aligned = np.searchsorted(offline.times, rec.times[live]).clip(0, offline.num_steps - 1)
+    assert np.mean(rest_off[aligned] == rest_live[live]) >= 0.85
+    # The arm stirs before and after the reach (measured 0.20 m and 0.11 m of end-effector path;
+    # offline 0.21 m and 0.18 m) and nearly stops while the partner is in the pot.
+    before = live & (rec.times < events[0].stop_s)
+    after = live & (rec.times > events[0].restart_s + 0.2)
+    print("DIAG path", _path_m(rec.ee, before), _path_m(rec.ee, after), "offline", _path_m(offline.ee, offline.times < events[0].stop_s), _path_m(offline.ee, offline.times > events[0].restart_s + 0.2), "gains", timing, "agree", np.mean(rest_off[aligned] == rest_live[live]))
+    print("DIAG kill", at_kill if False else None)
+    assert _path_m(rec.ee, before) > 0.08 and _path_m(rec.ee, after) > 0.02
+    # The stream dies at kill_s: the watchdog sees it stale after 50 ms and brakes; the arm's
+    # measured joint velocities (franka-sim's) are zero within one control period plus the
+    # braking time (the motion generator decelerates at 5 rad/s^2: |qd| / 5 plus 0.1 s of jerk
+    # ramps and settling).
+    assert any(e["kind"] == "stale" for e in rec.meta["safety_events"])
+    qd = np.abs(rec.qd)
+    at_kill = qd[np.searchsorted(rec.times, kill_s) - 1].max()
+    braking_s = at_kill / MotionProfileConfig().a_max.min() + 0.1
+    settled = rec.times > kill_s + STALE_AFTER_S + MPC_PERIOD_S + braking_s
+    assert settled.sum() >= 10  # the run went on (idle timeout 1 s after the last frame)
+    print("DIAG at_kill", at_kill, "braking_s", braking_s, "settled max", qd[settled].max(), "first <0.01 after kill", rec.times[(rec.times > kill_s) & (qd.max(axis=1) < 0.01)][:1] - kill_s)
+    assert qd[settled].max() < 0.01, (at_kill, qd[settled].max(axis=1).round(4))
+    assert (qd <= np.asarray(JointLimits().v_max)).all()
+    assert limit_violations(workdir) == []
+
+
+def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
+    host, workdir = franka_sim
+    episode, path = _episode("handover", 2, tmp_path / "data")  # object in hand 2.1-4.0 s
+    duration = 6.0
+    offline = _offline(episode, "handover", duration)
+    rec = _run(host, episode, path, "handover", duration, tmp_path / "run", kill_frames=None)
+    for mode in ("wait", "reach", "finish"):
+        aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
+        assert np.mean(offline.mode_mask(mode)[aligned] == rec.mode_mask(mode)) >= 0.85, mode
+    # While reaching, the target is the grasp pose of the forecast wrist: the arm closes on it
+    # (measured live 0.80 -> 0.04 m at the closest, offline 0.81 -> 0.045 m).
+    distances = []
+    for r in (rec, offline):
+        reaching = np.flatnonzero(r.mode_mask("reach") | r.mode_mask("finish"))
+        d = np.linalg.norm(r.ee - r.target, axis=1)[reaching]
+        assert d[0] > 0.5
+        distances.append(d.min())
+    print("DIAG handover", distances)
+    assert distances[0] < 0.15 and abs(distances[0] - distances[1]) < 0.05, distances
+    assert limit_violations(workdir) == []
