@@ -143,8 +143,7 @@ class _ChildLoop:
             self.generator.brake()
         else:
             self._take_target()
-        reported = (np.array(state.q_d), np.array(state.dq_d), np.array(state.ddq_d))
-        command = self.pf.JointPositions(self.generator.step(elapsed_s, reported).tolist())
+        command = self.pf.JointPositions(self.generator.step(elapsed_s).tolist())
         ended = finish and self.generator.at_rest()
         if ended:
             command.motion_finished = True

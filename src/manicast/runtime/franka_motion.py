@@ -183,42 +183,28 @@ class JointMotionGenerator:
     def _extrapolate(self, cycles: int) -> None:
         """The robot's extrapolation of ``cycles`` cycles without a command: acceleration held.
 
-        libfranka's documented rule (``v += a dt; q += v dt`` from the last commands' finite
-        differences), as franka-sim implements it.
+        libfranka's documented rule ("the robot takes the previous waypoints and performs a linear
+        extrapolation (keep acceleration constant and integrate)"), in the order franka-sim
+        integrates it: ``v += a dt`` then ``q += v dt``, with ``v`` and ``a`` the last command's
+        backward differences, which are exactly ``qd`` and ``qdd`` here.
         """
         for _ in range(cycles):
             self.qd = self.qd + self.qdd * STEP_S
             self.q = self.q + self.qd * STEP_S
 
-    def _resync(self, reported: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
-        """Continue from the command the robot reports it applied last (False: not usable)."""
-        q, qd, qdd = (np.asarray(x, dtype=np.float64) for x in reported)
-        shapes_ok = q.shape == qd.shape == qdd.shape == (NUM_JOINTS,)
-        if not (shapes_ok and np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
-            return False
-        self.q, self.qd, self.qdd = q, qd, qdd
-        return True
-
-    def step(
-        self,
-        elapsed_s: float = STEP_S,
-        reported: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    ) -> np.ndarray:
+    def step(self, elapsed_s: float = STEP_S) -> np.ndarray:
         """Advance by ``elapsed_s`` (whole 1 ms cycles, at least one) and return the command ``(7,)`` rad.
 
         A robot state that comes ``k > 1`` cycles after the previous one means the robot got no
-        command for ``k - 1`` cycles and extrapolated them (acceleration held). The generator then
-        continues from the robot's last applied command, ``reported = (q_d, dq_d, ddq_d)`` of the
-        robot state (``(7,)`` each: rad, rad/s, rad/s^2; libfranka documents them as the last
-        command and its derivatives "even in case of packet losses"), or, without it, from its own
-        copy of that extrapolation. Resuming from its own trajectory instead would step the
-        position by about ``j (k dt)^3 / 6`` (a jerk of ``j k^3 / 6``: 6,250 rad/s^3 measured
-        against franka-sim), and any mismatch with the robot's extrapolation grows by about
-        ``k^2 / 2`` per gap. Its gains slow down by the recent gap so the loop stays stable when
+        command for ``k - 1`` cycles and extrapolated them with the acceleration held
+        (:meth:`_extrapolate`); the generator does the same and then takes one step of its own, so
+        it continues from where the robot is. Resuming from its own trajectory instead would step
+        the position by about ``j (k dt)^3 / 6``, a jerk of ``j k^3 / 6`` (6,250 rad/s^3 measured
+        against franka-sim). Its gains slow down by the recent gap, so the loop stays stable when
         only every ``k``-th cycle is answered.
         """
         cycles = max(1, int(round(elapsed_s / STEP_S)))
-        if cycles > 1 and (reported is None or not self._resync(reported)):
+        if cycles > 1:
             self._extrapolate(cycles - 1)
         self._gap = max(float(cycles), 1.0 + GAP_DECAY * (self._gap - 1.0))
         self._one_step()
