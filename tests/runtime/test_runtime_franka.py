@@ -112,7 +112,6 @@ def test_arm_reads_state_and_reaches_a_target(franka_sim):
     assert limit_violations(workdir) == []
 
 
-
 def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
     # The 50 Hz MPC's pattern: a new target every 20 ms (a 0.2 rad, 0.5 Hz sine on joints 1 and
     # 4) for 3 s. Before the arm's own motion generator this blew franka-sim's state up within

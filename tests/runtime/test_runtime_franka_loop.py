@@ -7,8 +7,9 @@ recording with the offline evaluation of the same episode (``run_episode``, same
 planner (32 particles, horizon 10) so the MPC mostly keeps its 20 ms on the shared 2-core machine.
 
 Tolerances, from measured spread (docs/live.md): franka-sim ran at 0.5-0.8x real time, the run's
-MPC steps missed their deadline 4-11 % of the time, and the default watchdog held the arm after
-each missed deadline (``--mpc-deadline 0.06`` here: three periods, so the arm keeps moving).
+MPC steps missed their 20 ms deadline 4-57 % of the time, and the default watchdog holds the arm
+after each miss (``--mpc-deadline 0.2`` here, so the arm moves at all; the stale-stream limit
+stays at its 50 ms default, which the stream-death check relies on).
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from test_runtime_franka import franka_sim_server, limit_violations  # skips without franka-sim
 
 from manicast.cli import main
@@ -109,7 +109,8 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     live = rec.times <= kill_s
     rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest") & live
     # The planning metrics of the live run against the offline run's rest events: it stops and
-    # restarts within 0.5 s of it (measured: -90 to +X ms; docs/live.md).
+    # restarts within 0.5 s of it (measured -46 / -30 ms at load 11; the sim arm's test allows the
+    # same 0.5 s for the MPC stalls of the shared machine).
     events = reference_events(offline.times, rest_off)
     assert len(events) == 1 and events[0].restart_s is not None
     timing = stirring_metrics([(rec.times[live], rest_live[live], events)]).events[0]
@@ -117,12 +118,11 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     assert timing.restart_gain_ms is not None and abs(timing.restart_gain_ms) <= 500
     aligned = np.searchsorted(offline.times, rec.times[live]).clip(0, offline.num_steps - 1)
     assert np.mean(rest_off[aligned] == rest_live[live]) >= 0.85
-    # The arm stirs before and after the reach (measured 0.20 m and 0.11 m of end-effector path;
-    # offline 0.21 m and 0.18 m) and nearly stops while the partner is in the pot.
+    # The arm stirs before and after the reach: measured 0.12-0.20 m of end-effector path before
+    # (offline 0.22 m) and 0.02-0.03 m in the 1.7 s after (offline 0.11 m); the watchdog holds
+    # the arm after every MPC overrun and stale gap of the loaded machine.
     before = live & (rec.times < events[0].stop_s)
     after = live & (rec.times > events[0].restart_s + 0.2)
-    print("DIAG path", _path_m(rec.ee, before), _path_m(rec.ee, after), "offline", _path_m(offline.ee, offline.times < events[0].stop_s), _path_m(offline.ee, offline.times > events[0].restart_s + 0.2), "gains", timing, "agree", np.mean(rest_off[aligned] == rest_live[live]))
-    print("DIAG kill", at_kill if False else None)
     assert _path_m(rec.ee, before) > 0.08 and _path_m(rec.ee, after) > 0.02
     # The stream dies at kill_s: the watchdog sees it stale after 50 ms and brakes; the arm's
     # measured joint velocities (franka-sim's) are zero within one control period plus the
@@ -134,7 +134,6 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     braking_s = at_kill / MotionProfileConfig().a_max.min() + 0.1
     settled = rec.times > kill_s + STALE_AFTER_S + MPC_PERIOD_S + braking_s
     assert settled.sum() >= 10  # the run went on (idle timeout 1 s after the last frame)
-    print("DIAG at_kill", at_kill, "braking_s", braking_s, "settled max", qd[settled].max(), "first <0.01 after kill", rec.times[(rec.times > kill_s) & (qd.max(axis=1) < 0.01)][:1] - kill_s)
     assert qd[settled].max() < 0.01, (at_kill, qd[settled].max(axis=1).round(4))
     assert (qd <= np.asarray(JointLimits().v_max)).all()
     assert limit_violations(workdir) == []
@@ -157,6 +156,5 @@ def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
         d = np.linalg.norm(r.ee - r.target, axis=1)[reaching]
         assert d[0] > 0.5
         distances.append(d.min())
-    print("DIAG handover", distances)
     assert distances[0] < 0.15 and abs(distances[0] - distances[1]) < 0.05, distances
     assert limit_violations(workdir) == []

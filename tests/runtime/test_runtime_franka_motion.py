@@ -155,7 +155,11 @@ def test_without_a_report_it_extrapolates_as_the_robot_does():
 
 @pytest.mark.parametrize(
     "bad, match",
-    [(np.zeros(6), "shape"), (np.full(7, np.nan), "finite"), (np.where(np.arange(7) == 3, 0.5, Q0), r"\[3\]")],
+    [
+        (np.zeros(6), "shape"),
+        (np.full(7, np.nan), "finite"),
+        (np.where(np.arange(7) == 3, 0.5, Q0), r"\[3\]"),
+    ],
 )
 def test_bad_targets_are_refused(bad, match):
     generator = JointMotionGenerator(Q0)

@@ -1,4 +1,4 @@
-"""A 1 kHz joint motion generator: moves toward the newest target within velocity, acceleration and jerk limits.
+"""A 1 kHz joint motion generator: toward the newest target within velocity, acceleration and jerk limits.
 
 libfranka's external joint-position control needs one joint-position command every 1 ms, and the
 robot rejects a command stream whose velocity, acceleration or jerk (its finite differences) leaves
@@ -113,7 +113,9 @@ class JointMotionGenerator:
     def _checked(self, name: str, q: np.ndarray) -> np.ndarray:
         value = np.asarray(q, dtype=np.float64)
         if value.shape != (NUM_JOINTS,):
-            raise ValueError(f"JointMotionGenerator: {name} must be ({NUM_JOINTS},) rad (got shape {value.shape})")
+            raise ValueError(
+                f"JointMotionGenerator: {name} must be ({NUM_JOINTS},) rad (got shape {value.shape})"
+            )
         if not np.isfinite(value).all():
             raise ValueError(f"JointMotionGenerator: {name} must be finite (got {value.tolist()})")
         outside = np.flatnonzero((value < self._q_min) | (value > self._q_max))
