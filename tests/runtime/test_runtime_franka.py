@@ -8,6 +8,7 @@ franka-sim lives in its own virtual environment (it pins numpy 1.26 and mujoco <
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import signal
 import subprocess
@@ -130,13 +131,20 @@ def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
             commanded.append(arm.commanded())
         arm.command(q0)
         assert arm.wait_until(q0, 0.01, timeout_s=20.0), (arm.state().q - q0).round(3)
-        reads = arm.states_read
+        reads, late = arm.states_read, arm.late_cycles
     q = np.array([s.q for s in measured])
     qd = np.array([s.qd for s in measured])
     assert np.isfinite(q).all() and np.isfinite(qd).all()
     assert (np.abs(qd) <= np.asarray(limits.v_max)).all()
     # The servo follows the command: measured 2 mrad under the shared load (the MPC plans from
     # its command while within 0.05 rad of it, LiveConfig.tracking_tolerance_rad).
+    logging.getLogger(__name__).info(
+        "20 ms targets: |q - q_c| max %.4f rad, |qd| max %.3f rad/s, %d states, %d late",
+        np.abs(q - np.array(commanded)).max(),
+        np.abs(qd).max(),
+        reads,
+        late,
+    )
     assert np.abs(q - np.array(commanded)).max() < 0.02
     assert np.ptp(q[:, 0]) > 0.2  # it moved (0.4 rad peak to peak asked)
     assert reads > 1000 and limit_violations(workdir) == []

@@ -14,6 +14,7 @@ stays at its 50 ms default, which the stream-death check relies on).
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from pathlib import Path
@@ -36,6 +37,8 @@ from manicast.tasks.stirring.metrics import reference_events, stirring_metrics
 
 pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
 from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E402
+
+logger = logging.getLogger(__name__)
 
 PLANNER = {"mpc.mppi.num_particles": 32, "mpc.mppi.horizon": 10}
 CLI_PLANNER = ["--particles", "32", "--horizon", "10", "--threads", "1"]
@@ -123,6 +126,15 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     # the arm after every MPC overrun and stale gap of the loaded machine.
     before = live & (rec.times < events[0].stop_s)
     after = live & (rec.times > events[0].restart_s + 0.2)
+    agree = float(np.mean(rest_off[aligned] == rest_live[live]))
+    paths = (_path_m(rec.ee, before), _path_m(rec.ee, after))
+    logger.info(
+        "stirring: gains stop %s restart %s ms, modes agree %.3f, path %s m",
+        timing.stop_gain_ms,
+        timing.restart_gain_ms,
+        agree,
+        paths,
+    )
     assert _path_m(rec.ee, before) > 0.08 and _path_m(rec.ee, after) > 0.02
     # The stream dies at kill_s: the watchdog sees it stale after 50 ms and brakes; the arm's
     # measured joint velocities (franka-sim's) are zero within one control period plus the
@@ -133,6 +145,13 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     at_kill = qd[np.searchsorted(rec.times, kill_s) - 1].max()
     braking_s = at_kill / MotionProfileConfig().a_max.min() + 0.1
     settled = rec.times > kill_s + STALE_AFTER_S + MPC_PERIOD_S + braking_s
+    moving = rec.times[(rec.times > kill_s) & (qd.max(axis=1) >= 0.01)]
+    logger.info(
+        "stream death: |qd| %.3f rad/s at the kill, bound %.3f s, last step >= 0.01 rad/s %.3f s after",
+        at_kill,
+        STALE_AFTER_S + MPC_PERIOD_S + braking_s,
+        (moving.max() - kill_s) if moving.size else 0.0,
+    )
     assert settled.sum() >= 10  # the run went on (idle timeout 1 s after the last frame)
     assert qd[settled].max() < 0.01, (at_kill, qd[settled].max(axis=1).round(4))
     assert (qd <= np.asarray(JointLimits().v_max)).all()
@@ -156,5 +175,6 @@ def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
         d = np.linalg.norm(r.ee - r.target, axis=1)[reaching]
         assert d[0] > 0.5
         distances.append(d.min())
+    logger.info("handover: closest end effector to the grasp target live %.3f m, offline %.3f m", *distances)
     assert distances[0] < 0.15 and abs(distances[0] - distances[1]) < 0.05, distances
     assert limit_violations(workdir) == []
