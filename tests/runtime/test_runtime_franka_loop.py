@@ -109,7 +109,11 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     offline = _offline(episode, "stirring", kill_s)
     rec = _run(host, episode, path, "stirring", 10.0, tmp_path / "run", kill_frames=int(kill_s * 120))
     assert rec.meta["robot"] == f"franka:{host}" and np.isfinite(rec.q).all()
-    live = rec.times <= kill_s
+    # Steps whose stream time is not later than an earlier step's are left out: LiveRun's stream
+    # clock (newest frame + wall time since) can step back when a frame arrives early (measured
+    # 2.5697 s then 2.5344 s), and the metrics need increasing times.
+    increasing = np.r_[True, rec.times[1:] > np.maximum.accumulate(rec.times)[:-1]]
+    live = (rec.times <= kill_s) & increasing
     rest_off, rest_live = offline.mode_mask("rest"), rec.mode_mask("rest") & live
     # The planning metrics of the live run against the offline run's rest events: it stops and
     # restarts within 0.5 s of it (measured -46 / -30 ms at load 11; the sim arm's test allows the

@@ -60,7 +60,7 @@ def test_reaches_a_held_target_without_overshoot():
     # Overshoot (past the target, or backwards at the start), measured at most 6.4e-9 rad.
     direction = np.sign(target - Q0)
     assert ((q - target) * direction).max() < 1e-7 and ((q - Q0) * direction).min() > -1e-7
-    # 1 rad on joint 5 at 2.63 rad/s, 5 rad/s^2, 500 rad/s^3: measured 1.08 s to within 1e-4 rad.
+    # 1 rad on joint 5 at 2.63 rad/s, 5 rad/s^2, 150 rad/s^3: about 1.1 s to within 1e-4 rad.
     settled = np.abs(q - target).max(axis=1) < 1e-4
     assert 0.5 < np.argmax(settled) * STEP_S < 1.5
 
@@ -85,9 +85,9 @@ def test_brake_stops_within_limits_and_holds():
     v, a, j = _derivatives(np.array(q))
     assert (np.abs(a) <= config.a_max * (1 + 1e-9)).all() and (np.abs(j) <= config.j_max * (1 + 1e-6)).all()
     stopped = np.flatnonzero(np.abs(v).max(axis=1) < 1e-6)
-    # Decelerating at a_max, plus the jerk ramps (2 x 10 ms) and the linear tail from 0.05 to
-    # 1e-6 rad/s (velocity-loop poles at -150 +- 86j 1/s: ~70 ms); measured 0.464 s for 0.395 s.
-    braking_s = (moving / config.a_max).max()
+    # Decelerating at a_max, plus the jerk ramps (2 a / j) and the linear tail from 0.05 to
+    # 1e-6 rad/s (~70 ms).
+    braking_s = (moving / config.a_max + 2 * config.a_max / config.j_max).max()
     assert stopped.size and (stopped[stopped > 400][0] - 400) * STEP_S < braking_s + 0.1
     assert generator.at_rest() and generator.braking and np.array_equal(generator.target, generator.q)
     assert np.abs(np.array(q[-1]) - np.array(q[-500])).max() < 1e-12  # holds where it stopped
@@ -173,4 +173,4 @@ def test_profile_config_is_checked():
         MotionProfileConfig(jerk_fraction=0.0)
     with pytest.raises(ValueError, match="bandwidth_rad_s"):
         MotionProfileConfig(bandwidth_rad_s=1000.0)
-    assert MotionProfileConfig().a_max.tolist() == [5.0] * 7
+    assert MotionProfileConfig().j_max.tolist() == [150.0] * 7

@@ -6,8 +6,10 @@ the FR3 limits. A 50 Hz MPC sets a new target every 20 ms, often while the arm i
 the previous one. :class:`JointMotionGenerator` turns that target stream into a command stream that
 is continuous in position, velocity and acceleration whatever the targets do: each 1 ms step picks a
 jerk within ``+-j_max`` that drives the velocity toward the fastest one from which the arm can still
-stop at the target (decelerating at ``a_max``, ramping the deceleration in at ``j_max``), never
-faster than ``v_max``, and integrates it exactly (constant jerk over the step).
+stop at the target (decelerating at half of ``a_max``, the other half absorbing the jerk-limited
+ramp-in), never faster than ``v_max``, and integrates it the way the robot integrates its own
+extrapolation (``a += j dt; v += a dt; q += v dt``), so the commands' backward finite differences
+are exactly the generator's velocity, acceleration and jerk.
 
 Pure numpy, no robot: the arm's child process (:mod:`manicast.runtime.franka_arm`) steps it after
 every robot state it reads, and its tests run it alone.
@@ -37,7 +39,9 @@ class MotionProfileConfig:
         limits: the FR3 joint limits (rad, rad/s, rad/s^2, rad/s^3).
         velocity_fraction: of ``limits.v_max`` (default 0.5: at most 1.31 rad/s on joints 1-4).
         acceleration_fraction: of ``limits.a_max`` (default 0.5: 5 rad/s^2).
-        jerk_fraction: of ``limits.j_max`` (default 0.1: 500 rad/s^3).
+        jerk_fraction: of ``limits.j_max`` (default 0.03: 150 rad/s^3; a missed cycle the robot
+            and the generator account differently steps the jerk by up to ~10 x this, measured
+            against franka-sim with 0.1: 5,506 and 6,659 rad/s^3 against the FR3's 5,000).
         bandwidth_rad_s: how fast the motion closes on a nearby target (rad/s; the triple pole of
             the linear region: a small step settles in about 6 / bandwidth s, a target moving at
             ``v`` rad/s is followed ``3 v / bandwidth`` rad behind).
@@ -46,7 +50,7 @@ class MotionProfileConfig:
     limits: JointLimits = field(default_factory=JointLimits)
     velocity_fraction: float = 0.5
     acceleration_fraction: float = 0.5
-    jerk_fraction: float = 0.1
+    jerk_fraction: float = 0.03
     bandwidth_rad_s: float = 100.0
 
     def __post_init__(self) -> None:
@@ -91,8 +95,8 @@ class JointMotionGenerator:
 
     def __init__(self, q0: np.ndarray, config: MotionProfileConfig | None = None) -> None:
         self.config = config or MotionProfileConfig()
-        # The velocity ceiling below is met to within ~4e-5 of v (the exact per-step integration
-        # lags the continuous ramp-out): aim 0.1 % under the limit so the limit itself holds.
+        # The velocity ceiling of _one_step is met to within ~4e-5 of v (the discrete ramp-out
+        # lags the continuous one): aim 0.1 % under the limit so the limit itself holds.
         self._v = (1.0 - 1e-3) * self.config.v_max
         self._a = self.config.a_max
         self._j = self.config.j_max
@@ -104,8 +108,6 @@ class JointMotionGenerator:
         self.qdd = np.zeros(NUM_JOINTS)
         self.target = q.copy()
         self._braking = False
-        # Near the target the three nested loops (position -> velocity -> acceleration -> jerk) are
-        # linear with all three poles at -omega: s^3 + 3 w s^2 + 3 w^2 s + w^3.
         self._omega = self.config.bandwidth_rad_s
         # Recent cycles per command (1: every cycle answered); see step().
         self._gap = 1.0
