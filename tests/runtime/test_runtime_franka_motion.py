@@ -60,7 +60,7 @@ def test_reaches_a_held_target_without_overshoot():
     # Overshoot (past the target, or backwards at the start), measured at most 6.4e-9 rad.
     direction = np.sign(target - Q0)
     assert ((q - target) * direction).max() < 1e-7 and ((q - Q0) * direction).min() > -1e-7
-    # 1 rad on joint 5 at 2.63 rad/s, 5 rad/s^2, 150 rad/s^3: about 1.1 s to within 1e-4 rad.
+    # 1 rad on joint 5 at 2.63 rad/s, 5 rad/s^2, 500 rad/s^3: measured 1.08 s to within 1e-4 rad.
     settled = np.abs(q - target).max(axis=1) < 1e-4
     assert 0.5 < np.argmax(settled) * STEP_S < 1.5
 
@@ -173,4 +173,4 @@ def test_profile_config_is_checked():
         MotionProfileConfig(jerk_fraction=0.0)
     with pytest.raises(ValueError, match="bandwidth_rad_s"):
         MotionProfileConfig(bandwidth_rad_s=1000.0)
-    assert MotionProfileConfig().j_max.tolist() == [150.0] * 7
+    assert MotionProfileConfig().j_max.tolist() == [500.0] * 7

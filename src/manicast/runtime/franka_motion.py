@@ -39,9 +39,9 @@ class MotionProfileConfig:
         limits: the FR3 joint limits (rad, rad/s, rad/s^2, rad/s^3).
         velocity_fraction: of ``limits.v_max`` (default 0.5: at most 1.31 rad/s on joints 1-4).
         acceleration_fraction: of ``limits.a_max`` (default 0.5: 5 rad/s^2).
-        jerk_fraction: of ``limits.j_max`` (default 0.03: 150 rad/s^3; a missed cycle the robot
-            and the generator account differently steps the jerk by up to ~10 x this, measured
-            against franka-sim with 0.1: 5,506 and 6,659 rad/s^3 against the FR3's 5,000).
+        jerk_fraction: of ``limits.j_max`` (default 0.1: 500 rad/s^3; 0.03 with the default
+            bandwidth left the arm oscillating at 0.1-0.3 rad/s around a held target against
+            franka-sim).
         bandwidth_rad_s: how fast the motion closes on a nearby target (rad/s; the triple pole of
             the linear region: a small step settles in about 6 / bandwidth s, a target moving at
             ``v`` rad/s is followed ``3 v / bandwidth`` rad behind).
@@ -50,7 +50,7 @@ class MotionProfileConfig:
     limits: JointLimits = field(default_factory=JointLimits)
     velocity_fraction: float = 0.5
     acceleration_fraction: float = 0.5
-    jerk_fraction: float = 0.03
+    jerk_fraction: float = 0.1
     bandwidth_rad_s: float = 100.0
 
     def __post_init__(self) -> None:
