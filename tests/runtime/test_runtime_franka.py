@@ -64,6 +64,11 @@ def franka_sim_server(workdir: Path):
             [str(SIM_VENV / "bin" / "franka-sim-check"), "--timeout", "60"], capture_output=True, text=True
         )
         assert check.returncode == 0, check.stderr
+        # libfranka's port is fixed: another franka-sim (another checkout's tests) makes this one
+        # exit, and the check above would have been answered by that one.
+        assert server.poll() is None, (
+            f"franka-sim exited: is port 1337 in use? ({workdir / 'franka_sim.log'})"
+        )
         yield "127.0.0.1"
     finally:
         server.send_signal(signal.SIGINT)
@@ -75,10 +80,25 @@ def franka_sim_server(workdir: Path):
         log.close()
 
 
-def limit_violations(workdir: Path) -> list[str]:
-    """The motion-limit violations franka-sim logged (its log in ``workdir``)."""
-    text = (workdir / "franka_sim.log").read_text(encoding="utf-8", errors="replace")
+def limit_violations(workdir: Path, since: int = 0) -> list[str]:
+    """The motion-limit violations franka-sim logged (its log in ``workdir``) after byte ``since``."""
+    text = (workdir / "franka_sim.log").read_bytes()[since:].decode("utf-8", errors="replace")
     return [line for line in text.splitlines() if "motion limit violated" in line]
+
+
+def log_size(workdir: Path) -> int:
+    """Bytes franka-sim has logged so far (for :func:`limit_violations`)."""
+    return (workdir / "franka_sim.log").stat().st_size
+
+
+#: The real-time tests (a 1 kHz loop in Python, a target every 20 ms, the whole closed loop) run
+#: only when asked: on the shared, loaded 2-core machine franka-sim aborted a motion for a
+#: commanded-acceleration or -jerk discontinuity after missed 1 kHz cycles in 6 of 15 test runs
+#: (docs/live.md), which a CI gate must not be.
+REALTIME = pytest.mark.skipif(
+    os.environ.get("MANICAST_FRANKA_REALTIME") != "1",
+    reason="real-time franka-sim test: set MANICAST_FRANKA_REALTIME=1 (flaky when loaded; docs/live.md)",
+)
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +110,7 @@ def franka_sim(tmp_path_factory):
 
 def test_arm_reads_state_and_reaches_a_target(franka_sim):
     host, workdir = franka_sim
+    start_log = log_size(workdir)
     with FrankaArm(FrankaArmConfig(host=host)) as arm:
         assert isinstance(arm, Arm)
         s0 = arm.state()
@@ -110,14 +131,16 @@ def test_arm_reads_state_and_reaches_a_target(franka_sim):
     arm.close()  # idempotent
     with pytest.raises(RuntimeError, match="not connected"):
         arm.state()
-    assert limit_violations(workdir) == []
+    assert limit_violations(workdir, start_log) == []
 
 
+@REALTIME
 def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
     # The 50 Hz MPC's pattern: a new target every 20 ms (a 0.2 rad, 0.5 Hz sine on joints 1 and
     # 4) for 3 s. Before the arm's own motion generator this blew franka-sim's state up within
     # 0.9 s. franka-sim enforces the motion limits (it would abort the motion and the arm raise).
     host, workdir = franka_sim
+    start_log = log_size(workdir)
     limits = FrankaArmConfig().motion.limits
     with FrankaArm(FrankaArmConfig(host=host)) as arm:
         q0 = arm.state().q.copy()
@@ -147,4 +170,4 @@ def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
     )
     assert np.abs(q - np.array(commanded)).max() < 0.02
     assert np.ptp(q[:, 0]) > 0.2  # it moved (0.4 rad peak to peak asked)
-    assert reads > 1000 and limit_violations(workdir) == []
+    assert reads > 1000 and limit_violations(workdir, start_log) == []

@@ -21,7 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_runtime_franka import franka_sim_server, limit_violations  # skips without franka-sim
+from test_runtime_franka import (
+    REALTIME,
+    franka_sim_server,
+    limit_violations,
+    log_size,
+)  # skips without franka-sim
 
 from manicast.cli import main
 from manicast.config_overrides import apply_values
@@ -102,8 +107,10 @@ def _path_m(ee: np.ndarray, mask: np.ndarray) -> float:
     return float(step[mask[1:]].sum())
 
 
+@REALTIME
 def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(franka_sim, tmp_path):
     host, workdir = franka_sim
+    start_log = log_size(workdir)
     episode, path = _episode("reactive_stirring", 0, tmp_path / "data")
     kill_s = 8.0  # the partner reaches into the pot at ~5.1 s and is out at ~6.1 s
     offline = _offline(episode, "stirring", kill_s)
@@ -159,11 +166,13 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     assert settled.sum() >= 10  # the run went on (idle timeout 1 s after the last frame)
     assert qd[settled].max() < 0.01, (at_kill, qd[settled].max(axis=1).round(4))
     assert (qd <= np.asarray(JointLimits().v_max)).all()
-    assert limit_violations(workdir) == []
+    assert limit_violations(workdir, start_log) == []
 
 
+@REALTIME
 def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
     host, workdir = franka_sim
+    start_log = log_size(workdir)
     episode, path = _episode("handover", 2, tmp_path / "data")  # object in hand 2.1-4.0 s
     duration = 6.0
     offline = _offline(episode, "handover", duration)
@@ -181,4 +190,4 @@ def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
         distances.append(d.min())
     logger.info("handover: closest end effector to the grasp target live %.3f m, offline %.3f m", *distances)
     assert distances[0] < 0.15 and abs(distances[0] - distances[1]) < 0.05, distances
-    assert limit_violations(workdir) == []
+    assert limit_violations(workdir, start_log) == []
