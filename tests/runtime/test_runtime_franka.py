@@ -93,8 +93,8 @@ def log_size(workdir: Path) -> int:
 
 #: The real-time tests (a 1 kHz loop in Python, a target every 20 ms, the whole closed loop) run
 #: only when asked: on the shared, loaded 2-core machine franka-sim aborted a motion for a
-#: commanded-acceleration or -jerk discontinuity after missed 1 kHz cycles in 6 of 15 test runs
-#: (docs/live.md), which a CI gate must not be.
+#: commanded-acceleration or -jerk discontinuity after missed 1 kHz cycles; all real-time checks
+#: passed together in 2 of 10 runs (docs/live.md), which a CI gate must not be.
 REALTIME = pytest.mark.skipif(
     os.environ.get("MANICAST_FRANKA_REALTIME") != "1",
     reason="real-time franka-sim test: set MANICAST_FRANKA_REALTIME=1 (flaky when loaded; docs/live.md)",
