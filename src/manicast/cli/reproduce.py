@@ -6,10 +6,15 @@ Usage::
     manicast reproduce --quick --base base.pt  # fine-tune the family from a given Base as well
     manicast reproduce --out runs/paper        # the paper's settings (hours on a CPU)
     manicast reproduce --quick --set mpc.costs.human_collision.weight=5000   # any closed-loop field
+    manicast reproduce --quick --alpha 0.1     # + conformal coverage and risk-bounded planning
 
 See :mod:`manicast.reproduce` for the stages and what each profile means. ``--set KEY=VALUE``
 (repeatable) sets any field of the closed loops' :class:`~manicast.sim.rollout.ClosedLoopConfig`
 after the profile's (see :mod:`manicast.config_overrides`); the report lists it as a deviation.
+``--alpha 0.1[,0.2,...]`` (off by default) calibrates CUR, CVM and the family's first-seed models
+(split conformal on the ``val`` split), adds their coverage on ``test`` and plans table setting and
+stirring at each level beside the plain runs (``docs/conformal.md``, "In reproduce");
+``--adaptive`` plans with adaptive conformal inference at each level as well.
 """
 
 from __future__ import annotations
@@ -17,6 +22,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
+
+
+def _alphas(text: str) -> tuple[float, ...]:
+    from manicast.forecast.conformal import parse_alphas
+
+    try:
+        return parse_alphas(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -59,6 +73,19 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         metavar="KEY=VALUE",
         help="set any closed-loop config field, e.g. mpc.costs.human_collision.weight=5000 (repeatable)",
     )
+    p.add_argument(
+        "--alpha",
+        type=_alphas,
+        default=(),
+        metavar="A[,A...]",
+        help="calibrated uncertainty (off by default): calibrate CUR, CVM and the family on val, report "
+        "coverage on test and plan table setting and stirring with risk bounds at these miss levels",
+    )
+    p.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="with --alpha: also plan with adaptive conformal inference (Gibbs & Candes 2021) at each level",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
 
@@ -81,10 +108,20 @@ def run(args: argparse.Namespace) -> int:
     from manicast.rundirs import new_run_dir
 
     plan_config(profile, args.set)  # a bad --set is an error before the run directory is made
+    if args.adaptive and not args.alpha:
+        raise ValueError("--adaptive needs --alpha (the levels to plan with)")
 
     out = new_run_dir(args.out, "reproduce")
     print(f"manicast reproduce ({profile.describe()}) -> {out}")
-    result = reproduce(out, profile, progress=not args.no_progress, base=args.base, overrides=args.set)
+    result = reproduce(
+        out,
+        profile,
+        progress=not args.no_progress,
+        base=args.base,
+        overrides=args.set,
+        alphas=args.alpha,
+        adaptive=args.adaptive,
+    )
     total = sum(result.timings_s.values())
     print(f"report: {result.report}; results: {result.results} ({total / 60:.1f} min)")
     return 0

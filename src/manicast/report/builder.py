@@ -56,6 +56,8 @@ class ReportInputs:
         controls: sentences on the two controls (random P_T, shuffled annotations).
         statistics: sentences saying how the intervals and paired tests were computed.
         checks: the method's claims checked on this run (``acceptance_checks``).
+        conformal_markdown: the calibrated-uncertainty section
+            (:func:`~manicast.report.conformal_section.conformal_markdown`), or None (not run).
     """
 
     title: str
@@ -75,6 +77,7 @@ class ReportInputs:
     controls: list[str] = field(default_factory=list)
     statistics: list[str] = field(default_factory=list)
     checks: list[dict[str, Any]] = field(default_factory=list)
+    conformal_markdown: str | None = None
 
 
 def _paired_cell(cell: dict[str, Any] | None) -> str:
@@ -129,6 +132,8 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
     lines = _head_lines(inputs)
     lines += _forecast_lines(inputs, out)
     lines += _planning_lines(inputs, out)
+    if inputs.conformal_markdown:
+        lines += [inputs.conformal_markdown.strip(), ""]
     lines += _tail_lines(inputs, out)
     path = out / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")

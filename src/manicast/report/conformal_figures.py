@@ -3,8 +3,10 @@
 * :func:`coverage_figure`: nominal against empirical coverage per level (split conformal, and the
   adaptive version when given), and the per-step coverage of each level over the horizon.
 * :func:`planning_tradeoff_figure`: the planning metrics of one task against the miss level alpha
-  (plain point forecasts at the left): minimum distance, contacts below 5 cm, completion time,
-  stop time, false detections, time to goal, whichever rows the tables hold.
+  (plain point forecasts at the left, then decreasing alpha, i.e. growing radii; an adaptive run
+  ``"0.1 ACI"`` beside its split-conformal level), one line per model: minimum distance, contacts
+  below 5 cm, completion time, goals reached, stop-time gain, false detections, time to goal,
+  whichever rows the tables hold.
 
 Inputs are the plain data the commands write: the ``coverage`` entries of ``eval forecast``'s
 ``results.json`` or the ``levels`` of ``calibrate --check``'s ``check.json``, and the
@@ -13,7 +15,7 @@ Inputs are the plain data the commands write: the ``coverage`` entries of ``eval
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +32,8 @@ TRADEOFF_ROWS: tuple[tuple[str, str], ...] = (
     ("min_distance_mm", "min human-robot distance (mm)"),
     ("contacts", "contacts below 5 cm"),
     ("completion_time_s", "completion time (s)"),
-    ("stop_time_ms", "stop time (ms)"),
+    ("goals_reached_pct", "goals reached (%)"),
+    ("stop_time_ms", "stop-time gain (ms)"),
     ("fdr", "false detection rate"),
     ("time_to_goal_s", "time to goal (s)"),
 )
@@ -102,43 +105,60 @@ def _cell_value(cell: Mapping[str, Any] | None) -> float:
     return float("nan") if value is None else float(value)
 
 
+def setting_order(key: str) -> tuple[int, float, bool]:
+    """Sort key of a planning setting: ``"none"`` (plain) first, then decreasing alpha, ACI after split."""
+    if key == "none":
+        return (0, 0.0, False)
+    level, _, variant = key.partition(" ")
+    return (1, -float(level), bool(variant))
+
+
+def setting_label(key: str) -> str:
+    """``"plain"``, ``"alpha 0.1"`` or ``"alpha 0.1 ACI"``."""
+    return "plain" if key == "none" else f"alpha {key}"
+
+
 def planning_tradeoff_figure(
     tables: Mapping[str, Mapping[str, Any]],
     path: str | Path,
-    model: str,
+    model: str | Sequence[str],
     title: str = "",
 ) -> Path:
-    """Planning metrics of one model against the miss level.
+    """Planning metrics of one or more models against the miss level.
 
     Args:
-        tables: ``"none"`` (plain forecasts) or a level string (``"0.1"``) -> an ``eval plan``
-            ``results.json`` (``{"rows": {key: {model: cell}}}``).
+        tables: ``"none"`` (plain forecasts), a level string (``"0.1"``) or an adaptive run
+            (``"0.1 ACI"``) -> an ``eval plan`` ``results.json`` (``{"rows": {key: {model: cell}}}``).
         path: PNG to write.
-        model: the forecaster column to draw.
+        model: the forecaster column(s) to draw (one line each).
         title: figure title.
 
     Raises:
-        ValueError: when no table holds a drawable row for ``model``.
+        ValueError: when no table holds a drawable row for the models.
     """
-    order = sorted(tables, key=lambda k: float("inf") if k == "none" else -float(k))
-    labels = ["plain" if k == "none" else f"alpha {k}" for k in order]
+    models = [model] if isinstance(model, str) else list(model)
+    order = sorted(tables, key=setting_order)
+    labels = [setting_label(k) for k in order]
     rows = [
         (key, label)
         for key, label in TRADEOFF_ROWS
-        if any(model in tables[k].get("rows", {}).get(key, {}) for k in order)
+        if any(m in tables[k].get("rows", {}).get(key, {}) for k in order for m in models)
     ]
     if not rows:
-        raise ValueError(f"planning_tradeoff_figure: no planning rows for model {model!r}")
+        raise ValueError(f"planning_tradeoff_figure: no planning rows for model(s) {models!r}")
     fig, axes = plt.subplots(1, len(rows), figsize=(3.2 * len(rows), 3.4), squeeze=False)
     x = np.arange(len(order))
     for ax, (key, label) in zip(axes[0], rows, strict=True):
-        values = [_cell_value(tables[k].get("rows", {}).get(key, {}).get(model)) for k in order]
-        ax.plot(x, values, "o-")
+        for m in models:
+            values = [_cell_value(tables[k].get("rows", {}).get(key, {}).get(m)) for k in order]
+            ax.plot(x, values, "o-", label=m)
         if key == "min_distance_mm":
             ax.axhline(50.0, color="#d62728", linestyle=":", linewidth=1)
         ax.set_xticks(x, labels, rotation=30, fontsize=8)
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
+    if len(models) > 1:
+        axes[0][0].legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
