@@ -9,6 +9,8 @@ The pipeline, every stage timed and its outputs kept under ``OUT``::
     OUT/forecast/          3. forecasting metrics on the test split (Table 1 layout, horizon plot)
     OUT/plan/<task>/       4. closed-loop planning of every forecaster on the test episodes of each
                               task (Table 2 layout), recordings included
+    OUT/conformal/         with levels (``--alpha``, off by default): calibrations on ``val``,
+                              closed loops at each level (:func:`run_conformal`, issue 14)
     OUT/figures/           5. Fig. 3-5 style figures, a table-setting distance plot, a GIF
     OUT/report.md             the report: every number in it comes from this run
     OUT/config.json           the resolved settings: profile, the whole closed-loop config, overrides

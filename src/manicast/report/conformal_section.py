@@ -114,7 +114,7 @@ def conformal_checks(summary: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> 
             continue
         checks.append(
             {
-                "check": f"table setting, alpha {key}: no contact below 5 cm in the evaluated runs",
+                "check": f"Table setting, alpha {key}: no contact below 5 cm in the evaluated runs",
                 "holds": numbers["contacts"] == 0,
                 "why": f"{numbers['contacts']} contact(s) in {numbers['runs']} run(s) "
                 f"(plain: {summary['table_setting'].get(PLAIN, {}).get('contacts', 'not run')})",
