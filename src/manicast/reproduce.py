@@ -18,7 +18,8 @@ The pipeline, every stage timed and its outputs kept under ``OUT``::
 Profiles: ``quick`` (CoMaD-scale generated data: 61 episodes; a 0.3 h corpus; the training
 recipes' quick step budgets; every learned model but Base trained with 3 seeds and pooled; the two
 ManiCast controls; 128 MPPI particles; closed loops around each interaction with the models of the
-first seed; two processes of one torch thread each) is sized for 20 minutes on 2 idle cores;
+first seed; two processes of one torch thread each; with ``--alpha``, CUR, CVM, FineTuned and
+ManiCast calibrated and planned at each level) is sized for 20 minutes on 2 idle cores;
 ``full`` uses the paper's settings (50 + 50 epochs, 500 particles, whole test episodes; 3 seeds)
 and takes hours on a CPU. Both write ``OUT/results.json`` (see :mod:`manicast.report.results`).
 
@@ -209,6 +210,7 @@ PROFILES: dict[str, ReproduceProfile] = {
         2,
         given_seeds=1,
         given_plan=("base", "finetuned", "manicast"),
+        risk_models=("cur", "cvm", "finetuned", "manicast"),
     ),
     "full": ReproduceProfile("full", False, 1.0, False, 500, "episode", 2, animation_s=20.0),
 }
@@ -1060,7 +1062,12 @@ def _conformal_notes(run: ConformalRun, profile: ReproduceProfile, plan_eval: Pl
     return [
         "Models calibrated and planned with risk bounds: "
         + ", ".join(run.models)
-        + f" (the learned ones: training seed {profile.seed}'s checkpoints; the forecasting tables pool "
+        + (
+            f" (the profile's subset; left out: {', '.join(left)})"
+            if (left := [m for m in ("cur", "cvm", *FAMILY) if m not in run.models])
+            else ""
+        )
+        + f"; the learned ones are training seed {profile.seed}'s checkpoints (the forecasting tables pool "
         "the seeds, the coverage here is of that one seed's model).",
         f"Calibration: split conformal on the `{profile.risk_split}` split of the generated data, per "
         "horizon step and point (7 joints and the 2 hand tips at the planner's hand length), levels "
