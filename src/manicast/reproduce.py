@@ -108,6 +108,9 @@ class ReproduceProfile:
             inflated trigger). Handover is not among the defaults: it has no forecast-driven trigger
             and, at the closed loop's default human-collision weight 0, no term the capsules enter.
         risk_split: split of the generated data the calibration uses (disjoint from ``test``).
+        risk_score: the conformal score, ``"absolute"`` (the error in metres, one radius per step and
+            point) or ``"normalized"`` (the error over a scale from the observed history; radii
+            follow the partner's motion: :func:`manicast.forecast.conformal.calibrate`).
     """
 
     name: str
@@ -136,6 +139,7 @@ class ReproduceProfile:
     risk_models: tuple[str, ...] | None = None
     risk_tasks: tuple[str, ...] = ("table_setting", "reactive_stirring")
     risk_split: str = "val"
+    risk_score: str = "absolute"
 
     def __post_init__(self) -> None:
         for name in ("jobs", "seeds", "eval_stride"):
@@ -165,6 +169,10 @@ class ReproduceProfile:
             )
         if self.risk_split not in ("train", "val"):
             raise ValueError(f"ReproduceProfile.risk_split must be train or val (got {self.risk_split!r})")
+        if self.risk_score not in ("absolute", "normalized"):
+            raise ValueError(
+                f"ReproduceProfile.risk_score must be absolute or normalized (got {self.risk_score!r})"
+            )
         if self.bootstrap < 0:
             raise ValueError(f"ReproduceProfile.bootstrap must be >= 0 (got {self.bootstrap!r})")
 
@@ -902,7 +910,7 @@ def risk_models(profile: ReproduceProfile, checkpoints: dict[str, dict[int, Path
 
 
 def _calibrate_models(
-    out: Path, models: dict[str, str], levels: Sequence[float], split: str
+    out: Path, models: dict[str, str], levels: Sequence[float], split: str, score: str = "absolute"
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Split-conformal calibration of every model on ``split`` (hand tips at the planner's hand length).
 
@@ -923,7 +931,7 @@ def _calibrate_models(
     summary: dict[str, Any] = {}
     for name, spec in models.items():
         info = {"data": str(data), "split": split, "tasks": None, "forecaster_spec": spec}
-        cal = calibrate(resolve_forecaster(spec), windows, levels, info, hand_length=hand)
+        cal = calibrate(resolve_forecaster(spec), windows, levels, info, hand_length=hand, score=score)
         cal.save(out / "conformal" / "calibration" / name)
         group = cal.groups["all"]
         cals[name] = cal
@@ -933,8 +941,9 @@ def _calibrate_models(
             "episodes": group.episodes,
             "independent_windows": group.independent_windows,
             "hand_length_m": hand,
-            "radius_1s_m": {
-                level_key(a): float(group.marginal[i, -1, :7].mean()) for i, a in enumerate(cal.alphas)
+            "score": cal.score,
+            "radius_1s_m": {  # metres for both scores (normalised: averaged over the calibration windows)
+                level_key(a): float(group.mean_radii(i)[-1, :7].mean()) for i, a in enumerate(cal.alphas)
             },
         }
     return cals, summary
@@ -1037,7 +1046,7 @@ def run_conformal(
     models = risk_models(profile, checkpoints)
     t0 = time.perf_counter()
     all_levels = tuple(sorted({*COVERAGE_LEVELS, *levels}))
-    cals, summary = _calibrate_models(out, models, all_levels, profile.risk_split)
+    cals, summary = _calibrate_models(out, models, all_levels, profile.risk_split, profile.risk_score)
     coverage, ada = _coverage(out, models, cals, all_levels, plan_eval.closed_loop.aci_gamma)
     run = ConformalRun(models, levels, adaptive, out / "conformal" / "calibration", summary, coverage, ada)
     run.seconds["calibrate and coverage"] = time.perf_counter() - t0

@@ -125,12 +125,39 @@ def test_levels_refused_before_any_work(tmp_path):
 
 def test_cli_flags(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--adaptive", "--out", str(tmp_path / "c")]) == 1
-    assert "--adaptive needs --alpha" in capsys.readouterr().err
+    assert "--adaptive and --conformal-score need --alpha" in capsys.readouterr().err
+    normalized = ["--conformal-score", "normalized"]
+    assert main(["reproduce", "--quick", *normalized, "--out", str(tmp_path / "e")]) == 1
+    assert "need --alpha" in capsys.readouterr().err
     assert main(["reproduce", "--quick", "--alpha", "0,0.1", "--out", str(tmp_path / "d")]) == 2
     assert "argument --alpha: alpha: 0.0 must lie in (0, 1)" in capsys.readouterr().err
-    assert not (tmp_path / "c").exists() and not (tmp_path / "d").exists()
+    assert not any((tmp_path / name).exists() for name in ("c", "d", "e"))
 
 
 def test_tradeoff_order_puts_plain_first():
     keys = ["0.05", "none", "0.1 ACI", "0.2", "0.1"]
     assert sorted(keys, key=setting_order) == ["none", "0.2", "0.1", "0.1 ACI", "0.05"]
+
+
+def test_normalized_score_goes_through_calibration_and_coverage(alpha_run, tmp_path):
+    from manicast.reproduce import _calibrate_models, _coverage
+
+    run_dir, _, _ = alpha_run
+    out = tmp_path / "run"
+    (out / "data").mkdir(parents=True)
+    (out / "data" / "comad").symlink_to(run_dir / "data" / "comad")
+    models = {"cvm": "cvm"}
+    cals, summary = _calibrate_models(out, models, (0.1, 0.2), "val", "normalized")
+    assert cals["cvm"].score == "normalized" and summary["cvm"]["score"] == "normalized"
+    radii = summary["cvm"]["radius_1s_m"]  # metres, averaged over the calibration windows
+    assert math.isfinite(radii["0.1"]) and radii["0.1"] > radii["0.2"] > 0
+    assert (out / "conformal" / "calibration" / "cvm" / "calibration.json").exists()
+    coverage, adaptive = _coverage(out, models, cals, (0.1,), 0.005)
+    assert _finite_fraction(coverage["cvm"]["0.1"]["mean"])
+    assert coverage["cvm"]["0.1"]["score"] == "normalized"
+    assert _finite_fraction(adaptive["cvm"]["0.1"]["mean"])
+
+
+def test_profile_refuses_an_unknown_score():
+    with pytest.raises(ValueError, match="risk_score"):
+        dataclasses.replace(TINY, risk_score="relative")

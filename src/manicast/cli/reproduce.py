@@ -86,6 +86,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         action="store_true",
         help="with --alpha: also plan with adaptive conformal inference (Gibbs & Candes 2021) at each level",
     )
+    p.add_argument(
+        "--conformal-score",
+        choices=("absolute", "normalized"),
+        default=None,
+        help="with --alpha: the conformal score (default absolute; normalized scales each radius by the "
+        "partner's observed motion, docs/conformal.md)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
 
@@ -103,13 +110,15 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name} must be >= 1 (got {changes[name]})")
     if args.no_controls:
         changes["controls"] = False
+    if args.conformal_score is not None:
+        changes["risk_score"] = args.conformal_score
     profile = dataclasses.replace(profile, **changes)
     from manicast.reproduce import plan_config
     from manicast.rundirs import new_run_dir
 
     plan_config(profile, args.set)  # a bad --set is an error before the run directory is made
-    if args.adaptive and not args.alpha:
-        raise ValueError("--adaptive needs --alpha (the levels to plan with)")
+    if (args.adaptive or args.conformal_score) and not args.alpha:
+        raise ValueError("--adaptive and --conformal-score need --alpha (the levels to plan with)")
 
     out = new_run_dir(args.out, "reproduce")
     print(f"manicast reproduce ({profile.describe()}) -> {out}")
