@@ -25,9 +25,11 @@ here; use ``"enforce"`` on the robot's realtime PC). Tested against ``franka-sim
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -152,9 +154,37 @@ class _ChildLoop:
         return ended
 
 
+def _prioritise_loop() -> str:
+    """Give this (child) process what a 1 kHz loop needs on a non-realtime kernel, best effort.
+
+    libfranka raises the control thread to realtime priority itself only with
+    ``RealtimeConfig.kEnforce``; with ``kIgnore`` a late cycle (the scheduler, a garbage
+    collection) makes the robot extrapolate, and the next command can trip its discontinuity
+    reflex. So: ``SCHED_FIFO`` priority 80 where allowed (root, CAP_SYS_NICE), else the lowest nice
+    value allowed, and no cyclic garbage collection in the loop (it allocates no reference cycles).
+
+    Returns:
+        What was set, for the log.
+    """
+    gc.freeze()
+    gc.disable()
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(80))
+        return "SCHED_FIFO 80"
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, -10)
+        return "nice -10"
+    except OSError:
+        return "normal priority (no permission to raise it)"
+
+
 def _serve(config: FrankaArmConfig, conn: Any, shared: Any, target: Any) -> None:
     """The child process: run :class:`_ChildLoop` until the parent says stop, then brake to rest."""
     pf = _import_pylibfranka()
+    if config.realtime == "ignore":
+        logger.info("Franka control loop: %s", _prioritise_loop())
     try:
         _, control = _start_control(pf, config)
         loop = _ChildLoop(pf, control, config, shared, target)
