@@ -106,13 +106,16 @@ def run(args: argparse.Namespace) -> int:
         )
         live, _ = open_run(spec)
         cpu0, wall0 = os.times(), time.perf_counter()
+        watchdog = live.safety if isinstance(live.safety, SafetyWatchdog) else None
         try:
             live.run()
+            # The run's end: after it the stream is no longer read, and the watchdog rightly brakes.
+            end_s = None if watchdog is None else watchdog.clock()
         finally:
             close_run(live)
         cpu1, wall = os.times(), time.perf_counter() - wall0
     summary = live.stats.summary()
-    stopped = live.safety.stopped_share() if isinstance(live.safety, SafetyWatchdog) else None
+    stopped = None if watchdog is None else watchdog.stopped_share(end_s)
     summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
