@@ -19,8 +19,10 @@ summary), ``radii.npz`` (the arrays, metres) and ``config.json`` into ``--out`` 
 ``runs/calibrate/<UTC timestamp>``; an ``--out`` that holds files is refused: no run overwrites
 another); see
 :mod:`manicast.forecast.conformal` for the method. ``--check DIR ...`` also measures, on each other
-data set (e.g. real motion), split conformal's coverage and the adaptive version's long-run coverage
-(windows replayed in time order, each truth arriving 1 s later) into ``check.json``.
+data set (e.g. real motion), split conformal's coverage and the online methods' long-run coverage
+(windows replayed in time order, each truth arriving 1 s later, or each horizon step's as it exists
+with ``--feedback per_step``) into ``check.json``: ACI at each ``--gamma`` and quantile tracking
+(conformal PID's P term) at each ``--quantile-step``.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from manicast.forecast.conformal import SCORES, Calibration, parse_alphas
+from manicast.forecast.conformal import FEEDBACK, QUANTILE_STEP, SCORES, Calibration, parse_alphas
 from manicast.forecast.protocol import Forecaster
 from manicast.rundirs import check_run_dir, new_run_dir
 
@@ -68,6 +70,18 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "--gamma",
         default="0.005,0.05",
         help="ACI step sizes of --check (default 0.005,0.05: G&C's and faster)",
+    )
+    p.add_argument(
+        "--quantile-step",
+        default="",
+        help="quantile tracking (conformal PID's P term) steps of --check, fractions of each "
+        f"element's largest calibration score, e.g. {QUANTILE_STEP:g} (default: none)",
+    )
+    p.add_argument(
+        "--feedback",
+        default="horizon",
+        help="how truths reach the online methods of --check: horizon (each forecast's whole truth "
+        "1 s late, default), per_step (step h's truth (h+1)/25 s late), or both: horizon,per_step",
     )
     p.add_argument(
         "--hand-length",
@@ -117,6 +131,17 @@ def _hand_length(args: argparse.Namespace) -> float | None:
     return hand
 
 
+def _steps(text: str, flag: str, required: bool) -> list[float]:
+    """Step sizes from ``"0.005,0.05"`` (each > 0); ``flag`` names the option in errors."""
+    try:
+        steps = [float(g) for g in text.split(",") if g.strip()]
+    except ValueError:
+        raise ValueError(f"{flag}: not a list of numbers (got {text!r})") from None
+    if (required and not steps) or (steps and min(steps) <= 0):
+        raise ValueError(f"{flag}: step sizes must be > 0 (got {text!r})")
+    return steps
+
+
 def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, out: Path) -> dict[str, Any]:
     """``--check``: coverage of the calibration on other data sets, written to ``check.json``."""
     from manicast.forecast.conformal import check_calibration
@@ -124,11 +149,21 @@ def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, 
 
     if not args.check:
         return {}
-    gammas = [float(g) for g in args.gamma.split(",") if g.strip()]
-    if not gammas or min(gammas) <= 0:
-        raise ValueError(f"--gamma: step sizes must be > 0 (got {args.gamma!r})")
+    gammas = _steps(args.gamma, "--gamma", required=True)
+    steps = _steps(args.quantile_step, "--quantile-step", required=False)
+    feedbacks = [f.strip() for f in args.feedback.split(",") if f.strip()]
+    if not feedbacks or any(f not in FEEDBACK for f in feedbacks):
+        raise ValueError(f"--feedback: give one or both of {', '.join(FEEDBACK)} (got {args.feedback!r})")
     checks = {
-        str(d): check_calibration(forecaster, load_windows(d, split="all"), cal, gammas) for d in args.check
+        str(d): check_calibration(
+            forecaster,
+            load_windows(d, split="all"),
+            cal,
+            gammas,
+            quantile_steps=steps,
+            feedbacks=feedbacks,
+        )
+        for d in args.check
     }
     (out / "check.json").write_text(json.dumps(checks, indent=1), encoding="utf-8")
     return checks
@@ -160,8 +195,11 @@ def _print_summary(
             ada = ", ".join(f"ACI gamma {g} {100 * a['mean']:.1f}" for g, a in e["adaptive"].items())
             print(
                 f"  alpha {level:>5}: nominal {100 * e['nominal']:.1f}, "
-                f"split {100 * e['split']['mean']:.1f}, {ada}"
+                f"split {100 * e['split']['mean']:.1f}" + (f", {ada}" if ada else "")
             )
+            for name, o in e["online"].items():
+                if not name.startswith("aci/horizon/"):  # printed above
+                    print(f"    {name}: {100 * o['mean']:.1f} ({o['truths']} truths, bound {o['bound']:.3g})")
     print("wrote " + ", ".join(str(p) for p in paths.values()))
 
 

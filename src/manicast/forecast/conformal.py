@@ -98,6 +98,32 @@ SIGMA_FEATURES: tuple[str, ...] = ("one_m", "recent_speed_m_per_s", "peak_speed_
 RECENT_INTERVALS: int = 2
 #: Smallest scale ``sigma(history)``, metres (a still point at the first step).
 MIN_SIGMA: float = 1e-3
+#: Online conformal methods: adaptive conformal inference on the level, quantile tracking.
+ONLINE_METHODS: tuple[str, ...] = ("aci", "quantile")
+#: How truths reach an online method: a forecast's whole truth 1 s late, or step by step.
+FEEDBACK: tuple[str, ...] = ("horizon", "per_step")
+#: Default step of :class:`QuantileTracker`, a fraction of each element's largest calibration score
+#: (chosen on generated data, docs/conformal.md "Choosing the step sizes").
+QUANTILE_STEP: float = 0.02
+
+
+def check_online(method: str, feedback: str, variant: str = "marginal") -> None:
+    """Refuse an unknown online method or feedback, or per-step feedback of whole-horizon radii.
+
+    Raises:
+        ValueError: naming the value.
+    """
+    if method not in ONLINE_METHODS:
+        raise ValueError(f"online conformal: method must be one of {ONLINE_METHODS} (got {method!r})")
+    if feedback not in FEEDBACK:
+        raise ValueError(f"online conformal: feedback must be one of {FEEDBACK} (got {feedback!r})")
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS} (got {variant!r})")
+    if feedback == "per_step" and variant != "marginal":
+        raise ValueError(
+            "online conformal: per_step feedback needs the marginal variant (a whole-horizon miss "
+            "is known only once every step's truth is)"
+        )
 
 
 def level_key(alpha: float) -> str:
@@ -459,6 +485,35 @@ class Calibration:
             return AdaptiveConformal(g.scores, alpha, gamma, max_radius=max_radius)
         return AdaptiveConformal(g.whole_scores, alpha, gamma, scale=g.scale, max_radius=max_radius)
 
+    def online(
+        self,
+        alpha: float,
+        method: str = "aci",
+        step: float | None = None,
+        variant: str = "marginal",
+        group: str = "all",
+        max_radius: float = math.inf,
+    ) -> OnlineConformal:
+        """An online method (:data:`ONLINE_METHODS`) started from this calibration's scores.
+
+        Args:
+            alpha: target miss level.
+            method: ``"aci"`` (:class:`AdaptiveConformal`, ``step`` is ``gamma``, default 0.005) or
+                ``"quantile"`` (:class:`QuantileTracker`, default :data:`QUANTILE_STEP`).
+            step: the method's step size.
+            variant: ``"marginal"`` or ``"whole_horizon"``.
+            group: calibration group.
+            max_radius: cap of the issued radii, metres.
+        """
+        check_online(method, "horizon", variant)
+        if method == "aci":
+            return self.adaptive(alpha, 0.005 if step is None else step, variant, group, max_radius)
+        g = self._group(group)
+        eta = QUANTILE_STEP if step is None else step
+        if variant == "marginal":
+            return QuantileTracker(g.scores, alpha, eta, max_radius=max_radius)
+        return QuantileTracker(g.whole_scores, alpha, eta, scale=g.scale, max_radius=max_radius)
+
     # ----------------------------------------------------------------------------- files
     def save(self, out_dir: str | Path) -> dict[str, Path]:
         """Write ``calibration.json`` and ``radii.npz`` into ``out_dir``; returns the paths."""
@@ -793,6 +848,102 @@ def stream_order(windows: WindowSet) -> np.ndarray:
     return np.lexsort((windows.time_s, windows.person, windows.episode))
 
 
+def stream_tracks(windows: WindowSet) -> list[np.ndarray]:
+    """:func:`stream_order` cut into its (episode, person) tracks: one index array per track, by time."""
+    order = stream_order(windows)
+    if order.size == 0:
+        return []
+    person = np.unique(windows.person[order], return_inverse=True)[1]
+    episode = windows.episode[order]
+    new = np.r_[True, (episode[1:] != episode[:-1]) | (person[1:] != person[:-1])]
+    return np.split(order, np.flatnonzero(new)[1:])
+
+
+def arrival_schedule(
+    time_s: np.ndarray, horizon: int, rate_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """When each horizon step's truth of one track's forecasts arrives, as forecast positions.
+
+    Step ``h`` of the forecast issued at ``time_s[k]`` is the pose at ``time_s[k] + (h + 1) / rate_hz``:
+    it exists from then on, so the first forecast that may use it is the first one issued at or
+    after that time (``1e-6`` s tolerance). Truths that arrive after the track's last forecast never
+    arrive.
+
+    Args:
+        time_s: ``(n,)`` strictly increasing issue times of the track's forecasts, seconds.
+        horizon: T_fut.
+        rate_hz: model rate of the horizon steps, Hz.
+
+    Returns:
+        ``(k, h, bounds)``: the forecast and step of each truth that arrives, sorted by arrival, and
+        ``bounds (n + 1,)``: the truths absorbed just before forecast ``p`` is issued are
+        ``k[bounds[p]:bounds[p + 1]]``, ``h[...]`` (all of them with ``k < p``).
+
+    Raises:
+        ValueError: for times that do not increase.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    if t.ndim != 1 or (t.size > 1 and not np.all(np.diff(t) > 0)):
+        raise ValueError(f"arrival_schedule: time_s must be (n,) strictly increasing seconds (got {t.shape})")
+    due = t[:, None] + np.arange(1, horizon + 1)[None, :] / float(rate_hz)
+    arrive = np.searchsorted(t, due - 1e-6, side="left")  # (n, horizon) forecast position
+    k, h = np.nonzero(arrive < t.size)
+    at = arrive[k, h]
+    order = np.argsort(at, kind="stable")
+    bounds = np.searchsorted(at[order], np.arange(t.size + 1), side="left")
+    return k[order], h[order], bounds
+
+
+def _replay_horizon(
+    scores: np.ndarray,
+    track: np.ndarray,
+    online: OnlineConformal,
+    sigma: np.ndarray | None,
+    covered: np.ndarray,
+) -> None:
+    """One track, each forecast's whole truth ``T_fut`` forecasts late (stride 1: 1 s); fills ``covered``."""
+    horizon = scores.shape[1]
+    for i in track:
+        radii = online.radii() if sigma is None else online.radii(scale=sigma[i])
+        covered[i] = scores[i] <= radii
+        online.issue(radii)
+        online.observe_delayed(scores[i], delay=horizon)
+    online.flush()  # a new person: no truth of the last one is pending
+
+
+def _replay_per_step(
+    scores: np.ndarray,
+    track: np.ndarray,
+    time_s: np.ndarray,
+    rate_hz: float,
+    online: OnlineConformal,
+    sigma: np.ndarray | None,
+    covered: np.ndarray,
+) -> None:
+    """One track, each step's truth as soon as it exists (:func:`arrival_schedule`); fills ``covered``."""
+    k, h, bounds = arrival_schedule(time_s[track], scores.shape[1], rate_hz)
+    issued = np.empty((len(track), *scores.shape[1:]))
+    track_scores = scores[track]
+    for p, i in enumerate(track):
+        lo, hi = bounds[p], bounds[p + 1]
+        if hi > lo:
+            ks, hs = k[lo:hi], h[lo:hi]
+            online.update_steps(hs, track_scores[ks, hs], issued[ks, hs])
+        issued[p] = online.radii() if sigma is None else online.radii(scale=sigma[i])
+        covered[i] = track_scores[p] <= issued[p]
+
+
+def _stream_bound(online: OnlineConformal, scores: np.ndarray, sigma: np.ndarray | None, delay: int) -> float:
+    """The online method's bound after the replay (the tracker's ``B``: the stream's largest score)."""
+    if isinstance(online, QuantileTracker):
+        if online.scale is not None:  # whole horizon: the largest normalised maximum
+            unit = online.scale[None] if sigma is None else sigma
+            return online.bound(delay, float((scores / unit).max(axis=(1, 2)).max()))
+        normalised = scores if sigma is None else scores / sigma
+        return online.bound(delay, normalised.max(axis=0))
+    return online.bound(delay)
+
+
 def adaptive_coverage(
     scores: np.ndarray,
     windows: WindowSet,
@@ -801,112 +952,148 @@ def adaptive_coverage(
     gamma: float = 0.005,
     variant: str = "marginal",
     group: str = "all",
+    feedback: str = "horizon",
+    method: str = "aci",
 ) -> dict[str, Any]:
-    """Long-run coverage of :class:`AdaptiveConformal` on a stream of test windows.
+    """Long-run coverage of an online conformal method on a stream of test windows.
 
-    The windows are replayed in time order per track (:func:`stream_order`); the truth of each
-    forecast arrives ``T_fut`` model frames (1 s) later, so each track's updates lag by that delay.
-    With normalised scores the level adapts on the normalised score and each window's radii are
-    the threshold times its ``sigma(history)`` (``windows.history``).
+    The windows are replayed in time order per track (:func:`stream_order`), each track starting
+    with no truth of the previous one pending (the method's state carries over: long-run
+    coverage of the whole stream). ``feedback="horizon"``: the truth of each forecast
+    arrives ``T_fut`` forecasts later (1 s at stride 1) and updates every step at once;
+    ``"per_step"``: step ``h``'s truth updates step ``h`` from the first forecast issued
+    ``(h + 1) / 25`` s or more after it (:func:`arrival_schedule`; marginal variant only). With
+    normalised scores the state adapts on the normalised score and each window's radii are the
+    threshold times its ``sigma(history)`` (``windows.history``).
+
+    Args:
+        scores: ``(N, T_fut, P)`` the windows' true scores, metres.
+        windows: the same windows (episode, person and time of each).
+        calibration: the calibration the method starts from.
+        alpha: target miss level.
+        gamma: step size: ACI's ``gamma``, or the tracker's ``step`` (a fraction of each element's
+            largest calibration score, :class:`QuantileTracker`).
+        variant: ``"marginal"`` or ``"whole_horizon"``.
+        group: calibration group.
+        feedback: one of :data:`FEEDBACK`.
+        method: one of :data:`ONLINE_METHODS`.
 
     Returns:
         ``{"mean": coverage, "per_step": [...], "split_mean": ..., "windows": N, "gamma": gamma,
-        "final_alpha_mean": ...}`` (per-step coverage for the marginal variant; for whole horizon
-        ``per_step`` is the share of windows inside at each step).
+        "method", "feedback", "truths": truths absorbed per score element (the ``T`` of the bound),
+        "tracks", "bound": the method's bound on ``|miss rate - alpha|`` after the stream (per
+        element, the largest; with a ``T_fut``-forecast delay for horizon feedback),
+        "final_alpha_mean" (ACI) or "final_threshold_mean" (tracker)}`` (per-step coverage of the 7
+        joints for the marginal variant; for whole horizon ``per_step`` is the share of windows
+        inside at each step).
     """
+    check_online(method, feedback, variant)
     order = stream_order(windows)
-    horizon = scores.shape[1]
-    aci = calibration.adaptive(alpha, gamma, variant, group)
     normalized = calibration.score == "normalized"
     sigma = calibration.sigma(windows.history, group) if normalized else None
     covered = np.zeros(scores.shape, dtype=bool)
-    prev_track = None
-    for i in order:
-        track = (int(windows.episode[i]), str(windows.person[i]))
-        if track != prev_track:
-            aci.flush()  # a new person: no truth of the last one is pending
-            prev_track = track
-        radii = aci.radii() if sigma is None else aci.radii(scale=sigma[i])
-        covered[i] = scores[i] <= radii
-        aci.issue(radii)
-        aci.observe_delayed(scores[i], delay=horizon)
-    aci.flush()
+    tracks = stream_tracks(windows)
+    online = calibration.online(alpha, method, gamma, variant, group)
+    for track in tracks:
+        if feedback == "horizon":
+            _replay_horizon(scores, track, online, sigma, covered)
+        else:
+            _replay_per_step(scores, track, windows.time_s, calibration.rate_hz, online, sigma, covered)
+    delay = scores.shape[1] if feedback == "horizon" else 0
     per_step = covered[..., : len(FORECAST_JOINTS)].mean(axis=(0, 2))  # joints (hand tips excluded)
     split = coverage_of(
         scores, calibration.radii(alpha, variant, group, windows.history if normalized else None)
     )
-    return {
+    out: dict[str, Any] = {
         "mean": float(per_step.mean()) if variant == "marginal" else float(covered.all(axis=(1, 2)).mean()),
         "per_step": [float(x) for x in per_step],
         "split_mean": split["mean"] if variant == "marginal" else split["whole_horizon"],
         "windows": int(len(order)),
+        "tracks": len(tracks),
         "gamma": gamma,
         "variant": variant,
-        "final_alpha_mean": float(np.mean(aci.alpha_t)),
+        "method": method,
+        "feedback": feedback,
+        "truths": int(online.counts.reshape(-1)[0]),
+        "bound": _stream_bound(online, scores, sigma, delay),
     }
+    if isinstance(online, QuantileTracker):
+        out["final_threshold_mean"] = float(np.mean(online.q_t))
+    elif isinstance(online, AdaptiveConformal):
+        out["final_alpha_mean"] = float(np.mean(online.alpha_t))
+    return out
 
 
-# ------------------------------------------------------------------------------------ adaptive
-class AdaptiveConformal:
-    """Adaptive conformal inference (Gibbs and Candes, NeurIPS 2021), elementwise.
+# ------------------------------------------------------------------------------------ online
+class OnlineConformal:
+    """Shared part of the online conformal methods: elementwise sets, truths that arrive late.
 
-    Holds a level ``alpha_t`` per score element (a ``(T_fut, J)`` array for per-step-and-joint
-    radii, a scalar for the whole-horizon score) and the calibration scores; the set issued at
-    ``alpha_t`` is the empirical ``1 - alpha_t`` quantile of those scores (rank
-    ``ceil((n + 1)(1 - alpha_t))``, the whole space when ``alpha_t <= 1 / (n + 1)``, empty when
-    ``alpha_t >= 1``). After each truth arrives, ``alpha_t += gamma (alpha - err_t)``.
+    A state per score element (a ``(T_fut, P)`` array for per-step-and-point radii, a scalar for the
+    whole-horizon score) sets the score threshold; each truth moves it (:meth:`_increment`, which
+    depends on the miss alone, not on the state, so truths that arrive together can be applied in
+    any order). Subclasses: :class:`AdaptiveConformal` (the level) and :class:`QuantileTracker`
+    (the threshold itself).
+
+    Truths reach it in one of two ways (:data:`FEEDBACK`): a whole forecast at once, ``T_fut``
+    forecasts late (:meth:`issue` and :meth:`observe_delayed`, or :meth:`update`), or horizon step
+    by horizon step as each step's truth exists (:meth:`update_steps`: step ``h`` of a forecast made
+    at time ``t`` is the pose at ``t + (h + 1) / 25`` s, known from then on).
 
     Args:
         scores: ``(n, *shape)`` calibration scores (metres, or normalised with ``scale``).
         alpha: target miss level in (0, 1).
-        gamma: step size (Gibbs and Candes use 0.005; larger adapts faster, is noisier).
-        scale: optional ``(T_fut, J)`` multiplier of a scalar normalised score (whole-horizon
-            variant): radii are ``quantile * scale``.
-        max_radius: cap of the issued radii, metres (``inf``: the whole space when the level
-            asks for it; a planner needs a finite cap). A truth outside a capped radius is a miss.
+        scale: optional ``(T_fut, P)`` multiplier of a scalar normalised score (whole-horizon
+            variant): radii are ``threshold * scale``.
+        max_radius: cap of the issued radii, metres (``inf``: none). A truth outside a capped
+            radius is a miss.
     """
 
     def __init__(
         self,
         scores: np.ndarray,
         alpha: float,
-        gamma: float = 0.005,
         scale: np.ndarray | None = None,
         max_radius: float = math.inf,
     ) -> None:
         scores = np.asarray(scores, dtype=np.float64)
+        name = type(self).__name__
         if scores.ndim < 1 or scores.shape[0] < 2:
-            raise ValueError(f"AdaptiveConformal: scores: need (n >= 2, ...) (got shape {scores.shape})")
+            raise ValueError(f"{name}: scores: need (n >= 2, ...) (got shape {scores.shape})")
         if not 0.0 < alpha < 1.0:
-            raise ValueError(f"AdaptiveConformal: alpha={alpha!r} must lie in (0, 1)")
-        if not gamma > 0.0:
-            raise ValueError(f"AdaptiveConformal: gamma={gamma!r} must be > 0")
+            raise ValueError(f"{name}: alpha={alpha!r} must lie in (0, 1)")
         if not max_radius > 0.0:
-            raise ValueError(f"AdaptiveConformal: max_radius={max_radius!r} must be > 0")
+            raise ValueError(f"{name}: max_radius={max_radius!r} must be > 0")
         self.sorted = np.sort(scores, axis=0)
         self.n = scores.shape[0]
         self.alpha = float(alpha)
-        self.gamma = float(gamma)
         self.scale = None if scale is None else np.asarray(scale, dtype=np.float64)
         self.max_radius = float(max_radius)
-        self.alpha_t = np.full(scores.shape[1:], self.alpha)
-        self.misses = 0.0
+        #: Truths absorbed per score element, and how many of them were misses.
+        self.counts = np.zeros(scores.shape[1:], dtype=np.int64)
+        self.miss_counts = np.zeros(scores.shape[1:])
         self.updates = 0
         self._pending: deque[np.ndarray] = deque()
         self._scores: deque[np.ndarray] = deque()
 
+    # -- the method: subclasses
     def threshold(self) -> np.ndarray:
-        """Score threshold at the current level (``inf`` where the set is the whole space)."""
-        k = np.ceil((self.n + 1) * (1.0 - self.alpha_t) - 1e-12).astype(np.int64)
-        value = np.take_along_axis(self.sorted, np.clip(k - 1, 0, self.n - 1)[None], axis=0)[0]
-        value = np.where(k > self.n, np.inf, value)
-        return np.where(k < 1, 0.0, value)
+        """Score threshold of the set issued now (``inf`` where the set is the whole space)."""
+        raise NotImplementedError
 
+    def _increment(self, err: np.ndarray, rows: np.ndarray | None) -> None:
+        """Move the state by the misses ``err`` (of the elements ``rows`` along the horizon, or all)."""
+        raise NotImplementedError
+
+    def bound(self, delay: int = 0) -> float:
+        """The method's bound on ``|miss_rate - alpha|`` after the truths so far (see the subclass)."""
+        raise NotImplementedError
+
+    # -- shared
     def radii(self, scale: np.ndarray | None = None) -> np.ndarray:
-        """Radii in metres at the current level (``(T_fut, J)``, or the scores' shape).
+        """Radii in metres of the set issued now (``(T_fut, P)``, or the scores' shape).
 
         Args:
-            scale: ``(T_fut, J)`` metres multiplying the threshold in place of the constructor's
+            scale: ``(T_fut, P)`` metres multiplying the threshold in place of the constructor's
                 ``scale``: the forecast's ``sigma(history)`` for normalised scores.
         """
         thr = self.threshold()
@@ -916,11 +1103,11 @@ class AdaptiveConformal:
         return np.minimum(thr, self.max_radius)
 
     def update(self, score: np.ndarray, radii: np.ndarray | None = None) -> np.ndarray:
-        """One ACI step with the truth of the forecast issued with ``radii`` (default: now's).
+        """One step with the whole truth of the forecast issued with ``radii`` (default: now's).
 
         Args:
             score: the forecast's true score (same shape as one calibration score): metres for the
-                per-step radii; for the whole-horizon variant, the ``(T_fut, J)`` errors in metres.
+                per-step radii; for the whole-horizon variant, the ``(T_fut, P)`` errors in metres.
             radii: the radii that forecast was issued with (metres).
 
         Returns:
@@ -932,9 +1119,38 @@ class AdaptiveConformal:
             err = np.asarray(float(np.any(score > radii)))
         else:
             err = (score > radii).astype(np.float64)
-        self.alpha_t = self.alpha_t + self.gamma * (self.alpha - err)
-        self.misses += float(np.mean(err))
+        self._increment(err, None)
+        self.counts += 1
+        self.miss_counts += err
         self.updates += 1
+        return err
+
+    def update_steps(self, steps: np.ndarray, score: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Absorb the truths of single horizon steps (per-step feedback; per-step radii only).
+
+        Args:
+            steps: ``(m,)`` horizon step of each truth (0 is 1 / 25 s ahead); a step may repeat
+                (truths of several forecasts).
+            score: ``(m, P)`` the true scores of those steps, metres.
+            radii: ``(m, P)`` the radii issued for them with their forecasts, metres.
+
+        Returns:
+            ``(m, P)`` misses (1.0 outside).
+
+        Raises:
+            ValueError: for the whole-horizon variant, whose miss needs every step's truth.
+        """
+        if self.scale is not None or self.counts.ndim != 2:
+            raise ValueError(
+                f"{type(self).__name__}: per-step feedback needs per-step radii (T_fut, P) "
+                f"(got scores of shape {self.counts.shape}, whole horizon: {self.scale is not None})"
+            )
+        steps = np.asarray(steps, dtype=np.int64)
+        err = (np.asarray(score, dtype=np.float64) > np.asarray(radii, dtype=np.float64)).astype(np.float64)
+        self._increment(err, steps)
+        np.add.at(self.counts, steps, 1)
+        np.add.at(self.miss_counts, steps, err)
+        self.updates += int(steps.size)
         return err
 
     def issue(self, radii: np.ndarray) -> None:
@@ -959,14 +1175,139 @@ class AdaptiveConformal:
 
     @property
     def miss_rate(self) -> float:
-        """Mean ``err_t`` over the updates so far (NaN before the first)."""
-        return self.misses / self.updates if self.updates else float("nan")
+        """Share of misses among the truths absorbed so far, over all elements (NaN before the first)."""
+        total = int(self.counts.sum())
+        return float(self.miss_counts.sum()) / total if total else float("nan")
 
-    def bound(self) -> float:
-        """Gibbs and Candes's bound on ``|miss_rate - alpha|`` after the updates so far (no delay)."""
-        if not self.updates:
+    def _fewest(self) -> int:
+        """Fewest truths any element has absorbed (the ``T`` of the bounds)."""
+        return int(self.counts.min()) if self.counts.size else 0
+
+
+class AdaptiveConformal(OnlineConformal):
+    """Adaptive conformal inference (Gibbs and Candes, NeurIPS 2021), elementwise.
+
+    Holds a level ``alpha_t`` per score element and issues the empirical ``1 - alpha_t`` quantile of
+    the calibration scores (rank ``ceil((n + 1)(1 - alpha_t))``, the whole space when
+    ``alpha_t <= 1 / (n + 1)``, empty when ``alpha_t >= 1``). After each truth,
+    ``alpha_t += gamma (alpha - err_t)``.
+
+    Args:
+        scores: ``(n, *shape)`` calibration scores (metres, or normalised with ``scale``).
+        alpha: target miss level in (0, 1).
+        gamma: step size (Gibbs and Candes use 0.005; larger adapts faster, is noisier).
+        scale: see :class:`OnlineConformal`.
+        max_radius: see :class:`OnlineConformal`.
+    """
+
+    def __init__(
+        self,
+        scores: np.ndarray,
+        alpha: float,
+        gamma: float = 0.005,
+        scale: np.ndarray | None = None,
+        max_radius: float = math.inf,
+    ) -> None:
+        super().__init__(scores, alpha, scale, max_radius)
+        if not gamma > 0.0:
+            raise ValueError(f"AdaptiveConformal: gamma={gamma!r} must be > 0")
+        self.gamma = float(gamma)
+        self.alpha_t = np.full(self.counts.shape, self.alpha)
+
+    def threshold(self) -> np.ndarray:
+        """Score threshold at the current level (``inf`` where the set is the whole space)."""
+        k = np.ceil((self.n + 1) * (1.0 - self.alpha_t) - 1e-12).astype(np.int64)
+        value = np.take_along_axis(self.sorted, np.clip(k - 1, 0, self.n - 1)[None], axis=0)[0]
+        value = np.where(k > self.n, np.inf, value)
+        return np.where(k < 1, 0.0, value)
+
+    def _increment(self, err: np.ndarray, rows: np.ndarray | None) -> None:
+        if rows is None:
+            self.alpha_t = self.alpha_t + self.gamma * (self.alpha - err)
+        else:
+            np.add.at(self.alpha_t, rows, self.gamma * (self.alpha - err))
+
+    def bound(self, delay: int = 0) -> float:
+        """Bound on ``|miss rate - alpha|`` of each element after its ``T`` truths (the fewest).
+
+        Gibbs and Candes's Proposition 4.1, ``(max(alpha_1, 1 - alpha_1) + gamma) / (gamma T)``, for
+        any sequence; with truths ``delay`` forecasts late ``alpha_t`` can overshoot ``[0, 1]`` by
+        ``(delay + 1) gamma`` instead of ``gamma``, hence
+        ``(max(alpha_1, 1 - alpha_1) + (delay + 1) gamma) / (gamma T)``.
+        """
+        t = self._fewest()
+        if not t:
             return float("inf")
-        return (max(self.alpha, 1.0 - self.alpha) + self.gamma) / (self.gamma * self.updates)
+        return (max(self.alpha, 1.0 - self.alpha) + (delay + 1) * self.gamma) / (self.gamma * t)
+
+
+class QuantileTracker(OnlineConformal):
+    """Conformal quantile tracking: the P part of conformal PID control, elementwise.
+
+    Angelopoulos, Candes and Tibshirani, "Conformal PID control for time series prediction",
+    NeurIPS 2023, sec. 2 (quantile tracking; their integral and scorecasting terms are not
+    implemented). The score threshold itself is tracked,
+    ``q_{t+1} = q_t + eta (err_t - alpha)``, started at the split-conformal quantile of the
+    calibration scores at ``alpha``; the set issued is ``score <= max(q_t, 0)``. The step is scaled
+    to the scores: ``eta = step * B_cal`` per element, ``B_cal`` the element's largest calibration
+    score, so ``step`` is a fraction of the calibration scores' range.
+
+    Bound (their Proposition 1, for any sequence of scores in ``[0, B]`` and ``q_1`` in
+    ``[0, B]``): ``|miss rate - alpha| <= (B + eta) / (eta T)``; with truths ``delay`` forecasts
+    late ``q_t`` can overshoot ``[0, B]`` by ``(delay + 1) eta`` instead of ``eta``, hence
+    ``(B + (delay + 1) eta) / (eta T)`` (:meth:`bound`, with ``B`` the larger of the stream's
+    largest score and the calibration's). With a finite ``max_radius`` it holds while the scores
+    stay below it.
+
+    Args:
+        scores: ``(n, *shape)`` calibration scores (metres, or normalised with ``scale``).
+        alpha: target miss level in (0, 1).
+        step: ``eta`` as a fraction of each element's largest calibration score, > 0.
+        scale: see :class:`OnlineConformal`.
+        max_radius: see :class:`OnlineConformal`.
+    """
+
+    def __init__(
+        self,
+        scores: np.ndarray,
+        alpha: float,
+        step: float = 0.02,
+        scale: np.ndarray | None = None,
+        max_radius: float = math.inf,
+    ) -> None:
+        super().__init__(scores, alpha, scale, max_radius)
+        if not step > 0.0:
+            raise ValueError(f"QuantileTracker: step={step!r} must be > 0")
+        self.step = float(step)
+        k = min(quantile_rank(self.n, self.alpha), self.n)  # too few scores: start at the largest
+        self.q_t = self.sorted[k - 1].copy()
+        self.score_max = self.sorted[-1].copy()
+        self.eta = self.step * np.maximum(self.score_max, 1e-9)
+
+    def threshold(self) -> np.ndarray:
+        """The tracked threshold, floored at 0 (a negative one issues the empty set: every truth misses)."""
+        return np.maximum(self.q_t, 0.0)
+
+    def _increment(self, err: np.ndarray, rows: np.ndarray | None) -> None:
+        if rows is None:
+            self.q_t = self.q_t + self.eta * (err - self.alpha)
+        else:
+            np.add.at(self.q_t, rows, self.eta[rows] * (err - self.alpha))
+
+    def bound(self, delay: int = 0, score_bound: np.ndarray | float | None = None) -> float:
+        """``max`` over elements of ``(B + (delay + 1) eta) / (eta T)`` (see the class docstring).
+
+        Args:
+            delay: forecasts between a forecast and its truth.
+            score_bound: the largest score of the stream, in the scores' units (normalised for
+                normalised scores), elementwise or one number; ``B`` is the larger of it and the
+                largest calibration score (default: the calibration's alone).
+        """
+        t = self._fewest()
+        if not t:
+            return float("inf")
+        b = self.score_max if score_bound is None else np.maximum(self.score_max, score_bound)
+        return float(np.max((b + (delay + 1) * self.eta) / (self.eta * t)))
 
 
 # ------------------------------------------------------------------------- evaluation reports
@@ -1071,27 +1412,37 @@ def check_calibration(
     gammas: Sequence[float] = (0.005, 0.05),
     variant: str = "marginal",
     batch_size: int = 4096,
+    quantile_steps: Sequence[float] = (),
+    feedbacks: Sequence[str] = ("horizon",),
 ) -> dict[str, Any]:
-    """Split conformal's and ACI's coverage of a calibration on other data (e.g. real motion).
+    """Split conformal's and the online methods' coverage of a calibration on other data (e.g. real motion).
 
     Args:
         forecaster: the calibrated forecaster.
-        windows: the data to check on (its windows are replayed in time order per track for ACI).
+        windows: the data to check on (its windows are replayed in time order per track online).
         calibration: the calibration.
         gammas: ACI step sizes to run.
         variant: ``"marginal"`` or ``"whole_horizon"``.
         batch_size: windows per forecaster call.
+        quantile_steps: :class:`QuantileTracker` steps to run (fractions of the scores' range).
+        feedbacks: :data:`FEEDBACK` modes to run each method with.
 
     Returns:
         ``{"windows", "tracks", "levels": {level: {"nominal", "split": {mean, per_step, miss},
-        "adaptive": {gamma: {mean, per_step, miss}}}}}`` (fractions; miss = 1 - coverage).
+        "adaptive": {gamma: {mean, per_step, miss}}, "online": {"METHOD/FEEDBACK/STEP": {mean,
+        per_step, miss, truths, bound}}}}}`` (fractions; miss = 1 - coverage; ``adaptive`` is ACI
+        with horizon feedback, when ``feedbacks`` holds it; :func:`adaptive_coverage` for the rest).
     """
     from manicast.forecast.evaluate import predict
 
+    for feedback in feedbacks:
+        check_online("aci", feedback, variant)
     scores = calibration.scores(predict(forecaster, windows, batch_size), windows.future)
     tracks = {(int(e), str(p)) for e, p in zip(windows.episode, windows.person, strict=True)}
     out: dict[str, Any] = {"windows": len(windows), "tracks": len(tracks), "variant": variant, "levels": {}}
     history = windows.history if calibration.score == "normalized" else None
+    runs = [("aci", f, g) for f in feedbacks for g in gammas]
+    runs += [("quantile", f, s) for f in feedbacks for s in quantile_steps]
     for alpha in calibration.alphas:
         split = coverage_of(scores, calibration.radii(alpha, variant, history=history))
         split_mean = split["mean"] if variant == "marginal" else split["whole_horizon"]
@@ -1099,13 +1450,17 @@ def check_calibration(
             "nominal": 1.0 - alpha,
             "split": {"mean": split_mean, "per_step": split["per_step"], "miss": 1.0 - split_mean},
             "adaptive": {},
+            "online": {},
         }
-        for gamma in gammas:
-            a = adaptive_coverage(scores, windows, calibration, alpha, gamma, variant)
-            entry["adaptive"][f"{gamma:g}"] = {
-                "mean": a["mean"],
-                "per_step": a["per_step"],
-                "miss": 1 - a["mean"],
+        for method, feedback, step in runs:
+            a = adaptive_coverage(scores, windows, calibration, alpha, step, variant, "all", feedback, method)
+            result = {"mean": a["mean"], "per_step": a["per_step"], "miss": 1 - a["mean"]}
+            entry["online"][f"{method}/{feedback}/{step:g}"] = {
+                **result,
+                "truths": a["truths"],
+                "bound": a["bound"],
             }
+            if method == "aci" and feedback == "horizon":
+                entry["adaptive"][f"{step:g}"] = result
         out["levels"][level_key(alpha)] = entry
     return out

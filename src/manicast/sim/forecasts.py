@@ -32,6 +32,7 @@ from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
+from manicast.forecast.conformal import AdaptiveConformal, QuantileTracker, check_online
 from manicast.forecast.protocol import Forecaster, WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.robot.human_model import HumanBodyConfig
@@ -131,11 +132,19 @@ class RiskBound:
         alpha: miss level (must be calibrated for split conformal; any in (0, 1) for adaptive).
         playback: the replayed partner (the truth of each forecast).
         track: the forecasts.
-        adaptive: adapt the level online (Gibbs and Candes 2021) instead of fixed radii.
-        gamma: ACI step size.
+        adaptive: adapt the radii online instead of fixed radii.
+        gamma: the online method's step size (ACI's gamma, or the quantile tracker's step).
         variant: ``"marginal"`` or ``"whole_horizon"`` radii.
         hand_length: the planner's hand length, metres (default: ``HumanBodyConfig``'s); a
             calibration with hand tips must have been calibrated with the same length.
+        method: online method, ``"aci"`` (Gibbs and Candes 2021) or ``"quantile"`` (quantile
+            tracking, Angelopoulos et al. 2023), see :mod:`manicast.forecast.conformal`.
+        feedback: ``"horizon"``: a forecast's whole truth is used once all of it exists (1 s,
+            ``T_fut * 120 / 25`` frames, later); ``"per_step"``: step ``h``'s truth is used from the
+            first frame at or after ``k + (h + 1) * 120 / 25`` (the frame that makes it: the pose
+            at that time interpolates the frames around it), for a forecast made at frame ``k``.
+            The offline replay :func:`~manicast.forecast.conformal.adaptive_coverage` applies the
+            same rule.
 
     With normalised scores (``calibration.score == "normalized"``) the radii of the forecast made
     at frame ``k`` are ``q * sigma(history_k)`` (split) or the adaptive threshold times
@@ -156,6 +165,8 @@ class RiskBound:
         gamma: float = 0.005,
         variant: str = "marginal",
         hand_length: float | None = None,
+        method: str = "aci",
+        feedback: str = "horizon",
     ) -> None:
         planner_hand = HumanBodyConfig().hand_length if hand_length is None else float(hand_length)
         tips = calibration.hand_length
@@ -167,15 +178,23 @@ class RiskBound:
         self.calibration = calibration
         self.playback, self.track = playback, track
         self.alpha, self.adaptive, self.variant = float(alpha), bool(adaptive), variant
-        self.delay_frames = int(round(playback.horizon * playback.rate_hz / playback.model_rate_hz))
+        check_online(method, feedback, variant)
+        ratio = playback.rate_hz / playback.model_rate_hz
+        self.delay_frames = int(round(playback.horizon * ratio))
+        #: Frames after a forecast at which each step's truth exists (per-step feedback).
+        self.arrival = np.ceil(np.arange(1, playback.horizon + 1) * ratio - 1e-9).astype(np.int64)
+        self.method, self.feedback = method, feedback
         self.aci = (
-            calibration.adaptive(alpha, gamma, variant, max_radius=MAX_PLANNING_RADIUS) if adaptive else None
+            calibration.online(alpha, method, gamma, variant, max_radius=MAX_PLANNING_RADIUS)
+            if adaptive
+            else None
         )
         self.normalized = getattr(calibration, "score", "absolute") == "normalized"
         self.fixed: np.ndarray | None = (
             None if adaptive or self.normalized else calibration.radii(alpha, variant)
         )
         self._pending: list[tuple[int, np.ndarray]] = []
+        self._steps_done: list[int] = []  # per-step feedback: steps of each pending forecast absorbed
         self.alphas: list[float] = []
         self.issued: list[float] = []
 
@@ -189,19 +208,54 @@ class RiskBound:
                 assert self.fixed is not None  # absolute scores without ACI: __init__ set the radii
                 radii = self.fixed
         else:
-            while self._pending and self._pending[0][0] + self.delay_frames <= frame:
-                issued, used = self._pending.pop(0)
-                score = self.calibration.scores(
-                    self.track.joints[issued][None], self.playback.futures([issued])
-                )[0]
-                self.aci.update(score, used)
+            if self.feedback == "horizon":
+                self._absorb_whole(frame)
+            else:
+                self._absorb_steps(frame)
             scale = None if history is None else self.calibration.sigma(history)[0]
             radii = self.aci.radii(scale=scale)
             if not self._pending or self._pending[-1][0] != frame:  # each forecast counts once
                 self._pending.append((frame, radii))
-            self.alphas.append(float(np.mean(self.aci.alpha_t)))
+                self._steps_done.append(0)
+            self.alphas.append(self._level())
         self.issued.append(float(np.mean(radii[-1])))
         return radii
+
+    def _absorb_whole(self, frame: int) -> None:
+        """Update with every pending forecast whose whole truth exists at ``frame``."""
+        assert self.aci is not None
+        while self._pending and self._pending[0][0] + self.delay_frames <= frame:
+            issued, used = self._pending.pop(0)
+            self._steps_done.pop(0)
+            truth = self.playback.futures([issued])
+            score = self.calibration.scores(self.track.joints[issued][None], truth)[0]
+            self.aci.update(score, used)
+
+    def _absorb_steps(self, frame: int) -> None:
+        """Update each step of the pending forecasts whose truth exists at ``frame`` (only those steps)."""
+        assert self.aci is not None
+        keep: list[int] = []
+        for n, (issued, used) in enumerate(self._pending):
+            done = self._steps_done[n]
+            ready = int(np.searchsorted(self.arrival, frame - issued, side="right"))
+            if ready > done:
+                steps = np.arange(done, ready)
+                truth = self.playback.futures([issued])[:, steps]  # the arrived steps only
+                score = self.calibration.scores(self.track.joints[issued][None, steps], truth)[0]
+                self.aci.update_steps(steps, score, used[steps])
+                self._steps_done[n] = done = ready
+            if done < len(self.arrival):
+                keep.append(n)
+        self._pending = [self._pending[n] for n in keep]
+        self._steps_done = [self._steps_done[n] for n in keep]
+
+    def _level(self) -> float:
+        """The online state's mean: ACI's level, or the tracker's threshold (score units)."""
+        assert self.aci is not None
+        if isinstance(self.aci, QuantileTracker):
+            return float(np.mean(self.aci.q_t))
+        assert isinstance(self.aci, AdaptiveConformal)
+        return float(np.mean(self.aci.alpha_t))
 
     def summary(self) -> dict[str, Any]:
         """What the run used: level, variant, mean radius at 1 s, and the ACI trajectory's ends."""
@@ -220,6 +274,11 @@ class RiskBound:
                     "alpha_final": self.alphas[-1] if self.alphas else self.alpha,
                 }
             )
+            if self.method != "aci" or self.feedback != "horizon":  # the defaults' summary as before
+                out.update({"online_method": self.method, "feedback": self.feedback})
+                if self.method == "quantile":  # the tracker's state is a threshold, not a level
+                    del out["alpha_final"]
+                    out["threshold_final_mean"] = self.alphas[-1] if self.alphas else None
         return out
 
 

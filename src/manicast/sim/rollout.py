@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,7 @@ import torch
 from tqdm.auto import tqdm
 
 from manicast.data.episode import Episode
+from manicast.forecast.conformal import QUANTILE_STEP, Calibration, check_online, load_calibrations
 from manicast.planner.costs import default_costs
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
@@ -76,8 +78,15 @@ class ClosedLoopConfig:
         calibrations: directories written by ``manicast calibrate``; a forecaster whose name one of
             them carries plans around capsules inflated by its calibrated radii at ``alpha``.
         alpha: miss level of the risk-bounded planning (None: plain point forecasts).
-        adaptive: adapt the level online (adaptive conformal inference) instead of fixed radii.
+        adaptive: adapt the radii online (``online_method``) instead of fixed radii.
         aci_gamma: ACI step size.
+        online_method: ``"aci"`` (adaptive conformal inference, step ``aci_gamma``) or
+            ``"quantile"`` (quantile tracking, step ``quantile_step``); see
+            :mod:`manicast.forecast.conformal`.
+        online_feedback: ``"horizon"`` (a forecast's whole truth 1 s later) or ``"per_step"`` (each
+            horizon step's truth as soon as it exists); see :class:`~manicast.sim.forecasts.RiskBound`.
+        quantile_step: the quantile tracker's step, a fraction of each element's largest
+            calibration score.
         risk_variant: ``"marginal"`` (per step and joint) or ``"whole_horizon"`` radii.
         radius_segments: time segments of the inflated capsules (see :mod:`manicast.planner.human`).
     """
@@ -92,8 +101,26 @@ class ClosedLoopConfig:
     alpha: float | None = None
     adaptive: bool = False
     aci_gamma: float = 0.005
+    online_method: str = "aci"
+    online_feedback: str = "horizon"
+    quantile_step: float = QUANTILE_STEP
     risk_variant: str = "marginal"
     radius_segments: int = 5
+
+    def _check_online(self) -> None:
+        """Refuse a bad step size, radius variant, online method or feedback (naming the field)."""
+        if not self.aci_gamma > 0:
+            raise ValueError(f"ClosedLoopConfig.aci_gamma must be > 0 (got {self.aci_gamma!r})")
+        if self.risk_variant not in ("marginal", "whole_horizon"):
+            raise ValueError(
+                f"ClosedLoopConfig.risk_variant must be marginal or whole_horizon (got {self.risk_variant!r})"
+            )
+        if not self.quantile_step > 0:
+            raise ValueError(f"ClosedLoopConfig.quantile_step must be > 0 (got {self.quantile_step!r})")
+        try:
+            check_online(self.online_method, self.online_feedback, self.risk_variant)
+        except ValueError as err:
+            raise ValueError(f"ClosedLoopConfig.online_method/online_feedback: {err}") from None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "calibrations", tuple(str(c) for c in self.calibrations))
@@ -101,12 +128,7 @@ class ClosedLoopConfig:
             raise ValueError(f"ClosedLoopConfig.alpha must lie in (0, 1) or be None (got {self.alpha!r})")
         if self.alpha is not None and not self.calibrations:
             raise ValueError("ClosedLoopConfig.alpha: risk-bounded planning needs calibrations (none given)")
-        if not self.aci_gamma > 0:
-            raise ValueError(f"ClosedLoopConfig.aci_gamma must be > 0 (got {self.aci_gamma!r})")
-        if self.risk_variant not in ("marginal", "whole_horizon"):
-            raise ValueError(
-                f"ClosedLoopConfig.risk_variant must be marginal or whole_horizon (got {self.risk_variant!r})"
-            )
+        self._check_online()
         if self.radius_segments < 1:
             raise ValueError(f"ClosedLoopConfig.radius_segments must be >= 1 (got {self.radius_segments!r})")
         mppi = self.mpc.mppi
@@ -187,22 +209,68 @@ def _start_configuration(
     return best
 
 
+#: Loaded calibrations by their paths and files' (mtime, size): runs of one process share them.
+_CALIBRATION_CACHE: dict[tuple[Any, ...], dict[str, Calibration]] = {}
+#: Distinct calibration sets kept in :data:`_CALIBRATION_CACHE` (the oldest is dropped).
+CALIBRATION_CACHE_SIZE = 4
+
+
+def _calibration_files(path: str) -> tuple[Any, ...]:
+    """What identifies a ``--calibration`` path's contents: each calibration file's path, mtime and size."""
+    from manicast.forecast.conformal import CALIBRATION_JSON, RADII_NPZ
+
+    root = Path(path).resolve()
+    folders = [root.parent] if root.name == CALIBRATION_JSON else [root, *sorted(root.glob("*/"))]
+    out = []
+    for folder in folders:
+        for name in (CALIBRATION_JSON, RADII_NPZ):
+            f = folder / name
+            if f.is_file():
+                st = f.stat()
+                out.append((str(f), st.st_mtime_ns, st.st_size))
+    return (str(root), *out)
+
+
+def cached_calibrations(paths: tuple[str, ...]) -> dict[str, Calibration]:
+    """:func:`~manicast.forecast.conformal.load_calibrations` of ``paths``, loaded once per process.
+
+    The cache key is every calibration file's path, modification time (ns) and size, so a
+    calibration written again (``manicast calibrate`` into a fresh directory, or a file replaced) is
+    read again. The calibrations are shared between runs: nothing in the closed loop modifies them.
+    """
+    key = tuple(_calibration_files(p) for p in paths)
+    if key not in _CALIBRATION_CACHE:
+        while len(_CALIBRATION_CACHE) >= CALIBRATION_CACHE_SIZE:
+            _CALIBRATION_CACHE.pop(next(iter(_CALIBRATION_CACHE)))
+        _CALIBRATION_CACHE[key] = load_calibrations(paths)
+    return _CALIBRATION_CACHE[key]
+
+
 def risk_bound(config: ClosedLoopConfig, playback: Playback, track: ForecastTrack) -> RiskBound | None:
     """The run's :class:`~manicast.sim.forecasts.RiskBound`, or None (no alpha, WORST, FUT, no calibration).
+
+    The calibrations are loaded once per process (:func:`cached_calibrations`).
 
     Raises:
         ValueError: for an alpha that a split-conformal calibration lacks.
     """
     if config.alpha is None or track.occupancy is not None or track.name == "fut":
         return None
-    from manicast.forecast.conformal import load_calibrations
-
-    calibration = load_calibrations(config.calibrations).get(track.name)
+    calibration = cached_calibrations(config.calibrations).get(track.name)
     if calibration is None:
         logger.info("risk-bounded planning: no calibration of %r: plain forecasts", track.name)
         return None
+    quantile = config.online_method == "quantile"
     return RiskBound(
-        calibration, config.alpha, playback, track, config.adaptive, config.aci_gamma, config.risk_variant
+        calibration,
+        config.alpha,
+        playback,
+        track,
+        config.adaptive,
+        config.quantile_step if quantile else config.aci_gamma,
+        config.risk_variant,
+        method=config.online_method,
+        feedback=config.online_feedback,
     )
 
 
