@@ -42,3 +42,21 @@ def test_calibrate_refuses_bad_gamma_and_uncalibratable_forecasters(tmp_path, ca
     argv = [*base, "--forecaster", "cur", "--out", str(tmp_path / "z"), "--check", str(data), "--gamma", "0"]
     assert main(argv) == 1
     assert "--gamma: step sizes must be > 0" in capsys.readouterr().err
+
+
+def test_calibrate_check_runs_quantile_tracking_and_per_step_feedback(tmp_path, capsys):
+    data, other, out = _data(tmp_path / "a", 0), _data(tmp_path / "b", 10), tmp_path / "cal"
+    argv = ["calibrate", "--data", str(data), "--forecaster", "cvm", "--alpha", "0.1", "--out", str(out)]
+    argv += ["--check", str(other), "--gamma", "0.05", "--quantile-step", "0.02", "--feedback", "per_step"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "quantile/per_step/0.02:" in text and "aci/per_step/0.05:" in text and "truths, bound" in text
+    level = json.loads((out / "check.json").read_text())[str(other)]["levels"]["0.1"]
+    assert set(level["online"]) == {"aci/per_step/0.05", "quantile/per_step/0.02"}
+    assert level["adaptive"] == {}  # ACI with horizon feedback was not asked for
+    bad = ["calibrate", "--data", str(data), "--forecaster", "cvm", "--out", str(tmp_path / "bad")]
+    assert main([*bad, "--check", str(other), "--feedback", "sideways"]) == 1
+    assert "--feedback: give one or both of horizon, per_step" in capsys.readouterr().err
+    assert main([*bad, "--quantile-step", "-1"]) == 1
+    assert "--quantile-step: step sizes must be > 0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # refused before any work

@@ -142,6 +142,16 @@ def _steps(text: str, flag: str, required: bool) -> list[float]:
     return steps
 
 
+def _online_options(args: argparse.Namespace) -> tuple[list[float], list[float], list[str]]:
+    """``--gamma``, ``--quantile-step`` and ``--feedback``, checked before any work."""
+    gammas = _steps(args.gamma, "--gamma", required=True)
+    steps = _steps(args.quantile_step, "--quantile-step", required=False)
+    feedbacks = [f.strip() for f in args.feedback.split(",") if f.strip()]
+    if not feedbacks or any(f not in FEEDBACK for f in feedbacks):
+        raise ValueError(f"--feedback: give one or both of {', '.join(FEEDBACK)} (got {args.feedback!r})")
+    return gammas, steps, feedbacks
+
+
 def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, out: Path) -> dict[str, Any]:
     """``--check``: coverage of the calibration on other data sets, written to ``check.json``."""
     from manicast.forecast.conformal import check_calibration
@@ -149,11 +159,7 @@ def _checks(args: argparse.Namespace, forecaster: Forecaster, cal: Calibration, 
 
     if not args.check:
         return {}
-    gammas = _steps(args.gamma, "--gamma", required=True)
-    steps = _steps(args.quantile_step, "--quantile-step", required=False)
-    feedbacks = [f.strip() for f in args.feedback.split(",") if f.strip()]
-    if not feedbacks or any(f not in FEEDBACK for f in feedbacks):
-        raise ValueError(f"--feedback: give one or both of {', '.join(FEEDBACK)} (got {args.feedback!r})")
+    gammas, steps, feedbacks = _online_options(args)
     checks = {
         str(d): check_calibration(
             forecaster,
@@ -211,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
     if args.stride < 1:
         raise ValueError(f"--stride must be >= 1 (got {args.stride})")
     hand = _hand_length(args)
+    _online_options(args)  # bad step sizes or feedback are refused before any work
     spec = str(args.forecaster).strip()
     forecaster = _forecaster(spec)
     if args.out is not None:

@@ -933,7 +933,9 @@ def _replay_per_step(
         covered[i] = track_scores[p] <= issued[p]
 
 
-def _stream_bound(online: OnlineConformal, scores: np.ndarray, sigma: np.ndarray | None, delay: int) -> float:
+def _stream_bound(
+    online: OnlineConformal, scores: np.ndarray, sigma: np.ndarray | None, delay: int | np.ndarray
+) -> float:
     """The online method's bound after the replay (the tracker's ``B``: the stream's largest score)."""
     if isinstance(online, QuantileTracker):
         if online.scale is not None:  # whole horizon: the largest normalised maximum
@@ -942,6 +944,41 @@ def _stream_bound(online: OnlineConformal, scores: np.ndarray, sigma: np.ndarray
         normalised = scores if sigma is None else scores / sigma
         return online.bound(delay, normalised.max(axis=0))
     return online.bound(delay)
+
+
+def replay_online(
+    scores: np.ndarray,
+    windows: WindowSet,
+    online: OnlineConformal,
+    feedback: str = "horizon",
+    sigma: np.ndarray | None = None,
+    rate_hz: float = MODEL_RATE_HZ,
+) -> np.ndarray:
+    """Replay test windows through an online method; which truths fell inside the set issued.
+
+    Tracks one after another (:func:`stream_tracks`), each with no truth of the previous one
+    pending; ``online`` keeps its state across them.
+
+    Args:
+        scores: ``(N, T_fut, P)`` the windows' true scores, metres.
+        windows: the same windows (episode, person, ``time_s`` of each).
+        online: the method (its state is changed).
+        feedback: ``"horizon"`` (each forecast's whole truth ``T_fut`` forecasts later) or
+            ``"per_step"`` (:func:`arrival_schedule`).
+        sigma: ``(N, T_fut, P)`` metres, each window's scale (normalised scores) or None.
+        rate_hz: model rate of the horizon steps, Hz.
+
+    Returns:
+        ``(N, T_fut, P)`` bool, True where the truth lay inside the radius issued with its window.
+    """
+    check_online("aci", feedback)
+    covered = np.zeros(scores.shape, dtype=bool)
+    for track in stream_tracks(windows):
+        if feedback == "horizon":
+            _replay_horizon(scores, track, online, sigma, covered)
+        else:
+            _replay_per_step(scores, track, windows.time_s, rate_hz, online, sigma, covered)
+    return covered
 
 
 def adaptive_coverage(
@@ -988,18 +1025,12 @@ def adaptive_coverage(
         inside at each step).
     """
     check_online(method, feedback, variant)
-    order = stream_order(windows)
     normalized = calibration.score == "normalized"
     sigma = calibration.sigma(windows.history, group) if normalized else None
-    covered = np.zeros(scores.shape, dtype=bool)
-    tracks = stream_tracks(windows)
     online = calibration.online(alpha, method, gamma, variant, group)
-    for track in tracks:
-        if feedback == "horizon":
-            _replay_horizon(scores, track, online, sigma, covered)
-        else:
-            _replay_per_step(scores, track, windows.time_s, calibration.rate_hz, online, sigma, covered)
-    delay = scores.shape[1] if feedback == "horizon" else 0
+    covered = replay_online(scores, windows, online, feedback, sigma, calibration.rate_hz)
+    tracks = stream_tracks(windows)
+    delay = scores.shape[1] if feedback == "horizon" else np.arange(scores.shape[1])
     per_step = covered[..., : len(FORECAST_JOINTS)].mean(axis=(0, 2))  # joints (hand tips excluded)
     split = coverage_of(
         scores, calibration.radii(alpha, variant, group, windows.history if normalized else None)
@@ -1008,7 +1039,7 @@ def adaptive_coverage(
         "mean": float(per_step.mean()) if variant == "marginal" else float(covered.all(axis=(1, 2)).mean()),
         "per_step": [float(x) for x in per_step],
         "split_mean": split["mean"] if variant == "marginal" else split["whole_horizon"],
-        "windows": int(len(order)),
+        "windows": int(len(scores)),
         "tracks": len(tracks),
         "gamma": gamma,
         "variant": variant,
@@ -1084,7 +1115,7 @@ class OnlineConformal:
         """Move the state by the misses ``err`` (of the elements ``rows`` along the horizon, or all)."""
         raise NotImplementedError
 
-    def bound(self, delay: int = 0) -> float:
+    def bound(self, delay: int | np.ndarray = 0) -> float:
         """The method's bound on ``|miss_rate - alpha|`` after the truths so far (see the subclass)."""
         raise NotImplementedError
 
@@ -1179,9 +1210,14 @@ class OnlineConformal:
         total = int(self.counts.sum())
         return float(self.miss_counts.sum()) / total if total else float("nan")
 
-    def _fewest(self) -> int:
-        """Fewest truths any element has absorbed (the ``T`` of the bounds)."""
-        return int(self.counts.min()) if self.counts.size else 0
+    def _per_element(self, delay: int | np.ndarray) -> np.ndarray | None:
+        """``delay`` broadcast to the elements (one per horizon step along axis 0); None before a truth."""
+        if self.counts.size == 0 or int(self.counts.min()) == 0:
+            return None
+        d = np.asarray(delay, dtype=np.float64)
+        if d.ndim == 1:
+            d = d.reshape(-1, *([1] * (self.counts.ndim - 1)))
+        return np.broadcast_to(d, self.counts.shape)
 
 
 class AdaptiveConformal(OnlineConformal):
@@ -1227,18 +1263,23 @@ class AdaptiveConformal(OnlineConformal):
         else:
             np.add.at(self.alpha_t, rows, self.gamma * (self.alpha - err))
 
-    def bound(self, delay: int = 0) -> float:
-        """Bound on ``|miss rate - alpha|`` of each element after its ``T`` truths (the fewest).
+    def bound(self, delay: int | np.ndarray = 0) -> float:
+        """Bound on ``|miss rate - alpha|`` of each element after its ``T`` truths; the largest.
 
         Gibbs and Candes's Proposition 4.1, ``(max(alpha_1, 1 - alpha_1) + gamma) / (gamma T)``, for
-        any sequence; with truths ``delay`` forecasts late ``alpha_t`` can overshoot ``[0, 1]`` by
-        ``(delay + 1) gamma`` instead of ``gamma``, hence
-        ``(max(alpha_1, 1 - alpha_1) + (delay + 1) gamma) / (gamma T)``.
+        any sequence; when ``d`` forecasts are issued before a truth arrives (``d = T_fut`` with
+        horizon feedback, ``d = h`` for step ``h`` with per-step feedback, stride 1) ``alpha_t`` can
+        overshoot ``[0, 1]`` by ``(d + 1) gamma`` instead of ``gamma``, hence
+        ``(max(alpha_1, 1 - alpha_1) + (d + 1) gamma) / (gamma T)``.
+
+        Args:
+            delay: ``d``, one number or one per horizon step ``(T_fut,)``.
         """
-        t = self._fewest()
-        if not t:
+        d = self._per_element(delay)
+        if d is None:
             return float("inf")
-        return (max(self.alpha, 1.0 - self.alpha) + (delay + 1) * self.gamma) / (self.gamma * t)
+        lead = max(self.alpha, 1.0 - self.alpha)
+        return float(np.max((lead + (d + 1) * self.gamma) / (self.gamma * self.counts)))
 
 
 class QuantileTracker(OnlineConformal):
@@ -1294,20 +1335,21 @@ class QuantileTracker(OnlineConformal):
         else:
             np.add.at(self.q_t, rows, self.eta[rows] * (err - self.alpha))
 
-    def bound(self, delay: int = 0, score_bound: np.ndarray | float | None = None) -> float:
-        """``max`` over elements of ``(B + (delay + 1) eta) / (eta T)`` (see the class docstring).
+    def bound(self, delay: int | np.ndarray = 0, score_bound: np.ndarray | float | None = None) -> float:
+        """``max`` over elements of ``(B + (d + 1) eta) / (eta T)`` (see the class docstring).
 
         Args:
-            delay: forecasts between a forecast and its truth.
+            delay: ``d``, forecasts issued before a truth arrives (as :meth:`AdaptiveConformal.bound`),
+                one number or one per horizon step ``(T_fut,)``.
             score_bound: the largest score of the stream, in the scores' units (normalised for
                 normalised scores), elementwise or one number; ``B`` is the larger of it and the
                 largest calibration score (default: the calibration's alone).
         """
-        t = self._fewest()
-        if not t:
+        d = self._per_element(delay)
+        if d is None:
             return float("inf")
         b = self.score_max if score_bound is None else np.maximum(self.score_max, score_bound)
-        return float(np.max((b + (delay + 1) * self.eta) / (self.eta * t)))
+        return float(np.max((b + (d + 1) * self.eta) / (self.eta * self.counts)))
 
 
 # ------------------------------------------------------------------------- evaluation reports
