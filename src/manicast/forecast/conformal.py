@@ -54,7 +54,12 @@ under distribution shift", NeurIPS 2021. The level is updated as each forecast's
 (1 s later): ``alpha_{t+1} = alpha_t + gamma (alpha - err_t)``, ``err_t = 1`` when the truth fell
 outside the set issued at ``alpha_t``. Whatever the data do, the long-run miss rate satisfies
 ``|mean(err) - alpha| <= (max(alpha_1, 1 - alpha_1) + gamma) / (gamma T)`` (their Proposition 4.1;
-with a feedback delay of ``d`` forecasts the bound grows by about ``d gamma`` in the numerator).
+with ``d`` forecasts issued before each truth arrives, ``(d + 1) gamma`` replaces ``gamma`` in the
+numerator). :class:`QuantileTracker` tracks the score threshold itself (Angelopoulos, Candes and
+Tibshirani, "Conformal PID control for time series prediction", NeurIPS 2023: quantile tracking,
+the P term), ``q_{t+1} = q_t + eta (err_t - alpha)``. Both take their truths either a whole
+forecast at a time, 1 s late, or horizon step by horizon step as each exists (per-step feedback:
+step ``h`` is the pose ``(h + 1) / 25`` s ahead, :func:`arrival_schedule`).
 
 A :class:`Calibration` saves as ``calibration.json`` (what it was calibrated on: data, split,
 forecaster, levels, window and episode counts) plus ``radii.npz`` (the arrays, metres).
@@ -104,7 +109,7 @@ ONLINE_METHODS: tuple[str, ...] = ("aci", "quantile")
 FEEDBACK: tuple[str, ...] = ("horizon", "per_step")
 #: Default step of :class:`QuantileTracker`, a fraction of each element's largest calibration score
 #: (chosen on generated data, docs/conformal.md "Choosing the step sizes").
-QUANTILE_STEP: float = 0.02
+QUANTILE_STEP: float = 0.05
 
 
 def check_online(method: str, feedback: str, variant: str = "marginal") -> None:
@@ -1312,7 +1317,7 @@ class QuantileTracker(OnlineConformal):
         self,
         scores: np.ndarray,
         alpha: float,
-        step: float = 0.02,
+        step: float = QUANTILE_STEP,
         scale: np.ndarray | None = None,
         max_radius: float = math.inf,
     ) -> None:

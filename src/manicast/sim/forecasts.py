@@ -17,9 +17,10 @@ Three kinds of forecaster plug in:
 
 Risk-bounded planning (:class:`RiskBound`): a pose forecast can carry calibrated radii per step and
 joint (:mod:`manicast.forecast.conformal`), fixed (split conformal at a level ``alpha``) or adapted
-online (adaptive conformal inference: the truth of the forecast made at frame ``k`` is known at
-frame ``k + T_fut * 120 / 25``, 1 s later, and updates the level). A calibration with normalised
-scores gives each forecast the radii ``q * sigma(history)``, its scale computed from the partner's
+online (adaptive conformal inference or quantile tracking: the truth of the forecast made at
+frame ``k`` is known at frame ``k + T_fut * 120 / 25``, 1 s later, and updates the level; with
+per-step feedback the truth of step ``h`` updates that step from frame ``k + (h + 1) * 120 / 25``).
+A calibration with normalised scores gives each forecast the radii ``q * sigma(history)``, its scale computed from the partner's
 observed history up to that frame only (the 0.4 s the forecaster saw).
 """
 
