@@ -20,8 +20,8 @@ joint (:mod:`manicast.forecast.conformal`), fixed (split conformal at a level ``
 online (adaptive conformal inference or quantile tracking: the truth of the forecast made at
 frame ``k`` is known at frame ``k + T_fut * 120 / 25``, 1 s later, and updates the level; with
 per-step feedback the truth of step ``h`` updates that step from frame ``k + (h + 1) * 120 / 25``).
-A calibration with normalised scores gives each forecast the radii ``q * sigma(history)``, its scale computed from the partner's
-observed history up to that frame only (the 0.4 s the forecaster saw).
+A calibration with normalised scores gives each forecast the radii ``q * sigma(history)``, its scale
+computed from the partner's observed history up to that frame only (the 0.4 s the forecaster saw).
 """
 
 from __future__ import annotations
