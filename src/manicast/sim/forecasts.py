@@ -235,18 +235,23 @@ class RiskBound:
     def _absorb_steps(self, frame: int) -> None:
         """Update each step of the pending forecasts whose truth exists at ``frame`` (only those steps)."""
         assert self.aci is not None
-        keep: list[int] = []
-        for n, (issued, used) in enumerate(self._pending):
-            done = self._steps_done[n]
-            ready = int(np.searchsorted(self.arrival, frame - issued, side="right"))
-            if ready > done:
-                steps = np.arange(done, ready)
-                truth = self.playback.futures([issued])[:, steps]  # the arrived steps only
-                score = self.calibration.scores(self.track.joints[issued][None, steps], truth)[0]
-                self.aci.update_steps(steps, score, used[steps])
-                self._steps_done[n] = done = ready
-            if done < len(self.arrival):
-                keep.append(n)
+        which: list[int] = []  # pending forecast of each newly arrived (forecast, step) truth
+        steps: list[np.ndarray] = []
+        for n, (made, _) in enumerate(self._pending):
+            ready = int(np.searchsorted(self.arrival, frame - made, side="right"))
+            if ready > self._steps_done[n]:
+                which += [n] * (ready - self._steps_done[n])
+                steps.append(np.arange(self._steps_done[n], ready))
+                self._steps_done[n] = ready
+        if which:
+            h = np.concatenate(steps)
+            issued = np.array([self._pending[n][0] for n in which])
+            truth = self.playback.futures(issued)[np.arange(len(h)), h]  # (m, 7, 3): the arrived steps only
+            forecast = self.track.joints[issued, h]
+            score = self.calibration.scores(forecast[:, None], truth[:, None])[:, 0]
+            used = np.stack([self._pending[n][1][s] for n, s in zip(which, h, strict=True)])
+            self.aci.update_steps(h, score, used)
+        keep = [n for n, done in enumerate(self._steps_done) if done < len(self.arrival)]
         self._pending = [self._pending[n] for n in keep]
         self._steps_done = [self._steps_done[n] for n in keep]
 
