@@ -205,7 +205,8 @@ def _print_summary(
             )
             for name, o in e["online"].items():
                 if not name.startswith("aci/horizon/"):  # printed above
-                    print(f"    {name}: {100 * o['mean']:.1f} ({o['truths']} truths, bound {o['bound']:.3g})")
+                    bound = "none" if o["bound"] is None else f"{o['bound']:.3g}"
+                    print(f"    {name}: {100 * o['mean']:.1f} ({o['truths']} truths, bound {bound})")
     print("wrote " + ", ".join(str(p) for p in paths.values()))
 
 

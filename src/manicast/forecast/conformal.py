@@ -1024,7 +1024,8 @@ def adaptive_coverage(
         ``{"mean": coverage, "per_step": [...], "split_mean": ..., "windows": N, "gamma": gamma,
         "method", "feedback", "truths": truths absorbed per score element (the ``T`` of the bound),
         "tracks", "bound": the method's bound on ``|miss rate - alpha|`` after the stream (per
-        element, the largest; with a ``T_fut``-forecast delay for horizon feedback),
+        element, the largest; with a ``T_fut``-forecast delay for horizon feedback; None when an
+        element got no truth),
         "final_alpha_mean" (ACI) or "final_threshold_mean" (tracker)}`` (per-step coverage of the 7
         joints for the marginal variant; for whole horizon ``per_step`` is the share of windows
         inside at each step).
@@ -1036,6 +1037,7 @@ def adaptive_coverage(
     covered = replay_online(scores, windows, online, feedback, sigma, calibration.rate_hz)
     tracks = stream_tracks(windows)
     delay = scores.shape[1] if feedback == "horizon" else np.arange(scores.shape[1])
+    bound = _stream_bound(online, scores, sigma, delay)
     per_step = covered[..., : len(FORECAST_JOINTS)].mean(axis=(0, 2))  # joints (hand tips excluded)
     split = coverage_of(
         scores, calibration.radii(alpha, variant, group, windows.history if normalized else None)
@@ -1051,7 +1053,7 @@ def adaptive_coverage(
         "method": method,
         "feedback": feedback,
         "truths": int(online.counts.reshape(-1)[0]),
-        "bound": _stream_bound(online, scores, sigma, delay),
+        "bound": bound if math.isfinite(bound) else None,  # None: an element got no truth
     }
     if isinstance(online, QuantileTracker):
         out["final_threshold_mean"] = float(np.mean(online.q_t))
