@@ -950,9 +950,19 @@ def _calibrate_models(
 
 
 def _coverage(
-    out: Path, models: dict[str, str], cals: dict[str, Any], levels: Sequence[float], gamma: float
+    out: Path,
+    models: dict[str, str],
+    cals: dict[str, Any],
+    levels: Sequence[float],
+    gamma: float,
+    feedback: str = "horizon",
+    method: str = "aci",
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Coverage on the test split (every window, stride 1): split conformal and ACI replayed in time order."""
+    """Coverage on the test split (every window, stride 1): split conformal and an online method.
+
+    The online method is the closed loop's (``method``, ``feedback``, step ``gamma``), replayed in
+    time order.
+    """
     from manicast.forecast.conformal import adaptive_coverage, evaluation_coverage, level_key
     from manicast.forecast.evaluate import load_windows, predict
     from manicast.sim.forecasts import resolve_forecaster
@@ -965,7 +975,10 @@ def _coverage(
     for name, forecaster in forecasters.items():
         scores = cals[name].scores(predict(forecaster, windows), windows.future)
         adaptive[name] = {
-            level_key(a): adaptive_coverage(scores, windows, cals[name], a, gamma) for a in levels
+            level_key(a): adaptive_coverage(
+                scores, windows, cals[name], a, gamma, feedback=feedback, method=method
+            )
+            for a in levels
         }
     return coverage, adaptive
 
@@ -1047,7 +1060,11 @@ def run_conformal(
     t0 = time.perf_counter()
     all_levels = tuple(sorted({*COVERAGE_LEVELS, *levels}))
     cals, summary = _calibrate_models(out, models, all_levels, profile.risk_split, profile.risk_score)
-    coverage, ada = _coverage(out, models, cals, all_levels, plan_eval.closed_loop.aci_gamma)
+    closed = plan_eval.closed_loop
+    step = closed.quantile_step if closed.online_method == "quantile" else closed.aci_gamma
+    coverage, ada = _coverage(
+        out, models, cals, all_levels, step, closed.online_feedback, closed.online_method
+    )
     run = ConformalRun(models, levels, adaptive, out / "conformal" / "calibration", summary, coverage, ada)
     run.seconds["calibrate and coverage"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -1055,6 +1072,19 @@ def run_conformal(
     run.seconds["plan with alpha"] = time.perf_counter() - t0
     logger.info("calibrated uncertainty: %s", {k: round(v, 1) for k, v in run.seconds.items()})
     return run
+
+
+def _online_text(closed: ClosedLoopConfig) -> str:
+    """The closed loop's online conformal method in words (the report's notes)."""
+    if closed.online_method == "quantile":
+        method = f"quantile tracking, step {closed.quantile_step:g} of each element's largest score"
+    else:
+        method = f"ACI, step size {closed.aci_gamma:g}"
+    if closed.online_feedback == "per_step":
+        feedback = "each step's truth as soon as it exists"
+    else:
+        feedback = "each forecast's truth 1 s later"
+    return f"{method}, {feedback}"
 
 
 def _conformal_notes(run: ConformalRun, profile: ReproduceProfile, plan_eval: PlanEvalConfig) -> list[str]:
@@ -1081,7 +1111,7 @@ def _conformal_notes(run: ConformalRun, profile: ReproduceProfile, plan_eval: Pl
         f"Calibration: split conformal on the `{profile.risk_split}` split of the generated data, per "
         "horizon step and point (7 joints and the 2 hand tips at the planner's hand length), levels "
         + ", ".join(level_key(a) for a in sorted({*COVERAGE_LEVELS, *run.levels}))
-        + f"; ACI step size {plan_eval.closed_loop.aci_gamma:g}. Files: `conformal/calibration/<model>/`.",
+        + f"; online method: {_online_text(plan_eval.closed_loop)}. Files: `conformal/calibration/<model>/`.",
         "Planned with risk bounds at alpha "
         + ", ".join(level_key(a) for a in run.levels)
         + (" (split conformal, and adaptive: ACI)" if run.adaptive else " (split conformal)")

@@ -42,7 +42,7 @@ def test_flags_are_sugar_over_the_nested_fields_and_set_comes_last():
     assert config.mpc.mppi.num_particles == 32
     default = closed_loop_config(plan_args())
     assert default.mpc.mppi.num_particles == 500 and default.mpc.costs["human_collision"].weight == 0.0
-    assert default.mpc.device == "cpu" and default.aci_gamma == 0.005
+    assert default.mpc.device == "cpu" and default.aci_gamma == 0.05
 
 
 def test_a_bad_set_is_one_error_line_naming_the_key(capsys):

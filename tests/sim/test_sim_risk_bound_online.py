@@ -99,6 +99,8 @@ def test_closed_loop_config_refuses_bad_online_settings():
     with pytest.raises(ValueError, match="online_method/online_feedback.*method must be one of"):
         ClosedLoopConfig(online_method="pid")
     with pytest.raises(ValueError, match="marginal variant"):
-        ClosedLoopConfig(online_feedback="per_step", risk_variant="whole_horizon")
+        ClosedLoopConfig(adaptive=True, online_feedback="per_step", risk_variant="whole_horizon")
+    # Fixed whole-horizon radii never read the feedback: the (per-step) default is no error there.
+    assert ClosedLoopConfig(risk_variant="whole_horizon").online_feedback == "per_step"
     with pytest.raises(ValueError, match="quantile_step must be > 0"):
         ClosedLoopConfig(quantile_step=0.0)

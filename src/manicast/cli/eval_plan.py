@@ -168,7 +168,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument(
         "--adaptive", action="store_true", help="adaptive conformal inference (Gibbs & Candes 2021)"
     )
-    p.add_argument("--aci-gamma", type=float, default=None, help="ACI step size (default 0.005)")
+    p.add_argument("--aci-gamma", type=float, default=None, help="ACI step size (default 0.05)")
     p.add_argument(
         "--set",
         action="append",

@@ -110,6 +110,13 @@ FEEDBACK: tuple[str, ...] = ("horizon", "per_step")
 #: Default step of :class:`QuantileTracker`, a fraction of each element's largest calibration score
 #: (chosen on generated data, docs/conformal.md "Choosing the step sizes").
 QUANTILE_STEP: float = 0.05
+#: Default ACI step of the closed loop, the live runtime and ``reproduce`` (Gibbs and Candes's own
+#: 0.005 adapts too slowly for a stream of seconds), with :data:`ONLINE_FEEDBACK`: the setting with
+#: the smallest mean |coverage - nominal| over 133-window pieces of other participants' generated
+#: episodes (docs/conformal.md "Choosing the step sizes"; chosen there before any real motion was scored).
+ACI_GAMMA: float = 0.05
+#: Default feedback of the closed loop: step ``h``'s truth is used as soon as it exists.
+ONLINE_FEEDBACK: str = "per_step"
 
 
 def check_online(method: str, feedback: str, variant: str = "marginal") -> None:

@@ -30,7 +30,14 @@ import torch
 from tqdm.auto import tqdm
 
 from manicast.data.episode import Episode
-from manicast.forecast.conformal import QUANTILE_STEP, Calibration, check_online, load_calibrations
+from manicast.forecast.conformal import (
+    ACI_GAMMA,
+    ONLINE_FEEDBACK,
+    QUANTILE_STEP,
+    Calibration,
+    check_online,
+    load_calibrations,
+)
 from manicast.planner.costs import default_costs
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig
 from manicast.robot.config import FrankaConfig
@@ -100,9 +107,9 @@ class ClosedLoopConfig:
     calibrations: tuple[str, ...] = ()
     alpha: float | None = None
     adaptive: bool = False
-    aci_gamma: float = 0.005
+    aci_gamma: float = ACI_GAMMA
     online_method: str = "aci"
-    online_feedback: str = "horizon"
+    online_feedback: str = ONLINE_FEEDBACK
     quantile_step: float = QUANTILE_STEP
     risk_variant: str = "marginal"
     radius_segments: int = 5
@@ -118,7 +125,9 @@ class ClosedLoopConfig:
         if not self.quantile_step > 0:
             raise ValueError(f"ClosedLoopConfig.quantile_step must be > 0 (got {self.quantile_step!r})")
         try:
-            check_online(self.online_method, self.online_feedback, self.risk_variant)
+            # Fixed radii never use the feedback: only an adaptive run needs it to fit the variant.
+            variant = self.risk_variant if self.adaptive else "marginal"
+            check_online(self.online_method, self.online_feedback, variant)
         except ValueError as err:
             raise ValueError(f"ClosedLoopConfig.online_method/online_feedback: {err}") from None
 
