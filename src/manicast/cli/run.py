@@ -82,6 +82,20 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of the MPPI sampling (default 0)")
     p.add_argument("--threads", type=int, default=None, help="torch intra-op threads in the run (default 1)")
     p.add_argument(
+        "--await-frame",
+        type=float,
+        default=None,
+        metavar="S",
+        help="an MPC tick waits for a frame due within S s of its start, and its forecast (0.004; 0: never)",
+    )
+    p.add_argument(
+        "--await-forecast",
+        type=float,
+        default=None,
+        metavar="S",
+        help="and up to S s longer for a forecast in flight (0.002; 0 with --await-frame 0: no wait)",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -113,12 +127,22 @@ def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
 
 
 def live_config(args: argparse.Namespace, duration_s: float | None) -> LiveConfig:
-    """The live run's pacing for ``duration_s`` seconds; ``--threads`` sets its torch threads."""
+    """The live run's pacing for ``duration_s`` seconds, with the flags' threads and tick wait.
+
+    ``--threads``, ``--await-frame`` and ``--await-forecast`` set its torch threads and the MPC
+    tick's wait; an absent flag leaves :class:`LiveConfig`'s default.
+
+    Raises:
+        ValueError: for a value :class:`LiveConfig` refuses (named).
+    """
     from manicast.runtime.live import LiveConfig
 
-    if args.threads is None:
-        return LiveConfig(duration_s=duration_s)
-    return LiveConfig(duration_s=duration_s, torch_threads=args.threads)
+    flags = {
+        "torch_threads": args.threads,
+        "await_frame_s": args.await_frame,
+        "await_forecast_s": args.await_forecast,
+    }
+    return LiveConfig(duration_s=duration_s, **{k: v for k, v in flags.items() if v is not None})
 
 
 def run(args: argparse.Namespace) -> int:

@@ -66,6 +66,8 @@ LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
 LIVE_HORIZON = 10
 _NEVER = 2**30  # a generation-2 threshold no run reaches
+#: Forecast-ready stamps a live run keeps (the newest frames'; older ones are dropped in bulk).
+READY_KEPT = 256
 #: Least stream time, seconds, between two live MPC steps' task times (:meth:`LiveRun.step_time`).
 MIN_STEP_ADVANCE_S = 1e-3
 
@@ -104,6 +106,15 @@ class LiveConfig:
             (restored after; None: leave it, 5 ms by default). 1 ms by default: a thread woken for
             a frame waits at most this long for the interpreter, so the stream and forecaster do
             not hold up the MPC (and it does not hold them up) for 5 ms slices.
+        await_frame_s: a live MPC tick whose next frame is due within this long after the tick's
+            scheduled start waits for that frame's forecast, seconds (0: never waits for a frame
+            not yet received). Frames come every 8.3 ms and the 50 Hz ticks are not locked to
+            them, so a tick would otherwise plan with a forecast up to one frame interval old.
+        await_forecast_s: how much longer than ``await_frame_s`` a tick waits for a forecast in
+            flight (a received frame not yet forecast), seconds; the whole wait is at most
+            ``await_frame_s + await_forecast_s`` after the scheduled start, then the tick plans
+            with the newest forecast there is. The period stays: the next tick is scheduled one
+            period after this one's scheduled start, not after the wait (see docs/live.md).
     """
 
     mpc_rate_hz: int = int(MPC_RATE_HZ)
@@ -118,6 +129,8 @@ class LiveConfig:
     torch_threads: int | None = 1
     defer_full_gc: bool = True
     switch_interval_s: float | None = 0.001
+    await_frame_s: float = 0.004
+    await_forecast_s: float = 0.002
 
     def __post_init__(self) -> None:
         for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
@@ -134,6 +147,10 @@ class LiveConfig:
             raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
         if self.settle_s < 0:
             raise ValueError(f"LiveConfig.settle_s must be >= 0 s (got {self.settle_s!r})")
+        for name in ("await_frame_s", "await_forecast_s"):
+            value = getattr(self, name)
+            if not 0 <= value < 1.0 / self.mpc_rate_hz:
+                raise ValueError(f"LiveConfig.{name} must be in [0, one MPC period) s (got {value!r})")
 
 
 @dataclass(frozen=True)
@@ -233,6 +250,12 @@ class RunStats:
     """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds).
 
     ``step_ms`` is the planner's time of each recorded step (:attr:`~manicast.sim.loop.LoopStep.compute_ms`).
+    Each recorded step's frame -> command latency is the sum of three parts, kept per step (ms):
+    ``frame_to_ready_ms`` (the used forecast's frame arrival -> that forecast offered),
+    ``ready_to_tick_ms`` (offered -> the step started planning, after any wait) and
+    ``tick_to_command_ms`` (the step: arm state, planner, task, watchdog, command sent).
+    ``tick_late_ms``: each live tick's start after its scheduled time (the wait for a frame or
+    forecast included).
     """
 
     mpc_ticks: int = 0
@@ -244,12 +267,19 @@ class RunStats:
     frame_to_command_ms: list[float] = field(default_factory=list)
     forecast_ms: list[float] = field(default_factory=list)
     step_ms: list[float] = field(default_factory=list)
+    frame_to_ready_ms: list[float] = field(default_factory=list)
+    ready_to_tick_ms: list[float] = field(default_factory=list)
+    tick_to_command_ms: list[float] = field(default_factory=list)
+    tick_late_ms: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """Deadline-miss percentages and latency percentiles (JSON-ready)."""
 
         def pct(values: list[float], q: float) -> float | None:
             return float(np.percentile(values, q)) if values else None
+
+        def both(values: list[float]) -> dict[str, float | None]:
+            return {"p50": pct(values, 50), "p99": pct(values, 99)}
 
         lat = self.frame_to_command_ms
         return {
@@ -259,9 +289,15 @@ class RunStats:
             "forecasts": self.forecasts,
             "forecast_deadline_miss_percent": 100.0 * self.forecast_missed / max(self.frames, 1),
             "forecast_failures": self.forecast_failures,
-            "frame_to_command_ms": {"p50": pct(lat, 50), "p99": pct(lat, 99)},
-            "mpc_step_ms": {"p50": pct(self.step_ms, 50), "p99": pct(self.step_ms, 99)},
+            "frame_to_command_ms": both(lat),
+            "mpc_step_ms": both(self.step_ms),
             "forecast_ms_p50": pct(self.forecast_ms, 50),
+            "latency_parts_ms": {
+                "frame_to_ready": both(self.frame_to_ready_ms),
+                "ready_to_tick": both(self.ready_to_tick_ms),
+                "tick_to_command": both(self.tick_to_command_ms),
+                "tick_late": both(self.tick_late_ms),
+            },
         }
 
 
@@ -299,6 +335,10 @@ class LiveRun:
         self._lock = threading.Lock()
         self._pending: tuple[StreamHistory, float] | None = None
         self._new_history = threading.Condition(self._lock)
+        self._forecast_done = threading.Condition(self._lock)
+        self._pending_frame = -1  # the newest frame handed to the forecaster
+        self._done_frame = -1  # the newest frame the forecaster finished (offered or failed)
+        self._ready_s: dict[int, float] = {}  # frame -> perf_counter when its forecast was offered
         self._latest: tuple[HumanObservation, float] | None = None
         self._frame_rows: list[tuple[int, float, np.ndarray, float]] = []
         self._frame_forecast: dict[int, np.ndarray] = {}
@@ -329,6 +369,7 @@ class LiveRun:
                     if self._pending is not None:
                         self.stats.forecast_missed += 1  # overtaken before it was forecast
                     self._pending = (newest, arrival_s)
+                    self._pending_frame = max(self._pending_frame, newest.frame)
                     self._new_history.notify()
 
     def forecast_newest(self, wait_s: float = 0.0) -> bool:
@@ -349,6 +390,7 @@ class LiveRun:
             logger.error("forecaster failed at frame %d: %s", history.frame, err)
             if self.safety is not None:
                 self.safety.forecast_failed(err)
+            self._finished(history.frame)
             return True
         done = time.perf_counter()
         with self._lock:  # the stream thread counts misses too
@@ -358,7 +400,39 @@ class LiveRun:
                 self.stats.forecast_missed += 1
             self._frame_forecast[history.frame] = joints[-1][list(WRIST_INDICES)].astype(np.float64)
         self.loop.offer(HandedForecast(history.frame, history.time_s, planner_input, arrival, joints))
+        self._finished(history.frame, time.perf_counter())
         return True
+
+    def _finished(self, frame: int, offered_s: float | None = None) -> None:
+        """The forecaster is done with ``frame`` (its forecast offered at ``offered_s``, or failed)."""
+        with self._lock:
+            self._done_frame = max(self._done_frame, frame)
+            if offered_s is not None:
+                self._ready_s[frame] = offered_s
+                if len(self._ready_s) > 2 * READY_KEPT:  # only the newest frames can still be used
+                    for old in sorted(self._ready_s)[:-READY_KEPT]:
+                        del self._ready_s[old]
+            self._forecast_done.notify_all()
+
+    def await_forecast(self, scheduled_s: float) -> None:
+        """Wait (bounded) so that a tick scheduled at ``scheduled_s`` plans with the newest forecast.
+
+        It waits while a received frame's forecast is in flight, and for a frame due within
+        :attr:`LiveConfig.await_frame_s` after ``scheduled_s`` (the newest frame's arrival plus one
+        frame interval) and its forecast; never past ``scheduled_s + await_frame_s +
+        await_forecast_s`` (``time.perf_counter()`` seconds).
+        """
+        c = self.config
+        frame_due_by = scheduled_s + c.await_frame_s
+        until = frame_due_by + c.await_forecast_s
+        interval = 1.0 / c.stream_rate_hz
+        with self._lock:
+            while (now := time.perf_counter()) < until:
+                in_flight = self._pending_frame > self._done_frame
+                due = self._latest is not None and self._latest[1] + interval <= frame_due_by
+                if not (in_flight or due):
+                    return
+                self._forecast_done.wait(until - now)
 
     def stream_time(self, now_s: float) -> float | None:
         """Stream time in seconds at ``now_s`` (perf_counter): the newest frame's plus the time since."""
@@ -389,6 +463,7 @@ class LiveRun:
 
     def control_tick(self, time_s: float, record: bool = True) -> LoopStep | None:
         """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast."""
+        started = time.perf_counter()
         forecast = self.loop.newest()
         if forecast is None:
             return None
@@ -410,10 +485,11 @@ class LiveRun:
         if not record:
             return step
         self.stats.step_ms.append(step.compute_ms)
-        if forecast.arrival_s is not None:
-            self.stats.frame_to_command_ms.append((time.perf_counter() - forecast.arrival_s) * 1000.0)
         with self._lock:
             obs = None if self._latest is None else self._latest[0]
+            ready = self._ready_s.get(forecast.frame)
+        if forecast.arrival_s is not None:
+            self._add_latency(forecast.arrival_s, ready, started, time.perf_counter())
         assert obs is not None  # a forecast implies an observation
         mode = self.loop.task.mode_index(step.status.mode)
         extra: tuple[ArmState | None, np.ndarray | None] = (None, None)
@@ -424,6 +500,15 @@ class LiveRun:
             state = "off" if self.safety is None else self.safety.state
             self.view.update(Snapshot(step, obs, forecast.extra, state))
         return step
+
+    def _add_latency(self, arrival: float, ready: float | None, started: float, sent: float) -> None:
+        """One step's frame -> command latency and its parts (perf_counter seconds in, ms kept)."""
+        s = self.stats
+        s.frame_to_command_ms.append((sent - arrival) * 1000.0)
+        s.tick_to_command_ms.append((sent - started) * 1000.0)
+        if ready is not None:
+            s.frame_to_ready_ms.append((ready - arrival) * 1000.0)
+            s.ready_to_tick_ms.append((started - ready) * 1000.0)
 
     def _plan_state(self, measured: ArmState) -> ArmState:
         """The state to plan from (see :attr:`LiveConfig.plan_from_command`).
@@ -623,6 +708,8 @@ class LiveRun:
                 time.sleep(scheduled - now)
             if self.config.duration_s is not None and scheduled - start >= self.config.duration_s:
                 return
+            self.await_forecast(scheduled)
+            self.stats.tick_late_ms.append((time.perf_counter() - scheduled) * 1000.0)
             self.control_tick(self.step_time(time.perf_counter()))
             done = time.perf_counter()
             self.stats.mpc_ticks += 1
