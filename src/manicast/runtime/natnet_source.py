@@ -223,6 +223,7 @@ class NatNetHumanSource:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)
         self._queue: deque[HumanObservation] = deque(maxlen=self.config.queue_size)
         self._latest: HumanObservation | None = None
         self._pending: deque[Any] = deque(maxlen=256)
@@ -295,6 +296,15 @@ class NatNetHumanSource:
             out = list(self._queue)
             self._queue.clear()
         return out
+
+    def wait_for_frames(self, timeout_s: float) -> bool:
+        """Block until an observation waits for :meth:`poll` or ``timeout_s`` seconds passed; True if one.
+
+        Lets a consumer thread sleep until a frame is decoded instead of polling (the live loop's
+        stream thread).
+        """
+        with self._arrived:
+            return self._arrived.wait_for(lambda: bool(self._queue), timeout_s)
 
     def latest(self) -> HumanObservation | None:
         """The newest observation, or None before the first."""
@@ -410,3 +420,4 @@ class NatNetHumanSource:
         with self._lock:
             self._queue.append(observation)
             self._latest = observation
+            self._arrived.notify_all()
