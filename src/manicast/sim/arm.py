@@ -11,6 +11,7 @@ episode starts from (damped least squares on the position and the tool axis).
 from __future__ import annotations
 
 import logging
+import threading
 
 import numpy as np
 import torch
@@ -31,6 +32,11 @@ class KinematicArm:
     (or, without one, the acceleration whose semi-implicit Euler step reaches the target) and
     advances the arm's clock by ``dt``.
 
+    Thread-safe: in a live run the MPC thread and the safety watchdog's thread (braking a silent
+    planner) may both command it; each :meth:`command`, :meth:`apply`, :meth:`reset` and
+    :meth:`state` runs whole under one lock, so two commands never interleave (each one
+    integrates from the state the other left) and a state read is never half updated.
+
     Args:
         robot: base placement and limits.
         dt: control period, seconds.
@@ -44,39 +50,48 @@ class KinematicArm:
         self.kinematics = FrankaKinematics(robot, spheres=FRANKA_SPHERES, dtype=torch.float64)
         lim = self.kinematics.limits
         self._limits = Limits(lim.q_min, lim.q_max, lim.v_max, lim.a_max)
+        self._lock = threading.RLock()
         self.time_s = 0.0
         self.reset(np.asarray(robot.rest_pose, dtype=np.float64))
 
     def reset(self, q: np.ndarray) -> None:
         """Place the arm at rest at ``q (D,)`` radians (clamped into the position limits)."""
         q = np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS)
-        self.time_s = 0.0
         lim = self.robot.limits
-        self.q = np.clip(q, lim.q_min, lim.q_max)
-        self.qd = np.zeros(NUM_JOINTS)
-        self.qdd = np.zeros(NUM_JOINTS)
+        with self._lock:
+            self.time_s = 0.0
+            self.q = np.clip(q, lim.q_min, lim.q_max)
+            self.qd = np.zeros(NUM_JOINTS)
+            self.qdd = np.zeros(NUM_JOINTS)
 
     def apply(self, acceleration: np.ndarray) -> None:
         """Apply a commanded acceleration ``(D,)`` rad/s^2 for ``dt`` under every limit."""
         a = np.asarray(acceleration, dtype=np.float64).reshape(NUM_JOINTS)
         if not np.isfinite(a).all():
             raise ValueError(f"KinematicArm.apply: acceleration must be finite (got {a.tolist()})")
-        q, qd, qdd = limited_step(
-            torch.from_numpy(self.q), torch.from_numpy(self.qd), torch.from_numpy(a), self.dt, self._limits
-        )
-        self.q, self.qd, self.qdd = q.numpy(), qd.numpy(), qdd.numpy()
-        self.time_s += self.dt
+        with self._lock:
+            q, qd, qdd = limited_step(
+                torch.from_numpy(self.q),
+                torch.from_numpy(self.qd),
+                torch.from_numpy(a),
+                self.dt,
+                self._limits,
+            )
+            self.q, self.qd, self.qdd = q.numpy(), qd.numpy(), qdd.numpy()
+            self.time_s += self.dt
 
     def state(self) -> ArmState:
         """The arm's state: ``q`` rad, ``qd`` rad/s, ``qdd`` rad/s^2 (``(D,)`` copies), its clock in s."""
-        return ArmState(self.time_s, self.q.copy(), self.qd.copy(), self.qdd.copy())
+        with self._lock:
+            return ArmState(self.time_s, self.q.copy(), self.qd.copy(), self.qdd.copy())
 
     def command(self, q_target: np.ndarray, acceleration: np.ndarray | None = None) -> None:
         """Move for one period: apply ``acceleration (D,)`` rad/s^2, or the one reaching ``q_target (D,)``."""
-        if acceleration is None:
-            target = np.asarray(q_target, dtype=np.float64).reshape(NUM_JOINTS)
-            acceleration = (target - self.q - self.qd * self.dt) / self.dt**2  # semi-implicit Euler
-        self.apply(acceleration)
+        with self._lock:  # the target's acceleration is from the state this command moves from
+            if acceleration is None:
+                target = np.asarray(q_target, dtype=np.float64).reshape(NUM_JOINTS)
+                acceleration = (target - self.q - self.qd * self.dt) / self.dt**2  # semi-implicit Euler
+            self.apply(acceleration)
 
     def close(self) -> None:
         """Nothing to release (the :class:`~manicast.runtime.interfaces.Arm` protocol)."""
