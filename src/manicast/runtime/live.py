@@ -427,6 +427,8 @@ class LiveRun:
         await_forecast_s`` (``time.perf_counter()`` seconds).
         """
         c = self.config
+        if c.await_frame_s == 0 and c.await_forecast_s == 0:
+            return
         frame_due_by = scheduled_s + c.await_frame_s
         until = frame_due_by + c.await_forecast_s
         interval = 1.0 / c.stream_rate_hz
