@@ -1,4 +1,7 @@
-"""The live MPC tick's bounded wait for the newest forecast (:meth:`LiveRun.await_forecast`).
+"""The live MPC tick's bounded wait for the newest forecast, and a forecast's yield to a running step.
+
+:meth:`LiveRun.await_forecast` (:attr:`LiveConfig.await_frame_s`, ``await_forecast_s``) and
+:attr:`LiveConfig.forecast_yield_s`.
 
 The frames are stamped with arrival times 100 s ahead of the clock, so each wait's own time bound
 (its scheduled start plus a few milliseconds) lies far in the future: what ends a wait here is the
@@ -134,7 +137,42 @@ def test_no_wait_with_both_bounds_zero(stirring):
     assert not waiter.is_alive()
 
 
-@pytest.mark.parametrize("bad", [{"await_frame_s": -0.001}, {"await_forecast_s": 0.02}])
+def _forecaster(live: LiveRun) -> threading.Thread:
+    t = threading.Thread(target=live.forecast_newest, daemon=True)
+    t.start()
+    return t
+
+
+def test_a_forecast_yields_to_a_running_mpc_step(stirring):
+    fed = Fed(stirring)
+    fed.warm()
+    arrival = fed.frame()
+    fed.live._set_mpc_busy(True)  # as the MPC thread does around its step
+    forecaster = _forecaster(fed.live)
+    forecaster.join(0.2)
+    assert forecaster.is_alive()  # it waits for the step's end (its bound is 100 s away)
+    assert fed.live.loop.newest().arrival_s != arrival
+    fed.live._set_mpc_busy(False)
+    forecaster.join(10.0)
+    assert not forecaster.is_alive()
+    assert fed.live.loop.newest().arrival_s == arrival
+
+
+def test_a_forecast_does_not_yield_with_forecast_yield_s_zero(stirring):
+    fed = Fed(stirring)
+    fed.live.config = LiveConfig(forecast_yield_s=0.0)
+    fed.warm()
+    arrival = fed.frame()
+    fed.live._set_mpc_busy(True)
+    forecaster = _forecaster(fed.live)
+    forecaster.join(10.0)
+    assert not forecaster.is_alive()
+    assert fed.live.loop.newest().arrival_s == arrival
+
+
+@pytest.mark.parametrize(
+    "bad", [{"await_frame_s": -0.001}, {"await_forecast_s": 0.02}, {"forecast_yield_s": 0.5}]
+)
 def test_await_config_errors(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         LiveConfig(**bad)

@@ -119,6 +119,12 @@ class LiveConfig:
             ``await_frame_s + await_forecast_s`` after the scheduled start, then the tick plans
             with the newest forecast there is. The period stays: the next tick is scheduled one
             period after this one's scheduled start, not after the wait (see docs/live.md).
+        forecast_yield_s: a forecast whose frame arrives while an MPC step runs waits for the
+            step's end, at most until this long after the frame's arrival, seconds (0: never
+            waits). The step already plans with an older forecast, and the next tick is later
+            than the step's end, so waiting costs no latency; otherwise the forecast takes the
+            interpreter from the step for its length. Below one frame interval (8.3 ms) minus a
+            forecast's time, so that the forecast is still done within its frame's deadline.
     """
 
     mpc_rate_hz: int = int(MPC_RATE_HZ)
@@ -135,6 +141,7 @@ class LiveConfig:
     switch_interval_s: float | None = 0.001
     await_frame_s: float = 0.004
     await_forecast_s: float = 0.002
+    forecast_yield_s: float = 0.006
 
     def __post_init__(self) -> None:
         for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
@@ -151,7 +158,7 @@ class LiveConfig:
             raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
         if self.settle_s < 0:
             raise ValueError(f"LiveConfig.settle_s must be >= 0 s (got {self.settle_s!r})")
-        for name in ("await_frame_s", "await_forecast_s"):
+        for name in ("await_frame_s", "await_forecast_s", "forecast_yield_s"):
             value = getattr(self, name)
             if not 0 <= value < 1.0 / self.mpc_rate_hz:
                 raise ValueError(f"LiveConfig.{name} must be in [0, one MPC period) s (got {value!r})")
@@ -343,6 +350,8 @@ class LiveRun:
         self._pending_frame = -1  # the newest frame handed to the forecaster
         self._done_frame = -1  # the newest frame the forecaster finished (offered or failed)
         self._ready_s: dict[int, float] = {}  # frame -> perf_counter when its forecast was offered
+        self._mpc_busy = False  # a threaded MPC step is running (see LiveConfig.forecast_yield_s)
+        self._mpc_idle = threading.Condition(self._lock)
         self._latest: tuple[HumanObservation, float] | None = None
         self._frame_rows: list[tuple[int, float, np.ndarray, float]] = []
         self._frame_forecast: dict[int, np.ndarray] = {}
@@ -382,6 +391,10 @@ class LiveRun:
             if self._pending is None and wait_s > 0:
                 self._new_history.wait(wait_s)
             pending, self._pending = self._pending, None
+            if pending is not None and self._mpc_busy and self.config.forecast_yield_s > 0:
+                yield_until = pending[1] + self.config.forecast_yield_s
+                while self._mpc_busy and (left := yield_until - time.perf_counter()) > 0:
+                    self._mpc_idle.wait(left)
         if pending is None:
             return False
         history, arrival = pending
@@ -677,6 +690,13 @@ class LiveRun:
             self.stats = RunStats()
         self.forecast_newest()
 
+    def _set_mpc_busy(self, busy: bool) -> None:
+        """Mark the threaded MPC step as running or done (a yielding forecast waits for done)."""
+        with self._lock:
+            self._mpc_busy = busy
+            if not busy:
+                self._mpc_idle.notify_all()
+
     def _guard(self, part: Any, stop: threading.Event) -> None:
         try:
             part(stop)
@@ -724,7 +744,11 @@ class LiveRun:
                 return
             self.await_forecast(scheduled)
             self.stats.tick_late_ms.append((time.perf_counter() - scheduled) * 1000.0)
-            self.control_tick(self.step_time(time.perf_counter()))
+            self._set_mpc_busy(True)
+            try:
+                self.control_tick(self.step_time(time.perf_counter()))
+            finally:
+                self._set_mpc_busy(False)
             done = time.perf_counter()
             self.stats.mpc_ticks += 1
             if done > scheduled + period:
