@@ -106,6 +106,14 @@ def test_a_tick_does_not_wait_when_nothing_is_in_flight_or_due(stirring):
     assert not waiter.is_alive()
 
 
+def test_a_tick_does_not_wait_for_an_overdue_frame(stirring):
+    fed = Fed(stirring)
+    last = fed.warm()
+    waiter = _waiter(fed.live, last + 2.5 * FRAME_S)  # two frames missed: the stream stalls
+    waiter.join(10.0)
+    assert not waiter.is_alive()
+
+
 def test_a_failed_forecast_ends_the_wait(stirring):
     fed = Fed(stirring)
     fed.warm()

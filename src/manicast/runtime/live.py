@@ -437,7 +437,8 @@ class LiveRun:
         It waits while a received frame's forecast is in flight, and for a frame due within
         :attr:`LiveConfig.await_frame_s` after ``scheduled_s`` (the newest frame's arrival plus one
         frame interval) and its forecast; never past ``scheduled_s + await_frame_s +
-        await_forecast_s`` (``time.perf_counter()`` seconds).
+        await_forecast_s`` (``time.perf_counter()`` seconds). A frame overdue by more than one
+        interval at ``scheduled_s`` (a stalled or ended stream) is not waited for.
         """
         c = self.config
         if c.await_frame_s == 0 and c.await_forecast_s == 0:
@@ -448,7 +449,9 @@ class LiveRun:
         with self._lock:
             while (now := time.perf_counter()) < until:
                 in_flight = self._pending_frame > self._done_frame
-                due = self._latest is not None and self._latest[1] + interval <= frame_due_by
+                due = self._latest is not None and (
+                    scheduled_s - 2 * interval < self._latest[1] <= frame_due_by - interval
+                )
                 if not (in_flight or due):
                     return
                 self._forecast_done.wait(until - now)
