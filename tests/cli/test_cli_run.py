@@ -121,6 +121,9 @@ def test_bench_runtime_json(stirring, capsys):
     assert out["mpc_step_ms"]["p50"] <= out["mpc_step_ms"]["p99"]
     assert out["particles"] == 48 and out["horizon"] == 10  # the live planner size (no flags)
     assert out["safety_stopped_percent"] is None or 0.0 <= out["safety_stopped_percent"] <= 100.0
+    parts = out["latency_parts_ms"]
+    assert set(parts) == {"frame_to_ready", "ready_to_tick", "tick_to_command", "tick_late"}
+    assert all(v["p50"] <= v["p99"] for v in parts.values())
 
 
 def test_run_errors(stirring, capsys):

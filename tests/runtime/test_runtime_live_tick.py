@@ -145,6 +145,17 @@ def test_no_wait_with_both_bounds_zero(stirring):
     assert not waiter.is_alive()
 
 
+def test_the_latency_parts_of_a_step_sum_to_its_latency(stirring):
+    fed = Fed(stirring)
+    fed.warm()
+    assert fed.live.control_tick(0.0) is not None
+    s = fed.live.stats
+    assert len(s.frame_to_command_ms) == len(s.frame_to_ready_ms) == len(s.ready_to_tick_ms) == 1
+    parts = s.frame_to_ready_ms[0] + s.ready_to_tick_ms[0] + s.tick_to_command_ms[0]
+    assert parts == pytest.approx(s.frame_to_command_ms[0], abs=1e-6)
+    assert s.tick_to_command_ms[0] >= s.step_ms[0] > 0  # the step holds the planner's time
+
+
 def _forecaster(live: LiveRun) -> threading.Thread:
     t = threading.Thread(target=live.forecast_newest, daemon=True)
     t.start()

@@ -7,7 +7,10 @@ seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz 
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
 process's CPU share (CPU seconds per wall second, all threads), the planner's step time (p50/p99,
 ms) and the share of the run (from the watchdog's first resume) the watchdog kept the arm braking
-or holding (``safety_stopped_percent``).
+or holding (``safety_stopped_percent``). ``latency_parts_ms`` splits the latency (p50/p99 of each
+part, ms): ``frame_to_ready`` (frame arrival -> its forecast offered), ``ready_to_tick`` (offered
+-> the step started, after the tick's bounded wait), ``tick_to_command`` (the step, command sent)
+and ``tick_late`` (a tick's start after its scheduled time, the wait included).
 """
 
 from __future__ import annotations
@@ -124,10 +127,13 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1))
     else:
         lat, s = summary["frame_to_command_ms"], summary
+        parts = ", ".join(
+            f"{k} p99 {v['p99']:.1f}" for k, v in s["latency_parts_ms"].items() if v["p99"] is not None
+        )
         print(
             f"MPC deadline misses {s['mpc_deadline_miss_percent']:.2f}% of {s['mpc_ticks']} ticks; "
             f"forecast deadline misses {s['forecast_deadline_miss_percent']:.2f}% of {s['frames']} frames; "
-            f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms; "
+            f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms ({parts} ms); "
             f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores"
         )
     return 0
