@@ -12,7 +12,10 @@ it never queues):
 2. **forecaster** (:meth:`LiveRun.forecast_newest`): forecasts the newest history (120 Hz while it
    keeps up) and offers it to the loop (:meth:`~manicast.sim.loop.ControlLoop.offer`);
 3. **MPC** (:meth:`LiveRun.control_tick`): at 50 Hz, one :meth:`~manicast.sim.loop.ControlLoop.step`
-   with the arm's measured state; the command goes through the safety hook to the arm.
+   with the arm's measured state; the command goes through the safety hook to the arm. On the
+   threads a tick first waits, bounded, for a frame due or a forecast in flight
+   (:meth:`LiveRun.await_forecast`), and a forecast whose frame arrives during a step waits for
+   its end (:attr:`LiveConfig.forecast_yield_s`).
 
 :meth:`LiveRun.run` puts the three on their own threads against the wall clock;
 :meth:`LiveRun.run_lockstep` calls them in the offline clock's order
