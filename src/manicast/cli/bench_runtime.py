@@ -16,6 +16,7 @@ and ``tick_late`` (a tick's start after its scheduled time, the wait included).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import multiprocessing
 import os
@@ -47,12 +48,18 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def serve_stream(source: str, port_out: Any, stop: Any) -> None:
     """A child process's body: ``manicast stream`` of ``source`` on loopback until ``stop`` is set.
 
-    Sends ``(command port, stream length s)`` through ``port_out`` once it serves.
+    Sends ``(command port, stream length s)`` through ``port_out`` once it serves. The objects
+    that exist before it serves are frozen (``gc.freeze``): a full collection of them (the
+    imports' few hundred thousand objects) took 89-96 ms in this child and, falling inside a
+    run, stalled the stream for that long (the watchdog's stale limit is 50 ms), once a run.
     """
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.session import load_episode
 
-    with NatNetServer(load_episode(source), StreamConfig(command_port=0)) as server:
+    episode = load_episode(source)
+    gc.collect()
+    gc.freeze()
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
         port_out.send((server.port, server.num_stream_frames / server.rate_hz))
         stop.wait()
 
