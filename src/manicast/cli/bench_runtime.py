@@ -7,12 +7,16 @@ seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz 
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
 process's CPU share (CPU seconds per wall second, all threads), the planner's step time (p50/p99,
 ms) and the share of the run (from the watchdog's first resume) the watchdog kept the arm braking
-or holding (``safety_stopped_percent``).
+or holding (``safety_stopped_percent``). ``latency_parts_ms`` splits the latency (p50/p99 of each
+part, ms): ``frame_to_ready`` (frame arrival -> its forecast offered), ``ready_to_tick`` (offered
+-> the step started, after the tick's bounded wait), ``tick_to_command`` (the step, command sent)
+and ``tick_late`` (a tick's start after its scheduled time, the wait included).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import multiprocessing
 import os
@@ -44,12 +48,18 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def serve_stream(source: str, port_out: Any, stop: Any) -> None:
     """A child process's body: ``manicast stream`` of ``source`` on loopback until ``stop`` is set.
 
-    Sends ``(command port, stream length s)`` through ``port_out`` once it serves.
+    Sends ``(command port, stream length s)`` through ``port_out`` once it serves. The objects
+    that exist before it serves are frozen (``gc.freeze``): a full collection of them (the
+    imports' few hundred thousand objects) took 89-96 ms in this child and, falling inside a
+    run, stalled the stream for that long (the watchdog's stale limit is 50 ms), once a run.
     """
     from manicast.runtime.natnet_server import NatNetServer, StreamConfig
     from manicast.runtime.session import load_episode
 
-    with NatNetServer(load_episode(source), StreamConfig(command_port=0)) as server:
+    episode = load_episode(source)
+    gc.collect()
+    gc.freeze()
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
         port_out.send((server.port, server.num_stream_frames / server.rate_hz))
         stop.wait()
 
@@ -124,10 +134,13 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1))
     else:
         lat, s = summary["frame_to_command_ms"], summary
+        parts = ", ".join(
+            f"{k} p99 {v['p99']:.1f}" for k, v in s["latency_parts_ms"].items() if v["p99"] is not None
+        )
         print(
             f"MPC deadline misses {s['mpc_deadline_miss_percent']:.2f}% of {s['mpc_ticks']} ticks; "
             f"forecast deadline misses {s['forecast_deadline_miss_percent']:.2f}% of {s['frames']} frames; "
-            f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms; "
+            f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms ({parts} ms); "
             f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores"
         )
     return 0
