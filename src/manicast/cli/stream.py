@@ -11,6 +11,7 @@ on with ``--loop``), after ``--duration`` seconds, or on Ctrl-C.
 from __future__ import annotations
 
 import argparse
+import gc
 import time
 from pathlib import Path
 
@@ -86,6 +87,11 @@ def run_stream(args: argparse.Namespace) -> int:
         + ("" if args.no_wait else "; waiting for a client"),
         flush=True,
     )
+    # This process only streams: freeze what exists now, so that a full garbage collection of it
+    # (89-96 ms for the imports' objects, measured in bench runtime's stream child) never stalls
+    # the stream past a client's stale-mocap limit (50 ms by default).
+    gc.collect()
+    gc.freeze()
     start = time.monotonic()
     with server:
         try:

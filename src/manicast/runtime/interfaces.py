@@ -95,6 +95,10 @@ class HumanSource(Protocol):
         """Stop receiving and release the sockets or files (idempotent)."""
         ...
 
+    # Optional: a source may also offer ``wait_for_frames(timeout_s: float) -> bool`` (block until
+    # a new frame is decoded or ``timeout_s`` s pass; True if one came), as the NatNet source does;
+    # the live loop's stream thread then sleeps on it instead of polling (``LiveRun._stream_loop``).
+
 
 @runtime_checkable
 class Arm(Protocol):
