@@ -39,6 +39,13 @@ def test_unreachable_robot_is_a_connection_error():
         FrankaArm(FrankaArmConfig(host="127.0.0.2")).connect()
 
 
+def _default_sigint() -> None:
+    # A process started in the background by a non-interactive shell inherits SIGINT ignored, and
+    # franka-sim (Python) then ignores the SIGINT that stops it: the fixture waited its 20 s and
+    # killed it in every such run (measured). Reset it in the server's process.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def franka_sim_server(workdir: Path):
     """franka-sim on 127.0.0.1:1337 with the mesh-free model, enforcing the FR3 motion limits.
@@ -58,6 +65,7 @@ def franka_sim_server(workdir: Path):
         stdout=log,
         stderr=subprocess.STDOUT,
         start_new_session=True,
+        preexec_fn=_default_sigint,
     )
     try:
         check = subprocess.run(
@@ -92,12 +100,11 @@ def log_size(workdir: Path) -> int:
 
 
 #: The real-time tests (a 1 kHz loop in Python, a target every 20 ms, the whole closed loop) run
-#: only when asked: on the shared, loaded 2-core machine franka-sim aborted a motion for a
-#: commanded-acceleration or -jerk discontinuity after missed 1 kHz cycles; all real-time checks
-#: passed together in 2 of 10 runs (docs/live.md), which a CI gate must not be.
+#: by default (CI too); ``MANICAST_FRANKA_SKIP_REALTIME=1`` skips them (e.g. on a machine too loaded
+#: for a 1 kHz loop). Pass rate measured in docs/live.md ("The arm").
 REALTIME = pytest.mark.skipif(
-    os.environ.get("MANICAST_FRANKA_REALTIME") != "1",
-    reason="real-time franka-sim test: set MANICAST_FRANKA_REALTIME=1 (flaky when loaded; docs/live.md)",
+    os.environ.get("MANICAST_FRANKA_SKIP_REALTIME") == "1",
+    reason="real-time franka-sim tests skipped (MANICAST_FRANKA_SKIP_REALTIME=1)",
 )
 
 
@@ -154,7 +161,7 @@ def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
             commanded.append(arm.commanded())
         arm.command(q0)
         assert arm.wait_until(q0, 0.01, timeout_s=20.0), (arm.state().q - q0).round(3)
-        reads, late = arm.states_read, arm.late_cycles
+        reads, late, resynced = arm.states_read, arm.late_cycles, arm.resynced_values
     q = np.array([s.q for s in measured])
     qd = np.array([s.qd for s in measured])
     assert np.isfinite(q).all() and np.isfinite(qd).all()
@@ -162,11 +169,12 @@ def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
     # The servo follows the command: measured 2 mrad under the shared load (the MPC plans from
     # its command while within 0.05 rad of it, LiveConfig.tracking_tolerance_rad).
     logging.getLogger(__name__).info(
-        "20 ms targets: |q - q_c| max %.4f rad, |qd| max %.3f rad/s, %d states, %d late",
+        "20 ms targets: |q - q_c| max %.4f rad, |qd| max %.3f rad/s, %d states, %d late, %d values resynced",
         np.abs(q - np.array(commanded)).max(),
         np.abs(qd).max(),
         reads,
         late,
+        resynced,
     )
     assert np.abs(q - np.array(commanded)).max() < 0.02
     assert np.ptp(q[:, 0]) > 0.2  # it moved (0.4 rad peak to peak asked)

@@ -54,6 +54,10 @@ class FrankaArmConfig:
             which every target is also checked against).
         state_timeout_s: how long :meth:`FrankaArm.connect` waits for the first state, seconds.
         stop_timeout_s: how long :meth:`FrankaArm.close` waits for the arm to brake to rest, seconds.
+        trace_path: where the arm's process saves its last :data:`TRACE_CYCLES` cycles (a ``.npy``
+            of :class:`_Trace` rows) when the control loop ends (at :meth:`FrankaArm.close`, or on
+            an error such as a reflex); None: only an error's message gets them (the last 24,
+            summarised).
     """
 
     host: str = "127.0.0.1"
@@ -61,6 +65,7 @@ class FrankaArmConfig:
     motion: MotionProfileConfig = field(default_factory=MotionProfileConfig)
     state_timeout_s: float = 5.0
     stop_timeout_s: float = 5.0
+    trace_path: str | None = None
 
     def __post_init__(self) -> None:
         if self.realtime not in ("ignore", "enforce"):
@@ -82,13 +87,80 @@ def _import_pylibfranka() -> Any:
 
 
 #: Layout of the shared state: time (s), q (7, rad), dq (7, rad/s), q_c (7, rad: the command),
-#: late cycles (robot states that came more than 1 ms after the previous one), states read.
+#: resynchronised joint values (JointMotionGenerator.resynced), late cycles (robot states that came
+#: more than 1 ms after the previous one), states read.
 _N = NUM_JOINTS
-_STATE_SIZE = 3 + 3 * _N
+_STATE_SIZE = 4 + 3 * _N
+_RESYNCED = _STATE_SIZE - 3
 _LATE = _STATE_SIZE - 2
 _COUNT = _STATE_SIZE - 1
 #: Layout of the shared target: sequence number, brake flag, q_target (7, rad).
 _TARGET_SIZE = 2 + _N
+#: Cycles the child loop keeps in its trace (:class:`_Trace`).
+TRACE_CYCLES = 256
+
+
+class _Trace:
+    """The child loop's last :data:`TRACE_CYCLES` cycles, for the log when the robot aborts.
+
+    Per cycle (one row): the robot's ``time`` (ms), the ``elapsed`` libfranka reported (ms), its
+    ``control_command_success_rate``, the wall time (ms) the loop waited in ``readOnce`` and the
+    wall time from the state's arrival to the written command, the commanded state the robot
+    reports (``q_d`` rad, ``dq_d`` rad/s, ``ddq_d`` rad/s^2: what it applied or extrapolated
+    last, float32 on the wire) and the generator's command written in answer (``q``, ``qd``,
+    ``qdd``), ``(7,)`` each.
+    """
+
+    COLUMNS = 5 + 6 * _N
+
+    def __init__(self) -> None:
+        self.rows = np.zeros((TRACE_CYCLES, self.COLUMNS))
+        self.count = 0
+
+    def record(
+        self, state: Any, elapsed_ms: float, wall_ms: tuple[float, float], generator: JointMotionGenerator
+    ) -> None:
+        """Add one cycle (``wall_ms``: the wait in ``readOnce`` and the work after it, ms)."""
+        row = self.rows[self.count % TRACE_CYCLES]
+        row[0] = round(float(state.time.to_sec()) * 1e3)
+        row[1] = elapsed_ms
+        row[2] = float(state.control_command_success_rate)
+        row[3:5] = wall_ms
+        row[5 : 5 + _N] = state.q_d
+        row[5 + _N : 5 + 2 * _N] = state.dq_d
+        row[5 + 2 * _N : 5 + 3 * _N] = state.ddq_d
+        row[5 + 3 * _N : 5 + 4 * _N] = generator.q
+        row[5 + 4 * _N : 5 + 5 * _N] = generator.qd
+        row[5 + 5 * _N :] = generator.qdd
+        self.count += 1
+
+    def last(self) -> np.ndarray:
+        """The recorded rows, oldest first ``(n, COLUMNS)``."""
+        n = min(self.count, TRACE_CYCLES)
+        order = (np.arange(self.count - n, self.count)) % TRACE_CYCLES
+        return self.rows[order].copy()
+
+    def describe(self, cycles: int = 24) -> str:
+        """The last ``cycles`` cycles as text, one line each.
+
+        Time, elapsed, success rate, the two wall times, and the largest difference (over the
+        joints) between the robot's reported ``q_d`` / ``dq_d`` / ``ddq_d`` and the command the
+        generator wrote in the previous cycle.
+        """
+        rows = self.last()
+        header = "time_ms elapsed_ms rate read_ms work_ms |q_d-q_prev| |dq_d-qd_prev| |ddq_d-qdd_prev|"
+        lines = [header + " max|qdd| joint"]
+        for k in range(max(1, rows.shape[0] - cycles), rows.shape[0]):
+            robot = rows[k, 5 : 5 + 3 * _N].reshape(3, _N)
+            ours = rows[k - 1, 5 + 3 * _N :].reshape(3, _N)
+            diff = np.abs(robot - ours).max(axis=1)
+            joint = int(np.abs(robot[2] - ours[2]).argmax())
+            qdd_max = np.abs(rows[k, 5 + 5 * _N :]).max()
+            lines.append(
+                f"{rows[k, 0]:.0f} {rows[k, 1]:.0f} {rows[k, 2]:.3f} {rows[k, 3]:.2f} {rows[k, 4]:.2f} "
+                f"{diff[0]:.3g} {diff[1]:.3g} {diff[2]:.3g} {qdd_max:.3g} {joint + 1}"
+            )
+        return "\n".join(lines)
 
 
 def _start_control(pf: Any, config: FrankaArmConfig) -> tuple[Any, Any]:
@@ -113,20 +185,41 @@ class _ChildLoop:
         self.seen = 0.0
         self.count = 0
         self.late = 0
+        self.busy = 0  # cycles that found a lock held by the parent (and did not wait)
+        self.trace = _Trace()
         self._publish(state)
 
     def _publish(self, state: Any) -> None:
-        with self.shared.get_lock():
+        # Never wait for the parent (see _take_target): while it holds the lock, this cycle's
+        # state is not published and the next one is.
+        lock = self.shared.get_lock()
+        if not lock.acquire(False):
+            self.busy += 1
+            return
+        try:
             self.shared[0] = float(state.time.to_sec())
             self.shared[1 : 1 + _N] = list(state.q)
             self.shared[1 + _N : 1 + 2 * _N] = list(state.dq)
             self.shared[1 + 2 * _N : 1 + 3 * _N] = self.generator.q.tolist()
+            self.shared[_RESYNCED] = float(self.generator.resynced)
             self.shared[_LATE] = float(self.late)
             self.shared[_COUNT] = float(self.count)
+        finally:
+            lock.release()
 
     def _take_target(self) -> None:
-        with self.target.get_lock():
+        # The parent's thread can hold the lock for milliseconds: preempted, or made to hand
+        # Python's GIL to its other threads (the planner's) inside the ``with``. Waiting for it
+        # here made this loop answer a state 2-5 ms late (measured, docs/live.md); instead a busy
+        # lock leaves the target as it is for this cycle.
+        lock = self.target.get_lock()
+        if not lock.acquire(False):
+            self.busy += 1
+            return
+        try:
             seq, brake, q = self.target[0], self.target[1], list(self.target[2:])
+        finally:
+            lock.release()
         if seq == self.seen:
             return
         self.seen = seq
@@ -137,7 +230,9 @@ class _ChildLoop:
 
     def cycle(self, finish: bool) -> bool:
         """One control cycle; with ``finish`` it brakes and ends the motion at rest (True: ended)."""
+        start = time.perf_counter()
         state, elapsed = self.control.readOnce()
+        arrived = time.perf_counter()
         elapsed_s = float(elapsed.to_sec())
         self.count += 1
         self.late += int(elapsed_s > 1.5e-3)
@@ -145,11 +240,14 @@ class _ChildLoop:
             self.generator.brake()
         else:
             self._take_target()
-        command = self.pf.JointPositions(self.generator.step(elapsed_s).tolist())
+        reported = (np.asarray(state.q_d), np.asarray(state.dq_d), np.asarray(state.ddq_d))
+        command = self.pf.JointPositions(self.generator.step(elapsed_s, reported).tolist())
         ended = finish and self.generator.at_rest()
         if ended:
             command.motion_finished = True
         self.control.writeOnce(command)
+        wall_ms = ((arrived - start) * 1e3, (time.perf_counter() - arrived) * 1e3)
+        self.trace.record(state, elapsed_s * 1e3, wall_ms, self.generator)
         self._publish(state)
         return ended
 
@@ -198,8 +296,12 @@ def _serve(config: FrankaArmConfig, conn: Any, shared: Any, target: Any) -> None
             if not finish and conn.poll():
                 finish = conn.recv()[0] == "stop"
         conn.send(("stopped", ""))
+        if config.trace_path is not None:
+            np.save(config.trace_path, loop.trace.last())
     except Exception as err:  # noqa: BLE001 - reported to the parent, which raises it
-        conn.send(("error", f"control loop stopped: {err}"))
+        if config.trace_path is not None:
+            np.save(config.trace_path, loop.trace.last())
+        conn.send(("error", f"control loop stopped: {err}\nlast cycles:\n{loop.trace.describe()}"))
 
 
 class FrankaArm:
@@ -232,6 +334,17 @@ class FrankaArm:
         """Robot states read so far."""
         with self._shared.get_lock():
             return int(self._shared[_COUNT])
+
+    @property
+    def resynced_values(self) -> int:
+        """Joint values the motion generator took from the robot's reported commanded state.
+
+        One per q, qd or qdd of one joint, where the robot had applied something else than the
+        generator's command (a late command dropped, a cycle extrapolated;
+        :meth:`JointMotionGenerator.resync`).
+        """
+        with self._shared.get_lock():
+            return int(self._shared[_RESYNCED])
 
     @property
     def late_cycles(self) -> int:

@@ -18,6 +18,7 @@ every robot state it reads, and its tests run it alone.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,23 @@ STEP_S = 0.001
 #: Per command, how much of a past gap (cycles without a command, minus one) the generator keeps
 #: counting on: after a 10-cycle gap it stays slower for a few hundred commands.
 GAP_DECAY = 0.99
+#: How far the robot's reported commanded state (float32 on the wire) may be from the generator's
+#: own before :meth:`JointMotionGenerator.resync` takes the robot's: this many float32 units in
+#: the last place of the generator's value, plus an absolute floor per quantity (q rad, qd rad/s,
+#: qdd rad/s^2) for the float64 rounding of the robot's own backward differences near zero.
+RESYNC_ULPS = 4.0
+RESYNC_FLOOR = (1e-12, 1e-9, 1e-6)
+#: How many of its last commands the generator keeps to find which one the robot's reported
+#: position continues (:meth:`JointMotionGenerator._cycles_behind`), and how many extrapolated
+#: cycles after each it tries.
+SENT_KEPT = 8
+MAX_BEHIND = 20
+
+
+def _agrees(ours: np.ndarray, reported: np.ndarray, floor: float) -> np.ndarray:
+    """Per value: whether ``reported`` (float32 on the wire) is ``ours`` up to float32 rounding."""
+    ulp = np.spacing(np.abs(ours).astype(np.float32)).astype(np.float64)
+    return np.asarray(np.abs(reported - ours) <= RESYNC_ULPS * ulp + floor)
 
 
 @dataclass(frozen=True)
@@ -111,6 +129,12 @@ class JointMotionGenerator:
         self._omega = self.config.bandwidth_rad_s
         # Recent cycles per command (1: every cycle answered); see step().
         self._gap = 1.0
+        #: Joint values (q, qd or qdd of one joint) taken from the robot by :meth:`resync` so far.
+        self.resynced = 0
+        # The robot cycle (its state's time in ms since control started) being answered, and the
+        # last commands sent as (cycle, q, qd, qdd): see _cycles_behind.
+        self._cycle = 0
+        self._sent: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=SENT_KEPT)
 
     def _checked(self, name: str, q: np.ndarray) -> np.ndarray:
         value = np.asarray(q, dtype=np.float64)
@@ -196,20 +220,108 @@ class JointMotionGenerator:
             self.qd = self.qd + self.qdd * STEP_S
             self.q = self.q + self.qd * STEP_S
 
-    def step(self, elapsed_s: float = STEP_S) -> np.ndarray:
+    def resync(self, q_d: np.ndarray, dq_d: np.ndarray, ddq_d: np.ndarray) -> int:
+        """Take the robot's commanded state where it disagrees with the generator's (returns how many values).
+
+        ``q_d`` rad, ``dq_d`` rad/s, ``ddq_d`` rad/s^2, ``(7,)`` each: what a robot state reports as
+        the last command it applied (or extrapolated) and its backward differences, "always sent
+        back ... even in case of packet losses" (libfranka), float32 on the wire. Per joint, a
+        velocity or acceleration that differs from the generator's by more than float32 rounding
+        (:data:`RESYNC_ULPS`, :data:`RESYNC_FLOOR`) is replaced by the robot's, and so is the
+        position of such a joint. The other values keep the generator's float64 value: the robot
+        differences the float64 commands it received, so rounding them to the wire's float32 would
+        put a jerk of up to ``6e-8 rad / dt^3``, 60 rad/s^3, into the next command; and a position
+        that differs while both derivatives agree is not a different history (one would change
+        the derivatives too) but franka-sim publishing ``q_d`` one command late (docs/live.md).
+        The next step then continues from what the robot will difference it against.
+        """
+        values = []
+        for name, reported in (("q", q_d), ("qd", dq_d), ("qdd", ddq_d)):
+            value = np.asarray(reported, dtype=np.float64)
+            if value.shape != (NUM_JOINTS,) or not np.isfinite(value).all():
+                raise ValueError(
+                    f"JointMotionGenerator.resync: the robot's {name} must be ({NUM_JOINTS},) and finite "
+                    f"(got {value.tolist()})"
+                )
+            values.append(value)
+        q_off, qd_off, qdd_off = (
+            ~_agrees(ours, value, floor)
+            for ours, value, floor in zip((self.q, self.qd, self.qdd), values, RESYNC_FLOOR, strict=True)
+        )
+        q_off &= qd_off | qdd_off
+        for name, off, value in zip(("q", "qd", "qdd"), (q_off, qd_off, qdd_off), values, strict=True):
+            if off.any():
+                setattr(self, name, np.where(off, value, getattr(self, name)))
+        changed = int(q_off.sum() + qd_off.sum() + qdd_off.sum())
+        self.resynced += changed
+        return changed
+
+    def step(
+        self,
+        elapsed_s: float = STEP_S,
+        reported: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
         """Advance by ``elapsed_s`` (whole 1 ms cycles, at least one) and return the command ``(7,)`` rad.
 
         A robot state that comes ``k > 1`` cycles after the previous one means the robot got no
         command for ``k - 1`` cycles and extrapolated them with the acceleration held
-        (:meth:`_extrapolate`); the generator does the same and then takes one step of its own, so
-        it continues from where the robot is. Resuming from its own trajectory instead would step
-        the position by about ``j (k dt)^3 / 6``, a jerk of ``j k^3 / 6`` (6,250 rad/s^3 measured
-        against franka-sim). Its gains slow down by the recent gap, so the loop stays stable when
-        only every ``k``-th cycle is answered.
+        (:meth:`_extrapolate`); the generator does the same. Then, with ``reported`` (the state's
+        ``(q_d, dq_d, ddq_d)``), it takes the robot's commanded state where the robot did
+        something else (:meth:`resync`): a command that arrived after its cycle is dropped by the
+        robot, which extrapolated that cycle from the command before (franka-sim instead applies
+        it late and differences the next command over several cycles), and the next command is
+        differenced against that, not against the generator's own history. Then it takes one step
+        of its own, so it continues from where the robot is. Resuming from its own trajectory
+        instead would step the position by about ``j (k dt)^3 / 6``, a jerk of ``j k^3 / 6``
+        (6,250 rad/s^3 measured against franka-sim). Its gains slow down by the recent gap, so the
+        loop stays stable when only every ``k``-th cycle is answered.
         """
         cycles = max(1, int(round(elapsed_s / STEP_S)))
+        self._cycle += cycles
         if cycles > 1:
             self._extrapolate(cycles - 1)
+        if reported is not None:
+            self._follow(reported)
         self._gap = max(float(cycles), 1.0 + GAP_DECAY * (self._gap - 1.0))
         self._one_step()
+        self._sent.append((self._cycle, self.q.copy(), self.qd.copy(), self.qdd.copy()))
         return self.q.copy()
+
+    def _follow(self, reported: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Continue from the robot's reported commanded state when it is not the predicted one.
+
+        The FR3's reported state is always its command history one cycle back; franka-sim's, after
+        it applied a late command (rewinding the cycles it had extrapolated), can be further back,
+        and it differences the next command over all the cycles since (``cycles_since_applied``).
+        So: take the robot's values (:meth:`resync`), then extrapolate from them the cycles the
+        report is behind (:meth:`_cycles_behind`, 0 on the FR3).
+        """
+        q_d, dq_d, ddq_d = (np.asarray(x, dtype=np.float64) for x in reported)
+        behind = 0
+        if q_d.shape == dq_d.shape == ddq_d.shape == self.q.shape and not (
+            _agrees(self.qd, dq_d, RESYNC_FLOOR[1]).all() and _agrees(self.qdd, ddq_d, RESYNC_FLOOR[2]).all()
+        ):
+            behind = self._cycles_behind(q_d)
+        if self.resync(q_d, dq_d, ddq_d) and behind:
+            self._extrapolate(behind)
+
+    def _cycles_behind(self, q_d: np.ndarray) -> int:
+        """How many cycles before the previous one the robot's reported position ``q_d`` is.
+
+        It is one of the last commands sent, extrapolated ``j`` cycles with its acceleration held
+        (the robot's rule): the newest command and the most cycles that explain ``q_d`` win (the
+        FR3's case: nothing behind). 0 when none explains it.
+        """
+        for cycle, q, qd, qdd in reversed(self._sent):
+            span = self._cycle - 1 - cycle
+            if span < 0 or span > MAX_BEHIND:
+                continue
+            positions = [q]
+            v = qd
+            for _ in range(span):
+                v = v + qdd * STEP_S
+                positions.append(positions[-1] + v * STEP_S)
+            for j in range(span, -1, -1):
+                if _agrees(positions[j], q_d, RESYNC_FLOOR[0]).all():
+                    return span - j
+        return 0
