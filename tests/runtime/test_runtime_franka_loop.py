@@ -150,15 +150,19 @@ def test_stirring_stops_for_the_partner_resumes_and_brakes_when_the_stream_dies(
     # The stream dies at kill_s: the watchdog sees it stale after 50 ms and brakes; the arm's
     # measured joint velocities (franka-sim's) are zero within one control period plus the
     # braking time (the motion generator decelerates at 5 rad/s^2: |qd| / 5 plus 0.1 s of jerk
-    # ramps and settling).
+    # ramps and settling), |qd| the fastest from the step before the kill to the brake (the
+    # stirring's velocity swings: one run had 0.046 rad/s at the kill, 0.108 rad/s 41 ms later,
+    # and a bound from the former failed by 3 ms).
     assert any(e["kind"] == "stale" for e in rec.meta["safety_events"])
     qd = np.abs(rec.qd)
-    at_kill = qd[np.searchsorted(rec.times, kill_s) - 1].max()
+    first = np.searchsorted(rec.times, kill_s) - 1
+    last = np.searchsorted(rec.times, kill_s + STALE_AFTER_S + MPC_PERIOD_S, side="right")
+    at_kill = qd[first:last].max()
     braking_s = at_kill / MotionProfileConfig().a_max.min() + 0.1
     settled = rec.times > kill_s + STALE_AFTER_S + MPC_PERIOD_S + braking_s
     moving = rec.times[(rec.times > kill_s) & (qd.max(axis=1) >= 0.01)]
     logger.info(
-        "stream death: |qd| %.3f rad/s at the kill, bound %.3f s, last step >= 0.01 rad/s %.3f s after",
+        "stream death: |qd| %.3f rad/s to the brake, bound %.3f s, last step >= 0.01 rad/s %.3f s after",
         at_kill,
         STALE_AFTER_S + MPC_PERIOD_S + braking_s,
         (moving.max() - kill_s) if moving.size else 0.0,

@@ -135,6 +135,11 @@ class JointMotionGenerator:
         # last commands sent as (cycle, q, qd, qdd): see _cycles_behind.
         self._cycle = 0
         self._sent: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=SENT_KEPT)
+        # Cycles of sent commands that the next state showed not applied (see _follow).
+        self._missed: set[int] = set()
+        #: Whether the robot was seen applying a command after its cycle (franka-sim does, the
+        #: FR3 drops it): a state built on a command that the state before showed not applied.
+        self.applies_late = False
 
     def _checked(self, name: str, q: np.ndarray) -> np.ndarray:
         value = np.asarray(q, dtype=np.float64)
@@ -285,33 +290,63 @@ class JointMotionGenerator:
         self._gap = max(float(cycles), 1.0 + GAP_DECAY * (self._gap - 1.0))
         self._one_step()
         self._sent.append((self._cycle, self.q.copy(), self.qd.copy(), self.qdd.copy()))
+        self._missed = {cycle for cycle in self._missed if cycle >= self._sent[0][0]}
         return self.q.copy()
 
     def _follow(self, reported: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         """Continue from the robot's reported commanded state when it is not the predicted one.
 
-        The FR3's reported state is always its command history one cycle back; franka-sim's, after
-        it applied a late command (rewinding the cycles it had extrapolated), can be further back,
-        and it differences the next command over all the cycles since (``cycles_since_applied``).
-        So: take the robot's values (:meth:`resync`), then extrapolate from them the cycles the
-        report is behind (:meth:`_cycles_behind`, 0 on the FR3).
+        Both derivatives as predicted: nothing to do (a differing ``q_d`` alone is franka-sim's
+        late ``q_d``, :meth:`resync`). Otherwise, where the position differs too, the previous
+        command was not applied: the FR3 has dropped it and extrapolated that cycle, and its
+        reported state is the history the next command is differenced against, so the generator
+        takes it (:meth:`resync`). franka-sim applies a late command when it comes (rewinding the
+        cycle it extrapolated) before the next one: once it has been seen doing that
+        (:attr:`applies_late`), the generator keeps its own history in that case. After such a
+        rewind the reported history can also sit cycles before the previous one, and the next
+        command is differenced over all the cycles since (``cycles_since_applied``): the generator
+        extrapolates from the reported state the cycles it is behind (:meth:`_cycles_behind`; 0
+        on the FR3). Where only the derivatives differ (franka-sim differenced a command over
+        several cycles) it takes them.
         """
         q_d, dq_d, ddq_d = (np.asarray(x, dtype=np.float64) for x in reported)
+        if q_d.shape != self.q.shape or dq_d.shape != self.q.shape or ddq_d.shape != self.q.shape:
+            self.resync(q_d, dq_d, ddq_d)  # raises, naming the field
+        if _agrees(self.qd, dq_d, RESYNC_FLOOR[1]).all() and _agrees(self.qdd, ddq_d, RESYNC_FLOOR[2]).all():
+            return
         behind = 0
-        if q_d.shape == dq_d.shape == ddq_d.shape == self.q.shape and not (
-            _agrees(self.qd, dq_d, RESYNC_FLOOR[1]).all() and _agrees(self.qdd, ddq_d, RESYNC_FLOOR[2]).all()
-        ):
-            behind = self._cycles_behind(q_d)
+        if not _agrees(self.q, q_d, RESYNC_FLOOR[0]).all() and self._sent:
+            behind, base = self._cycles_behind(q_d, dq_d)
+            last = self._sent[-1][0]
+            if base is not None and base != last:
+                # Built on an older command: the last one was not applied (yet).
+                self.applies_late = self.applies_late or base in self._missed
+                self._missed.add(last)
+                if self.applies_late:
+                    return  # it is in flight, and this robot applies it before the next
         if self.resync(q_d, dq_d, ddq_d) and behind:
             self._extrapolate(behind)
 
-    def _cycles_behind(self, q_d: np.ndarray) -> int:
-        """How many cycles before the previous one the robot's reported position ``q_d`` is.
+    def _cycles_behind(self, q_d: np.ndarray, dq_d: np.ndarray) -> tuple[int, int | None]:
+        """How many cycles before the previous one the robot's reported position ``q_d`` is, and its base.
 
-        It is one of the last commands sent, extrapolated ``j`` cycles with its acceleration held
-        (the robot's rule): the newest command and the most cycles that explain ``q_d`` win (the
-        FR3's case: nothing behind). 0 when none explains it.
+        The base is one of the last commands sent (the cycle it answered is returned) that the
+        robot's history continues by one cycle (``q_d - dq_d dt`` is that command: the robot's
+        velocity is its one-cycle backward difference, whatever the robot's derivatives of that
+        command were), else by ``j`` cycles extrapolated with the generator's derivatives (the
+        robot's rule): the newest command and the most cycles that explain ``q_d`` win (the FR3's
+        case: nothing behind). ``(0, None)`` when none explains it; no base when several do.
         """
+        before = q_d - dq_d * STEP_S
+        matches = [
+            cycle
+            for cycle, q, _, _ in reversed(self._sent)
+            if 0 <= self._cycle - 2 - cycle <= MAX_BEHIND and _agrees(q, before, RESYNC_FLOOR[0]).all()
+        ]
+        if matches:
+            # Several commands within rounding of each other (the arm all but still): the newest
+            # says how far behind, none says which command the robot applied.
+            return self._cycle - 2 - matches[0], matches[0] if len(matches) == 1 else None
         for cycle, q, qd, qdd in reversed(self._sent):
             span = self._cycle - 1 - cycle
             if span < 0 or span > MAX_BEHIND:
@@ -323,5 +358,5 @@ class JointMotionGenerator:
                 positions.append(positions[-1] + v * STEP_S)
             for j in range(span, -1, -1):
                 if _agrees(positions[j], q_d, RESYNC_FLOOR[0]).all():
-                    return span - j
-        return 0
+                    return span - j, cycle
+        return 0, None
