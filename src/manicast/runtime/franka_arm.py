@@ -185,7 +185,6 @@ class _ChildLoop:
         self.seen = 0.0
         self.count = 0
         self.late = 0
-        self.busy = 0  # cycles that found a lock held by the parent (and did not wait)
         self.trace = _Trace()
         self._publish(state)
 
@@ -194,7 +193,6 @@ class _ChildLoop:
         # state is not published and the next one is.
         lock = self.shared.get_lock()
         if not lock.acquire(False):
-            self.busy += 1
             return
         try:
             self.shared[0] = float(state.time.to_sec())
@@ -210,11 +208,10 @@ class _ChildLoop:
     def _take_target(self) -> None:
         # The parent's thread can hold the lock for milliseconds: preempted, or made to hand
         # Python's GIL to its other threads (the planner's) inside the ``with``. Waiting for it
-        # here made this loop answer a state 2-5 ms late (measured, docs/live.md); instead a busy
+        # here made this loop answer a state 1.5-5 ms late (measured, docs/live.md); instead a busy
         # lock leaves the target as it is for this cycle.
         lock = self.target.get_lock()
         if not lock.acquire(False):
-            self.busy += 1
             return
         try:
             seq, brake, q = self.target[0], self.target[1], list(self.target[2:])
