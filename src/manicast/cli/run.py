@@ -8,6 +8,12 @@ ends, or on Ctrl-C; with ``--record DIR`` it writes ``DIR/run.npz`` (a
 events are in its metadata) and ``DIR/live.json``. A safety watchdog
 (:class:`~manicast.runtime.safety.SafetyWatchdog`) sits between the loop and the arm; ``--view``
 serves a browser 3-D view of the run.
+
+Risk-bounded planning, as ``eval plan``'s: with ``--calibration DIR ...`` (outputs of ``manicast
+calibrate``) and ``--alpha A`` the forecaster plans around capsules inflated by its calibrated radii
+at that level (``--adaptive``: adapted online from the stream, each forecast's truth scored as the
+stream delivers it; :mod:`manicast.runtime.live_risk`). A forecaster that no calibration names is an
+error, not a plain run.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ import argparse
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from manicast.conventions import TASK_CLI_NAMES
 
@@ -46,6 +52,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="serve a live 3-D view (viser) on PORT (default 8080; 0: a free port)",
     )
     add_planner_arguments(p)
+    p.add_argument(
+        "--calibration", nargs="+", type=Path, default=(), metavar="DIR", help="manicast calibrate outputs"
+    )
+    p.add_argument("--alpha", type=float, default=None, help="miss level of the inflated capsules, e.g. 0.1")
+    p.add_argument(
+        "--adaptive", action="store_true", help="adapt the radii online from the stream (ACI by default)"
+    )
     p.add_argument(
         "--stale-after",
         type=float,
@@ -104,8 +117,10 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
+def planner_config(args: argparse.Namespace, extra: dict[str, Any] | None = None) -> ClosedLoopConfig:
     """The closed-loop config of the flags: the live planner size, the sugar flags, then every ``--set``.
+
+    ``extra``: more sugar (dotted key -> value, None: not given), e.g. :func:`risk_flags`.
 
     Without ``--particles`` / ``--horizon`` (or a ``--set`` of them) the planner has the live size
     (:func:`manicast.runtime.live.live_planner`: 48 particles, horizon 10), not the paper's 500
@@ -122,8 +137,27 @@ def planner_config(args: argparse.Namespace) -> ClosedLoopConfig:
         "mpc.mppi.horizon": args.horizon,
         "mpc.mppi.seed": args.seed,
         "threads": args.threads,
+        **(extra or {}),
     }
     return apply_flags(live_planner(), sugar, args.set)
+
+
+def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The closed-loop fields of ``--calibration``, ``--alpha`` and ``--adaptive`` (as ``eval plan``).
+
+    Raises:
+        ValueError: for ``--alpha`` without ``--calibration``; FileNotFoundError for a missing directory.
+    """
+    if args.alpha is not None and not args.calibration:
+        raise ValueError("--alpha needs --calibration DIR (a manicast calibrate output)")
+    for path in args.calibration:
+        if not Path(path).exists():
+            raise FileNotFoundError(f"{path}: --calibration: no such directory")
+    return {
+        "calibrations": tuple(str(c) for c in args.calibration),
+        "alpha": args.alpha,
+        "adaptive": args.adaptive or None,
+    }
 
 
 def live_config(args: argparse.Namespace, duration_s: float | None) -> LiveConfig:
@@ -151,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.record is not None and (args.record / "run.npz").exists():
         raise ValueError(f"--record {args.record}: run.npz exists already (a run is never overwritten)")
-    closed = planner_config(args)
+    closed = planner_config(args, risk_flags(args))
     spec = RunSpec(
         source=args.source,
         robot=args.robot,

@@ -51,6 +51,7 @@ from manicast.planner.mpc import ArmMPC
 from manicast.robot.config import FrankaConfig
 from manicast.runtime.history import HistoryBuffer, StreamHistory
 from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSource
+from manicast.runtime.live_risk import LiveRiskBound
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -225,13 +226,17 @@ class ViewHook(Protocol):
         ...
 
 
-def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int = 5) -> tuple[Any, np.ndarray]:
+def forecast_now(
+    forecaster: Any, history: StreamHistory, radius_segments: int = 5, risk: LiveRiskBound | None = None
+) -> tuple[Any, np.ndarray]:
     """Forecast one streamed history as :func:`~manicast.sim.forecasts.forecast_track` does offline.
 
     Args:
         forecaster: a pose forecaster or an occupancy forecaster (WORST); not the FUT oracle.
         history: the streamed history (world frame).
         radius_segments: time segments of the planner's capsules.
+        risk: the run's risk bound (a pose forecaster only): the forecast carries its radii
+            ``(T_fut, P)`` metres, as the offline loop's calibrated forecasts do.
 
     Returns:
         ``(planner_input, joints)``: a :class:`~manicast.planner.human.HumanForecast` (or
@@ -255,7 +260,8 @@ def forecast_now(forecaster: Any, history: StreamHistory, radius_segments: int =
         raise ValueError(f"forecaster {forecaster.name!r} returned shape {joints.shape} for one history")
     if not np.isfinite(joints).all():
         raise ValueError(f"forecaster {forecaster.name!r} produced a non-finite forecast")
-    planner_input = HumanForecast(joints, history.waist, MODEL_RATE_HZ, None, radius_segments)
+    radii = None if risk is None else risk.issue(history, joints)
+    planner_input = HumanForecast(joints, history.waist, MODEL_RATE_HZ, radii, radius_segments)
     return planner_input, joints
 
 
@@ -327,6 +333,8 @@ class LiveRun:
         safety: the watchdog between the loop and the arm, or None.
         view: the live view, or None.
         history: the streaming history buffer (default: the paper's window protocol).
+        risk: calibrated radii for each forecast (:func:`~manicast.runtime.live_risk.live_risk_bound`),
+            or None (plain point forecasts).
     """
 
     def __init__(
@@ -339,8 +347,10 @@ class LiveRun:
         safety: SafetyHook | None = None,
         view: ViewHook | None = None,
         history: HistoryBuffer | None = None,
+        risk: LiveRiskBound | None = None,
     ) -> None:
         self.loop, self.source, self.arm, self.forecaster = loop, source, arm, forecaster
+        self.risk = risk
         self.config = config or LiveConfig()
         self.safety, self.view = safety, view
         self.history = history or HistoryBuffer(stream_rate_hz=self.config.stream_rate_hz)
@@ -374,6 +384,8 @@ class LiveRun:
                 self.safety.observe(obs, arrival_s)
             if not self.history.push(obs):
                 continue
+            if self.risk is not None:
+                self.risk.observe(obs)  # the truths of adaptive radii, as streamed
             joints = np.asarray(obs.joints, dtype=np.float64)
             x_max = float(joints[:, 0].max())
             with self._lock:
@@ -403,7 +415,9 @@ class LiveRun:
         history, arrival = pending
         start = time.perf_counter()
         try:
-            planner_input, joints = forecast_now(self.forecaster, history, self.config.radius_segments)
+            planner_input, joints = forecast_now(
+                self.forecaster, history, self.config.radius_segments, self.risk
+            )
         except Exception as err:  # noqa: BLE001 - a failing forecaster is a safety event, not a crash
             with self._lock:
                 self.stats.forecast_failures += 1
@@ -604,6 +618,8 @@ class LiveRun:
             self.loop.kinematics, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"])
         )
         meta = {**meta, "live": self.stats.summary()}
+        if self.risk is not None:
+            meta["risk"] = self.risk.summary()
         if self.safety is not None:
             meta["safety_events"] = self.safety.records()
         return Recording(**self.recorder.arrays(distance), **self.frame_arrays(), meta=meta)

@@ -28,6 +28,7 @@ from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
 from manicast.runtime.interfaces import Arm, HumanSource
 from manicast.runtime.live import LiveConfig, LiveRun, build_loop
+from manicast.runtime.live_risk import live_risk_bound
 from manicast.runtime.safety import SafetyConfig, SafetyWatchdog
 from manicast.sim.arm import KinematicArm
 from manicast.sim.forecasts import resolve_forecaster
@@ -158,10 +159,16 @@ def open_run(
     here and closed by :func:`close_run`; with ``view_port`` a
     :class:`~manicast.runtime.view.LiveView` serves the run on that port (0: a free one).
 
+    With ``spec.closed_loop.alpha`` the forecasts carry calibrated radii
+    (:func:`~manicast.runtime.live_risk.live_risk_bound`; its summary goes into the recording's
+    metadata under ``"risk"``).
+
     A Franka gets no settling steps (its start configuration was reached for real) and is planned
     from its previous command while it tracks it (:attr:`LiveConfig.plan_from_command`).
     """
     task, partner, episode = build_task(spec)
+    forecaster = resolve_forecaster(spec.forecaster)
+    risk = live_risk_bound(spec.closed_loop, forecaster, spec.live.stream_rate_hz)
     loop, robot = build_loop(task, spec.closed_loop)
     arm = open_arm(spec, task, robot, 1.0 / spec.live.mpc_rate_hz)
     try:
@@ -174,14 +181,13 @@ def open_run(
         if isinstance(arm, KinematicArm)
         else replace(spec.live, settle_s=0.0, plan_from_command=True)
     )
-    forecaster = resolve_forecaster(spec.forecaster)
     watchdog = SafetyWatchdog(arm, safety or SafetyConfig(), robot=robot).start()
     view = None
     if view_port is not None:
         from manicast.runtime.view import LiveView, ViewConfig
 
         view = LiveView(ViewConfig(port=view_port, robot=robot)).start()
-    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view)
+    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view, risk=risk)
     meta = {
         "task": task.name,
         "modes": list(task.modes),

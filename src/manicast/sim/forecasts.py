@@ -169,6 +169,23 @@ class RiskBound:
         method: str = "aci",
         feedback: str = "horizon",
     ) -> None:
+        self.playback, self.track = playback, track
+        ratio = playback.rate_hz / playback.model_rate_hz
+        self._setup(calibration, alpha, ratio, playback.horizon, adaptive, gamma, variant, hand_length)
+        self._start_online(method, feedback, gamma)
+
+    def _setup(
+        self,
+        calibration: Any,
+        alpha: float,
+        ratio: float,
+        horizon: int,
+        adaptive: bool,
+        gamma: float,
+        variant: str,
+        hand_length: float | None,
+    ) -> None:
+        """The level, the feedback delays (``ratio``: stream frames per model step) and the checks."""
         planner_hand = HumanBodyConfig().hand_length if hand_length is None else float(hand_length)
         tips = calibration.hand_length
         if tips is not None and abs(tips - planner_hand) > 1e-9:
@@ -177,14 +194,16 @@ class RiskBound:
                 f"planner's hand_length={planner_hand!r} (recalibrate with --hand-length {planner_hand})"
             )
         self.calibration = calibration
-        self.playback, self.track = playback, track
         self.alpha, self.adaptive, self.variant = float(alpha), bool(adaptive), variant
-        check_online(method, feedback, variant)
-        ratio = playback.rate_hz / playback.model_rate_hz
-        self.delay_frames = int(round(playback.horizon * ratio))
+        self.delay_frames = int(round(horizon * ratio))
         #: Frames after a forecast at which each step's truth exists (per-step feedback).
-        self.arrival = np.ceil(np.arange(1, playback.horizon + 1) * ratio - 1e-9).astype(np.int64)
+        self.arrival = np.ceil(np.arange(1, horizon + 1) * ratio - 1e-9).astype(np.int64)
+
+    def _start_online(self, method: str, feedback: str, gamma: float) -> None:
+        """The online method's state (adaptive) or the fixed radii, and the empty bookkeeping."""
+        check_online(method, feedback, self.variant)
         self.method, self.feedback = method, feedback
+        calibration, alpha, adaptive, variant = self.calibration, self.alpha, self.adaptive, self.variant
         self.aci = (
             calibration.online(alpha, method, gamma, variant, max_radius=MAX_PLANNING_RADIUS)
             if adaptive
@@ -199,9 +218,21 @@ class RiskBound:
         self.alphas: list[float] = []
         self.issued: list[float] = []
 
+    def _histories(self, frame: int) -> np.ndarray:
+        """The ``(1, T_hist, 7, 3)`` history the forecast made at ``frame`` saw (normalised scores)."""
+        return self.playback.histories([frame])
+
+    def _truths(self, frames: np.ndarray) -> np.ndarray:
+        """Truths ``(m, T_fut, 7, 3)`` of the forecasts made at ``frames`` (only arrived steps are read)."""
+        return self.playback.futures(frames)
+
+    def _forecasts(self, frames: np.ndarray) -> np.ndarray:
+        """The forecasts ``(m, T_fut, 7, 3)`` made at ``frames``."""
+        return self.track.joints[frames]
+
     def radii(self, frame: int) -> np.ndarray:
         """Radii ``(T_fut, J)`` metres for the forecast made at ``frame``; learns from truths that arrived."""
-        history = self.playback.histories([frame]) if self.normalized else None
+        history = self._histories(frame) if self.normalized else None
         if self.aci is None:
             if history is not None:
                 radii = self.calibration.radii(self.alpha, self.variant, history=history[0])
@@ -228,9 +259,10 @@ class RiskBound:
         while self._pending and self._pending[0][0] + self.delay_frames <= frame:
             issued, used = self._pending.pop(0)
             self._steps_done.pop(0)
-            truth = self.playback.futures([issued])
-            score = self.calibration.scores(self.track.joints[issued][None], truth)[0]
-            self.aci.update(score, used)
+            truth = self._truths(np.array([issued]))
+            score = self.calibration.scores(self._forecasts(np.array([issued])), truth)[0]
+            if np.isfinite(score).all():  # a live truth across a hole in the stream is skipped
+                self.aci.update(score, used)
 
     def _absorb_steps(self, frame: int) -> None:
         """Update each step of the pending forecasts whose truth exists at ``frame`` (only those steps)."""
@@ -246,11 +278,16 @@ class RiskBound:
         if which:
             h = np.concatenate(steps)
             issued = np.array([self._pending[n][0] for n in which])
-            truth = self.playback.futures(issued)[np.arange(len(h)), h]  # (m, 7, 3): the arrived steps only
-            forecast = self.track.joints[issued, h]
+            rows = np.arange(len(h))
+            truth = self._truths(issued)[rows, h]  # (m, 7, 3): the arrived steps only
+            forecast = self._forecasts(issued)[rows, h]
             score = self.calibration.scores(forecast[:, None], truth[:, None])[:, 0]
             used = np.stack([self._pending[n][1][s] for n, s in zip(which, h, strict=True)])
-            self.aci.update_steps(h, score, used)
+            ok = np.isfinite(score).all(axis=-1)  # a live truth across a hole in the stream is skipped
+            if not ok.all():
+                h, score, used = h[ok], score[ok], used[ok]
+            if h.size:
+                self.aci.update_steps(h, score, used)
         keep = [n for n, done in enumerate(self._steps_done) if done < len(self.arrival)]
         self._pending = [self._pending[n] for n in keep]
         self._steps_done = [self._steps_done[n] for n in keep]
