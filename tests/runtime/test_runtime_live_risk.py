@@ -205,3 +205,24 @@ def test_manicast_run_plans_with_adaptive_radii_and_records_them(calibrations, s
     assert meta["risk"]["alpha"] == 0.1 and meta["risk"]["adaptive"] is True
     assert meta["risk"]["online_method"] == "aci" and 0.0 <= meta["risk"]["aci_miss_rate"] <= 1.0
     assert meta["config"]["closed_loop"]["alpha"] == 0.1
+
+
+def test_truths_of_frames_with_a_missing_joint_are_skipped_not_scored(calibrations, stirring):
+    _, playback = stirring
+    risk = {"calibrations": (calibrations["absolute"],), "alpha": 0.1, "adaptive": True}
+    config = replace(PLANNER, **risk, online_feedback="per_step")
+    counts = []
+    for hole in (False, True):
+        bound = live_risk_bound(config, ConstantVelocity())
+        assert bound is not None
+        buffer = HistoryBuffer()  # the histories from the complete stream; the bound's truths have the gap
+        for k, obs in enumerate(_observations(playback)):
+            buffer.push(obs)
+            bound.observe(replace(obs, missing=obs.missing | (hole and 150 <= k < 160)))
+            latest = buffer.latest()
+            assert latest is not None
+            _, joints = forecast_now(ConstantVelocity(), latest)
+            assert np.isfinite(bound.issue(latest, joints)).all()
+        assert bound.aci is not None
+        counts.append(bound.aci.updates)
+    assert 0 < counts[1] < counts[0]  # the truths that interpolate the 10 missing frames are not used

@@ -260,8 +260,8 @@ class RiskBound:
             issued, used = self._pending.pop(0)
             self._steps_done.pop(0)
             truth = self._truths(np.array([issued]))
-            score = self.calibration.scores(self._forecasts(np.array([issued])), truth)[0]
-            if np.isfinite(score).all():  # a live truth across a hole in the stream is skipped
+            if np.isfinite(truth).all():  # a live truth across a hole in the stream is skipped
+                score = self.calibration.scores(self._forecasts(np.array([issued])), truth)[0]
                 self.aci.update(score, used)
 
     def _absorb_steps(self, frame: int) -> None:
@@ -281,12 +281,12 @@ class RiskBound:
             rows = np.arange(len(h))
             truth = self._truths(issued)[rows, h]  # (m, 7, 3): the arrived steps only
             forecast = self._forecasts(issued)[rows, h]
-            score = self.calibration.scores(forecast[:, None], truth[:, None])[:, 0]
             used = np.stack([self._pending[n][1][s] for n, s in zip(which, h, strict=True)])
-            ok = np.isfinite(score).all(axis=-1)  # a live truth across a hole in the stream is skipped
+            ok = np.isfinite(truth).all(axis=(1, 2))  # a live truth across a hole in the stream is skipped
             if not ok.all():
-                h, score, used = h[ok], score[ok], used[ok]
+                h, truth, forecast, used = h[ok], truth[ok], forecast[ok], used[ok]
             if h.size:
+                score = self.calibration.scores(forecast[:, None], truth[:, None])[:, 0]
                 self.aci.update_steps(h, score, used)
         keep = [n for n, done in enumerate(self._steps_done) if done < len(self.arrival)]
         self._pending = [self._pending[n] for n in keep]
