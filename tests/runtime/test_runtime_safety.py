@@ -103,6 +103,21 @@ def test_brake_profile_with_random_states():
         np.testing.assert_allclose(profile.sample(1.5 + profile.duration_s)[1], 0.0, atol=1e-9)
 
 
+def test_brake_profile_holds_exactly_from_its_end_at_a_large_clock():
+    # A monotonic clock hours past boot: now - t0 loses ~1e-11 s, and at exactly t0 + duration_s
+    # the phases used to leave v ~ 1e-17 rad/s (CI once caught it in the NatNet stream-kill test).
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        t0 = float(rng.uniform(0.0, 4e4))
+        v0 = rng.uniform(-1, 1, 7) * V_MAX
+        a0 = rng.uniform(-1, 1, 7) * A_MAX
+        profile = BrakeProfile(t0, np.asarray(READY_POSE), v0, a0, LIMITS)
+        _, v, a = profile.sample(t0 + profile.duration_s)
+        assert np.all(v == 0.0) and np.all(a == 0.0), (t0, v, a)
+        _, v_mid, _ = profile.sample(t0 + 0.5 * profile.duration_s)
+        assert np.any(v_mid != 0.0)  # still braking half-way
+
+
 def test_guard_never_passes_an_out_of_limit_command():
     guard = CommandGuard(LIMITS, 0.02)
     guard.reset(np.asarray(READY_POSE))

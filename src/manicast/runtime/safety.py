@@ -229,7 +229,9 @@ class BrakeProfile:
                 left -= h
                 if left <= 0:
                     break
-            if left > 0:  # stopped: numerically v, a are ~0; hold exactly
+            # Stopped (at or past this joint's last phase end; at exactly t0 + duration_s the loop
+            # above ends with `left` == 0 and v ~ 1e-17 of rounding): v, a are ~0; hold exactly.
+            if t >= sum(d for d, _ in phases) - 1e-9:  # 1 ns: now_s - t0 loses ~1e-11 s at t0 ~ 4e4 s
                 v[i] = a[i] = 0.0
         return np.clip(q, self._q_min, self._q_max), v, a
 
