@@ -14,7 +14,10 @@ stays at its 50 ms default, which the stream-death check relies on).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
+import sys
 import threading
 import time
 from pathlib import Path
@@ -87,17 +90,47 @@ def _kill_at(server: NatNetServer, frames: int, done: threading.Event) -> thread
     return thread
 
 
+#: A wait in ``readOnce`` this long (ms) means franka-sim published no state for ten 1 ms cycles:
+#: the robot never does that (our loop answers each state in well under 1 ms; the FR3 aborts with
+#: ``communication_constraints_violation`` after 20 lost cycles rather than stall and burst).
+SIM_STALL_MS = 10.0
+
+
+def sim_stall_before_reflex(error: str) -> float | None:
+    """The longest ``readOnce`` wait (ms) in the 1 kHz trace of a reflex abort, or None.
+
+    ``FrankaArm``'s error carries the trace of the last cycles (``_Trace.describe``: time, elapsed,
+    success rate, read wait, work, ...). None when ``error`` is not a reflex abort with a trace.
+    """
+    if "aborted by reflex" not in error or "last cycles:" not in error:
+        return None
+    tail = error.split("last cycles:", 1)[1].split("max|qdd| joint", 1)[-1].split("(inputs:")[0]
+    values = tail.split()
+    rows = [values[i : i + 10] for i in range(0, len(values) - 9, 10)]
+    waits = [float(row[3]) for row in rows]
+    return max(waits) if waits else None
+
+
 def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path, kill_frames: int | None):
     done = threading.Event()
+    errors = io.StringIO()
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
         watcher = None if kill_frames is None else _kill_at(server, kill_frames, done)
         args = ["run", "--source", f"natnet:127.0.0.1:{server.port}", "--robot", f"franka:{host}"]
         args += ["--task", task, "--episode", str(path), "--duration", str(duration_s), "--record", str(out)]
-        code = main([*args, "--mpc-deadline", "0.2", *CLI_PLANNER])
+        with contextlib.redirect_stderr(errors):
+            code = main([*args, "--mpc-deadline", "0.2", *CLI_PLANNER])
         done.set()
         if watcher is not None:
             watcher.join()
-    assert code == 0
+    sys.stderr.write(errors.getvalue())
+    stall = sim_stall_before_reflex(errors.getvalue()) if code else None
+    if stall is not None and stall >= SIM_STALL_MS:
+        # franka-sim 1.1.7 stalled and then sent the missed states in one burst: its rewind of a
+        # late answer then differences our next command over the whole run of lost cycles, which
+        # no client can satisfy (docs/live.md, "The arm"; test_runtime_franka_motion_resync.py).
+        pytest.skip(f"franka-sim published no state for {stall:.1f} ms before the reflex (its burst bug)")
+    assert code == 0, errors.getvalue()
     return Recording.load(out / "run.npz")
 
 
