@@ -90,10 +90,11 @@ def _kill_at(server: NatNetServer, frames: int, done: threading.Event) -> thread
     return thread
 
 
-#: A wait in ``readOnce`` this long (ms) means franka-sim published no state for ten 1 ms cycles:
-#: the robot never does that (our loop answers each state in well under 1 ms; the FR3 aborts with
+#: A wait in ``readOnce`` this long (ms) means franka-sim published no state for five 1 ms cycles
+#: (the loop's waits are 1-3 ms otherwise; the reflexes traced followed stalls of 6-32 ms): the
+#: robot never does that (it publishes every 1 ms; the FR3 aborts with
 #: ``communication_constraints_violation`` after 20 lost cycles rather than stall and burst).
-SIM_STALL_MS = 10.0
+SIM_STALL_MS = 5.0
 
 
 def sim_stall_before_reflex(error: str) -> float | None:
