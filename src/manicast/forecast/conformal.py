@@ -70,6 +70,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -1070,7 +1071,7 @@ def adaptive_coverage(
 
 
 # ------------------------------------------------------------------------------------ online
-class OnlineConformal:
+class OnlineConformal(ABC):
     """Shared part of the online conformal methods: elementwise sets, truths that arrive late.
 
     A state per score element (a ``(T_fut, P)`` array for per-step-and-point radii, a scalar for the
@@ -1121,17 +1122,17 @@ class OnlineConformal:
         self._scores: deque[np.ndarray] = deque()
 
     # -- the method: subclasses
+    @abstractmethod
     def threshold(self) -> np.ndarray:
         """Score threshold of the set issued now (``inf`` where the set is the whole space)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _increment(self, err: np.ndarray, rows: np.ndarray | None) -> None:
         """Move the state by the misses ``err`` (of the elements ``rows`` along the horizon, or all)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def bound(self, delay: int | np.ndarray = 0) -> float:
         """The method's bound on ``|miss_rate - alpha|`` after the truths so far (see the subclass)."""
-        raise NotImplementedError
 
     # -- shared
     def radii(self, scale: np.ndarray | None = None) -> np.ndarray:
