@@ -20,6 +20,19 @@ def _hammer(arm: KinematicArm, acceleration: np.ndarray, start: threading.Barrie
         arm.command(arm.q, acceleration)
 
 
+def _run_interleaved(threads: list[threading.Thread]) -> None:
+    """Start and join ``threads`` with a 1 us switch interval, so they interleave as finely as they can."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(old)
+
+
 def test_two_threads_commanding_lose_no_step_and_match_one_thread() -> None:
     """Each of 2 x 300 concurrent commands integrates from the state the previous one left.
 
@@ -32,16 +45,7 @@ def test_two_threads_commanding_lose_no_step_and_match_one_thread() -> None:
     acceleration = np.linspace(-0.5, 0.5, NUM_JOINTS)
     arm, alone = KinematicArm(robot, DT), KinematicArm(robot, DT)
     start = threading.Barrier(2)
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)
-    try:
-        threads = [threading.Thread(target=_hammer, args=(arm, acceleration, start)) for _ in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-    finally:
-        sys.setswitchinterval(old)
+    _run_interleaved([threading.Thread(target=_hammer, args=(arm, acceleration, start)) for _ in range(2)])
     for _ in range(2 * COMMANDS):
         alone.command(alone.q, acceleration)
     state, expected = arm.state(), alone.state()
@@ -75,17 +79,8 @@ def test_a_state_read_during_commands_is_one_whole_state() -> None:
         while arm.time_s < sequence[-1].time_s:
             reads.append(arm.state())
 
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)
-    try:
-        writer = threading.Thread(target=_hammer, args=(arm, acceleration, start))
-        threads = [threading.Thread(target=reader), writer]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-    finally:
-        sys.setswitchinterval(old)
+    writer = threading.Thread(target=_hammer, args=(arm, acceleration, start))
+    _run_interleaved([threading.Thread(target=reader), writer])
     assert reads
     for state in reads:
         expected = by_time[state.time_s]
