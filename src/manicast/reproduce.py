@@ -452,7 +452,9 @@ def _train_family(
                 if job.name == "base":
                     running.update({pool.submit(_run_job, j, profile, init_of(j), False): j for j in waiting})
                     waiting = []
-    return checkpoints, records
+    # Parallel jobs finish in any order: seeds in ascending order, so per-seed lists
+    # (results.json's seed_means) come out the same in every run.
+    return {m: dict(sorted(by_seed.items())) for m, by_seed in checkpoints.items()}, records
 
 
 def _evaluate_forecasts(
