@@ -215,9 +215,13 @@ def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
     duration = 6.0
     offline = _offline(episode, "handover", duration)
     rec = _run(host, episode, path, "handover", duration, tmp_path / "run", kill_frames=None)
+    # Modes agree on most aligned steps. The live mode switches move by a few tenths of a second
+    # against the offline run (the detection sees forecasts of frames that arrive when they do):
+    # agreement on the `wait` mode was 0.81 and 0.84 in two of about 30 runs, once with the live
+    # `finish` starting 0.75 s earlier; 0.75 keeps those and fails an arm that never reaches.
     for mode in ("wait", "reach", "finish"):
         aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
-        assert np.mean(offline.mode_mask(mode)[aligned] == rec.mode_mask(mode)) >= 0.85, mode
+        assert np.mean(offline.mode_mask(mode)[aligned] == rec.mode_mask(mode)) >= 0.75, mode
     # While reaching, the target is the grasp pose of the forecast wrist: the arm closes on it
     # (measured live 0.80 -> 0.04 m at the closest, offline 0.81 -> 0.045 m).
     distances = []
