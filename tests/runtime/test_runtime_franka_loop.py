@@ -218,7 +218,7 @@ def test_handover_reaches_for_the_forecast_location(franka_sim, tmp_path):
     # Modes agree on most aligned steps. The live mode switches move by a few tenths of a second
     # against the offline run (the detection sees forecasts of frames that arrive when they do):
     # agreement on the `wait` mode was 0.81 and 0.84 in two of about 30 runs, once with the live
-    # `finish` starting 0.75 s earlier; 0.75 keeps those and fails an arm that never reaches.
+    # `finish` starting 0.75 s earlier; 0.75 keeps those (the reach itself is checked below).
     for mode in ("wait", "reach", "finish"):
         aligned = np.searchsorted(offline.times, rec.times).clip(0, offline.num_steps - 1)
         assert np.mean(offline.mode_mask(mode)[aligned] == rec.mode_mask(mode)) >= 0.75, mode
