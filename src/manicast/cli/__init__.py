@@ -30,6 +30,7 @@ GROUPS: dict[str, str] = {
 COMMAND_MODULES: tuple[str, ...] = (
     "data_io",
     "data_synth",
+    "data_convert",
     "train",
     "eval_forecast",
     "bench_forecast",

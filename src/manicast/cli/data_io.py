@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 
 from manicast.data.io import FORMATS, detect_format, read_episodes
+from manicast.data.joint_maps import JOINT_MAP_PRESETS
+from manicast.data.rotations import UP_AXES
 from manicast.data.summary import DataSummary, EpisodeSummary, summarize
 
 
@@ -21,16 +23,23 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     """Add ``data info`` to the ``data`` group."""
     parser = groups["data"].add_parser(
         "info",
-        help="summarise a motion file or directory (CoMaD, CMU, BVH, AMASS, OptiTrack)",
+        help="summarise a motion file or directory (CoMaD, CMU, BVH, AMASS, OptiTrack, C3D, Motive CSV)",
         description=__doc__.splitlines()[0],
     )
     parser.add_argument("path", type=Path, help="a motion file or directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--format", choices=sorted(FORMATS), help="force the format (default: detect)")
     parser.add_argument(
-        "--up-axis", choices=("z", "y"), default=None, help="the source's up axis (default: the format's)"
+        "--up-axis", choices=UP_AXES, default=None, help="the source's up axis (default: the format's)"
     )
     parser.add_argument("--smpl-skeleton", type=Path, default=None, help="SMPL skeleton file for AMASS .npz")
+    parser.add_argument(
+        "--joint-map",
+        default=None,
+        metavar="FILE|PRESET",
+        help="C3D / Motive CSV: a JSON map {joint: marker or bone} or a preset "
+        f"({', '.join(JOINT_MAP_PRESETS)}); default: the first preset that fits",
+    )
     parser.set_defaults(handler=run_info)
 
 
@@ -42,6 +51,7 @@ def run_info(args: argparse.Namespace) -> int:
         format=fmt,
         up_axis=args.up_axis,
         smpl_skeleton=args.smpl_skeleton,
+        joint_map=args.joint_map,
         progress=not args.json and sys.stderr.isatty(),
     )
     summary = summarize(episodes, path=str(args.path), format=fmt)

@@ -12,6 +12,8 @@ format        file                                                   directory
 ``bvh``       a ``.bvh``                                             any ``.bvh`` below it
 ``amass``     an ``.npz`` (needs ``smpl_skeleton=``)                 any ``.npz`` below it
 ``optitrack``                                                        ``*_pose_saved.csv`` segments
+``c3d``       a ``.c3d`` (:mod:`manicast.data.c3d`)                  any ``.c3d`` below it
+``motive``    a Motive export ``.csv`` (:mod:`manicast.data.motive_csv`)
 ============  =====================================================  ==============================
 
 A directory that matches several formats, or none, raises :class:`DataError`. Readers of the
@@ -22,11 +24,14 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from tqdm.auto import tqdm
 
 from manicast.data.episode import Episode
+from manicast.data.joint_maps import JointMapSpec, resolve_joint_map
 from manicast.data.plausibility import PlausibilityLimits, using_limits
 from manicast.errors import DataError
 
@@ -39,13 +44,24 @@ FORMATS: dict[str, str] = {
     "bvh": "Biovision Hierarchy",
     "amass": "AMASS SMPL-family .npz with a SMPL skeleton",
     "optitrack": "OptiTrack per-segment CSV (*_pose_saved.csv)",
+    "c3d": "C3D (Vicon, Qualisys, OptiTrack...) with a joint map",
+    "motive": "OptiTrack Motive tracking-data CSV export with a joint map",
 }
 
-_FILE_SUFFIXES = {".json": "comad", ".amc": "cmu", ".bvh": "bvh", ".npz": "amass"}
-_RECURSIVE_PATTERNS = (("cmu", "*.amc"), ("bvh", "*.bvh"), ("amass", "*.npz"))
+_FILE_SUFFIXES = {
+    ".json": "comad",
+    ".amc": "cmu",
+    ".bvh": "bvh",
+    ".npz": "amass",
+    ".c3d": "c3d",
+    ".csv": "motive",
+}
+_RECURSIVE_PATTERNS = (("cmu", "*.amc"), ("bvh", "*.bvh"), ("amass", "*.npz"), ("c3d", "*.c3d"))
 _OPTITRACK_SUFFIX = "_pose_saved.csv"
 #: Formats whose reader takes the source's up axis (the others have a fixed convention).
-_UP_AXIS_FORMATS = ("comad", "bvh", "optitrack")
+_UP_AXIS_FORMATS = ("comad", "bvh", "optitrack", "c3d", "motive")
+#: Formats whose reader takes a joint map (``joint_map=``).
+_JOINT_MAP_FORMATS = ("c3d", "motive")
 
 
 def detect_format(path: str | Path) -> str:
@@ -125,6 +141,7 @@ def read_episodes(
     progress: bool = False,
     cache: bool = True,
     plausibility: PlausibilityLimits | None = None,
+    joint_map: JointMapSpec | Path = None,
 ) -> list[Episode]:
     """Read every episode of a supported file or directory.
 
@@ -140,6 +157,8 @@ def read_episodes(
             the JSON changes; a read-only directory simply gets no cache).
         plausibility: the limits every position must respect (default
             :data:`manicast.data.plausibility.DEFAULT_LIMITS`); see :mod:`manicast.data.plausibility`.
+        joint_map: for C3D and Motive CSV: a preset name, a JSON map file or a map (see
+            :mod:`manicast.data.joint_maps`); default: the first preset that fits.
 
     Returns:
         Episodes in the canonical frame (metres, z up), in each reader's deterministic order.
@@ -160,8 +179,15 @@ def read_episodes(
     if smpl_skeleton is not None and fmt != "amass":
         raise ValueError(f"smpl_skeleton applies to AMASS only, not to {fmt!r}")
     skeleton = None if smpl_skeleton is None else Path(smpl_skeleton)
+    if joint_map is not None and fmt not in _JOINT_MAP_FORMATS:
+        raise ValueError(f"joint_map applies to {_JOINT_MAP_FORMATS} only, not to {fmt!r}")
+    reader: Callable[..., list[Episode]] = (
+        _READERS[fmt]
+        if fmt not in _JOINT_MAP_FORMATS
+        else partial(_READERS[fmt], joint_map=resolve_joint_map(joint_map))
+    )
     with using_limits(plausibility):
-        episodes = _READERS[fmt](path, up_axis, skeleton, progress, cache)
+        episodes = reader(path, up_axis, skeleton, progress, cache)
     logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
     return episodes
 
@@ -223,10 +249,45 @@ def _read_optitrack(
     return [read_optitrack_segments(path, up_axis=up_axis)]
 
 
-_READERS = {
+def _read_c3d(
+    path: Path,
+    up_axis: str | None,
+    _skeleton: Path | None,
+    progress: bool,
+    _cache: bool,
+    joint_map: JointMapSpec,
+) -> list[Episode]:
+    from manicast.data.c3d import read_c3d
+
+    files = sorted(path.rglob("*.c3d")) if path.is_dir() else [path]
+    disable = not progress
+    return [
+        read_c3d(f, joint_map=joint_map, up_axis=up_axis)
+        for f in tqdm(files, desc="C3D files", unit="file", disable=disable)
+    ]
+
+
+def _read_motive(
+    path: Path,
+    up_axis: str | None,
+    _skeleton: Path | None,
+    _progress: bool,
+    _cache: bool,
+    joint_map: JointMapSpec,
+) -> list[Episode]:
+    from manicast.data.motive_csv import read_motive_csv
+
+    if not path.is_file():
+        raise DataError(path, "format", "a Motive export is one .csv file; pass the file", path.name)
+    return [read_motive_csv(path, joint_map=joint_map, up_axis=up_axis)]
+
+
+_READERS: dict[str, Callable[..., list[Episode]]] = {
     "comad": _read_comad,
     "cmu": _read_cmu,
     "bvh": _read_bvh,
     "amass": _read_amass,
     "optitrack": _read_optitrack,
+    "c3d": _read_c3d,
+    "motive": _read_motive,
 }
