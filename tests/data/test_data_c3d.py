@@ -188,3 +188,100 @@ def test_bad_input_names_file_field_and_value(tmp_path):
         read_c3d(write_c3d(tmp_path / "renamed.c3d", renamed))
     with pytest.raises(ValueError, match="units"):
         write_c3d(tmp_path / "x.c3d", make_episode(), units="inch")
+
+
+# --------------------------------------------------------------------------- command line
+def test_data_info_on_the_real_file_and_with_a_map_file(tmp_path, capsys):
+    from manicast.cli import main
+
+    assert main(["data", "info", str(VICON), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["episodes"]
+    assert (out["format"], row["frames"], row["rate_hz"], row["joints"]) == ("c3d", 323, 120.0, 9)
+    map_file = tmp_path / "map.json"
+    map_file.write_text(
+        json.dumps({**{j: PLUG_IN_GAIT_JOINT_MAP[j] for j in REQUIRED_JOINTS}, "Head": "*153"})
+    )
+    assert main(["data", "info", str(VICON), "--joint-map", str(map_file)]) == 0
+    text = capsys.readouterr().out
+    assert "323 (2.69 s at 120 Hz)" in text and "missing             8.4 %" in text  # 245 of 9 x 323
+    assert main(["data", "info", str(VICON), "--joint-map", "no-such-preset"]) == 1
+    assert "joint map: neither a preset" in capsys.readouterr().err
+
+
+def test_data_convert_motion_and_a_recording(tmp_path, capsys):
+    from manicast.cli import main
+    from manicast.sim.recording import FRAME_ARRAYS, STEP_ARRAYS, Recording
+
+    out = tmp_path / "vicon.c3d"
+    assert main(["data", "convert", str(VICON), str(out)]) == 0
+    again = read_c3d(out)
+    np.testing.assert_allclose(
+        again.persons["subject"].positions, read_c3d(VICON).persons["subject"].positions, atol=2e-7
+    )
+    assert main(["data", "convert", str(VICON), str(out)]) == 1  # exists
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main(["data", "convert", str(VICON), str(out), "--force"]) == 0
+
+    rng = np.random.default_rng(0)
+    steps = 40
+    times = np.cumsum(rng.uniform(0.018, 0.022, steps))  # a live run's uneven 50 Hz steps
+    arrays = {name: rng.normal(0, 0.1, (steps, *shape)) for name, shape in STEP_ARRAYS.items()}
+    human = np.array(
+        [
+            [0, 0, 1.5],
+            [0.2, 0, 1.45],
+            [-0.2, 0, 1.45],
+            [0.25, 0, 1.2],
+            [-0.25, 0, 1.2],
+            [0.3, 0, 1.0],
+            [-0.3, 0, 1.0],
+        ]
+    )
+    arrays.update(
+        times=times, human=human + arrays["human"] * 0.1, waist=np.tile([0.0, 0.1, 1.0], (steps, 1))
+    )
+    arrays.update({name: np.zeros((3, *shape)) for name, shape in FRAME_ARRAYS.items()})
+    run = Recording(**arrays, meta={"episode": "handover_3"}).save(tmp_path / "run.npz")
+    assert main(["data", "convert", str(run), str(tmp_path / "run.c3d")]) == 0
+    assert "wrote" in capsys.readouterr().out
+    episode = read_c3d(tmp_path / "run.c3d")
+    assert list(episode.persons) == ["partner"] and episode.metadata["ignored_subjects"] == [
+        "forecast",
+        "subject",
+    ]  # robot_ee: no prefix
+    rate = 1 / np.median(np.diff(times))
+    assert episode.rate_hz == pytest.approx(rate, rel=1e-6)
+    grid = times[0] + np.arange(episode.num_frames) / rate
+    assert grid[-1] <= times[-1] + 1e-9 and grid[-1] > times[-1] - 1 / rate
+    want = np.stack([np.interp(grid, times, arrays["human"][:, 5, k]) for k in range(3)], axis=1)
+    np.testing.assert_allclose(
+        episode.persons["partner"].positions[:, episode.joint_names.index("LWristOut")], want, atol=3e-7
+    )
+    labels = read_c3d_points(tmp_path / "run.c3d").labels
+    assert "robot_ee" in labels and "forecast:RWristOut" in labels
+
+
+def test_frame_count_limit_is_an_error_not_a_truncation(tmp_path):
+    from manicast.data.c3d import MAX_FRAMES
+
+    long = Episode(
+        persons={
+            "subject": PersonTrack.from_positions(
+                np.tile(make_episode(1).persons["subject"].positions, (MAX_FRAMES + 1, 1, 1))
+            )
+        },
+        joint_names=COMAD_MARKERS,
+        rate_hz=120.0,
+    )
+    with pytest.raises(ValueError, match="65536 frames; a C3D header counts at most 65535"):
+        write_c3d(tmp_path / "long.c3d", long)
+    path = write_c3d(tmp_path / "short.c3d", make_episode(frames=30))
+    c3d = ezc3d.c3d(str(path))
+    c3d.add_parameter("TRIAL", "ACTUAL_START_FIELD", [1, 0])
+    c3d.add_parameter("TRIAL", "ACTUAL_END_FIELD", [4464, 1])  # frame 70000: 4464 + 65536
+    c3d.write(str(path))
+    with pytest.raises(
+        DataError, match="TRIAL:ACTUAL_END_FIELD: the take has 70000 frames, only 30 were read"
+    ):
+        read_c3d(path)

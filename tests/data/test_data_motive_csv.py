@@ -241,3 +241,21 @@ def test_bad_input_names_file_line_and_value(tmp_path):
         read_motive_csv(good, joint_map={**MOTIVE_SKELETON_JOINT_MAP, "Head": "Skull"})
     with pytest.raises(DataError, match="a Motive export is one .csv file"):
         read_episodes(tmp_path, format="motive")
+
+
+def test_data_info_on_the_real_export(tmp_path, capsys):
+    from manicast.cli import main
+
+    map_file = tmp_path / "glider.json"
+    map_file.write_text(json.dumps(GLIDER_MAP))
+    assert main(["data", "info", str(GLIDER), "--joint-map", str(map_file), "--up-axis", "y", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["episodes"]
+    assert (out["format"], row["name"], row["frames"], row["rate_hz"]) == (
+        "motive",
+        "V4_throw_003",
+        354,
+        120.0,
+    )
+    assert main(["data", "info", str(GLIDER)]) == 1  # no preset fits a glider
+    assert "no joint map preset ['motive-skeleton', 'comad'] fits" in capsys.readouterr().err

@@ -48,6 +48,8 @@ LENGTH_UNITS_M: dict[str, float] = {
 }
 #: Person name of labels that carry no ``Subject:`` prefix.
 DEFAULT_SUBJECT = "subject"
+#: Most frames a C3D header counts (16 bits); longer files need ``TRIAL`` fields ezc3d does not write.
+MAX_FRAMES: int = 65535
 #: Presets tried, in order, when no joint map is given.
 C3D_PRESETS: tuple[str, ...] = ("comad", "plug-in-gait")
 
@@ -136,6 +138,7 @@ def read_c3d_points(path: str | Path) -> C3dPoints:
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not (math.isfinite(rate) and rate > 0):
         raise DataError(path, "POINT:RATE", "must be a positive number of Hz", rate)
+    _check_frame_count(path, params, points.shape[2])
     residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)[0]  # (M, F)
     xyz = np.transpose(points[:3], (2, 1, 0))
     software = _parameter(params, "MANUFACTURER", "SOFTWARE")
@@ -149,6 +152,28 @@ def read_c3d_points(path: str | Path) -> C3dPoints:
         first_frame=int(c3d["header"]["points"]["first_frame"]) + 1,  # ezc3d counts from 0
         software=None if software is None else str(software[0]).strip(),
     )
+
+
+def _check_frame_count(path: Path, params: Mapping[str, Any], frames: int) -> None:
+    """Refuse a file whose ``TRIAL:ACTUAL_START/END_FIELD`` count more frames than were read.
+
+    The header counts frames in 16 bits; a longer take (9 min at 120 Hz) keeps its length in the
+    ``TRIAL`` fields (low word, high word), which the reader does not follow: better an error than a
+    silently shortened recording.
+    """
+    start = _parameter(params, "TRIAL", "ACTUAL_START_FIELD")
+    end = _parameter(params, "TRIAL", "ACTUAL_END_FIELD")
+    if start is None or end is None or len(start) < 2 or len(end) < 2:
+        return
+    first = int(start[0]) + 65536 * int(start[1])
+    last = int(end[0]) + 65536 * int(end[1])
+    if last - first + 1 > frames:
+        raise DataError(
+            path,
+            "TRIAL:ACTUAL_END_FIELD",
+            f"the take has {last - first + 1} frames, only {frames} were read",
+            last,
+        )
 
 
 def _fit_map(
@@ -254,7 +279,8 @@ def write_c3d(path: str | Path, episode: Episode, *, units: str = "mm") -> Path:
         The written path.
 
     Raises:
-        ValueError: for unknown units or an episode whose points are not finite where observed.
+        ValueError: for unknown units, more than :data:`MAX_FRAMES` frames, or an episode whose
+            points are not finite where observed.
     """
     path = Path(path)
     scale = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}.get(units)
@@ -284,6 +310,11 @@ def write_c3d(path: str | Path, episode: Episode, *, units: str = "mm") -> Path:
     point["LABELS"]["value"] = labels
     point["UNITS"]["value"] = [units]
     frames, count = xyz.shape[:2]
+    if frames > MAX_FRAMES:
+        raise ValueError(
+            f"write_c3d: {frames} frames; a C3D header counts at most {MAX_FRAMES} "
+            f"({MAX_FRAMES / episode.rate_hz:.0f} s at {episode.rate_hz:g} Hz): write shorter pieces"
+        )
     data = np.ones((4, count, frames))
     data[:3] = np.transpose(xyz, (2, 1, 0))
     c3d["data"]["points"] = data

@@ -11,7 +11,8 @@ Presets:
 
 * ``comad``: marker labels named as CoMaD's 25 markers (``mapping.json`` of the release, which are
   also the names of Motive's upper-body marker sets): ``BackTop``, ``LShoulderBack``, ``LElbowOut``,
-  ``LWristOut``, ... ``WaistLBack``; every CoMaD marker present is kept, the 8 required must be.
+  ``LWristOut``, ... ``WaistLBack``; every CoMaD marker present is kept, the 8 required must be;
+  a ``Head`` label (this project's own files) is kept too.
 * ``plug-in-gait``: Vicon Plug-in Gait labels: BackTop = ``C7``, shoulders = ``LSHO``/``RSHO``
   (acromio-clavicular joint), elbows = ``LELB``/``RELB`` (lateral epicondyle), wrists =
   ``LWRB``/``RWRB`` (the little-finger side, as CoMaD's and Motive's ``WristOut``), waist
@@ -38,10 +39,11 @@ from pathlib import Path
 import numpy as np
 
 from manicast.errors import DataError
-from manicast.skeleton import COMAD_MARKERS, REQUIRED_JOINTS, WAIST_JOINT
+from manicast.skeleton import COMAD_MARKERS, HEAD_JOINT, REQUIRED_JOINTS, WAIST_JOINT
 
-#: CoMaD marker names, kept as they are.
-COMAD_JOINT_MAP: dict[str, str] = {name: name for name in COMAD_MARKERS}
+#: CoMaD marker names, kept as they are, and ``Head`` (the extra joint the other readers add, so a
+#: file :func:`manicast.data.c3d.write_c3d` wrote from any reader's episode reads back whole).
+COMAD_JOINT_MAP: dict[str, str] = {**{name: name for name in COMAD_MARKERS}, HEAD_JOINT: HEAD_JOINT}
 
 #: Vicon Plug-in Gait labels (see the module docstring).
 PLUG_IN_GAIT_JOINT_MAP: dict[str, str] = {
