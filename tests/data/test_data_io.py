@@ -128,5 +128,5 @@ def test_unknown_and_ambiguous(tmp_path, comad_dir):
         detect_format(comad_dir)
     assert len(read_episodes(comad_dir, format="comad")) == 2  # forcing the format resolves it
     with pytest.raises(ValueError, match="format must be one of"):
-        read_episodes(comad_dir, format="c3d")
-    assert set(FORMATS) == {"comad", "cmu", "bvh", "amass", "optitrack"}
+        read_episodes(comad_dir, format="fbx")
+    assert set(FORMATS) == {"comad", "cmu", "bvh", "amass", "optitrack", "c3d", "motive"}

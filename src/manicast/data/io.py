@@ -95,7 +95,7 @@ def detect_format(path: str | Path) -> str:
         raise DataError(
             path,
             "format",
-            "no supported motion (CoMaD .json, CMU .amc, .bvh, AMASS .npz, *_pose_saved.csv)",
+            "no supported motion (CoMaD .json, CMU .amc, .bvh, AMASS .npz, *_pose_saved.csv, .c3d)",
             sorted(c.name for c in children)[:8],
         )
     return found[0]
