@@ -15,7 +15,12 @@ package by measurement: ``benchmarks/bench_c3d_libraries.py``). What is read:
 
 :func:`write_c3d` writes an episode (and its objects) in millimetres, z up, residual -1 at missing
 samples, transition windows as ``Transition start`` / ``Transition end`` events, so Mokka, Nexus
-and other C3D tools open it; reading it back gives the same episode to float32 precision.
+and other C3D tools open it; reading it back gives the same persons to float32 precision (objects
+come back as labelled points of :func:`read_c3d_points`, not as episode objects).
+
+Limits: a header counts at most 65535 frames (9 min at 120 Hz); :func:`write_c3d` refuses more,
+and :func:`read_c3d` refuses a file whose ``TRIAL`` fields say the take is longer than what was
+read, rather than return it cut short.
 """
 
 from __future__ import annotations

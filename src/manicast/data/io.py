@@ -148,9 +148,9 @@ def read_episodes(
     Args:
         path: a file or directory (see the module table).
         format: force a format (a key of :data:`FORMATS`) instead of detecting it.
-        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH (default ``"y"``) and
-            OptiTrack (default: found from the data); CMU and AMASS have a fixed convention and
-            refuse it.
+        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH (default ``"y"``),
+            OptiTrack, C3D and Motive CSV (default: found from the data); CMU and AMASS have a
+            fixed convention and refuse it.
         smpl_skeleton: the SMPL skeleton file AMASS motion needs (refused by other formats).
         progress: show a progress bar when reading many files.
         cache: for CoMaD JSON, keep and use a binary cache beside each file (it is re-read whenever
