@@ -1,7 +1,12 @@
 """C3D motion capture files (Vicon, Qualisys, OptiTrack, most biomechanics labs): reader and writer.
 
-Read and written with `ezc3d <https://github.com/pyomeca/ezc3d>`_ (chosen over the ``c3d``
-package by measurement: ``benchmarks/bench_c3d_libraries.py``). What is read:
+Read and written with `ezc3d <https://github.com/pyomeca/ezc3d>`_, chosen over the ``c3d`` package
+by measurement (``benchmarks/bench_c3d_libraries.py``, 2 shared cores): both read six real Vicon
+Nexus files (pyCGM's samples) identically (labels, rate, gaps, positions bit for bit) and both match
+Nexus's own CSV export of one of them to its print precision (5e-7 mm); ezc3d reads a 60 000-frame
+file in 0.34 s of CPU with 10 markers (``c3d``: 1.83 s) and 1.51 s with 40 (2.31 s), ``c3d`` is
+faster only from about 100 markers (2.82 s against 4.15 s); marker sets here have 8 to 60. What is
+read:
 
 * points ``POINT:LABELS`` (and ``LABELS2``, ``LABELS3``... beyond 255), ``Subject:Label`` labels
   split into persons (a label without prefix belongs to person ``"subject"``); each person's
