@@ -100,5 +100,9 @@ def run_stream(args: argparse.Namespace) -> int:
                     break
         except KeyboardInterrupt:
             pass
-    print(f"sent {server.frames_sent} frames to {len(server.clients())} unicast clients", flush=True)
+    print(
+        f"sent {server.frames_sent} frames to {len(server.clients())} unicast clients "
+        f"({server.bad_requests} malformed requests ignored)",
+        flush=True,
+    )
     return 0

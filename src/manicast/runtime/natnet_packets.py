@@ -111,10 +111,39 @@ def parse_header(data: bytes) -> tuple[int, bytes]:
 def parse_request(data: bytes) -> tuple[int, str]:
     """``(message id, text)`` of a client request (the text is ``""`` when there is none).
 
+    Requests are read as Motive reads them, which accepts two framings besides the exact one:
+
+    * the NatNet SDK samples (the Python ``NatNetClient.py`` of SDK 4.0 and 4.1, like the C++
+      ones) end *every* request with a NUL byte: ``NAT_KEEPALIVE``, ``NAT_REQUEST_MODELDEF`` and
+      ``NAT_REQUEST_FRAMEOFDATA`` go out as a header saying 0 payload bytes followed by one
+      ``\\0``; so NUL bytes past the header's size are accepted as padding;
+    * the Python sample sizes a text ``NAT_REQUEST`` as ``len(text) + 1`` *characters*: for a
+      non-ASCII text the size is shorter than its UTF-8 bytes. A request whose payload is one
+      NUL-terminated UTF-8 text of that many characters (+1) is accepted too.
+
     Raises:
-        NatNetPacketError: for a malformed header or a text that is not UTF-8.
+        NatNetPacketError: for a packet shorter than its header, a payload shorter than the
+            header's size (truncated), bytes past the size that are neither NUL padding nor the
+            rest of the request's text, or a text that is not UTF-8.
     """
-    message_id, payload = parse_header(data)
+    if len(data) < _HEADER.size:
+        raise NatNetPacketError(f"packet of {len(data)} bytes is shorter than the 4-byte header")
+    message_id, size = _HEADER.unpack_from(data)
+    payload = bytes(data[_HEADER.size :])
+    if size > len(payload):
+        raise NatNetPacketError(f"header says {size} payload bytes, packet has {len(payload)} (truncated)")
+    extra = payload[size:]
+    if extra.strip(b"\0"):
+        head, nul, _ = payload.partition(b"\0")
+        try:
+            chars = len(head.decode("utf-8"))
+        except UnicodeDecodeError:
+            chars = -1
+        if not (nul and chars + 1 == size and not payload[len(head) + 1 :].strip(b"\0")):
+            raise NatNetPacketError(
+                f"header says {size} payload bytes, packet has {len(payload)} "
+                f"(and the {len(extra)} bytes past the size are not NUL padding)"
+            )
     try:
         text = payload.split(b"\0", 1)[0].decode("utf-8")
     except UnicodeDecodeError as err:
