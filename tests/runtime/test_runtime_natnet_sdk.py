@@ -60,7 +60,9 @@ class RecordingClient(sdk.NatNetClient):
         self.messages: list[tuple[bool, int]] = []  # (came on the command socket, message id)
 
     def _NatNetClient__unpack_mocap_data(self, data, packet_size, major, minor):  # noqa: N802
-        offset, mocap = sdk.NatNetClient._NatNetClient__unpack_mocap_data(self, data, packet_size, major, minor)
+        offset, mocap = sdk.NatNetClient._NatNetClient__unpack_mocap_data(
+            self, data, packet_size, major, minor
+        )
         sets = [
             (m.model_name.decode("utf-8"), np.asarray(m.marker_pos_list, dtype=np.float32))
             for m in mocap.marker_set_data.marker_data_list
@@ -110,7 +112,9 @@ class RecordingClient(sdk.NatNetClient):
         self.shutdown()
 
     def request(self, command: int, text: str = "") -> int:
-        return self.send_request(self.command_socket, command, text, (self.server_ip_address, self.command_port))
+        return self.send_request(
+            self.command_socket, command, text, (self.server_ip_address, self.command_port)
+        )
 
 
 def _free_udp_port() -> int:
@@ -201,7 +205,10 @@ def test_parse_request_accepts_sdk_framing_and_refuses_garbage():
         (b"\x0a\x00", "shorter"),
         (b"\x02\x00\x09\x00abc\0", "truncated"),
         (b"\x0a\x00\x00\x00\0X", "not NUL padding"),
-        (b"\x02\x00\x02\x00Take,\xc3\xa9\0", "not NUL padding"),  # a size matching neither bytes nor characters
+        (
+            b"\x02\x00\x02\x00Take,\xc3\xa9\0",
+            "not NUL padding",
+        ),  # a size matching neither bytes nor characters
     ):
         with pytest.raises(packets.NatNetPacketError, match=match):
             packets.parse_request(bad)
