@@ -57,6 +57,7 @@ class RecordingClient(sdk.NatNetClient):
         self.use_multicast = multicast
         self.frames: list[tuple[int, float, list[tuple[str, np.ndarray]]]] = []
         self.descriptions: list = []
+        self.early_frames = 0
         self.messages: list[tuple[bool, int]] = []  # (came on the command socket, message id)
 
     def _NatNetClient__unpack_mocap_data(self, data, packet_size, major, minor):  # noqa: N802
