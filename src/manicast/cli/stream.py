@@ -6,6 +6,11 @@ person, the episode's markers in order, metres, z up); frames go at the recordin
 ``--rate-hz``) to each unicast client that pinged, and to ``--multicast GROUP`` when given. By
 default the first frame waits for the first client; the stream ends after the recording (or runs
 on with ``--loop``), after ``--duration`` seconds, or on Ctrl-C.
+
+``--as skeleton`` streams each person as a Motive Skeleton asset instead (the 13 bones of the
+Conventional Upper Body template, named ``<person>_<bone>``, posed from the recorded joints as
+:func:`manicast.runtime.natnet_skeleton.bone_poses` states; ``--skeleton-coordinates local`` sends
+them relative to their parent bones, as Motive's local setting does).
 """
 
 from __future__ import annotations
@@ -46,6 +51,19 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     parser.add_argument("--loop", action="store_true", help="start again after the last frame")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     parser.add_argument("--no-wait", action="store_true", help="stream at once, without waiting for a client")
+    parser.add_argument(
+        "--as",
+        dest="content",
+        choices=("markers", "skeleton"),
+        default="markers",
+        help="a marker set per person (default) or a Motive skeleton per person",
+    )
+    parser.add_argument(
+        "--skeleton-coordinates",
+        choices=("global", "local"),
+        default="global",
+        help="with --as skeleton: bone poses in world (default) or parent-bone coordinates",
+    )
     parser.set_defaults(handler=run_stream)
 
 
@@ -72,6 +90,8 @@ def run_stream(args: argparse.Namespace) -> int:
         version=(major, minor),
         loop=args.loop,
         wait_for_client=not args.no_wait,
+        content=args.content,
+        skeleton_coordinates=args.skeleton_coordinates,
     )
     try:
         server = NatNetServer(episode, config)
@@ -81,7 +101,8 @@ def run_stream(args: argparse.Namespace) -> int:
         ) from err
     print(
         f"streaming {episode.name or args.source}: {len(episode.persons)} persons "
-        f"({', '.join(episode.persons)}), {server.num_stream_frames} frames at {server.rate_hz:g} Hz, "
+        + ("as skeletons " if args.content == "skeleton" else "")
+        + f"({', '.join(episode.persons)}), {server.num_stream_frames} frames at {server.rate_hz:g} Hz, "
         f"NatNet {major}.{minor} on {args.host}:{server.port}"
         + (f", multicast {args.multicast}:{args.data_port}" if args.multicast else "")
         + ("" if args.no_wait else "; waiting for a client"),

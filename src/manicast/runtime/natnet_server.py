@@ -9,6 +9,14 @@ and, when ``multicast_group`` is set, to ``multicast_group:data_port``. Stream t
 at the first frame; frame ``k`` carries timestamp ``k / rate_hz`` and the recorded frame nearest to
 that time. Positions are the episode's world frame (metres, z up), float32. Packets are encoded by
 :mod:`manicast.runtime.natnet_packets`.
+
+With ``content="skeleton"`` each person is a Motive *Skeleton* asset instead of a marker set:
+the 13 bones of the Conventional Upper Body template (named ``<person>_<bone>``, as Motive 2.x
+names them; ids ``1..13``, skeleton ids ``1..P``), posed from the recorded joints by
+:func:`manicast.runtime.natnet_skeleton.bone_poses` (positions and how orientations are
+derived are stated there), in Motive's global or local skeleton coordinates
+(``skeleton_coordinates``); no marker set is sent. A bone whose joints are missing goes out with
+``tracking_valid`` False, position ``(0, 0, 0)`` and the identity orientation.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import numpy as np
 
 from manicast.data.episode import Episode
 from manicast.runtime import natnet_packets as packets
+from manicast.runtime import natnet_skeleton as skeleton
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +56,9 @@ class StreamConfig:
             stops receiving frames.
         wait_for_client: hold the first frame until a client has pinged (so a client started
             second still sees the recording from its start); False streams at once.
+        content: ``"markers"`` (a marker set per person) or ``"skeleton"`` (a Motive skeleton
+            per person; see the module docstring).
+        skeleton_coordinates: ``"global"`` or ``"local"`` bone poses (Motive's streaming setting).
     """
 
     host: str = "127.0.0.1"
@@ -60,8 +72,17 @@ class StreamConfig:
     loop: bool = False
     client_timeout_s: float = 10.0
     wait_for_client: bool = True
+    content: str = "markers"
+    skeleton_coordinates: str = "global"
 
     def __post_init__(self) -> None:
+        if self.content not in ("markers", "skeleton"):
+            raise ValueError(f"StreamConfig.content must be 'markers' or 'skeleton' (got {self.content!r})")
+        if self.skeleton_coordinates not in ("global", "local"):
+            raise ValueError(
+                "StreamConfig.skeleton_coordinates must be 'global' or 'local' "
+                f"(got {self.skeleton_coordinates!r})"
+            )
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"StreamConfig.rate_hz must be > 0 Hz (got {self.rate_hz!r})")
         if tuple(self.version) not in packets.SUPPORTED_VERSIONS:
@@ -100,9 +121,16 @@ class NatNetServer:
             [episode.persons[p].positions for p in self._names], axis=1
         )  # (F, P, M, 3)
         self._missing = np.stack([episode.persons[p].missing for p in self._names], axis=1)  # (F, P, M)
-        self._modeldef = packets.model_definition(
-            [(name, list(episode.joint_names)) for name in self._names], self.version
-        )
+        self._skeleton = self.config.content == "skeleton"
+        if self._skeleton:
+            self._bones = self._pose_bones(episode)
+            self._modeldef = packets.model_definition(
+                [], self.version, skeletons=self._skeleton_descriptions()
+            )
+        else:
+            self._modeldef = packets.model_definition(
+                [(name, list(episode.joint_names)) for name in self._names], self.version
+            )
         self._clients: dict[tuple[str, int], float] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -152,12 +180,83 @@ class NatNetServer:
         with self._lock:
             return [a for a, seen in self._clients.items() if now - seen <= self.config.client_timeout_s]
 
+    def _pose_bones(self, episode: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(F, P, 13, 3)`` positions, ``(F, P, 13, 4)`` orientations, ``(F, P, 13)`` valid, as streamed."""
+        names = list(episode.joint_names)
+        out = []
+        for person in self._names:
+            track = episode.persons[person]
+            positions = {n: track.positions[:, i] for i, n in enumerate(names)}
+            missing = {n: track.missing[:, i] for i, n in enumerate(names)}
+            try:
+                pos, quat, valid = skeleton.bone_poses(positions, missing)
+            except KeyError as err:
+                raise ValueError(
+                    f"{episode.source}: person {person!r} lacks joint {err.args[0]!r} a skeleton stream needs"
+                ) from None
+            pos = np.where(valid[..., None], pos, np.float32(0.0))
+            quat = np.where(valid[..., None], quat, np.array([0, 0, 0, 1], np.float32))
+            if self.config.skeleton_coordinates == "local":
+                parents = self._parents()
+                for f in range(pos.shape[0]):
+                    local_pos, local_q = skeleton.global_to_local(pos[f], quat[f], parents)
+                    pos[f], quat[f] = local_pos.astype(np.float32), local_q.astype(np.float32)
+            out.append((pos, quat, valid))
+        return (
+            np.stack([o[0] for o in out], axis=1),
+            np.stack([o[1] for o in out], axis=1),
+            np.stack([o[2] for o in out], axis=1),
+        )
+
+    @staticmethod
+    def _parents() -> list[int]:
+        bones = skeleton.UPPER_BODY_BONES
+        return [-1 if (p := skeleton.UPPER_BODY_PARENTS[b]) is None else bones.index(p) for b in bones]
+
+    def _skeleton_descriptions(self) -> list[packets.SkeletonDescription]:
+        bones = skeleton.UPPER_BODY_BONES
+        parents = self._parents()
+        pos, _, valid = self._bones
+        out = []
+        for p, person in enumerate(self._names):
+            whole = np.flatnonzero(valid[:, p].all(axis=1))
+            first = pos[whole[0] if whole.size else 0, p].astype(np.float64)
+            descriptions = []
+            for b, bone in enumerate(bones):
+                offset = first[b] - (
+                    first[parents[b]]
+                    if parents[b] >= 0 and self.config.skeleton_coordinates == "global"
+                    else 0.0
+                )
+                descriptions.append(
+                    packets.BoneDescription(f"{person}_{bone}", b + 1, parents[b] + 1, tuple(offset))
+                )
+            out.append(packets.SkeletonDescription(person, p + 1, descriptions))
+        return out
+
     def frame_packet(self, k: int) -> bytes:
         """The ``NAT_FRAMEOFDATA`` packet of stream frame ``k`` (timestamp ``k / rate_hz`` s)."""
         n = self.num_stream_frames
         t = k / self.rate_hz
         src = int(round((k % n) / self.rate_hz * self.episode.rate_hz))
         src = min(src, self.episode.num_frames - 1)
+        if self._skeleton:
+            pos, quat, valid = self._bones
+            skeletons = [
+                packets.SkeletonFrame(
+                    p + 1,
+                    [
+                        packets.RigidBodyFrame(
+                            (p + 1) << 16 | (b + 1), pos[src, p, b], quat[src, p, b], 0.0, valid[src, p, b]
+                        )
+                        for b in range(pos.shape[2])
+                    ],
+                )
+                for p in range(len(self._names))
+            ]
+            return packets.frame_of_data(
+                k, t, [], self.version, stamp_ticks=int(round(t * 1e9)), skeletons=skeletons
+            )
         sets = [
             packets.MarkerSetFrame(name, self._positions[src, p], self._missing[src, p])
             for p, name in enumerate(self._names)

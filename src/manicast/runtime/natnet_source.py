@@ -2,12 +2,26 @@
 
 The client is the ``natnet`` package from PyPI (``pip install natnet``; the ``live`` extra of this
 project). It pings the server's command port, asks for the model definition and receives frames
-(unicast: on its command socket; multicast: on the group's data port). One marker set of each
-frame (the tracked person's; by default the first set that holds every mapped marker) is mapped to
-the 7 forecast joints + the waist: by default CoMaD's 25-marker Motive skeleton, whose marker names
-are the joint names (:data:`~manicast.skeleton.REQUIRED_JOINTS`); another skeleton or marker set
-names its own markers in :attr:`NatNetSourceConfig.joint_markers`. A marker streamed as
-``(0, 0, 0)`` or non-finite is missing (Motive's and CoMaD's convention). Timestamps are the
+(unicast: on its command socket; multicast: on the group's data port). The tracked person is one
+asset of the model definition, found in this order (``NatNetSourceConfig.track`` narrows it):
+
+* a **marker set** (named ``marker_set``; by default the first set that holds every mapped
+  marker) whose markers map to the 7 forecast joints + the waist: by default CoMaD's 25-marker
+  Motive skeleton, whose marker names are the joint names
+  (:data:`~manicast.skeleton.REQUIRED_JOINTS`), bare or with Motive 2.x's ``<set>_`` prefix;
+  another marker set names its own markers in :attr:`NatNetSourceConfig.joint_markers`;
+* a Motive **skeleton** (named ``marker_set``; by default the first that holds every mapped
+  bone) whose bones map to the joints: by default
+  :data:`~manicast.runtime.natnet_skeleton.MOTIVE_JOINT_BONES` (shoulders = ``UArm``, elbows =
+  ``FArm``, wrists = ``Hand``, ``BackTop`` = ``Neck``, waist = ``Hip``: a bone's position is its
+  proximal joint), bone names bare or ``<skeleton>_`` prefixed; another map is
+  :attr:`NatNetSourceConfig.joint_bones`. Bone poses are Motive's global skeleton coordinates,
+  or, with ``skeleton_coordinates="local"``, composed along the bone hierarchy of the
+  description (:func:`~manicast.runtime.natnet_skeleton.local_to_global`).
+
+A marker streamed as ``(0, 0, 0)`` or non-finite is missing (Motive's and CoMaD's convention); a
+bone is missing when its ``tracking_valid`` flag is off or its position is ``(0, 0, 0)`` or
+non-finite. Timestamps are the
 stream's (the frame suffix's timestamp, seconds); natnet 0.3.0 reads the 4.1 suffix one 8-byte
 field early, which shifts only the suffix ``params`` it reports, not the timestamp used here.
 
@@ -39,6 +53,13 @@ import numpy as np
 from manicast.data.rotations import up_axis_rotation
 from manicast.runtime.interfaces import OBSERVATION_JOINTS, HumanObservation
 from manicast.runtime.natnet_packets import NAT_FRAMEOFDATA, NAT_MODELDEF, NatNetPacketError, parse_header
+from manicast.runtime.natnet_skeleton import (
+    MOTIVE_JOINT_BONES,
+    bone_key,
+    local_to_global,
+    missing_bones,
+    template_of,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -57,10 +78,16 @@ class NatNetSourceConfig:
         data_port: the multicast data port (1511).
         multicast: receive frames from ``multicast_group`` instead of unicast.
         multicast_group: the multicast group's IPv4 address.
-        marker_set: name of the tracked person's marker set; None takes the first set holding
-            every marker of ``joint_markers``.
+        marker_set: name of the tracked person's marker set or skeleton; None takes the first
+            marker set holding every marker of ``joint_markers``, else the first skeleton
+            holding every bone of ``joint_bones``.
         joint_markers: ``(joint, marker)`` pairs, one for each of
             :data:`~manicast.runtime.interfaces.OBSERVATION_JOINTS`.
+        joint_bones: ``(joint, bone)`` pairs, one for each observation joint (bone names without
+            the ``<skeleton>_`` prefix).
+        track: ``"auto"`` (a marker set, else a skeleton), ``"marker_set"`` or ``"skeleton"``.
+        skeleton_coordinates: ``"global"`` or ``"local"``: Motive's *Skeleton Coordinates*
+            streaming setting.
         up_axis: the stream's up axis (Motive's default is ``"y"``; ``manicast stream`` sends ``"z"``);
             positions are rotated to z up.
         connect_timeout_s: how long :meth:`NatNetHumanSource.connect` waits for the server.
@@ -78,16 +105,29 @@ class NatNetSourceConfig:
     multicast_group: str = "239.255.42.99"
     marker_set: str | None = None
     joint_markers: tuple[tuple[str, str], ...] = COMAD_JOINT_MARKERS
+    joint_bones: tuple[tuple[str, str], ...] = MOTIVE_JOINT_BONES
+    track: str = "auto"
+    skeleton_coordinates: str = "global"
     up_axis: str = "z"
     connect_timeout_s: float = 5.0
     queue_size: int = 1024
     max_lateness_s: float | None = 0.1
 
     def __post_init__(self) -> None:
-        joints = [j for j, _ in self.joint_markers]
-        if sorted(joints) != sorted(OBSERVATION_JOINTS):
+        for field in ("joint_markers", "joint_bones"):
+            joints = [j for j, _ in getattr(self, field)]
+            if sorted(joints) != sorted(OBSERVATION_JOINTS):
+                raise ValueError(
+                    f"NatNetSourceConfig.{field} must map each of {OBSERVATION_JOINTS} once (got {joints})"
+                )
+        if self.track not in ("auto", "marker_set", "skeleton"):
             raise ValueError(
-                f"NatNetSourceConfig.joint_markers must map each of {OBSERVATION_JOINTS} once (got {joints})"
+                f"NatNetSourceConfig.track must be 'auto', 'marker_set' or 'skeleton' (got {self.track!r})"
+            )
+        if self.skeleton_coordinates not in ("global", "local"):
+            raise ValueError(
+                "NatNetSourceConfig.skeleton_coordinates must be 'global' or 'local' "
+                f"(got {self.skeleton_coordinates!r})"
             )
         up_axis_rotation(self.up_axis)  # raises for an unknown axis
         if not (math.isfinite(self.connect_timeout_s) and self.connect_timeout_s > 0):
@@ -107,6 +147,12 @@ class NatNetSourceConfig:
     def markers(self) -> tuple[str, ...]:
         """Marker names in :data:`OBSERVATION_JOINTS` order."""
         by_joint = dict(self.joint_markers)
+        return tuple(by_joint[j] for j in OBSERVATION_JOINTS)
+
+    @property
+    def bones(self) -> tuple[str, ...]:
+        """Bone names in :data:`OBSERVATION_JOINTS` order."""
+        by_joint = dict(self.joint_bones)
         return tuple(by_joint[j] for j in OBSERVATION_JOINTS)
 
 
@@ -230,6 +276,9 @@ class NatNetHumanSource:
         self._set_name: str | None = None
         self._set_index: np.ndarray | None = None
         self._set_size = 0
+        self._skeleton_id: int | None = None
+        self._bone_ids: dict[int, int] = {}
+        self._bone_parents: list[int] = []
         self._last_time = -math.inf
         self.received = 0
         self.dropped_undecodable = 0
@@ -240,6 +289,7 @@ class NatNetHumanSource:
         c = self.config
         self._lateness = None if c.max_lateness_s is None else LatenessFilter(c.max_lateness_s)
         self.marker_sets: dict[str, tuple[str, ...]] = {}
+        self.skeletons: dict[str, tuple[str, ...]] = {}
 
     # -- life cycle -------------------------------------------------------------------------
     def connect(self) -> NatNetHumanSource:
@@ -366,25 +416,109 @@ class NatNetHumanSource:
 
     def _on_description(self, descriptions: Any) -> None:
         sets = {d.name: tuple(d.marker_names) for d in descriptions.marker_sets}
+        skeletons = {
+            d.name: (
+                int(d.id_num),
+                [
+                    (bone_key(b.name or "", d.name), int(b.id_num), int(b.parent_id))
+                    for b in d.rigid_body_descriptions
+                ],
+            )
+            for d in descriptions.skeletons or ()
+        }
         self.marker_sets = sets
-        wanted = self.config.markers
-        name = self.config.marker_set
-        if name is None:
-            name = next((n for n, m in sets.items() if set(wanted) <= set(m)), None)
-        if name is None or name not in sets or not set(wanted) <= set(sets[name]):
+        self.skeletons = {name: tuple(b for b, _, _ in bones) for name, (_, bones) in skeletons.items()}
+        c = self.config
+        if c.track != "skeleton" and self._track_marker_set(sets):
+            pass
+        elif c.track != "marker_set" and self._track_skeleton(skeletons):
+            pass
+        else:
             logger.warning(
-                "NatNet model has no marker set %s holding markers %s (sets: %s)",
-                self.config.marker_set or "",
-                wanted,
+                "NatNet model has no %s%s holding %s (marker sets: %s; skeletons: %s)",
+                {"auto": "marker set or skeleton", "marker_set": "marker set", "skeleton": "skeleton"}[
+                    c.track
+                ],
+                f" {c.marker_set!r}" if c.marker_set else "",
+                f"markers {c.markers} or bones {c.bones}"
+                if c.track == "auto"
+                else (c.bones if c.track == "skeleton" else c.markers),
                 sorted(sets),
+                {n: list(b) for n, b in self.skeletons.items()},
             )
             return
-        self._set_name = name
-        self._set_index = np.array([sets[name].index(m) for m in wanted], dtype=np.int64)
-        self._set_size = len(sets[name])
-        logger.info("tracking marker set %r (%d markers)", name, self._set_size)
         while self._pending:
             self._on_frame(*self._pending.popleft())
+
+    def _track_marker_set(self, sets: dict[str, tuple[str, ...]]) -> bool:
+        """Track the configured marker set (or the first holding every marker); False if none."""
+        wanted = self.config.markers
+        keyed = {n: tuple(bone_key(m, n) for m in markers) for n, markers in sets.items()}
+        name = self.config.marker_set
+        if name is None:
+            name = next((n for n, m in keyed.items() if set(wanted) <= set(m)), None)
+        if name is None or name not in keyed or not set(wanted) <= set(keyed[name]):
+            return False
+        self._set_name, self._skeleton_id = name, None
+        self._set_index = np.array([keyed[name].index(m) for m in wanted], dtype=np.int64)
+        self._set_size = len(keyed[name])
+        logger.info("tracking marker set %r (%d markers)", name, self._set_size)
+        return True
+
+    def _track_skeleton(self, skeletons: dict[str, tuple[int, list[tuple[str, int, int]]]]) -> bool:
+        """Track the configured skeleton (or the first holding every bone); False if none."""
+        wanted = self.config.bones
+        name = self.config.marker_set
+        if name is None:
+            name = next(
+                (
+                    n
+                    for n, (_, b) in skeletons.items()
+                    if not missing_bones([k for k, _, _ in b], self.config.joint_bones)
+                ),
+                None,
+            )
+        if name is None or name not in skeletons:
+            return False
+        skeleton_id, bones = skeletons[name]
+        keys = [k for k, _, _ in bones]
+        if missing_bones(keys, self.config.joint_bones):
+            return False
+        ids = [i for _, i, _ in bones]
+        self._set_name, self._skeleton_id = name, skeleton_id
+        self._bone_ids = {bone_id: b for b, bone_id in enumerate(ids)}
+        self._bone_parents = [ids.index(p) if p in ids and p != i else -1 for _, i, p in bones]
+        self._set_index = np.array([keys.index(w) for w in wanted], dtype=np.int64)
+        self._set_size = len(bones)
+        logger.info(
+            "tracking skeleton %r (%d bones, template %s, %s coordinates)",
+            name,
+            len(bones),
+            template_of(keys) or "custom",
+            self.config.skeleton_coordinates,
+        )
+        return True
+
+    def _skeleton_points(self, frame: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(B, 3)`` bone positions in the stream's frame and ``(B,)`` missing of the tracked skeleton."""
+        skeleton = next((s for s in frame.skeletons or () if s.id_num == self._skeleton_id), None)
+        if skeleton is None:
+            return None
+        pos = np.zeros((self._set_size, 3), np.float64)
+        rot = np.zeros((self._set_size, 4), np.float64)
+        rot[:, 3] = 1.0
+        missing = np.ones(self._set_size, bool)
+        for body in skeleton.rigid_bodies:
+            b = self._bone_ids.get(body.id_num & 0xFFFF)
+            if b is None:
+                continue
+            pos[b], rot[b] = body.pos, body.rot
+            missing[b] = body.tracking_valid is False
+        if self.config.skeleton_coordinates == "local":
+            pos = local_to_global(pos, rot, self._bone_parents)
+        points = pos.astype(np.float32)
+        missing |= ~np.isfinite(points).all(axis=1) | (points == 0.0).all(axis=1)
+        return points, missing
 
     def _on_frame(self, frame: Any, arrival_s: float | None = None) -> None:
         self.received += 1
@@ -392,10 +526,19 @@ class NatNetHumanSource:
         if self._set_index is None:
             self._pending.append((frame, arrival_s))
             return
-        marker_set = next((m for m in frame.marker_sets or () if m.model_name == self._set_name), None)
-        if marker_set is None or len(marker_set.marker_pos_list) != self._set_size:
-            self.dropped_unmapped += 1
-            return
+        if self._skeleton_id is None:
+            marker_set = next((m for m in frame.marker_sets or () if m.model_name == self._set_name), None)
+            if marker_set is None or len(marker_set.marker_pos_list) != self._set_size:
+                self.dropped_unmapped += 1
+                return
+            markers = np.asarray(marker_set.marker_pos_list, dtype=np.float32).reshape(-1, 3)
+            missing_markers = ~np.isfinite(markers).all(axis=1) | (markers == 0.0).all(axis=1)
+        else:
+            points = self._skeleton_points(frame)
+            if points is None:
+                self.dropped_unmapped += 1
+                return
+            markers, missing_markers = points
         t = float(frame.suffix.timestamp)
         if not math.isfinite(t) or t <= self._last_time:
             self.dropped_out_of_order += 1
@@ -405,8 +548,6 @@ class NatNetHumanSource:
             self.dropped_late += int(timing == "late")
             self.dropped_early += int(timing == "early")
             return
-        markers = np.asarray(marker_set.marker_pos_list, dtype=np.float32).reshape(-1, 3)
-        missing_markers = ~np.isfinite(markers).all(axis=1) | (markers == 0.0).all(axis=1)
         markers = np.where(missing_markers[:, None], np.float32(0.0), markers) @ self._rotation.T
         joints = markers[self._set_index]
         observation = HumanObservation(
