@@ -143,6 +143,37 @@ def test_skeleton_stream_gives_the_joints_of_the_marker_set_stream(recorded, ver
     assert bones[40].missing[list(OBSERVATION_JOINTS).index("LWristOut")]
     assert bones[50].missing[-1]  # the waist
     assert source.dropped_undecodable == 0 and source.dropped_unmapped == 0
+    # The forecasts a live run would make from each stream (the same frames in the same order).
+    forecasts = [_forecasts([stream[k] for k in common]) for stream in (markers, bones)]
+    for name in forecasts[0]:
+        a, b = forecasts[0][name], forecasts[1][name]
+        assert a.shape == b.shape and a.shape[0] >= 10, (name, a.shape)
+        if coordinates == "global":
+            assert np.array_equal(a, b), name
+        else:
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-5, err_msg=name)
+
+
+def _forecasts(observations) -> dict[str, np.ndarray]:
+    """``(N, T_fut, J, 3)`` forecasts of CVM and a seeded (untrained) STSGCN at every complete history."""
+    import torch
+
+    from manicast.forecast.inference import ModelForecaster
+    from manicast.forecast.registry import make_forecaster
+    from manicast.forecast.stsgcn import STSGCN
+    from manicast.runtime.history import HistoryBuffer
+
+    torch.manual_seed(0)
+    models = {"cvm": make_forecaster("cvm"), "stsgcn": ModelForecaster(STSGCN())}
+    buffer = HistoryBuffer()
+    histories = []
+    for o in observations:
+        buffer.push(o)
+        h = buffer.latest()
+        if h is not None:
+            histories.append(h.history)
+    x = np.stack(histories)
+    return {name: np.asarray(model.forecast(x)) for name, model in models.items()}
 
 
 def test_a_user_bone_map_and_the_track_choice(recorded):
