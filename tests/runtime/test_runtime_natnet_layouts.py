@@ -134,8 +134,9 @@ def test_the_natnet_package_decodes_a_full_frame(version):
 class VersionedServer:
     """A hand-driven NatNet server of one protocol version: handshake, then frames on demand."""
 
-    def __init__(self, version: tuple[int, int]) -> None:
+    def __init__(self, version: tuple[int, int], modeldef: bytes | None = None) -> None:
         self.version = version
+        self.modeldef = modeldef
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(10.0)
@@ -146,7 +147,7 @@ class VersionedServer:
 
     def _handshake(self) -> None:
         bones = [packets.BoneDescription(f"S_{b}", b, b - 1) for b in range(1, 6)]
-        modeldef = packets.model_definition(
+        modeldef = self.modeldef or packets.model_definition(
             [("Prop", ["a", "b", "c"]), ("P", list(OBSERVATION_JOINTS))],
             self.version,
             skeletons=[packets.SkeletonDescription("S", 3, bones)],

@@ -197,6 +197,24 @@ def test_a_user_bone_map_and_the_track_choice(recorded):
             assert set(source.skeletons) == set(recorded.persons)
 
 
+def test_motive_2_prefixed_marker_names_are_read():
+    from test_runtime_natnet_layouts import VersionedServer
+
+    names = [f"Skeleton_{j}" for j in OBSERVATION_JOINTS]  # Motive 2.x: "<asset>_<marker>"
+    server = VersionedServer((3, 1), packets.model_definition([("Skeleton", names)], (3, 1)))
+    source = NatNetHumanSource(NatNetSourceConfig(command_port=server.port, max_lateness_s=None)).connect()
+    try:
+        server.wait()
+        pos = np.arange(24, dtype=np.float32).reshape(8, 3) + 1
+        markers = packets.MarkerSetFrame("Skeleton", pos, np.zeros(8, bool))
+        server.sock.sendto(packets.frame_of_data(3, 0.025, [markers], (3, 1)), server.client)
+        got = _collect(source, 1)
+    finally:
+        source.close()
+        server.sock.close()
+    assert np.array_equal(got[3].joints, pos)
+
+
 def test_skeleton_frames_carry_valid_flags_and_descriptions_decode(recorded):
     server = NatNetServer(recorded, StreamConfig(command_port=0, content="skeleton", version=(4, 1)))
     try:

@@ -21,7 +21,8 @@ asset of the model definition, found in this order (``NatNetSourceConfig.track``
 
 A marker streamed as ``(0, 0, 0)`` or non-finite is missing (Motive's and CoMaD's convention); a
 bone is missing when its ``tracking_valid`` flag is off or its position is ``(0, 0, 0)`` or
-non-finite. Timestamps are the
+non-finite. An observation's ``markers`` are the tracked marker set's markers, or the
+tracked skeleton's bone positions (global, in the description's bone order). Timestamps are the
 stream's (the frame suffix's timestamp, seconds); natnet 0.3.0 reads the 4.1 suffix one 8-byte
 field early, which shifts only the suffix ``params`` it reports, not the timestamp used here.
 
