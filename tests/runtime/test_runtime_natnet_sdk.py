@@ -64,6 +64,11 @@ class RecordingClient(sdk.NatNetClient):
         offset, mocap = sdk.NatNetClient._NatNetClient__unpack_mocap_data(
             self, data, packet_size, major, minor
         )
+        if (major, minor) == (0, 0):
+            # A frame that came before the sample read the server info: it decodes it with the
+            # layout of version 0.0 (a float32 timestamp, no skeletons...), as it would Motive's.
+            self.early_frames += 1
+            return offset, mocap
         sets = [
             (m.model_name.decode("utf-8"), np.asarray(m.marker_pos_list, dtype=np.float32))
             for m in mocap.marker_set_data.marker_data_list
@@ -319,6 +324,8 @@ def test_sdk_client_receives_30_s_unicast_and_multicast(recording, tmp_path):
         _check_frames(client, episode, label)
     # Unicast frames come on the command socket; the multicast client's only frame there is the
     # one it asked for (NAT_REQUEST_FRAMEOFDATA), all others come from the group.
+    # Unicast frames follow the server info on the same socket and thread: none decoded as 0.0.
+    assert clients["unicast"].early_frames == 0
     on_command = [mid for command, mid in clients["multicast"].messages if command]
     assert on_command.count(packets.NAT_FRAMEOFDATA) == 1
     assert [command for command, mid in clients["unicast"].messages if mid == packets.NAT_FRAMEOFDATA] == [
