@@ -48,7 +48,7 @@ def test_replay_run_records_in_the_offline_format_and_never_overwrites(stirring,
     kinds |= {"command_rejected", "command_clipped", "mpc_late", "braking", "holding", "resumed"}
     assert {e["kind"] for e in events} <= kinds
     assert main([*args, "--record", str(out)]) == 1
-    assert "never overwritten" in capsys.readouterr().err
+    assert "never overwrites another" in capsys.readouterr().err
 
 
 def rest_onsets(times: np.ndarray, rest: np.ndarray) -> np.ndarray:
@@ -136,3 +136,35 @@ def test_run_errors(stirring, capsys):
     assert "sim or franka" in capsys.readouterr().err
     assert main(["bench", "runtime", "--source", str(path), "--duration", "60"]) == 1
     assert "--duration 60 s" in capsys.readouterr().err
+
+
+def test_run_refuses_a_record_directory_that_holds_files(stirring, tmp_path, capsys):
+    # The one policy of run directories (manicast.rundirs): a new or empty directory, refused
+    # before the run starts; a user's file in it is never touched.
+    _, path = stirring
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("a user's file\n")
+    args = ["run", "--source", f"replay:{path}", "--task", "stirring", "--duration", "0.5", *SMALL]
+    assert main([*args, "--record", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "--record" in err and "already holds files" in err and "notes.txt" in err
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main([*args, "--record", str(empty)]) == 0
+    assert sorted(p.name for p in empty.iterdir()) == ["config.json", "live.json", "run.npz"]
+    saved = json.loads((empty / "config.json").read_text())
+    assert saved["live"]["planner"]["mpc"]["mppi"]["num_particles"] == 48
+
+
+def test_run_names_a_missing_marker_set_and_lists_the_streams(stirring, capsys):
+    episode, path = stirring
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        source = f"natnet:127.0.0.1:{server.port}"
+        args = ["run", "--source", source, "--task", "stirring", "--episode", str(path), *SMALL]
+        assert main([*args, "--person", "Nobody", "--duration", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "no marker set 'Nobody'" in err and "no frame from the source" not in err
+    for name in episode.persons:  # every marker set the stream has, by name
+        assert repr(name) in err, (name, err)

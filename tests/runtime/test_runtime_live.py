@@ -46,7 +46,7 @@ def _live(episode, source_clock=None, start_frame=0, config=None):
     loop, robot = build_loop(task, PLANNER)
     arm, _ = start_arm(task, robot, 0.02)
     source = PlaybackSource(Playback(episode, roles.partner), source_clock, start_frame)
-    return LiveRun(loop, source, arm, ConstantVelocity(), config or LiveConfig(settle_s=0.2)), task
+    return LiveRun(loop, source, arm, ConstantVelocity(), config or LiveConfig(planner=PLANNER)), task
 
 
 def test_lockstep_live_run_reproduces_run_episode_exactly(stirring):
@@ -75,7 +75,9 @@ def test_threaded_live_run_stops_stirring_when_the_partner_reaches_into_the_pot(
     config = replace(PLANNER, start_s=start, end_s=end)
     offline = run_episode(stirring, roles.partner, task, ConstantVelocity(), config)
     live, task = _live(
-        stirring, start_frame=int(round(start * 120)), config=LiveConfig(settle_s=0.2, duration_s=end - start)
+        stirring,
+        start_frame=int(round(start * 120)),
+        config=LiveConfig(planner=PLANNER, duration_s=end - start),
     )
     live.run()
     rec = live.recording({"task": task.name, "modes": list(task.modes)})
@@ -133,8 +135,10 @@ def _running_live_run(episode):
     clock = ManualClock()
     source = PlaybackSource(Playback(episode, roles.partner), clock)
     # Deadlines are not what this test is about: a loaded machine must not brake it.
-    dog = SafetyWatchdog(arm, SafetyConfig(mpc_deadline_s=10.0, planner_timeout_s=10.0), robot=robot)
-    live = LiveRun(loop, source, arm, ConstantVelocity(), LiveConfig(plan_from_command=True), safety=dog)
+    dog = SafetyWatchdog(arm, SafetyConfig(mpc_late_allowed=10**6, planner_timeout_s=10.0), robot=robot)
+    live = LiveRun(
+        loop, source, arm, ConstantVelocity(), LiveConfig(PLANNER, plan_from_command=True), safety=dog
+    )
     loop.reset()
     for k in range(30):  # 12 fresh frames resume the watchdog
         clock.now_s = k / 120
@@ -170,16 +174,18 @@ def test_after_a_braking_target_the_next_step_plans_from_the_measured_state(stir
 
 def test_live_threading_sets_and_restores_torch_threads_the_gc_and_the_switch_interval():
     torch_threads, switch, threshold = torch.get_num_threads(), sys.getswitchinterval(), gc.get_threshold()
-    with live_threading(LiveConfig(torch_threads=1, switch_interval_s=0.002)):
+    with live_threading(LiveConfig(replace(PLANNER, threads=1), switch_interval_s=0.002)):
         assert torch.get_num_threads() == 1 and sys.getswitchinterval() == pytest.approx(0.002)
         assert gc.get_freeze_count() > 1000  # the objects of the imports: never scanned in the run
         assert gc.get_threshold()[:2] == threshold[:2] and gc.get_threshold()[2] >= 2**30  # young only
     assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
     assert gc.get_threshold() == threshold and gc.get_freeze_count() == 0
-    with live_threading(LiveConfig(torch_threads=None, switch_interval_s=None, defer_full_gc=False)):
+    with live_threading(
+        LiveConfig(replace(PLANNER, threads=None), switch_interval_s=None, defer_full_gc=False)
+    ):
         assert torch.get_num_threads() == torch_threads and sys.getswitchinterval() == pytest.approx(switch)
         assert gc.get_threshold() == threshold and gc.get_freeze_count() == 0
-    for bad in ({"torch_threads": 0}, {"switch_interval_s": 0.0}, {"switch_interval_s": 2.0}):
+    for bad in ({"switch_interval_s": 0.0}, {"switch_interval_s": 2.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             LiveConfig(**bad)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import socket
 import threading
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -76,8 +77,7 @@ def test_bad_packets_never_stop_or_break_the_live_loop(stirring):
             source=f"natnet:127.0.0.1:{server.port}",
             task="stirring",
             episode=str(path),
-            closed_loop=PLANNER,
-            live=LiveConfig(duration_s=duration, settle_s=0.2),
+            live=LiveConfig(replace(PLANNER, settle_s=0.2), duration_s=duration),
         )
         live, _ = open_run(spec)
         commands: list[np.ndarray] = []

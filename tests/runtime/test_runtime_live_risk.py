@@ -9,7 +9,7 @@ import pytest
 
 from _forecast_data import reaching_episode
 from manicast.cli import build_parser, main
-from manicast.cli.run import planner_config, risk_flags
+from manicast.cli.run import live_config, risk_flags
 from manicast.config_overrides import apply_values
 from manicast.data.comad import write_comad_directory, write_comad_episode
 from manicast.data.synth.generate import generate_episode, participants
@@ -149,7 +149,7 @@ def test_lockstep_live_run_with_calibrated_radii_reproduces_run_episode(calibrat
     clock = ManualClock()
     risk = live_risk_bound(config, ConstantVelocity())
     live = LiveRun(
-        loop, PlaybackSource(playback, clock), arm, ConstantVelocity(), LiveConfig(settle_s=0.2), risk=risk
+        loop, PlaybackSource(playback, clock), arm, ConstantVelocity(), LiveConfig(PLANNER), risk=risk
     )
     live.run_lockstep(int(1.5 * 120) + 1, clock)
     rec = live.recording({"task": task.name, "modes": list(task.modes)})
@@ -164,13 +164,13 @@ def test_lockstep_live_run_with_calibrated_radii_reproduces_run_episode(calibrat
 def test_run_flags_reach_the_closed_loop_config(calibrations, tmp_path):
     base = ["run", "--source", "replay:x.json", "--task", "stirring"]
     args = build_parser().parse_args([*base, "--calibration", calibrations["absolute"], "--alpha", "0.1"])
-    closed = planner_config(args, risk_flags(args))
+    closed = live_config(args, None, risk_flags(args)).planner
     assert closed.calibrations == (calibrations["absolute"],) and closed.alpha == 0.1 and not closed.adaptive
     assert closed.mpc.mppi.num_particles == 48  # the live planner size stays
     args = build_parser().parse_args(
         [*base, "--calibration", calibrations["absolute"], "--alpha", "0.2", "--adaptive"]
     )
-    assert planner_config(args, risk_flags(args)).adaptive
+    assert live_config(args, None, risk_flags(args)).planner.adaptive
     args = build_parser().parse_args([*base, "--alpha", "0.1"])
     with pytest.raises(ValueError, match="--alpha needs --calibration"):
         risk_flags(args)
@@ -204,7 +204,7 @@ def test_manicast_run_plans_with_adaptive_radii_and_records_them(calibrations, s
     meta = Recording.load(out / "run.npz").meta
     assert meta["risk"]["alpha"] == 0.1 and meta["risk"]["adaptive"] is True
     assert meta["risk"]["online_method"] == "aci" and 0.0 <= meta["risk"]["aci_miss_rate"] <= 1.0
-    assert meta["config"]["closed_loop"]["alpha"] == 0.1
+    assert meta["config"]["live"]["planner"]["alpha"] == 0.1
 
 
 def test_truths_of_frames_with_a_missing_joint_are_skipped_not_scored(calibrations, stirring):

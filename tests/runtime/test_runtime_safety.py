@@ -536,7 +536,7 @@ def test_late_mpc_steps_are_tolerated_while_the_shifted_plan_covers_them():
         dog.report_mpc_step(0.012)
     assert dog.mode is SafetyState.RUNNING and dog.mpc_late_steps == 3
     assert [e.kind for e in dog.events[-3:]] == ["mpc_late"] * 3
-    assert "35.0 ms (deadline 20.0 ms); 1 late in a row" in dog.events[-1].detail
+    assert "35.0 ms after its tick (period 20.0 ms); 1 late in a row" in dog.events[-1].detail
     dog.report_mpc_step(0.021)
     dog.report_mpc_step(0.059)  # 2 late in a row, each within 3 periods: tolerated
     assert dog.mode is SafetyState.RUNNING

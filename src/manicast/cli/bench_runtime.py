@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from manicast.cli.run import add_planner_arguments, live_config, planner_config
+from manicast.cli.run import add_planner_arguments, live_config
 
 #: How long the stream's child process may take to start serving (it imports manicast), seconds.
 STREAM_START_TIMEOUT_S = 120.0
@@ -92,18 +92,17 @@ def stream_process(source: Path) -> Iterator[tuple[int, float]]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
-    from manicast.runtime.live import LiveConfig
     from manicast.runtime.safety import SafetyWatchdog
     from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
 
-    closed = planner_config(args)
+    config = live_config(args, args.duration)
     source = args.source
     load_episode(source)  # a bad file fails here, with its own message
     with stream_process(source) as (port, length_s):
-        if args.duration + LiveConfig().settle_s > length_s:
+        if args.duration + config.settle_s > length_s:
             raise ValueError(
                 f"--duration {args.duration:g} s: the recording {source} streams {length_s:.2f} s, less "
-                f"than the duration plus the {LiveConfig().settle_s:g} s settle (after its end every "
+                f"than the duration plus the {config.settle_s:g} s settle (after its end every "
                 "command would plan with an ever older forecast); use a shorter duration"
             )
         spec = RunSpec(
@@ -111,8 +110,7 @@ def run(args: argparse.Namespace) -> int:
             task="stirring",
             forecaster=args.forecaster,
             episode=str(source),
-            closed_loop=closed,
-            live=live_config(args, args.duration),
+            live=config,
         )
         live, _ = open_run(spec)
         cpu0, wall0 = os.times(), time.perf_counter()
@@ -129,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
     summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
-    summary["particles"], summary["horizon"] = closed.mpc.mppi.num_particles, closed.mpc.mppi.horizon
+    mppi = config.planner.mpc.mppi
+    summary["particles"], summary["horizon"] = mppi.num_particles, mppi.horizon
     if args.json:
         print(json.dumps(summary, indent=1))
     else:

@@ -3,9 +3,11 @@
 What to start first: the mocap stream (Motive, or ``manicast stream --source FILE``) and the arm
 (the Franka's FCI, or ``franka-sim``), then ``manicast run``. With ``--source replay:FILE`` and
 ``--robot sim`` nothing else is needed. The run ends after ``--duration`` seconds, when the stream
-ends, or on Ctrl-C; with ``--record DIR`` it writes ``DIR/run.npz`` (a
+ends, or on Ctrl-C; with ``--record DIR`` (a new or empty directory, as every command's run
+directory: :mod:`manicast.rundirs`) it writes ``DIR/run.npz`` (a
 :class:`~manicast.sim.recording.Recording`, so the planning metrics apply; the safety watchdog's
-events are in its metadata) and ``DIR/live.json``. A safety watchdog
+events are in its metadata), ``DIR/live.json`` (the timing summary) and ``DIR/config.json`` (the
+resolved :class:`~manicast.runtime.live.LiveConfig`). A safety watchdog
 (:class:`~manicast.runtime.safety.SafetyWatchdog`) sits between the loop and the arm; ``--view``
 serves a browser 3-D view of the run.
 
@@ -28,7 +30,6 @@ from manicast.conventions import TASK_CLI_NAMES
 
 if TYPE_CHECKING:
     from manicast.runtime.live import LiveConfig
-    from manicast.sim.rollout import ClosedLoopConfig
 
 
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
@@ -41,7 +42,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: the stream's end)")
     p.add_argument("--episode", default=None, help="recording the task's scene/events come from (NatNet)")
     p.add_argument("--person", default=None, help="the partner's name (NatNet marker set)")
-    p.add_argument("--record", type=Path, default=None, help="write DIR/run.npz and DIR/live.json")
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        help="write DIR/run.npz, live.json, config.json (a new or empty DIR)",
+    )
     p.add_argument(
         "--view",
         type=int,
@@ -67,18 +73,11 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="safety: brake after S s without a frame (0.05)",
     )
     p.add_argument(
-        "--mpc-deadline",
-        type=float,
-        default=None,
-        metavar="S",
-        help="safety: an MPC step over S s is late (0.02)",
-    )
-    p.add_argument(
         "--mpc-late-allowed",
         type=int,
         default=None,
         metavar="N",
-        help="safety: brake on the (N+1)-th late MPC step in a row, or one over N+1 deadlines (2)",
+        help="safety: brake on the (N+1)-th late MPC step in a row, or one over N+1 periods late (2)",
     )
     p.add_argument("--json", action="store_true", help="print the timing summary as JSON")
     p.set_defaults(handler=run)
@@ -113,37 +112,85 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="set any closed-loop config field, e.g. mpc.costs.human_collision.weight=5000 (repeatable)",
+        help=(
+            "set any field of the live run's config (LiveConfig): e.g. await_frame_s=0.003, "
+            "safety.stale_after_s=0.1, or a planner field as in eval plan (planner. may be left out): "
+            "mpc.costs.human_collision.weight=5000, clock.mpc_rate_hz=25; a field a live run does not "
+            "read is refused (repeatable)"
+        ),
     )
 
 
-def planner_config(args: argparse.Namespace, extra: dict[str, Any] | None = None) -> ClosedLoopConfig:
-    """The closed-loop config of the flags: the live planner size, the sugar flags, then every ``--set``.
+def live_key(key: str) -> str:
+    """The :class:`~manicast.runtime.live.LiveConfig` key of a ``--set`` key.
 
-    ``extra``: more sugar (dotted key -> value, None: not given), e.g. :func:`risk_flags`.
+    A key whose first part is a field of the live config stays; one that names a field of its
+    planner (:class:`~manicast.sim.rollout.ClosedLoopConfig`: ``mpc``, ``clock``, ``settle_s``,
+    ...) gets ``planner.`` in front, so the planner's keys are spelled as in ``eval plan``.
+    """
+    import dataclasses
 
-    Without ``--particles`` / ``--horizon`` (or a ``--set`` of them) the planner has the live size
-    (:func:`manicast.runtime.live.live_planner`: 48 particles, horizon 10), not the paper's 500
-    particles and horizon 30 (docs/live.md: too slow for 50 Hz on 2 CPU cores).
+    from manicast.runtime.live import LiveConfig
+    from manicast.sim.rollout import ClosedLoopConfig
+
+    head = key.split(".", 1)[0]
+    live_fields = {f.name for f in dataclasses.fields(LiveConfig)}
+    planner_fields = {f.name for f in dataclasses.fields(ClosedLoopConfig)}
+    return key if head in live_fields or head not in planner_fields else f"planner.{key}"
+
+
+def refuse_unused(key: str) -> None:
+    """Refuse a ``--set`` of a field a live run does not read (:data:`~manicast.runtime.live.LIVE_UNUSED`).
 
     Raises:
-        ValueError: for an unknown key or a bad value (named).
+        ValueError: naming the key and why.
     """
-    from manicast.config_overrides import apply_flags
-    from manicast.runtime.live import live_planner
+    from manicast.runtime.live import LIVE_UNUSED
+
+    full = live_key(key)
+    for unused, why in LIVE_UNUSED.items():
+        if full == unused or full.startswith(unused + "."):
+            raise ValueError(f"--set {key}: a live run does not use {unused}: {why}")
+
+
+def live_config(
+    args: argparse.Namespace, duration_s: float | None, extra: dict[str, Any] | None = None
+) -> LiveConfig:
+    """The live run's config of the flags: the live defaults, the sugar flags, then every ``--set``.
+
+    The planner has the live size without ``--particles`` / ``--horizon`` (or a ``--set`` of
+    them) (:func:`manicast.runtime.live.live_planner`: 48 particles, horizon 10, one torch
+    thread), not the paper's 500 particles and horizon 30 (docs/live.md: too slow for 50 Hz on
+    2 CPU cores). ``extra``: more sugar (dotted :class:`LiveConfig` key -> value, None: not
+    given), e.g. :func:`risk_flags`.
+
+    Raises:
+        ValueError: for an unknown key, a field a live run does not read, or a bad value (named).
+    """
+    from manicast.config_overrides import apply_flags, parse_override
+    from manicast.runtime.live import LiveConfig
 
     sugar = {
-        "mpc.mppi.num_particles": args.particles,
-        "mpc.mppi.horizon": args.horizon,
-        "mpc.mppi.seed": args.seed,
-        "threads": args.threads,
+        "planner.mpc.mppi.num_particles": args.particles,
+        "planner.mpc.mppi.horizon": args.horizon,
+        "planner.mpc.mppi.seed": args.seed,
+        "planner.threads": args.threads,
+        "await_frame_s": args.await_frame,
+        "await_forecast_s": args.await_forecast,
+        "safety.stale_after_s": getattr(args, "stale_after", None),
+        "safety.mpc_late_allowed": getattr(args, "mpc_late_allowed", None),
         **(extra or {}),
     }
-    return apply_flags(live_planner(), sugar, args.set)
+    items = []
+    for item in args.set:
+        key, value = parse_override(item)
+        refuse_unused(key)
+        items.append(f"{live_key(key)}={value}")
+    return apply_flags(LiveConfig(duration_s=duration_s), sugar, items)
 
 
 def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
-    """The closed-loop fields of ``--calibration``, ``--alpha`` and ``--adaptive`` (as ``eval plan``).
+    """The planner fields of ``--calibration``, ``--alpha`` and ``--adaptive`` (as ``eval plan``).
 
     Raises:
         ValueError: for ``--alpha`` without ``--calibration``; FileNotFoundError for a missing directory.
@@ -154,38 +201,20 @@ def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
         if not Path(path).exists():
             raise FileNotFoundError(f"{path}: --calibration: no such directory")
     return {
-        "calibrations": tuple(str(c) for c in args.calibration),
-        "alpha": args.alpha,
-        "adaptive": args.adaptive or None,
+        "planner.calibrations": tuple(str(c) for c in args.calibration),
+        "planner.alpha": args.alpha,
+        "planner.adaptive": args.adaptive or None,
     }
-
-
-def live_config(args: argparse.Namespace, duration_s: float | None) -> LiveConfig:
-    """The live run's pacing for ``duration_s`` seconds, with the flags' threads and tick wait.
-
-    ``--threads``, ``--await-frame`` and ``--await-forecast`` set its torch threads and the MPC
-    tick's wait; an absent flag leaves :class:`LiveConfig`'s default.
-
-    Raises:
-        ValueError: for a value :class:`LiveConfig` refuses (named).
-    """
-    from manicast.runtime.live import LiveConfig
-
-    flags = {
-        "torch_threads": args.threads,
-        "await_frame_s": args.await_frame,
-        "await_forecast_s": args.await_forecast,
-    }
-    return LiveConfig(duration_s=duration_s, **{k: v for k, v in flags.items() if v is not None})
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``run``."""
+    from manicast.rundirs import check_run_dir, new_run_dir
     from manicast.runtime.session import RunSpec, close_run, open_run
 
-    if args.record is not None and (args.record / "run.npz").exists():
-        raise ValueError(f"--record {args.record}: run.npz exists already (a run is never overwritten)")
-    closed = planner_config(args, risk_flags(args))
+    if args.record is not None:  # the one policy of run directories: a new or empty directory
+        check_run_dir(args.record, "--record")
+    config = live_config(args, args.duration, risk_flags(args))
     spec = RunSpec(
         source=args.source,
         robot=args.robot,
@@ -193,30 +222,23 @@ def run(args: argparse.Namespace) -> int:
         forecaster=args.forecaster,
         episode=args.episode,
         person=args.person,
-        closed_loop=closed,
-        live=live_config(args, args.duration),
+        live=config,
     )
-    from manicast.runtime.safety import SafetyConfig
-
-    knobs = {
-        "stale_after_s": args.stale_after,
-        "mpc_deadline_s": args.mpc_deadline,
-        "mpc_late_allowed": args.mpc_late_allowed,
-    }
-    safety = SafetyConfig(**{k: v for k, v in knobs.items() if v is not None})
-    live, meta = open_run(spec, safety=safety, view_port=args.view)
+    live, meta = open_run(spec, view_port=args.view)
     if live.view is not None:
         print(f"live view at {live.view.url}", flush=True)  # type: ignore[attr-defined]
     try:
         live.run()
     finally:
         close_run(live)
-    meta["config"] = {"closed_loop": asdict(closed), "live": asdict(live.config)}
+    meta["config"] = {"live": asdict(live.config)}
     rec = live.recording(meta)
     summary = rec.meta["live"]
     if args.record is not None:
-        rec.save(args.record / "run.npz")
-        (args.record / "live.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+        out = new_run_dir(args.record, "run")
+        rec.save(out / "run.npz")
+        (out / "live.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+        (out / "config.json").write_text(json.dumps(meta["config"], indent=1) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(summary, indent=1))
     else:

@@ -37,14 +37,14 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from manicast.config_overrides import apply_values
-from manicast.conventions import HORIZON_FRAMES, MOCAP_RATE_HZ, MODEL_RATE_HZ, MPC_RATE_HZ
+from manicast.conventions import HORIZON_FRAMES, MODEL_RATE_HZ
 from manicast.forecast.protocol import WorldForecaster
 from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.planner.mpc import ArmMPC
@@ -52,6 +52,7 @@ from manicast.robot.config import FrankaConfig
 from manicast.runtime.history import HistoryBuffer, StreamHistory
 from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSource
 from manicast.runtime.live_risk import LiveRiskBound
+from manicast.runtime.safety import SafetyConfig, mpc_step_late
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -80,30 +81,64 @@ READY_KEPT = 256
 MIN_STEP_ADVANCE_S = 1e-3
 
 
+def live_planner(config: ClosedLoopConfig | None = None, **fields: Any) -> ClosedLoopConfig:
+    """``config`` (default: the paper's) with the live planner size and one torch thread.
+
+    :data:`LIVE_NUM_PARTICLES` particles and :data:`LIVE_HORIZON` horizon steps: what
+    ``manicast run`` and ``manicast bench runtime`` plan with unless told otherwise; ``threads``
+    1 (see :attr:`LiveConfig.planner`). ``fields``: more :class:`ClosedLoopConfig` fields to set
+    (e.g. ``settle_s=0.2``).
+    """
+    size = {"mpc.mppi.num_particles": LIVE_NUM_PARTICLES, "mpc.mppi.horizon": LIVE_HORIZON, "threads": 1}
+    return apply_values(config or ClosedLoopConfig(), {**size, **fields})
+
+
+#: Fields of a :class:`LiveConfig` a live run does not read, with the reason (``--set`` refuses them).
+LIVE_UNUSED: dict[str, str] = {
+    "planner.start_s": "a live run starts with the stream (use --episode for the scene)",
+    "planner.end_s": "a live run ends after duration_s, at the stream's end or on Ctrl-C (use duration_s)",
+    "planner.mpc.time.dt": "the MPC period is derived from planner.clock.mpc_rate_hz (set the rate)",
+    "planner.mpc.robot.base_position": "the robot's base is the task scene's (build_loop)",
+    "planner.mpc.robot.base_rotation": "the robot's base is the task scene's (build_loop)",
+    "safety.plausibility.max_speed_m_s": "the watchdog's teleport limit is safety.max_speed_m_s",
+}
+
+
 @dataclass(frozen=True)
 class LiveConfig:
-    """How a live run is paced and when it ends.
+    """Everything a live run is set up with: its planner, its watchdog, its pacing, when it ends.
+
+    One rate: :attr:`mpc_rate_hz` (``planner.clock.mpc_rate_hz``, the paper's 50 Hz). Every
+    period of the run is derived from it: the MPC tick's period and its deadline (a step is late
+    when its command goes out more than one period after the tick's scheduled start:
+    :func:`mpc_step_late`), the planner's base step ``planner.mpc.time.dt`` (set here, never on
+    its own) and the watchdog's command period. The stream's frame grid is
+    ``planner.clock.human_rate_hz`` (:attr:`stream_rate_hz`).
 
     Attributes:
-        mpc_rate_hz: control rate in Hz (the paper: 50).
-        stream_rate_hz: the stream's nominal frame rate in Hz (its frame grid; deadlines).
+        planner: the closed loop's settings (:class:`~manicast.sim.rollout.ClosedLoopConfig`;
+            default :func:`live_planner`): the planner (``mpc``: every planner field), the two
+            rates (``clock``), ``settle_s`` (planner steps run at the start, before the first
+            recorded step, with the first forecast, seconds of MPC time; 0 for an arm that has
+            no ``settles`` capability), ``radius_segments`` (time segments of the planner's human
+            capsules), ``threads`` (torch intra-op threads while :meth:`LiveRun.run` runs,
+            restored after; None: leave torch's setting; 1 by default: the planner's tensors are
+            small and three Python threads share two cores; with two intra-op threads one step
+            of 48 particles took 10 ms p50 / 41 ms p99 against 8.5 / 31 ms with one, docs/live.md)
+            and the risk-bounded planning. ``start_s``, ``end_s``, ``mpc.time.dt`` and the
+            robot's base are not read by a live run (:data:`LIVE_UNUSED`).
+        safety: the watchdog's faults, resume and timeouts (its command period is this run's;
+            ``plausibility.max_speed_m_s`` is not read: ``max_speed_m_s`` is its teleport limit).
         duration_s: stop after this many seconds of MPC steps (None: until the source ends).
         idle_timeout_s: stop when no frame came for this long after the first (the stream ended).
         first_frame_timeout_s: how long to wait for the first frame.
-        settle_s: planner steps run at the start, before the first recorded step, with the first
-            forecast (as the offline loop settles), seconds of MPC time; 0 for a real arm.
-        radius_segments: time segments of the planner's human capsules.
         plan_from_command: plan from the previous command's state (position, velocity,
             acceleration) while the measured position stays within ``tracking_tolerance_rad`` of
             it, as STORM does on the real arm (a measured velocity is noisy); else from the
-            measured state. For position-controlled arms (the Franka).
+            measured state. For position-controlled arms (the Franka); an arm whose
+            ``plans_from_command`` capability is set turns it on.
         tracking_tolerance_rad: largest per-joint distance, rad, between the measured and the
             commanded position for which the command's state is planned from.
-        torch_threads: torch intra-op threads while :meth:`LiveRun.run` runs (restored after;
-            None: leave torch's setting). 1 by default: the planner's tensors are small and three
-            Python threads share two cores; with two intra-op threads one step of 48 particles
-            took 10 ms p50 / 41 ms p99 against 8.5 / 31 ms with one, and 500 particles 333 ms
-            against 57 ms p50 (measured under load 3-5, docs/live.md).
         defer_full_gc: while :meth:`LiveRun.run` runs, freeze the objects that exist at its start
             (``gc.freeze``) and defer the garbage collector's full (generation 2) collections to
             its end; the young collections still run and free the run's cyclic garbage (measured:
@@ -131,16 +166,13 @@ class LiveConfig:
             forecast's time, so that the forecast is still done within its frame's deadline.
     """
 
-    mpc_rate_hz: int = int(MPC_RATE_HZ)
-    stream_rate_hz: float = MOCAP_RATE_HZ
+    planner: ClosedLoopConfig = field(default_factory=live_planner)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     duration_s: float | None = None
     idle_timeout_s: float = 1.0
     first_frame_timeout_s: float = 10.0
-    settle_s: float = 1.0
-    radius_segments: int = 5
     plan_from_command: bool = False
     tracking_tolerance_rad: float = 0.05
-    torch_threads: int | None = 1
     defer_full_gc: bool = True
     switch_interval_s: float | None = 0.001
     await_frame_s: float = 0.004
@@ -148,24 +180,56 @@ class LiveConfig:
     forecast_yield_s: float = 0.006
 
     def __post_init__(self) -> None:
-        for name in ("mpc_rate_hz", "stream_rate_hz", "idle_timeout_s", "first_frame_timeout_s"):
+        period = 1.0 / self.planner.clock.mpc_rate_hz
+        if self.planner.mpc.time.dt != period:  # derived from the one rate (LIVE_UNUSED)
+            mpc = replace(self.planner.mpc, time=replace(self.planner.mpc.time, dt=period))
+            try:
+                object.__setattr__(self, "planner", replace(self.planner, mpc=mpc))
+            except ValueError as err:
+                raise ValueError(f"LiveConfig.planner.clock.mpc_rate_hz: {err}") from None
+        for name in ("idle_timeout_s", "first_frame_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LiveConfig.{name} must be > 0 (got {getattr(self, name)!r})")
-        threads = self.torch_threads
-        if threads is not None and not (isinstance(threads, int) and threads >= 1):
-            raise ValueError(f"LiveConfig.torch_threads must be an int >= 1 or None (got {threads!r})")
         if self.switch_interval_s is not None and not 0 < self.switch_interval_s <= 1:
             raise ValueError(
                 f"LiveConfig.switch_interval_s must be in (0, 1] s or None (got {self.switch_interval_s!r})"
             )
         if self.duration_s is not None and not self.duration_s > 0:
             raise ValueError(f"LiveConfig.duration_s must be > 0 s or None (got {self.duration_s!r})")
-        if self.settle_s < 0:
-            raise ValueError(f"LiveConfig.settle_s must be >= 0 s (got {self.settle_s!r})")
         for name in ("await_frame_s", "await_forecast_s", "forecast_yield_s"):
             value = getattr(self, name)
-            if not 0 <= value < 1.0 / self.mpc_rate_hz:
+            if not 0 <= value < period:
                 raise ValueError(f"LiveConfig.{name} must be in [0, one MPC period) s (got {value!r})")
+
+    @property
+    def mpc_rate_hz(self) -> int:
+        """The run's one rate: MPC ticks per second (``planner.clock.mpc_rate_hz``)."""
+        return self.planner.clock.mpc_rate_hz
+
+    @property
+    def period_s(self) -> float:
+        """The MPC period, seconds: the tick's period and deadline, the planner's and the watchdog's step."""
+        return 1.0 / self.planner.clock.mpc_rate_hz
+
+    @property
+    def stream_rate_hz(self) -> float:
+        """The stream's nominal frame rate in Hz (its frame grid; the forecast's deadline)."""
+        return float(self.planner.clock.human_rate_hz)
+
+    @property
+    def settle_s(self) -> float:
+        """Unrecorded planner steps at the start, seconds of MPC time (``planner.settle_s``)."""
+        return self.planner.settle_s
+
+    @property
+    def radius_segments(self) -> int:
+        """Time segments of the planner's human capsules (``planner.radius_segments``)."""
+        return self.planner.radius_segments
+
+    @property
+    def torch_threads(self) -> int | None:
+        """Torch intra-op threads while the run runs (``planner.threads``; None: torch's setting)."""
+        return self.planner.threads
 
 
 @dataclass(frozen=True)
@@ -196,8 +260,12 @@ class SafetyHook(Protocol):
         """The forecaster raised or returned a non-finite forecast."""
         ...
 
-    def filter(self, step: LoopStep, now_s: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """The ``(q_target (D,) rad, acceleration (D,) rad/s^2 or None)`` to send for ``step``."""
+    def filter(self, step: LoopStep, now_s: float, elapsed_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The ``(q_target (D,) rad, acceleration (D,) rad/s^2 or None)`` to send for ``step``.
+
+        ``elapsed_s``: seconds from the tick's scheduled start to now (the step is late past one
+        period, :func:`mpc_step_late`).
+        """
         ...
 
     @property
@@ -372,6 +440,7 @@ class LiveRun:
         self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._overridden = False  # the last target sent was not the planner's
         self._last_step_time: float | None = None
+        self.last_elapsed_s = 0.0
         limits = loop.kinematics.limits
         self._q_min = limits.q_min.cpu().numpy()
         self._q_max = limits.q_max.cpu().numpy()
@@ -500,19 +569,29 @@ class LiveRun:
         self._last_step_time = t
         return t
 
-    def control_tick(self, time_s: float, record: bool = True) -> LoopStep | None:
-        """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast."""
+    def control_tick(
+        self, time_s: float, record: bool = True, scheduled_s: float | None = None
+    ) -> LoopStep | None:
+        """MPC part: one step at stream time ``time_s``; None (nothing sent) before the first forecast.
+
+        ``scheduled_s``: the tick's scheduled start (``time.perf_counter()`` seconds; default: now);
+        the step is late (:func:`mpc_step_late`) when its command goes out more than one period
+        after it. :attr:`last_elapsed_s` keeps that time of the last tick (0 when nothing was sent).
+        """
         started = time.perf_counter()
+        due = started if scheduled_s is None else scheduled_s
+        self.last_elapsed_s = 0.0
         forecast = self.loop.newest()
         if forecast is None:
             return None
         measured = self.arm.state()
         step = self.loop.step(time_s, self._plan_state(measured), forecast)
         now = time.perf_counter()
+        self.last_elapsed_s = now - due
         acceleration: np.ndarray | None = step.command.acceleration
         q_target = step.command.position
         if self.safety is not None:
-            q_target, acceleration = self.safety.filter(step, now)
+            q_target, acceleration = self.safety.filter(step, now, now - due)
         q_target = np.clip(q_target, self._q_min, self._q_max)  # never an out-of-limit target
         self.arm.command(q_target, acceleration)
         planned = acceleration is not None and np.array_equal(q_target, step.command.position)
@@ -631,9 +710,9 @@ class LiveRun:
         Args:
             num_frames: frames of the recording the source replays.
             clock: the source's clock (:class:`ManualClock`), set to each frame's time.
-            sim_clock: the two rates (default 120 Hz and :attr:`LiveConfig.mpc_rate_hz`).
+            sim_clock: the two rates (default ``config.planner.clock``).
         """
-        sim = sim_clock or SimClock()
+        sim = sim_clock or SimClock(self.config.planner.clock)
         self.loop.reset()
         for _, kind, index in sim.events(num_frames):
             if kind == HUMAN_FRAME:
@@ -755,7 +834,7 @@ class LiveRun:
             self.forecast_newest(wait_s=0.05)
 
     def _mpc_loop(self, stop: threading.Event) -> None:
-        period = 1.0 / self.config.mpc_rate_hz
+        period = self.config.period_s
         start = time.perf_counter()
         scheduled = start
         while not stop.is_set():
@@ -768,26 +847,18 @@ class LiveRun:
             self.stats.tick_late_ms.append((time.perf_counter() - scheduled) * 1000.0)
             self._set_mpc_busy(True)
             try:
-                self.control_tick(self.step_time(time.perf_counter()))
+                self.control_tick(self.step_time(time.perf_counter()), scheduled_s=scheduled)
             finally:
                 self._set_mpc_busy(False)
             done = time.perf_counter()
-            self.stats.mpc_ticks += 1
+            with self._lock:
+                self.stats.mpc_ticks += 1
+                if mpc_step_late(self.last_elapsed_s, period):
+                    self.stats.mpc_missed += 1
             if done > scheduled + period:
-                self.stats.mpc_missed += 1
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
                 scheduled += period
-
-
-def live_planner(config: ClosedLoopConfig | None = None) -> ClosedLoopConfig:
-    """``config`` (default: the paper's) with the live planner size.
-
-    :data:`LIVE_NUM_PARTICLES` particles and :data:`LIVE_HORIZON` horizon steps: what
-    ``manicast run`` and ``manicast bench runtime`` plan with unless told otherwise.
-    """
-    size = {"mpc.mppi.num_particles": LIVE_NUM_PARTICLES, "mpc.mppi.horizon": LIVE_HORIZON}
-    return apply_values(config or ClosedLoopConfig(), size)
 
 
 @contextmanager

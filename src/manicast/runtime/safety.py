@@ -76,17 +76,16 @@ class SafetyConfig:
         max_speed_m_s: largest joint speed between plausible frames before it counts as a teleport,
             m/s (10: above the 7 m/s of real recordings and the 2.1 m/s of generated ones, below
             the real recordings' 82 m/s tracking glitches).
-        mpc_deadline_s: an MPC step longer than this is late, seconds (one 50 Hz period).
-        mpc_late_allowed: consecutive late MPC steps tolerated (each recorded as ``mpc_late``):
-            the next late one in a row, or one step longer than ``(mpc_late_allowed + 1) *
-            mpc_deadline_s``, is the fault ``mpc_overrun``. 2 by default: the planner shifts its
-            previous plan (as STORM does), so a step that comes late plans on from a plan that
-            still covers the missed periods (the live horizon has 10 steps); a stalled planner is
-            stopped by ``planner_timeout_s`` on the watchdog's own thread whatever this says.
+        mpc_late_allowed: consecutive late MPC steps tolerated (each recorded as ``mpc_late``;
+            late: :func:`mpc_step_late`, its command more than one period after its tick's
+            scheduled start): the next late one in a row, or one step later than
+            ``mpc_late_allowed + 1`` periods, is the fault ``mpc_overrun``. 2 by default: the
+            planner shifts its previous plan (as STORM does), so a step that comes late plans on
+            from a plan that still covers the missed periods (the live horizon has 10 steps); a
+            stalled planner is stopped by ``planner_timeout_s`` on the watchdog's own thread
+            whatever this says.
             0: every late step brakes.
         planner_timeout_s: no planner command for this long while running is a fault, seconds.
-        command_period_s: the planner's command period, seconds; the guard limits the finite
-            differences of the commands at this period.
         brake_accel_fraction: the braking deceleration as a fraction of each joint's ``a_max``.
         tick_rate_hz: rate of :meth:`SafetyWatchdog.start`'s thread, Hz.
     """
@@ -96,10 +95,8 @@ class SafetyConfig:
     plausibility: PlausibilityLimits = field(default_factory=PlausibilityLimits)
     max_bone_change_m: float = 0.1
     max_speed_m_s: float = 10.0
-    mpc_deadline_s: float = 1.0 / MPC_RATE_HZ
     mpc_late_allowed: int = 2
     planner_timeout_s: float = 0.1
-    command_period_s: float = 1.0 / MPC_RATE_HZ
     brake_accel_fraction: float = 1.0
     tick_rate_hz: float = 500.0
 
@@ -108,9 +105,7 @@ class SafetyConfig:
             "stale_after_s",
             "max_bone_change_m",
             "max_speed_m_s",
-            "mpc_deadline_s",
             "planner_timeout_s",
-            "command_period_s",
             "tick_rate_hz",
         ):
             value = getattr(self, name)
@@ -128,6 +123,16 @@ class SafetyConfig:
             raise ValueError(
                 f"SafetyConfig.brake_accel_fraction must be in (0, 1] (got {self.brake_accel_fraction!r})"
             )
+
+
+def mpc_step_late(elapsed_s: float, period_s: float) -> bool:
+    """Whether an MPC step is late: its command went out more than a period after its tick's scheduled start.
+
+    The one definition of a late step, for the run's statistics (``mpc_deadline_miss_percent``) and
+    for the watchdog (:meth:`~manicast.runtime.safety.SafetyWatchdog.report_mpc_step`). A
+    non-finite ``elapsed_s`` is late.
+    """
+    return not elapsed_s <= period_s
 
 
 class SafetyState(enum.Enum):
@@ -433,6 +438,9 @@ class SafetyWatchdog:
         robot: the arm's limits (FR3 datasheet by default).
         clock: seconds, monotonic (``time.perf_counter``, the live loop's clock); used whenever a
             method gets no ``now_s``.
+        period_s: the run's MPC period, seconds (:attr:`~manicast.runtime.live.LiveConfig.period_s`;
+            default the paper's 50 Hz): an MPC step's deadline, and the command period at which
+            the guard limits the commands' finite differences and the watchdog sends its own.
     """
 
     def __init__(
@@ -441,12 +449,16 @@ class SafetyWatchdog:
         config: SafetyConfig | None = None,
         robot: FrankaConfig | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        period_s: float = 1.0 / MPC_RATE_HZ,
     ) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"SafetyWatchdog.period_s must be a finite number > 0 s (got {period_s!r})")
         self.arm = arm
         self.config = config or SafetyConfig()
         self.limits = (robot or FrankaConfig()).limits
         self.clock = clock
-        self.guard = CommandGuard(self.limits, self.config.command_period_s)
+        self.period_s = float(period_s)
+        self.guard = CommandGuard(self.limits, self.period_s)
         self.frames = FrameCheck(self.config)
         self.events: list[SafetyEvent] = []
         self.mode = SafetyState.HOLDING
@@ -570,21 +582,23 @@ class SafetyWatchdog:
         """The loop's forecaster raised ``error`` or returned a non-finite forecast: brake."""
         self.report_forecast_failure(f"{type(error).__name__}: {error}")
 
-    def report_mpc_step(self, duration_s: float, now_s: float | None = None) -> None:
-        """The loop's MPC step took ``duration_s`` s: late past ``mpc_deadline_s``; a fault or not.
+    def report_mpc_step(self, elapsed_s: float, now_s: float | None = None) -> None:
+        """The loop's MPC step sent its command ``elapsed_s`` s after its tick's scheduled start.
 
-        It is ``mpc_overrun`` as :attr:`SafetyConfig.mpc_late_allowed` says; a non-finite
-        duration at once.
+        Late past one period (:func:`mpc_step_late`); a fault (``mpc_overrun``) or not as
+        :attr:`SafetyConfig.mpc_late_allowed` says; a non-finite time at once.
         """
-        c = self.config
+        c, period = self.config, self.period_s
         with self._lock:
-            if duration_s <= c.mpc_deadline_s:
+            if not mpc_step_late(elapsed_s, period):
                 self._late_in_a_row = 0
                 return
             self._late_in_a_row += 1
             self.mpc_late_steps += 1
-            detail = f"MPC step took {duration_s * 1e3:.1f} ms (deadline {c.mpc_deadline_s * 1e3:.1f} ms)"
-            covered = duration_s <= (c.mpc_late_allowed + 1) * c.mpc_deadline_s  # False for NaN
+            detail = (
+                f"MPC step's command {elapsed_s * 1e3:.1f} ms after its tick (period {period * 1e3:.1f} ms)"
+            )
+            covered = elapsed_s <= (c.mpc_late_allowed + 1) * period  # False for NaN
             if covered and self._late_in_a_row <= c.mpc_late_allowed:
                 self._event(self._now(now_s), "mpc_late", f"{detail}; {self._late_in_a_row} late in a row")
                 return
@@ -623,9 +637,9 @@ class SafetyWatchdog:
                     detail = f"planner target must be ({NUM_JOINTS},) finite rad (got {q.tolist()})"
                     self.fault("command_rejected", detail, now)
                 else:
-                    self._target_time = now + self.config.command_period_s
+                    self._target_time = now + self.period_s
                     return self._pass(q, acceleration, now, state)
-            return self._own_target(now + self.config.command_period_s, state), None
+            return self._own_target(now + self.period_s, state), None
 
     def _pass(
         self, q: np.ndarray, acceleration: np.ndarray | None, now: float, state: np.ndarray | None
@@ -652,14 +666,18 @@ class SafetyWatchdog:
             return np.asarray(state, dtype=np.float64).reshape(-1, NUM_JOINTS)[0].copy()
         raise RuntimeError("SafetyWatchdog: no target to hold yet (no command, no state given)")
 
-    def filter(self, step: Any, now_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+    def filter(
+        self, step: Any, now_s: float, elapsed_s: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """The live loop's hook: ``(q_target, acceleration or None)`` to send for one MPC step.
 
         ``step`` is the loop's step (``step.command.position``, ``.acceleration``,
-        ``step.state`` ``(3, D)``, ``step.compute_ms``): a step longer than the deadline is a fault,
-        then :meth:`guard_command` decides.
+        ``step.state`` ``(3, D)``, ``step.compute_ms``); ``elapsed_s`` the time since its tick's
+        scheduled start (default: the planner's time, ``step.compute_ms``). A late step is
+        reported (:meth:`report_mpc_step`), then :meth:`guard_command` decides.
         """
-        self.report_mpc_step(float(step.compute_ms) / 1000.0, now_s)
+        elapsed = float(step.compute_ms) / 1000.0 if elapsed_s is None else float(elapsed_s)
+        self.report_mpc_step(elapsed, now_s)
         command = step.command
         return self.guard_command(command.position, command.acceleration, now_s, step.state)
 
@@ -679,7 +697,7 @@ class SafetyWatchdog:
                 self.mode = SafetyState.HOLDING
                 self._event(now, "holding", f"stopped at {q.round(4).tolist()} rad")
                 self._maybe_resume(now)
-            period = self.config.command_period_s
+            period = self.period_s
             if (
                 self.mode is SafetyState.RUNNING
                 or not self._planner_silent(now)

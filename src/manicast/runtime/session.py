@@ -17,6 +17,7 @@ which hand holds the object).
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -29,11 +30,11 @@ from manicast.data.io import read_episodes
 from manicast.runtime.interfaces import Arm, HumanSource
 from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
-from manicast.runtime.safety import SafetyConfig, SafetyWatchdog
+from manicast.runtime.safety import SafetyWatchdog
 from manicast.sim.arm import KinematicArm
 from manicast.sim.forecasts import resolve_forecaster
 from manicast.sim.playback import Playback, PlaybackSource
-from manicast.sim.rollout import ClosedLoopConfig, start_arm
+from manicast.sim.rollout import start_arm
 from manicast.tasks.base import CollaborativeTask
 from manicast.tasks.registry import make_task
 from manicast.tasks.spec import TaskInputs
@@ -52,8 +53,8 @@ class RunSpec:
         forecaster: a checkpoint path, ``cur``, ``cvm`` or ``worst``.
         episode: the recording the task is built from (default: the replayed file).
         person: the partner (default: the task's partner in the recording).
-        closed_loop: the planner's settings (``closed_loop.mpc``: every planner field).
-        live: pacing and end conditions.
+        live: everything the run is set up with (its planner: ``live.planner``, its watchdog:
+            ``live.safety``, pacing and end conditions).
     """
 
     source: str
@@ -62,7 +63,6 @@ class RunSpec:
     forecaster: str = "cvm"
     episode: str | None = None
     person: str | None = None
-    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     live: LiveConfig = field(default_factory=LiveConfig)
 
     def __post_init__(self) -> None:
@@ -110,12 +110,16 @@ def build_task(spec: RunSpec) -> tuple[CollaborativeTask, str | None, Episode | 
 
 
 def open_source(
-    spec: RunSpec, partner: str | None, episode: Episode | None
+    spec: RunSpec, partner: str | None, episode: Episode | None, timeout_s: float = 10.0
 ) -> tuple[HumanSource, int | None]:
     """The human source and, for a replay, its number of frames.
 
+    A NatNet source is checked against the stream's model definition (waited for up to
+    ``timeout_s`` s): the partner's marker set must be there (:func:`check_marker_set`).
+
     Raises:
-        ValueError: for a malformed address; ConnectionError when the NatNet server is silent.
+        ValueError: for a malformed address or a marker set the stream lacks; ConnectionError when
+            the NatNet server is silent; TimeoutError when it sends no model definition.
     """
     if spec.replay_file is not None:
         assert episode is not None and partner is not None
@@ -127,7 +131,49 @@ def open_source(
     if port and not port.isdigit():
         raise ValueError(f"source: port must be a number (got {port!r} in {spec.source!r})")
     config = NatNetSourceConfig(server=host, command_port=int(port or 1510), marker_set=partner)
-    return NatNetHumanSource(config).connect(), None
+    source = NatNetHumanSource(config).connect()
+    try:
+        check_marker_set(source, spec.source, timeout_s)
+    except BaseException:
+        source.close()
+        raise
+    return source, None
+
+
+def check_marker_set(source: Any, address: str, timeout_s: float) -> None:
+    """Wait up to ``timeout_s`` s for the stream's model definition; refuse a person it does not hold.
+
+    Args:
+        source: a connected :class:`~manicast.runtime.natnet_source.NatNetHumanSource`.
+        address: the source's spec, for the message.
+        timeout_s: seconds to wait for the model definition.
+
+    Raises:
+        ValueError: the model has no marker set of the configured name (or, without a name, none
+            holding every tracked marker), naming it and listing the stream's sets.
+        TimeoutError: no model definition came in time.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not source.marker_sets:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{address}: no model definition from the NatNet server in {timeout_s:g} s")
+        time.sleep(0.01)
+    sets: dict[str, tuple[str, ...]] = dict(source.marker_sets)
+    wanted = set(source.config.markers)
+    name = source.config.marker_set
+    listing = ", ".join(f"{n!r} ({len(m)} markers)" for n, m in sorted(sets.items())) or "none"
+    if name is not None and name not in sets:
+        raise ValueError(
+            f"{address}: --person {name}: the stream has no marker set {name!r} (it has: {listing})"
+        )
+    if name is not None and not wanted <= set(sets[name]):
+        missing = sorted(wanted - set(sets[name]))
+        raise ValueError(f"{address}: --person {name}: marker set {name!r} lacks the markers {missing}")
+    if name is None and not any(wanted <= set(m) for m in sets.values()):
+        raise ValueError(
+            f"{address}: no marker set of the stream holds the tracked markers {sorted(wanted)} "
+            f"(it has: {listing}); name one with --person"
+        )
 
 
 def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> Arm:
@@ -149,17 +195,15 @@ def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> A
     return arm
 
 
-def open_run(
-    spec: RunSpec, safety: SafetyConfig | None = None, view_port: int | None = None
-) -> tuple[LiveRun, dict[str, Any]]:
+def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict[str, Any]]:
     """A ready :class:`LiveRun` for ``spec`` and the recording's metadata (call ``run()``, then close).
 
     Every run has a :class:`~manicast.runtime.safety.SafetyWatchdog` between the loop and the arm
-    (``safety``: its config; default :class:`~manicast.runtime.safety.SafetyConfig`), started
-    here and closed by :func:`close_run`; with ``view_port`` a
+    (``spec.live.safety``: its config; its period is the run's), started here and closed by
+    :func:`close_run`; with ``view_port`` a
     :class:`~manicast.runtime.view.LiveView` serves the run on that port (0: a free one).
 
-    With ``spec.closed_loop.alpha`` the forecasts carry calibrated radii
+    With ``spec.live.planner.alpha`` the forecasts carry calibrated radii
     (:func:`~manicast.runtime.live_risk.live_risk_bound`; its summary goes into the recording's
     metadata under ``"risk"``).
 
@@ -168,20 +212,20 @@ def open_run(
     """
     task, partner, episode = build_task(spec)
     forecaster = resolve_forecaster(spec.forecaster)
-    risk = live_risk_bound(spec.closed_loop, forecaster, spec.live.stream_rate_hz)
-    loop, robot = build_loop(task, spec.closed_loop)
-    arm = open_arm(spec, task, robot, 1.0 / spec.live.mpc_rate_hz)
+    risk = live_risk_bound(spec.live.planner, forecaster, spec.live.stream_rate_hz)
+    loop, robot = build_loop(task, spec.live.planner)
+    arm = open_arm(spec, task, robot, spec.live.period_s)
     try:
-        source, _ = open_source(spec, partner, episode)
+        source, _ = open_source(spec, partner, episode, spec.live.first_frame_timeout_s)
     except BaseException:
         arm.close()
         raise
     live = (
         spec.live
         if isinstance(arm, KinematicArm)
-        else replace(spec.live, settle_s=0.0, plan_from_command=True)
+        else replace(spec.live, planner=replace(spec.live.planner, settle_s=0.0), plan_from_command=True)
     )
-    watchdog = SafetyWatchdog(arm, safety or SafetyConfig(), robot=robot).start()
+    watchdog = SafetyWatchdog(arm, live.safety, robot=robot, period_s=live.period_s).start()
     view = None
     if view_port is not None:
         from manicast.runtime.view import LiveView, ViewConfig
@@ -196,7 +240,7 @@ def open_run(
         "source": spec.source,
         "robot": spec.robot,
         "partner": partner,
-        "seed": spec.closed_loop.mpc.mppi.seed,
+        "seed": spec.live.planner.mpc.mppi.seed,
         "robot_base": list(robot.base_position),
         "task_description": task.describe(),
         "start_q": np.asarray(arm.state().q).tolist(),
