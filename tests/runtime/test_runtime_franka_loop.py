@@ -7,8 +7,9 @@ recording with the offline evaluation of the same episode (``run_episode``, same
 planner (32 particles, horizon 10) so the MPC mostly keeps its 20 ms on the shared 2-core machine.
 
 Tolerances, from measured spread (docs/live.md): franka-sim ran at 0.5-0.8x real time, the run's
-MPC steps missed their 20 ms deadline 4-57 % of the time, and the default watchdog holds the arm
-after each miss (``--mpc-deadline 0.2`` here, so the arm moves at all; the stale-stream limit
+MPC steps missed their 20 ms deadline 4-57 % of the time, and the default watchdog brakes the arm
+after three late steps in a row (``--mpc-late-allowed 1000`` here, so the arm moves at all; a
+stalled planner is still stopped after the 100 ms planner timeout, and the stale-stream limit
 stays at its 50 ms default, which the stream-death check relies on).
 """
 
@@ -120,7 +121,7 @@ def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path
         args = ["run", "--source", f"natnet:127.0.0.1:{server.port}", "--robot", f"franka:{host}"]
         args += ["--task", task, "--episode", str(path), "--duration", str(duration_s), "--record", str(out)]
         with contextlib.redirect_stderr(errors):
-            code = main([*args, "--mpc-deadline", "0.2", *CLI_PLANNER])
+            code = main([*args, "--mpc-late-allowed", "1000", *CLI_PLANNER])
         done.set()
         if watcher is not None:
             watcher.join()

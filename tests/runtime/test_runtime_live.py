@@ -14,7 +14,7 @@ import torch
 from manicast.config_overrides import apply_values
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
-from manicast.runtime.interfaces import ArmState
+from manicast.runtime.interfaces import ArmCapabilities, ArmState
 from manicast.runtime.live import (
     MIN_STEP_ADVANCE_S,
     LiveConfig,
@@ -24,7 +24,7 @@ from manicast.runtime.live import (
     forecast_now,
     live_threading,
 )
-from manicast.runtime.safety import SafetyConfig, SafetyState, SafetyWatchdog
+from manicast.runtime.safety import Fault, SafetyConfig, SafetyState, SafetyWatchdog
 from manicast.sim.evaluate import PlanEvalConfig, segments_for
 from manicast.sim.forecasts import PlaybackFuture
 from manicast.sim.playback import Playback, PlaybackSource
@@ -112,6 +112,7 @@ class PositionControlledArm:
 
     def __init__(self, arm) -> None:
         self.arm = arm
+        self.capabilities = ArmCapabilities(arm.capabilities.stop, settles=False, plans_from_command=True)
         self.sent: list[tuple[np.ndarray, np.ndarray | None]] = []
 
     def state(self) -> ArmState:
@@ -157,7 +158,7 @@ def test_after_a_braking_target_the_next_step_plans_from_the_measured_state(stir
     # Running, tracking: planned from the previous command (position, velocity, acceleration).
     np.testing.assert_array_equal(second.state[0], first.command.position)
     np.testing.assert_array_equal(second.state[2], first.command.acceleration)
-    dog.fault("forecast_failure", "test: the forecaster failed")
+    dog.fault(Fault.FORECAST_FAILURE, "test: the forecaster failed")
     braking = live.control_tick(t + 0.04)
     assert braking is not None and dog.mode is SafetyState.BRAKING
     sent, acceleration = arm.sent[-1]

@@ -12,10 +12,14 @@ import numpy as np
 import pytest
 
 from manicast.robot.config import READY_POSE, FrankaConfig, JointLimits
-from manicast.runtime.interfaces import OBSERVATION_JOINTS, ArmState, HumanObservation
+from manicast.runtime.franka_motion import MotionProfileConfig
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, ArmCapabilities, ArmState, HumanObservation
 from manicast.runtime.safety import (
+    REACTIONS,
     BrakeProfile,
     CommandGuard,
+    Fault,
+    Reaction,
     SafetyConfig,
     SafetyState,
     SafetyWatchdog,
@@ -377,8 +381,8 @@ def test_records_and_config_errors():
         SafetyConfig(stale_after_s=0.0)
     with pytest.raises(ValueError, match="resume_after_frames"):
         SafetyConfig(resume_after_frames=0)
-    with pytest.raises(ValueError, match="brake_accel_fraction"):
-        SafetyConfig(brake_accel_fraction=1.5)
+    with pytest.raises(TypeError, match="must be a Fault"):
+        dog.fault("stale", "a string is not a fault kind")  # type: ignore[arg-type]
     with pytest.raises(RuntimeError, match="no target to hold"):
         SafetyWatchdog(None, clock=Clock()).guard_command(READY)  # holding, and no state to hold at
 
@@ -400,6 +404,8 @@ class StampedClock:
 
 class RecordingArm:
     """A joint-position arm that goes where it is told, recording each target with ``stamp()``."""
+
+    capabilities = ArmCapabilities(stop=FrankaConfig().limits)
 
     def __init__(self, stamp) -> None:
         self.stamp = stamp
@@ -554,7 +560,7 @@ def test_stopped_share_counts_braking_and_holding_after_the_first_resume():
     dog, k = running_watchdog()  # resumed at (n - 1) frames
     first = dog.events[-1].time_s
     assert dog.stopped_share(first) is None  # no time since the resume yet
-    dog.fault("forecast_failure", "test", first + 1.0)  # running for 1 s, then stopped
+    dog.fault(Fault.FORECAST_FAILURE, "test", first + 1.0)  # running for 1 s, then stopped
     assert dog.stopped_share(first + 2.0) == pytest.approx(0.5)
     dog.tick(first + 2.0)  # the stop is long done: holding
     for i in range(dog.config.resume_after_frames):  # 0.1 s of fresh frames resume it at first + 2.1 s
@@ -562,3 +568,29 @@ def test_stopped_share_counts_braking_and_holding_after_the_first_resume():
     assert dog.mode is SafetyState.RUNNING
     resumed = dog.events[-1].time_s
     assert dog.stopped_share(first + 4.0) == pytest.approx((resumed - first - 1.0) / 4.0)
+
+
+def test_every_fault_has_one_reaction_and_an_arm_error_ends_without_braking():
+    assert set(REACTIONS) == set(Fault)
+    assert {r for r, _ in REACTIONS.values()} == set(Reaction)
+    dog, _ = running_watchdog()
+    dog.arm_failed(RuntimeError("reflex"), dog.clock())
+    assert dog.events[-1].kind == "arm_error" and "reflex" in dog.events[-1].detail
+    assert dog.mode is SafetyState.RUNNING  # the arm stopped itself: nothing to command
+    dog.fault(Fault.STALE, "test", dog.clock())
+    assert dog.mode is SafetyState.BRAKING
+
+
+def test_the_stop_is_planned_with_the_arms_own_profile():
+    slow = MotionProfileConfig().motion_limits  # the Franka's generator: 0.5x a_max, 0.1x j_max
+    dog, _ = running_watchdog()
+    own = SafetyWatchdog(None, SafetyConfig(), FrankaConfig(), clock=dog.clock, stop=slow)
+    for d in (dog, own):
+        d.guard.reset(np.asarray(READY_POSE), np.full(7, 0.5), np.zeros(7))
+        d.mode = SafetyState.RUNNING
+        d.fault(Fault.FORECAST_FAILURE, "test", 0.0)
+    assert dog.brake_profile is not None and own.brake_profile is not None
+    # 0.5 rad/s at 5 rad/s^2 and 500 rad/s^3 (a_max/j_max time 10 ms) vs 10 and 5000 (2 ms).
+    assert own.brake_profile.duration_s == pytest.approx(0.5 / 5.0 + 5.0 / 500.0, rel=1e-9)
+    assert dog.brake_profile.duration_s == pytest.approx(0.5 / 10.0 + 10.0 / 5000.0, rel=1e-9)
+    assert "stopping in 0.110 s" in own.events[-1].detail and "rest at" in own.events[-1].detail

@@ -35,8 +35,26 @@ if TYPE_CHECKING:
 def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     """Add the top-level ``run`` command."""
     p = groups[""].add_parser("run", help="run the closed loop live", description=__doc__.splitlines()[0])
-    p.add_argument("--source", required=True, help="replay:FILE or natnet:HOST[:PORT]")
-    p.add_argument("--robot", default="sim", help="sim (kinematic arm) or franka:HOST")
+    p.add_argument("--source", required=True, help="replay:FILE or natnet:HOST[:PORT] (or a registered kind)")
+    p.add_argument("--robot", default="sim", help="sim (kinematic arm) or franka:HOST (or a registered kind)")
+    natnet = p.add_argument_group("NatNet source (--source natnet:HOST[:PORT])")
+    natnet.add_argument(
+        "--up-axis",
+        default=None,
+        metavar="AXIS",
+        help="the stream's up axis: y (Motive's default), z (manicast stream's)",
+    )
+    natnet.add_argument(
+        "--local", default=None, metavar="ADDR", help="this machine's interface towards the server"
+    )
+    natnet.add_argument(
+        "--multicast",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="GROUP",
+        help="receive frames by multicast (from GROUP; default group 239.255.42.99)",
+    )
     p.add_argument("--task", required=True, choices=TASK_CLI_NAMES, help="the task")
     p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: the stream's end)")
@@ -207,6 +225,20 @@ def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def source_settings(args: argparse.Namespace) -> tuple[tuple[str, Any], ...]:
+    """The source's settings of ``--up-axis``, ``--local`` and ``--multicast`` (those given)."""
+    settings: list[tuple[str, Any]] = []
+    if args.up_axis is not None:
+        settings.append(("up_axis", args.up_axis))
+    if args.local is not None:
+        settings.append(("local", args.local))
+    if args.multicast is not None:
+        settings.append(("multicast", True))
+        if args.multicast:
+            settings.append(("multicast_group", args.multicast))
+    return tuple(settings)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``run``."""
     from manicast.rundirs import check_run_dir, new_run_dir
@@ -223,6 +255,7 @@ def run(args: argparse.Namespace) -> int:
         episode=args.episode,
         person=args.person,
         live=config,
+        source_settings=source_settings(args),
     )
     live, meta = open_run(spec, view_port=args.view)
     if live.view is not None:

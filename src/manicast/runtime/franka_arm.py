@@ -38,7 +38,7 @@ import numpy as np
 
 from manicast.robot.config import NUM_JOINTS
 from manicast.runtime.franka_motion import JointMotionGenerator, MotionProfileConfig
-from manicast.runtime.interfaces import ArmState
+from manicast.runtime.interfaces import ArmCapabilities, ArmState
 
 logger = logging.getLogger(__name__)
 
@@ -88,9 +88,12 @@ def _import_pylibfranka() -> Any:
 
 #: Layout of the shared state: time (s), q (7, rad), dq (7, rad/s), q_c (7, rad: the command),
 #: resynchronised joint values (JointMotionGenerator.resynced), late cycles (robot states that came
-#: more than 1 ms after the previous one), states read.
+#: more than 1 ms after the previous one), states read, then dq_c (7, rad/s) and ddq_c (7, rad/s^2):
+#: the command's velocity and acceleration.
 _N = NUM_JOINTS
 _STATE_SIZE = 4 + 3 * _N
+_COMMANDED_RATES = _STATE_SIZE
+_SHARED_SIZE = _STATE_SIZE + 2 * _N
 _RESYNCED = _STATE_SIZE - 3
 _LATE = _STATE_SIZE - 2
 _COUNT = _STATE_SIZE - 1
@@ -202,6 +205,8 @@ class _ChildLoop:
             self.shared[_RESYNCED] = float(self.generator.resynced)
             self.shared[_LATE] = float(self.late)
             self.shared[_COUNT] = float(self.count)
+            self.shared[_COMMANDED_RATES : _COMMANDED_RATES + _N] = self.generator.qd.tolist()
+            self.shared[_COMMANDED_RATES + _N : _COMMANDED_RATES + 2 * _N] = self.generator.qdd.tolist()
         finally:
             lock.release()
 
@@ -317,7 +322,7 @@ class FrankaArm:
         self.config = config or FrankaArmConfig()
         _import_pylibfranka()  # fail early, in this process, when it is missing
         self._ctx = mp.get_context("spawn")
-        self._shared = self._ctx.Array("d", _STATE_SIZE)
+        self._shared = self._ctx.Array("d", _SHARED_SIZE)
         self._target = self._ctx.Array("d", _TARGET_SIZE)
         self._conn: Any = None
         self._process: Any = None
@@ -325,6 +330,11 @@ class FrankaArm:
         self._limits = self.config.motion.limits
         self._q_min = np.asarray(self._limits.q_min)
         self._q_max = np.asarray(self._limits.q_max)
+        #: It stops as its motion generator moves (0.5x velocity and acceleration, 0.1x jerk by
+        #: default), is already at its start for real (no settle) and is position-controlled.
+        self.capabilities = ArmCapabilities(
+            stop=self.config.motion.motion_limits, settles=False, plans_from_command=True, brakes_itself=True
+        )
 
     @property
     def states_read(self) -> int:
@@ -428,9 +438,21 @@ class FrankaArm:
             )
         self._send(False, q)
 
-    def brake(self) -> None:
-        """Decelerate to a stop within the motion limits and hold there (until the next target)."""
+    def brake(self) -> ArmState:
+        """Decelerate to a stop within the motion limits and hold there (until the next target).
+
+        The safety watchdog's stop (``capabilities.brakes_itself``): the 1 kHz generator stops
+        from its own commanded state, along :attr:`capabilities`'s ``stop`` limits.
+
+        Returns:
+            the commanded state the stop starts from (``q`` rad, ``qd`` rad/s, ``qdd`` rad/s^2,
+            the newest the generator published; robot time s).
+        """
+        values = self._values()
         self._send(True, np.zeros(NUM_JOINTS))
+        rates = values[_COMMANDED_RATES : _COMMANDED_RATES + 2 * _N]
+        q = values[1 + 2 * _N : 1 + 3 * _N]
+        return ArmState(time_s=float(values[0]), q=q, qd=rates[:_N], qdd=rates[_N:])
 
     def close(self) -> None:
         """Brake to rest, end the motion and stop the arm's process (idempotent)."""

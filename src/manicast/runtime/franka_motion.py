@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -96,6 +96,16 @@ class MotionProfileConfig:
     def j_max(self) -> np.ndarray:
         """Per-joint jerk limit ``(7,)`` rad/s^3."""
         return self.jerk_fraction * np.asarray(self.limits.j_max, dtype=np.float64)
+
+    @property
+    def motion_limits(self) -> JointLimits:
+        """The generated motion's limits as :class:`JointLimits` (the positions' and these fractions)."""
+        return replace(
+            self.limits,
+            v_max=tuple(self.v_max.tolist()),
+            a_max=tuple(self.a_max.tolist()),
+            j_max=tuple(self.j_max.tolist()),
+        )
 
 
 class JointMotionGenerator:

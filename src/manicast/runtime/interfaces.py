@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from manicast.robot.config import JointLimits
 from manicast.skeleton import REQUIRED_JOINTS
 
 #: Joints of a :class:`HumanObservation`, in order: the 7 forecast joints, then the waist reference.
@@ -75,6 +76,33 @@ class ArmState:
     qdd: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class ArmCapabilities:
+    """What an arm declares about itself: how it stops, and how a live run drives it.
+
+    Attributes:
+        stop: the limits of the arm's own stopping motion (velocity rad/s, acceleration rad/s^2,
+            jerk rad/s^3 per joint; position limits rad): the safety watchdog plans and logs
+            every stop with these, so the logged stop is the one the arm makes (the kinematic
+            arm: the FR3 datasheet's; the Franka: its motion generator's, 0.5x velocity and
+            acceleration, 0.1x jerk).
+        settles: planner steps may run before the first recorded step
+            (:attr:`~manicast.sim.rollout.ClosedLoopConfig.settle_s`): a simulated arm; False
+            for an arm already at its start configuration for real.
+        plans_from_command: a position-controlled arm: the planner plans from the previous
+            command while the arm tracks it (:attr:`~manicast.runtime.live.LiveConfig.plan_from_command`).
+        brakes_itself: the arm stops on its own along ``stop`` from its true state when told
+            (a :class:`SelfBrakingArm`: the Franka's 1 kHz generator); the watchdog then tells it
+            to brake and sends no targets until it resumes. Otherwise the watchdog sends its stop
+            as targets, one command period ahead (the kinematic arm follows them exactly).
+    """
+
+    stop: JointLimits
+    settles: bool = True
+    plans_from_command: bool = False
+    brakes_itself: bool = False
+
+
 @runtime_checkable
 class HumanSource(Protocol):
     """A live stream of the tracked person.
@@ -98,11 +126,17 @@ class HumanSource(Protocol):
     # Optional: a source may also offer ``wait_for_frames(timeout_s: float) -> bool`` (block until
     # a new frame is decoded or ``timeout_s`` s pass; True if one came), as the NatNet source does;
     # the live loop's stream thread then sleeps on it instead of polling (``LiveRun._stream_loop``).
+    # Optional too: ``finished: bool`` (a replay that reached its end).
 
 
 @runtime_checkable
 class Arm(Protocol):
-    """A 7-DoF arm driven by joint-position targets."""
+    """A 7-DoF arm driven by joint-position targets; it declares its :class:`ArmCapabilities`."""
+
+    @property
+    def capabilities(self) -> ArmCapabilities:
+        """How the arm stops and how a live run drives it (an attribute or a property)."""
+        ...
 
     def state(self) -> ArmState:
         """The newest measured state (``q`` in rad, ``qd`` in rad/s, both ``(D,)``)."""
@@ -119,4 +153,16 @@ class Arm(Protocol):
 
     def close(self) -> None:
         """Stop the arm's control and release the connection (idempotent)."""
+        ...
+
+
+@runtime_checkable
+class SelfBrakingArm(Arm, Protocol):
+    """An arm that stops itself along its declared stop profile (``capabilities.brakes_itself``)."""
+
+    def brake(self) -> ArmState:
+        """Decelerate to a stop within ``capabilities.stop``, hold there (until the next target).
+
+        Returns the state the stop starts from (``qdd`` known), which the watchdog plans it from.
+        """
         ...

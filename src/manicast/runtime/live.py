@@ -260,8 +260,16 @@ class SafetyHook(Protocol):
         """The forecaster raised or returned a non-finite forecast."""
         ...
 
-    def filter(self, step: LoopStep, now_s: float, elapsed_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+    def arm_failed(self, error: BaseException) -> None:
+        """The arm raised on a state read or a command (the run then ends with that error)."""
+        ...
+
+    def filter(
+        self, step: LoopStep, now_s: float, elapsed_s: float
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The ``(q_target (D,) rad, acceleration (D,) rad/s^2 or None)`` to send for ``step``.
+
+        ``q_target`` None: send nothing (the arm brakes or holds itself).
 
         ``elapsed_s``: seconds from the tick's scheduled start to now (the step is late past one
         period, :func:`mpc_step_late`).
@@ -584,17 +592,23 @@ class LiveRun:
         forecast = self.loop.newest()
         if forecast is None:
             return None
-        measured = self.arm.state()
+        measured = self._arm_call(self.arm.state)
         step = self.loop.step(time_s, self._plan_state(measured), forecast)
         now = time.perf_counter()
         self.last_elapsed_s = now - due
         acceleration: np.ndarray | None = step.command.acceleration
-        q_target = step.command.position
+        q_target: np.ndarray | None
         if self.safety is not None:
             q_target, acceleration = self.safety.filter(step, now, now - due)
-        q_target = np.clip(q_target, self._q_min, self._q_max)  # never an out-of-limit target
-        self.arm.command(q_target, acceleration)
-        planned = acceleration is not None and np.array_equal(q_target, step.command.position)
+        else:  # without a watchdog (its guard is the final check otherwise): never out of limits
+            q_target = np.clip(step.command.position, self._q_min, self._q_max)
+        if q_target is not None:  # None: the arm brakes or holds itself
+            self._arm_call(self.arm.command, q_target, acceleration)
+        planned = (
+            q_target is not None
+            and acceleration is not None
+            and np.array_equal(q_target, step.command.position)
+        )
         # Plan the next step from this command only when it is what the arm got (not a braking target).
         self._commanded = (
             (step.command.position, step.command.velocity, step.command.acceleration) if planned else None
@@ -618,6 +632,15 @@ class LiveRun:
             state = "off" if self.safety is None else self.safety.state
             self.view.update(Snapshot(step, obs, forecast.extra, state))
         return step
+
+    def _arm_call(self, call: Any, *args: Any) -> Any:
+        """``call(*args)`` on the arm; an error is the watchdog's ``arm_error`` fault, then raised."""
+        try:
+            return call(*args)
+        except Exception as err:
+            if self.safety is not None:
+                self.safety.arm_failed(err)
+            raise
 
     def _add_latency(self, arrival: float, ready: float | None, started: float, sent: float) -> None:
         """One step's frame -> command latency and its parts (perf_counter seconds in, ms kept)."""

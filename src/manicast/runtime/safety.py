@@ -13,16 +13,20 @@ The watchdog sits between the planner and the arm and is independent of the plan
   planner gone silent even when no other call comes, and, when the planner is silent, sends the
   braking targets to the arm itself.
 
-Faults: **stale** (no fresh frame, i.e. a frame with a later stream time, every joint observed
-and plausible, for longer than :attr:`SafetyConfig.stale_after_s`), **implausible** (an observed
-joint non-finite, beyond :mod:`manicast.data.plausibility`'s position or bone limits, a bone
-whose length jumps, a joint that teleports), **forecast_failure**, **mpc_overrun** (more
-consecutive MPC steps past their deadline than :attr:`SafetyConfig.mpc_late_allowed`, whose
-commands the previous plan, shifted, still covers; or one step so long that it does not),
-**planner_silent** (no command for :attr:`SafetyConfig.planner_timeout_s`)
-and **command_rejected** (a non-finite or wrongly shaped planner command). On any fault the arm
-brakes: every joint decelerates from the guard's last commanded state to zero velocity along a
-jerk-limited profile (:class:`BrakeProfile`, within the FR3's acceleration and jerk limits), then
+Faults (:class:`Fault`; what each does is one table, :data:`REACTIONS`): **stale** (no fresh
+frame, i.e. a frame with a later stream time, every joint observed and plausible, for longer
+than :attr:`SafetyConfig.stale_after_s`), **implausible** (an observed joint non-finite, beyond
+:mod:`manicast.data.plausibility`'s position or bone limits, a bone whose length jumps, a joint
+that teleports), **forecast_failure**, **mpc_overrun** (more consecutive late MPC steps,
+:func:`mpc_step_late`, than :attr:`SafetyConfig.mpc_late_allowed`, whose commands the previous
+plan, shifted, still covers; or one step so late that it does not), **planner_silent** (no
+command for :attr:`SafetyConfig.planner_timeout_s`: the watchdog sends the stop itself),
+**command_rejected** (a non-finite or wrongly shaped planner command) and **arm_error** (the arm
+raised: recorded, and the run ends with the arm's error). On the others the arm brakes: every
+joint decelerates from the guard's last commanded state to zero velocity along a jerk-limited
+profile (:class:`BrakeProfile`) within the arm's own stop limits
+(:attr:`~manicast.runtime.interfaces.ArmCapabilities.stop`: the motion the arm makes, so the
+stop the watchdog logs, its duration and where it rests, is the one the arm makes), then
 holds. It resumes only after :attr:`SafetyConfig.resume_after_frames` consecutive fresh, plausible
 frames with no fault in between. The watchdog starts holding (no data yet).
 
@@ -53,7 +57,7 @@ from manicast.conventions import MPC_RATE_HZ
 from manicast.data.plausibility import BONES, PlausibilityLimits, check_positions
 from manicast.errors import DataError
 from manicast.robot.config import NUM_JOINTS, FrankaConfig, JointLimits
-from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, HumanObservation
+from manicast.runtime.interfaces import OBSERVATION_JOINTS, Arm, HumanObservation, SelfBrakingArm
 
 logger = logging.getLogger(__name__)
 
@@ -86,7 +90,6 @@ class SafetyConfig:
             whatever this says.
             0: every late step brakes.
         planner_timeout_s: no planner command for this long while running is a fault, seconds.
-        brake_accel_fraction: the braking deceleration as a fraction of each joint's ``a_max``.
         tick_rate_hz: rate of :meth:`SafetyWatchdog.start`'s thread, Hz.
     """
 
@@ -97,7 +100,6 @@ class SafetyConfig:
     max_speed_m_s: float = 10.0
     mpc_late_allowed: int = 2
     planner_timeout_s: float = 0.1
-    brake_accel_fraction: float = 1.0
     tick_rate_hz: float = 500.0
 
     def __post_init__(self) -> None:
@@ -118,10 +120,6 @@ class SafetyConfig:
         if not (isinstance(self.resume_after_frames, int) and self.resume_after_frames >= 1):
             raise ValueError(
                 f"SafetyConfig.resume_after_frames must be an int >= 1 (got {self.resume_after_frames!r})"
-            )
-        if not 0 < self.brake_accel_fraction <= 1:
-            raise ValueError(
-                f"SafetyConfig.brake_accel_fraction must be in (0, 1] (got {self.brake_accel_fraction!r})"
             )
 
 
@@ -160,22 +158,51 @@ class SafetyEvent:
     detail: str
 
 
-#: Event kinds that make the arm brake.
-FAULT_KINDS: tuple[str, ...] = (
-    "stale",
-    "implausible",
-    "forecast_failure",
-    "mpc_overrun",
-    "planner_silent",
-    "command_rejected",
-)
+class Fault(enum.Enum):
+    """A fault the watchdog reacts to (its value is the event kind in the recording)."""
+
+    STALE = "stale"
+    IMPLAUSIBLE = "implausible"
+    FORECAST_FAILURE = "forecast_failure"
+    MPC_OVERRUN = "mpc_overrun"
+    PLANNER_SILENT = "planner_silent"
+    COMMAND_REJECTED = "command_rejected"
+    ARM_ERROR = "arm_error"
+
+
+class Reaction(enum.Enum):
+    """What the watchdog does on a fault."""
+
+    #: Brake along the arm's stop profile; the loop sends the stop's targets (the planner's step
+    #: still runs); hold when stopped; resume after ``resume_after_frames`` fresh frames.
+    BRAKE = "brake"
+    #: As BRAKE, but the planner is silent: the watchdog's own thread sends the stop's targets.
+    BRAKE_ITSELF = "brake_itself"
+    #: The arm's own controller has stopped it (a Franka reflex, a lost connection): nothing can be
+    #: commanded; the fault is recorded and the run ends with the arm's error.
+    END_RUN = "end_run"
+
+
+#: The one table of the watchdog's reactions: fault -> (reaction, the detection rule in words).
+REACTIONS: dict[Fault, tuple[Reaction, str]] = {
+    Fault.STALE: (Reaction.BRAKE, "no fresh, fully observed, plausible frame for stale_after_s"),
+    Fault.IMPLAUSIBLE: (Reaction.BRAKE, "a joint non-finite, out of bounds, a bone jump or a teleport"),
+    Fault.FORECAST_FAILURE: (Reaction.BRAKE, "the forecaster raised or returned a non-finite forecast"),
+    Fault.MPC_OVERRUN: (Reaction.BRAKE, "more late MPC steps in a row than mpc_late_allowed (mpc_step_late)"),
+    Fault.PLANNER_SILENT: (Reaction.BRAKE_ITSELF, "no planner command for planner_timeout_s"),
+    Fault.COMMAND_REJECTED: (Reaction.BRAKE, "a non-finite or wrongly shaped planner target"),
+    Fault.ARM_ERROR: (Reaction.END_RUN, "the arm raised on a state read or a command"),
+}
+
+#: Event kinds that are faults (the values of :class:`Fault`).
+FAULT_KINDS: tuple[str, ...] = tuple(f.value for f in Fault)
 
 
 class BrakeProfile:
     """A jerk-limited stop of every joint from ``(q0, v0, a0)``, evaluated at any time after its start.
 
-    Per joint the acceleration ramps at the jerk limit to ``-A`` (``A = brake_accel_fraction *
-    a_max``, or less when the joint is slow: a triangular profile), stays there, and ramps back
+    Per joint the acceleration ramps at the jerk limit to ``-a_max`` (or less when the joint is
+    slow: a triangular profile), stays there, and ramps back
     to 0 exactly when the velocity reaches 0; a joint already decelerating harder than it needs
     first ramps its acceleration to 0 and then stops from the velocity it has. Each joint stops
     as fast as its limits allow. The start acceleration along the motion is capped so that the
@@ -188,18 +215,11 @@ class BrakeProfile:
         q0: ``(D,)`` positions, rad.
         v0: ``(D,)`` velocities, rad/s.
         a0: ``(D,)`` accelerations, rad/s^2.
-        limits: the joint limits.
-        accel_fraction: the fraction of ``a_max`` used to decelerate.
+        limits: the limits of the arm's stop (:attr:`~manicast.runtime.interfaces.ArmCapabilities.stop`).
     """
 
     def __init__(
-        self,
-        t0: float,
-        q0: np.ndarray,
-        v0: np.ndarray,
-        a0: np.ndarray,
-        limits: JointLimits,
-        accel_fraction: float = 1.0,
+        self, t0: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, limits: JointLimits
     ) -> None:
         self.t0 = float(t0)
         self.q0 = np.asarray(q0, dtype=np.float64).copy()
@@ -215,10 +235,12 @@ class BrakeProfile:
         self._q_min = np.asarray(limits.q_min)
         self._q_max = np.asarray(limits.q_max)
         self.phases = [
-            _stop_phases(float(v), float(a), accel_fraction * amax, jmax)
+            _stop_phases(float(v), float(a), amax, jmax)
             for v, a, amax, jmax in zip(self.v0, a_now, limits.a_max, limits.j_max, strict=True)
         ]
         self.duration_s = max(sum(d for d, _ in p) for p in self.phases)
+        #: ``(D,)`` where every joint comes to rest, rad.
+        self.q_end = self.sample(math.inf)[0]
 
     def sample(self, now_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, v, a)`` ``(D,)`` each (rad, rad/s, rad/s^2) at ``now_s`` (held after the stop)."""
@@ -435,12 +457,15 @@ class SafetyWatchdog:
     Args:
         arm: the arm its own thread brakes when the planner is silent, or None.
         config: faults, resume and braking (defaults: :class:`SafetyConfig`).
-        robot: the arm's limits (FR3 datasheet by default).
+        robot: the planner's robot: the limits the guard keeps every command within (FR3
+            datasheet by default).
         clock: seconds, monotonic (``time.perf_counter``, the live loop's clock); used whenever a
             method gets no ``now_s``.
         period_s: the run's MPC period, seconds (:attr:`~manicast.runtime.live.LiveConfig.period_s`;
             default the paper's 50 Hz): an MPC step's deadline, and the command period at which
             the guard limits the commands' finite differences and the watchdog sends its own.
+        stop: the limits of the arm's own stop, which every stop is planned and logged with
+            (default: ``arm.capabilities.stop``; without an arm the robot's limits).
     """
 
     def __init__(
@@ -450,12 +475,19 @@ class SafetyWatchdog:
         robot: FrankaConfig | None = None,
         clock: Callable[[], float] = time.perf_counter,
         period_s: float = 1.0 / MPC_RATE_HZ,
+        stop: JointLimits | None = None,
     ) -> None:
         if not (math.isfinite(period_s) and period_s > 0):
             raise ValueError(f"SafetyWatchdog.period_s must be a finite number > 0 s (got {period_s!r})")
         self.arm = arm
         self.config = config or SafetyConfig()
         self.limits = (robot or FrankaConfig()).limits
+        if stop is None:
+            stop = self.limits if arm is None else arm.capabilities.stop
+        self.stop_limits = stop
+        self._self_braking = arm is not None and arm.capabilities.brakes_itself
+        if self._self_braking and not isinstance(arm, SelfBrakingArm):
+            raise TypeError(f"{type(arm).__name__}: capabilities.brakes_itself, but it has no brake()")
         self.clock = clock
         self.period_s = float(period_s)
         self.guard = CommandGuard(self.limits, self.period_s)
@@ -529,13 +561,23 @@ class SafetyWatchdog:
         return self.clock() if now_s is None else float(now_s)
 
     # -- faults and resuming ----------------------------------------------------------------
-    def fault(self, kind: str, detail: str, now_s: float | None = None) -> None:
-        """Record a fault and brake (from running) or keep stopped (braking, holding)."""
+    def fault(self, kind: Fault, detail: str, now_s: float | None = None) -> None:
+        """Record a fault and react as :data:`REACTIONS` says.
+
+        A braking reaction brakes from running (along the arm's stop profile) or keeps the arm
+        stopped (braking, holding); :attr:`Reaction.END_RUN` only records (the arm stopped itself).
+
+        Raises:
+            TypeError: for a kind that is not a :class:`Fault`.
+        """
+        if not isinstance(kind, Fault):
+            raise TypeError(f"SafetyWatchdog.fault: kind must be a Fault (got {kind!r})")
+        reaction, _ = REACTIONS[kind]
         now = self._now(now_s)
         with self._lock:
-            self._event(now, kind, detail)
+            self._event(now, kind.value, detail)
             self._good = 0
-            if self.mode is not SafetyState.RUNNING:
+            if self.mode is not SafetyState.RUNNING or reaction is Reaction.END_RUN:
                 return
             if self.guard.q is None:  # nothing commanded yet: nothing to stop
                 self.mode = SafetyState.HOLDING
@@ -543,16 +585,31 @@ class SafetyWatchdog:
                 return
             # The stop starts where the last passed target leads, when it leads there (never earlier).
             start = max(now, self._target_time)
-            self._brake = BrakeProfile(
-                start, self.guard.q, self.guard.v, self.guard.a, self.limits, self.config.brake_accel_fraction
-            )
+            if self._self_braking:  # the arm stops itself from its true state, now
+                assert isinstance(self.arm, SelfBrakingArm)
+                begins = self.arm.brake()
+                accel = np.zeros(NUM_JOINTS) if begins.qdd is None else begins.qdd
+                brake = BrakeProfile(now, begins.q, begins.qd, accel, self.stop_limits)
+                start = now
+            else:
+                brake = BrakeProfile(start, self.guard.q, self.guard.v, self.guard.a, self.stop_limits)
+            self._brake = brake
             self.mode = SafetyState.BRAKING
-            self._event(now, "braking", f"stopping in {self._brake.duration_s:.3f} s")
+            moved = np.abs(brake.q_end - brake.q0)
+            j = int(np.argmax(moved))
+            self._event(
+                now,
+                "braking",
+                f"stopping in {brake.duration_s:.3f} s from {start:.3f} s, at most {moved[j]:.4f} rad "
+                f"(joint {j + 1}); rest at {brake.q_end.round(4).tolist()} rad",
+            )
 
     def _maybe_resume(self, now: float) -> None:
         if self.mode is SafetyState.HOLDING and self._good >= self.config.resume_after_frames:
             if self._brake is not None:
-                q, _, _ = self._brake.sample(now)
+                q = self._brake.sample(now)[0]
+                if self._self_braking and self.arm is not None:  # where it stopped itself
+                    q = self.arm.state().q
                 self.guard.reset(q)
             self.mode = SafetyState.RUNNING
             self._stale_reported = False
@@ -565,7 +622,7 @@ class SafetyWatchdog:
         with self._lock:
             fresh, fault = self.frames.check(observation)
             if fault is not None:
-                self.fault("implausible", fault, now)
+                self.fault(Fault.IMPLAUSIBLE, fault, now)
                 return False
             if fresh:
                 self._good += 1
@@ -576,11 +633,15 @@ class SafetyWatchdog:
 
     def report_forecast_failure(self, detail: str, now_s: float | None = None) -> None:
         """The loop's forecaster failed (an exception, a non-finite forecast): brake."""
-        self.fault("forecast_failure", detail, now_s)
+        self.fault(Fault.FORECAST_FAILURE, detail, now_s)
 
     def forecast_failed(self, error: BaseException) -> None:
         """The loop's forecaster raised ``error`` or returned a non-finite forecast: brake."""
         self.report_forecast_failure(f"{type(error).__name__}: {error}")
+
+    def arm_failed(self, error: BaseException, now_s: float | None = None) -> None:
+        """The arm raised on a state read or a command (:attr:`Fault.ARM_ERROR`: recorded; the run ends)."""
+        self.fault(Fault.ARM_ERROR, f"{type(error).__name__}: {error}", now_s)
 
     def report_mpc_step(self, elapsed_s: float, now_s: float | None = None) -> None:
         """The loop's MPC step sent its command ``elapsed_s`` s after its tick's scheduled start.
@@ -603,7 +664,7 @@ class SafetyWatchdog:
                 self._event(self._now(now_s), "mpc_late", f"{detail}; {self._late_in_a_row} late in a row")
                 return
             in_a_row, self._late_in_a_row = self._late_in_a_row, 0
-            self.fault("mpc_overrun", f"{detail}; {in_a_row} late in a row", now_s)
+            self.fault(Fault.MPC_OVERRUN, f"{detail}; {in_a_row} late in a row", now_s)
 
     # -- the commands ---------------------------------------------------------------------
     def guard_command(
@@ -612,8 +673,10 @@ class SafetyWatchdog:
         acceleration: np.ndarray | None = None,
         now_s: float | None = None,
         state: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """What to send the arm for the planner's target: ``(q (D,) rad, acceleration (D,) rad/s^2 or None)``.
+
+        ``(None, None)``: send nothing (an arm that brakes itself is braking or holding).
 
         Running: the target through :class:`CommandGuard` with the planner's ``acceleration``
         when it passed unchanged, None when it was clipped; a non-finite or wrongly shaped target
@@ -635,10 +698,12 @@ class SafetyWatchdog:
             if self.mode is SafetyState.RUNNING:
                 if q.shape != (NUM_JOINTS,) or not np.isfinite(q).all():
                     detail = f"planner target must be ({NUM_JOINTS},) finite rad (got {q.tolist()})"
-                    self.fault("command_rejected", detail, now)
+                    self.fault(Fault.COMMAND_REJECTED, detail, now)
                 else:
                     self._target_time = now + self.period_s
                     return self._pass(q, acceleration, now, state)
+            if self._self_braking and self._brake is not None:
+                return None, None  # the arm brakes (or holds) itself: no target ends that
             return self._own_target(now + self.period_s, state), None
 
     def _pass(
@@ -668,7 +733,7 @@ class SafetyWatchdog:
 
     def filter(
         self, step: Any, now_s: float, elapsed_s: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The live loop's hook: ``(q_target, acceleration or None)`` to send for one MPC step.
 
         ``step`` is the loop's step (``step.command.position``, ``.acceleration``,
@@ -704,8 +769,8 @@ class SafetyWatchdog:
                 or now - self._last_sent < period
             ):
                 return None
-            if self._last_sent + period >= self._brake.t0 + self._brake.duration_s:
-                return None  # the stop's last target went out: the arm holds it
+            if self._self_braking or self._last_sent + period >= self._brake.t0 + self._brake.duration_s:
+                return None  # the arm brakes itself, or the stop's last target went out: it holds it
             self._last_sent = now
             target = self._brake.sample(now + period)[0]
             if self.arm is not None:
@@ -720,10 +785,10 @@ class SafetyWatchdog:
         if self.mode is SafetyState.RUNNING and stale and not self._stale_reported:
             self._stale_reported = True
             since = "ever" if self._last_fresh is None else f"{(now - self._last_fresh) * 1e3:.1f} ms"
-            self.fault("stale", f"no fresh frame for {since} (limit {c.stale_after_s * 1e3:.0f} ms)", now)
+            self.fault(Fault.STALE, f"no fresh frame for {since} (limit {c.stale_after_s * 1e3:.0f} ms)", now)
         elif self.mode is SafetyState.RUNNING and self._planner_silent(now):
             silent_ms = (now - self._last_command) * 1e3 if self._last_command is not None else math.inf
-            self.fault("planner_silent", f"no planner command for {silent_ms:.1f} ms", now)
+            self.fault(Fault.PLANNER_SILENT, f"no planner command for {silent_ms:.1f} ms", now)
 
     def _planner_silent(self, now: float) -> bool:
         return self._last_command is None or now - self._last_command > self.config.planner_timeout_s
@@ -743,8 +808,10 @@ class SafetyWatchdog:
         while not self._stop.is_set():
             try:
                 self.tick()
-            except Exception:  # noqa: BLE001 - the watchdog must keep ticking whatever an arm raises
+            except Exception as err:  # noqa: BLE001 - the watchdog must keep ticking whatever an arm raises
                 logger.exception("safety watchdog tick failed")
+                if not any(e.kind == Fault.ARM_ERROR.value for e in self.events[-8:]):
+                    self.arm_failed(err)
             next_at += period
             self._stop.wait(max(0.0, next_at - time.monotonic()))
 

@@ -1,11 +1,12 @@
 """What ``manicast run`` opens: a human source, an arm, the task and the loop, from their specs.
 
-Specs (the command line's spelling):
+Specs (the command line's spelling) name a registered kind (:mod:`manicast.runtime.registry`):
 
 * source: ``replay:FILE`` (a recording replayed in this process, at its own rate) or
-  ``natnet:HOST[:PORT]`` (an OptiTrack NatNet server: Motive, or ``manicast stream``);
+  ``natnet:HOST[:PORT]`` (an OptiTrack NatNet server: Motive, or ``manicast stream``), or another
+  registered one;
 * robot: ``sim`` (the kinematic arm) or ``franka:HOST`` (a Franka FR3 over libfranka; the arm is
-  first moved to the task's start configuration and waits there).
+  first moved to the task's start configuration and waits there), or another registered one.
 
 The task is built from a recording (the partner, and the handover events or the table goals of
 its span): the replayed file, or ``episode`` for a NatNet stream. Without a recording a task is
@@ -17,7 +18,6 @@ which hand holds the object).
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -30,10 +30,9 @@ from manicast.data.io import read_episodes
 from manicast.runtime.interfaces import Arm, HumanSource
 from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
+from manicast.runtime.registry import ArmContext, SourceContext, arm_kind, source_kind
 from manicast.runtime.safety import SafetyWatchdog
-from manicast.sim.arm import KinematicArm
 from manicast.sim.forecasts import resolve_forecaster
-from manicast.sim.playback import Playback, PlaybackSource
 from manicast.sim.rollout import start_arm
 from manicast.tasks.base import CollaborativeTask
 from manicast.tasks.registry import make_task
@@ -47,14 +46,16 @@ class RunSpec:
     """One ``manicast run``.
 
     Attributes:
-        source: ``replay:FILE`` or ``natnet:HOST[:PORT]``.
-        robot: ``sim`` or ``franka:HOST``.
+        source: a registered source kind and its address, e.g. ``replay:FILE``, ``natnet:HOST[:PORT]``.
+        robot: a registered arm kind and its address, e.g. ``sim``, ``franka:HOST``.
         task: ``stirring``, ``handover`` or ``table_setting`` (or an alias).
         forecaster: a checkpoint path, ``cur``, ``cvm`` or ``worst``.
         episode: the recording the task is built from (default: the replayed file).
         person: the partner (default: the task's partner in the recording).
         live: everything the run is set up with (its planner: ``live.planner``, its watchdog:
             ``live.safety``, pacing and end conditions).
+        source_settings: ``(field, value)`` pairs of the source's config (e.g. NatNet's
+            ``("up_axis", "y")``); a field its kind does not take is refused.
     """
 
     source: str
@@ -64,20 +65,24 @@ class RunSpec:
     episode: str | None = None
     person: str | None = None
     live: LiveConfig = field(default_factory=LiveConfig)
+    source_settings: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        kind = self.source.split(":", 1)[0]
-        if kind not in ("replay", "natnet") or ":" not in self.source:
-            raise ValueError(f"source: expected replay:FILE or natnet:HOST[:PORT] (got {self.source!r})")
-        if self.robot != "sim" and not self.robot.startswith("franka:"):
-            raise ValueError(f"robot: expected sim or franka:HOST (got {self.robot!r})")
+        kind, _ = source_kind(self.source)
+        arm_kind(self.robot)
         canonical_task(self.task)
+        for name, _ in self.source_settings:
+            if name not in kind.settings:
+                takes = ", ".join(kind.settings) or "none"
+                raise ValueError(
+                    f"source {self.source!r}: {kind.name} takes no setting {name!r} (takes: {takes})"
+                )
 
     @property
     def replay_file(self) -> str | None:
-        """The replayed file, or None for a NatNet source."""
-        kind, _, rest = self.source.partition(":")
-        return rest if kind == "replay" else None
+        """The replayed file (a source kind that ``needs_episode``), or None."""
+        kind, address = source_kind(self.source)
+        return address if kind.needs_episode else None
 
 
 def load_episode(path: str | Path) -> Episode:
@@ -111,88 +116,31 @@ def build_task(spec: RunSpec) -> tuple[CollaborativeTask, str | None, Episode | 
 
 def open_source(
     spec: RunSpec, partner: str | None, episode: Episode | None, timeout_s: float = 10.0
-) -> tuple[HumanSource, int | None]:
-    """The human source and, for a replay, its number of frames.
+) -> HumanSource:
+    """The human source of ``spec`` (its registered kind's opener).
 
     A NatNet source is checked against the stream's model definition (waited for up to
-    ``timeout_s`` s): the partner's marker set must be there (:func:`check_marker_set`).
+    ``timeout_s`` s): the partner's marker set must be there
+    (:func:`~manicast.runtime.registry.check_marker_set`).
 
     Raises:
-        ValueError: for a malformed address or a marker set the stream lacks; ConnectionError when
-            the NatNet server is silent; TimeoutError when it sends no model definition.
+        ValueError: for a malformed address, a bad setting or a marker set the stream lacks;
+            ConnectionError when the NatNet server is silent; TimeoutError when it sends no model.
     """
-    if spec.replay_file is not None:
-        assert episode is not None and partner is not None
-        playback = Playback(episode, partner)
-        return PlaybackSource(playback), playback.num_frames
-    from manicast.runtime.natnet_source import NatNetHumanSource, NatNetSourceConfig
-
-    host, _, port = spec.source.split(":", 1)[1].partition(":")
-    if port and not port.isdigit():
-        raise ValueError(f"source: port must be a number (got {port!r} in {spec.source!r})")
-    config = NatNetSourceConfig(server=host, command_port=int(port or 1510), marker_set=partner)
-    source = NatNetHumanSource(config).connect()
-    try:
-        check_marker_set(source, spec.source, timeout_s)
-    except BaseException:
-        source.close()
-        raise
-    return source, None
-
-
-def check_marker_set(source: Any, address: str, timeout_s: float) -> None:
-    """Wait up to ``timeout_s`` s for the stream's model definition; refuse a person it does not hold.
-
-    Args:
-        source: a connected :class:`~manicast.runtime.natnet_source.NatNetHumanSource`.
-        address: the source's spec, for the message.
-        timeout_s: seconds to wait for the model definition.
-
-    Raises:
-        ValueError: the model has no marker set of the configured name (or, without a name, none
-            holding every tracked marker), naming it and listing the stream's sets.
-        TimeoutError: no model definition came in time.
-    """
-    deadline = time.monotonic() + timeout_s
-    while not source.marker_sets:
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{address}: no model definition from the NatNet server in {timeout_s:g} s")
-        time.sleep(0.01)
-    sets: dict[str, tuple[str, ...]] = dict(source.marker_sets)
-    wanted = set(source.config.markers)
-    name = source.config.marker_set
-    listing = ", ".join(f"{n!r} ({len(m)} markers)" for n, m in sorted(sets.items())) or "none"
-    if name is not None and name not in sets:
-        raise ValueError(
-            f"{address}: --person {name}: the stream has no marker set {name!r} (it has: {listing})"
-        )
-    if name is not None and not wanted <= set(sets[name]):
-        missing = sorted(wanted - set(sets[name]))
-        raise ValueError(f"{address}: --person {name}: marker set {name!r} lacks the markers {missing}")
-    if name is None and not any(wanted <= set(m) for m in sets.values()):
-        raise ValueError(
-            f"{address}: no marker set of the stream holds the tracked markers {sorted(wanted)} "
-            f"(it has: {listing}); name one with --person"
-        )
+    kind, address = source_kind(spec.source)
+    context = SourceContext(partner, episode, dict(spec.source_settings), timeout_s)
+    return kind.open(address, context)
 
 
 def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> Arm:
-    """The arm, at the task's start configuration.
+    """The arm of ``spec`` (its registered kind's opener), at the task's start configuration.
 
     Raises:
-        ConnectionError: when the Franka cannot be reached; TimeoutError when it does not reach the start.
+        ConnectionError: when a real arm cannot be reached; TimeoutError when it does not reach the start.
     """
-    sim, _ = start_arm(task, robot, dt)
-    if spec.robot == "sim":
-        return sim
-    from manicast.runtime.franka_arm import FrankaArm, FrankaArmConfig
-
-    arm = FrankaArm(FrankaArmConfig(host=spec.robot.split(":", 1)[1])).connect()
-    arm.command(sim.q)
-    if not arm.wait_until(sim.q, 0.02, timeout_s=30.0):
-        arm.close()
-        raise TimeoutError(f"{spec.robot}: the arm did not reach the start configuration in 30 s")
-    return arm
+    sim, _ = start_arm(task, robot, dt)  # the start configuration, by inverse kinematics
+    kind, address = arm_kind(spec.robot)
+    return kind.open(address, ArmContext(task, robot, dt, np.asarray(sim.q, dtype=np.float64).copy()))
 
 
 def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict[str, Any]]:
@@ -216,15 +164,11 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
     loop, robot = build_loop(task, spec.live.planner)
     arm = open_arm(spec, task, robot, spec.live.period_s)
     try:
-        source, _ = open_source(spec, partner, episode, spec.live.first_frame_timeout_s)
+        source = open_source(spec, partner, episode, spec.live.first_frame_timeout_s)
     except BaseException:
         arm.close()
         raise
-    live = (
-        spec.live
-        if isinstance(arm, KinematicArm)
-        else replace(spec.live, planner=replace(spec.live.planner, settle_s=0.0), plan_from_command=True)
-    )
+    live = adapted_to(spec.live, arm)
     watchdog = SafetyWatchdog(arm, live.safety, robot=robot, period_s=live.period_s).start()
     view = None
     if view_port is not None:
@@ -246,6 +190,21 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
         "start_q": np.asarray(arm.state().q).tolist(),
     }
     return run, meta
+
+
+def adapted_to(config: LiveConfig, arm: Arm) -> LiveConfig:
+    """``config`` as ``arm``'s capabilities need it: no settle steps, planning from the command.
+
+    An arm that does not ``settles`` (one already at its start configuration for real) gets
+    ``planner.settle_s`` 0; one that ``plans_from_command`` (position-controlled) gets
+    :attr:`LiveConfig.plan_from_command`.
+    """
+    caps = arm.capabilities
+    if not caps.settles:
+        config = replace(config, planner=replace(config.planner, settle_s=0.0))
+    if caps.plans_from_command:
+        config = replace(config, plan_from_command=True)
+    return config
 
 
 def close_run(run: LiveRun) -> None:

@@ -20,7 +20,7 @@ from manicast.planner.rollout import Limits, limited_step
 from manicast.robot.config import NUM_JOINTS, FrankaConfig
 from manicast.robot.kinematics import FrankaKinematics
 from manicast.robot.spheres import FRANKA_SPHERES
-from manicast.runtime.interfaces import ArmState
+from manicast.runtime.interfaces import ArmCapabilities, ArmState
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +47,8 @@ class KinematicArm:
             raise ValueError(f"KinematicArm: dt must be > 0 s (got {dt!r})")
         self.robot = robot
         self.dt = float(dt)
+        #: It stops within the limits it integrates under (the FR3 datasheet's); it settles.
+        self.capabilities = ArmCapabilities(stop=robot.limits, settles=True, plans_from_command=False)
         self.kinematics = FrankaKinematics(robot, spheres=FRANKA_SPHERES, dtype=torch.float64)
         lim = self.kinematics.limits
         self._limits = Limits(lim.q_min, lim.q_max, lim.v_max, lim.a_max)
