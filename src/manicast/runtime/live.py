@@ -51,21 +51,21 @@ from manicast.planner.mpc import ArmMPC
 from manicast.robot.config import FrankaConfig
 from manicast.runtime.history import HistoryBuffer, StreamHistory
 from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSource
+from manicast.runtime.live_record import RunRecorder, RunStats
 from manicast.runtime.live_risk import LiveRiskBound
 from manicast.runtime.safety import SafetyConfig, mpc_step_late
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
-from manicast.sim.recording import Recording, StepRecorder
-from manicast.sim.rollout import ClosedLoopConfig, human_robot_distance, mpc_config, robot_config
-from manicast.skeleton import WRIST_INDICES
+from manicast.sim.recording import Recording
+from manicast.sim.rollout import ClosedLoopConfig, mpc_config, robot_config
 from manicast.tasks.base import CollaborativeTask
 
 logger = logging.getLogger(__name__)
 
 #: MPPI particles of a live run by default (``manicast run``, ``manicast bench runtime``): a
 #: deviation from the paper's 500, which ran STORM on a GPU. Chosen from the sweep of
-#: docs/live.md ("Measured"): on 2 CPU cores one step of 500 particles, horizon 30, takes
+#: docs/results_log.md (dated): on 2 CPU cores one step of 500 particles, horizon 30, takes
 #: 52-57 ms alone, past the 20 ms period, while 48 particles, horizon 10, take 7-9 ms (p50).
 LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
@@ -341,60 +341,58 @@ def forecast_now(
     return planner_input, joints
 
 
-@dataclass
-class RunStats:
-    """Timing of a live run (wall clock, ``time.perf_counter()`` seconds and milliseconds).
+class PlanState:
+    """What the MPC plans from, and its steps' stream times: the MPC thread's own state of a run.
 
-    ``step_ms`` is the planner's time of each recorded step (:attr:`~manicast.sim.loop.LoopStep.compute_ms`).
-    Each recorded step's frame -> command latency is the sum of three parts, kept per step (ms):
-    ``frame_to_ready_ms`` (the used forecast's frame arrival -> that forecast offered),
-    ``ready_to_tick_ms`` (offered -> the step started planning, after any wait) and
-    ``tick_to_command_ms`` (the step: arm state, planner, task, watchdog, command sent).
-    ``tick_late_ms``: each live tick's start after its scheduled time (the wait for a frame or
-    forecast included).
+    Args:
+        config: the run's config (``plan_from_command``, ``tracking_tolerance_rad``).
     """
 
-    mpc_ticks: int = 0
-    mpc_missed: int = 0
-    frames: int = 0
-    forecasts: int = 0
-    forecast_missed: int = 0
-    forecast_failures: int = 0
-    frame_to_command_ms: list[float] = field(default_factory=list)
-    forecast_ms: list[float] = field(default_factory=list)
-    step_ms: list[float] = field(default_factory=list)
-    frame_to_ready_ms: list[float] = field(default_factory=list)
-    ready_to_tick_ms: list[float] = field(default_factory=list)
-    tick_to_command_ms: list[float] = field(default_factory=list)
-    tick_late_ms: list[float] = field(default_factory=list)
+    def __init__(self, config: LiveConfig) -> None:
+        self.config = config
+        self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._overridden = False  # the last target sent was not the planner's
+        self._last_step_time: float | None = None
 
-    def summary(self) -> dict[str, Any]:
-        """Deadline-miss percentages and latency percentiles (JSON-ready)."""
+    def sent(self, step: LoopStep, q_target: np.ndarray | None, acceleration: np.ndarray | None) -> None:
+        """What went to the arm for ``step`` (``q_target`` None: nothing; the arm brakes itself)."""
+        planned = (
+            q_target is not None
+            and acceleration is not None
+            and np.array_equal(q_target, step.command.position)
+        )
+        # Plan the next step from this command only when it is what the arm got (not a braking target).
+        command = step.command
+        self._commanded = (command.position, command.velocity, command.acceleration) if planned else None
+        self._overridden = not planned
 
-        def pct(values: list[float], q: float) -> float | None:
-            return float(np.percentile(values, q)) if values else None
+    def plan_from(self, measured: ArmState) -> ArmState:
+        """The state to plan from (see :attr:`LiveConfig.plan_from_command`).
 
-        def both(values: list[float]) -> dict[str, float | None]:
-            return {"p50": pct(values, 50), "p99": pct(values, 99)}
+        After a target that was not the planner's (the watchdog's braking or holding, a clipped
+        one) it is the measured state, with zero acceleration where the arm measures none (the
+        loop would otherwise take the planner's last acceleration, which the arm never got).
+        """
+        if self._overridden and measured.qdd is None:
+            return ArmState(measured.time_s, measured.q, measured.qd, np.zeros(len(measured.q)))
+        if not self.config.plan_from_command or self._commanded is None:
+            return measured
+        q, qd, qdd = self._commanded
+        if np.abs(np.asarray(measured.q) - q).max() > self.config.tracking_tolerance_rad:
+            logger.debug(
+                "arm off its command by more than %.3f rad: planning from the measured state",
+                self.config.tracking_tolerance_rad,
+            )
+            return ArmState(measured.time_s, measured.q, np.zeros_like(qd), np.zeros_like(qdd))
+        return ArmState(measured.time_s, q, qd, qdd)
 
-        lat = self.frame_to_command_ms
-        return {
-            "mpc_ticks": self.mpc_ticks,
-            "mpc_deadline_miss_percent": 100.0 * self.mpc_missed / max(self.mpc_ticks, 1),
-            "frames": self.frames,
-            "forecasts": self.forecasts,
-            "forecast_deadline_miss_percent": 100.0 * self.forecast_missed / max(self.frames, 1),
-            "forecast_failures": self.forecast_failures,
-            "frame_to_command_ms": both(lat),
-            "mpc_step_ms": both(self.step_ms),
-            "forecast_ms_p50": pct(self.forecast_ms, 50),
-            "latency_parts_ms": {
-                "frame_to_ready": both(self.frame_to_ready_ms),
-                "ready_to_tick": both(self.ready_to_tick_ms),
-                "tick_to_command": both(self.tick_to_command_ms),
-                "tick_late": both(self.tick_late_ms),
-            },
-        }
+    def step_time(self, stream_time_s: float) -> float:
+        """The next step's task time: ``stream_time_s``, at least :data:`MIN_STEP_ADVANCE_S` past the last."""
+        t = stream_time_s
+        if self._last_step_time is not None:
+            t = max(t, self._last_step_time + MIN_STEP_ADVANCE_S)
+        self._last_step_time = t
+        return t
 
 
 class LiveRun:
@@ -430,8 +428,8 @@ class LiveRun:
         self.config = config or LiveConfig()
         self.safety, self.view = safety, view
         self.history = history or HistoryBuffer(stream_rate_hz=self.config.stream_rate_hz)
-        self.stats = RunStats()
-        self.recorder = StepRecorder()
+        self.record = RunRecorder()
+        self.plan = PlanState(self.config)
         self._lock = threading.Lock()
         self._pending: tuple[StreamHistory, float] | None = None
         self._new_history = threading.Condition(self._lock)
@@ -442,12 +440,7 @@ class LiveRun:
         self._mpc_busy = False  # a threaded MPC step is running (see LiveConfig.forecast_yield_s)
         self._mpc_idle = threading.Condition(self._lock)
         self._latest: tuple[HumanObservation, float] | None = None
-        self._frame_rows: list[tuple[int, float, np.ndarray, float]] = []
-        self._frame_forecast: dict[int, np.ndarray] = {}
         self.errors: list[BaseException] = []
-        self._commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._overridden = False  # the last target sent was not the planner's
-        self._last_step_time: float | None = None
         self.last_elapsed_s = 0.0
         limits = loop.kinematics.limits
         self._q_min = limits.q_min.cpu().numpy()
@@ -463,16 +456,11 @@ class LiveRun:
                 continue
             if self.risk is not None:
                 self.risk.observe(obs)  # the truths of adaptive radii, as streamed
-            joints = np.asarray(obs.joints, dtype=np.float64)
-            x_max = float(joints[:, 0].max())
             with self._lock:
-                self.stats.frames += 1
                 self._latest = (obs, arrival_s)
-                self._frame_rows.append((obs.frame, obs.time_s, joints[list(WRIST_INDICES)], x_max))
                 newest = self.history.latest()
+                self.record.frame(obs, overtook=newest is not None and self._pending is not None)
                 if newest is not None:
-                    if self._pending is not None:
-                        self.stats.forecast_missed += 1  # overtaken before it was forecast
                     self._pending = (newest, arrival_s)
                     self._pending_frame = max(self._pending_frame, newest.frame)
                     self._new_history.notify()
@@ -496,20 +484,16 @@ class LiveRun:
                 self.forecaster, history, self.config.radius_segments, self.risk
             )
         except Exception as err:  # noqa: BLE001 - a failing forecaster is a safety event, not a crash
-            with self._lock:
-                self.stats.forecast_failures += 1
+            self.record.forecast_failed()
             logger.error("forecaster failed at frame %d: %s", history.frame, err)
             if self.safety is not None:
                 self.safety.forecast_failed(err)
             self._finished(history.frame)
             return True
         done = time.perf_counter()
-        with self._lock:  # the stream thread counts misses too
-            self.stats.forecasts += 1
-            self.stats.forecast_ms.append((done - start) * 1000.0)
-            if done - arrival > 1.0 / self.config.stream_rate_hz:
-                self.stats.forecast_missed += 1
-            self._frame_forecast[history.frame] = joints[-1][list(WRIST_INDICES)].astype(np.float64)
+        self.record.forecast(
+            history.frame, done - start, done - arrival > 1.0 / self.config.stream_rate_hz, joints
+        )
         self.loop.offer(HandedForecast(history.frame, history.time_s, planner_input, arrival, joints))
         self._finished(history.frame, time.perf_counter())
         return True
@@ -572,10 +556,7 @@ class LiveRun:
         t = self.stream_time(now_s)
         if t is None:
             raise RuntimeError("LiveRun.step_time: no frame yet")
-        if self._last_step_time is not None:
-            t = max(t, self._last_step_time + MIN_STEP_ADVANCE_S)
-        self._last_step_time = t
-        return t
+        return self.plan.step_time(t)
 
     def control_tick(
         self, time_s: float, record: bool = True, scheduled_s: float | None = None
@@ -593,7 +574,7 @@ class LiveRun:
         if forecast is None:
             return None
         measured = self._arm_call(self.arm.state)
-        step = self.loop.step(time_s, self._plan_state(measured), forecast)
+        step = self.loop.step(time_s, self.plan.plan_from(measured), forecast)
         now = time.perf_counter()
         self.last_elapsed_s = now - due
         acceleration: np.ndarray | None = step.command.acceleration
@@ -604,30 +585,20 @@ class LiveRun:
             q_target = np.clip(step.command.position, self._q_min, self._q_max)
         if q_target is not None:  # None: the arm brakes or holds itself
             self._arm_call(self.arm.command, q_target, acceleration)
-        planned = (
-            q_target is not None
-            and acceleration is not None
-            and np.array_equal(q_target, step.command.position)
-        )
-        # Plan the next step from this command only when it is what the arm got (not a braking target).
-        self._commanded = (
-            (step.command.position, step.command.velocity, step.command.acceleration) if planned else None
-        )
-        self._overridden = not planned
+        self.plan.sent(step, q_target, acceleration)
         if not record:
             return step
-        self.stats.step_ms.append(step.compute_ms)
+        sent = time.perf_counter()
         with self._lock:
             obs = None if self._latest is None else self._latest[0]
             ready = self._ready_s.get(forecast.frame)
-        if forecast.arrival_s is not None:
-            self._add_latency(forecast.arrival_s, ready, started, time.perf_counter())
         assert obs is not None  # a forecast implies an observation
+        latency = None if forecast.arrival_s is None else (forecast.arrival_s, ready, started, sent)
         mode = self.loop.task.mode_index(step.status.mode)
         extra: tuple[ArmState | None, np.ndarray | None] = (None, None)
         if self.config.plan_from_command:  # record what the arm did, not what was planned from
             extra = (measured, self.loop.end_effector(measured.q))
-        self.recorder.add(step, mode, forecast.frame, obs.joints[:7], obs.joints[7], forecast.extra, *extra)
+        self.record.step(step, mode, forecast.frame, obs, forecast.extra, *extra, latency)
         if self.view is not None:
             state = "off" if self.safety is None else self.safety.state
             self.view.update(Snapshot(step, obs, forecast.extra, state))
@@ -641,35 +612,6 @@ class LiveRun:
             if self.safety is not None:
                 self.safety.arm_failed(err)
             raise
-
-    def _add_latency(self, arrival: float, ready: float | None, started: float, sent: float) -> None:
-        """One step's frame -> command latency and its parts (perf_counter seconds in, ms kept)."""
-        s = self.stats
-        s.frame_to_command_ms.append((sent - arrival) * 1000.0)
-        s.tick_to_command_ms.append((sent - started) * 1000.0)
-        if ready is not None:
-            s.frame_to_ready_ms.append((ready - arrival) * 1000.0)
-            s.ready_to_tick_ms.append((started - ready) * 1000.0)
-
-    def _plan_state(self, measured: ArmState) -> ArmState:
-        """The state to plan from (see :attr:`LiveConfig.plan_from_command`).
-
-        After a target that was not the planner's (the watchdog's braking or holding, a clipped
-        one) it is the measured state, with zero acceleration where the arm measures none (the
-        loop would otherwise take the planner's last acceleration, which the arm never got).
-        """
-        if self._overridden and measured.qdd is None:
-            return ArmState(measured.time_s, measured.q, measured.qd, np.zeros(len(measured.q)))
-        if not self.config.plan_from_command or self._commanded is None:
-            return measured
-        q, qd, qdd = self._commanded
-        if np.abs(np.asarray(measured.q) - q).max() > self.config.tracking_tolerance_rad:
-            logger.debug(
-                "arm off its command by more than %.3f rad: planning from the measured state",
-                self.config.tracking_tolerance_rad,
-            )
-            return ArmState(measured.time_s, measured.q, np.zeros_like(qd), np.zeros_like(qdd))
-        return ArmState(measured.time_s, q, qd, qdd)
 
     def settle(self, time_s: float) -> None:
         """Run :attr:`LiveConfig.settle_s` of unrecorded steps at ``time_s`` with the first forecast.
@@ -692,39 +634,23 @@ class LiveRun:
         self.loop.step(0.0, self.arm.state(), None)
         self.loop.reset()
 
-    def frame_arrays(self) -> dict[str, np.ndarray]:
-        """The per-frame arrays of a :class:`~manicast.sim.recording.Recording` (every received frame).
+    @property
+    def stats(self) -> RunStats:
+        """The run's timing statistics (:class:`~manicast.runtime.live_record.RunStats`)."""
+        return self.record.stats
 
-        A frame the forecaster skipped takes the previous forecast (before the first: the actual wrists).
-        The stirring signal is the largest x over the 7 joints and the waist (no second waist marker).
-        """
-        with self._lock:
-            rows = list(self._frame_rows)
-            forecasts = dict(self._frame_forecast)
-        wrists = np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 2, 3)
-        held, last = [], None
-        for row, actual in zip(rows, wrists, strict=True):
-            last = forecasts.get(row[0], last)
-            held.append(actual if last is None else last)
-        return {
-            "frame_times": np.array([r[1] for r in rows], dtype=np.float64),
-            "frame_forecast_wrists": np.array(held, dtype=np.float64).reshape(-1, 2, 3),
-            "frame_current_x_max": np.array([r[3] for r in rows], dtype=np.float64),
-            "frame_wrists": wrists,
-        }
+    def frame_arrays(self) -> dict[str, np.ndarray]:
+        """The per-frame arrays of the run's :class:`~manicast.sim.recording.Recording` (every frame)."""
+        return self.record.frame_arrays()
 
     def recording(self, meta: dict[str, Any]) -> Recording:
         """The run in the offline format; ``meta`` gets the timing summary under ``"live"``."""
-        rows = self.recorder.rows
-        distance = human_robot_distance(
-            self.loop.kinematics, np.asarray(rows["q"]), np.asarray(rows["human"]), np.asarray(rows["waist"])
-        )
-        meta = {**meta, "live": self.stats.summary()}
+        meta = dict(meta)
         if self.risk is not None:
             meta["risk"] = self.risk.summary()
         if self.safety is not None:
             meta["safety_events"] = self.safety.records()
-        return Recording(**self.recorder.arrays(distance), **self.frame_arrays(), meta=meta)
+        return self.record.recording(self.loop.kinematics, meta)
 
     # ---------------------------------------------------------------- lockstep (offline order)
     def run_lockstep(self, num_frames: int, clock: ManualClock, sim_clock: SimClock | None = None) -> None:
@@ -746,7 +672,7 @@ class LiveRun:
             if index == 0:
                 self.settle(sim.mpc_time(0))
             self.control_tick(sim.mpc_time(index))
-            self.stats.mpc_ticks += 1
+            self.record.tick(missed=False)
 
     # ---------------------------------------------------------------- threads (wall clock)
     def run(self) -> None:
@@ -810,8 +736,7 @@ class LiveRun:
         frames = self.source.poll()
         if frames:
             self.on_frames(frames, time.perf_counter())
-        with self._lock:
-            self.stats = RunStats()
+        self.record.restart_stats()
         self.forecast_newest()
 
     def _set_mpc_busy(self, busy: bool) -> None:
@@ -867,17 +792,14 @@ class LiveRun:
             if self.config.duration_s is not None and scheduled - start >= self.config.duration_s:
                 return
             self.await_forecast(scheduled)
-            self.stats.tick_late_ms.append((time.perf_counter() - scheduled) * 1000.0)
+            self.record.tick(late_s=time.perf_counter() - scheduled)
             self._set_mpc_busy(True)
             try:
                 self.control_tick(self.step_time(time.perf_counter()), scheduled_s=scheduled)
             finally:
                 self._set_mpc_busy(False)
             done = time.perf_counter()
-            with self._lock:
-                self.stats.mpc_ticks += 1
-                if mpc_step_late(self.last_elapsed_s, period):
-                    self.stats.mpc_missed += 1
+            self.record.tick(missed=mpc_step_late(self.last_elapsed_s, period))
             if done > scheduled + period:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
