@@ -1,23 +1,35 @@
-"""STS-GCN's node-major forward against the previous ``(B, C, T, J)`` implementation it replaced.
+"""The fast STS-GCN forward against today's implementation it replaced (and the release's layout).
 
-The reference is ``benchmarks/bench_stsgcn.py``'s :func:`reference_forward` (the previous forward,
-run with the same modules). In float64 the two agree to rounding, in training mode too: the same
-dropout masks, BatchNorm statistics, running averages and gradients.
+The references live in ``benchmarks/_stsgcn_today.py``: :func:`today_forward` (the node-major forward
+before the fast one, the benchmark's baseline) and :func:`reference_forward` (the ``(B, C, T, J)``
+layout of the release). Both run the model's own modules, so one set of weights goes through all.
+In float64 the fast forward equals today's to rounding in training mode (dropout off: the fast one
+draws its masks differently), gradients, BatchNorm running statistics and batch counts included; in
+float32 to a tolerance set by float32 rounding over the longest reduction.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import sys
 from pathlib import Path
 
 import pytest
 import torch
+import torch.nn.functional as F
 
-from manicast.forecast.stsgcn import STSGCN, STSGCNConfig
+from manicast.forecast.stsgcn import STSGCN, STSGCNConfig, _keep_mask, _prelu
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from bench_stsgcn import reference_forward  # noqa: E402
+from _stsgcn_today import reference_forward, today_forward  # noqa: E402
+
+CONFIGS = [
+    STSGCNConfig(dropout=0.0),  # the paper's channels 3 -> 64 -> 32 -> 64 -> 3
+    STSGCNConfig(dropout=0.0, predict_offsets=True),
+    # an identity residual (16 -> 16) and two narrowing layers (16 -> 4 -> 3), other sizes
+    STSGCNConfig(joints=5, history=8, horizon=12, channels=(3, 16, 16, 4, 3), tcn_layers=2, dropout=0.0),
+]
 
 
 @pytest.fixture(autouse=True)
@@ -28,64 +40,115 @@ def _one_thread():
     torch.set_num_threads(threads)
 
 
-def _pair(config: STSGCNConfig, seed: int) -> tuple[STSGCN, STSGCN, torch.Tensor]:
+def _pair(config: STSGCNConfig, seed: int, dtype: torch.dtype) -> tuple[STSGCN, STSGCN, torch.Tensor]:
     torch.manual_seed(seed)
-    model = STSGCN(config).double()
-    history = torch.randn(16, config.history, config.joints, 3, dtype=torch.float64) * 0.3
+    model = STSGCN(config).to(dtype)
+    history = torch.randn(16, config.history, config.joints, 3, dtype=dtype) * 0.3
     return model, copy.deepcopy(model), history
 
 
-@pytest.mark.parametrize("config", [STSGCNConfig(), STSGCNConfig(dropout=0.5, predict_offsets=True)])
-def test_training_step_equals_the_previous_layout(config):
-    current, reference, history = _pair(config, seed=3)
+def _train_step(model: STSGCN, forward, history: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    model.train()
+    out = forward(model, history)
+    (out - target).norm(dim=-1).mean().backward()
+    return out.detach()
+
+
+@pytest.mark.parametrize("config", CONFIGS)
+def test_training_step_equals_today_in_float64(config):
+    fast, today, history = _pair(config, seed=3, dtype=torch.float64)
     target = torch.randn(16, config.horizon, config.joints, 3, dtype=torch.float64)
-    outputs = []
-    for model, forward in ((current, STSGCN.forward), (reference, reference_forward)):
-        model.train()
-        torch.manual_seed(11)  # dropout draws its masks from here
-        out = forward(model, history)
-        (out - target).norm(dim=-1).mean().backward()
-        outputs.append((out.detach(), torch.rand(3)))  # and leaves the generator in the same state
-    torch.testing.assert_close(outputs[0][0], outputs[1][0], atol=1e-10, rtol=0)
-    torch.testing.assert_close(outputs[0][1], outputs[1][1], atol=0, rtol=0)
-    for (name, a), b in zip(current.named_parameters(), reference.parameters(), strict=True):
+    for _ in range(2):  # the second step starts from non-trivial running statistics and batch counts
+        got = _train_step(fast, STSGCN.forward, history, target)
+        want = _train_step(today, today_forward, history, target)
+        torch.testing.assert_close(got, want, atol=1e-10, rtol=0)
+    for (name, a), b in zip(fast.named_parameters(), today.parameters(), strict=True):
         torch.testing.assert_close(a.grad, b.grad, atol=1e-10, rtol=1e-8, msg=name)
-    for (name, a), b in zip(current.named_buffers(), reference.buffers(), strict=True):
+    for (name, a), b in zip(fast.named_buffers(), today.buffers(), strict=True):
         torch.testing.assert_close(a, b, atol=1e-12, rtol=0, msg=name)  # running stats, batch counts
 
 
-def test_eval_forward_equals_the_previous_layout_in_float32():
-    current, reference, history = _pair(STSGCNConfig(), seed=4)
+def test_training_step_equals_today_in_float32():
+    # float32 rounds each of the ~B*T*J = 1120-term reductions to ~sqrt(1120) * 6e-8 relative; the
+    # two orders of the graph and channel products differ by a few of those: 1e-4 of each tensor's norm.
+    config = STSGCNConfig(dropout=0.0)
+    fast, today, history = _pair(config, seed=4, dtype=torch.float32)
+    target = history[:, -1:] + 0.05 * torch.randn(16, config.horizon, config.joints, 3)
+    got = _train_step(fast, STSGCN.forward, history, target)
+    want = _train_step(today, today_forward, history, target)
+    assert float((got - want).norm()) <= 1e-5 * float(want.norm())
+    total = math.sqrt(sum(float(p.grad.norm()) ** 2 for p in today.parameters()))
+    for (name, a), b in zip(fast.named_parameters(), today.parameters(), strict=True):
+        # conv biases before a training-mode BatchNorm have gradients of pure rounding: hence the floor
+        assert float((a.grad - b.grad).norm()) <= 1e-4 * float(b.grad.norm()) + 1e-6 * total, name
+
+
+def test_eval_forward_equals_today_and_the_release_layout_in_float32():
+    fast, today, history = _pair(STSGCNConfig(), seed=5, dtype=torch.float64)
     for _ in range(3):  # non-trivial running statistics
-        current.train()(history)
-    reference.load_state_dict(current.state_dict())
-    current, reference = current.float().eval(), reference.float().eval()
+        fast.train()(history)
+    today.load_state_dict(fast.state_dict())
+    fast, today = fast.float().eval(), today.float().eval()
     with torch.no_grad():
-        got, want = current(history.float()), reference_forward(reference, history.float())
-    torch.testing.assert_close(got, want, atol=1e-6, rtol=0)
+        got = fast(history.float())
+        torch.testing.assert_close(got, today_forward(today, history.float()), atol=1e-5, rtol=0)
+        torch.testing.assert_close(got, reference_forward(today, history.float()), atol=1e-5, rtol=0)
+        torch.testing.assert_close(got, reference_forward(today, history.float(), True), atol=1e-5, rtol=0)
 
 
-def test_dropout_masks_differ_between_seeds():
-    # The equality above is not vacuous: with dropout on, another seed gives another output.
-    current, _, history = _pair(STSGCNConfig(dropout=0.5), seed=5)
-    current.train()
+def test_the_comparisons_are_not_vacuous():
+    # Another set of weights gives another output: the equalities above compare real functions.
+    fast, _, history = _pair(STSGCNConfig(), seed=6, dtype=torch.float64)
+    other, _, _ = _pair(STSGCNConfig(), seed=7, dtype=torch.float64)
+    with torch.no_grad():
+        assert (fast.eval()(history) - today_forward(other.eval(), history)).abs().max() > 1e-3
+
+
+def test_dropout_keeps_each_element_with_the_configured_probability():
+    p = 0.1
+    like = torch.empty(200_000)
+    torch.manual_seed(0)
+    mask = _keep_mask(p, like)
+    assert torch.unique(mask).tolist() == [0.0, pytest.approx(1.0 / (1.0 - p), rel=1e-7)]
+    kept = float((mask > 0).float().mean())
+    assert abs(kept - (1 - p)) < 5 * math.sqrt(p * (1 - p) / like.numel())  # 5 sigma of a binomial
+    torch.manual_seed(0)
+    torch.testing.assert_close(_keep_mask(p, like), mask, atol=0, rtol=0)  # seeded: the same mask
+    assert (_keep_mask(p, like) != mask).any()  # and the next draw another
+
+
+def test_dropout_is_on_in_training_only():
+    model, _, history = _pair(STSGCNConfig(dropout=0.5), seed=8, dtype=torch.float32)
     outs = []
     for seed in (1, 2):
         torch.manual_seed(seed)
-        outs.append(current(history))
+        outs.append(model.train()(history))
     assert (outs[0] - outs[1]).abs().max() > 1e-3
+    with torch.no_grad():
+        torch.testing.assert_close(model.eval()(history), model(history), atol=0, rtol=0)
+
+
+def test_prelu_gradients_equal_aten_prelu():
+    x = torch.randn(64, 5, dtype=torch.float64, requires_grad=True)
+    slope = torch.tensor([0.3], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(_prelu, (x, slope))
+    grad = torch.randn(64, 5, dtype=torch.float64)
+    got = torch.autograd.grad(_prelu(x, slope), (x, slope), grad)
+    want = torch.autograd.grad(F.prelu(x, slope), (x, slope), grad)
+    for a, b in zip(got, want, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-12, rtol=1e-12)
+    with torch.no_grad():
+        torch.testing.assert_close(_prelu(x, slope), F.prelu(x, slope), atol=0, rtol=0)
 
 
 def test_momentum_none_keeps_a_cumulative_average_like_batchnorm():
-    current, reference, history = _pair(STSGCNConfig(), seed=6)
-    for model in (current, reference):
+    fast, today, history = _pair(STSGCNConfig(dropout=0.0), seed=9, dtype=torch.float64)
+    for model in (fast, today):
         for module in model.modules():
             if isinstance(module, torch.nn.BatchNorm2d):
                 module.momentum = None
     for scale in (1.0, 2.0, 0.5):
-        torch.manual_seed(0)
-        current.train()(history * scale)
-        torch.manual_seed(0)
-        reference_forward(reference.train(), history * scale)
-    for (name, a), b in zip(current.named_buffers(), reference.buffers(), strict=True):
+        fast.train()(history * scale)
+        today_forward(today.train(), history * scale)
+    for (name, a), b in zip(fast.named_buffers(), today.buffers(), strict=True):
         torch.testing.assert_close(a, b, atol=1e-12, rtol=0, msg=name)

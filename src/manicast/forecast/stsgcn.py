@@ -116,11 +116,17 @@ class SpaceTimeGraphConv(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``(T*J, R)`` -> ``(T*J, R)``: rows are the frame-major ``(t, j)`` nodes, columns anything.
 
-        Applying the temporal then the spatial adjacency (the original two einsums) equals one product
-        with :meth:`operator`. With the nodes as rows, the whole batch (``R = B*C``) is one
-        ``(T*J) x (T*J)`` by ``(T*J) x R`` matrix product.
+        The paper's two products, each one batched matrix product on strided views (no copies): the
+        temporal adjacency per joint, ``(J, T, T)`` times ``(J, T, R)``, then the spatial one per
+        frame, ``(T, J, J)`` times ``(T, J, R)``. That is ``T*J*(T+J)*R`` multiply-adds instead of
+        the ``(T*J)^2 * R`` of one product with :meth:`operator` (4.1x fewer for 10 frames of 7
+        joints); the map is the same.
         """
-        return self.operator().t() @ x
+        frames, joints = self.spatial.shape[0], self.spatial.shape[1]
+        nodes = x.view(frames, joints, -1)  # (T, J, R)
+        mixed = torch.bmm(self.temporal.transpose(1, 2), nodes.transpose(0, 1))  # (J, T_out, R)
+        out = torch.bmm(self.spatial.transpose(1, 2), mixed.transpose(0, 1))  # (T, J_out, R)
+        return out.view(frames * joints, -1)
 
 
 class STGCNLayer(nn.Module):
@@ -152,23 +158,33 @@ class STGCNLayer(nn.Module):
         self.act = nn.PReLU()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(T*J, B, C_in)`` -> ``(T*J, B, C_out)``."""
-        nodes, batch, _ = x.shape
+        """``(T*J, B, C_in)`` -> ``(T*J, B, C_out)``.
+
+        The graph convolution and the 1x1 convolution act on different axes, so they commute: the
+        layer applies the graph on the narrower side (after the convolution when it narrows the
+        channels, 64 -> 32 and 64 -> 3, before it otherwise), with the convolution's bias added after
+        both, as in the original order.
+        """
+        nodes, batch, c_in = x.shape
         conv = _child(self.mix, 0, nn.Conv2d)
         norm = _child(self.mix, 1, nn.BatchNorm2d)
         drop = _child(self.mix, 2, nn.Dropout)
-        h = self.graph(x.reshape(nodes, -1)).reshape(nodes * batch, -1)
-        h = _batch_norm(norm, F.linear(h, conv.weight.flatten(1), conv.bias))
+        weight = conv.weight.flatten(1)  # (C_out, C_in)
+        rows = x.reshape(nodes * batch, c_in)
+        if weight.shape[0] < c_in:
+            h = self.graph((rows @ weight.t()).view(nodes, -1)).view(nodes * batch, -1) + conv.bias
+        else:
+            h = F.linear(self.graph(x.reshape(nodes, -1)).view(nodes * batch, c_in), weight, conv.bias)
+        h = _batch_norm(norm, h)
         if drop.p > 0 and self.training:
-            h = h * _dropout_noise(drop.p, (batch, h.shape[1], nodes), h).permute(2, 0, 1).reshape(h.shape)
-        rows = x.reshape(nodes * batch, -1)
+            h = h * _keep_mask(drop.p, h)
         if isinstance(self.residual, nn.Identity):
             res = rows
         else:
             res_conv = _child(self.residual, 0, nn.Conv2d)
             res_norm = _child(self.residual, 1, nn.BatchNorm2d)
             res = _batch_norm(res_norm, F.linear(rows, res_conv.weight.flatten(1), res_conv.bias))
-        return F.prelu(h + res, self.act.weight).reshape(nodes, batch, -1)
+        return _prelu(h + res, self.act.weight).view(nodes, batch, -1)
 
 
 def _batch_norm(norm: nn.BatchNorm2d, rows: torch.Tensor) -> torch.Tensor:
@@ -188,15 +204,51 @@ def _batch_norm(norm: nn.BatchNorm2d, rows: torch.Tensor) -> torch.Tensor:
     )
 
 
-def _dropout_noise(p: float, shape: tuple[int, int, int], like: torch.Tensor) -> torch.Tensor:
-    """Dropout's scaled keep-mask ``(B, C, T*J)`` drawn as ``nn.Dropout`` draws it on the CPU.
+class _SharedSlopePReLU(torch.autograd.Function):
+    """PReLU with one shared slope: ``F.prelu``'s forward, a faster backward on a CPU.
 
-    ``nn.Dropout`` on a CPU tensor fills ``empty_like(input).bernoulli_(1 - p)`` in memory order and
-    divides by ``1 - p``; drawing it for the original contiguous ``(B, C, T, J)`` map gives the same
-    mask, element for element, whatever layout the forward uses.
+    ATen's PReLU backward reduces the slope's gradient inside its elementwise kernel, several times
+    slower on a CPU than the forward; here the input's gradient is ``leaky_relu``'s backward (one
+    vectorised pass) and the slope's is a dot product with ``min(x, 0)``. The same gradients.
     """
-    noise = torch.empty(shape, dtype=like.dtype, device=like.device).bernoulli_(1.0 - p)
-    return noise.div_(1.0 - p)
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, slope: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(x, slope)
+        return F.prelu(x, slope)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x, slope = ctx.saved_tensors
+        grad = grad.contiguous()
+        grad_x = torch.ops.aten.leaky_relu_backward(grad, x, float(slope), False)
+        grad_slope = torch.dot(grad.view(-1), x.clamp(max=0.0).view(-1)).view(1)
+        return grad_x, grad_slope
+
+
+def _prelu(x: torch.Tensor, slope: torch.Tensor) -> torch.Tensor:
+    """``F.prelu(x, slope)``; with the faster backward of :class:`_SharedSlopePReLU` where it applies.
+
+    That is a contiguous CPU input that needs a gradient and a one-element slope; anything else
+    (inference, ONNX export, tracing, an accelerator) runs ``F.prelu`` itself.
+    """
+    tracked = torch.is_grad_enabled() and (x.requires_grad or slope.requires_grad)
+    if tracked and x.device.type == "cpu" and slope.numel() == 1 and x.is_contiguous():
+        if not torch.jit.is_tracing() and not torch.compiler.is_compiling():
+            out: torch.Tensor = _SharedSlopePReLU.apply(x, slope)
+            return out
+    return F.prelu(x, slope)
+
+
+def _keep_mask(p: float, like: torch.Tensor) -> torch.Tensor:
+    """Dropout's scaled keep-mask for ``like``: each element kept with probability ``1 - p``.
+
+    ``1 / (1 - p)`` where kept, 0 where dropped, drawn independently per element, as ``nn.Dropout``
+    draws it (from uniform numbers, about twice as fast on a CPU as its ``bernoulli_``; the masks
+    are the same in distribution, not element for element).
+    """
+    keep = 1.0 - p
+    return torch.rand_like(like).lt_(keep).mul_(1.0 / keep)
 
 
 _M = TypeVar("_M", bound=nn.Module)
