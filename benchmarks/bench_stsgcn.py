@@ -2,7 +2,8 @@
 
 Usage::
 
-    python benchmarks/bench_stsgcn.py [--batch 128] [--steps 40] [--threads 2 1] [--compile] [--json]
+    python benchmarks/bench_stsgcn.py [--batch 128] [--steps 40] [--threads 2 1] [--compile] [--fused-adam]
+        [--json]
 
 "today" is the forward :class:`~manicast.forecast.stsgcn.STSGCN` had before the fast one (kept in
 ``benchmarks/_stsgcn_today.py`` as :func:`today_forward`, also the reference of the tests); "fast" is
@@ -11,8 +12,12 @@ the module's forward now; ``--compile`` adds "fast+compile", ``torch.compile`` o
 
 Every variant runs on its own copy of the same initial weights, with the same batch, one step each in
 turn, so load from other processes hits all alike. Times are medians in ms over ``--steps`` steps
-after 5 warm-up steps; ratios are today / variant (above 1: faster than today). The loss is the
-training loss of :func:`~manicast.forecast.training.steps.train_step` (joint-weighted MPJPE).
+after 5 warm-up steps, wall clock and this process's CPU time (the latter less sensitive to other
+processes on a loaded machine; with several threads it counts each thread's time); ratios are
+today / variant (above 1: faster than today). ``--fused-adam`` adds the fast module stepped by
+``Adam(fused=True)`` (the optimizer's one-kernel step; the others use the default, as training
+does). The loss is the training loss of :func:`~manicast.forecast.training.steps.train_step`
+(joint-weighted MPJPE).
 """
 
 from __future__ import annotations
@@ -30,29 +35,32 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _stsgcn_today import today_forward  # noqa: E402
-
 from manicast.forecast.stsgcn import STSGCN  # noqa: E402
 from manicast.forecast.training.loss import joint_weights, weighted_mpjpe  # noqa: E402
 
 Forward = Callable[[torch.Tensor], torch.Tensor]
 
 
-def _stepper(model: STSGCN, forward: Forward, x: torch.Tensor, y: torch.Tensor) -> Callable[[], float]:
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+def _stepper(
+    model: STSGCN, forward: Forward, x: torch.Tensor, y: torch.Tensor, fused: bool = False
+) -> Callable[[], tuple[float, float]]:
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, weight_decay=1e-5, fused=fused or None)
     weights = joint_weights(1.0)
 
-    def step() -> float:
-        t0 = time.perf_counter()
+    def step() -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
         loss = weighted_mpjpe(forward(x), y, weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
     return step
 
 
-def compare(batch: int, steps: int, threads: int, compile_too: bool = False, seed: int = 0) -> dict[str, float]:
+def compare(
+    batch: int, steps: int, threads: int, compile_too: bool = False, fused_adam: bool = False, seed: int = 0
+) -> dict[str, float]:
     """Median train-step times (ms) of today's and the fast forward (and compiled), and the ratios."""
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -65,22 +73,27 @@ def compare(batch: int, steps: int, threads: int, compile_too: bool = False, see
         "today": _stepper(today, lambda h: today_forward(today, h), x, y),
         "fast": _stepper(fast, fast, x, y),
     }
+    if fused_adam:
+        fused = copy.deepcopy(fast)
+        runs["fused"] = _stepper(fused, fused, x, y, fused=True)
     out: dict[str, float] = {"batch": batch, "threads": threads}
     if compile_too:
         compiled = copy.deepcopy(fast)
         runs["compiled"] = _stepper(compiled, torch.compile(compiled), x, y)
-        out["compile_s"] = runs["compiled"]()  # the first call compiles forward and backward
-    times: dict[str, list[float]] = {name: [] for name in runs}
+        out["compile_s"] = runs["compiled"]()[0]  # the first call compiles forward and backward
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in runs}
     for i in range(steps + 5):
         for name, step in runs.items():
             dt = step()
             if i >= 5:
                 times[name].append(dt)
     for name, v in times.items():
-        out[f"{name}_ms"] = 1e3 * statistics.median(v)
+        out[f"{name}_ms"] = 1e3 * statistics.median(t[0] for t in v)
+        out[f"{name}_cpu_ms"] = 1e3 * statistics.median(t[1] for t in v)
     for name in runs:
         if name != "today":
             out[f"ratio_{name}"] = out["today_ms"] / out[f"{name}_ms"]
+            out[f"cpu_ratio_{name}"] = out["today_cpu_ms"] / out[f"{name}_cpu_ms"]
     return out
 
 
@@ -90,20 +103,28 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--threads", type=int, nargs="+", default=[2, 1])
     parser.add_argument("--compile", action="store_true", help="also time torch.compile of the fast module")
+    parser.add_argument(
+        "--fused-adam", action="store_true", help="also time the fast module with Adam(fused=True)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    rows = [compare(args.batch, args.steps, t, args.compile) for t in args.threads]
+    rows = [compare(args.batch, args.steps, t, args.compile, args.fused_adam) for t in args.threads]
     if args.json:
         print(json.dumps(rows, indent=1))
         return
     for r in rows:
-        line = (
-            f"batch {r['batch']}, {r['threads']} thread(s): today {r['today_ms']:.1f} ms/step, "
-            f"fast {r['fast_ms']:.1f} ms/step ({r['ratio_fast']:.2f}x)"
-        )
-        if "compiled_ms" in r:
-            line += f", fast+compile {r['compiled_ms']:.1f} ms/step ({r['ratio_compiled']:.2f}x; compile {r['compile_s']:.0f} s)"
+        line = f"batch {r['batch']}, {r['threads']} thread(s), ms/step wall (CPU): today {_ms(r, 'today')}"
+        for name, label in (("fast", "fast"), ("fused", "fast+fused Adam"), ("compiled", "fast+compile")):
+            if f"{name}_ms" in r:
+                line += f", {label} {_ms(r, name)}"
+                line += f" = {r[f'ratio_{name}']:.2f}x ({r[f'cpu_ratio_{name}']:.2f}x)"
+        if "compile_s" in r:
+            line += f"; compile {r['compile_s']:.0f} s"
         print(line)
+
+
+def _ms(row: dict[str, float], name: str) -> str:
+    return f"{row[f'{name}_ms']:.1f} ({row[f'{name}_cpu_ms']:.1f})"
 
 
 if __name__ == "__main__":
