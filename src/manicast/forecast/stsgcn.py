@@ -8,10 +8,14 @@ in time with four 3x3 convolutions that treat the frames as channels (10 -> 25 -
 PReLU, residuals after the first). About 34k parameters for 7 joints.
 
 The modules and parameter names are the original code's, whose tensors are ``(B, C, T, J)``
-(coordinates as channels). The ST-GCN layers run them in a node-major ``(T*J, B, C)`` layout, where the
-graph convolution, the 1x1 convolutions and BatchNorm are each one matrix product or one contiguous
-reduction (about 1.3x faster training on a CPU; same outputs, gradients and dropout masks, see
-``benchmarks/bench_stsgcn.py``). The public interface is the project's ``(B, T, J, 3)`` in metres.
+(coordinates as channels). The ST-GCN layers run them in a node-major ``(T*J, B, C)`` layout and
+compute the same function with fewer operations: the graph convolution as the paper's two products
+(temporal, then spatial) on strided views instead of one ``(T*J)^2`` product, applied on the narrower
+side of each 1x1 convolution (the two commute), and PReLU with a faster backward. Dropout draws its
+masks from uniform numbers (the same distribution, not the same masks as ``nn.Dropout``).
+``benchmarks/bench_stsgcn.py`` times the training step against the implementation before (kept as
+the reference of ``tests/forecast/test_forecast_stsgcn.py``: same outputs and gradients to rounding).
+The public interface is the project's ``(B, T, J, 3)`` in metres.
 ``predict_offsets=True`` (off by default, not in the paper) adds the last observed pose to the output
 and starts the network at CUR (see :class:`STSGCNConfig`).
 """
@@ -133,12 +137,10 @@ class STGCNLayer(nn.Module):
     """Graph convolution, 1x1 channel convolution, BatchNorm, dropout, residual, PReLU.
 
     The modules (and so the state dict) are the original ``(B, C, T, J)`` network's. The forward runs
-    in a node-major layout, ``(T*J, B, C)``, in which each step is a single matrix product or a
-    contiguous per-channel reduction: the graph convolution multiplies ``(T*J, B*C)`` from the left,
-    the 1x1 convolutions are linear maps of ``(T*J*B, C)`` rows, and BatchNorm reduces those rows per
-    channel. Dropout draws its mask in the original ``(B, C, T, J)`` order, so a seeded training run
-    draws the same masks as the original layout (and leaves the generator in the same state).
-    Input ``(T*J, B, C_in)``, output ``(T*J, B, C_out)``.
+    in a node-major layout, ``(T*J, B, C)``, without copies: the graph convolution is two batched
+    products on ``(T, J, B*C)`` views, the 1x1 convolutions are linear maps of ``(T*J*B, C)`` rows,
+    and BatchNorm reduces those rows per channel. Dropout keeps each element with probability
+    ``1 - p`` (:func:`_keep_mask`). Input ``(T*J, B, C_in)``, output ``(T*J, B, C_out)``.
     """
 
     def __init__(self, in_channels: int, out_channels: int, frames: int, joints: int, dropout: float) -> None:
