@@ -16,6 +16,22 @@ statistics re-estimated as a plain average over 50 training batches, weights unc
 is much worse than both, the running averages lag the weights; if all three agree, BatchNorm's
 statistics are not the problem.
 
+Measured (issue 21, 2026-12-24, 2-core AMD EPYC under load 14-20, torch 2.13.0, one thread, 800
+steps, batch 128, seed 0; val all-joints ADE mm, eval mode / precise BN / batch statistics):
+
+* generated corpus, 0.3 h (``data generate-corpus --hours 0.3``; 11,522 train, 286 val windows, CUR
+  168.69): MLP lr 1e-3 / 3e-3 / 1e-2: 97.71 / 92.96 / 91.01. STS-GCN ``predict_offsets``, dropout
+  0.1: lr 1e-3 96.00 / 95.74 / 119.86, lr 3e-3 90.83 / 90.82 / 114.23, lr 1e-2 89.06 / 88.72 /
+  115.58; dropout 0: lr 1e-3 96.00 / 95.85 / 120.06, lr 1e-2 86.57 / 86.75 / 111.79. The paper's
+  STS-GCN (no offsets), lr 1e-2: 108.81 / 108.79 / 173.34.
+* CMU subjects 01 + 03 (ASF/AMC, the loader's split: 5,105 train, 360 val windows, CUR 282.05):
+  MLP lr 1e-3 / 3e-3: 141.20 / 137.12; STS-GCN ``predict_offsets`` lr 1e-3 / 3e-3: 141.84 / 136.42.
+
+Eval mode equals precise BN to 0.4 mm everywhere: the running statistics do not lag. Batch statistics
+of a validation batch (128 consecutive windows of one recording) are 20-65 mm worse: eval mode is
+the right choice, and no other norm is needed. Per step STS-GCN with ``predict_offsets`` learns as
+fast as the MLP at the same lr; both gain from a higher lr than the quick profile's 1e-3.
+
 Variant fields: ``arch`` (``"stsgcn"`` or ``"mlp"``), ``lr``, ``model`` (fields of the architecture's
 config), ``decay_last_quarter`` (default true), ``bn_momentum`` (STS-GCN's BatchNorm momentum).
 """
