@@ -49,6 +49,7 @@ import torch
 from manicast.device import resolve_device
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
 from manicast.planner.costs import CostContext, CostsConfig, CostTerm, TaskCost, default_costs
+from manicast.planner.fused import FusedArmRollout, fused_unavailable
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
 from manicast.planner.mppi import MPPI, MPPIStep
@@ -67,6 +68,8 @@ SHOULDER_HEIGHT: float = 0.333
 #: A measured state this far beyond a position (rad) or velocity (rad/s) limit still counts as
 #: inside: the float32 rounding of a state clamped onto its limit.
 STATE_TOLERANCE: float = 1e-4
+#: Rollout implementations of :attr:`ArmMPCConfig.rollout`.
+ROLLOUT_BACKENDS: tuple[str, ...] = ("auto", "fused", "torch")
 #: Largest |position| (rad) or |velocity| (rad/s) accepted as a joint state at all; beyond it the
 #: input is garbage (a unit error, uninitialised memory), a ``ValueError``.
 PHYSICAL_STATE_BOUND: float = 1e3
@@ -92,6 +95,10 @@ class ArmMPCConfig:
             hold-and-stop (100: the data readers' plausibility limit).
         device: ``"auto"`` (GPU if present), ``"cpu"`` or ``"cuda"``.
         dtype: ``"float32"`` or ``"float64"``.
+        rollout: how the rollout runs (one of :data:`ROLLOUT_BACKENDS`): ``"fused"`` (the numba
+            kernels of :class:`~manicast.planner.fused.FusedArmRollout`: CPU, float32, numba
+            installed), ``"torch"`` (:class:`~manicast.planner.rollout.ArmRollout`, the
+            reference; any device) or ``"auto"`` (fused where it can run, else torch).
     """
 
     mppi: MPPIConfig = field(default_factory=MPPIConfig)
@@ -105,6 +112,7 @@ class ArmMPCConfig:
     max_human_coordinate_m: float = 100.0
     device: str = "auto"
     dtype: str = "float32"
+    rollout: str = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.costs, CostsConfig):
@@ -124,6 +132,8 @@ class ArmMPCConfig:
             )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"ArmMPCConfig.dtype={self.dtype!r}: expected 'float32' or 'float64'")
+        if self.rollout not in ROLLOUT_BACKENDS:
+            raise ValueError(f"ArmMPCConfig.rollout={self.rollout!r}: expected one of {ROLLOUT_BACKENDS}")
 
 
 @dataclass(frozen=True)
@@ -204,12 +214,7 @@ class ArmMPC:
         self.dt = float(config.time.dt)
         durations = config.time.durations(config.mppi.horizon)
         self.durations = torch.as_tensor(durations, dtype=self.dtype, device=self.device)
-        self.rollout = ArmRollout(
-            self.kinematics,
-            self.limits,
-            self.durations,
-            self._build_costs(config.costs, task_costs),
-        )
+        self.rollout = self._build_rollout(self._build_costs(config.costs, task_costs))
         a = config.acceleration_scale * self.limits.a_max
         self.controller = MPPI(
             config.mppi,
@@ -224,6 +229,24 @@ class ArmMPC:
         up = torch.as_tensor(config.robot.base_rotation, dtype=self.dtype).reshape(3, 3)[:, 2]
         self.shoulder = (base + SHOULDER_HEIGHT * up).numpy().astype(np.float64)
         self.reset()
+
+    def _build_rollout(self, terms: list[CostTerm]) -> ArmRollout:
+        """The rollout of ``config.rollout`` (see :class:`ArmMPCConfig`).
+
+        Raises:
+            ValueError: ``"fused"`` asked for where it cannot run (the message says why).
+        """
+        args = (self.kinematics, self.limits, self.durations, terms)
+        choice = self.config.rollout
+        if choice == "torch":
+            return ArmRollout(*args)
+        why = fused_unavailable(self.kinematics, self.device, self.dtype)
+        if why is None:
+            return FusedArmRollout(*args)
+        if choice == "fused":
+            raise ValueError(f"ArmMPCConfig.rollout='fused': {why}")
+        logger.debug("ArmMPC: torch rollout (%s)", why)
+        return ArmRollout(*args)
 
     def _build_costs(self, costs: CostsConfig, task_costs: Sequence[TaskCost]) -> list[CostTerm]:
         """Every term of ``costs``, in its order, built from what the planner knows."""

@@ -1,0 +1,425 @@
+"""The arm rollout with its kinematics and built-in cost terms fused into numba kernels (CPU).
+
+:class:`FusedArmRollout` computes what :class:`~manicast.planner.rollout.ArmRollout` computes
+(the reference, kept as it is; the torch path on CUDA and wherever numba is missing), in three
+calls per control step instead of a few hundred small tensor operations:
+
+1. :func:`~manicast.planner._fused_kernels.integrate`: the clamped double integration of the
+   ``K x H`` sampled accelerations, batch-last ``(H, D, K)``;
+2. ``numpy.sin``/``numpy.cos`` of the joint angles (vectorised);
+3. :func:`~manicast.planner._fused_kernels.step_costs`: per horizon step, the forward kinematics
+   of the ``K`` configurations and every built-in term of the paper's objective (stop, joint
+   bounds, manipulability, self collision, human collision, goal pose, joint velocity), the
+   collision hinges with the per-step culling of link pairs described in that module.
+
+Terms it does not know (the task terms, any registered extension, subclasses of the built-in
+terms) are evaluated by their own ``forward`` on a :class:`~manicast.planner.costs.RolloutBatch`
+built from the kernel's outputs (joint states, end-effector pose, the rollout's sphere centres),
+so every term sees what it sees on the reference path. Results agree with the reference to
+float32 rounding (fused multiply-adds and reordered sums): ``tests/planner/test_planner_fused.py``.
+Everything is float32; scratch memory is allocated once per ``(K, H)`` and reused.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any, cast
+
+import numpy as np
+import torch
+
+from manicast.planner import _fused_kernels as kernels
+from manicast.planner.costs.base import CostTerm, RolloutBatch
+from manicast.planner.costs.goal_pose import GoalPoseCost
+from manicast.planner.costs.human_collision import HumanCollisionCost
+from manicast.planner.costs.joint_bounds import JointBoundsCost
+from manicast.planner.costs.joint_velocity import JointVelocityCost
+from manicast.planner.costs.manipulability import ManipulabilityCost
+from manicast.planner.costs.self_collision import SelfCollisionCost
+from manicast.planner.costs.stop import StopCost
+from manicast.planner.costs.task import TaskTerms
+from manicast.planner.rollout import ArmRollout, ArmState, Limits
+from manicast.robot.config import DH_A, DH_ALPHA, DH_D, HAND_YAW, LINK_NAMES, NUM_JOINTS, TCP_OFFSET
+from manicast.robot.kinematics import FrankaKinematics
+from manicast.robot.spheres import SphereModel
+
+#: Built-in term classes the kernel computes, by slot (see ``_fused_kernels``).
+FUSED_TERMS: dict[type[CostTerm], int] = {
+    StopCost: kernels.STOP,
+    JointBoundsCost: kernels.JOINT_BOUNDS,
+    ManipulabilityCost: kernels.MANIPULABILITY,
+    SelfCollisionCost: kernels.SELF_COLLISION,
+    HumanCollisionCost: kernels.HUMAN_COLLISION,
+    GoalPoseCost: kernels.GOAL_POSE,
+    JointVelocityCost: kernels.JOINT_VELOCITY,
+}
+
+
+def fused_unavailable(kinematics: Any, device: torch.device, dtype: torch.dtype) -> str | None:
+    """Why the fused rollout cannot run for this robot, device and dtype (None when it can)."""
+    if not kernels.AVAILABLE:
+        return "numba is not installed"
+    if device.type != "cpu":
+        return f"the fused kernels run on the CPU (device {device})"
+    if dtype != torch.float32:
+        return f"the fused kernels are float32 (dtype {dtype})"
+    if type(kinematics) is not FrankaKinematics:
+        return f"the fused kernels know FrankaKinematics only (got {type(kinematics).__name__})"
+    return None
+
+
+def _f32(values: Any) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(values, dtype=np.float32))
+
+
+def _numpy(t: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+
+
+class _SphereLayout:
+    """A sphere model as the kernel reads it: frame, centre, radius per sphere, culling radii.
+
+    Attributes:
+        frames: ``(S,)`` index of each sphere's frame in ``LINK_NAMES``.
+        centres: ``(S, 3)`` centres in their frames, metres.
+        radii: ``(S,)`` metres.
+        span: ``(F, 2)`` first and stop sphere index of each frame (empty ranges for none).
+    """
+
+    def __init__(self, model: SphereModel):
+        self.model = model
+        self.frames = np.asarray(model.frame_indices, dtype=np.int64)
+        self.centres = _f32(model.centres)
+        self.radii = _f32(model.radii)
+        self.span = np.zeros((len(LINK_NAMES), 2), dtype=np.int64)
+        for f in range(len(LINK_NAMES)):
+            where = np.flatnonzero(self.frames == f)
+            if where.size:
+                self.span[f] = (where[0], where[-1] + 1)
+
+    def rho(self, used: Sequence[int]) -> np.ndarray:
+        """``(F,)`` largest ``|centre| + radius`` over the ``used`` spheres of each frame, metres."""
+        out = np.zeros(len(LINK_NAMES), dtype=np.float64)
+        c64 = np.asarray(self.model.centres, dtype=np.float64)
+        r64 = np.asarray(self.model.radii, dtype=np.float64)
+        for s in used:
+            f = self.frames[s]
+            out[f] = max(out[f], float(np.linalg.norm(c64[s])) + float(r64[s]))
+        # rounded up so the float32 bound stays conservative
+        return _f32(np.nextafter(out.astype(np.float32), np.float32(np.inf)))
+
+
+class FusedArmRollout(ArmRollout):
+    """:class:`~manicast.planner.rollout.ArmRollout` with its hot path in fused numba kernels.
+
+    Same constructor, same call contract (``(costs (K, H), applied accelerations (K, H, D))``),
+    same ``last_terms``; see the module docstring.
+
+    Raises:
+        ValueError: when the fused kernels cannot run here (:func:`fused_unavailable`).
+    """
+
+    def __init__(
+        self,
+        kinematics: Any,
+        limits: Limits,
+        durations: torch.Tensor,
+        costs: Sequence[CostTerm],
+    ):
+        super().__init__(kinematics, limits, durations, costs)
+        why = fused_unavailable(kinematics, durations.device, durations.dtype)
+        if why is not None:
+            raise ValueError(f"FusedArmRollout: {why}")
+        self.dt_np = _numpy(durations)
+        self.limits_np = tuple(_numpy(t) for t in (limits.q_min, limits.q_max, limits.v_max, limits.a_max))
+        #: Terms computed by the kernel, slot -> term, and the others (evaluated on a batch).
+        self.fused: dict[int, CostTerm] = {}
+        self.generic: list[CostTerm] = []
+        for term in self.costs:
+            if isinstance(term, TaskTerms) and not term.task_costs:
+                continue  # never active (see TaskTerms.active)
+            slot = FUSED_TERMS.get(type(term))
+            if slot is not None and self._fusable(term):
+                self.fused[slot] = term
+            else:
+                self.generic.append(term)
+        self._weights = np.zeros(kernels.NUM_SLOTS, dtype=np.float32)
+        for slot, term in self.fused.items():
+            self._weights[slot] = term.weight
+        self._constants()
+        self._buffers: dict[str, np.ndarray] = {}
+        self._buffer_shape: tuple[int, int] | None = None
+        #: Seconds spent in each stage by the last call (integrate, sincos, kernel, generic).
+        self.last_timing: dict[str, float] = {}
+
+    def _fusable(self, term: CostTerm) -> bool:
+        if isinstance(term, HumanCollisionCost):
+            return term.distance.model == self.kinematics.sphere_model
+        return True
+
+    def _constants(self) -> None:
+        """Robot and term constants in the kernel's layout (float32)."""
+        kin: FrankaKinematics = self.kinematics
+        rb = kin.base_rotation.detach().cpu().double().numpy()
+        base = np.concatenate([rb[:, 0], rb[:, 1], rb[:, 2], kin.base_position.detach().cpu().double().numpy()])
+        self._base = _f32(base)
+        self._dh_a, self._dh_d = _f32(DH_A), _f32(DH_D)
+        swap = []
+        for alpha in DH_ALPHA:
+            # (y, z) -> (yy y + yz z, zy y + zz z): RotX(alpha) for alpha in {0, +-pi/2}
+            if alpha > 0.5:
+                swap.append((0.0, 1.0, -1.0, 0.0))
+            elif alpha < -0.5:
+                swap.append((0.0, -1.0, 1.0, 0.0))
+            else:
+                swap.append((1.0, 0.0, 0.0, 1.0))
+        self._swap = _f32(swap)
+        self._hand = _f32((math.cos(HAND_YAW), math.sin(HAND_YAW), TCP_OFFSET))
+        stop = self.fused.get(kernels.STOP)
+        remaining = torch.flip(torch.cumsum(torch.flip(self.durations, (0,)), 0), (0,))
+        decel = stop.config.deceleration if isinstance(stop, StopCost) else 1.0
+        self._allowed = _numpy(decel * remaining)
+        bounds = self.fused.get(kernels.JOINT_BOUNDS)
+        if isinstance(bounds, JointBoundsCost):
+            self._q_low, self._q_high, self._v_high = (_numpy(t) for t in (bounds.q_low, bounds.q_high, bounds.v_high))
+        else:
+            self._q_low = self._q_high = self._v_high = np.zeros(NUM_JOINTS, np.float32)
+        self._params = np.zeros(8, dtype=np.float32)
+        goal = self.fused.get(kernels.GOAL_POSE)
+        if isinstance(goal, GoalPoseCost):
+            self._params[0] = goal.config.position_weight
+            self._params[1] = goal.config.orientation_weight
+        manip = self.fused.get(kernels.MANIPULABILITY)
+        self._params[4] = manip.config.threshold if isinstance(manip, ManipulabilityCost) else 1.0
+        # self-collision: the term's own sphere model, pairs grouped by link pair
+        sc = self.fused.get(kernels.SELF_COLLISION)
+        sc_model = sc.sphere_model if isinstance(sc, SelfCollisionCost) else self.kinematics.sphere_model
+        self._sc = _SphereLayout(sc_model)
+        if isinstance(sc, SelfCollisionCost):
+            self._params[5] = sc.config.threshold
+            pairs = sorted(
+                sc.distance.pairs,
+                key=lambda p: (self._sc.frames[p[0]], self._sc.frames[p[1]], p[0], p[1]),
+            )
+        else:
+            pairs = []
+        self._sc_i = np.asarray([i for i, _ in pairs], dtype=np.int64)
+        self._sc_j = np.asarray([j for _, j in pairs], dtype=np.int64)
+        radii64 = np.asarray(sc_model.radii, dtype=np.float64)
+        self._sc_rsum = _f32(radii64[self._sc_i] + radii64[self._sc_j]) if pairs else np.zeros(0, np.float32)
+        groups: list[list[int]] = []
+        for n, (i, j) in enumerate(pairs):
+            key = (int(self._sc.frames[i]), int(self._sc.frames[j]))
+            if groups and (groups[-1][0], groups[-1][1]) == key:
+                groups[-1][3] = n + 1
+            else:
+                groups.append([key[0], key[1], n, n + 1])
+        self._sc_group = np.asarray(groups, dtype=np.int64).reshape(-1, 4)
+        used_sc = sorted({i for p in pairs for i in p})
+        self._sc_rho = self._sc.rho(used_sc)
+        # human collision: the rollout's sphere model, the spheres the term uses, grouped by frame
+        self._hc = _SphereLayout(self.kinematics.sphere_model)
+        hc = self.fused.get(kernels.HUMAN_COLLISION)
+        if isinstance(hc, HumanCollisionCost):
+            self._params[6] = hc.config.margin
+            used = list(range(self._hc.frames.size))[hc.distance.used]
+        else:
+            used = []
+        hgroups: list[list[int]] = []
+        for s in used:
+            f = int(self._hc.frames[s])
+            if hgroups and hgroups[-1][0] == f:
+                hgroups[-1][2] = s + 1
+            else:
+                hgroups.append([f, s, s + 1])
+        self._hc_group = np.asarray(hgroups, dtype=np.int64).reshape(-1, 3)
+        self._hc_rho = self._hc.rho(used)
+        self._no_caps = (np.zeros((self.durations.numel(), 0, 3), np.float32),) * 2 + (
+            np.zeros((self.durations.numel(), 0), np.float32),
+            np.zeros(0, np.float32),
+        )
+
+    def _scratch(self, k: int, h: int) -> dict[str, np.ndarray]:
+        """Scratch memory for ``K`` particles and ``H`` steps, allocated once per shape."""
+        if self._buffer_shape != (k, h):
+            d = NUM_JOINTS
+            self._buffers = {
+                "actions": np.empty((h, d, k), np.float32),
+                "sin": np.empty((h, d, k), np.float32),
+                "cos": np.empty((h, d, k), np.float32),
+                "frames": np.empty((kernels.NUM_FRAMES, 12, k), np.float32),
+                "scratch": np.empty((6 * d + 26, k), np.float32),
+                "sc_buf": np.empty((self._sc.frames.size, 3, k), np.float32),
+                "hc_buf": np.empty((self._hc.frames.size, 3, k), np.float32),
+                "no_spheres": np.empty((0, 3, h, k), np.float32),
+            }
+            self._buffer_shape = (k, h)
+        return self._buffers
+
+    def _capsules(self) -> tuple[np.ndarray, ...]:
+        """The scene's capsules as the kernel reads them: ``a``, ``b - a`` (H, C, 3), 1/|u|^2, radii."""
+        human = self.human
+        if human is None or kernels.HUMAN_COLLISION not in self.fused:
+            return self._no_caps
+        a = human.a.detach().to(torch.float32)
+        u = human.b.detach().to(torch.float32) - a
+        inv = 1.0 / (u * u).sum(-1).clamp(min=1e-12)
+        return tuple(_numpy(t) for t in (a, u, inv, human.radii.detach()))
+
+    def _goal(self) -> np.ndarray:
+        goal = np.zeros(12, dtype=np.float32)
+        self._params[2] = self._params[3] = 0.0
+        if self.goal is not None:
+            self._params[2] = 1.0
+            goal[:3] = _numpy(self.goal.position)
+            if self.goal.rotation is not None:
+                self._params[3] = 1.0
+                goal[3:] = _numpy(self.goal.rotation).reshape(-1)
+        return goal
+
+    def run(self, state: ArmState, actions: torch.Tensor, with_spheres: bool = False) -> dict[str, Any]:
+        """Integrate and score ``actions (K, H, D)``; the raw outputs as torch views.
+
+        Returns:
+            ``q``, ``qd``, ``qdd`` ``(K, H, D)``; ``costs`` ``(slots, H, K)`` weighted per-step
+            costs of the fused terms; ``ee`` ``(K, H, 12)`` TCP position then row-major rotation;
+            ``spheres`` ``(K, H, S, 3)`` of the rollout's sphere model when ``with_spheres`` (or
+            when a term evaluated on a batch needs them), else None.
+        """
+        t0 = time.perf_counter()
+        if actions.ndim != 3 or actions.shape[1:] != (self.durations.numel(), NUM_JOINTS):
+            raise ValueError(
+                f"FusedArmRollout: actions: expected (K, {self.durations.numel()}, {NUM_JOINTS}) "
+                f"(got {tuple(actions.shape)})"
+            )
+        k, h = actions.shape[0], actions.shape[1]
+        buf = self._scratch(k, h)
+        acts = buf["actions"]
+        np.copyto(acts, actions.detach().to(torch.float32).numpy().transpose(1, 2, 0))
+        q = torch.empty(h, NUM_JOINTS, k)
+        qd = torch.empty(h, NUM_JOINTS, k)
+        qdd = torch.empty(h, NUM_JOINTS, k)
+        qn, qdn, qddn = q.numpy(), qd.numpy(), qdd.numpy()
+        kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, qn, qdn, qddn)
+        t1 = time.perf_counter()
+        np.sin(qn, out=buf["sin"])
+        np.cos(qn, out=buf["cos"])
+        t2 = time.perf_counter()
+        costs = torch.empty(kernels.NUM_SLOTS, h, k)
+        ee = torch.empty(h, 12, k)
+        write = with_spheres or bool(self.generic)
+        spheres = torch.empty(self._hc.frames.size, 3, h, k) if write else None
+        self._params[7] = 1.0 if write else 0.0
+        goal = self._goal()
+        caps = self._capsules()
+        kernels.step_costs(
+            qn,
+            qdn,
+            buf["sin"],
+            buf["cos"],
+            self._base,
+            self._dh_a,
+            self._dh_d,
+            self._swap,
+            self._hand,
+            self._weights,
+            self._params,
+            self._allowed,
+            self._q_low,
+            self._q_high,
+            self._v_high,
+            goal,
+            self._sc.frames,
+            self._sc.centres,
+            self._sc_group,
+            self._sc_i,
+            self._sc_j,
+            self._sc_rsum,
+            self._sc_rho,
+            self._sc.span,
+            self._hc.frames,
+            self._hc.centres,
+            self._hc.radii,
+            self._hc_group,
+            self._hc_rho,
+            *caps,
+            costs.numpy(),
+            ee.numpy(),
+            buf["no_spheres"] if spheres is None else spheres.numpy(),
+            buf["frames"],
+            buf["scratch"],
+            buf["sc_buf"],
+            buf["hc_buf"],
+        )
+        t3 = time.perf_counter()
+        self.last_timing = {"integrate": t1 - t0, "sincos": t2 - t1, "kernel": t3 - t2}
+        return {
+            "q": q.permute(2, 0, 1),
+            "qd": qd.permute(2, 0, 1),
+            "qdd": qdd.permute(2, 0, 1),
+            "costs": costs,
+            "ee": ee.permute(2, 0, 1),
+            "spheres": None if spheres is None else spheres.permute(3, 2, 0, 1),
+        }
+
+    def _batch_from(self, out: dict[str, Any]) -> RolloutBatch:
+        ee = out["ee"]
+        # what the terms evaluated on this batch need beyond the kernel's outputs
+        manipulability = any("manipulability" in t.requires for t in self.generic)
+        models = tuple({m.name: m for m in (cast(Any, t).sphere_model for t in self.generic if "other_spheres" in t.requires)}.values())
+        fk = None
+        if manipulability or models:
+            fk = self.kinematics.forward(out["q"], with_manipulability=manipulability, other_spheres=models)
+        return RolloutBatch(
+            q=out["q"],
+            qd=out["qd"],
+            qdd=out["qdd"],
+            durations=self.durations,
+            times=self.times,
+            ee_position=ee[..., :3].contiguous(),
+            ee_rotation=ee[..., 3:].reshape(*ee.shape[:2], 3, 3).contiguous(),
+            spheres=out["spheres"],
+            sphere_radii=self.sphere_radii,
+            manipulability=None if fk is None else fk.manipulability,
+            other_spheres={} if fk is None else fk.other_spheres,
+            human=self.human,
+            goal=self.goal,
+            forecast=self.forecast,
+        )
+
+    def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:
+        """The :class:`RolloutBatch` of ``actions (K, H, D)``, from the fused kernels."""
+        return self._batch_from(self.run(state, actions, with_spheres=True))
+
+    def _active(self, term: CostTerm) -> bool:
+        if isinstance(term, HumanCollisionCost):
+            return term.enabled and self.human is not None
+        if isinstance(term, GoalPoseCost):
+            return term.enabled and self.goal is not None
+        return term.enabled
+
+    def __call__(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The controller's rollout: per-step costs ``(K, H)`` and the applied accelerations."""
+        out = self.run(state, actions)
+        t0 = time.perf_counter()
+        batch = self._batch_from(out) if self.generic else None
+        slot_of = {id(t): s for s, t in self.fused.items()}
+        terms: dict[str, torch.Tensor] = {}
+        for term in self.costs:
+            slot = slot_of.get(id(term))
+            if slot is not None:
+                if self._active(term):
+                    terms[term.name] = out["costs"][slot].t()
+            elif batch is not None and term.active(batch):
+                terms[term.name] = term(batch)
+        if not terms:
+            total = torch.zeros(actions.shape[:2])
+        elif len(terms) > 1:
+            total = torch.stack(list(terms.values())).sum(dim=0)
+        else:
+            total = next(iter(terms.values()))
+        self.last_terms = terms
+        self.last_timing["generic_and_sum"] = time.perf_counter() - t0
+        return total, out["qdd"]
