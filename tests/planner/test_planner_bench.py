@@ -33,7 +33,14 @@ def test_bench_mpc_json_has_the_three_timings_and_the_ratios(capsys):
         result["mpc_step_ms"]["median"] / result["pytorch_mppi_step_ms"]["median"]
     )
     assert {"ours", "pytorch_mppi"} <= set(result["converge"])
-    assert "cost_human_collision" in result["profile_ms"]
+    profiles = {**result["profile_ms"], **result.get("profile_reference_ms", {})}
+    assert "cost_human_collision" in profiles
+    if result["rollout"] == "FusedArmRollout":
+        assert {"fused_kernel", "fused_integrate"} <= set(result["profile_ms"])
+        assert 0.0 < result["mpc_step_reference_ms"]["median"]
+        assert result["ratio_to_reference"] == pytest.approx(
+            result["mpc_step_ms"]["median"] / result["mpc_step_reference_ms"]["median"]
+        )
 
 
 def test_bench_mpc_rejects_bad_sizes(capsys):

@@ -4,6 +4,7 @@ Usage::
 
     manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
         [--no-human] [--no-baselines] [--converge-seconds 4] [--threads 1] [--seed 0]
+        [--rollout auto|fused|torch] [--no-reference]
 
 The baselines need pytorch_kinematics, pytorch_mppi and pybullet (the ``bench`` extra, also in
 ``dev``); on a plain install without them the command says what to install and times ours only.
@@ -45,6 +46,18 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "multi-threaded ops time thread contention, not work)",
     )
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.add_argument(
+        "--rollout",
+        choices=("auto", "fused", "torch"),
+        default="auto",
+        help="our rollout: fused numba kernels, the reference torch one, or auto (fused on the "
+        "CPU when numba is installed; default)",
+    )
+    p.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="do not also time the reference torch rollout (timed by default when ours is fused)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -107,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
         converge_seconds=max(0.0, args.converge_seconds),
         seed=args.seed,
         threads=max(0, args.threads),
+        rollout=args.rollout,
+        reference=not args.no_reference,
     )
     result = bench_mpc(config)
     if args.json:
@@ -116,9 +131,12 @@ def run(args: argparse.Namespace) -> int:
     human = "with" if result["human"] else "without"
     print(
         f"MPC step, K={k} particles x H={h} steps = {k * h} configurations, {human} the human "
-        f"term, {result['threads']} torch thread(s), {result['device']}"
+        f"term, {result['threads']} torch thread(s), {result['device']}, {result['rollout']}"
     )
     print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
+    if "mpc_step_reference_ms" in result:
+        print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
+        print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
     if "pytorch_kinematics_fk_ms" in result:
         print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
         print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
@@ -130,6 +148,11 @@ def run(args: argparse.Namespace) -> int:
         "profile of one step (median ms): "
         + ", ".join(f"{name} {ms:.2f}" for name, ms in result["profile_ms"].items())
     )
+    if "profile_reference_ms" in result:
+        print(
+            "profile of one reference step (median ms): "
+            + ", ".join(f"{name} {ms:.2f}" for name, ms in result["profile_reference_ms"].items())
+        )
     if "risk_bounded" in result and "ratio" in result["risk_bounded"]:
         rb = result["risk_bounded"]
         print(

@@ -7,6 +7,9 @@ load from other processes hits all alike):
   every cost term including the human collision against a 7-joint forecast of a person reaching
   towards the gripper, update, the limited command), inside a closed-loop reach so the particle
   distribution is a realistic one;
+* ``mpc_step_reference_ms``: the same step with the reference torch rollout
+  (``ArmMPCConfig.rollout="torch"``: :class:`~manicast.planner.rollout.ArmRollout`), in its own
+  closed loop, when ours runs the fused one (``rollout``; ``ratio_to_reference``);
 * ``pytorch_kinematics_fk_ms``: pytorch_kinematics forward kinematics of the same K x H
   configurations (pybullet_data's ``franka_panda/panda.urdf``, TCP frame), alone;
 * ``pytorch_mppi_step_ms``: one ``MPPI.command()`` of pytorch_mppi with pytorch_kinematics on the
@@ -39,10 +42,11 @@ import torch
 
 from manicast.planner.config import MPPIConfig
 from manicast.planner.costs import GoalPoseCostConfig
+from manicast.planner.fused import FusedArmRollout
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig, JointState
-from manicast.planner.rollout import limited_step
+from manicast.planner.rollout import ArmRollout, limited_step
 from manicast.robot.config import READY_POSE
 
 logger = logging.getLogger(__name__)
@@ -69,6 +73,8 @@ class BenchConfig:
         converge_seconds: simulated-time budget of each convergence run (0 skips them).
         seed: sampling seed.
         threads: torch CPU threads (0 keeps torch's default).
+        rollout: our rollout, ``ArmMPCConfig.rollout`` (``"auto"``: fused on the CPU).
+        reference: also time the reference torch rollout when ours is another one.
     """
 
     particles: int = 500
@@ -80,6 +86,8 @@ class BenchConfig:
     converge_seconds: float = 4.0
     seed: int = 0
     threads: int = 1
+    rollout: str = "auto"
+    reference: bool = True
 
 
 def summary(times_s: list[float]) -> dict[str, float]:
@@ -301,6 +309,7 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     mpc_cfg = ArmMPCConfig(
         mppi=MPPIConfig(num_particles=config.particles, horizon=config.horizon, seed=config.seed),
         device="cpu",
+        rollout=config.rollout,
     )
     mpc = ArmMPC(mpc_cfg)
     q0, goal = reach_goal(mpc)
@@ -311,17 +320,25 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
         "human": config.human,
         "threads": torch.get_num_threads(),
         "device": str(mpc.device),
+        "rollout": type(mpc.rollout).__name__,
         "config": asdict(replace(config)),
     }
 
-    # Closed-loop state of our controller during the timing.
-    state = {"q": q0.copy(), "qd": np.zeros(7)}
+    def closed_loop(planner: ArmMPC) -> Callable[[], None]:
+        """One command of ``planner`` in its own closed loop from ``q0``."""
+        state = {"q": q0.copy(), "qd": np.zeros(7)}
 
-    def ours() -> None:
-        c = mpc.command(JointState(state["q"], state["qd"]), forecast=person, goal=goal)
-        state["q"], state["qd"] = c.position, c.velocity
+        def step() -> None:
+            c = planner.command(JointState(state["q"], state["qd"]), forecast=person, goal=goal)
+            state["q"], state["qd"] = c.position, c.velocity
 
-    fns: dict[str, Callable[[], None]] = {"mpc_step_ms": ours}
+        return step
+
+    fns: dict[str, Callable[[], None]] = {"mpc_step_ms": closed_loop(mpc)}
+    reference = None
+    if config.reference and type(mpc.rollout) is not ArmRollout:
+        reference = ArmMPC(replace(mpc_cfg, rollout="torch"))
+        fns["mpc_step_reference_ms"] = closed_loop(reference)
     torch_mppi = None
     if config.baselines:
         chain = panda_chain()
@@ -340,6 +357,11 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     with torch.no_grad():
         result.update(time_calls(fns, config.warmup, config.steps))
         result["profile_ms"] = profile_step(mpc, q0, person, goal)
+        if reference is not None:
+            result["profile_reference_ms"] = profile_step(reference, q0, person, goal)
+            result["ratio_to_reference"] = (
+                result["mpc_step_ms"]["median"] / result["mpc_step_reference_ms"]["median"]
+            )
         if person is not None:
             result["risk_bounded"] = human_term_ratio(mpc, q0, person, goal, repeats=max(20, config.steps))
         if config.baselines:
@@ -383,8 +405,10 @@ def profile_step(
 ) -> dict[str, float]:
     """Median time of each part of one step, milliseconds.
 
-    Parts: sampling, integration with the one kinematics sweep (FK, manipulability, both sphere
-    models), each cost term, and the whole command.
+    Parts: sampling, then for the torch rollout the integration with the one kinematics sweep
+    (FK, manipulability, both sphere models) and each cost term, for the fused rollout its
+    stages (integration, sines and cosines, the kinematics-and-costs kernel, the terms it does
+    not fuse and the sum), and the whole command.
     """
     arm = mpc._state(JointState(q0, np.zeros(7)))
     mpc.command(JointState(q0, np.zeros(7)), forecast=person, goal=goal)
@@ -399,10 +423,16 @@ def profile_step(
 
     for _ in range(repeats):
         actions = timed("sample", mpc.controller.sample)
-        batch = timed("integrate_and_kinematics", partial(rollout.batch, arm, actions))
-        for term in rollout.costs:
-            if term.active(batch):
-                timed(f"cost_{term.name}", partial(term, batch))
+        if isinstance(rollout, FusedArmRollout):
+            # one fused pass: its stages, as the rollout timed them
+            timed("fused_rollout", partial(rollout, arm, actions))
+            for name, seconds in rollout.last_timing.items():
+                parts.setdefault(f"fused_{name}", []).append(seconds)
+        else:
+            batch = timed("integrate_and_kinematics", partial(rollout.batch, arm, actions))
+            for term in rollout.costs:
+                if term.active(batch):
+                    timed(f"cost_{term.name}", partial(term, batch))
         timed("command_total", lambda: mpc.command(JointState(q0, np.zeros(7)), forecast=person))
     return {name: float(np.median(v) * 1000.0) for name, v in parts.items()}
 

@@ -186,19 +186,19 @@ class FusedArmRollout(ArmRollout):
             self._q_low, self._q_high, self._v_high = (_numpy(t) for t in (bounds.q_low, bounds.q_high, bounds.v_high))
         else:
             self._q_low = self._q_high = self._v_high = np.zeros(NUM_JOINTS, np.float32)
-        self._params = np.zeros(8, dtype=np.float32)
+        self._params = np.zeros(5, dtype=np.float32)
         goal = self.fused.get(kernels.GOAL_POSE)
         if isinstance(goal, GoalPoseCost):
             self._params[0] = goal.config.position_weight
             self._params[1] = goal.config.orientation_weight
         manip = self.fused.get(kernels.MANIPULABILITY)
-        self._params[4] = manip.config.threshold if isinstance(manip, ManipulabilityCost) else 1.0
+        self._params[3] = manip.config.threshold if isinstance(manip, ManipulabilityCost) else 1.0
         # self-collision: the term's own sphere model, pairs grouped by link pair
         sc = self.fused.get(kernels.SELF_COLLISION)
         sc_model = sc.sphere_model if isinstance(sc, SelfCollisionCost) else self.kinematics.sphere_model
         self._sc = _SphereLayout(sc_model)
+        self._sc_thr = np.float32(sc.config.threshold if isinstance(sc, SelfCollisionCost) else 1.0)
         if isinstance(sc, SelfCollisionCost):
-            self._params[5] = sc.config.threshold
             pairs = sorted(
                 sc.distance.pairs,
                 key=lambda p: (self._sc.frames[p[0]], self._sc.frames[p[1]], p[0], p[1]),
@@ -222,8 +222,8 @@ class FusedArmRollout(ArmRollout):
         # human collision: the rollout's sphere model, the spheres the term uses, grouped by frame
         self._hc = _SphereLayout(self.kinematics.sphere_model)
         hc = self.fused.get(kernels.HUMAN_COLLISION)
+        self._h_margin = np.float32(hc.config.margin if isinstance(hc, HumanCollisionCost) else 1.0)
         if isinstance(hc, HumanCollisionCost):
-            self._params[6] = hc.config.margin
             used = list(range(self._hc.frames.size))[hc.distance.used]
         else:
             used = []
@@ -236,6 +236,16 @@ class FusedArmRollout(ArmRollout):
                 hgroups.append([f, s, s + 1])
         self._hc_group = np.asarray(hgroups, dtype=np.int64).reshape(-1, 3)
         self._hc_rho = self._hc.rho(used)
+        self._robot = (self._base, self._dh_a, self._dh_d, self._swap, self._hand)
+        sc_l = self._sc
+        self._self_model = (
+            sc_l.frames, sc_l.centres, sc_l.span, self._sc_group, self._sc_i, self._sc_j, self._sc_rsum,
+            self._sc_rho, self._sc_thr,
+        )
+        hc_l = self._hc
+        self._human_model = (hc_l.frames, hc_l.centres, hc_l.radii, self._hc_group, self._hc_rho, self._h_margin)
+        #: The fused slots in summation order (the order of the cost terms).
+        self._order = [s for t in self.costs for s, ft in self.fused.items() if ft is t]
         self._no_caps = (np.zeros((self.durations.numel(), 0, 3), np.float32),) * 2 + (
             np.zeros((self.durations.numel(), 0), np.float32),
             np.zeros(0, np.float32),
@@ -269,15 +279,25 @@ class FusedArmRollout(ArmRollout):
         return tuple(_numpy(t) for t in (a, u, inv, human.radii.detach()))
 
     def _goal(self) -> np.ndarray:
+        """The goal as the kernel reads it (12,): position, rotation row-major (zeros: none)."""
         goal = np.zeros(12, dtype=np.float32)
-        self._params[2] = self._params[3] = 0.0
+        self._params[2] = 0.0
         if self.goal is not None:
-            self._params[2] = 1.0
             goal[:3] = _numpy(self.goal.position)
             if self.goal.rotation is not None:
-                self._params[3] = 1.0
+                self._params[2] = 1.0
                 goal[3:] = _numpy(self.goal.rotation).reshape(-1)
         return goal
+
+    def _active_slots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Weights per slot for this scene (0: inactive) and the active slots in summation order."""
+        weights = self._weights.copy()
+        if self.goal is None:
+            weights[kernels.GOAL_POSE] = 0.0
+        if self.human is None:
+            weights[kernels.HUMAN_COLLISION] = 0.0
+        order = [s for s in self._order if weights[s] != 0.0]
+        return weights, np.asarray(order, dtype=np.int64)
 
     def run(self, state: ArmState, actions: torch.Tensor, with_spheres: bool = False) -> dict[str, Any]:
         """Integrate and score ``actions (K, H, D)``; the raw outputs as torch views.
@@ -307,51 +327,25 @@ class FusedArmRollout(ArmRollout):
         np.sin(qn, out=buf["sin"])
         np.cos(qn, out=buf["cos"])
         t2 = time.perf_counter()
-        costs = torch.empty(kernels.NUM_SLOTS, h, k)
+        costs = torch.empty(kernels.NUM_SLOTS + 1, h, k)
         ee = torch.empty(h, 12, k)
         write = with_spheres or bool(self.generic)
         spheres = torch.empty(self._hc.frames.size, 3, h, k) if write else None
-        self._params[7] = 1.0 if write else 0.0
+        self._params[4] = 1.0 if write else 0.0
         goal = self._goal()
-        caps = self._capsules()
+        weights, order = self._active_slots()
         kernels.step_costs(
             qn,
             qdn,
             buf["sin"],
             buf["cos"],
-            self._base,
-            self._dh_a,
-            self._dh_d,
-            self._swap,
-            self._hand,
-            self._weights,
-            self._params,
-            self._allowed,
-            self._q_low,
-            self._q_high,
-            self._v_high,
-            goal,
-            self._sc.frames,
-            self._sc.centres,
-            self._sc_group,
-            self._sc_i,
-            self._sc_j,
-            self._sc_rsum,
-            self._sc_rho,
-            self._sc.span,
-            self._hc.frames,
-            self._hc.centres,
-            self._hc.radii,
-            self._hc_group,
-            self._hc_rho,
-            *caps,
-            costs.numpy(),
-            ee.numpy(),
-            buf["no_spheres"] if spheres is None else spheres.numpy(),
-            buf["frames"],
-            buf["scratch"],
-            buf["sc_buf"],
-            buf["hc_buf"],
+            self._robot,
+            (weights, order, self._params, self._allowed, self._q_low, self._q_high, self._v_high, goal),
+            self._self_model,
+            self._human_model,
+            self._capsules(),
+            (costs.numpy(), ee.numpy(), buf["no_spheres"] if spheres is None else spheres.numpy()),
+            (buf["frames"], buf["scratch"], buf["sc_buf"], buf["hc_buf"]),
         )
         t3 = time.perf_counter()
         self.last_timing = {"integrate": t1 - t0, "sincos": t2 - t1, "kernel": t3 - t2}
@@ -364,11 +358,13 @@ class FusedArmRollout(ArmRollout):
             "spheres": None if spheres is None else spheres.permute(3, 2, 0, 1),
         }
 
-    def _batch_from(self, out: dict[str, Any]) -> RolloutBatch:
+    def _batch_from(self, out: dict[str, Any], terms: Sequence[CostTerm]) -> RolloutBatch:
+        """A :class:`RolloutBatch` of the kernel's outputs with what ``terms`` need beyond them."""
         ee = out["ee"]
-        # what the terms evaluated on this batch need beyond the kernel's outputs
-        manipulability = any("manipulability" in t.requires for t in self.generic)
-        models = tuple({m.name: m for m in (cast(Any, t).sphere_model for t in self.generic if "other_spheres" in t.requires)}.values())
+        manipulability = any("manipulability" in t.requires for t in terms)
+        # A term requiring "other_spheres" has a ``sphere_model`` (see CostTerm.requires).
+        spheres = [cast(Any, t).sphere_model for t in terms if "other_spheres" in t.requires]
+        models = tuple({m.name: m for m in spheres}.values())
         fk = None
         if manipulability or models:
             fk = self.kinematics.forward(out["q"], with_manipulability=manipulability, other_spheres=models)
@@ -391,7 +387,7 @@ class FusedArmRollout(ArmRollout):
 
     def batch(self, state: ArmState, actions: torch.Tensor) -> RolloutBatch:
         """The :class:`RolloutBatch` of ``actions (K, H, D)``, from the fused kernels."""
-        return self._batch_from(self.run(state, actions, with_spheres=True))
+        return self._batch_from(self.run(state, actions, with_spheres=True), self.costs)
 
     def _active(self, term: CostTerm) -> bool:
         if isinstance(term, HumanCollisionCost):
@@ -404,7 +400,7 @@ class FusedArmRollout(ArmRollout):
         """The controller's rollout: per-step costs ``(K, H)`` and the applied accelerations."""
         out = self.run(state, actions)
         t0 = time.perf_counter()
-        batch = self._batch_from(out) if self.generic else None
+        batch = self._batch_from(out, self.generic) if self.generic else None
         slot_of = {id(t): s for s, t in self.fused.items()}
         terms: dict[str, torch.Tensor] = {}
         for term in self.costs:
@@ -414,12 +410,10 @@ class FusedArmRollout(ArmRollout):
                     terms[term.name] = out["costs"][slot].t()
             elif batch is not None and term.active(batch):
                 terms[term.name] = term(batch)
-        if not terms:
-            total = torch.zeros(actions.shape[:2])
-        elif len(terms) > 1:
-            total = torch.stack(list(terms.values())).sum(dim=0)
-        else:
-            total = next(iter(terms.values()))
+        total = out["costs"][kernels.TOTAL].t()
+        extra = [terms[t.name] for t in self.generic if t.name in terms]
+        if extra:
+            total = torch.stack([total, *extra]).sum(dim=0)
         self.last_terms = terms
         self.last_timing["generic_and_sum"] = time.perf_counter() - t0
         return total, out["qdd"]

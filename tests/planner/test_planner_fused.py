@@ -1,0 +1,184 @@
+"""The fused numba rollout against the reference torch rollout: same costs, same command.
+
+Both rollouts score the same fixed state and the same fixed samples, so any difference is float32
+arithmetic (fused multiply-adds, reordered sums): per-term costs agree to 5e-5 of the term's range
+(float32 has 24 bits, about 6e-8; the kinematics chain, the 6x6 Cholesky and the sums over terms
+cost a few hundred roundings), hinge terms are zero exactly where the reference's are (the culling
+only skips groups whose exact cost is zero), and the best particle is the same particle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from manicast.planner import _fused_kernels
+from manicast.planner.bench import reach_goal, reaching_person_joints
+from manicast.planner.costs import RolloutBatch, StopCost
+from manicast.planner.fused import FusedArmRollout, fused_unavailable
+from manicast.planner.human import HumanForecast, WorstOccupancy
+from manicast.planner.mpc import ArmMPC, ArmMPCConfig, JointState
+from manicast.planner.rollout import ArmRollout
+from manicast.robot.config import READY_POSE
+
+pytestmark = pytest.mark.skipif(not _fused_kernels.AVAILABLE, reason="numba is not installed")
+
+#: A folded configuration whose wrist nearly touches the shoulder (self-collision gap ~3 cm).
+_FOLDED_END = np.array([0.222, 1.77, -0.14, -2.768, 0.346, 0.814, -1.776])
+FOLDED = np.asarray(READY_POSE) + 0.45 * (_FOLDED_END - np.asarray(READY_POSE))
+#: Relative tolerance on each term (of its largest value over the batch), see the module docstring.
+TERM_TOL = 5e-5
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def planner(rollout: str, **changes) -> ArmMPC:
+    return ArmMPC(replace(ArmMPCConfig(device="cpu", rollout=rollout), **changes))
+
+
+def scene(mpc: ArmMPC, q: np.ndarray, distance: float, worst: bool = False):
+    """Goal, and a person ``distance`` m in front of the gripper (forecast or WORST spheres)."""
+    _, goal = reach_goal(mpc)
+    ee, _ = mpc.end_effector(q)
+    joints, waist = reaching_person_joints(ee, distance)
+    person = WorstOccupancy.from_pose(joints[0]) if worst else HumanForecast(joints, waist)
+    return goal, person
+
+
+def both_rollouts(q: np.ndarray, qd: np.ndarray, distance: float, worst: bool = False):
+    """Reference and fused rollouts of one planner, scene set, and the arm state."""
+    mpc = planner("torch")
+    goal, person = scene(mpc, q, distance, worst)
+    mpc.command(JointState(q, qd), forecast=person, goal=goal)  # sets the scene of the rollout
+    ref = mpc.rollout
+    assert type(ref) is ArmRollout
+    fused = FusedArmRollout(ref.kinematics, ref.limits, ref.durations, ref.costs)
+    fused.set_scene(ref.human, ref.goal, ref.forecast)
+    return mpc, ref, fused, mpc._state(JointState(q, qd))
+
+
+def fixed_samples(mpc: ArmMPC, scale: float) -> torch.Tensor:
+    """The controller's particles, spread ``scale`` times wider (reaching limits and folds)."""
+    g = torch.Generator().manual_seed(3)
+    noise = torch.randn(mpc.config.mppi.num_particles, mpc.config.mppi.horizon, 7, generator=g)
+    return mpc.controller.mean_actions + scale * mpc.controller.std * noise
+
+
+def assert_same_costs(ref, fused, arm, actions):
+    with torch.no_grad():
+        total_r, applied_r = ref(arm, actions)
+        total_f, applied_f = fused(arm, actions)
+    torch.testing.assert_close(applied_f, applied_r, rtol=0.0, atol=1e-5)
+    assert list(fused.last_terms) == list(ref.last_terms)
+    for name, value in ref.last_terms.items():
+        scale = max(1.0, float(value.abs().max()))
+        torch.testing.assert_close(fused.last_terms[name], value, rtol=0.0, atol=TERM_TOL * scale, msg=name)
+        if name in ("self_collision", "human_collision", "joint_bounds", "manipulability"):
+            # hinges: zero where the reference is zero, up to values within the tolerance
+            assert torch.all((fused.last_terms[name] == 0) | (value > 0) | (fused.last_terms[name] < TERM_TOL * scale))
+    torch.testing.assert_close(total_f, total_r, rtol=0.0, atol=TERM_TOL * float(total_r.abs().max()))
+    discount = torch.pow(0.98, torch.arange(total_r.shape[1], dtype=torch.float32))
+    assert int((total_f * discount).sum(1).argmin()) == int((total_r * discount).sum(1).argmin())
+    return ref.last_terms
+
+
+@pytest.mark.parametrize("scale", [1.0, 40.0])
+def test_fused_costs_match_the_reference_near_a_person(scale):
+    q = np.asarray(READY_POSE)
+    mpc, ref, fused, arm = both_rollouts(q, np.zeros(7), distance=0.25)
+    terms = assert_same_costs(ref, fused, arm, fixed_samples(mpc, scale))
+    assert float(terms["human_collision"].max()) > 0  # the person is within the margin
+    if scale > 1:
+        assert float(terms["joint_bounds"].max()) > 0 and float(terms["manipulability"].max()) > 0
+
+
+def test_fused_costs_match_the_reference_folded_and_worst_case():
+    qd = np.array([0.3, -0.2, 0.1, 0.4, -0.3, 0.2, 0.5])
+    mpc, ref, fused, arm = both_rollouts(FOLDED, qd, distance=0.4, worst=True)
+    terms = assert_same_costs(ref, fused, arm, fixed_samples(mpc, 3.0))
+    assert float(terms["self_collision"].max()) > 0  # wrist against shoulder
+
+
+def test_fused_and_reference_planners_choose_the_same_command():
+    q = np.asarray(READY_POSE)
+    qd = np.array([0.1, -0.1, 0.0, 0.2, 0.0, -0.1, 0.1])
+    commands = {}
+    for rollout in ("torch", "fused"):
+        mpc = planner(rollout)
+        goal, person = scene(mpc, q, 0.3)
+        commands[rollout] = [mpc.command(JointState(q, qd), forecast=person, goal=goal) for _ in range(3)]
+    assert type(planner("auto").rollout) is FusedArmRollout
+    for ref, fused in zip(commands["torch"], commands["fused"], strict=True):
+        # MPPI's softmax turns cost differences of ~1e-5 (relative) into weight differences of
+        # the same order: the averaged command agrees to ~1e-4 of the 2 rad/s^2 sampling range
+        np.testing.assert_allclose(fused.acceleration, ref.acceleration, rtol=0, atol=2e-4)
+        np.testing.assert_allclose(fused.velocity, ref.velocity, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(fused.position, ref.position, rtol=0, atol=1e-6)
+        assert fused.status == ref.status == "ok"
+        assert fused.cost == pytest.approx(ref.cost, rel=1e-4)
+        assert set(fused.cost_terms) == set(ref.cost_terms)
+
+
+class SphereHeight:
+    """A task term that reads what the kernel does not fuse: sphere heights and the tool axis."""
+
+    def __call__(self, batch: RolloutBatch, forecast) -> torch.Tensor:
+        assert batch.spheres is not None
+        return batch.spheres[..., 2].mean(dim=-1) + (1.0 - batch.ee_rotation[..., 2, 2])
+
+
+class Stop2(StopCost):
+    """A subclass of a fused term: it must run its own ``forward``, not the kernel's."""
+
+    def forward(self, batch: RolloutBatch) -> torch.Tensor:
+        return 2.0 * super().forward(batch)
+
+
+def test_terms_the_kernel_does_not_know_run_on_the_kernel_outputs():
+    mpc = planner("torch")
+    ref = ArmMPC(mpc.config, task_costs=[SphereHeight()]).rollout
+    goal, person = scene(mpc, np.asarray(READY_POSE), 0.3)
+    terms = [Stop2(t.config) if type(t) is StopCost else t for t in ref.costs]
+    ref = ArmRollout(ref.kinematics, ref.limits, ref.durations, terms)
+    fused = FusedArmRollout(ref.kinematics, ref.limits, ref.durations, terms)
+    assert {t.name for t in fused.generic} == {"stop", "task"}
+    mpc.command(JointState(np.asarray(READY_POSE), np.zeros(7)), forecast=person, goal=goal)
+    for r in (ref, fused):
+        r.set_scene(mpc.rollout.human, mpc.rollout.goal, mpc.rollout.forecast)
+    arm = mpc._state(JointState(np.asarray(READY_POSE), np.zeros(7)))
+    terms_out = assert_same_costs(ref, fused, arm, fixed_samples(mpc, 2.0))
+    assert {"stop", "task", "human_collision"} <= set(terms_out)
+
+
+def test_fused_batch_carries_what_every_term_reads():
+    q = np.asarray(READY_POSE)
+    mpc, ref, fused, arm = both_rollouts(q, np.zeros(7), distance=0.3)
+    actions = fixed_samples(mpc, 1.0)
+    with torch.no_grad():
+        a, b = ref.batch(arm, actions), fused.batch(arm, actions)
+    for name in ("q", "qd", "qdd", "ee_position", "ee_rotation", "spheres", "manipulability"):
+        torch.testing.assert_close(getattr(b, name), getattr(a, name), rtol=0, atol=2e-5, msg=name)
+    assert set(b.other_spheres) == set(a.other_spheres)
+    for term in ref.costs:
+        if term.active(a):
+            scale = max(1.0, float(term(a).abs().max()))
+            torch.testing.assert_close(term(b), term(a), rtol=0, atol=TERM_TOL * scale, msg=term.name)
+
+
+def test_fused_rollout_says_where_it_cannot_run():
+    mpc = planner("torch")
+    assert fused_unavailable(mpc.kinematics, torch.device("cpu"), torch.float64) is not None
+    with pytest.raises(ValueError, match="float32"):
+        planner("fused", dtype="float64")
+    assert type(planner("auto", dtype="float64").rollout) is ArmRollout
+    with pytest.raises(ValueError, match="rollout"):
+        ArmMPCConfig(rollout="fast")
