@@ -4,6 +4,8 @@ A device is named ``"auto"`` (the first CUDA device when this machine has one, e
 ``"cpu"``, ``"cuda"`` (the current CUDA device) or ``"cuda:N"``. :class:`DeviceSpec` is that name
 parsed and checked; :meth:`DeviceSpec.resolve` turns it into a :class:`torch.device` on this machine.
 Parsing needs no torch (configs check their device when they are built); resolving imports it.
+:func:`upload` and :func:`download` move several arrays between host and device in one transfer
+each (the MPC step on a GPU: one upload of the state and scene, one download of the command).
 
 Example::
 
@@ -13,8 +15,11 @@ Example::
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
+
+import numpy as np
 
 if TYPE_CHECKING:
     import torch
@@ -136,3 +141,52 @@ def resolve_device(
     if isinstance(value, torch.device):
         return value
     return DeviceSpec.parse(value, field).resolve()
+
+
+def upload(
+    parts: Sequence[np.ndarray | Sequence[float]], device: torch.device, dtype: torch.dtype
+) -> list[torch.Tensor]:
+    """Move several host arrays to ``device`` in one copy; returns one tensor per part.
+
+    The parts are packed into one (pinned, when ``device`` is CUDA) host buffer, copied with a
+    single host-to-device transfer, and returned as views of the device buffer with the parts'
+    shapes. On the CPU the views share the packed buffer (no transfer at all).
+
+    Args:
+        parts: arrays (any shape, converted to ``dtype``).
+        device: the target device.
+        dtype: float dtype of every part.
+    """
+    import torch
+
+    arrays = [np.asarray(p) for p in parts]
+    sizes = [a.size for a in arrays]
+    host = torch.empty(sum(sizes), dtype=dtype, pin_memory=device.type == "cuda")
+    view = host.numpy()
+    offset = 0
+    for a, n in zip(arrays, sizes, strict=True):
+        view[offset : offset + n] = a.reshape(-1)
+        offset += n
+    flat = host.to(device, non_blocking=True)
+    out, offset = [], 0
+    for a, n in zip(arrays, sizes, strict=True):
+        out.append(flat[offset : offset + n].view(a.shape))
+        offset += n
+    return out
+
+
+def download(parts: Sequence[torch.Tensor]) -> list[np.ndarray]:
+    """Move several tensors (one device) to host NumPy arrays in one copy, float64, shapes kept.
+
+    The tensors are concatenated on their device (flattened, in the dtype of the first) and copied
+    with a single device-to-host transfer; nothing else synchronises.
+    """
+    import torch
+
+    flat = torch.cat([p.reshape(-1).to(parts[0].dtype) for p in parts]).cpu().numpy().astype(np.float64)
+    out, offset = [], 0
+    for p in parts:
+        n = p.numel()
+        out.append(flat[offset : offset + n].reshape(tuple(p.shape)))
+        offset += n
+    return out

@@ -84,7 +84,9 @@ def assert_same_costs(ref, fused, arm, actions):
         torch.testing.assert_close(fused.last_terms[name], value, rtol=0.0, atol=TERM_TOL * scale, msg=name)
         if name in ("self_collision", "human_collision", "joint_bounds", "manipulability"):
             # hinges: zero where the reference is zero, up to values within the tolerance
-            assert torch.all((fused.last_terms[name] == 0) | (value > 0) | (fused.last_terms[name] < TERM_TOL * scale))
+            assert torch.all(
+                (fused.last_terms[name] == 0) | (value > 0) | (fused.last_terms[name] < TERM_TOL * scale)
+            )
     torch.testing.assert_close(total_f, total_r, rtol=0.0, atol=TERM_TOL * float(total_r.abs().max()))
     discount = torch.pow(0.98, torch.arange(total_r.shape[1], dtype=torch.float32))
     assert int((total_f * discount).sum(1).argmin()) == int((total_r * discount).sum(1).argmin())

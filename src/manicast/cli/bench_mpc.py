@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             print(
                 f"manicast bench mpc: baselines skipped: {', '.join(missing)} not installed (install "
-                f"them with: pip install -c constraints.txt -e \".[bench]\", or pip install "
+                f'them with: pip install -c constraints.txt -e ".[bench]", or pip install '
                 f"{' '.join(missing)}); timing ours only",
                 file=sys.stderr,
             )

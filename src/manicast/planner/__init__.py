@@ -29,7 +29,7 @@ from manicast.planner.costs import (
 from manicast.planner.goal import PoseGoal
 from manicast.planner.human import HumanForecast, WorstOccupancy
 from manicast.planner.mpc import ArmMPC, ArmMPCConfig, Command, JointState
-from manicast.planner.mppi import MPPI, MPPIStep
+from manicast.planner.mppi import MPPI, MPPIStep, MPPIStepTensors
 from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "Limits",
     "MPPIConfig",
     "MPPIStep",
+    "MPPIStepTensors",
     "PoseGoal",
     "RolloutBatch",
     "SamplingConfig",

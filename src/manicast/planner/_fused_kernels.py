@@ -243,14 +243,10 @@ if numba is not None:
             jv_row[k] = w_vel * jv_row[k]
 
     @_jit
-    def _manipulability(fr, work, n_d, w_manip, threshold, out, n_k):
-        # Weighted manipulability shortfall of one step into out (K,), as
-        # kinematics._manipulability_soa: Jacobian rows work[0:6D] (row r, joint j at D r + j),
-        # Gram matrix J J^T (lower triangle, row-major) in work[6D:6D+21], overwritten in place
-        # by its Cholesky factor; work[6D+21] the determinant's root, work[6D+22] the
-        # singular flag.
+    def _jacobian_gram(fr, work, n_d, n_k):
+        # Geometric TCP Jacobian of one step into work[0:6D] (row r, joint j at D r + j) and
+        # its Gram matrix J J^T (lower triangle, row-major) into work[6D:6D+21].
         zero = np.float32(0.0)
-        one = np.float32(1.0)
         tp = fr[n_d + 3]
         for j in range(n_d):
             zf = fr[j + 1]
@@ -277,6 +273,17 @@ if numba is not None:
                     for k in range(n_k):
                         g[k] += jr[k] * jc[k]
                 idx += 1
+
+    @_jit
+    def _manipulability(fr, work, n_d, w_manip, threshold, out, n_k):
+        # Weighted manipulability shortfall of one step into out (K,), as
+        # kinematics._manipulability_soa: the Gram matrix of _jacobian_gram is overwritten in
+        # place by its Cholesky factor; work[6D+21] the determinant's root, work[6D+22] the
+        # singular flag.
+        _jacobian_gram(fr, work, n_d, n_k)
+        zero = np.float32(0.0)
+        one = np.float32(1.0)
+        g0 = 6 * n_d
         tiny = np.float32(np.finfo(np.float32).tiny)
         value = work[g0 + 21]
         singular = work[g0 + 22]
@@ -311,7 +318,9 @@ if numba is not None:
             out[k] = w_manip * ((threshold - min(m, threshold)) / threshold)
 
     @_jit
-    def _self_collision(fr, fball_c, fball_r, model, groups, pairs, rho, thr, w_self, buf, sball_c, sball_r, work, out, n_k):  # noqa: E501
+    def _self_collision(
+        fr, fball_c, fball_r, model, groups, pairs, rho, thr, w_self, buf, sball_c, sball_r, work, out, n_k
+    ):  # noqa: E501
         # Weighted self-collision hinge of one step into out (K,). model = (frames (S,),
         # centres (S, 3), span (F, 2)); groups (G, 4): frame a, frame b, first and stop pair;
         # pairs = (i (P,), j (P,), radius sums (P,)); rho (F,); work: two rows (ping-pong).
@@ -365,7 +374,24 @@ if numba is not None:
             out[k] = w_self * max(thr - gap[k], zero)
 
     @_jit
-    def _human_collision(fr, fball_c, fball_r, model, groups, rho, caps, h, margin, w_human, buf, sball_c, sball_r, work, out, n_k):  # noqa: E501
+    def _human_collision(
+        fr,
+        fball_c,
+        fball_r,
+        model,
+        groups,
+        rho,
+        caps,
+        h,
+        margin,
+        w_human,
+        buf,
+        sball_c,
+        sball_r,
+        work,
+        out,
+        n_k,
+    ):  # noqa: E501
         # Weighted human-collision hinge of one step into out (K,). model = (frames (S,),
         # centres (S, 3), radii (S,)); groups (L, 3): frame, first and stop sphere; caps = (a,
         # u = b - a (H, C, 3), 1 / |u|^2 (H, C), radii (C,)); work: two rows (ping-pong).
@@ -392,14 +418,20 @@ if numba is not None:
                 uz = caps_u[h, cap, 2]
                 iu = caps_inv[h, cap]
                 rc = caps_r[cap]
-                if _segment_distance(fball_c[f], ax, ay, az, ux, uy, uz, iu) - fball_r[f] - rho[f] - rc >= limit:
+                if (
+                    _segment_distance(fball_c[f], ax, ay, az, ux, uy, uz, iu) - fball_r[f] - rho[f] - rc
+                    >= limit
+                ):
                     continue
                 if not done:
                     _spheres_of(fr, frames, centres, first, stop, buf, sball_c, sball_r, n_k)
                     done = True
                 for s in range(first, stop):
                     rs = radii[s]
-                    if _segment_distance(sball_c[s], ax, ay, az, ux, uy, uz, iu) - sball_r[s] - rs - rc >= limit:
+                    if (
+                        _segment_distance(sball_c[s], ax, ay, az, ux, uy, uz, iu) - sball_r[s] - rs - rc
+                        >= limit
+                    ):
                         continue
                     px = buf[s, 0]
                     py = buf[s, 1]
@@ -433,7 +465,7 @@ if numba is not None:
         return np.sqrt(gx * gx + gy * gy + gz * gz)
 
     @_jit
-    def step_costs(q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out, scratch):  # noqa: D103
+    def step_costs(q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out, scratch):  # noqa: C901, D103
         # q, qd, sin_q, cos_q (H, D, K).
         # robot = (base (12,): base frame x, y, z axes, origin; dh_a, dh_d (D + 1,); swap
         #   (D + 1, 4): RotX(alpha) as (y, z) -> (yy y + yz z, zy y + zz z); hand (3,): cos and
@@ -478,17 +510,65 @@ if numba is not None:
         for h in range(n_h):
             _forward(fr, sin_q[h], cos_q[h], dh_a, dh_d, swap, hand, n_k)
             _pose(fr[n_d + 3], ee[h], goal, weights[5], params[0], params[1], has_rot, costs[5, h], n_k)
-            _joint_terms(q[h], qd[h], allowed[h], q_low, q_high, v_high, weights, costs[0, h], costs[1, h], costs[6, h], work[6 * n_d + 25], n_k)  # noqa: E501
+            _joint_terms(
+                q[h],
+                qd[h],
+                allowed[h],
+                q_low,
+                q_high,
+                v_high,
+                weights,
+                costs[0, h],
+                costs[1, h],
+                costs[6, h],
+                work[6 * n_d + 25],
+                n_k,
+            )  # noqa: E501
             if weights[2] != 0.0:
                 _manipulability(fr, work, n_d, weights[2], params[3], costs[2, h], n_k)
             for f in range(1, n_frames):
                 fball_r[f] = _ball(fr[f, 9], fr[f, 10], fr[f, 11], fball_c[f], n_k)
             if weights[3] != 0.0:
-                _self_collision(fr, fball_c, fball_r, (sc_frames, sc_centres, sc_span), sc_groups, (sc_i, sc_j, sc_rsum), sc_rho, sc_thr, weights[3], sc_buf, sc_ball_c, sc_ball_r, pp, costs[3, h], n_k)  # noqa: E501
+                _self_collision(
+                    fr,
+                    fball_c,
+                    fball_r,
+                    (sc_frames, sc_centres, sc_span),
+                    sc_groups,
+                    (sc_i, sc_j, sc_rsum),
+                    sc_rho,
+                    sc_thr,
+                    weights[3],
+                    sc_buf,
+                    sc_ball_c,
+                    sc_ball_r,
+                    pp,
+                    costs[3, h],
+                    n_k,
+                )  # noqa: E501
             if human:
-                _human_collision(fr, fball_c, fball_r, (hc_frames, hc_centres, hc_radii), hc_groups, hc_rho, caps, h, h_margin, weights[4], hc_buf, hc_ball_c, hc_ball_r, pp, costs[4, h], n_k)  # noqa: E501
+                _human_collision(
+                    fr,
+                    fball_c,
+                    fball_r,
+                    (hc_frames, hc_centres, hc_radii),
+                    hc_groups,
+                    hc_rho,
+                    caps,
+                    h,
+                    h_margin,
+                    weights[4],
+                    hc_buf,
+                    hc_ball_c,
+                    hc_ball_r,
+                    pp,
+                    costs[4, h],
+                    n_k,
+                )  # noqa: E501
             if write_spheres:
-                _spheres_of(fr, hc_frames, hc_centres, 0, hc_frames.shape[0], hc_buf, hc_ball_c, hc_ball_r, n_k)
+                _spheres_of(
+                    fr, hc_frames, hc_centres, 0, hc_frames.shape[0], hc_buf, hc_ball_c, hc_ball_r, n_k
+                )
                 for s in range(hc_frames.shape[0]):
                     for c in range(3):
                         dst = spheres_out[s, c, h]

@@ -163,7 +163,9 @@ class FusedArmRollout(ArmRollout):
         """Robot and term constants in the kernel's layout (float32)."""
         kin: FrankaKinematics = self.kinematics
         rb = kin.base_rotation.detach().cpu().double().numpy()
-        base = np.concatenate([rb[:, 0], rb[:, 1], rb[:, 2], kin.base_position.detach().cpu().double().numpy()])
+        base = np.concatenate(
+            [rb[:, 0], rb[:, 1], rb[:, 2], kin.base_position.detach().cpu().double().numpy()]
+        )
         self._base = _f32(base)
         self._dh_a, self._dh_d = _f32(DH_A), _f32(DH_D)
         swap = []
@@ -183,7 +185,9 @@ class FusedArmRollout(ArmRollout):
         self._allowed = _numpy(decel * remaining)
         bounds = self.fused.get(kernels.JOINT_BOUNDS)
         if isinstance(bounds, JointBoundsCost):
-            self._q_low, self._q_high, self._v_high = (_numpy(t) for t in (bounds.q_low, bounds.q_high, bounds.v_high))
+            self._q_low, self._q_high, self._v_high = (
+                _numpy(t) for t in (bounds.q_low, bounds.q_high, bounds.v_high)
+            )
         else:
             self._q_low = self._q_high = self._v_high = np.zeros(NUM_JOINTS, np.float32)
         self._params = np.zeros(5, dtype=np.float32)
@@ -193,7 +197,39 @@ class FusedArmRollout(ArmRollout):
             self._params[1] = goal.config.orientation_weight
         manip = self.fused.get(kernels.MANIPULABILITY)
         self._params[3] = manip.config.threshold if isinstance(manip, ManipulabilityCost) else 1.0
-        # self-collision: the term's own sphere model, pairs grouped by link pair
+        self._self_constants()
+        self._human_constants()
+        self._robot = (self._base, self._dh_a, self._dh_d, self._swap, self._hand)
+        sc_l = self._sc
+        self._self_model = (
+            sc_l.frames,
+            sc_l.centres,
+            sc_l.span,
+            self._sc_group,
+            self._sc_i,
+            self._sc_j,
+            self._sc_rsum,
+            self._sc_rho,
+            self._sc_thr,
+        )
+        hc_l = self._hc
+        self._human_model = (
+            hc_l.frames,
+            hc_l.centres,
+            hc_l.radii,
+            self._hc_group,
+            self._hc_rho,
+            self._h_margin,
+        )
+        #: The fused slots in summation order (the order of the cost terms).
+        self._order = [s for t in self.costs for s, ft in self.fused.items() if ft is t]
+        self._no_caps = (np.zeros((self.durations.numel(), 0, 3), np.float32),) * 2 + (
+            np.zeros((self.durations.numel(), 0), np.float32),
+            np.zeros(0, np.float32),
+        )
+
+    def _self_constants(self) -> None:
+        """The self-collision term's sphere model, its pairs grouped by link pair."""
         sc = self.fused.get(kernels.SELF_COLLISION)
         sc_model = sc.sphere_model if isinstance(sc, SelfCollisionCost) else self.kinematics.sphere_model
         self._sc = _SphereLayout(sc_model)
@@ -219,7 +255,9 @@ class FusedArmRollout(ArmRollout):
         self._sc_group = np.asarray(groups, dtype=np.int64).reshape(-1, 4)
         used_sc = sorted({i for p in pairs for i in p})
         self._sc_rho = self._sc.rho(used_sc)
-        # human collision: the rollout's sphere model, the spheres the term uses, grouped by frame
+
+    def _human_constants(self) -> None:
+        """The rollout's sphere model and the spheres the human term uses, grouped by frame."""
         self._hc = _SphereLayout(self.kinematics.sphere_model)
         hc = self.fused.get(kernels.HUMAN_COLLISION)
         self._h_margin = np.float32(hc.config.margin if isinstance(hc, HumanCollisionCost) else 1.0)
@@ -236,20 +274,6 @@ class FusedArmRollout(ArmRollout):
                 hgroups.append([f, s, s + 1])
         self._hc_group = np.asarray(hgroups, dtype=np.int64).reshape(-1, 3)
         self._hc_rho = self._hc.rho(used)
-        self._robot = (self._base, self._dh_a, self._dh_d, self._swap, self._hand)
-        sc_l = self._sc
-        self._self_model = (
-            sc_l.frames, sc_l.centres, sc_l.span, self._sc_group, self._sc_i, self._sc_j, self._sc_rsum,
-            self._sc_rho, self._sc_thr,
-        )
-        hc_l = self._hc
-        self._human_model = (hc_l.frames, hc_l.centres, hc_l.radii, self._hc_group, self._hc_rho, self._h_margin)
-        #: The fused slots in summation order (the order of the cost terms).
-        self._order = [s for t in self.costs for s, ft in self.fused.items() if ft is t]
-        self._no_caps = (np.zeros((self.durations.numel(), 0, 3), np.float32),) * 2 + (
-            np.zeros((self.durations.numel(), 0), np.float32),
-            np.zeros(0, np.float32),
-        )
 
     def _scratch(self, k: int, h: int) -> dict[str, np.ndarray]:
         """Scratch memory for ``K`` particles and ``H`` steps, allocated once per shape."""

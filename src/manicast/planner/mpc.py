@@ -46,11 +46,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from manicast.device import resolve_device
+from manicast.device import download, resolve_device, upload
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
 from manicast.planner.costs import CostContext, CostsConfig, CostTerm, TaskCost, default_costs
 from manicast.planner.fused import FusedArmRollout, fused_unavailable
-from manicast.planner.goal import PoseGoal
+from manicast.planner.goal import PoseGoal, PoseGoalTensors
 from manicast.planner.human import HumanForecast, WorstOccupancy, capsules_over_horizon
 from manicast.planner.mppi import MPPI, MPPIStep
 from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
@@ -70,6 +70,8 @@ SHOULDER_HEIGHT: float = 0.333
 STATE_TOLERANCE: float = 1e-4
 #: Rollout implementations of :attr:`ArmMPCConfig.rollout`.
 ROLLOUT_BACKENDS: tuple[str, ...] = ("auto", "fused", "torch")
+#: Data movement modes of :attr:`ArmMPCConfig.transfers`.
+TRANSFER_MODES: tuple[str, ...] = ("auto", "packed", "direct")
 #: Largest |position| (rad) or |velocity| (rad/s) accepted as a joint state at all; beyond it the
 #: input is garbage (a unit error, uninitialised memory), a ``ValueError``.
 PHYSICAL_STATE_BOUND: float = 1e3
@@ -99,6 +101,11 @@ class ArmMPCConfig:
             kernels of :class:`~manicast.planner.fused.FusedArmRollout`: CPU, float32, numba
             installed), ``"torch"`` (:class:`~manicast.planner.rollout.ArmRollout`, the
             reference; any device) or ``"auto"`` (fused where it can run, else torch).
+        transfers: how a planning step moves data (one of :data:`TRANSFER_MODES`): ``"packed"``
+            (one upload of the state and scene, one download of the command; everything between
+            stays on the device, with no host synchronisation), ``"direct"`` (tensors move where
+            they are needed) or ``"auto"`` (packed on a GPU, direct on the CPU, where moving is
+            free).
     """
 
     mppi: MPPIConfig = field(default_factory=MPPIConfig)
@@ -113,6 +120,7 @@ class ArmMPCConfig:
     device: str = "auto"
     dtype: str = "float32"
     rollout: str = "auto"
+    transfers: str = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.costs, CostsConfig):
@@ -132,6 +140,8 @@ class ArmMPCConfig:
             )
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"ArmMPCConfig.dtype={self.dtype!r}: expected 'float32' or 'float64'")
+        if self.transfers not in TRANSFER_MODES:
+            raise ValueError(f"ArmMPCConfig.transfers={self.transfers!r}: expected one of {TRANSFER_MODES}")
         if self.rollout not in ROLLOUT_BACKENDS:
             raise ValueError(f"ArmMPCConfig.rollout={self.rollout!r}: expected one of {ROLLOUT_BACKENDS}")
 
@@ -214,6 +224,13 @@ class ArmMPC:
         self.dt = float(config.time.dt)
         durations = config.time.durations(config.mppi.horizon)
         self.durations = torch.as_tensor(durations, dtype=self.dtype, device=self.device)
+        #: ``(H,)`` time of each plan state from now, seconds, on the host, in the planner's dtype
+        #: (the rollout's ``times``; what the human's capsules are interpolated at).
+        self._times_np = torch.cumsum(self.durations.cpu(), dim=0).numpy()
+        #: Whether a planning step moves its inputs and results in one copy each (``transfers``).
+        self.packed = config.transfers == "packed" or (
+            config.transfers == "auto" and self.device.type != "cpu"
+        )
         self.rollout = self._build_rollout(self._build_costs(config.costs, task_costs))
         a = config.acceleration_scale * self.limits.a_max
         self.controller = MPPI(
@@ -298,6 +315,13 @@ class ArmMPC:
 
     # ----------------------------------------------------------------------------- inputs
     def _state(self, state: Any) -> ArmState:
+        q, qd, qdd = (
+            torch.as_tensor(a, dtype=self.dtype, device=self.device) for a in self._state_arrays(state)
+        )
+        return ArmState(q, qd, qdd)
+
+    def _state_arrays(self, state: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The checked state as float64 arrays ``(D,)``: positions, velocities, accelerations."""
         if isinstance(state, JointState):
             parts = [state.position, state.velocity, state.acceleration]
         elif hasattr(state, "q") and hasattr(state, "qd"):
@@ -340,8 +364,7 @@ class ArmMPC:
                     f"{PHYSICAL_STATE_BOUND:g}; check units: radians, rad/s, rad/s^2)"
                 )
             out.append(arr)
-        q, qd, qdd = (torch.as_tensor(a, dtype=self.dtype, device=self.device) for a in out)
-        return ArmState(q, qd, qdd)
+        return out[0], out[1], out[2]
 
     @staticmethod
     def _forecast(forecast: Any) -> Forecast | None:
@@ -378,12 +401,17 @@ class ArmMPC:
                 goal or forecast shape, or a goal out of reach (see the module docstring). A
                 state outside the joint limits is a stop command, not an error.
         """
-        arm = self._state(state)
+        arrays = self._state_arrays(state)
         if goal is not None:
             self.set_goal(goal)
         human_input = self._forecast(forecast)
         self._steps_since_plan += 1
-        outside = self.outside_limits(arm)
+        outside = self._outside(arrays[0], arrays[1])
+        if outside is None and self.packed:
+            problem = self._forecast_problem(human_input)
+            if problem is None:
+                return self._plan_packed(arrays, human_input, forecast)
+        arm = ArmState(*(torch.as_tensor(a, dtype=self.dtype, device=self.device) for a in arrays))
         if outside is not None:
             logger.warning("ArmMPC: stopping: state outside the joint limits (%s)", outside)
             return self._brake(arm, f"stop: state outside the joint limits ({outside})")
@@ -400,11 +428,7 @@ class ArmMPC:
         human = None
         if human_input is not None:
             human = capsules_over_horizon(
-                human_input,
-                self.rollout.times.cpu().numpy(),
-                self.device,
-                self.dtype,
-                self.config.body,
+                human_input, self._times_np, self.device, self.dtype, self.config.body
             )
         goal_tensors = None if self.goal is None else self.goal.to_tensors(self.device, self.dtype)
         self.rollout.set_scene(human=human, goal=goal_tensors, forecast=forecast)
@@ -423,6 +447,88 @@ class ArmMPC:
         }
         return self._command(arm, q1, qd1, qdd1, step.actions, "ok", step.best_cost, terms)
 
+    def _forecast_problem(self, human: Forecast | None) -> str | None:
+        """Why ``human`` calls for a hold-and-stop (non-finite, implausible), or None."""
+        if human is None:
+            return None
+        if not isinstance(human, HumanCapsules) and human.non_finite() is not None:
+            return "non-finite"
+        return self._implausible(human)
+
+    def _plan_packed(
+        self,
+        arrays: tuple[np.ndarray, np.ndarray, np.ndarray],
+        human_input: Forecast | None,
+        forecast: Any,
+    ) -> Command:
+        """One planning step with one upload of its inputs and one download of its results.
+
+        The state, the human's capsules (built on the host) and the goal travel to the device in
+        one copy (:func:`~manicast.device.upload`); sampling, rollout, costs, the MPPI update, the
+        limited command, the plan's kinematics and the cost breakdown stay there, with no host
+        synchronisation; the command comes back in one copy (:func:`~manicast.device.download`).
+        The same results as the direct path of :meth:`command` (``tests/planner``). When every
+        sampled plan scored non-finite, the braking command is selected on the device.
+        """
+        parts: list[Any] = list(arrays)
+        caps = None
+        if human_input is not None:
+            caps = capsules_over_horizon(
+                human_input, self._times_np, torch.device("cpu"), self.dtype, self.config.body
+            )
+            parts += [caps.a.numpy(), caps.b.numpy(), caps.radii.numpy()]
+        goal = self.goal
+        rotation = None if goal is None else goal.rotation
+        if goal is not None:
+            parts.append(np.asarray(goal.position, dtype=np.float64))
+            if rotation is not None:
+                parts.append(rotation)
+        dev = upload(parts, self.device, self.dtype)
+        arm = ArmState(dev[0], dev[1], dev[2])
+        human = None if caps is None else caps.moved(dev[3], dev[4], dev[5])
+        goal_tensors = None
+        if goal is not None:
+            i = 3 if caps is None else 6
+            goal_tensors = PoseGoalTensors(dev[i], None if rotation is None else dev[i + 1])
+        self.rollout.set_scene(human=human, goal=goal_tensors, forecast=forecast)
+        shift = self._steps_since_plan if self.controller.num_steps > 0 else 0
+        with torch.no_grad():
+            step = self.controller.optimize_tensors(arm, shift_steps=shift)
+            self._steps_since_plan = 0
+            planned = limited_step(arm.q, arm.qd, step.actions[0], self.dt, self.limits)
+            braking = limited_step(arm.q, arm.qd, -arm.qd / self.dt, self.dt, self.limits)
+            ok = step.updated
+            q1, qd1, qdd1 = (torch.where(ok, a, b) for a, b in zip(planned, braking, strict=True))
+            hold = torch.zeros_like(step.actions)
+            hold[0] = braking[2]
+            actions = torch.where(ok, step.actions, hold)
+            plan_q = self.rollout.integrate(arm, actions.unsqueeze(0))[0][0]
+            plan_ee = self.kinematics.forward(plan_q, validate=False).ee_pos
+            discount = self.controller.discount
+            names = list(self.rollout.last_terms)
+            terms = [
+                (v.index_select(0, step.best.reshape(1))[0] * discount).sum()
+                for v in self.rollout.last_terms.values()
+            ]
+            host = download([qdd1, qd1, q1, plan_q, plan_ee, step.best_cost, step.mean_cost, ok, *terms])
+        best_cost, mean_cost, updated = float(host[5]), float(host[6]), bool(host[7])
+        self.last_step = MPPIStep(step.actions, step.best_actions, best_cost, mean_cost, step.costs, updated)
+        self.controller.last = self.last_step
+        if not updated:
+            logger.warning("MPPI: every particle cost is non-finite; keeping the previous plan")
+        return Command(
+            acceleration=host[0],
+            velocity=host[1],
+            position=host[2],
+            dt=self.dt,
+            status="ok" if updated else "stop: every sampled plan scored non-finite",
+            cost=best_cost if updated else float("nan"),
+            cost_terms={n: float(v) for n, v in zip(names, host[8:], strict=True)} if updated else {},
+            plan=host[3],
+            plan_ee=host[4],
+            plan_times=self._times_np.astype(np.float64),
+        )
+
     def outside_limits(self, state: ArmState) -> str | None:
         """Where ``state`` leaves the declared envelope (a message), or None when it is inside.
 
@@ -431,6 +537,10 @@ class ArmMPC:
         """
         q = state.q.detach().cpu().numpy().astype(np.float64)
         qd = state.qd.detach().cpu().numpy().astype(np.float64)
+        return self._outside(q, qd)
+
+    def _outside(self, q: np.ndarray, qd: np.ndarray) -> str | None:
+        """:meth:`outside_limits` of host arrays ``(D,)``: radians, rad/s."""
         lo, hi, vmax = self._limits_np
         below, above = q < lo - STATE_TOLERANCE, q > hi + STATE_TOLERANCE
         if below.any() or above.any():
@@ -506,7 +616,7 @@ class ArmMPC:
             cost_terms={},
             plan=out(plan),
             plan_ee=out(plan_ee),
-            plan_times=out(self.rollout.times),
+            plan_times=self._times_np.astype(np.float64),
         )
 
     def _stop(self, arm: ArmState, status: str) -> Command:
@@ -545,7 +655,7 @@ class ArmMPC:
             cost_terms=cost_terms,
             plan=out(plan_q[0]),
             plan_ee=out(plan_ee),
-            plan_times=out(self.rollout.times),
+            plan_times=self._times_np.astype(np.float64),
         )
 
     # ----------------------------------------------------------------------------- helpers

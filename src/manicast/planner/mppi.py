@@ -53,6 +53,29 @@ class MPPIStep:
     updated: bool
 
 
+@dataclass(frozen=True)
+class MPPIStepTensors:
+    """:class:`MPPIStep` as tensors on the controller's device (:meth:`MPPI.optimize_tensors`).
+
+    Attributes:
+        actions: ``(H, D)`` the new mean action sequence.
+        best_actions: ``(H, D)`` the lowest-cost particle.
+        best_cost: ``()`` its discounted cost (inf when every particle was invalid).
+        mean_cost: ``()`` discounted cost of the mean particle of the last iteration.
+        costs: ``(K,)`` discounted cost of every particle (non-finite ones as inf).
+        best: ``()`` index of the best particle.
+        updated: ``()`` bool, False when every particle cost was non-finite and the plan kept.
+    """
+
+    actions: torch.Tensor
+    best_actions: torch.Tensor
+    best_cost: torch.Tensor
+    mean_cost: torch.Tensor
+    costs: torch.Tensor
+    best: torch.Tensor
+    updated: torch.Tensor
+
+
 class MPPI:
     """Sampling-based MPC over open-loop action sequences (see the module docstring)."""
 
@@ -158,16 +181,32 @@ class MPPI:
         Returns:
             The :class:`MPPIStep`; its ``actions[0]`` is the action to apply now.
         """
+        step = self.optimize_tensors(state, shift_steps)
+        best_cost, mean_cost = float(step.best_cost), float(step.mean_cost)
+        updated = best_cost != float("inf")
+        if not updated:
+            logger.warning("MPPI: every particle cost is non-finite; keeping the previous plan")
+        out = MPPIStep(step.actions, step.best_actions, best_cost, mean_cost, step.costs, updated=updated)
+        self.last = out
+        return out
+
+    def optimize_tensors(self, state: Any, shift_steps: int = 1) -> MPPIStepTensors:
+        """:meth:`optimize` without leaving the device: every result stays a tensor.
+
+        Nothing here synchronises with the host (no ``float()``, no data-dependent branch), so
+        on a GPU the whole step is queued at once and its results can be fetched in one copy.
+        When every particle is non-finite the plan is kept (``updated`` False), as in
+        :meth:`optimize`, by selection instead of a branch.
+        """
         if self.num_steps > 0:
             self.shift(shift_steps)
         step = self._iterate(state)
         for _ in range(self.config.n_iters - 1):
             step = self._iterate(state)
         self.num_steps += 1
-        self.last = step
         return step
 
-    def _iterate(self, state: Any) -> MPPIStep:
+    def _iterate(self, state: Any) -> MPPIStepTensors:
         particles = self.sample()
         out = self._rollout(state, particles)
         costs, applied = out if isinstance(out, tuple) else (out, particles)
@@ -178,31 +217,31 @@ class MPPI:
             )
         total = (costs * self.discount).sum(dim=1)
         total = torch.where(torch.isfinite(total), total, torch.full_like(total, float("inf")))
-        best = int(torch.argmin(total))
-        best_cost = float(total[best])
-        mean_cost = float(total[self.config.num_noisy])
-        if best_cost == float("inf"):
-            logger.warning("MPPI: every particle cost is non-finite; keeping the previous plan")
-            return MPPIStep(
-                self.mean_actions.clone(),
-                self.best_actions.clone(),
-                best_cost,
-                mean_cost,
-                total,
-                updated=False,
-            )
+        best = torch.argmin(total).reshape(1)
+        best_cost = total.index_select(0, best)[0]
+        mean_cost = total[self.config.num_noisy]
+        updated = torch.isfinite(best_cost)
+        # Every particle non-finite: the weights below are NaN and every update is deselected.
         weights = torch.softmax(-(total - best_cost) / self.config.beta, dim=0)
         weighted_mean = torch.einsum("k,khd->hd", weights, applied)
         alpha = self.config.step_size_mean
-        mean = (1.0 - alpha) * self.mean_actions + alpha * weighted_mean
-        self.mean_actions = mean.clamp(self.action_low, self.action_high)
-        self.best_actions = applied[best].clone()
+        mean = ((1.0 - alpha) * self.mean_actions + alpha * weighted_mean).clamp(
+            self.action_low, self.action_high
+        )
+        self.mean_actions = torch.where(updated, mean, self.mean_actions)
+        self.best_actions = torch.where(updated, applied.index_select(0, best)[0], self.best_actions)
         if self.config.update_cov:
-            spread = torch.einsum("k,khd->d", weights, (applied - self.mean_actions).square())
+            spread = torch.einsum("k,khd->d", weights, (applied - mean).square())
             beta_c = self.config.step_size_cov
             var = (1.0 - beta_c) * self.std.square() + beta_c * spread / self.horizon
             floor = (self.config.min_std * self._half_range).square()
-            self.std = torch.maximum(var, floor).sqrt()
-        return MPPIStep(
-            self.mean_actions.clone(), self.best_actions.clone(), best_cost, mean_cost, total, updated=True
+            self.std = torch.where(updated, torch.maximum(var, floor).sqrt(), self.std)
+        return MPPIStepTensors(
+            self.mean_actions.clone(),
+            self.best_actions.clone(),
+            best_cost,
+            mean_cost,
+            total,
+            best[0],
+            updated,
         )

@@ -158,7 +158,10 @@ class ArmRollout:
         q, qd, qdd = self.integrate(state, actions)
         manipulability, models = self._requests()
         # One sweep over the joints; (K, H, ...) views of the robot's batch-last storage.
-        fk = self.kinematics.forward(q, with_manipulability=manipulability, other_spheres=models)
+        # q is a clamped integral of finite samples; checking it on a GPU would synchronise
+        fk = self.kinematics.forward(
+            q, with_manipulability=manipulability, other_spheres=models, validate=q.device.type == "cpu"
+        )
         return RolloutBatch(
             q=q,
             qd=qd,

@@ -62,16 +62,21 @@ def _bundle_bounds(soa: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centre.permute(2, 0, 1), radius.t()
 
 
-#: Distance backends: ``"auto"`` (numba on CPU when installed, else torch), ``"numba"``, ``"torch"``.
-BACKENDS: tuple[str, ...] = ("auto", "numba", "torch")
+#: Distance backends: ``"auto"`` (numba on the CPU when installed, else the culled torch path;
+#: the dense torch path on a GPU), ``"numba"`` (CPU; the dense torch path on a GPU), ``"torch"``
+#: (culled: per-step bounds pick the pairs to compute, which costs a device synchronisation on a
+#: GPU) and ``"dense"`` (every pair, no synchronisation: the GPU path).
+BACKENDS: tuple[str, ...] = ("auto", "numba", "torch", "dense")
 
 
 def resolve_backend(backend: str, device: torch.device, owner: str) -> str:
-    """The backend that runs for ``backend`` on ``device`` (``"numba"`` or ``"torch"``)."""
+    """The backend that runs for ``backend`` on ``device`` (``"numba"``, ``"torch"`` or ``"dense"``)."""
     if backend not in BACKENDS:
         raise ValueError(f"{owner}: backend: expected one of {BACKENDS} (got {backend!r})")
-    if backend == "torch" or device.type != "cpu":
-        return "torch"
+    if backend in ("torch", "dense"):
+        return backend
+    if device.type != "cpu":
+        return "dense"
     if not _kernels.AVAILABLE:
         if backend == "numba":
             raise ValueError(f"{owner}: backend: 'numba' asked for but numba is not installed")
@@ -94,7 +99,9 @@ class SphereCapsuleDistance:
       formula; products by ``1 / |b - a|^2`` instead of divisions, so results agree to float
       rounding), skipping the particle loop of (step, sphere, capsule) triples whose bound (below)
       is beyond ``margin``. ``margin=math.inf`` makes it exact everywhere.
-    * :meth:`__call__` with the ``torch`` backend (GPU, or CPU without numba): MPPI particles at
+    * :meth:`__call__` with the ``dense`` backend (the GPU path): every pair, exact everywhere,
+      with no host synchronisation.
+    * :meth:`__call__` with the ``torch`` backend (CPU without numba): MPPI particles at
       one step are close to each other, so for each step ``h`` and sphere ``s`` one ball bounds
       that sphere's centres over all ``K`` particles.
       Ball-to-capsule distances (``H x S x C`` numbers, independent of ``K``) give lower bounds;
@@ -192,9 +199,22 @@ class SphereCapsuleDistance:
         k, h = self._check(spheres, capsules)
         radii = self._radii(spheres.device, spheres.dtype)
         caps = capsules.to(spheres.device, spheres.dtype)
-        if resolve_backend(self.backend, spheres.device, "SphereCapsuleDistance") == "numba":
+        backend = resolve_backend(self.backend, spheres.device, "SphereCapsuleDistance")
+        if backend == "numba":
             return self._numba_min(spheres, radii, caps, k, h)
+        if backend == "dense":
+            return self._dense_min(spheres, radii, caps, k, h)
         return self._culled_min(spheres, radii, caps, k)
+
+    def _dense_min(
+        self, spheres: torch.Tensor, radii: torch.Tensor, caps: HumanCapsules, k: int, h: int
+    ) -> torch.Tensor:
+        """Every sphere against every capsule, no culling (exact everywhere): ``(K, H)`` metres."""
+        if caps.num_capsules == 0:
+            return torch.full((k, h), math.inf, dtype=spheres.dtype, device=spheres.device)
+        centres = spheres[:, :, self.used]
+        d = sphere_capsule_distance(centres, radii, caps.a.unsqueeze(0), caps.b.unsqueeze(0), caps.radii)
+        return d.amin(dim=(-2, -1))
 
     def _numba_min(
         self, spheres: torch.Tensor, radii: torch.Tensor, caps: HumanCapsules, k: int, h: int

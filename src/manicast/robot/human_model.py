@@ -185,14 +185,41 @@ class HumanCapsules:
         return self.a.shape[1]
 
     def to(self, device: torch.device | str, dtype: torch.dtype | None = None) -> HumanCapsules:
-        """A copy on ``device`` (and ``dtype``)."""
+        """These capsules on ``device`` (and ``dtype``): ``self`` when they are there already.
+
+        The moved copy is not checked again (these capsules were checked when built), so moving
+        to a GPU costs no device synchronisation.
+        """
         dtype = dtype or self.a.dtype
-        return HumanCapsules(
-            a=self.a.to(device=device, dtype=dtype),
-            b=self.b.to(device=device, dtype=dtype),
-            radii=self.radii.to(device=device, dtype=dtype),
-            names=self.names,
+        device = torch.device(device)
+        if self.a.device == device and self.a.dtype == dtype and self.radii.dtype == dtype:
+            return self
+        return self.moved(
+            self.a.to(device=device, dtype=dtype),
+            self.b.to(device=device, dtype=dtype),
+            self.radii.to(device=device, dtype=dtype),
         )
+
+    def moved(self, a: torch.Tensor, b: torch.Tensor, radii: torch.Tensor) -> HumanCapsules:
+        """These capsules with their values moved to another device or dtype, unchecked.
+
+        Args:
+            a: segment starts ``(H, C, 3)``, the values of ``self.a`` (see :meth:`to`).
+            b: segment ends ``(H, C, 3)``.
+            radii: ``(C,)``.
+
+        Raises:
+            ValueError: for shapes other than this object's.
+        """
+        if a.shape != self.a.shape or b.shape != self.b.shape or radii.shape != self.radii.shape:
+            raise ValueError(
+                f"HumanCapsules.moved: expected shapes {tuple(self.a.shape)}, {tuple(self.b.shape)}, "
+                f"{tuple(self.radii.shape)} (got {tuple(a.shape)}, {tuple(b.shape)}, {tuple(radii.shape)})"
+            )
+        out = object.__new__(HumanCapsules)
+        for name, value in (("a", a), ("b", b), ("radii", radii), ("names", self.names)):
+            object.__setattr__(out, name, value)
+        return out
 
     @classmethod
     def from_joints(

@@ -109,14 +109,14 @@ class FrankaKinematics:
         """Number of collision spheres ``S``."""
         return self.sphere_model.num_spheres
 
-    def _check_q(self, q: torch.Tensor) -> torch.Tensor:
+    def _check_q(self, q: torch.Tensor, finite: bool = True) -> torch.Tensor:
         if not isinstance(q, torch.Tensor) or q.ndim < 1 or q.shape[-1] != NUM_JOINTS:
             shape = tuple(q.shape) if isinstance(q, torch.Tensor) else type(q).__name__
             raise ValueError(
                 f"FrankaKinematics: q: expected a tensor of shape (..., {NUM_JOINTS}) (got {shape})"
             )
         q = q.to(device=self.device, dtype=self.dtype)
-        if not bool(torch.isfinite(q).all()):
+        if finite and not bool(torch.isfinite(q).all()):
             bad = torch.nonzero(~torch.isfinite(q))[0].tolist()
             raise ValueError(
                 f"FrankaKinematics: q: non-finite joint angle at index {bad} (got {q[tuple(bad)].item()!r})"
@@ -218,6 +218,7 @@ class FrankaKinematics:
         with_jacobian: bool = False,
         with_manipulability: bool = False,
         other_spheres: tuple[SphereModel, ...] = (),
+        validate: bool = True,
     ) -> FKResult:
         """Forward kinematics of a batch, in one sweep over the joints.
 
@@ -229,6 +230,9 @@ class FrankaKinematics:
             with_manipulability: also return ``sqrt(det(J J^T))``.
             other_spheres: further sphere models whose centres to return (e.g. the snug model
                 for self-collision next to the coarse one for the human), from the same frames.
+            validate: check that every angle is finite (a ``ValueError`` otherwise). On a GPU the
+                check synchronises with the host; callers whose angles are finite by construction
+                (the rollout's clamped integrals) skip it there.
 
         Returns:
             :class:`FKResult` with leading axes as ``q``'s. The tensors are views of batch-last
@@ -236,7 +240,7 @@ class FrankaKinematics:
             layout the distance kernels read without a copy): index and reshape them freely, and
             call ``.contiguous()`` before code that needs it.
         """
-        q = self._check_q(q)
+        q = self._check_q(q, finite=validate)
         q2, lead, swap = self._batch_order(q)
         n = q2.shape[0]
         frames = self._frames(q2)

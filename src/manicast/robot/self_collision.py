@@ -19,8 +19,8 @@ from manicast.robot.spheres import SphereModel
 class SelfCollisionDistance:
     """Minimum over checked sphere pairs of ``|c_i - c_j| - r_i - r_j`` (metres, < 0 = overlap).
 
-    Both fast paths (:meth:`__call__`: a fused numba kernel on CPU when numba is installed, backend
-    ``"numba"``; torch otherwise, e.g. on GPU) bound each sphere's centres over all ``K``
+    Both culled paths (:meth:`__call__`: a fused numba kernel on CPU when numba is installed, backend
+    ``"numba"``; torch otherwise) bound each sphere's centres over all ``K``
     particles of a step by one ball, so
     ``|m_i - m_j| - rho_i - rho_j - r_i - r_j`` lower-bounds the pair's
     distance for every particle; only (step, pair) combinations whose bound is below ``margin``
@@ -30,7 +30,8 @@ class SelfCollisionDistance:
     Args:
         model: the robot's sphere model (must match the spheres passed in).
         margin: cut-off distance of the fast paths, metres (``math.inf``: exact everywhere).
-        backend: ``"auto"``, ``"numba"`` or ``"torch"`` (see :data:`~manicast.robot.distances.BACKENDS`).
+        backend: one of :data:`~manicast.robot.distances.BACKENDS` (on a GPU ``"auto"`` is
+            ``"dense"``: every pair, exact, no host synchronisation).
     """
 
     def __init__(self, model: SphereModel, margin: float = 0.1, backend: str = "auto"):
@@ -113,7 +114,10 @@ class SelfCollisionDistance:
         self._check(spheres, batched=True)
         k, h = spheres.shape[0], spheres.shape[1]
         pi, pj, rsum = self._constants(spheres.device, spheres.dtype)
-        if resolve_backend(self.backend, spheres.device, "SelfCollisionDistance") == "numba":
+        backend = resolve_backend(self.backend, spheres.device, "SelfCollisionDistance")
+        if backend == "dense":  # every pair, no host synchronisation (the GPU path)
+            return self.pairwise(spheres).amin(dim=-1)
+        if backend == "numba":
             out = torch.empty(h, k, dtype=spheres.dtype)
             _kernels.pair_min_distance(
                 _kernels.as_numpy(spheres.permute(2, 3, 1, 0)),  # (S, 3, H, K)
