@@ -106,6 +106,7 @@ def reach_goal(mpc: ArmMPC) -> tuple[np.ndarray, PoseGoal]:
 def _matrix_to_quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
     """``(w, x, y, z)`` of a rotation matrix (Shepperd's method)."""
     trace = float(np.trace(r))
+    q: tuple[Any, ...]
     if trace > 0:
         s = 2.0 * math.sqrt(1.0 + trace)
         q = (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
