@@ -149,8 +149,7 @@ class FusedArmRollout(ArmRollout):
         for slot, term in self.fused.items():
             self._weights[slot] = term.weight
         self._constants()
-        self._buffers: dict[str, np.ndarray] = {}
-        self._buffer_shape: tuple[int, int] | None = None
+        self._buffers: dict[tuple[int, int], dict[str, np.ndarray]] = {}
         #: Seconds spent in each stage by the last call (integrate, sincos, kernel, generic).
         self.last_timing: dict[str, float] = {}
 
@@ -277,9 +276,9 @@ class FusedArmRollout(ArmRollout):
 
     def _scratch(self, k: int, h: int) -> dict[str, np.ndarray]:
         """Scratch memory for ``K`` particles and ``H`` steps, allocated once per shape."""
-        if self._buffer_shape != (k, h):
+        if (k, h) not in self._buffers:
             d = NUM_JOINTS
-            self._buffers = {
+            self._buffers[(k, h)] = {
                 "actions": np.empty((h, d, k), np.float32),
                 "sin": np.empty((h, d, k), np.float32),
                 "cos": np.empty((h, d, k), np.float32),
@@ -289,8 +288,15 @@ class FusedArmRollout(ArmRollout):
                 "hc_buf": np.empty((self._hc.frames.size, 3, k), np.float32),
                 "no_spheres": np.empty((0, 3, h, k), np.float32),
             }
-            self._buffer_shape = (k, h)
-        return self._buffers
+        return self._buffers[(k, h)]
+
+    def plan(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint positions ``(H, D)`` and TCP positions ``(H, 3)`` of one plan ``actions (H, D)``.
+
+        What ``integrate`` and the kinematics give, from the kernels (one particle).
+        """
+        out = self.run(state, actions.unsqueeze(0))
+        return out["q"][0], out["ee"][0, :, :3]
 
     def _capsules(self) -> tuple[np.ndarray, ...]:
         """The scene's capsules as the kernel reads them: ``a``, ``b - a`` (H, C, 3), 1/|u|^2, radii."""

@@ -639,8 +639,11 @@ class ArmMPC:
         cost_terms: dict[str, float],
     ) -> Command:
         with torch.no_grad():
-            plan_q, _, _ = self.rollout.integrate(arm, actions.unsqueeze(0))
-            plan_ee = self.kinematics.forward(plan_q[0]).ee_pos
+            if isinstance(self.rollout, FusedArmRollout):
+                plan, plan_ee = self.rollout.plan(arm, actions)
+            else:
+                plan_q, _, _ = self.rollout.integrate(arm, actions.unsqueeze(0))
+                plan, plan_ee = plan_q[0], self.kinematics.forward(plan_q[0]).ee_pos
 
         def out(t: torch.Tensor) -> np.ndarray:
             return t.detach().cpu().numpy().astype(np.float64)
@@ -653,7 +656,7 @@ class ArmMPC:
             status=status,
             cost=cost,
             cost_terms=cost_terms,
-            plan=out(plan_q[0]),
+            plan=out(plan),
             plan_ee=out(plan_ee),
             plan_times=self._times_np.astype(np.float64),
         )
