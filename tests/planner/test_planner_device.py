@@ -82,13 +82,11 @@ def test_packed_steps_equal_direct_steps_on_the_cpu(rollout, worst):
 
 
 def test_packed_step_without_goal_rotation_and_when_every_plan_is_non_finite():
-    packed = ArmMPC(small(transfers="packed"))
-    direct = ArmMPC(small(transfers="direct"))
+    packed = ArmMPC(small(rollout="torch", transfers="packed"))
+    direct = ArmMPC(small(rollout="torch", transfers="direct"))
     assert_same_commands(episode(packed, 2, goal_rotation=False), episode(direct, 2, goal_rotation=False))
     for mpc in (packed, direct):  # a cost term that scores every plan NaN: hold and stop
         mpc.rollout.costs[0].weight = float("nan")
-        if hasattr(mpc.rollout, "_weights"):
-            mpc.rollout._weights[:] = float("nan")
     qd = np.full(7, 0.2)
     a = packed.command(JointState(np.asarray(READY_POSE), qd))
     b = direct.command(JointState(np.asarray(READY_POSE), qd))

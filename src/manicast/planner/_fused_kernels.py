@@ -43,11 +43,15 @@ SLACK: float = 1e-4
 STOP, JOINT_BOUNDS, MANIPULABILITY, SELF_COLLISION, HUMAN_COLLISION, GOAL_POSE, JOINT_VELOCITY = range(7)
 NUM_SLOTS: int = 7
 TOTAL: int = 7
+#: LLVM fast-math flags of the kernels: reassociation, contraction (FMA), no signed zeros,
+#: approximate reciprocals and functions; not "nnan"/"ninf", so inf and NaN keep their meaning.
+_FASTMATH: set[str] = {"nsz", "arcp", "contract", "afn", "reassoc"}
 #: Number of frames of :data:`~manicast.robot.config.LINK_NAMES` (base, 7 joints, flange, hand, TCP).
 NUM_FRAMES: int = 11
 
 if numba is not None:
-    _jit = numba.njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
+    # fast-math without "nnan"/"ninf": the kernels use inf (empty minima) and must pass NaN on
+    _jit = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")
 
     # A note on style: an in-place running ``min``/``max`` (``a[k] = min(a[k], x)``) compiles to
     # a masked store, which is slow on some CPUs (AMD Zen); running minima below are ping-ponged

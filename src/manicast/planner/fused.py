@@ -303,6 +303,11 @@ class FusedArmRollout(ArmRollout):
         human = self.human
         if human is None or kernels.HUMAN_COLLISION not in self.fused:
             return self._no_caps
+        if human.horizon != self.durations.numel():
+            raise ValueError(
+                f"FusedArmRollout: human capsules with horizon {human.horizon}, the rollout's "
+                f"horizon is {self.durations.numel()}"
+            )
         a = human.a.detach().to(torch.float32)
         u = human.b.detach().to(torch.float32) - a
         inv = 1.0 / (u * u).sum(-1).clamp(min=1e-12)
@@ -343,6 +348,11 @@ class FusedArmRollout(ArmRollout):
             raise ValueError(
                 f"FusedArmRollout: actions: expected (K, {self.durations.numel()}, {NUM_JOINTS}) "
                 f"(got {tuple(actions.shape)})"
+            )
+        if state.q.shape != (NUM_JOINTS,) or state.qd.shape != (NUM_JOINTS,):
+            raise ValueError(
+                f"FusedArmRollout: state: expected q and qd of shape ({NUM_JOINTS},) (got "
+                f"{tuple(state.q.shape)} and {tuple(state.qd.shape)})"
             )
         k, h = actions.shape[0], actions.shape[1]
         buf = self._scratch(k, h)
