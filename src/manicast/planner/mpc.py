@@ -502,8 +502,7 @@ class ArmMPC:
             hold = torch.zeros_like(step.actions)
             hold[0] = braking[2]
             actions = torch.where(ok, step.actions, hold)
-            plan_q = self.rollout.integrate(arm, actions.unsqueeze(0))[0][0]
-            plan_ee = self.kinematics.forward(plan_q, validate=False).ee_pos
+            plan_q, plan_ee = self._plan_of(arm, actions)
             discount = self.controller.discount
             names = list(self.rollout.last_terms)
             terms = [
@@ -627,6 +626,14 @@ class ArmMPC:
         hold[0] = qdd1
         return self._command(arm, q1, qd1, qdd1, hold, status, float("nan"), {})
 
+    def _plan_of(self, arm: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint positions ``(H, D)`` and TCP positions ``(H, 3)`` of the plan ``actions (H, D)``."""
+        if isinstance(self.rollout, FusedArmRollout):
+            return self.rollout.plan(arm, actions)
+        plan_q = self.rollout.integrate(arm, actions.unsqueeze(0))[0][0]
+        # clamped integrals of finite actions: no check (on a GPU it would synchronise)
+        return plan_q, self.kinematics.forward(plan_q, validate=False).ee_pos
+
     def _command(
         self,
         arm: ArmState,
@@ -639,11 +646,7 @@ class ArmMPC:
         cost_terms: dict[str, float],
     ) -> Command:
         with torch.no_grad():
-            if isinstance(self.rollout, FusedArmRollout):
-                plan, plan_ee = self.rollout.plan(arm, actions)
-            else:
-                plan_q, _, _ = self.rollout.integrate(arm, actions.unsqueeze(0))
-                plan, plan_ee = plan_q[0], self.kinematics.forward(plan_q[0]).ee_pos
+            plan, plan_ee = self._plan_of(arm, actions)
 
         def out(t: torch.Tensor) -> np.ndarray:
             return t.detach().cpu().numpy().astype(np.float64)
