@@ -63,8 +63,14 @@ _OTHER_TEXT = {
 }
 
 
+#: Keys whose text value another key shares with a different choice of values.
+_OTHER_TEXT_BY_KEY = {"planner.mpc.rollout": "torch", "planner.mpc.transfers": "packed"}
+
+
 def _changed(key: str, value: Any) -> str:
     """A valid, different value for ``key`` as ``--set`` text."""
+    if key in _OTHER_TEXT_BY_KEY:
+        return _OTHER_TEXT_BY_KEY[key]
     if isinstance(value, bool):
         return str(not value).lower()
     if isinstance(value, int):
