@@ -600,3 +600,29 @@ def test_directory_errors(tmp_path):
     (tmp_path / "splits.txt").write_text("data/comad_data/handover/val/handover_1.json\n")
     with pytest.raises(DataError, match="splits.txt: handover_1.json: lists it in 'val'"):
         read_comad_directory(tmp_path)
+
+
+def test_transitions_of_a_missing_episode_file_are_warned_about(tmp_path, caplog):
+    episodes = [
+        make_episode(2.0, name="handover_0", seed=0),
+        make_episode(2.0, name="handover_1", split="val"),
+    ]
+    write_comad_directory(episodes, tmp_path)
+    entries = {
+        name: {"timestamps": [["0:00", "0:01"]], "name": "Kushal"}
+        for name in ("handover_0.json", "handover_1.json", "handover_7.json")
+    }
+    path = write_transitions(tmp_path / "handover", entries)
+    with caplog.at_level(logging.WARNING, logger="manicast.data.comad"):
+        got = read_comad_directory(tmp_path, splits=("train",))  # handover_1 (val) exists: no warning
+    assert [e.name for e in got] == ["handover_0"]
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1, warnings
+    assert str(path) in warnings[0] and "'handover_7.json'" in warnings[0]
+    assert "handover_1.json" not in warnings[0] and "1 entry" in warnings[0]
+    caplog.clear()
+    del entries["handover_7.json"]
+    write_transitions(tmp_path / "handover", entries)
+    with caplog.at_level(logging.WARNING, logger="manicast.data.comad"):
+        read_comad_directory(tmp_path)
+    assert not [r for r in caplog.records if r.levelno == logging.WARNING]

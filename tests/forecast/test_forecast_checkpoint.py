@@ -114,6 +114,13 @@ def test_bad_files_give_clear_errors(tmp_path):
     torch.save({**payload, "format_version": 99}, tmp_path / "future.pt")
     with pytest.raises(ValueError, match="future.pt: format_version: .* found 99"):
         load_checkpoint(tmp_path / "future.pt")
+    for key in ("state_dict", "metadata"):
+        torch.save({k: v for k, v in payload.items() if k != key}, tmp_path / f"no_{key}.pt")
+        with pytest.raises(ValueError, match=f"no_{key}.pt: {key}: missing from the checkpoint"):
+            load_checkpoint(tmp_path / f"no_{key}.pt")
+    torch.save({**payload, "state_dict": [1, 2]}, tmp_path / "list.pt")
+    with pytest.raises(ValueError, match="list.pt: state_dict: expected a mapping, found list"):
+        load_checkpoint(tmp_path / "list.pt")
     payload["metadata"]["architecture"] = "transformer"
     torch.save(payload, tmp_path / "arch.pt")
     with pytest.raises(ValueError, match="arch.pt: architecture: expected one of .*found 'transformer'"):

@@ -114,3 +114,34 @@ def test_fast_path_of_the_offset_variant():
     x = np.random.default_rng(5).normal(0, 0.3, size=(2, 10, 7, 3)).astype(np.float32)
     out = FastForecaster(model).forecast(x)
     assert np.abs(out - ModelForecaster(model).forecast(x)).max() < 1e-5
+
+
+def test_an_empty_batch_gives_an_empty_forecast(model, fast):
+    empty = np.zeros((0, 10, 7, 3), np.float32)
+    for forecaster in (fast, ModelForecaster(model)):
+        out = forecaster.forecast(empty)
+        assert out.shape == (0, 25, 7, 3) and out.dtype == np.float32
+
+
+def test_absurd_coordinates_are_refused_with_the_plausibility_limit(model, fast):
+    from manicast.data.plausibility import PlausibilityLimits, using_limits
+    from manicast.forecast.baselines import ConstantVelocity, CurrentPose
+    from manicast.forecast.protocol import WorldForecaster
+    from manicast.planner.mpc import ArmMPCConfig
+
+    x = np.random.default_rng(6).normal(0, 0.3, size=(2, 10, 7, 3)).astype(np.float32)
+    x[1, 4, 3, 2] = 1e30
+    for forecaster in (fast, ModelForecaster(model), CurrentPose(), ConstantVelocity()):
+        with pytest.raises(ValueError, match=r"history .*index \(1, 4, 3, 2\): 1e\+30 m, beyond 100 m"):
+            forecaster.forecast(x)
+    # In the world frame: 1e30 m everywhere is ~0 m from a waist at 1e30 m, so the world input is checked.
+    world = np.full((1, 10, 7, 3), 1e30, np.float32)
+    with pytest.raises(ValueError, match="history_world .*1e\\+30 m"):
+        WorldForecaster(CurrentPose()).forecast(world, np.full((1, 3), 1e30, np.float32))
+    # One definition: the readers' limit, which the planner also applies to forecasts.
+    assert ArmMPCConfig().max_human_coordinate_m == PlausibilityLimits().max_abs_position_m
+    with using_limits(PlausibilityLimits(max_abs_position_m=1e31)):
+        assert CurrentPose().forecast(x).shape == (2, 25, 7, 3)
+    x[1, 4, 3, 2] = np.nan
+    with pytest.raises(ValueError, match=r"non-finite value at index \(1, 4, 3, 2\)"):
+        CurrentPose().forecast(x)

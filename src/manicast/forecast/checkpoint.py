@@ -444,6 +444,11 @@ def _read(path: Path) -> tuple[CheckpointMetadata, dict[str, torch.Tensor]]:
             f"{path}: format_version: this manicast reads up to {CHECKPOINT_FORMAT_VERSION}, "
             f"found {version!r}"
         )
+    for key, kind in (("metadata", "an object of metadata fields"), ("state_dict", "the weights")):
+        if key not in payload:
+            raise ValueError(f"{path}: {key}: missing from the checkpoint (it holds {kind} under {key!r})")
+        if not isinstance(payload[key], dict):
+            raise ValueError(f"{path}: {key}: expected a mapping, found {type(payload[key]).__name__}")
     return CheckpointMetadata.from_dict(payload["metadata"], path), payload["state_dict"]
 
 

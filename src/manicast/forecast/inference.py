@@ -210,5 +210,8 @@ class FastForecaster:
 
     def forecast(self, history: np.ndarray) -> np.ndarray:
         """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
-        history = check_history(history, self.config.history, self.config.joints)
+        c = self.config
+        history = check_history(history, c.history, c.joints)
+        if history.shape[0] == 0:  # ONNX Runtime refuses a batch of 0; eager returns an empty array
+            return np.empty((0, c.horizon, c.joints, 3), np.float32)
         return self._run(np.ascontiguousarray(history))

@@ -12,6 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from manicast.data.plausibility import current_limits
 from manicast.data.windows import HEADINGS, to_local, to_world
 
 
@@ -40,11 +41,42 @@ class Forecaster(Protocol):
         ...
 
 
+def check_positions(values: np.ndarray, name: str) -> None:
+    """Refuse a non-finite or implausibly large coordinate in ``values`` (any shape, metres).
+
+    The bound is the data readers' plausibility limit
+    (:attr:`~manicast.data.plausibility.PlausibilityLimits.max_abs_position_m` of
+    :func:`~manicast.data.plausibility.current_limits`, 100 m by default), the same number the
+    planner refuses forecasts beyond (``ArmMPCConfig.max_human_coordinate_m``): a coordinate of
+    1e30 m is a unit or frame error, not a person, and a forecast of it would only be refused later.
+
+    Raises:
+        ValueError: naming ``name``, the index and the value of the first offending entry.
+    """
+    arr = np.asarray(values)
+    if arr.size == 0:
+        return
+    bound = current_limits().max_abs_position_m
+    peak = np.abs(arr).max()
+    if peak <= bound:  # False for NaN: a single pass for the usual, valid input
+        return
+    finite = np.isfinite(arr)
+    if not finite.all():
+        bad = tuple(int(i) for i in np.argwhere(~finite)[0])
+        raise ValueError(f"{name} has a non-finite value at index {bad}: {arr[bad]!r}")
+    bad = tuple(int(i) for i in np.argwhere(np.abs(arr) > bound)[0])
+    raise ValueError(
+        f"{name} has an implausible coordinate at index {bad}: {float(arr[bad]):.6g} m, beyond "
+        f"{bound:g} m (PlausibilityLimits.max_abs_position_m; check units and frame: metres)"
+    )
+
+
 def check_history(history: np.ndarray, frames: int | None = None, joints: int | None = None) -> np.ndarray:
     """Validate a ``(B, T_hist, J, 3)`` history and return it as float32 (no copy when possible).
 
     Raises:
-        ValueError: naming the shape, or the first non-finite entry.
+        ValueError: naming the shape, or the first non-finite entry or coordinate beyond the
+            plausibility limit (see :func:`check_positions`).
     """
     arr = np.asarray(history, dtype=np.float32)
     if arr.ndim != 4 or arr.shape[-1] != 3:
@@ -53,9 +85,7 @@ def check_history(history: np.ndarray, frames: int | None = None, joints: int | 
         raise ValueError(f"history must have {frames} frames (got shape {arr.shape})")
     if joints is not None and arr.shape[2] != joints:
         raise ValueError(f"history must have {joints} joints (got shape {arr.shape})")
-    if not np.isfinite(arr).all():
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise ValueError(f"history has a non-finite value at index {bad}: {arr[bad]!r}")
+    check_positions(arr, "history")
     return arr
 
 
@@ -87,6 +117,12 @@ class WorldForecaster:
 
         Returns:
             ``(B, T_fut, J, 3)`` float32 world positions in metres.
+
+        Raises:
+            ValueError: for a non-finite or implausible coordinate (see :func:`check_positions`).
         """
+        # In world coordinates: 1e30 m minus a waist of 1e30 m would look like a person in the local frame.
+        check_positions(history_world, "history_world")
+        check_positions(waist_world, "waist_world")
         local, origin, rotation = to_local(history_world, waist_world, self.heading)
         return to_world(self.forecaster.forecast(local), origin, rotation)

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from manicast.data.plausibility import DEFAULT_LIMITS
 from manicast.device import resolve_device
 from manicast.planner.config import MPPIConfig, SamplingConfig, TimeStepConfig
 from manicast.planner.costs import CostContext, CostsConfig, CostTerm, TaskCost, default_costs
@@ -89,7 +90,8 @@ class ArmMPCConfig:
         acceleration_scale: sampled accelerations span this share of the acceleration limits
             (0.2: +-2 rad/s^2 of the FR3's 10; a hold-and-stop command brakes at the full limit).
         max_human_coordinate_m: a forecast (or occupancy) coordinate beyond this, metres, is a
-            hold-and-stop (100: the data readers' plausibility limit).
+            hold-and-stop (100: the data readers' plausibility limit, the same constant, which the
+            forecasters also refuse histories beyond).
         device: ``"auto"`` (GPU if present), ``"cpu"`` or ``"cuda"``.
         dtype: ``"float32"`` or ``"float64"``.
     """
@@ -102,7 +104,7 @@ class ArmMPCConfig:
     human_spheres: str = "coarse"
     body: HumanBodyConfig = field(default_factory=HumanBodyConfig)
     acceleration_scale: float = 0.2
-    max_human_coordinate_m: float = 100.0
+    max_human_coordinate_m: float = DEFAULT_LIMITS.max_abs_position_m
     device: str = "auto"
     dtype: str = "float32"
 

@@ -136,8 +136,34 @@ def read_comad_directory(
                 reaching_person=None,
             )
         )
+    _warn_unknown_transitions(annotation_sets, _jobs(root, layout, SPLITS, listed_split))
     logger.debug("read %d CoMaD episodes from %s", len(episodes), root)
     return episodes
+
+
+def _warn_unknown_transitions(
+    annotation_sets: dict[tuple[str | None, tuple[Path, ...]], TaskAnnotations], every_job: list[_Job]
+) -> None:
+    """Warn once per transitions file about entries naming an episode file the directory lacks.
+
+    ``every_job`` lists the episode files of every split (not only those read), so an entry of
+    another split is no surprise. An entry without its file is ignored; usually a file was renamed
+    or a copy of the release is partial.
+    """
+    existing = {(task, f.name) for task, _, f, _ in every_job}
+    for (task, _), found in annotation_sets.items():
+        if found.transitions is None:
+            continue
+        unknown = [name for name in found.transitions if (task, name) not in existing]
+        if unknown:
+            shown = ", ".join(repr(n) for n in unknown[:5]) + (", ..." if len(unknown) > 5 else "")
+            logger.warning(
+                "%s: %d entr%s for episode files that do not exist (ignored): %s",
+                found.transitions_path,
+                len(unknown),
+                "y" if len(unknown) == 1 else "ies",
+                shown,
+            )
 
 
 #: One episode file to read: (task, split, file, directories where its annotations may live).
