@@ -3,10 +3,17 @@
 ``tests/`` mirrors ``src/manicast/`` (``tests/<part>/test_<part>_<module>.py``). Test modules share
 helpers by module name (e.g. ``from test_data_comad import make_episode``): every test file name is
 unique, and each test folder is put on ``sys.path`` here so such an import works from any folder.
+
+``MANICAST_TORCH_DETERMINISTIC=1`` runs the whole session with
+``torch.use_deterministic_algorithms(True)`` (an operation without a deterministic implementation then
+raises instead of running); the suite passes with it on and off, with any ``OMP_NUM_THREADS`` and
+``ATEN_CPU_CAPABILITY`` (see ``test_behaviour_unchanged.py`` for how the golden numbers stay
+independent of the CPU).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -16,6 +23,11 @@ TESTS = Path(__file__).resolve().parent
 for _folder in sorted({p.parent for p in TESTS.rglob("test_*.py")} | {TESTS}, reverse=True):
     if str(_folder) not in sys.path:
         sys.path.insert(0, str(_folder))
+
+if os.environ.get("MANICAST_TORCH_DETERMINISTIC") == "1":
+    import torch
+
+    torch.use_deterministic_algorithms(True)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"

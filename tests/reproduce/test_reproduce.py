@@ -104,15 +104,76 @@ def test_refuses_a_used_directory_and_a_missing_base(tiny_run, tmp_path):
         reproduce(tmp_path / "new", TINY, progress=False, base=tmp_path / "missing.pt")
 
 
+#: Forecasters without training: their numbers are deterministic by construction (float32 element-wise
+#: arithmetic and NumPy sums on the same generated data), compared as golden numbers.
+BASELINES = ("cur", "cvm", "fut")
+#: Allowed difference of a trained model's metric, mm (values are rounded to 0.001 mm); see
+#: test_numbers_unchanged.
+LEARNED_TOLERANCE_MM = 0.5
+
+
+def _split(section: dict, learned: bool) -> dict:
+    """``section[task][model]`` restricted to the baselines (``learned=False``) or to the trained models."""
+    return {
+        task: {m: v for m, v in models.items() if (m not in BASELINES) == learned}
+        for task, models in section.items()
+    }
+
+
+def _shape(value):
+    """The keys and lengths of nested data; a number and None (a metric without events) alike."""
+    if isinstance(value, dict):
+        return {k: _shape(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_shape(v) for v in value]
+    if value is None or (isinstance(value, int | float) and not isinstance(value, bool)):
+        return "number or None"
+    return type(value).__name__
+
+
 def test_numbers_unchanged(tiny_run):
-    """The redesign keeps every number of the tiny run (golden values from before it).
+    """The tiny run's numbers stay what they were, as far as they are reproducible on another CPU.
+
+    * Deterministic by construction, golden at 1e-6 relative: the data counts, the members and
+      seeds, and every forecasting number of CUR, CVM and FUT (no training, no BLAS).
+    * Trained models (one epoch of two float32 Adam steps): their weights depend on the CPU's float32
+      reductions (oneDNN/MKL kernels differ per vector width; Adam's first step moves every weight by
+      about the learning rate whatever the gradient's size, so a gradient entry near 0 whose sign a
+      rounding flips moves its weight by twice that). Their metrics are compared at
+      :data:`LEARNED_TOLERANCE_MM` absolute: above the spread measured between
+      ``ATEN_CPU_CAPABILITY=default`` and ``avx2`` here, far below what a change of the training
+      (loss, data, recipe) does to them.
+    * The planning section and the checks that read it: 8 particles on short segments, a chaotic
+      closed loop whose numbers no tolerance reproduces across CPUs. Only their layout (keys, types)
+      is golden; the planner's behaviour is guarded by ``tests/test_behaviour_unchanged.py``
+      (float64 MPC steps golden, float32 closed-loop statistics inside measured bounds), which runs
+      the same closed-loop code.
 
     See ``test_behaviour_unchanged`` for how the golden file is regenerated on purpose.
     """
-    from test_behaviour_unchanged import check_golden
+    from test_behaviour_unchanged import GOLDEN, REGEN, assert_close, check_golden
 
     out, result = tiny_run
     data = json.loads(result.results.read_text(encoding="utf-8"))
     keys = ("forecasting", "paired", "forecasting_ci95", "counts", "members", "seed_means", "planning")
     keys += ("checks",)
-    check_golden("reproduce_tiny", {key: data[key] for key in keys})
+    if REGEN:
+        check_golden("reproduce_tiny", {key: data[key] for key in keys})
+        return
+    want = json.loads((GOLDEN / "reproduce_tiny.json").read_text(encoding="utf-8"))
+    got = json.loads(json.dumps({key: data[key] for key in keys}))
+    for key in ("counts", "members"):
+        assert_close(got[key], want[key], f"reproduce_tiny.{key}")
+    for key in ("forecasting", "forecasting_ci95"):
+        assert_close(_split(got[key], False), _split(want[key], False), f"reproduce_tiny.{key}")
+        assert_close(
+            _split(got[key], True),
+            _split(want[key], True),
+            f"reproduce_tiny.{key}",
+            0.0,
+            LEARNED_TOLERANCE_MM,
+        )
+    for key in ("seed_means", "paired"):
+        assert_close(got[key], want[key], f"reproduce_tiny.{key}", 0.0, LEARNED_TOLERANCE_MM)
+    assert _shape(got["planning"]) == _shape(want["planning"])
+    assert [c["check"] for c in got["checks"]] == [c["check"] for c in want["checks"]]
