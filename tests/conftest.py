@@ -6,7 +6,7 @@ unique, and each test folder is put on ``sys.path`` here so such an import works
 
 ``MANICAST_TORCH_DETERMINISTIC=1`` runs the whole session with
 ``torch.use_deterministic_algorithms(True)`` (an operation without a deterministic implementation then
-raises instead of running); the suite passes with it on and off, with any ``OMP_NUM_THREADS`` and
+raises instead of running). Tests must pass with it on and off, with any ``OMP_NUM_THREADS`` and
 ``ATEN_CPU_CAPABILITY`` (see ``test_behaviour_unchanged.py`` for how the golden numbers stay
 independent of the CPU).
 """

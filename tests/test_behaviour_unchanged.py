@@ -21,29 +21,34 @@ previous version of this module failed on an AMD EPYC: a stirring run's cost sum
      costs of one fixed rollout (seeded accelerations) in the last step's scene. Per step: the
      commanded acceleration, the best cost, its split by term, the task's mode. Float64 rounding
      (2.2e-16 per operation) through a few thousand operations and :data:`STEPS` feedback steps
-     stays far below the 1e-8 relative (1e-10 absolute) they are compared at; measured across
-     ``OMP_NUM_THREADS=1/2``, ``ATEN_CPU_CAPABILITY=default/avx2`` and torch's deterministic mode,
-     the largest difference was 0 (see the commit introducing this module). A changed cost weight,
-     noise scale, dynamics or task rule moves them by far more (shown there: a weight and the noise
-     sigma each fail this test).
+     stays far below the 1e-8 relative (1e-10 absolute) they are compared at. Measured on an AMD
+     EPYC: ``OMP_NUM_THREADS=2`` gives the same bits as 1; ``ATEN_CPU_CAPABILITY=default`` (the
+     generic kernels, other ``exp``/``sin`` code) differs from ``avx2`` by at most 4e-12 relative
+     (2.4e-10 absolute on a cost of 1.2e4). A changed cost weight, noise scale, dynamics or task
+     rule moves them by far more (a weight 1.0 -> 1.1 or the noise
+     sigma 0.15 -> 0.16 each fail all three MPC tests).
 
 2. **Closed-loop statistics inside measured bounds** (``tests/golden/closed_loop_bounds.json``): the
    float32 ``eval plan`` the previous version compared bit for bit (16 particles, event segments,
-   CUR/CVM/FUT) now checks per task and forecaster a few pooled statistics (mean per-step cost,
-   mean joint angles, share of each task mode, the stopped share) against bounds measured over
-   MPPI seeds and CPU settings: ``[min - m, max + m]`` of the measured values with ``m =
-   MARGIN x (max - min)`` plus a small floor (see :func:`bounds`). A seed stands in for a CPU: a
-   last-bit difference decorrelates a chaotic trajectory as completely as another seed does. A
-   change that shifts the distribution (a cost that no longer pulls, a sampler that no longer
-   explores) leaves the bounds; last-bit noise stays inside.
+   CUR/CVM/FUT, MPPI seed 0) now checks per task and forecaster its pooled statistics (mean
+   per-step cost, share of each task mode, stopped share) against bounds measured over four runs
+   (MPPI seeds 1-3, and seed 0 under ``ATEN_CPU_CAPABILITY=default``): ``[min - m, max + m]`` with
+   ``m = MARGIN x (max - min) + FLOOR x |mean|`` (see :func:`bounds`). A seed stands in for a CPU:
+   a last-bit difference decorrelates a chaotic trajectory as completely as another seed does
+   (seed 0's stirring cost sums moved by 13 % between two machines). The test's own run (seed 0,
+   the CPU's own kernels) is not among the measured ones, so every run of it is a check on a
+   trajectory the bounds were not fitted to. The bounds are a coarse net (the mean step cost of
+   one forecaster spreads by 5-25 % between seeds, a mode share decided by the arm's progress by
+   more): they catch a behaviour that shifts the distribution (a cost that no longer pulls, a
+   sampler that no longer explores); the golden MPC steps above catch every other change.
 
 Regenerating, on purpose, with the reason in the commit message:
 
 * golden numbers: ``MANICAST_REGEN_GOLDEN=1 python -m pytest tests/test_behaviour_unchanged.py
   tests/reproduce/test_reproduce.py -k "deterministic or numbers_unchanged"``;
-* bounds: ``python tests/golden/measure_closed_loop_bounds.py`` (runs ``eval plan`` with seeds 0-3
-  and under three CPU settings, about 20 CPU-minutes; writes ``closed_loop_bounds.json`` with the
-  measured values beside the bounds).
+* bounds: ``python tests/golden/measure_closed_loop_bounds.py`` (the four runs above, about 20
+  CPU-minutes; writes ``closed_loop_bounds.json`` with the measured values beside the
+  bounds).
 
 ``MANICAST_TORCH_DETERMINISTIC=1`` runs any test with ``torch.use_deterministic_algorithms(True)``
 (``tests/conftest.py``); both settings pass.
@@ -73,9 +78,9 @@ STEPS = 4
 #: Forecasters of the deterministic runs and of the closed-loop statistics.
 FORECASTERS = ("cvm", "fut")
 #: Widening of the measured range on each side, as a share of the range (see :func:`bounds`).
-MARGIN = 1.0
+MARGIN = 1.5
 #: Further widening on each side, as a share of the measured mean (see :func:`bounds`).
-FLOOR = 0.1
+FLOOR = 0.2
 
 
 def assert_close(got, want, path: str = "", rel: float = 1e-6, abs_: float = 1e-9) -> None:
@@ -269,10 +274,11 @@ def eval_plan_args(data: Path, task: str, out: Path, seed: int = 0) -> list[str]
 def bounds(values: list[float], margin: float = MARGIN, floor: float = FLOOR) -> tuple[float, float]:
     """``[min - m, max + m]`` with ``m = margin * (max - min) + floor * max(|mean|, 0.1)``.
 
-    With a handful of measured runs the range underestimates the spread; the margin widens it to
-    about +-3.5 standard deviations of the measured statistics (their spread is 5-10 % of the mean
-    for the costs), and the floor keeps a statistic that agreed in every measured run (a mode share
-    set by the forecast alone, or 0) from being pinned to one value (+-0.01 around a share of 0).
+    Four measured runs underestimate the spread (their range is about 2 standard deviations); with
+    the margin and the floor the bounds lie about 5 standard deviations beyond the measured mean
+    for a statistic spreading by 10 % of its mean, as the step costs do; the floor also keeps a
+    statistic that agreed in every measured run (a mode share set by the forecast alone, or 0)
+    from being pinned to one value (+-0.02 around a share of 0).
     """
     lo, hi = min(values), max(values)
     m = margin * (hi - lo) + floor * max(abs(float(np.mean(values))), 0.1)

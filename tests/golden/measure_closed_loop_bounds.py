@@ -2,14 +2,15 @@
 
 Usage (from the repository root; about 20 CPU-minutes on an idle core)::
 
-    python tests/golden/measure_closed_loop_bounds.py [--seeds 1,2,3,4] [--out FILE]
+    python tests/golden/measure_closed_loop_bounds.py [--seeds 1,2,3] [--generic-seeds 0] [--out FILE]
 
 Each run is the ``manicast eval plan`` of ``test_behaviour_unchanged.test_eval_plan_within_measured_bounds``
-(the generated quick data, 16 particles, event segments, CUR/CVM/FUT) with another MPPI seed, in a
-fresh process under ``OMP_NUM_THREADS=1``. A seed stands in for a CPU: a last-bit difference
-decorrelates a chaotic closed loop as completely as another seed does. The test itself runs seed 0,
-which is left out of the measurement on purpose: every run of the test on another CPU, thread count
-or kernel set is then a check on data the bounds were not fitted to.
+(the generated quick data, 16 particles, event segments, CUR/CVM/FUT) in a fresh process under
+``OMP_NUM_THREADS=1``: MPPI seeds ``--seeds`` with the CPU's own kernels, and ``--generic-seeds``
+with ``ATEN_CPU_CAPABILITY=default`` (torch's generic kernels: the closest this machine comes to
+another CPU). A seed stands in for a CPU: a last-bit difference decorrelates a chaotic closed loop
+as completely as another seed does. The test runs seed 0 with the CPU's own kernels, left out here:
+each run of the test on this or another CPU is a check on a trajectory the bounds were not fitted to.
 
 Per task, forecaster and statistic (:func:`test_behaviour_unchanged.pooled_statistics`) the file
 keeps the measured values and the bounds of :func:`test_behaviour_unchanged.bounds`.
@@ -32,16 +33,18 @@ from manicast.data.synth.generate import generate_dataset  # noqa: E402
 from test_behaviour_unchanged import TASKS, bounds, eval_plan_args, recording_statistics  # noqa: E402
 
 
-def measure(seeds: list[int]) -> dict[str, dict[str, dict[str, list[float]]]]:
-    """``task -> forecaster -> statistic -> [value per seed]``."""
+def measure(runs: list[tuple[int, bool]]) -> dict[str, dict[str, dict[str, list[float]]]]:
+    """``task -> forecaster -> statistic -> [value per run]`` of runs ``(seed, generic kernels)``."""
     values: dict[str, dict[str, dict[str, list[float]]]] = {}
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "comad"
         generate_dataset(data, seed=0, quick=True)
-        for seed in seeds:
+        for seed, generic in runs:
+            env = {**os.environ, "OMP_NUM_THREADS": "1"}
+            if generic:
+                env["ATEN_CPU_CAPABILITY"] = "default"
             for task in TASKS:
-                out = Path(tmp) / f"{task}_{seed}"
+                out = Path(tmp) / f"{task}_{seed}_{int(generic)}"
                 args = eval_plan_args(data, task, out, seed)
                 subprocess.run(
                     [sys.executable, "-m", "manicast", *args], check=True, env=env, capture_output=True
@@ -49,11 +52,14 @@ def measure(seeds: list[int]) -> dict[str, dict[str, dict[str, list[float]]]]:
                 for name, stats in recording_statistics(out / "recordings").items():
                     for key, value in stats.items():
                         values.setdefault(task, {}).setdefault(name, {}).setdefault(key, []).append(value)
-                print(f"seed {seed} {task}: done", flush=True)
+                print(f"seed {seed}{' (generic kernels)' if generic else ''} {task}: done", flush=True)
     return values
 
 
-def write(values: dict[str, dict[str, dict[str, list[float]]]], seeds: list[int], path: Path) -> None:
+Values = dict[str, dict[str, dict[str, list[float]]]]
+
+
+def write(values: Values, runs: list[tuple[int, bool]], path: Path) -> None:
     """The bounds file: per statistic the measured values and their bounds."""
     out = {
         task: {
@@ -62,17 +68,22 @@ def write(values: dict[str, dict[str, dict[str, list[float]]]], seeds: list[int]
         }
         for task, by_name in values.items()
     }
-    out["_measured"] = {"seeds": seeds, "command": "python tests/golden/measure_closed_loop_bounds.py"}
+    out["_measured"] = {
+        "runs": [{"seed": s, "ATEN_CPU_CAPABILITY": "default" if g else None} for s, g in runs],
+        "command": "python tests/golden/measure_closed_loop_bounds.py",
+    }
     path.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n", encoding="utf-8")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", default="1,2,3,4", help="MPPI seeds to measure (default 1,2,3,4)")
+    parser.add_argument("--seeds", default="1,2,3", help="MPPI seeds to measure (default 1,2,3)")
+    parser.add_argument("--generic-seeds", default="0", help="seeds run with the generic kernels (default 0)")
     parser.add_argument("--out", type=Path, default=HERE / "closed_loop_bounds.json")
     args = parser.parse_args()
-    seeds = [int(s) for s in args.seeds.split(",")]
-    write(measure(seeds), seeds, args.out)
+    runs = [(int(s), False) for s in args.seeds.split(",") if s]
+    runs += [(int(s), True) for s in args.generic_seeds.split(",") if s]
+    write(measure(runs), runs, args.out)
     print(f"wrote {args.out}")
 
 

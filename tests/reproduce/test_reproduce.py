@@ -109,7 +109,7 @@ def test_refuses_a_used_directory_and_a_missing_base(tiny_run, tmp_path):
 BASELINES = ("cur", "cvm", "fut")
 #: Allowed difference of a trained model's metric, mm (values are rounded to 0.001 mm); see
 #: test_numbers_unchanged.
-LEARNED_TOLERANCE_MM = 0.5
+LEARNED_TOLERANCE_MM = 0.05
 
 
 def _split(section: dict, learned: bool) -> dict:
@@ -140,9 +140,10 @@ def test_numbers_unchanged(tiny_run):
       reductions (oneDNN/MKL kernels differ per vector width; Adam's first step moves every weight by
       about the learning rate whatever the gradient's size, so a gradient entry near 0 whose sign a
       rounding flips moves its weight by twice that). Their metrics are compared at
-      :data:`LEARNED_TOLERANCE_MM` absolute: above the spread measured between
-      ``ATEN_CPU_CAPABILITY=default`` and ``avx2`` here, far below what a change of the training
-      (loss, data, recipe) does to them.
+      :data:`LEARNED_TOLERANCE_MM` absolute. Measured on an AMD EPYC: ``ATEN_CPU_CAPABILITY=default``
+      and ``avx2`` give the same numbers but one last digit (0.001 mm, a rounding); the two training
+      seeds of a model differ by a median 0.07 mm (up to 1.1 mm). So the tolerance is 50x the
+      CPU effect measured and below what a change as small as another seed does to most metrics.
     * The planning section and the checks that read it: 8 particles on short segments, a chaotic
       closed loop whose numbers no tolerance reproduces across CPUs. Only their layout (keys, types)
       is golden; the planner's behaviour is guarded by ``tests/test_behaviour_unchanged.py``
