@@ -37,10 +37,13 @@ previous version of this module failed on an AMD EPYC: a stirring run's cost sum
    a last-bit difference decorrelates a chaotic trajectory as completely as another seed does
    (seed 0's stirring cost sums moved by 13 % between two machines). The test's own run (seed 0,
    the CPU's own kernels) is not among the measured ones, so every run of it is a check on a
-   trajectory the bounds were not fitted to. The bounds are a coarse net (the mean step cost of
-   one forecaster spreads by 5-25 % between seeds, a mode share decided by the arm's progress by
-   more): they catch a behaviour that shifts the distribution (a cost that no longer pulls, a
-   sampler that no longer explores); the golden MPC steps above catch every other change.
+   trajectory the bounds were not fitted to (it passed here with the AVX2 kernels at
+   ``OMP_NUM_THREADS=1``, and at ``=2`` in torch's deterministic mode; the old golden files'
+   seed-0 step costs, written on another machine, lie inside too). The bounds are a coarse net
+   (the mean step cost of one forecaster spreads by 5-25 % between seeds, a mode share decided by
+   the arm's progress by more): they catch a behaviour that shifts the distribution (a cost that
+   no longer pulls, a sampler that no longer explores); the golden MPC steps above catch every
+   other change (the weight 1.0 -> 1.1 above stays inside these bounds).
 
 Regenerating, on purpose, with the reason in the commit message:
 
