@@ -123,10 +123,19 @@ class HumanSource(Protocol):
         """Stop receiving and release the sockets or files (idempotent)."""
         ...
 
-    # Optional: a source may also offer ``wait_for_frames(timeout_s: float) -> bool`` (block until
-    # a new frame is decoded or ``timeout_s`` s pass; True if one came), as the NatNet source does;
-    # the live loop's stream thread then sleeps on it instead of polling (``LiveRun._stream_loop``).
-    # Optional too: ``finished: bool`` (a replay that reached its end).
+    def wait_for_frames(self, timeout_s: float) -> bool:
+        """Block until a frame waits for :meth:`poll` or about ``timeout_s`` s pass; True if one does.
+
+        The live loop's stream thread sleeps on it (``LiveRun._stream_loop``). A source that is
+        woken by its frames (the NatNet source) blocks on them; one that cannot be woken (a
+        replay) sleeps a short poll interval and may return before ``timeout_s``.
+        """
+        ...
+
+    @property
+    def finished(self) -> bool:
+        """True once the source will deliver nothing more (a replay at its end; a live stream never)."""
+        ...
 
 
 @runtime_checkable

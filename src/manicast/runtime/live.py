@@ -71,8 +71,6 @@ LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
 LIVE_HORIZON = 10
 _NEVER = 2**30  # a generation-2 threshold no run reaches
-#: How often the stream thread polls a source that cannot wake it, seconds.
-STREAM_POLL_S = 0.0005
 #: Longest sleep of the stream thread on a source that wakes it (the stop flag is checked between), s.
 STREAM_WAIT_S = 0.05
 #: Forecast-ready stamps a live run keeps (the newest frames'; older ones are dropped in bulk).
@@ -758,10 +756,9 @@ class LiveRun:
     def _stream_loop(self, stop: threading.Event) -> None:
         """Stream part's thread: take frames as they come, until the stream ends or ``stop``.
 
-        A source with ``wait_for_frames(timeout_s)`` (the NatNet source) wakes this thread when a
-        frame is decoded; any other source is polled every :data:`STREAM_POLL_S`.
+        The source's ``wait_for_frames`` puts it to sleep between frames (the NatNet source wakes
+        it when a frame is decoded; a replay polls at its own short interval).
         """
-        wait = getattr(self.source, "wait_for_frames", None)
         last = time.perf_counter()
         while not stop.is_set():
             frames = self.source.poll()
@@ -769,13 +766,11 @@ class LiveRun:
             if frames:
                 self.on_frames(frames, now)
                 last = now
-            elif getattr(self.source, "finished", False) or now - last > self.config.idle_timeout_s:
+            elif self.source.finished or now - last > self.config.idle_timeout_s:
                 logger.info("live run: the stream ended")
                 return
-            elif wait is not None:
-                wait(STREAM_WAIT_S)
             else:
-                time.sleep(STREAM_POLL_S)
+                self.source.wait_for_frames(STREAM_WAIT_S)
 
     def _forecast_loop(self, stop: threading.Event) -> None:
         while not stop.is_set():

@@ -348,6 +348,11 @@ class NatNetHumanSource:
             self._queue.clear()
         return out
 
+    @property
+    def finished(self) -> bool:
+        """Always False: a live stream has no end (the live loop's idle timeout ends a silent one)."""
+        return False
+
     def wait_for_frames(self, timeout_s: float) -> bool:
         """Block until an observation waits for :meth:`poll` or ``timeout_s`` seconds passed; True if one.
 

@@ -35,6 +35,8 @@ from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
 logger = logging.getLogger(__name__)
 
+#: How often a consumer polls a replay between frames, s (it cannot be woken by them).
+POLL_INTERVAL_S = 0.0005
 #: The second back-waist marker: part of the release's "current" stirring signal when present.
 WAIST_RIGHT: str = "WaistRBack"
 
@@ -193,6 +195,14 @@ class PlaybackSource:
     def latest(self) -> HumanObservation | None:
         """The newest delivered observation, or None."""
         return self._latest
+
+    def wait_for_frames(self, timeout_s: float) -> bool:
+        """Sleep one poll interval (:data:`POLL_INTERVAL_S`, at most ``timeout_s``); True if a frame is due.
+
+        A replay cannot be woken by its frames, so its consumer polls at this interval.
+        """
+        time.sleep(max(0.0, min(timeout_s, POLL_INTERVAL_S)))
+        return not self.finished and self._now() * self.playback.rate_hz >= self._next - 1e-9
 
     def close(self) -> None:
         """Deliver nothing more (idempotent)."""
