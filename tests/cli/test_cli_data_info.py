@@ -98,3 +98,39 @@ def test_info_bad_input_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("manicast: error:") and "handover_0.json" in err and "'Kushal' frame 0" in err
     assert len(err.splitlines()) == 1
+
+
+def test_info_reports_how_bvh_files_were_read(tmp_path, capsys):
+    from bvh_styles import UNITS, write_style_bvh
+
+    corpus = tmp_path / "studio"
+    corpus.mkdir()
+    write_style_bvh(corpus / "take_bandai.bvh", "bandai", unit_m=UNITS["cm"])
+    write_style_bvh(corpus / "take_smpl.bvh", "smpl", unit_m=UNITS["m"], up="z")
+    assert main(["data", "info", str(corpus / "take_bandai.bvh")]) == 0
+    text = capsys.readouterr().out
+    assert (
+        "read as             bandai joint names (detected), cm (detected: arm 0.530 m), y up (detected)"
+        in text
+    )
+    assert main(["data", "info", str(corpus), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [e["reading"]["convention"] for e in out["episodes"]] == ["bandai", "smpl"]
+    assert sorted((r["convention"], r["length_unit"], r["up_axis"]) for r in out["total"]["readings"]) == [
+        ("bandai", "cm", "y"),
+        ("smpl", "m", "z"),
+    ]
+    assert main(["data", "info", str(corpus)]) == 0
+    assert "read as: smpl joint names (detected), m (detected: arm 0.530 m), z up (detected): 1 episode" in (
+        capsys.readouterr().out
+    )
+    assert (
+        main(["data", "info", str(corpus / "take_bandai.bvh"), "--length-unit", "m", "--up-axis", "y"]) == 1
+    )
+    assert "position beyond 100 m" in capsys.readouterr().err  # centimetres read as metres
+    mapping = tmp_path / "map.json"
+    mapping.write_text('{"BackTop": "Neck"}')
+    assert main(["data", "info", str(corpus), "--joint-map", str(mapping)]) == 1
+    err = capsys.readouterr().err
+    assert "map.json: joint map: lacks required joint 'LShoulderBack'" in err
+    assert main(["data", "info", str(corpus), "--length-unit", "furlong"]) == 2

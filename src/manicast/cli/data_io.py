@@ -2,8 +2,10 @@
 
 Prints persons, frames, duration, rate, joints, missing share, annotated transition windows
 (count, seconds, share of frames) and the forecasting windows available at 25 Hz, for one
-episode or for each episode of a directory with a total row; ``--json`` prints the same numbers as
-one JSON object (:meth:`manicast.data.summary.DataSummary.to_dict`).
+episode or for each episode of a directory with a total row, and for BVH how each file was read (its
+joint-naming convention, length unit and up axis, detected or given: ``--joint-map``,
+``--length-unit``, ``--up-axis``); ``--json`` prints the same numbers as one JSON object
+(:meth:`manicast.data.summary.DataSummary.to_dict`).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import json
 import sys
 from pathlib import Path
 
+from manicast.cli.data_options import add_read_options, read_options
 from manicast.data.io import FORMATS, detect_format, read_episodes
 from manicast.data.summary import DataSummary, EpisodeSummary, summarize
 
@@ -27,10 +30,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
     parser.add_argument("path", type=Path, help="a motion file or directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--format", choices=sorted(FORMATS), help="force the format (default: detect)")
-    parser.add_argument(
-        "--up-axis", choices=("z", "y"), default=None, help="the source's up axis (default: the format's)"
-    )
-    parser.add_argument("--smpl-skeleton", type=Path, default=None, help="SMPL skeleton file for AMASS .npz")
+    add_read_options(parser)
     parser.set_defaults(handler=run_info)
 
 
@@ -38,11 +38,7 @@ def run_info(args: argparse.Namespace) -> int:
     """Handler of ``data info``."""
     fmt = args.format or detect_format(args.path)
     episodes = read_episodes(
-        args.path,
-        format=fmt,
-        up_axis=args.up_axis,
-        smpl_skeleton=args.smpl_skeleton,
-        progress=not args.json and sys.stderr.isatty(),
+        args.path, format=fmt, progress=not args.json and sys.stderr.isatty(), **read_options(args)
     )
     summary = summarize(episodes, path=str(args.path), format=fmt)
     if args.json:
@@ -80,7 +76,27 @@ def format_episode(row: EpisodeSummary, fmt: str | None) -> str:
         f"  windows at {row.model_rate_hz:g} Hz    {_int(row.windows)} (transition "
         f"{_int(row.transition_model_windows)}, dropped for missing data {_int(row.dropped_missing)})",
     ]
+    if row.reading is not None:
+        lines.append(f"  read as             {describe_reading(row.reading)}")
     return "\n".join(lines)
+
+
+def describe_reading(reading: dict) -> str:
+    """``bandai joint names (detected), cm (detected: arm 0.466 m), y up (detected)``."""
+    detected = set(reading.get("detected", ()))
+
+    def how(key: str, extra: str = "") -> str:
+        return f" (detected{extra})" if key in detected else " (given)"
+
+    arm = reading.get("arm_length_m")
+    if isinstance(arm, list):
+        arm = f": arm {arm[0]:.3f} m" if arm[0] == arm[1] else f": arm {arm[0]:.3f}-{arm[1]:.3f} m"
+    else:
+        arm = "" if arm is None else f": arm {arm:.3f} m"
+    return (
+        f"{reading['convention']} joint names{how('convention')}, {reading['length_unit']}"
+        f"{how('length_unit', arm)}, {reading['up_axis']} up{how('up_axis')}"
+    )
 
 
 _COLUMNS = (
@@ -151,6 +167,14 @@ def format_table(summary: DataSummary) -> str:
         return "  ".join(f"{c:{align}{w}}" for c, (_, align), w in zip(cells, _COLUMNS, widths, strict=True))
 
     title = f"{summary.path} ({summary.format}, {len(summary.episodes)} episodes)"
+    readings = [f"read as: {describe_reading(r)}: {r['episodes']} episode(s)" for r in t.get("readings", [])]
     return "\n".join(
-        [title, line(header), *(line(r) for r in rows[:-1]), line(["-" * w for w in widths]), line(rows[-1])]
+        [
+            title,
+            line(header),
+            *(line(r) for r in rows[:-1]),
+            line(["-" * w for w in widths]),
+            line(rows[-1]),
+            *readings,
+        ]
     )

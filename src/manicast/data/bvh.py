@@ -4,13 +4,18 @@ A BVH file has a ``HIERARCHY`` (joints with an ``OFFSET`` from their parent in t
 ``CHANNELS`` they animate, ``End Site`` leaves) and a ``MOTION`` table, one line per frame, one
 column per channel in file order. A joint's position is its origin (the start of its bone):
 
-* local translation = ``OFFSET`` + its position channels; local rotation = the product of its
-  rotation channels in the order listed (``Zrotation Xrotation Yrotation`` -> ``Rz @ Rx @ Ry``);
+* local translation = ``OFFSET``, where the joint has position channels their values instead (per
+  axis: a position channel replaces the offset, as Blender's ``io_anim_bvh`` and MotionBuilder read
+  them; Bandai Namco's files give every joint position channels equal to its offset, CMU's root has
+  a zero offset); local rotation = the product of its rotation channels in the order listed
+  (``Zrotation Xrotation Yrotation`` -> ``Rz @ Rx @ Ry``);
 * ``G = G_parent @ R_local`` and ``p = p_parent + G_parent @ t_local``.
 
-Defaults fit CMU's BVH release (the cgspeed conversion): ASF length units (0.056444 m each), y up
-(rotated into z up like :mod:`manicast.data.cmu`), joint names Hips, LowerBack, Spine, Spine1,
-Neck, Neck1, Head, LeftShoulder, LeftArm, LeftForeArm, LeftHand, ... For the CoMaD joint set:
+:func:`read_bvh` takes a file as it comes: the joint-naming convention (CMU, Bandai Namco, LaFAN1,
+Mixamo, SMPL; :mod:`manicast.data.bvh_conventions`), the length unit (from the arm's length) and
+the up axis (from the trunk) are detected unless given, and recorded in the episode's metadata.
+CMU's BVH release (the cgspeed conversion) comes out as before: ASF length units (0.056444 m each),
+y up (rotated into z up like :mod:`manicast.data.cmu`). For the CoMaD joint set (CMU names):
 shoulder = ``LeftArm`` (start of the upper arm), elbow = ``LeftForeArm``, wrist = ``LeftHand``,
 BackTop = ``Neck`` (end of the thorax), waist reference = ``Hips``, Head = ``Head`` (its base).
 """
@@ -26,8 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
+from manicast.data.bvh_conventions import (
+    CONVENTIONS,
+    LENGTH_UNITS,
+    arm_length,
+    detect_convention,
+    detect_length_unit,
+    detect_up_axis,
+    parse_length_unit,
+)
 from manicast.data.cmu import (
-    CMU_LENGTH_TO_METRES,
     CMU_RATE_HZ,
     AsfSkeleton,
     asf_forward_kinematics,
@@ -40,18 +53,8 @@ from manicast.data.rotations import euler_to_matrix, matrix_to_euler, up_axis_ro
 from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 
-#: Output joint name -> BVH joint of CMU's BVH release.
-CMU_BVH_JOINTS: dict[str, str] = {
-    "BackTop": "Neck",
-    "LShoulderBack": "LeftArm",
-    "RShoulderBack": "RightArm",
-    "LElbowOut": "LeftForeArm",
-    "RElbowOut": "RightForeArm",
-    "LWristOut": "LeftHand",
-    "RWristOut": "RightHand",
-    "WaistLBack": "Hips",
-    "Head": "Head",
-}
+#: Output joint name -> BVH joint of CMU's BVH release (the ``cmu`` convention's map).
+CMU_BVH_JOINTS: dict[str, str] = {k: v[0] for k, v in CONVENTIONS["cmu"].joint_map.items()}
 
 #: ASF bone -> the CMU BVH joint at the bone's start (the BVH joint that rotates that bone).
 ASF_TO_CMU_BVH: dict[str, str] = {
@@ -342,8 +345,8 @@ def bvh_forward_kinematics(bvh: BvhFile) -> np.ndarray:
         translation = np.broadcast_to(joint.offset, (frames, 3)).copy()
         moves = False
         for axis, channel in enumerate(POSITION_CHANNELS):
-            if channel in cols:
-                translation[:, axis] += bvh.values[:, cols[channel]]
+            if channel in cols:  # replaces the OFFSET on this axis (see the module docstring)
+                translation[:, axis] = bvh.values[:, cols[channel]]
                 moves = True
         rot = [c for c in joint.channels if c in ROTATION_CHANNELS]
         local = None
@@ -379,40 +382,56 @@ def _snap_rate(frame_time_s: float) -> float:
 def read_bvh(
     path: str | Path,
     *,
-    length_scale_m: float = CMU_LENGTH_TO_METRES,
-    up_axis: str = "y",
+    length_scale_m: float | None = None,
+    length_unit: str | float | None = None,
+    up_axis: str | None = None,
     joint_map: Mapping[str, str] | None = None,
     rate_hz: float | None = None,
 ) -> Episode:
     """Read a BVH file into an :class:`Episode` (one person, ``"subject"``).
 
+    What is not given is detected (:mod:`manicast.data.bvh_conventions`) and recorded in
+    ``metadata``: ``convention``, ``length_unit`` (+ ``arm_length_m``), ``source_up_axis`` and which
+    of them were ``detected``.
+
     Args:
         path: the ``.bvh`` file.
-        length_scale_m: metres per file unit (CMU's BVH: 0.056444; a file in cm: 0.01).
-        up_axis: the file's up axis (CMU: ``"y"``), see
-            :func:`manicast.data.rotations.up_axis_rotation`.
-        joint_map: output joint name -> BVH joint name; must cover ``REQUIRED_JOINTS``
-            (default :data:`CMU_BVH_JOINTS`).
+        length_scale_m: metres per file unit (CMU's BVH: 0.056444; a file in cm: 0.01); default:
+            ``length_unit``, else detected from the arm's length.
+        length_unit: a unit name of :data:`~manicast.data.bvh_conventions.LENGTH_UNITS` (``"cm"``,
+            ``"cmu"``, ...) or metres per unit; not with ``length_scale_m``.
+        up_axis: the file's up axis (see :func:`manicast.data.rotations.up_axis_rotation`); default:
+            detected from the trunk's direction.
+        joint_map: output joint name -> BVH joint name; must cover ``REQUIRED_JOINTS``; default: the
+            detected convention's.
         rate_hz: frame rate in Hz; default ``1 / Frame Time`` (snapped to a whole Hz within 0.05%).
 
     Returns:
         ``F`` frames of the mapped joints, metres, z up, float32.
 
     Raises:
-        DataError: for a malformed file or a mapped joint the file lacks.
+        DataError: for a malformed file, a mapped joint the file lacks, joint names no convention
+            fits, or a unit or up axis that cannot be detected (each naming the file).
         ValueError: for a ``joint_map`` without the required joints or a bad scale.
     """
     path = Path(path)
-    mapping = dict(CMU_BVH_JOINTS if joint_map is None else joint_map)
-    absent = [j for j in REQUIRED_JOINTS if j not in mapping]
-    if absent:
-        raise ValueError(f"read_bvh: joint_map lacks required joint {absent[0]!r} (got {sorted(mapping)})")
-    ordered = [*REQUIRED_JOINTS, *(j for j in mapping if j not in REQUIRED_JOINTS)]
-    if not (math.isfinite(length_scale_m) and length_scale_m > 0):
-        raise ValueError(f"read_bvh: length_scale_m must be positive (got {length_scale_m!r})")
-    rotation = up_axis_rotation(up_axis)
+    if joint_map is not None:
+        absent = [j for j in REQUIRED_JOINTS if j not in joint_map]
+        if absent:
+            raise ValueError(
+                f"read_bvh: joint_map lacks required joint {absent[0]!r} (got {sorted(joint_map)})"
+            )
+    unit_name, length_scale_m = _given_scale(length_scale_m, length_unit)
+    if up_axis is not None:
+        up_axis_rotation(up_axis)  # a bad axis is refused before the file is read
     bvh = parse_bvh(path)
     index = {j.name: i for i, j in enumerate(bvh.joints)}
+    if joint_map is None:
+        match = detect_convention([j.name for j in bvh.joints if not j.end_site], path)
+        convention, mapping = match.name, match.joint_map
+    else:
+        convention, mapping = "custom", dict(joint_map)
+    ordered = [*REQUIRED_JOINTS, *(j for j in mapping if j not in REQUIRED_JOINTS)]
     for name in ordered:
         if mapping[name] not in index:
             raise DataError(
@@ -422,6 +441,19 @@ def read_bvh(
                 mapping[name],
             )
     positions = bvh_forward_kinematics(bvh)[:, [index[mapping[n]] for n in ordered]]
+    at = {n: i for i, n in enumerate(ordered)}
+    arm = 0.5 * sum(
+        arm_length(positions, at[f"{s}ShoulderBack"], at[f"{s}ElbowOut"], at[f"{s}WristOut"]) for s in "LR"
+    )
+    detected = [] if joint_map is not None else ["convention"]
+    if length_scale_m is None:
+        found = detect_length_unit(arm, path)
+        unit_name, length_scale_m = found.unit, found.metres_per_unit
+        detected.append("length_unit")
+    if up_axis is None:
+        up_axis, _share = detect_up_axis(positions, at["WaistLBack"], at["BackTop"], path)
+        detected.append("up_axis")
+    rotation = up_axis_rotation(up_axis)
     positions = (positions * length_scale_m) @ rotation.T
     return check_episode(
         Episode(
@@ -433,12 +465,31 @@ def read_bvh(
             metadata={
                 "format": "bvh",
                 "frame_time_s": bvh.frame_time_s,
+                "convention": convention,
+                "length_unit": unit_name or f"{length_scale_m:g} m",
                 "length_scale_m": length_scale_m,
+                "arm_length_m": round(arm * length_scale_m, 4),
                 "source_up_axis": up_axis,
+                "detected": detected,
                 "joint_map": {n: mapping[n] for n in ordered},
             },
         )
     )
+
+
+def _given_scale(
+    length_scale_m: float | None, length_unit: str | float | None
+) -> tuple[str | None, float | None]:
+    """``(unit name, metres per unit)`` from :func:`read_bvh`'s arguments, ``(None, None)`` for neither."""
+    if length_scale_m is not None and length_unit is not None:
+        raise ValueError("read_bvh: give length_scale_m or length_unit, not both")
+    if length_unit is not None:
+        return parse_length_unit(length_unit)
+    if length_scale_m is None:
+        return None, None
+    if not (math.isfinite(length_scale_m) and length_scale_m > 0):
+        raise ValueError(f"read_bvh: length_scale_m must be positive (got {length_scale_m!r})")
+    return next((n for n, v in LENGTH_UNITS.items() if math.isclose(v, length_scale_m)), None), length_scale_m
 
 
 def _check_depth_first(joints: Sequence[BvhJoint]) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 from tqdm.auto import tqdm
@@ -125,21 +126,26 @@ def read_episodes(
     progress: bool = False,
     cache: bool = True,
     plausibility: PlausibilityLimits | None = None,
+    joint_map: Mapping[str, str] | None = None,
+    length_unit: str | float | None = None,
 ) -> list[Episode]:
     """Read every episode of a supported file or directory.
 
     Args:
         path: a file or directory (see the module table).
         format: force a format (a key of :data:`FORMATS`) instead of detecting it.
-        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH (default ``"y"``) and
-            OptiTrack (default: found from the data); CMU and AMASS have a fixed convention and
-            refuse it.
+        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH and OptiTrack (default:
+            found from the data); CMU and AMASS have a fixed convention and refuse it.
         smpl_skeleton: the SMPL skeleton file AMASS motion needs (refused by other formats).
         progress: show a progress bar when reading many files.
         cache: for CoMaD JSON, keep and use a binary cache beside each file (it is re-read whenever
             the JSON changes; a read-only directory simply gets no cache).
         plausibility: the limits every position must respect (default
             :data:`manicast.data.plausibility.DEFAULT_LIMITS`); see :mod:`manicast.data.plausibility`.
+        joint_map: BVH only: forecast joint -> file joint (default: the detected naming convention,
+            :mod:`manicast.data.bvh_conventions`).
+        length_unit: BVH only: the file unit (``"cm"``, ``"m"``, ``"inch"``, ``"cmu"``, ``"mm"`` or
+            metres per unit; default: detected from the arm's length).
 
     Returns:
         Episodes in the canonical frame (metres, z up), in each reader's deterministic order.
@@ -159,9 +165,14 @@ def read_episodes(
         raise ValueError(f"up_axis applies to {_UP_AXIS_FORMATS} only, not to {fmt!r} (got {up_axis!r})")
     if smpl_skeleton is not None and fmt != "amass":
         raise ValueError(f"smpl_skeleton applies to AMASS only, not to {fmt!r}")
+    if (joint_map is not None or length_unit is not None) and fmt != "bvh":
+        raise ValueError(f"joint_map and length_unit apply to BVH only, not to {fmt!r}")
     skeleton = None if smpl_skeleton is None else Path(smpl_skeleton)
     with using_limits(plausibility):
-        episodes = _READERS[fmt](path, up_axis, skeleton, progress, cache)
+        if fmt == "bvh":
+            episodes = _read_bvh(path, up_axis, progress, joint_map, length_unit)
+        else:
+            episodes = _READERS[fmt](path, up_axis, skeleton, progress, cache)
     logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
     return episodes
 
@@ -188,15 +199,19 @@ def _read_cmu(
 
 
 def _read_bvh(
-    path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool, _cache: bool
+    path: Path,
+    up_axis: str | None,
+    progress: bool,
+    joint_map: Mapping[str, str] | None,
+    length_unit: str | float | None,
 ) -> list[Episode]:
     from manicast.data.bvh import read_bvh
 
-    def read(f: Path) -> Episode:
-        return read_bvh(f) if up_axis is None else read_bvh(f, up_axis=up_axis)
-
     files = sorted(path.rglob("*.bvh")) if path.is_dir() else [path]
-    return [read(f) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
+    return [
+        read_bvh(f, up_axis=up_axis, joint_map=joint_map, length_unit=length_unit)
+        for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)
+    ]
 
 
 def _read_amass(
@@ -226,7 +241,6 @@ def _read_optitrack(
 _READERS = {
     "comad": _read_comad,
     "cmu": _read_cmu,
-    "bvh": _read_bvh,
     "amass": _read_amass,
     "optitrack": _read_optitrack,
 }

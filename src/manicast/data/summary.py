@@ -44,6 +44,9 @@ class EpisodeSummary:
         windows: forecasting windows at ``model_rate_hz`` over all persons (None: joints lacking).
         transition_model_windows: those of them that are transition windows.
         dropped_missing: windows dropped because they touch a missing joint.
+        reading: how the file was read where the reader detects it (BVH): ``convention``,
+            ``length_unit``, ``length_scale_m``, ``arm_length_m``, ``up_axis`` and ``detected`` (which
+            of them were detected rather than given); None for other formats.
     """
 
     name: str
@@ -67,6 +70,52 @@ class EpisodeSummary:
     windows: int | None
     transition_model_windows: int | None
     dropped_missing: int | None
+    reading: dict | None = None
+
+
+#: Episode metadata keys that say how a file was read (BVH), as ``reading`` names them.
+_READING_KEYS = {
+    "convention": "convention",
+    "length_unit": "length_unit",
+    "length_scale_m": "length_scale_m",
+    "arm_length_m": "arm_length_m",
+    "source_up_axis": "up_axis",
+    "detected": "detected",
+}
+
+
+def _reading(episode: Episode) -> dict | None:
+    if "convention" not in episode.metadata:
+        return None
+    return {out: episode.metadata[key] for key, out in _READING_KEYS.items() if key in episode.metadata}
+
+
+def readings_total(rows: Sequence[EpisodeSummary]) -> list[dict]:
+    """Episodes per distinct way of reading (convention, unit, up axis, what was detected), by count.
+
+    Each entry has the range ``[min, max]`` of its episodes' arm lengths in metres.
+    """
+    groups: dict[tuple, list[float]] = {}
+    for r in rows:
+        if r.reading is not None:
+            key = (
+                r.reading["convention"],
+                r.reading["length_unit"],
+                r.reading["up_axis"],
+                tuple(r.reading["detected"]),
+            )
+            groups.setdefault(key, []).append(float(r.reading.get("arm_length_m", float("nan"))))
+    return [
+        {
+            "convention": c,
+            "length_unit": u,
+            "up_axis": a,
+            "detected": list(d),
+            "episodes": len(arms),
+            "arm_length_m": [min(arms), max(arms)],
+        }
+        for (c, u, a, d), arms in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+    ]
 
 
 @dataclass(frozen=True)
@@ -137,6 +186,7 @@ def summarize_episode(episode: Episode, config: WindowConfig | None = None) -> E
         windows=windows,
         transition_model_windows=transition,
         dropped_missing=dropped,
+        reading=_reading(episode),
     )
 
 
@@ -179,5 +229,6 @@ def summarize(
         "windows": _sum([r.windows for r in rows]),
         "transition_model_windows": _sum([r.transition_model_windows for r in rows]),
         "dropped_missing": _sum([r.dropped_missing for r in rows]),
+        "readings": readings_total(rows),
     }
     return DataSummary(path=path, format=format, episodes=rows, total=total)
