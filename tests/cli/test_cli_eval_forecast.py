@@ -98,3 +98,60 @@ def test_bench_forecast_json(capsys):
     result = json.loads(capsys.readouterr().out)
     assert {"eager_ms", "fast_ms", "speedup", "train_windows_per_s"} <= set(result)
     assert result["max_abs_diff_m"] < 1e-5
+
+
+def test_eval_forecast_json_carries_the_coverage_of_results_json(comad_dir, tmp_path, capsys):
+    cal = tmp_path / "cal"
+    argv = ["calibrate", "--data", str(comad_dir), "--forecaster", "cvm", "--alpha", "0.1", "--split", "val"]
+    assert main([*argv, "--out", str(cal)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "eval"
+    argv = ["eval", "forecast", "--data", str(comad_dir), "--baselines", "cur,cvm", "--stride", "3"]
+    assert main([*argv, "--calibration", str(cal), "--coverage", "0.1", "--json", "--out", str(out)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    stored = json.loads((out / "results.json").read_text())
+    assert printed["cvm"]["coverage"] == stored["coverage"]["cvm"]
+    assert "coverage" not in printed["cur"]  # not calibrated
+    assert printed["cvm"]["all_joints_fde"] == round(
+        stored["metrics"]["all"]["cvm"]["all_joints_fde"]["mean_mm"], 3
+    )
+
+
+def test_eval_forecast_by_regime_and_recording_on_two_bvh_sources(tmp_path, capsys):
+    from bvh_styles import UNITS, write_style_bvh
+
+    a, b = tmp_path / "walks", tmp_path / "still"
+    a.mkdir()
+    b.mkdir()
+    for i, speed in enumerate((1.2, 1.0)):
+        write_style_bvh(a / f"walk_{i}.bvh", "bandai", unit_m=UNITS["cm"], frames=90, walk_m_s=speed)
+    for i in range(2):
+        write_style_bvh(b / f"still_{i}.bvh", "smpl", unit_m=UNITS["m"], up="z", frames=90, walk_m_s=0.0)
+    out = tmp_path / "eval"
+    argv = ["eval", "forecast", "--data", str(a), str(b), "--baselines", "cur,cvm", "--stride", "2"]
+    assert (
+        main([*argv, "--by", "recording", "regime", "--bootstrap", "200", "--json", "--out", str(out)]) == 0
+    )
+    printed = json.loads(capsys.readouterr().out)
+    stored = json.loads((out / "results.json").read_text())
+    assert stored["regimes"]["groups"]["locomotion"]["episodes"] == 2
+    assert stored["regimes"]["groups"]["in_place"]["episodes"] == 2
+    loco = stored["metrics"]["regime:locomotion"]["cvm"]["all_joints_fde"]
+    assert loco["ci95_mm"] is not None and loco["episodes"] == 2  # the same episode bootstrap as "all"
+    # walking at constant speed: CVM forecasts it, CUR (holding still) is far off; standing: CUR is exact
+    assert printed["cvm"]["vs_cur"]["locomotion"]["percent"] < -50
+    assert (
+        printed["cur"]["regimes"]["in_place"]["all_joints_fde"]
+        < printed["cur"]["regimes"]["locomotion"]["all_joints_fde"]
+    )
+    names = [r["recording"] for r in stored["recordings"]]
+    assert names == ["walk_0", "walk_1", "still_0", "still_1"]
+    assert [r["locomotion_share"] for r in stored["recordings"]] == [1.0, 1.0, 0.0, 0.0]
+    assert set(printed["cvm"]["recordings"]) == set(names)
+    assert (
+        (out / "recordings.csv").read_text().splitlines()[0].startswith("recording,windows,locomotion_share")
+    )
+    table = (out / "table.md").read_text()
+    assert "per regime" in table and "| walk_0 |" in table and "regime:in_place" in table
+    config = json.loads((out / "config.json").read_text())
+    assert config["data"] == [str(a), str(b)] and config["by"] == ["recording", "regime"]

@@ -153,8 +153,12 @@ def write_style_bvh(
     frames: int = 30,
     rate_hz: float = 30.0,
     body: dict[str, tuple[str | None, tuple[float, float, float]]] | None = None,
+    walk_m_s: float = 0.5,
 ) -> Path:
-    """Write the body in ``style``; lengths in units of ``unit_m`` metres, up axis ``up`` (y or z)."""
+    """Write the body in ``style``; lengths in units of ``unit_m`` metres, up axis ``up`` (y or z).
+
+    The root walks forward at ``walk_m_s`` (0: in place).
+    """
     st = STYLES[style] if isinstance(style, str) else style
     body = BODY if body is None else body
     to_file = up_axis_rotation(up).T @ up_axis_rotation("y")  # y-up body frame -> the file's frame
@@ -168,7 +172,9 @@ def write_style_bvh(
         return st.prefix + st.names[role]
 
     def add(jname: str, parent: int, offset_m: np.ndarray, motion: np.ndarray | None, root: bool) -> int:
-        offset, chans, cols = _channels(st, to_file @ offset_m / unit_m, motion, root, t, to_file / unit_m)
+        offset, chans, cols = _channels(
+            st, to_file @ offset_m / unit_m, motion, root, walk_m_s * t, to_file / unit_m
+        )
         joints.append(BvhJoint(jname, parent, offset, chans))
         columns.append(cols)
         return len(joints) - 1
@@ -206,15 +212,23 @@ def write_style_bvh(
 
 
 def _channels(
-    st: Style, offset: np.ndarray, motion: np.ndarray | None, root: bool, t: np.ndarray, to_file: np.ndarray
+    st: Style,
+    offset: np.ndarray,
+    motion: np.ndarray | None,
+    root: bool,
+    walked: np.ndarray,
+    to_file: np.ndarray,
 ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
-    """A joint's ``(offset, channels, (F, C) values)``; ``to_file`` maps body metres to file units."""
-    frames = len(t)
+    """A joint's ``(offset, channels, (F, C) values)``; ``to_file`` maps body metres to file units.
+
+    ``walked``: ``(F,)`` metres the root has walked forward at each frame.
+    """
+    frames = len(walked)
     chans = (POSITION_CHANNELS + ROT) if (root or st.channels_everywhere) else ROT
     rot = np.zeros((frames, 3)) if motion is None else motion
     if root:
         pos = np.broadcast_to(to_file @ np.array([0.0, WAIST_HEIGHT_M, 0.0]), (frames, 3))
-        pos = pos + np.outer(0.5 * t, to_file @ np.array([0.0, 0.0, 1.0]))  # 0.5 m/s forward
+        pos = pos + np.outer(walked, to_file @ np.array([0.0, 0.0, 1.0]))
         if st.channels_everywhere:
             offset = np.array([1.0, 90.0, -450.0])  # a stale rest offset, replaced by the channels
         return offset, chans, np.concatenate([pos, rot], axis=1)

@@ -2,12 +2,20 @@
 
 Usage::
 
-    manicast eval forecast --data DIR [--checkpoints CKPT ...] [--baselines cur,cvm] [--out DIR] [--json]
+    manicast eval forecast --data DIR [DIR ...] [--checkpoints CKPT ...] [--baselines cur,cvm] [--out DIR]
+        [--by recording regime] [--json]
 
 ``--data`` is a CoMaD-format directory (its ``test`` split is evaluated, per task) or a motion corpus
-(CMU ASF/AMC, AMASS, BVH; all windows). Writes ``table.md``, ``table.csv``, ``results.json``,
-``horizon.png`` and ``config.json`` into ``--out`` (default ``runs/eval_forecast/<timestamp>``); an
-``--out`` that holds files is refused (no run overwrites another).
+(CMU ASF/AMC, AMASS, BVH as it comes; all windows), or several of them read as one. Writes
+``table.md``, ``table.csv``, ``results.json``, ``horizon.png`` and ``config.json`` into ``--out``
+(default ``runs/eval_forecast/<timestamp>``); an ``--out`` that holds files is refused (no run
+overwrites another). ``--by regime`` adds the groups ``regime:locomotion`` and ``regime:in_place``
+(the partner's waist speed over the window, :mod:`manicast.data.regimes`) with the same episode-
+bootstrap intervals as the pooled rows, and each model's all-joints FDE against CUR per regime
+(paired, with its interval); ``--by recording`` adds a row per recording (file or trial; its mean
+errors, windows and locomotion share) to ``table.md``, ``recordings.csv`` and ``results.json``.
+``--json`` prints ``{model: {metric: mm}}`` of the pooled rows; what was asked beyond them is under
+each model: ``"coverage"`` (``--calibration``), ``"regimes"``, ``"vs_cur"`` and ``"recordings"``.
 """
 
 from __future__ import annotations
@@ -15,7 +23,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+from manicast.cli.data_options import add_read_options, read_options
 from manicast.data.windows import HEADINGS, WindowConfig
 from manicast.rundirs import check_run_dir, new_run_dir
 
@@ -31,7 +43,22 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="forecasting metrics (ADE/FDE, Table 1) of baselines and checkpoints",
         description=__doc__.split("\n\n")[0],
     )
-    p.add_argument("--data", required=True, type=Path, help="CoMaD-format directory or CMU/AMASS/BVH corpus")
+    p.add_argument(
+        "--data",
+        required=True,
+        nargs="+",
+        type=Path,
+        metavar="DIR",
+        help="CoMaD-format directory or CMU/AMASS/BVH corpus; several are evaluated as one",
+    )
+    p.add_argument(
+        "--by",
+        nargs="+",
+        default=[],
+        choices=("recording", "regime"),
+        help="also per recording (a row per file or trial) and/or per regime (locomotion vs in place)",
+    )
+    add_read_options(p)
     p.add_argument(
         "--checkpoints", nargs="*", default=[], type=Path, metavar="CKPT", help="trained checkpoints"
     )
@@ -73,7 +100,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def run(args: argparse.Namespace) -> int:
     """Evaluate and write the report; returns the exit code."""
     from manicast.forecast.checkpoint import expected_for_windows
-    from manicast.forecast.evaluate import ALL, evaluate, load_windows, write_report
+    from manicast.forecast.evaluate import ALL, evaluate, load_eval_data, regime_groups, write_report
     from manicast.forecast.metrics import BootstrapConfig
     from manicast.forecast.registry import load_forecaster, make_forecaster
 
@@ -95,7 +122,11 @@ def run(args: argparse.Namespace) -> int:
     for ckpt in args.checkpoints:
         if not ckpt.is_file():
             raise FileNotFoundError(f"{ckpt}: no such checkpoint file")
-    windows = load_windows(args.data, split=args.split, tasks=args.tasks, stride=args.stride)
+    data = load_eval_data(
+        args.data, split=args.split, tasks=args.tasks, stride=args.stride, read_options=read_options(args)
+    )
+    windows = data.windows
+    groups = regime_groups(windows, data.episodes) if args.by else {}
     forecasters = [make_forecaster(b, **({"windows": windows} if b == "fut" else {})) for b in args.baselines]
     expected = expected_for_windows(WindowConfig())
     forecasters += [
@@ -105,13 +136,15 @@ def run(args: argparse.Namespace) -> int:
     result = evaluate(
         forecasters,
         windows,
-        dataset=str(args.data),
+        dataset=", ".join(str(d) for d in args.data),
         progress=not args.json,
         pool=args.pool,
         bootstrap=BootstrapConfig(resamples=args.bootstrap),
+        groups=groups if "regime" in args.by else None,
     )
     out = new_run_dir(args.out, "eval_forecast")
     paths = write_report(result, out)
+    extra = write_breakdowns(result, groups, args.by, paths)
     if args.calibration:
         from manicast.forecast import conformal
 
@@ -123,13 +156,15 @@ def run(args: argparse.Namespace) -> int:
             else list(zip(result.models, forecasters, strict=True))
         )
         coverage = conformal.evaluation_coverage(named, windows, cals, levels)
-        data = json.loads(paths["json"].read_text(encoding="utf-8"))
-        paths["json"].write_text(json.dumps({**data, "coverage": coverage}, indent=1), encoding="utf-8")
+        extra["coverage"] = coverage
+        stored = json.loads(paths["json"].read_text(encoding="utf-8"))
+        paths["json"].write_text(json.dumps({**stored, "coverage": coverage}, indent=1), encoding="utf-8")
         with paths["markdown"].open("a", encoding="utf-8") as f:
             f.write("\n## Coverage of the conformal radii\n\n" + conformal.coverage_markdown(coverage))
     config = {
         "command": "eval forecast",
-        "data": str(args.data),
+        "data": [str(d) for d in args.data],
+        "by": args.by,
         "split": args.split,
         "tasks": args.tasks,
         "stride": args.stride,
@@ -145,8 +180,150 @@ def run(args: argparse.Namespace) -> int:
     }
     (Path(out) / "config.json").write_text(json.dumps(config, indent=1), encoding="utf-8")
     if args.json:
-        print(json.dumps(result.summary(ALL)))
+        print(json.dumps(json_summary(result.summary(ALL), extra)))
     else:
         print(result.to_markdown())
         print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
+
+
+def json_summary(summary: dict[str, dict[str, Any]], extra: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``--json``'s object: ``{model: {metric: mm, <key>: extra[key][model], ...}}``.
+
+    ``extra`` maps a key (``"coverage"``, ``"regimes"``, ``"vs_cur"``, ``"recordings"``) to its per-model
+    results, as ``results.json`` holds them; a model without results under a key goes without it.
+    """
+    out: dict[str, Any] = {model: dict(metrics) for model, metrics in summary.items()}
+    for key, by_model in extra.items():
+        for model, value in by_model.items():
+            if model in out:
+                out[model][key] = value
+    return out
+
+
+def write_breakdowns(
+    result: Any, groups: dict[str, Any], by: list[str], paths: dict[str, Path]
+) -> dict[str, dict[str, Any]]:
+    """Add the regime and recording breakdowns to ``results.json``, ``table.md`` and ``recordings.csv``.
+
+    Returns:
+        Per key (``"regimes"``, ``"vs_cur"``, ``"recordings"``) each model's results, for ``--json``.
+    """
+    from manicast.data.regimes import LOCOMOTION_MIN_SPEED_M_S
+    from manicast.forecast.evaluate import REGIME_PREFIX
+
+    extra: dict[str, dict[str, Any]] = {}
+    stored = json.loads(paths["json"].read_text(encoding="utf-8"))
+    md: list[str] = []
+    if "regime" in by:
+        regimes = [g for g in result.groups if g.startswith(REGIME_PREFIX)]
+        extra["regimes"] = {
+            m: {g.removeprefix(REGIME_PREFIX): result.summary(g)[m] for g in regimes} for m in result.models
+        }
+        stored["regimes"] = {
+            "threshold_m_s": LOCOMOTION_MIN_SPEED_M_S,
+            "speed": "net horizontal waist displacement over the window (history + future) / its duration",
+            "provenance": "manicast.data.regimes (valley of the waist-speed distribution of real recordings)",
+            "groups": {g.removeprefix(REGIME_PREFIX): result.counts[g] for g in regimes},
+        }
+        if "cur" in result.models:
+            vs = vs_cur(result, regimes)
+            extra["vs_cur"] = vs
+            stored["vs_cur_all_joints_fde"] = vs
+            md.append(vs_cur_markdown(vs, LOCOMOTION_MIN_SPEED_M_S))
+    if "recording" in by:
+        from manicast.data.regimes import regime_masks
+
+        rows = result.by_recording()
+        loco = groups.get(REGIME_PREFIX + "locomotion")
+        if loco is None:  # no regime groups in the result: the masks the windows would have
+            loco = regime_masks(np.zeros(len(result.episode)))["locomotion"]
+        for row, e in zip(rows, np.unique(result.episode), strict=True):
+            row["locomotion_share"] = round(float(np.asarray(loco)[result.episode == e].mean()), 3)
+        stored["recordings"] = rows
+        extra["recordings"] = {m: {r["recording"]: r[m] for r in rows} for m in result.models}
+        paths["recordings"] = paths["json"].parent / "recordings.csv"
+        paths["recordings"].write_text(recordings_csv(rows, result.models), encoding="utf-8")
+        md.append(recordings_markdown(rows, result.models))
+    paths["json"].write_text(json.dumps(stored, indent=1), encoding="utf-8")
+    if md:
+        with paths["markdown"].open("a", encoding="utf-8") as f:
+            f.write("\n" + "\n".join(md))
+    return extra
+
+
+def vs_cur(result: Any, groups: list[str], metric: str = "all_joints_fde") -> dict[str, dict[str, Any]]:
+    """Each model's ``metric`` against CUR (paired, episode bootstrap) on the pooled and the regime groups."""
+    from manicast.forecast.evaluate import ALL, REGIME_PREFIX
+
+    out: dict[str, dict[str, Any]] = {}
+    for model in result.models:
+        if model == "cur":
+            continue
+        out[model] = {}
+        for group in [ALL, *groups]:
+            d = result.paired(model, "cur", group, metric)
+            ref = result.metrics[group]["cur"][metric].mean_mm
+            out[model][group.removeprefix(REGIME_PREFIX)] = {
+                "diff_mm": round(d.diff_mm, 3),
+                "ci95_mm": [round(d.ci95[0], 3), round(d.ci95[1], 3)],
+                "percent": round(100.0 * d.diff_mm / ref, 2),
+                "ci95_percent": [round(100.0 * d.ci95[0] / ref, 2), round(100.0 * d.ci95[1] / ref, 2)],
+                "episodes": d.episodes,
+                "windows": d.count,
+            }
+    return out
+
+
+def vs_cur_markdown(vs: dict[str, dict[str, Any]], threshold: float) -> str:
+    """The per-regime comparison against CUR as a markdown section."""
+    groups = list(next(iter(vs.values()))) if vs else []
+    lines = [
+        "## All-joints FDE (1 s) against CUR, per regime",
+        "",
+        f"Regime by the partner's waist speed over the window: locomotion from {threshold:g} m/s "
+        "(manicast.data.regimes). Paired difference model - CUR, % of CUR's FDE, with the episode-bootstrap "
+        "95 % interval; negative: better than holding still.",
+        "",
+        "| model | " + " | ".join(groups) + " |",
+        "|---|" + "---:|" * len(groups),
+    ]
+    for model, by_group in vs.items():
+        cells = [
+            f"{v['percent']:+.1f} % [{v['ci95_percent'][0]:+.1f}, {v['ci95_percent'][1]:+.1f}]"
+            for v in by_group.values()
+        ]
+        lines.append(f"| {model} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def recordings_markdown(rows: list[dict[str, Any]], models: list[str]) -> str:
+    """One row per recording: windows, locomotion share and each model's all-joints FDE (mm)."""
+    lines = [
+        "## All-joints FDE (1 s, mm) per recording",
+        "",
+        "Mean over each recording's windows (no interval: one recording is one bootstrap cluster).",
+        "",
+        "| recording | windows | locomotion | " + " | ".join(models) + " |",
+        "|---|---:|---:|" + "---:|" * len(models),
+    ]
+    for r in rows:
+        cells = [f"{r[m]['all_joints_fde']:.1f}" for m in models]
+        lines.append(
+            f"| {r['recording']} | {r['windows']} | {100 * r['locomotion_share']:.0f} % | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def recordings_csv(rows: list[dict[str, Any]], models: list[str]) -> str:
+    """``recording, windows, locomotion_share, <model>_<metric>_mm ...``."""
+    metrics = list(rows[0][models[0]]) if rows else []
+    head = ["recording", "windows", "locomotion_share", *[f"{m}_{k}_mm" for m in models for k in metrics]]
+    body = [
+        [r["recording"], str(r["windows"]), str(r["locomotion_share"])]
+        + [str(r[m][k]) for m in models for k in metrics]
+        for r in rows
+    ]
+    return "\n".join(",".join(cells) for cells in [head, *body]) + "\n"

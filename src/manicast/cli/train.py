@@ -5,22 +5,29 @@ Usage::
     manicast data generate-corpus --out data/corpus --hours 0.5      # a motion corpus for pre-training
     manicast data generate --out data/comad                          # CoMaD-format task data
     manicast train base --data data/corpus --out runs/base
+    manicast train base --data bandai/dataset-1 bandai/dataset-2 cmu/01 --quick   # several real corpora
     manicast train manicast --data data/comad --init runs/base/best.pt --out runs/manicast
     torchrun --nproc_per_node 2 --no-python manicast train base --data data/corpus   # the same, DDP
 
 ``base`` reads any motion corpus the readers know (generated CoMaD-format episodes, CMU ASF/AMC, BVH,
-AMASS); the other recipes read CoMaD-format task data. Without ``--out`` a run goes to
-``runs/train-<recipe>/<UTC timestamp>/``; an ``--out`` that holds files is refused (no run overwrites
-another, :mod:`manicast.rundirs`).
+AMASS; BVH in CMU, Bandai Namco, LaFAN1, Mixamo or SMPL naming, detected, or ``--joint-map``); the other
+recipes read CoMaD-format task data. Several ``--data`` sources are one corpus: episodes without a split
+get one from their recording group (:mod:`manicast.data.sources`), recorded in ``data_sources.json``.
+Without ``--out`` a run goes to ``runs/train-<recipe>/<UTC timestamp>/``; an ``--out`` that holds files
+is refused (no run overwrites another, :mod:`manicast.rundirs`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+from typing import Any
 
 from manicast.cli import check_device
+from manicast.cli.data_options import add_read_options, read_options
 from manicast.conventions import canonical_task
+from manicast.data.sources import read_sources, split_counts
 from manicast.data.windows import HEADINGS
 from manicast.forecast.training import QUICK, RECIPE_NAMES, RECIPES, TRANSITION_SOURCES, recipe_config, train
 from manicast.rundirs import check_run_dir
@@ -72,7 +79,13 @@ def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:
         if defaults.source == "corpus"
         else "CoMaD-format data directory (e.g. from `manicast data generate`)"
     )
-    p.add_argument("--data", required=True, metavar="DIR", help=data_help)
+    p.add_argument(
+        "--data",
+        required=True,
+        nargs="+",
+        metavar="DIR",
+        help=data_help + "; several sources are read as one corpus (splits: manicast.data.sources)",
+    )
     p.add_argument("--out", metavar="DIR", help="run directory (default runs/train-RECIPE/TIMESTAMP)")
     if defaults.from_base:
         p.add_argument("--init", required=True, metavar="CKPT", help="base checkpoint to fine-tune (best.pt)")
@@ -135,7 +148,7 @@ def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:
             metavar="W",
             help=f"loss weight of each wrist ({defaults.wrist_weight:g})",
         )
-    p.add_argument("--smpl-skeleton", metavar="FILE", help="AMASS: the SMPL skeleton file of the reader")
+    add_read_options(p)
     p.set_defaults(handler=_run, recipe=recipe)
 
 
@@ -165,18 +178,32 @@ def _run(args: argparse.Namespace) -> int:
         pot_position_m=getattr(args, "pot", None),
         wrist_weight=getattr(args, "wrist_weight", None),
     )
-    read_options = {"smpl_skeleton": args.smpl_skeleton} if args.smpl_skeleton else None
+    options = read_options(args)
     if args.out is not None:
         check_run_dir(args.out)  # refused before the data is read: no run overwrites another
+    data: Any = args.data[0]
+    episodes = None
+    if len(args.data) > 1:  # one corpus of several sources, split by recording group
+        episodes = read_sources(args.data, splits=True, progress=not args.no_progress, **options)
+        data, options = episodes, {}
     result = train(
         config,
-        args.data,
+        data,
         args.out,
         init=getattr(args, "init", None),
-        read_options=read_options,
+        read_options=options or None,
         progress=not args.no_progress,
     )
     if int(os.environ.get("RANK", "0")) == 0:
+        if episodes is not None:
+            record = {
+                "sources": [str(d) for d in args.data],
+                "split_rule": "manicast.data.sources: split of each recording group by SHA-256 (8:1:1)",
+                "episodes": split_counts(episodes),
+            }
+            path = result.best_checkpoint.parent / "data_sources.json"
+            path.write_text(json.dumps(record, indent=1), encoding="utf-8")
+            print(f"data: {len(episodes)} episodes from {len(args.data)} sources ({path})")
         print(
             f"{config.recipe}: best epoch {result.best_epoch + 1}/{config.epochs}, "
             f"val loss {result.best_val_loss_mm:.1f} mm, {result.num_train_windows} train windows, "

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -160,6 +160,7 @@ class EvaluationResult:
         events: group -> model -> ``{"t_s": (M,), "n": (M,), <metric>: (M,) mm}``: event-aligned
             curves (see :func:`event_aligned_curves`); only groups with reach onsets.
         bootstrap: the bootstrap's settings.
+        episode_names: names of the episodes ``episode`` indexes (the recordings).
     """
 
     models: list[str]
@@ -178,6 +179,7 @@ class EvaluationResult:
     member_means: dict[str, dict[str, dict[str, list[float]]]] = field(default_factory=dict)
     events: dict[str, dict[str, dict[str, np.ndarray]]] = field(default_factory=dict)
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+    episode_names: list[str] = field(default_factory=list)
 
     def paired(self, a: str, b: str, group: str, metric: str) -> PairedDifference:
         """Paired comparison ``a - b`` of one metric on one group's windows (negative: ``a`` better).
@@ -213,6 +215,37 @@ class EvaluationResult:
             names=(a, b),
             metric=metric,
         )
+
+    def by_recording(
+        self, metrics: Sequence[str] = ("all_joints_fde", "wrists_fde"), group: str = ALL
+    ) -> list[dict[str, Any]]:
+        """One row per recording (episode) of ``group``: its windows and each model's mean per metric.
+
+        Rows are in episode order; a model's value is the mean over the recording's windows in mm
+        (no interval: a recording's windows overlap and share one person, so they are one cluster of
+        the episode bootstrap; the pooled rows, :attr:`metrics`, carry the intervals).
+
+        Raises:
+            KeyError: for an unknown group or a metric that is not a base metric.
+        """
+        bad = [m for m in metrics if m not in BASE_METRICS]
+        if bad:
+            raise KeyError(f"by_recording: {bad[0]!r} is not one of {BASE_METRICS}")
+        mask = self.group_masks[group]
+        episodes = self.episode[mask]
+        rows = []
+        for e in np.unique(episodes):
+            sel = episodes == e
+            row: dict[str, Any] = {
+                "recording": self.episode_names[int(e)] if int(e) < len(self.episode_names) else str(e),
+                "windows": int(sel.sum()),
+            }
+            for model in self.models:
+                row[model] = {
+                    m: round(1000.0 * float(self.values[model][m][mask][sel].mean()), 3) for m in metrics
+                }
+            rows.append(row)
+        return rows
 
     def metric_names(self, group: str) -> list[str]:
         """Metrics present for ``group``, in table order."""
@@ -456,6 +489,7 @@ def evaluate(
     pool: bool = False,
     bootstrap: BootstrapConfig | None = None,
     onsets: Sequence[EventOnset] | None = None,
+    groups: Mapping[str, np.ndarray] | None = None,
 ) -> EvaluationResult:
     """Table-1 metrics, intervals, horizon curves and event-aligned curves of forecasters on windows.
 
@@ -472,17 +506,29 @@ def evaluate(
         bootstrap: episode-bootstrap settings (default :class:`BootstrapConfig`; ``resamples=0``:
             standard errors only).
         onsets: reach onsets for the event-aligned curves (:func:`transition_onsets`); none: no curves.
+        groups: further groups, name -> ``(N,)`` bool windows (e.g. the motion regimes,
+            :func:`regime_groups`), scored like the tasks after them; empty ones are left out.
 
     Raises:
-        ValueError: if there are no windows or no forecasters, or a forecaster is not a pose forecast.
+        ValueError: if there are no windows or no forecasters, a forecaster is not a pose forecast,
+            or a group mask has the wrong shape or a name already used.
     """
     _check_inputs(forecasters, windows, dataset)
     bootstrap = bootstrap or BootstrapConfig()
     names, members_of = _members(forecasters, pool)
     tasks = sorted({str(t) for t in windows.task if str(t)})
+    extra = dict(groups or {})
     groups = {ALL: np.ones(len(windows), bool)}
     if by_task and len(tasks) > 1:
         groups.update({t: windows.task == t for t in tasks})
+    for gname, gmask in extra.items():
+        gmask = np.asarray(gmask, bool)
+        if gmask.shape != (len(windows),) or gname in groups:
+            raise ValueError(
+                f"groups: {gname!r} needs a new name and shape ({len(windows)},), got {gmask.shape}"
+            )
+        if gmask.any():
+            groups[gname] = gmask
     result = _empty_result(names, members_of, groups, windows, dataset, bootstrap)
     for name in tqdm(names, desc="forecasters", disable=not progress):
         member_errors = [
@@ -551,6 +597,7 @@ def _empty_result(
         members={n: len(members_of[n]) for n in names},
         member_means={g: {} for g in groups},
         bootstrap=bootstrap,
+        episode_names=list(windows.episode_names),
     )
 
 
@@ -594,6 +641,30 @@ def resolve_tasks(tasks: Sequence[str] | None) -> list[str] | None:
     return [TASK_ALIASES.get(t.strip().lower().replace("-", "_"), t.strip()) for t in tasks if t.strip()]
 
 
+#: Prefix of the regime groups (:func:`regime_groups`).
+REGIME_PREFIX = "regime:"
+
+
+def regime_groups(windows: WindowSet, episodes: Sequence[Any]) -> dict[str, np.ndarray]:
+    """``{"regime:locomotion": mask, "regime:in_place": mask}`` by the waist speed over each window.
+
+    See :mod:`manicast.data.regimes` for the speed and its threshold.
+    """
+    from manicast.data.regimes import regime_masks, window_waist_speed
+
+    masks = regime_masks(window_waist_speed(windows, episodes))
+    return {REGIME_PREFIX + k: v for k, v in masks.items()}
+
+
+@dataclass(frozen=True)
+class EvalData:
+    """Evaluation windows with the episodes they come from and their reach onsets."""
+
+    windows: WindowSet
+    onsets: list[EventOnset]
+    episodes: list[Any]
+
+
 def load_windows(
     path: str | Path,
     *,
@@ -607,12 +678,13 @@ def load_windows(
 
 
 def load_eval_set(
-    path: str | Path,
+    path: str | Path | Sequence[str | Path],
     *,
     heading: str = "none",
     split: str = "test",
     tasks: Sequence[str] | None = None,
     stride: int = 1,
+    read_options: Mapping[str, Any] | None = None,
 ) -> tuple[WindowSet, list[EventOnset]]:
     """Evaluation windows of a data directory and the reach onsets in them.
 
@@ -621,12 +693,14 @@ def load_eval_set(
     splits (CMU ASF/AMC, AMASS, BVH) gives all its windows.
 
     Args:
-        path: the directory (any format :func:`manicast.data.io.read_episodes` reads).
+        path: the directory (any format :func:`manicast.data.io.read_episodes` reads), or several
+            (:func:`manicast.data.sources.read_sources`).
         heading: ``"none"`` or ``"canonical"``; forecasters trained in the other convention are still
             evaluated correctly (see :func:`predict`).
         split: ``"train"``, ``"val"``, ``"test"`` or ``"all"``.
         tasks: tasks to keep (CoMaD names or :data:`manicast.conventions.TASK_ALIASES`); default all.
         stride: model frames between window starts.
+        read_options: keyword options of the reader (``joint_map``, ``length_unit``, ...).
 
     Returns:
         The windows and their reach onsets (:func:`transition_onsets`).
@@ -635,39 +709,59 @@ def load_eval_set(
         ValueError / DataError: for an unknown split or heading, a task that is not in the data, or no
             windows left.
     """
-    from manicast.data.io import read_episodes
+    data = load_eval_data(
+        path, heading=heading, split=split, tasks=tasks, stride=stride, read_options=read_options
+    )
+    return data.windows, data.onsets
+
+
+def load_eval_data(
+    path: str | Path | Sequence[str | Path],
+    *,
+    heading: str = "none",
+    split: str = "test",
+    tasks: Sequence[str] | None = None,
+    stride: int = 1,
+    read_options: Mapping[str, Any] | None = None,
+) -> EvalData:
+    """:func:`load_eval_set` with the episodes the windows come from (for regimes and recordings)."""
+    from manicast.data.sources import read_sources
 
     if split not in ("train", "val", "test", "all"):
         raise ValueError(f"split must be train, val, test or all (got {split!r})")
     if heading not in HEADINGS:
         raise ValueError(f"heading must be one of {HEADINGS} (got {heading!r})")
-    episodes = read_episodes(path)
+    paths = [path] if isinstance(path, str | Path) else list(path)
+    where = ", ".join(str(p) for p in paths)
+    episodes = read_sources(paths, **dict(read_options or {}))
     has_splits = any(ep.metadata.get("split") is not None for ep in episodes)
     if has_splits and split != "all":
-        episodes = [ep for ep in episodes if ep.metadata.get("split") == split]
+        episodes = [ep for ep in episodes if ep.metadata.get("split") in (split, None)]
     wanted = resolve_tasks(tasks)
     if wanted is not None:
         present = sorted({ep.task or "" for ep in episodes})
         missing = [t for t in wanted if t not in present]
         if missing:
-            raise ValueError(f"{path}: tasks: {missing[0]!r} is not in the data (tasks present: {present})")
+            raise ValueError(f"{where}: tasks: {missing[0]!r} is not in the data (tasks present: {present})")
         episodes = [ep for ep in episodes if ep.task in wanted]
     if not episodes:
-        raise ValueError(f"{path}: split: no episodes in split {split!r}")
+        raise ValueError(f"{where}: split: no episodes in split {split!r}")
     windows = make_window_set(episodes, WindowConfig(heading=heading, stride=stride))
     # The same transition windows as training: in stirring, the reaching partner's only.
     windows.is_transition &= reaching_person_mask(windows, episodes)
     if len(windows) == 0:
-        raise ValueError(f"{path}: no complete {WindowConfig().length}-frame window in the selected episodes")
+        raise ValueError(
+            f"{where}: no complete {WindowConfig().length}-frame window in the selected episodes"
+        )
     logger.info(
         "%s: %d windows (%d transition) from %d episodes%s",
-        path,
+        where,
         len(windows),
         windows.num_transition,
         len(episodes),
         f", split {split}" if has_splits else "",
     )
-    return windows, transition_onsets(windows, episodes)
+    return EvalData(windows, transition_onsets(windows, episodes), episodes)
 
 
 def write_report(result: EvaluationResult, out_dir: str | Path) -> dict[str, Path]:

@@ -1,0 +1,30 @@
+"""``manicast train base --data A B``: several real corpora as they come, one run, splits recorded."""
+
+from __future__ import annotations
+
+import json
+
+from bvh_styles import UNITS, write_style_bvh
+from test_data_sources import _names_for
+
+from manicast.cli import main
+
+
+def test_train_base_on_two_bvh_studios(tmp_path, capsys):
+    a, b = tmp_path / "bandai", tmp_path / "smpl"
+    a.mkdir()
+    b.mkdir()
+    for name in _names_for(["train", "val"], "bow_"):
+        write_style_bvh(a / f"{name}.bvh", "bandai", unit_m=UNITS["cm"], frames=150)
+    for name in _names_for(["train", "test"], "walk_"):
+        write_style_bvh(b / f"{name}.bvh", "smpl", unit_m=UNITS["m"], up="z", frames=150)
+    out = tmp_path / "run"
+    argv = ["train", "base", "--data", str(a), str(b), "--quick", "--max-iterations", "4", "--epochs", "1"]
+    assert main([*argv, "--batch-size", "8", "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "data: 4 episodes from 2 sources" in text and (out / "best.pt").is_file()
+    record = json.loads((out / "data_sources.json").read_text())
+    assert record["sources"] == [str(a), str(b)]
+    assert record["episodes"] == {str(a): {"train": 1, "val": 1}, str(b): {"train": 1, "test": 1}}
+    config = json.loads((out / "config.json").read_text())
+    assert config["data"]["path"] == "<4 episodes in memory>"  # the sources are in data_sources.json
