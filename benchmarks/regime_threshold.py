@@ -10,7 +10,7 @@ e.g. ``DATA`` = the two Bandai Namco Research Motion Dataset directories and
 paper's windows (25 Hz, 10 in, 25 out) every ``--stride`` model frames, computes each window's waist
 speed (:func:`manicast.data.regimes.window_waist_speed`), histograms it in ``--bin`` m/s bins from 0
 to 2.5 m/s and prints the histogram, the in-place mode (the fullest bin below 0.3 m/s), the walking
-mode (the fullest bin from 0.6 m/s) and the valley: the least populated bin between the two modes
+mode (the fullest bin from 0.6 to 2.0 m/s) and the valley: the least populated bin between the two modes
 (its upper edge is the threshold :data:`manicast.data.regimes.LOCOMOTION_MIN_SPEED_M_S` records).
 """
 
@@ -25,6 +25,16 @@ import numpy as np
 from manicast.data.regimes import window_waist_speed
 from manicast.data.sources import read_sources
 from manicast.data.windows import WindowConfig, make_window_set
+
+
+def modes_and_valley(counts: np.ndarray, lo: np.ndarray) -> tuple[int, int, int]:
+    """Bin indices of the in-place mode (below 0.3 m/s), the walking mode (0.6-2.0 m/s: the last bin
+    also holds every faster window, runs and dashes) and the least populated bin between them (the
+    first of equals)."""
+    still = int(np.argmax(np.where(lo < 0.3, counts, -1)))
+    walk = int(np.argmax(np.where((lo >= 0.6) & (lo < 2.0), counts, -1)))
+    valley = still + int(np.argmin(counts[still : walk + 1]))
+    return still, walk, valley
 
 
 def main() -> None:
@@ -57,9 +67,7 @@ def main() -> None:
     edges = np.arange(0.0, 2.5 + args.bin / 2, args.bin)
     counts, _ = np.histogram(np.clip(speed, 0, edges[-1] - 1e-9), edges)
     lo = edges[:-1]
-    still = int(np.argmax(np.where(lo < 0.3, counts, -1)))
-    walk = int(np.argmax(np.where(lo >= 0.6, counts, -1)))
-    valley = still + int(np.argmin(counts[still : walk + 1]))
+    still, walk, valley = modes_and_valley(counts, lo)
     out = {
         "sources": per_source,
         "windows": int(speed.size),

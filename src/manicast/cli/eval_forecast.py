@@ -211,6 +211,7 @@ def write_breakdowns(
     """
     from manicast.data.regimes import LOCOMOTION_MIN_SPEED_M_S
     from manicast.forecast.evaluate import REGIME_PREFIX
+    from manicast.forecast.regime_report import recordings_csv, recordings_markdown, vs_cur, vs_cur_markdown
 
     extra: dict[str, dict[str, Any]] = {}
     stored = json.loads(paths["json"].read_text(encoding="utf-8"))
@@ -250,80 +251,3 @@ def write_breakdowns(
         with paths["markdown"].open("a", encoding="utf-8") as f:
             f.write("\n" + "\n".join(md))
     return extra
-
-
-def vs_cur(result: Any, groups: list[str], metric: str = "all_joints_fde") -> dict[str, dict[str, Any]]:
-    """Each model's ``metric`` against CUR (paired, episode bootstrap) on the pooled and the regime groups."""
-    from manicast.forecast.evaluate import ALL, REGIME_PREFIX
-
-    out: dict[str, dict[str, Any]] = {}
-    for model in result.models:
-        if model == "cur":
-            continue
-        out[model] = {}
-        for group in [ALL, *groups]:
-            d = result.paired(model, "cur", group, metric)
-            ref = result.metrics[group]["cur"][metric].mean_mm
-            out[model][group.removeprefix(REGIME_PREFIX)] = {
-                "diff_mm": round(d.diff_mm, 3),
-                "ci95_mm": [round(d.ci95[0], 3), round(d.ci95[1], 3)],
-                "percent": round(100.0 * d.diff_mm / ref, 2),
-                "ci95_percent": [round(100.0 * d.ci95[0] / ref, 2), round(100.0 * d.ci95[1] / ref, 2)],
-                "episodes": d.episodes,
-                "windows": d.count,
-            }
-    return out
-
-
-def vs_cur_markdown(vs: dict[str, dict[str, Any]], threshold: float) -> str:
-    """The per-regime comparison against CUR as a markdown section."""
-    groups = list(next(iter(vs.values()))) if vs else []
-    lines = [
-        "## All-joints FDE (1 s) against CUR, per regime",
-        "",
-        f"Regime by the partner's waist speed over the window: locomotion from {threshold:g} m/s "
-        "(manicast.data.regimes). Paired difference model - CUR, % of CUR's FDE, with the episode-bootstrap "
-        "95 % interval; negative: better than holding still.",
-        "",
-        "| model | " + " | ".join(groups) + " |",
-        "|---|" + "---:|" * len(groups),
-    ]
-    for model, by_group in vs.items():
-        cells = [
-            f"{v['percent']:+.1f} % [{v['ci95_percent'][0]:+.1f}, {v['ci95_percent'][1]:+.1f}]"
-            for v in by_group.values()
-        ]
-        lines.append(f"| {model} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def recordings_markdown(rows: list[dict[str, Any]], models: list[str]) -> str:
-    """One row per recording: windows, locomotion share and each model's all-joints FDE (mm)."""
-    lines = [
-        "## All-joints FDE (1 s, mm) per recording",
-        "",
-        "Mean over each recording's windows (no interval: one recording is one bootstrap cluster).",
-        "",
-        "| recording | windows | locomotion | " + " | ".join(models) + " |",
-        "|---|---:|---:|" + "---:|" * len(models),
-    ]
-    for r in rows:
-        cells = [f"{r[m]['all_joints_fde']:.1f}" for m in models]
-        lines.append(
-            f"| {r['recording']} | {r['windows']} | {100 * r['locomotion_share']:.0f} % | "
-            + " | ".join(cells)
-            + " |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def recordings_csv(rows: list[dict[str, Any]], models: list[str]) -> str:
-    """``recording, windows, locomotion_share, <model>_<metric>_mm ...``."""
-    metrics = list(rows[0][models[0]]) if rows else []
-    head = ["recording", "windows", "locomotion_share", *[f"{m}_{k}_mm" for m in models for k in metrics]]
-    body = [
-        [r["recording"], str(r["windows"]), str(r["locomotion_share"])]
-        + [str(r[m][k]) for m in models for k in metrics]
-        for r in rows
-    ]
-    return "\n".join(",".join(cells) for cells in [head, *body]) + "\n"

@@ -6,8 +6,14 @@ observed frame to its last forecast frame, divided by that time (``T_hist + T_fu
 frames: 1.36 s at 25 Hz). The net displacement, not the path length, so swaying, bowing or turning
 on the spot counts as in place.
 
-**The threshold** (:data:`LOCOMOTION_MIN_SPEED_M_S`) is provisional (0.35 m/s) until the valley of
-the speed distribution over real recordings is measured (``benchmarks/regime_threshold.py``).
+**The threshold** (:data:`LOCOMOTION_MIN_SPEED_M_S`, 0.30 m/s) is the valley of that speed's
+distribution over the windows of real recordings, measured with ``benchmarks/regime_threshold.py``
+(stride 5 model frames, 0.05 m/s bins): Bandai Namco Research Motion Datasets 1 and 2 (3,076 BVH,
+3.86 h) and CMU subjects 01 and 03 (18 ASF/AMC trials), 52,334 windows. The distribution is
+bimodal: 27,727 windows below 0.05 m/s (in place) and a walking mode at 1.10-1.15 m/s (1,761); the
+least populated bins between them are 0.25-0.30 and 0.30-0.35 m/s (211 windows each), whose shared
+edge is the threshold. The valley is flat: 893 windows (1.7 %) lie between 0.2 and 0.4 m/s, so
+nearby thresholds change little; 43 % of these windows are locomotion at 0.30 m/s.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from manicast.data.episode import Episode
 from manicast.data.windows import WindowSet, resample_indices
 
 #: Waist speed (m/s) from which a window counts as locomotion (see the module docstring).
-LOCOMOTION_MIN_SPEED_M_S: float = 0.35
+LOCOMOTION_MIN_SPEED_M_S: float = 0.30
 #: The regimes, in report order.
 REGIMES: tuple[str, ...] = ("locomotion", "in_place")
 
