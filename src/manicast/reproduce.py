@@ -248,6 +248,9 @@ class TrainJob:
         overrides: further :class:`~manicast.forecast.training.TrainConfig` fields.
         needs_base: starts from the Base checkpoint.
         given_base: starts from the Base given with ``--base`` instead of ours.
+        sources: several data sources read as one corpus instead of ``data``
+            (:func:`manicast.data.sources.read_sources`, group-hash splits); recorded in the run's
+            ``data_sources.json``.
     """
 
     name: str
@@ -258,6 +261,39 @@ class TrainJob:
     overrides: tuple[tuple[str, Any], ...] = ()
     needs_base: bool = False
     given_base: bool = False
+    sources: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class RealMotion:
+    """Real motion in a reproduction (``--corpus``, ``--with-generated``, ``--real-eval``).
+
+    Attributes:
+        corpus: data sources (BVH, CMU ASF/AMC, AMASS, ... as they come) Base is pre-trained on,
+            instead of the generated corpus; empty: the generated corpus (the embedded default).
+        with_generated: pre-train Base on ``corpus`` and the generated corpus together.
+        evaluate: held-out real recordings for the report's real-motion section (per regime, per
+            recording; CUR and CVM beside the family and, with ``--base``, the given family).
+    """
+
+    corpus: tuple[str, ...] = ()
+    with_generated: bool = False
+    evaluate: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.with_generated and not self.corpus:
+            raise ValueError("--with-generated mixes the generated corpus into --corpus: give --corpus DIR")
+
+    def check(self) -> None:
+        """Refuse a source that does not exist or holds no readable format, before anything runs.
+
+        Raises:
+            DataError: naming the source.
+        """
+        from manicast.data.io import detect_format
+
+        for source in (*self.corpus, *self.evaluate):
+            detect_format(source)
 
 
 def _timed(timings: dict[str, float], stage: str, fn: Callable[[], Any]) -> Any:
@@ -269,16 +305,21 @@ def _timed(timings: dict[str, float], stage: str, fn: Callable[[], Any]) -> Any:
     return out
 
 
-def _generate(out: Path, profile: ReproduceProfile, progress: bool) -> dict[str, Any]:
+def _generate(out: Path, profile: ReproduceProfile, progress: bool, corpus: bool = True) -> dict[str, Any]:
+    """The generated CoMaD-format data and the generated pre-training corpus (not with ``corpus=False``)."""
     from manicast.data.synth.generate import generate_corpus, generate_dataset
 
     summary = generate_dataset(
         out / "data" / "comad", seed=profile.seed, quick=profile.quick_data, progress=progress
     )
-    corpus = generate_corpus(
-        out / "data" / "corpus", hours=profile.corpus_hours, seed=profile.seed, progress=progress
+    made = (
+        generate_corpus(
+            out / "data" / "corpus", hours=profile.corpus_hours, seed=profile.seed, progress=progress
+        )
+        if corpus
+        else None
     )
-    return {"comad": summary, "corpus": corpus}
+    return {"comad": summary, "corpus": made}
 
 
 def controls_supported() -> dict[str, bool]:
@@ -311,7 +352,19 @@ def _run_job(job: TrainJob, profile: ReproduceProfile, init: str | None, progres
     """Train one job (in this process or a worker); returns its checkpoint, validation loss and time."""
     from manicast.forecast.training import train
 
-    result = train(_config(job, profile), job.data, out=job.out, init=init, progress=progress)
+    data: Any = job.data
+    if job.sources:
+        from manicast.data.sources import read_sources, split_counts
+
+        data = read_sources(job.sources, splits=True)
+    result = train(_config(job, profile), data, out=job.out, init=init, progress=progress)
+    if job.sources:
+        record = {
+            "sources": list(job.sources),
+            "split_rule": "manicast.data.sources: split of each recording group by SHA-256 (8:1:1)",
+            "episodes": split_counts(data),
+        }
+        (result.best_checkpoint.parent / "data_sources.json").write_text(json.dumps(record, indent=1))
     return {
         "checkpoint": str(result.best_checkpoint),
         "best_val_loss_mm": float(result.best_val_loss_mm),
@@ -348,11 +401,21 @@ def _worker_init() -> None:
 
 
 def training_jobs(
-    out: Path, profile: ReproduceProfile, controls: Sequence[str], given_base: bool = False
+    out: Path,
+    profile: ReproduceProfile,
+    controls: Sequence[str],
+    given_base: bool = False,
+    real: RealMotion | None = None,
 ) -> list[TrainJob]:
-    """Every training run: Base once, each learned model and control per seed (and the given-Base family)."""
+    """Every training run: Base once, each learned model and control per seed (and the given-Base family).
+
+    With ``real.corpus``, Base reads those sources (and the generated corpus with ``with_generated``).
+    """
     comad, corpus = str(out / "data" / "comad"), str(out / "data" / "corpus")
-    jobs = [TrainJob("base", "base", profile.seed, corpus, str(out / "runs" / "base"))]
+    sources: tuple[str, ...] = ()
+    if real is not None and real.corpus:
+        sources = (*real.corpus, corpus) if real.with_generated else tuple(real.corpus)
+    jobs = [TrainJob("base", "base", profile.seed, corpus, str(out / "runs" / "base"), sources=sources)]
     for seed in profile.train_seeds:
         for recipe in FAMILY[1:]:
             jobs.append(
@@ -394,7 +457,12 @@ def training_jobs(
 
 
 def _train_family(
-    out: Path, profile: ReproduceProfile, progress: bool, controls: Sequence[str], base: Path | None = None
+    out: Path,
+    profile: ReproduceProfile,
+    progress: bool,
+    controls: Sequence[str],
+    base: Path | None = None,
+    real: RealMotion | None = None,
 ) -> tuple[dict[str, dict[int, Path]], list[dict[str, Any]]]:
     """Train the family: Base first; the runs that do not need it (Scratch) alongside; then the rest.
 
@@ -405,7 +473,7 @@ def _train_family(
     Returns:
         model name -> seed -> best checkpoint, and one record per run (name, seed, time, loss).
     """
-    jobs = training_jobs(out, profile, controls, given_base=base is not None)
+    jobs = training_jobs(out, profile, controls, given_base=base is not None, real=real)
     checkpoints: dict[str, dict[int, Path]] = {}
     records: list[dict[str, Any]] = []
     if base is not None:
@@ -464,21 +532,10 @@ def _evaluate_forecasts(
     from manicast.forecast.evaluate import evaluate, load_eval_set, write_report
     from manicast.forecast.metrics import BootstrapConfig
     from manicast.forecast.protocol import Forecaster
-    from manicast.forecast.registry import load_forecaster
 
     windows, onsets = load_eval_set(out / "data" / "comad", split="test", stride=profile.eval_stride)
     forecasters: list[Forecaster] = [CurrentPose(), RecordedFuture(windows), ConstantVelocity()]
-    # Our family first, then the family from a given Base (side by side in that order).
-    rank = [*FAMILY, *CONTROLS]
-    order = sorted(
-        checkpoints,
-        key=lambda n: (
-            n.startswith(GIVEN_PREFIX),
-            rank.index(n.removeprefix(GIVEN_PREFIX)) if n.removeprefix(GIVEN_PREFIX) in rank else len(rank),
-        ),
-    )
-    for name in order:
-        forecasters += [load_forecaster(path, fast=True, name=name) for path in checkpoints[name].values()]
+    forecasters += _family_forecasters(checkpoints)  # ours first, then the given Base's family
     result = evaluate(
         forecasters,
         windows,
@@ -490,6 +547,110 @@ def _evaluate_forecasts(
     )
     write_report(result, out / "forecast")
     return result
+
+
+def _family_forecasters(checkpoints: dict[str, dict[int, Path]]) -> list[Any]:
+    """Every checkpoint of the family by model name, all seeds; ours first, then the given Base's."""
+    from manicast.forecast.registry import load_forecaster
+
+    rank = [*FAMILY, *CONTROLS]
+    order = sorted(
+        checkpoints,
+        key=lambda n: (
+            n.startswith(GIVEN_PREFIX),
+            rank.index(n.removeprefix(GIVEN_PREFIX)) if n.removeprefix(GIVEN_PREFIX) in rank else len(rank),
+        ),
+    )
+    return [
+        load_forecaster(path, fast=True, name=name) for name in order for path in checkpoints[name].values()
+    ]
+
+
+def _evaluate_real(
+    out: Path, checkpoints: dict[str, dict[int, Path]], sources: Sequence[str], profile: ReproduceProfile
+) -> tuple[str, dict[str, Any]]:
+    """The real-motion section: CUR, CVM and the family on held-out real recordings, per regime and recording.
+
+    Writes ``OUT/forecast-real/`` (the ``eval forecast`` files). Seeds of one model are pooled, as in
+    the main forecasting table.
+
+    Returns:
+        The section's markdown and its ``results.json`` entry.
+    """
+    from manicast.data.regimes import LOCOMOTION_MIN_SPEED_M_S
+    from manicast.forecast.baselines import ConstantVelocity, CurrentPose
+    from manicast.forecast.evaluate import (
+        REGIME_PREFIX,
+        evaluate,
+        load_eval_data,
+        regime_groups,
+        write_report,
+    )
+    from manicast.forecast.metrics import BootstrapConfig
+    from manicast.forecast.regime_report import recordings_markdown, vs_cur, vs_cur_markdown
+
+    data = load_eval_data(list(sources), split="all", stride=profile.eval_stride)
+    groups = regime_groups(data.windows, data.episodes)
+    result = evaluate(
+        [CurrentPose(), ConstantVelocity(), *_family_forecasters(checkpoints)],
+        data.windows,
+        dataset="held-out real recordings: " + ", ".join(sources),
+        pool=True,
+        bootstrap=BootstrapConfig(resamples=profile.bootstrap, seed=profile.seed),
+        groups=groups,
+    )
+    write_report(result, out / "forecast-real")
+    regimes = [g for g in result.groups if g.startswith(REGIME_PREFIX)]
+    vs = vs_cur(result, regimes)
+    rows = result.by_recording()
+    loco = groups[REGIME_PREFIX + "locomotion"]
+    for row, e in zip(rows, np.unique(result.episode), strict=True):
+        row["locomotion_share"] = round(float(loco[result.episode == e].mean()), 3)
+    counts = {g.removeprefix(REGIME_PREFIX): result.counts[g] for g in regimes}
+    md = [
+        "## Real motion (held-out recordings)",
+        "",
+        f"Data: {', '.join(sources)}: {len(data.episodes)} recordings, {len(data.windows)} windows (stride "
+        f"{profile.eval_stride}); regimes by the partner's waist speed over the window (locomotion from "
+        f"{LOCOMOTION_MIN_SPEED_M_S:g} m/s, manicast.data.regimes): "
+        + ", ".join(f"{k} {v['windows']} windows in {v['episodes']} recordings" for k, v in counts.items())
+        + ". No model of this run trained on these recordings unless they were also given to --corpus.",
+        "",
+        result.to_markdown(groups=["all", *regimes]),
+        vs_cur_markdown(vs, LOCOMOTION_MIN_SPEED_M_S),
+        recordings_markdown(rows, result.models),
+    ]
+    entry = {
+        "sources": list(sources),
+        "threshold_m_s": LOCOMOTION_MIN_SPEED_M_S,
+        "counts": counts,
+        "metrics": {g.removeprefix(REGIME_PREFIX): result.summary(g) for g in ["all", *regimes]},
+        "vs_cur_all_joints_fde": vs,
+        "recordings": rows,
+    }
+    return "\n".join(md), entry
+
+
+def _checked_real(real: RealMotion | None) -> RealMotion:
+    """``real`` (or none), its sources checked before anything runs."""
+    real = real or RealMotion()
+    real.check()
+    return real
+
+
+def _real_stage(
+    out: Path,
+    checkpoints: dict[str, dict[int, Path]],
+    real: RealMotion,
+    profile: ReproduceProfile,
+    timings: dict[str, float],
+) -> tuple[str | None, dict[str, Any] | None]:
+    """The real-motion section (timed as a stage) when ``real.evaluate`` names recordings, else Nones."""
+    if not real.evaluate:
+        return None, None
+    return _timed(
+        timings, "evaluate real motion", lambda: _evaluate_real(out, checkpoints, real.evaluate, profile)
+    )
 
 
 def plan_config(profile: ReproduceProfile, overrides: Sequence[str] = ()) -> PlanEvalConfig:
@@ -728,11 +889,25 @@ def _deviations(
     config: PlanEvalConfig,
     overrides: Sequence[str],
     records: Sequence[dict[str, Any]] = (),
+    real: RealMotion | None = None,
 ) -> list[str]:
     particles = config.closed_loop.mpc.mppi.num_particles
+    real = real or RealMotion()
+    if real.corpus:
+        data = (
+            "Data: generated CoMaD-format episodes stand in for the real CoMaD episodes, and Base is "
+            "pre-trained on the real corpora "
+            + ", ".join(real.corpus)
+            + (" and a generated single-person corpus" if real.with_generated else "")
+            + " instead of AMASS (not available here)"
+        )
+    else:
+        data = (
+            "Data: generated CoMaD-format episodes and a generated single-person corpus stand in for the "
+            "real CoMaD episodes and AMASS (not available here)"
+        )
     out = [
-        "Data: generated CoMaD-format episodes and a generated single-person corpus stand in for the real "
-        "CoMaD episodes and AMASS (not available here)"
+        data
         + (" (the quick data set: 4 short episodes per task)." if profile.quick_data else " (61 episodes)."),
         f"MPPI particles: {particles} (paper 500); closed loops "
         + ("around each interaction only." if profile.segments == "events" else "over whole test episodes."),
@@ -784,11 +959,23 @@ def _data_lines(
     recordings: dict[str, Any],
     checkpoints: dict[str, dict[int, Path]],
     train_records: Sequence[dict[str, Any]],
+    real: RealMotion | None = None,
 ) -> list[str]:
     """The report's data section: the episodes, closed-loop runs, the family's Base and the trainings."""
+    real = real or RealMotion()
+    generated = f"{profile.corpus_hours:g} h of generated single-person motion"
+    if real.corpus:
+        corpus = (
+            "the real corpora "
+            + ", ".join(real.corpus)
+            + (f" with {generated}" if real.with_generated else "")
+            + " (read as they come; splits by recording group, runs/base/data_sources.json)"
+        )
+    else:
+        corpus = generated
     lines = [
         f"{len(comad['episodes'])} generated CoMaD-format episodes (seed {profile.seed}); pre-training "
-        f"corpus: {profile.corpus_hours:g} h of generated single-person motion"
+        f"corpus: {corpus}"
         + (
             f"; the family is also fine-tuned from the given Base {base} (columns given:...)."
             if base is not None
@@ -820,9 +1007,12 @@ def _command(
     out: Path,
     alphas: Sequence[float] = (),
     adaptive: bool = False,
+    real: RealMotion | None = None,
 ) -> str:
     """The ``manicast reproduce`` command line that reruns this run."""
     from manicast.forecast.conformal import level_key
+
+    real = real or RealMotion()
 
     return (
         "manicast reproduce"
@@ -832,6 +1022,9 @@ def _command(
         + "".join(f" --set {item}" for item in overrides)
         + (f" --alpha {','.join(level_key(a) for a in alphas)}" if alphas else "")
         + (" --adaptive" if adaptive else "")
+        + (" --corpus " + " ".join(real.corpus) if real.corpus else "")
+        + (" --with-generated" if real.with_generated else "")
+        + (" --real-eval " + " ".join(real.evaluate) if real.evaluate else "")
         + f" --out {out}"
     )
 
@@ -1198,6 +1391,7 @@ def reproduce(
     overrides: Sequence[str] = (),
     alphas: Sequence[float] = (),
     adaptive: bool = False,
+    real: RealMotion | None = None,
 ) -> ReproduceResult:
     """Run the whole pipeline (see the module docstring) into ``out``.
 
@@ -1213,6 +1407,9 @@ def reproduce(
             planning, :func:`run_conformal` calibrates, measures coverage and plans at each level;
             results.json and report.md gain its section (:mod:`manicast.report.conformal_section`).
         adaptive: with ``alphas``, also plan with adaptive conformal inference at each level.
+        real: real motion (issue 21): Base pre-trained on real corpora (``real.corpus``, instead of or
+            with the generated corpus) and the report's real-motion section on held-out real
+            recordings (``real.evaluate``; results.json ``real_motion``). None: neither.
 
     Returns:
         The report and results.json paths, the planning tables, the forecasting results and the timings.
@@ -1232,6 +1429,7 @@ def reproduce(
     alphas = _check_alphas(alphas, adaptive)
     if base is not None:
         _check_base(base)
+    real = _checked_real(real)  # a missing or unreadable source fails now, not after the training
     out = new_run_dir(out, "reproduce")
     timings: dict[str, float] = {}
     supported = controls_supported() if profile.controls else {}
@@ -1241,15 +1439,20 @@ def reproduce(
             logger.warning(
                 "control %s left out: transitions=%r is not a training source", name, CONTROLS[name]
             )
-    data = _timed(timings, "generate data", lambda: _generate(out, profile, progress))
+    data = _timed(
+        timings,
+        "generate data",
+        lambda: _generate(out, profile, progress, not real.corpus or real.with_generated),
+    )
     checkpoints, train_records = _timed(
         timings,
         "train family",
-        lambda: _train_family(out, profile, progress, controls, None if base is None else Path(base)),
+        lambda: _train_family(out, profile, progress, controls, None if base is None else Path(base), real),
     )
     result = _timed(
         timings, "evaluate forecasting", lambda: _evaluate_forecasts(out, checkpoints, profile, progress)
     )
+    real_md, real_entry = _real_stage(out, checkpoints, real, profile, timings)
     forecast = result.to_dict()
     paired = paired_section(result)
     planned = (*FAMILY, *profile.given_planned)
@@ -1270,7 +1473,7 @@ def reproduce(
 
     figures = _timed(timings, "figures", make_figures)
     comad = data["comad"]
-    lines = _data_lines(comad, profile, base, recordings, checkpoints, train_records)
+    lines = _data_lines(comad, profile, base, recordings, checkpoints, train_records, real)
     settings = {
         "profile": asdict(profile),
         "closed_loop": asdict(config.closed_loop),
@@ -1280,8 +1483,9 @@ def reproduce(
         "base": None if base is None else str(base),
         "alphas": list(alphas),
         "adaptive": adaptive,
+        "real_motion": asdict(real),
     }
-    command = _command(profile, base, overrides, out, alphas, adaptive)
+    command = _command(profile, base, overrides, out, alphas, adaptive, real)
     forecast_md = _forecast_markdown(result)
     verdicts = observation_verdicts(tables, forecast, paired)
     checks = acceptance_checks(tables, forecasting_section(result)["forecasting"], paired)
@@ -1296,10 +1500,11 @@ def reproduce(
         forecast_results=forecast,
         planning=tables,
         conformal_markdown=conformal_md,
+        real_motion_markdown=real_md,
         figures=figures,
         settings=settings,
         deviations=_deviations(
-            profile, checkpoints, None if base is None else Path(base), config, overrides, train_records
+            profile, checkpoints, None if base is None else Path(base), config, overrides, train_records, real
         )
         + conformal_dev,
         paired=paired,
@@ -1327,6 +1532,7 @@ def reproduce(
         checks=checks,
         timings_s=timings,
         **conformal_extra,
+        **({"real_motion": real_entry} if real_entry is not None else {}),
     )
     results_path = out / "results.json"
     results_path.write_text(json.dumps(results, indent=1), encoding="utf-8")

@@ -187,3 +187,19 @@ def test_cmu_bvh_reads_as_before(cmu_mocap, tmp_path):
         np.testing.assert_allclose(
             ep.persons["subject"].positions, read_cmu_trial(asf, amc).persons["subject"].positions, atol=1e-4
         )
+
+
+def test_json_side_files_beside_bvh_do_not_make_a_comad_directory(tmp_path):
+    """Bandai Namco ships ``{"content": i, "style": j}`` beside each BVH: still a BVH directory."""
+    from manicast.data.io import detect_format
+
+    write_style_bvh(tmp_path / "dataset-1_bow_active_001.bvh", "bandai", unit_m=UNITS["cm"])
+    (tmp_path / "dataset-1_bow_active_001.json").write_text('{"content": 6, "style": 11}')
+    assert detect_format(tmp_path) == "bvh"
+    (ep,) = read_episodes(tmp_path)
+    assert ep.metadata["convention"] == "bandai"
+    (tmp_path / "dataset-1_dance-long_normal_001.json").write_text('{"content": 15, "style": 0}')  # no BVH
+    assert detect_format(tmp_path) == "bvh"
+    (tmp_path / "other.json").write_text('{"frames": [[1, 2, 3]]}')  # not an annotation: ambiguous
+    with pytest.raises(DataError, match="several formats"):
+        detect_format(tmp_path)

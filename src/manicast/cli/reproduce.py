@@ -7,6 +7,7 @@ Usage::
     manicast reproduce --out runs/paper        # the paper's settings (hours on a CPU)
     manicast reproduce --quick --set mpc.costs.human_collision.weight=5000   # any closed-loop field
     manicast reproduce --quick --alpha 0.1     # + conformal coverage and risk-bounded planning
+    manicast reproduce --quick --corpus bandai/dataset-1 bandai/dataset-2 cmu/01 --real-eval cmu/03
 
 See :mod:`manicast.reproduce` for the stages and what each profile means. ``--set KEY=VALUE``
 (repeatable) sets any field of the closed loops' :class:`~manicast.sim.rollout.ClosedLoopConfig`
@@ -15,6 +16,11 @@ after the profile's (see :mod:`manicast.config_overrides`); the report lists it 
 (split conformal on the ``val`` split), adds their coverage on ``test`` and plans table setting and
 stirring at each level beside the plain runs (``docs/conformal.md``, "In reproduce");
 ``--adaptive`` plans with adaptive conformal inference at each level as well.
+``--corpus DIR ...`` pre-trains Base on real corpora as they come (BVH in any known convention, CMU
+ASF/AMC, AMASS, ...) instead of the generated corpus (``--with-generated``: on both together);
+``--real-eval DIR ...`` adds the report's real-motion section on those held-out recordings (per
+regime and per recording, CUR and CVM beside the family and, with ``--base``, the given family).
+Without them the run is the embedded one, unchanged.
 """
 
 from __future__ import annotations
@@ -93,13 +99,32 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="with --alpha: the conformal score (default absolute; normalized scales each radius by the "
         "partner's observed motion, docs/conformal.md)",
     )
+    p.add_argument(
+        "--corpus",
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="pre-train Base on these real corpora (as they come) instead of the generated corpus",
+    )
+    p.add_argument(
+        "--with-generated",
+        action="store_true",
+        help="with --corpus: pre-train Base on the real corpora and the generated corpus together",
+    )
+    p.add_argument(
+        "--real-eval",
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="held-out real recordings: the report's real-motion section (per regime and recording)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the pipeline; returns the exit code."""
-    from manicast.reproduce import PROFILES, reproduce
+    from manicast.reproduce import PROFILES, RealMotion, reproduce
 
     profile = PROFILES["quick" if args.quick else "full"]
     changes = {
@@ -119,6 +144,12 @@ def run(args: argparse.Namespace) -> int:
     plan_config(profile, args.set)  # a bad --set is an error before the run directory is made
     if (args.adaptive or args.conformal_score) and not args.alpha:
         raise ValueError("--adaptive and --conformal-score need --alpha (the levels to plan with)")
+    real = RealMotion(
+        corpus=tuple(str(c) for c in args.corpus),
+        with_generated=args.with_generated,
+        evaluate=tuple(str(c) for c in args.real_eval),
+    )
+    real.check()  # before the run directory is made
 
     out = new_run_dir(args.out, "reproduce")
     print(f"manicast reproduce ({profile.describe()}) -> {out}")
@@ -130,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         overrides=args.set,
         alphas=args.alpha,
         adaptive=args.adaptive,
+        real=real,
     )
     total = sum(result.timings_s.values())
     print(f"report: {result.report}; results: {result.results} ({total / 60:.1f} min)")

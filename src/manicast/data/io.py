@@ -69,7 +69,7 @@ def detect_format(path: str | Path) -> str:
         found.append("optitrack")
     from manicast.data.comad import find_comad_layout
 
-    if find_comad_layout(path) is not None:
+    if find_comad_layout(path) is not None and not _bvh_side_files(path):
         found.append("comad")
     for name, pattern in _RECURSIVE_PATTERNS:
         if next(path.rglob(pattern), None) is not None:
@@ -84,6 +84,32 @@ def detect_format(path: str | Path) -> str:
             sorted(c.name for c in children)[:8],
         )
     return found[0]
+
+
+def _bvh_side_files(directory: Path) -> bool:
+    """Whether the ``.json`` files of a directory with ``.bvh`` files are their annotations.
+
+    Each is either beside a ``.bvh`` of the same name or a small object of scalars (Bandai Namco
+    ships ``{"content": i, "style": j}`` beside each BVH, some without their BVH); none is a motion
+    episode, so the directory is a BVH directory.
+    """
+    jsons = [p for p in directory.glob("*.json") if p.is_file()]
+    if not jsons or next(directory.glob("*.bvh"), None) is None:
+        return False
+    return all(p.with_suffix(".bvh").is_file() or _scalar_json(p) for p in jsons)
+
+
+def _scalar_json(path: Path, limit_bytes: int = 65536) -> bool:
+    """A small ``.json`` holding one object of numbers and strings (an annotation, not motion)."""
+    import json
+
+    try:
+        if path.stat().st_size > limit_bytes:
+            return False
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and all(isinstance(v, int | float | str) for v in data.values())
 
 
 def _detect_file(path: Path) -> str:

@@ -58,6 +58,8 @@ class ReportInputs:
         checks: the method's claims checked on this run (``acceptance_checks``).
         conformal_markdown: the calibrated-uncertainty section
             (:func:`~manicast.report.conformal_section.conformal_markdown`), or None (not run).
+        real_motion_markdown: the real-motion section (held-out real recordings per regime and
+            recording, ``reproduce --real-eval``), or None (not run).
     """
 
     title: str
@@ -78,6 +80,7 @@ class ReportInputs:
     statistics: list[str] = field(default_factory=list)
     checks: list[dict[str, Any]] = field(default_factory=list)
     conformal_markdown: str | None = None
+    real_motion_markdown: str | None = None
 
 
 def _paired_cell(cell: dict[str, Any] | None) -> str:
@@ -131,6 +134,8 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     lines = _head_lines(inputs)
     lines += _forecast_lines(inputs, out)
+    if inputs.real_motion_markdown:
+        lines += [inputs.real_motion_markdown.strip(), ""]
     lines += _planning_lines(inputs, out)
     if inputs.conformal_markdown:
         lines += [inputs.conformal_markdown.strip(), ""]
