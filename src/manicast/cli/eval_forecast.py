@@ -233,12 +233,8 @@ def write_breakdowns(
             stored["vs_cur_all_joints_fde"] = vs
             md.append(vs_cur_markdown(vs, LOCOMOTION_MIN_SPEED_M_S))
     if "recording" in by:
-        from manicast.data.regimes import regime_masks
-
         rows = result.by_recording()
-        loco = groups.get(REGIME_PREFIX + "locomotion")
-        if loco is None:  # no regime groups in the result: the masks the windows would have
-            loco = regime_masks(np.zeros(len(result.episode)))["locomotion"]
+        loco = groups[REGIME_PREFIX + "locomotion"]  # the regime masks are made for any --by
         for row, e in zip(rows, np.unique(result.episode), strict=True):
             row["locomotion_share"] = round(float(np.asarray(loco)[result.episode == e].mean()), 3)
         stored["recordings"] = rows
