@@ -61,7 +61,7 @@ _OPTITRACK_SUFFIX = "_pose_saved.csv"
 #: Formats whose reader takes the source's up axis (the others have a fixed convention).
 _UP_AXIS_FORMATS = ("comad", "bvh", "optitrack", "c3d", "motive")
 #: Formats whose reader takes a joint map (``joint_map=``).
-_JOINT_MAP_FORMATS = ("c3d", "motive")
+JOINT_MAP_FORMATS = ("bvh", "c3d", "motive")
 
 
 def detect_format(path: str | Path) -> str:
@@ -84,7 +84,7 @@ def detect_format(path: str | Path) -> str:
         found.append("optitrack")
     from manicast.data.comad import find_comad_layout
 
-    if find_comad_layout(path) is not None:
+    if find_comad_layout(path) is not None and not _bvh_side_files(path):
         found.append("comad")
     for name, pattern in _RECURSIVE_PATTERNS:
         if next(path.rglob(pattern), None) is not None:
@@ -99,6 +99,32 @@ def detect_format(path: str | Path) -> str:
             sorted(c.name for c in children)[:8],
         )
     return found[0]
+
+
+def _bvh_side_files(directory: Path) -> bool:
+    """Whether the ``.json`` files of a directory with ``.bvh`` files are their annotations.
+
+    Each is either beside a ``.bvh`` of the same name or a small object of scalars (Bandai Namco
+    ships ``{"content": i, "style": j}`` beside each BVH, some without their BVH); none is a motion
+    episode, so the directory is a BVH directory.
+    """
+    jsons = [p for p in directory.glob("*.json") if p.is_file()]
+    if not jsons or next(directory.glob("*.bvh"), None) is None:
+        return False
+    return all(p.with_suffix(".bvh").is_file() or _scalar_json(p) for p in jsons)
+
+
+def _scalar_json(path: Path, limit_bytes: int = 65536) -> bool:
+    """A small ``.json`` holding one object of numbers and strings (an annotation, not motion)."""
+    import json
+
+    try:
+        if path.stat().st_size > limit_bytes:
+            return False
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and all(isinstance(v, int | float | str) for v in data.values())
 
 
 def _detect_file(path: Path) -> str:
@@ -142,23 +168,28 @@ def read_episodes(
     cache: bool = True,
     plausibility: PlausibilityLimits | None = None,
     joint_map: JointMapSpec | Path = None,
+    length_unit: str | float | None = None,
 ) -> list[Episode]:
     """Read every episode of a supported file or directory.
 
     Args:
         path: a file or directory (see the module table).
         format: force a format (a key of :data:`FORMATS`) instead of detecting it.
-        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH (default ``"y"``),
-            OptiTrack, C3D and Motive CSV (default: found from the data); CMU and AMASS have a
-            fixed convention and refuse it.
+        up_axis: the source's up axis for CoMaD (default ``"z"``), BVH, OptiTrack, C3D and
+            Motive CSV (default: found from the data); CMU and AMASS have a fixed convention and
+            refuse it.
         smpl_skeleton: the SMPL skeleton file AMASS motion needs (refused by other formats).
         progress: show a progress bar when reading many files.
         cache: for CoMaD JSON, keep and use a binary cache beside each file (it is re-read whenever
             the JSON changes; a read-only directory simply gets no cache).
         plausibility: the limits every position must respect (default
             :data:`manicast.data.plausibility.DEFAULT_LIMITS`); see :mod:`manicast.data.plausibility`.
-        joint_map: for C3D and Motive CSV: a preset name, a JSON map file or a map (see
-            :mod:`manicast.data.joint_maps`); default: the first preset that fits.
+        joint_map: forecast joint -> file joint (or marker, or bone), as a map or a JSON map file
+            (:mod:`manicast.data.joint_maps`). BVH: default the detected naming convention
+            (:mod:`manicast.data.bvh_conventions`); C3D and Motive CSV: also a preset name, default
+            the first preset that fits.
+        length_unit: BVH only: the file unit (``"cm"``, ``"m"``, ``"inch"``, ``"cmu"``, ``"mm"`` or
+            metres per unit; default: detected from the arm's length).
 
     Returns:
         Episodes in the canonical frame (metres, z up), in each reader's deterministic order.
@@ -178,14 +209,22 @@ def read_episodes(
         raise ValueError(f"up_axis applies to {_UP_AXIS_FORMATS} only, not to {fmt!r} (got {up_axis!r})")
     if smpl_skeleton is not None and fmt != "amass":
         raise ValueError(f"smpl_skeleton applies to AMASS only, not to {fmt!r}")
+    if length_unit is not None and fmt != "bvh":
+        raise ValueError(f"length_unit applies to BVH only, not to {fmt!r}")
     skeleton = None if smpl_skeleton is None else Path(smpl_skeleton)
-    if joint_map is not None and fmt not in _JOINT_MAP_FORMATS:
-        raise ValueError(f"joint_map applies to {_JOINT_MAP_FORMATS} only, not to {fmt!r}")
-    reader: Callable[..., list[Episode]] = (
-        _READERS[fmt]
-        if fmt not in _JOINT_MAP_FORMATS
-        else partial(_READERS[fmt], joint_map=resolve_joint_map(joint_map))
-    )
+    if joint_map is not None and fmt not in JOINT_MAP_FORMATS:
+        raise ValueError(f"joint_map applies to {JOINT_MAP_FORMATS} only, not to {fmt!r}")
+    mapping = resolve_joint_map(joint_map)
+    if fmt == "bvh" and isinstance(mapping, str):
+        raise ValueError(
+            f"joint map preset {mapping!r} names markers (C3D, Motive CSV); a BVH file takes a map or a "
+            "JSON map file (its naming convention is otherwise detected)"
+        )
+    reader: Callable[..., list[Episode]] = _READERS[fmt]
+    if fmt == "bvh":
+        reader = partial(reader, joint_map=mapping, length_unit=length_unit)
+    elif fmt in JOINT_MAP_FORMATS:
+        reader = partial(reader, joint_map=mapping)
     with using_limits(plausibility):
         episodes = reader(path, up_axis, skeleton, progress, cache)
     logger.debug("read %d %s episode(s) from %s", len(episodes), fmt, path)
@@ -214,15 +253,21 @@ def _read_cmu(
 
 
 def _read_bvh(
-    path: Path, up_axis: str | None, _skeleton: Path | None, progress: bool, _cache: bool
+    path: Path,
+    up_axis: str | None,
+    _skeleton: Path | None,
+    progress: bool,
+    _cache: bool,
+    joint_map: dict[str, str] | None,
+    length_unit: str | float | None,
 ) -> list[Episode]:
     from manicast.data.bvh import read_bvh
 
-    def read(f: Path) -> Episode:
-        return read_bvh(f) if up_axis is None else read_bvh(f, up_axis=up_axis)
-
     files = sorted(path.rglob("*.bvh")) if path.is_dir() else [path]
-    return [read(f) for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)]
+    return [
+        read_bvh(f, up_axis=up_axis, joint_map=joint_map, length_unit=length_unit)
+        for f in tqdm(files, desc="BVH files", unit="file", disable=not progress)
+    ]
 
 
 def _read_amass(

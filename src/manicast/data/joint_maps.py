@@ -117,7 +117,7 @@ def load_joint_map(path: str | Path) -> dict[str, str]:
         raise DataError(path, "JSON", "not a JSON joint map", str(err)) from None
     if not isinstance(data, dict):
         raise DataError(
-            path, "JSON", "a joint map is one object {output joint: source name}", type(data).__name__
+            path, "JSON", "a joint map is a JSON object {output joint: source name}", type(data).__name__
         )
     return check_joint_map(data, path)
 
