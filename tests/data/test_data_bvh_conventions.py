@@ -14,10 +14,10 @@ from manicast.data.bvh_conventions import (
     CONVENTIONS,
     BvhConvention,
     detect_convention,
-    load_joint_map,
     register_convention,
 )
 from manicast.data.io import read_episodes
+from manicast.data.joint_maps import load_joint_map
 from manicast.errors import DataError
 from manicast.skeleton import REQUIRED_JOINTS
 

@@ -159,8 +159,10 @@ def test_read_episodes_dispatch(tmp_path):
     write_c3d(folder / "deep" / "b.c3d", make_episode(seed=2))
     assert detect_format(folder) == "c3d"
     assert [e.name for e in read_episodes(folder)] == ["a", "b"]
-    with pytest.raises(ValueError, match="joint_map applies"):
+    with pytest.raises(ValueError, match="preset 'comad' names markers"):
         read_episodes(folder / "a.c3d", format="bvh", joint_map="comad")
+    with pytest.raises(ValueError, match="joint_map applies"):
+        read_episodes(folder / "a.c3d", format="cmu", joint_map="comad")
 
 
 def test_bad_input_names_file_field_and_value(tmp_path):
