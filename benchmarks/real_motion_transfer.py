@@ -1,0 +1,220 @@
+"""Does a Base trained on real mocap beat holding still (CUR) on people it never saw? Per regime, per horizon.
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/real_motion_transfer.py \\
+        --bandai BANDAI/Bandai-Namco-Research-Motiondataset-{1,2}/data \\
+        --cmu ../shared/data/cmu_mocap/asfamc [--stage val|test|all] [--variants before,chosen,...] \\
+        [--cache DIR] [--out DIR] [--json]
+
+Issue 21 part 3 ("learning that transfers"). Every number is the all-joints error (mean over the 7
+forecast joints of the L2 distance, mm) at 40 / 120 / 280 / 520 ms / 1 s (25 Hz model frames 1, 3, 7,
+13, 25), on every stride-1 window of the held-out recordings, ``--heading canonical``; "vs CUR" is the
+1 s error (FDE) relative to CUR's on the same windows.
+
+**Protocol** (fixed and committed before any test number was looked at):
+
+* **Data.** Bandai Namco Research Motion Dataset 1 (174 BVH here, 0.30 h: walk/run/dash and 10
+  in-place contents: bow, bye, byebye, call, guide, respond, punch, kick, slash, dance) and 2 (2,902
+  BVH, 3.56 h: walk, run, turns, and wave / raise hands), read with the joint map of
+  ``transfer_data.py``; CMU subjects 01 (playground, 14 trials) and 03 (uneven terrain, 4 trials),
+  ASF/AMC. The Bandai JSON names no actor and all files share one skeleton, so a held-out *actor*
+  cannot be formed; the held-out unit for validation is the other Bandai release.
+* **Validation** (every choice is made here): train on Bandai 2 (every 20th file is the run's internal
+  validation, for the best-epoch bookkeeping only; the model of the last epoch is scored), score on
+  all of Bandai 1 (other session, other contents and styles: its in-place contents are not in Bandai
+  2). Primary criterion: in-place 1 s error vs CUR (lower is better), subject to locomotion staying at
+  least 50 % below CUR.
+* **Test** (leave one CMU subject out; reported as measured, nothing chosen on it): train on Bandai 1 +
+  Bandai 2 + CMU 01, score CMU 03; train on Bandai 1 + Bandai 2 + CMU 03, score CMU 01 (internal
+  validation: every 20th recording, bookkeeping only). The "Done when" run (all four sources) is timed
+  on its own (``--stage all``).
+* **Regimes.** A window is *locomotion* when the waist's horizontal travel from its first observed
+  frame to its last future frame, divided by that time (1.36 s), is at least 0.35 m/s, else
+  *in-place*. 0.35 m/s is the threshold that best separates Bandai 1's locomotion contents (walk*,
+  run, dash) from its in-place ones (3.5 % of windows misclassified; 0.30: 3.7 %, 0.40: 3.8 %).
+
+Variants (:data:`VARIANTS`): ``before`` is the quick profile as it was (issue 21's baseline); the
+others change one thing or combine what validation kept (see ``docs/real_motion.md`` for the table).
+Prints a table (or ``--json``) and writes ``results.json`` under ``--out`` (default: a temporary
+directory).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pickle
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from manicast.data.episode import Episode
+from manicast.data.io import read_episodes
+from manicast.forecast.training import recipe_config, train
+from manicast.rundirs import new_run_dir
+from transfer_data import HORIZON_FRAMES, EvalWindows, eval_windows, horizon_errors_mm, read_bandai
+
+#: Locomotion when the waist travels at least this fast over the window (m/s); see the docstring.
+LOCOMOTION_MPS = 0.35
+HEADING = "canonical"
+
+#: The quick profile as it was before issue 21 part 3 (the baseline of the issue's table).
+_BEFORE: dict[str, Any] = {
+    "augment": None,
+    "model": {"hidden": 512, "layers": 2, "dropout": 0.0},
+    "max_iterations": 4000,
+}
+
+#: name -> (TrainConfig overrides on top of the quick profile, hours of generated corpus mixed in).
+VARIANTS: dict[str, tuple[dict[str, Any], float]] = {
+    "before": (_BEFORE, 0.0),
+    "chosen": ({}, 0.0),
+}
+
+
+def split_tag(episodes: Sequence[Episode], every: int = 20) -> list[Episode]:
+    """Every ``every``-th episode (from the 8th) validates the run (bookkeeping), the others train."""
+    return [
+        dataclasses.replace(ep, metadata={**ep.metadata, "split": "val" if i % every == 7 else "train"})
+        for i, ep in enumerate(episodes)
+    ]
+
+
+def score(model: torch.nn.Module, ew: EvalWindows) -> dict[str, Any]:
+    """Per-regime, per-horizon all-joints errors (mm) of the model and CUR, and the 1 s ratio."""
+    history = ew.windows.history
+    with torch.no_grad():
+        model.eval()
+        pred = np.concatenate(
+            [model(torch.from_numpy(history[i : i + 4096])).numpy() for i in range(0, len(history), 4096)]
+        )
+    err = horizon_errors_mm(pred, ew.windows.future)
+    cur = horizon_errors_mm(np.repeat(history[:, -1:], pred.shape[1], axis=1), ew.windows.future)
+    out: dict[str, Any] = {}
+    regimes = {
+        "in_place": ew.waist_speed_mps < LOCOMOTION_MPS,
+        "locomotion": ew.waist_speed_mps >= LOCOMOTION_MPS,
+    }
+    for regime, mask in regimes.items():
+        if not mask.any():
+            continue
+        model_h = [float(err[mask, k - 1].mean()) for k in HORIZON_FRAMES]
+        cur_h = [float(cur[mask, k - 1].mean()) for k in HORIZON_FRAMES]
+        out[regime] = {
+            "windows": int(mask.sum()),
+            "model_mm": [round(x, 1) for x in model_h],
+            "cur_mm": [round(x, 1) for x in cur_h],
+            "fde_vs_cur_pct": round(100.0 * (model_h[-1] / cur_h[-1] - 1.0), 1),
+        }
+    return out
+
+
+def corpus_episodes(hours: float, cache: Path | None) -> list[Episode]:
+    """``hours`` of generated corpus (seed 0) in memory, cached as a pickle under ``cache``."""
+    import math
+
+    from manicast.data.synth.corpus import EPISODE_S, corpus_episode
+
+    path = None if cache is None else cache / f"corpus-{hours}.pkl"
+    if path is not None and path.exists():
+        with path.open("rb") as fh:
+            return pickle.load(fh)  # noqa: S301 - our own cache
+    episodes = [corpus_episode(i, 0, EPISODE_S) for i in range(math.ceil(hours * 3600 / EPISODE_S))]
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("wb") as fh:
+            pickle.dump(episodes, fh)
+    return episodes
+
+
+def run_variant(
+    name: str, train_episodes: list[Episode], evals: dict[str, EvalWindows], out: Path, cache: Path | None
+) -> dict[str, Any]:
+    """Train one variant on ``train_episodes`` (plus its corpus) and score it on each eval set."""
+    overrides, corpus_hours = VARIANTS[name]
+    config = recipe_config("base", quick=True, device="cpu", heading=HEADING, **overrides)
+    data = split_tag(train_episodes)
+    if corpus_hours > 0:
+        data += [
+            dataclasses.replace(ep, metadata={**ep.metadata, "split": "train"})
+            for ep in corpus_episodes(corpus_hours, cache)
+        ]
+    t0 = time.perf_counter()
+    result = train(config, data, out=out)
+    seconds = time.perf_counter() - t0
+    return {
+        "train_s": round(seconds, 1),
+        "train_windows": result.num_train_windows,
+        "scores": {k: score(result.model, ew) for k, ew in evals.items()},
+    }
+
+
+def run(
+    bandai: Sequence[Path], cmu: Path, stage: str, variants: Sequence[str], out: Path, cache: Path | None
+) -> dict[str, Any]:
+    """The stages of the protocol for each variant; see the module docstring."""
+    b1, b2 = (read_bandai(d, cache) for d in bandai)
+    subjects: dict[str, list[Episode]] = {}
+    for ep in read_episodes(cmu):
+        subjects.setdefault(ep.name.split("_")[0], []).append(ep)
+    res: dict[str, Any] = {"locomotion_mps": LOCOMOTION_MPS, "heading": HEADING, "stages": {}}
+    plans: dict[str, tuple[list[Episode], dict[str, list[Episode]]]] = {}
+    if stage in ("val", "all"):
+        plans["val"] = (b2, {"bandai1": b1})
+    if stage in ("test", "all"):
+        for held in sorted(subjects):
+            others = [ep for s, eps in sorted(subjects.items()) if s != held for ep in eps]
+            plans[f"test_cmu{held}"] = (b1 + b2 + others, {f"cmu{held}": subjects[held]})
+    if stage == "all":
+        plans["done_when"] = (b1 + b2 + [ep for s in sorted(subjects) for ep in subjects[s]], {})
+    for plan, (train_eps, eval_eps) in plans.items():
+        evals = {k: eval_windows(v, HEADING, stride=1) for k, v in eval_eps.items()}
+        res["stages"][plan] = {}
+        for name in variants:
+            row = run_variant(name, train_eps, evals, out / f"{plan}-{name}", cache)
+            res["stages"][plan][name] = row
+            for set_name, per_regime in row["scores"].items():
+                for regime, s in per_regime.items():
+                    print(
+                        f"{plan:14s} {name:14s} {set_name:8s} {regime:10s} n={s['windows']:6d} "
+                        f"model {'/'.join(f'{x:.0f}' for x in s['model_mm'])} "
+                        f"cur {'/'.join(f'{x:.0f}' for x in s['cur_mm'])} "
+                        f"1 s vs CUR {s['fde_vs_cur_pct']:+.1f} % ({row['train_s']:.0f} s)",
+                        flush=True,
+                    )
+    return res
+
+
+def main() -> None:
+    """Parse arguments, run, print."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bandai", type=Path, nargs=2, required=True, help="Bandai 1 and 2 data dirs")
+    parser.add_argument("--cmu", type=Path, required=True, help="CMU ASF/AMC directory (subjects 01, 03)")
+    parser.add_argument("--stage", choices=("val", "test", "all"), default="val")
+    parser.add_argument("--variants", default="before,chosen", help=f"comma-separated, of {list(VARIANTS)}")
+    parser.add_argument("--cache", type=Path, default=None, help="cache the parsed BVH and corpus here")
+    parser.add_argument("--out", type=Path, default=None, help="keep runs and results.json here")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    args = parser.parse_args()
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = sorted(set(variants) - set(VARIANTS))
+    if unknown or not variants:
+        parser.error(f"--variants: unknown {unknown} (expected some of {list(VARIANTS)})")
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) if args.out is None else new_run_dir(args.out, "real_motion_transfer")
+        res = run(args.bandai, args.cmu, args.stage, variants, out, args.cache)
+        (out / "results.json").write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(res, indent=2))
+
+
+if __name__ == "__main__":
+    main()
