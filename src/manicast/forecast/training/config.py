@@ -52,6 +52,7 @@ from manicast.conventions import TASK_NAMES, canonical_task
 from manicast.data.windows import HEADINGS, WindowConfig
 from manicast.device import parse_device
 from manicast.forecast.checkpoint import architecture_for_config, architecture_names, get_architecture
+from manicast.forecast.training.augment import AugmentConfig
 from manicast.forecast.transition_costs import TransitionCostConfig
 
 RECIPE_NAMES = ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w")
@@ -119,6 +120,9 @@ class TrainConfig:
         model: the architecture's config (an instance of its registered config class, or its fields as
             a mapping); None: the config class's defaults. Its ``history`` and ``horizon`` set the
             windows.
+        augment: training-time augmentation
+            (:class:`~manicast.forecast.training.augment.AugmentConfig`, or its fields as a mapping);
+            None: none (the paper).
     """
 
     recipe: str = "base"
@@ -153,6 +157,7 @@ class TrainConfig:
     quick: bool = False
     architecture: str = PAPER_ARCHITECTURE
     model: Any = None
+    augment: Any = None
 
     def __post_init__(self) -> None:
         if self.recipe not in RECIPE_NAMES:
@@ -165,6 +170,10 @@ class TrainConfig:
         _check_data(self)
         object.__setattr__(self, "device", str(parse_device(self.device, "TrainConfig.device")))
         object.__setattr__(self, "model", _resolve_model(self.architecture, self.model))
+        try:
+            object.__setattr__(self, "augment", AugmentConfig.from_any(self.augment))
+        except ValueError as err:
+            raise ValueError(f"TrainConfig.{err}") from None
         # Checked here so that a bad combination fails before any data is read.
         self.cost_config()
 

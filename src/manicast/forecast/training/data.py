@@ -20,6 +20,7 @@ files' sizes and times and the windowing settings); the transition masks are mad
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import os
@@ -168,7 +169,10 @@ def _window_data(
     episodes, description = _read(data, read_options)
     splits = _split(config, _select_tasks(config, episodes, description), description)
     configs = {"train": config.window_config(), "val": config.val_window_config()}
-    parts = {k: make_window_set(splits[k], configs[k]) for k in ("train", "val")}
+    # Playback-speed augmentation: the training episodes once more at each speed (validation as it is).
+    faster = [ep for s in config.augment.speeds for ep in at_speed(splits["train"], s)]
+    windowed = {"train": [*splits["train"], *faster], "val": splits["val"]}
+    parts = {k: make_window_set(windowed[k], configs[k]) for k in ("train", "val")}
     for name, windows in parts.items():
         if len(windows) == 0:
             raise ValueError(f"{description}: {name} split: no complete {configs[name].length}-frame window")
@@ -176,7 +180,7 @@ def _window_data(
     out = _Windowed(
         train=train,
         val=val,
-        eligible={k: _eligible_persons(parts[k], splits[k], config.stirring_reaching_only) for k in parts},
+        eligible={k: _eligible_persons(parts[k], windowed[k], config.stirring_reaching_only) for k in parts},
         description=description,
         episodes={k: len(v) for k, v in splits.items()},
         windows_digest=_fingerprint(train.history, train.future, val.history, val.future),
@@ -185,6 +189,28 @@ def _window_data(
         _WINDOWED[key] = out
         while len(_WINDOWED) > _WINDOWED_MAX:
             _WINDOWED.popitem(last=False)
+    return out
+
+
+def at_speed(episodes: Sequence[Episode], speed: float) -> list[Episode]:
+    """The episodes played ``speed`` times as fast: the same frames at ``speed x`` their rate.
+
+    Annotated transition times (seconds) shrink by the same factor. A speed above 1 gives fewer
+    windows (each recording lasts ``1 / speed`` as long), below 1 more.
+    """
+    out = []
+    for ep in episodes:
+        transitions = [
+            dataclasses.replace(t, start_s=t.start_s / speed, end_s=t.end_s / speed) for t in ep.transitions
+        ]
+        out.append(
+            dataclasses.replace(
+                ep,
+                rate_hz=ep.rate_hz * speed,
+                transitions=transitions,
+                metadata={**ep.metadata, "playback_speed": speed},
+            )
+        )
     return out
 
 
@@ -278,4 +304,5 @@ def _data_key(
         config.stirring_reaching_only,
         config.window_config(),
         config.val_window_config(),
+        config.augment.speeds,
     )

@@ -30,6 +30,7 @@ from manicast.forecast.checkpoint import (
     save_checkpoint,
     unwrap_model,
 )
+from manicast.forecast.training.augment import augment_batch
 from manicast.forecast.training.config import RECIPE_NAMES, TrainConfig
 from manicast.forecast.training.data import TrainingData, prepare_data
 from manicast.forecast.training.distributed import (
@@ -175,6 +176,7 @@ class _Run:
     best: tuple[float, int] = (math.inf, -1)
     seen: dict[str, int] = field(default_factory=lambda: {"all": 0, "transition": 0, "mixture": 0})
     total_steps: int = 0
+    generator: torch.Generator = field(default_factory=torch.Generator)
 
 
 def _train(
@@ -261,9 +263,12 @@ def _start_run(
             config.epochs,
             out_dir,
         )
-    return _Run(
+    run = _Run(
         config, ctx, model, net, bundle, tensors, sampler, iterations, optimizer, scheduler, out_dir, metadata
     )
+    # The augmentation's random stream: seeded per run and rank, apart from dropout and batch order.
+    run.generator = torch.Generator(device=ctx.device).manual_seed(config.seed * 1000 + ctx.rank + 7)
+    return run
 
 
 def build_model(config: TrainConfig, init: str | Path | None) -> tuple[nn.Module, str]:
@@ -340,14 +345,10 @@ def _train_epoch(run: _Run, epoch: int, show: bool) -> tuple[float, float]:
         batches, total=len(sampler), desc=f"epoch {epoch + 1}", unit="step", leave=False, disable=not show
     )
     for step, idx in enumerate(bar):
-        loss = train_step(
-            run.net,
-            run.optimizer,
-            tensors.train_hist[idx],
-            tensors.train_fut[idx],
-            tensors.weights,
-            run.config.clip_grad_norm,
+        history, future = augment_batch(
+            tensors.train_hist[idx], tensors.train_fut[idx], run.config.augment, run.generator
         )
+        loss = train_step(run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm)
         total += loss.to(torch.float64) * idx.numel()
         count += idx.numel()
         run.seen[stream_of(sampler, step)] += idx.numel() * run.ctx.world_size

@@ -1,0 +1,149 @@
+"""Training-time augmentation: mirroring, body-size scaling, rotation, playback speed.
+
+Left-right mirroring, body-size scaling and rotation about the vertical are applied per batch, on
+the fly; playback speed per episode, when the windows are cut.
+
+All are off by default (the paper trains on the windows as they are). Each keeps a window a plausible
+human motion in the local frame of :func:`manicast.data.windows.to_local` (metres, z up, waist at the
+origin at the last observed frame):
+
+* **mirror** (:attr:`AugmentConfig.mirror`): with probability 1/2 a window is reflected through the
+  vertical x-z plane (``y -> -y``) and its left and right joints are swapped, so a left-hand wave
+  becomes a right-hand wave. Under ``heading="canonical"`` the person faces +x with the left shoulder
+  towards +y, so the mirrored window is canonical again.
+* **scale** (:attr:`AugmentConfig.scale`): every position of a window is multiplied by one factor drawn
+  uniformly from ``[1 - scale, 1 + scale]``: a smaller or taller person making the same motion in the
+  same time (bone lengths and speeds scale together).
+* **rotate** (:attr:`AugmentConfig.rotate_deg`): the window is rotated about the vertical through the
+  waist by an angle drawn uniformly from ``[-rotate_deg, rotate_deg]`` degrees.
+* **speeds** (:attr:`AugmentConfig.speeds`): each training episode is windowed once more at every
+  listed playback speed (a speed of 1.25 plays the recording 1.25 times as fast: its frames are
+  resampled as if it had been recorded at ``1.25 x`` its rate). Validation windows are never
+  augmented.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from manicast.skeleton import FORECAST_JOINTS
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Which augmentations a run applies (defaults: none, the paper's training).
+
+    Attributes:
+        mirror: reflect half of each batch left-right (joints swapped).
+        scale: half-width of the uniform body-size factor around 1 (0: off); in ``[0, 0.5]``.
+        rotate_deg: half-width in degrees of the uniform rotation about the vertical (0: off); in
+            ``[0, 180]``.
+        speeds: extra playback speeds at which training episodes are also windowed (each in
+            ``[0.5, 2]``, not 1; empty: off).
+    """
+
+    mirror: bool = False
+    scale: float = 0.0
+    rotate_deg: float = 0.0
+    speeds: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mirror, bool):
+            raise ValueError(f"AugmentConfig.mirror must be a bool (got {self.mirror!r})")
+        if not (isinstance(self.scale, int | float) and 0.0 <= self.scale <= 0.5):
+            raise ValueError(f"AugmentConfig.scale must be in [0, 0.5] (got {self.scale!r})")
+        if not (isinstance(self.rotate_deg, int | float) and 0.0 <= self.rotate_deg <= 180.0):
+            raise ValueError(f"AugmentConfig.rotate_deg must be in [0, 180] (got {self.rotate_deg!r})")
+        speeds = tuple(float(s) for s in self.speeds)
+        if any(not (math.isfinite(s) and 0.5 <= s <= 2.0) or s == 1.0 for s in speeds) or len(
+            set(speeds)
+        ) != len(speeds):
+            raise ValueError(
+                f"AugmentConfig.speeds must be distinct speeds in [0.5, 2] other than 1 (got {self.speeds!r})"
+            )
+        object.__setattr__(self, "speeds", speeds)
+
+    @property
+    def per_batch(self) -> bool:
+        """Whether any augmentation is applied to batches (mirror, scale or rotate)."""
+        return self.mirror or self.scale > 0 or self.rotate_deg > 0
+
+    @classmethod
+    def from_any(cls, value: Any) -> AugmentConfig:
+        """An :class:`AugmentConfig` from itself, a mapping of its fields, or None (off)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - set(cls.__dataclass_fields__))
+            if unknown:
+                raise ValueError(f"AugmentConfig: unknown field {unknown[0]!r} in {value!r}")
+            return cls(**{k: tuple(v) if k == "speeds" else v for k, v in value.items()})
+        raise ValueError(f"augment: expected an AugmentConfig or a mapping of its fields (got {value!r})")
+
+
+def mirror_permutation(joints: tuple[str, ...] = FORECAST_JOINTS) -> list[int]:
+    """Index of each joint's mirror image (``L*`` <-> ``R*``; others map to themselves).
+
+    Raises:
+        ValueError: when a left joint has no right counterpart or the other way round.
+    """
+    index = {name: i for i, name in enumerate(joints)}
+    out = []
+    for name in joints:
+        other = {"L": "R", "R": "L"}.get(name[:1], "") + name[1:] if name[:1] in "LR" else name
+        if other not in index:
+            raise ValueError(f"mirror: joint {name!r} has no mirror joint {other!r} in {joints}")
+        out.append(index[other])
+    return out
+
+
+def augment_batch(
+    history: torch.Tensor,
+    future: torch.Tensor,
+    config: AugmentConfig,
+    generator: torch.Generator,
+    joints: tuple[str, ...] = FORECAST_JOINTS,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mirror, scale and rotate a batch of windows (new tensors; the inputs are left as they are).
+
+    Args:
+        history: ``(B, T_hist, J, 3)`` local positions in metres.
+        future: ``(B, T_fut, J, 3)`` local positions in metres.
+        config: what to apply.
+        generator: the random stream (on the batch's device).
+        joints: the ``J`` joint names (for the left-right swap).
+
+    Returns:
+        The augmented ``(history, future)``, same shapes and dtype.
+    """
+    if not config.per_batch:
+        return history, future
+    both = torch.cat([history, future], dim=1)  # (B, T, J, 3)
+    b, device, dtype = both.shape[0], both.device, both.dtype
+    if config.mirror:
+        flip = torch.rand(b, generator=generator, device=device) < 0.5
+        mirrored = both[:, :, mirror_permutation(joints)] * torch.tensor(
+            [1.0, -1.0, 1.0], device=device, dtype=dtype
+        )
+        both = torch.where(flip[:, None, None, None], mirrored, both)
+    if config.scale > 0:
+        factor = 1.0 + config.scale * (
+            2.0 * torch.rand(b, generator=generator, device=device, dtype=dtype) - 1.0
+        )
+        both = both * factor[:, None, None, None]
+    if config.rotate_deg > 0:
+        angle = math.radians(config.rotate_deg) * (
+            2.0 * torch.rand(b, generator=generator, device=device, dtype=dtype) - 1.0
+        )
+        c, s = torch.cos(angle), torch.sin(angle)
+        x, y = both[..., 0], both[..., 1]
+        cc, ss = c[:, None, None], s[:, None, None]
+        both = torch.stack([cc * x - ss * y, ss * x + cc * y, both[..., 2]], dim=-1)
+    t_hist = history.shape[1]
+    return both[:, :t_hist].contiguous(), both[:, t_hist:].contiguous()
