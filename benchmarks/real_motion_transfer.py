@@ -59,23 +59,70 @@ from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
 from manicast.forecast.training import recipe_config, train
 from manicast.rundirs import new_run_dir
-from transfer_data import HORIZON_FRAMES, EvalWindows, eval_windows, horizon_errors_mm, read_bandai
+from transfer_data import (
+    HORIZON_FRAMES,
+    EvalWindows,
+    eval_windows,
+    horizon_errors_mm,
+    read_bandai,
+    resample_linear,
+)
 
 #: Locomotion when the waist travels at least this fast over the window (m/s); see the docstring.
 LOCOMOTION_MPS = 0.35
 HEADING = "canonical"
 
-#: The quick profile as it was before issue 21 part 3 (the baseline of the issue's table).
-_BEFORE: dict[str, Any] = {
-    "augment": None,
-    "model": {"hidden": 512, "layers": 2, "dropout": 0.0},
-    "max_iterations": 4000,
-}
 
-#: name -> (TrainConfig overrides on top of the quick profile, hours of generated corpus mixed in).
-VARIANTS: dict[str, tuple[dict[str, Any], float]] = {
-    "before": (_BEFORE, 0.0),
-    "chosen": ({}, 0.0),
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """One training variant: TrainConfig overrides on top of the quick profile, and the data it adds.
+
+    Attributes:
+        overrides: :func:`~manicast.forecast.training.recipe_config` overrides.
+        corpus_hours: hours of generated corpus (seed 0) added to the training data.
+        linear_bandai: resample the Bandai training files to 25 Hz by linear interpolation first.
+    """
+
+    overrides: dict[str, Any]
+    corpus_hours: float = 0.0
+    linear_bandai: bool = False
+
+
+def _mlp(
+    dropout: float = 0.0, pose: bool = False, augment: dict[str, Any] | None = None, **kw: Any
+) -> dict[str, Any]:
+    """Overrides of an MLP Base: the quick profile's size, this dropout, pose input and augmentation."""
+    model = {"hidden": 512, "layers": 2, "dropout": dropout, "pose_input": pose}
+    return {"model": model, "augment": augment, "max_iterations": 4000, **kw}
+
+
+_MS = {"mirror": True, "scale": 0.1}
+#: The variants measured on validation (docs/real_motion.md); ``before`` is the quick profile as it was
+#: (issue 21's baseline), ``chosen`` the quick profile as it is now.
+VARIANTS: dict[str, Variant] = {
+    "before": Variant(_mlp()),
+    "iters16000": Variant(_mlp(max_iterations=16000)),
+    "speeds": Variant(_mlp(augment={"speeds": (0.8, 1.25)})),
+    "mirror_scale": Variant(_mlp(augment=_MS)),
+    "pose": Variant(_mlp(pose=True)),
+    "dropout03": Variant(_mlp(0.3)),
+    "dropout05": Variant(_mlp(0.5)),
+    "dropout05_iters2000": Variant(_mlp(0.5, max_iterations=2000)),
+    "dropout05_iters8000": Variant(_mlp(0.5, max_iterations=8000)),
+    "dropout05_ms": Variant(_mlp(0.5, augment=_MS)),
+    "dropout05_ms_lean10": Variant(_mlp(0.5, augment={**_MS, "lean_deg": 10.0})),
+    "dropout05_ms_lean20": Variant(_mlp(0.5, augment={**_MS, "lean_deg": 20.0})),
+    "dropout05_ms_pose": Variant(_mlp(0.5, True, _MS)),
+    "dropout05_ms_pose_iters8000": Variant(_mlp(0.5, True, _MS, max_iterations=8000)),
+    "dropout05_ms02_pose": Variant(_mlp(0.5, True, {"mirror": True, "scale": 0.2})),
+    "corpus05": Variant(_mlp(), 0.5),
+    "corpus2": Variant(_mlp(), 2.0),
+    "corpus2_dropout05": Variant(_mlp(0.5), 2.0),
+    "corpus2_dropout05_ms": Variant(_mlp(0.5, augment=_MS), 2.0),
+    "corpus2_dropout05_sway5cm": Variant(_mlp(0.5, augment={"sway_m": 0.05}), 2.0),
+    "corpus2_dropout05_linear": Variant(_mlp(0.5), 2.0, linear_bandai=True),
+    "corpus2_dropout05_ms_pose": Variant(_mlp(0.5, True, _MS), 2.0),
+    "chosen": Variant({}),
 }
 
 
@@ -138,13 +185,17 @@ def run_variant(
     name: str, train_episodes: list[Episode], evals: dict[str, EvalWindows], out: Path, cache: Path | None
 ) -> dict[str, Any]:
     """Train one variant on ``train_episodes`` (plus its corpus) and score it on each eval set."""
-    overrides, corpus_hours = VARIANTS[name]
-    config = recipe_config("base", quick=True, device="cpu", heading=HEADING, **overrides)
+    variant = VARIANTS[name]
+    config = recipe_config("base", quick=True, device="cpu", heading=HEADING, **variant.overrides)
+    if variant.linear_bandai:
+        train_episodes = [
+            resample_linear(ep) if ep.metadata.get("format") == "bvh" else ep for ep in train_episodes
+        ]
     data = split_tag(train_episodes)
-    if corpus_hours > 0:
+    if variant.corpus_hours > 0:
         data += [
             dataclasses.replace(ep, metadata={**ep.metadata, "split": "train"})
-            for ep in corpus_episodes(corpus_hours, cache)
+            for ep in corpus_episodes(variant.corpus_hours, cache)
         ]
     t0 = time.perf_counter()
     result = train(config, data, out=out)

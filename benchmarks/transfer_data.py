@@ -127,3 +127,25 @@ def eval_windows(episodes: Sequence[Episode], heading: str, stride: int = 1) -> 
 def horizon_errors_mm(pred: np.ndarray, future: np.ndarray) -> np.ndarray:
     """``(N, T_fut)`` all-joints error (mean over joints of the L2 distance) in mm."""
     return np.linalg.norm(pred - future, axis=-1).mean(axis=-1) * 1000.0
+
+
+def resample_linear(episode: Episode, rate_hz: float = 25.0) -> Episode:
+    """The episode at ``rate_hz`` by linear interpolation between its frames (no missing joints).
+
+    :func:`manicast.data.windows.resample_indices` takes the nearest frame: 30 fps -> 25 Hz then steps
+    33 or 67 ms where the model assumes 40 ms.
+    """
+    n = episode.num_frames
+    duration = (n - 1) / episode.rate_hz
+    t = np.arange(int(np.floor(duration * rate_hz + 1e-9)) + 1) / rate_hz
+    src = t * episode.rate_hz
+    i0 = np.clip(np.floor(src).astype(np.int64), 0, n - 1)
+    i1 = np.clip(i0 + 1, 0, n - 1)
+    w = (src - i0)[:, None, None].astype(np.float32)
+    persons = {}
+    for name, track in episode.persons.items():
+        if track.missing.any():
+            raise ValueError(f"{episode.source}: resample_linear needs complete tracks")
+        p = track.positions
+        persons[name] = PersonTrack.from_positions((1 - w) * p[i0] + w * p[i1])
+    return dataclasses.replace(episode, persons=persons, rate_hz=rate_hz)
