@@ -115,10 +115,51 @@ def test_training_the_mlp_lowers_the_validation_loss_and_fine_tunes_inherit_it(t
     assert ft_meta.extra["deviations"]["architecture"] == ["mlp", "stsgcn"]
 
 
+def test_pose_input_sees_where_the_body_is_and_starts_as_cur():
+    config = MLPConfig(hidden=32, pose_input=True)
+    history = _history()
+    fresh = ResidualMLP(config)
+    assert torch.equal(fresh(history), history[:, -1:].expand(-1, 25, -1, -1))
+    model = _trained_weights(ResidualMLP(config)).eval()
+    shift = torch.tensor([0.3, -0.2, 0.1])
+    with torch.no_grad():
+        moved, here = model(history + shift), model(history) + shift
+    # The same motion somewhere else in the waist frame (a raised arm, a lowered one) is forecast otherwise.
+    assert not torch.allclose(moved, here, atol=1e-4)
+    assert model.hidden[0].in_features == 11 * 7 * 3
+    with pytest.raises(ValueError, match="MLPConfig.pose_input must be a bool"):
+        MLPConfig(pose_input=1)
+
+
+def test_pose_input_mlp_exports_and_round_trips(tmp_path):
+    config = MLPConfig(hidden=32, pose_input=True, dropout=0.5)
+    model = _trained_weights(ResidualMLP(config)).eval()
+    path = save_checkpoint(tmp_path / "mlp.pt", model, {"recipe": "base", "seed": 0, "heading": "canonical"})
+    loaded, _ = load_checkpoint(path)
+    assert loaded.config == config
+    probe = _history().numpy()
+    np.testing.assert_allclose(
+        load_forecaster(path, fast=True).forecast(probe), load_forecaster(path).forecast(probe), atol=1e-5
+    )
+
+
 def test_quick_profile_trains_the_mlp_for_every_recipe():
+    base = recipe_config("base", quick=True)
+    # issue 21 part 3: the quick Base sees the pose, has dropout 0.5, trains on mirrored and scaled windows
+    assert base.model == MLPConfig(dropout=0.5, pose_input=True)
+    assert (base.augment.mirror, base.augment.scale) == (True, 0.1)
+    assert deviations(base)["augment"][1] == {
+        "mirror": False,
+        "scale": 0.0,
+        "rotate_deg": 0.0,
+        "speeds": [],
+        "sway_m": 0.0,
+        "lean_deg": 0.0,
+    }
+    assert recipe_config("base", quick=True, architecture="stsgcn").model == recipe_config("base").model
     for recipe in ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w"):
         cfg = recipe_config(recipe, quick=True)
-        assert cfg.architecture == "mlp" and cfg.model == MLPConfig()
+        assert cfg.architecture == "mlp" and cfg.model == (base.model if recipe == "base" else MLPConfig())
         assert deviations(cfg)["architecture"] == ["mlp", "stsgcn"]
         assert recipe_config(recipe).architecture == "stsgcn"  # the paper's network without --quick
     control = recipe_config("manicast", quick=True, seed=1, transitions="random")

@@ -35,6 +35,10 @@ class MLPConfig:
         hidden: units of each hidden layer.
         layers: hidden layers (each ``Linear`` then GELU); the output ``Linear`` comes after them.
         dropout: dropout after each hidden layer, in ``[0, 1)``.
+        pose_input: also feed the last observed pose itself (waist-relative, ``J * 3`` more inputs),
+            not only the history's offsets from it, so the network can tell a raised arm from a
+            lowered one (motion that returns towards a rest pose). Off: the offsets alone (a
+            translation-invariant forecaster).
     """
 
     joints: int = 7
@@ -43,6 +47,7 @@ class MLPConfig:
     hidden: int = 512
     layers: int = 2
     dropout: float = 0.0
+    pose_input: bool = False
 
     def __post_init__(self) -> None:
         for name in ("joints", "history", "horizon", "hidden", "layers"):
@@ -51,6 +56,8 @@ class MLPConfig:
                 raise ValueError(f"MLPConfig.{name} must be a positive int (got {value!r})")
         if not (isinstance(self.dropout, int | float) and 0.0 <= self.dropout < 1.0):
             raise ValueError(f"MLPConfig.dropout must be in [0, 1) (got {self.dropout!r})")
+        if not isinstance(self.pose_input, bool):
+            raise ValueError(f"MLPConfig.pose_input must be a bool (got {self.pose_input!r})")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form, for checkpoints."""
@@ -75,7 +82,7 @@ class ResidualMLP(nn.Module):
         super().__init__()
         self.config = config or MLPConfig()
         c = self.config
-        width_in = c.history * c.joints * 3
+        width_in = (c.history + (1 if c.pose_input else 0)) * c.joints * 3
         blocks: list[nn.Module] = []
         for k in range(c.layers):
             blocks += [nn.Linear(width_in if k == 0 else c.hidden, c.hidden), nn.GELU()]
@@ -98,6 +105,8 @@ class ResidualMLP(nn.Module):
         c = self.config
         check_history_shape(history, c.history, c.joints, "ResidualMLP")
         last = history[:, -1:]  # (B, 1, J, 3)
-        relative = (history - last).flatten(1)  # (B, T_hist * J * 3)
-        offsets = self.output(self.hidden(relative))  # (B, T_fut * J * 3)
+        features = (history - last).flatten(1)  # (B, T_hist * J * 3)
+        if c.pose_input:
+            features = torch.cat([features, last.flatten(1)], dim=1)  # (B, (T_hist + 1) * J * 3)
+        offsets = self.output(self.hidden(features))  # (B, T_fut * J * 3)
         return offsets.reshape(-1, c.horizon, c.joints, 3) + last

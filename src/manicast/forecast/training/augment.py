@@ -44,12 +44,18 @@ class AugmentConfig:
             ``[0, 180]``.
         speeds: extra playback speeds at which training episodes are also windowed (each in
             ``[0.5, 2]``, not 1; empty: off).
+        sway_m: largest amplitude in metres of the whole-body sway added to each window (0: off); in
+            ``[0, 0.5]``.
+        lean_deg: largest amplitude in degrees of a rocking lean of the whole body about a horizontal
+            axis through the waist (0: off); in ``[0, 45]``.
     """
 
     mirror: bool = False
     scale: float = 0.0
     rotate_deg: float = 0.0
     speeds: tuple[float, ...] = ()
+    sway_m: float = 0.0
+    lean_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.mirror, bool):
@@ -58,6 +64,10 @@ class AugmentConfig:
             raise ValueError(f"AugmentConfig.scale must be in [0, 0.5] (got {self.scale!r})")
         if not (isinstance(self.rotate_deg, int | float) and 0.0 <= self.rotate_deg <= 180.0):
             raise ValueError(f"AugmentConfig.rotate_deg must be in [0, 180] (got {self.rotate_deg!r})")
+        if not (isinstance(self.sway_m, int | float) and 0.0 <= self.sway_m <= 0.5):
+            raise ValueError(f"AugmentConfig.sway_m must be in [0, 0.5] (got {self.sway_m!r})")
+        if not (isinstance(self.lean_deg, int | float) and 0.0 <= self.lean_deg <= 45.0):
+            raise ValueError(f"AugmentConfig.lean_deg must be in [0, 45] (got {self.lean_deg!r})")
         speeds = tuple(float(s) for s in self.speeds)
         if any(not (math.isfinite(s) and 0.5 <= s <= 2.0) or s == 1.0 for s in speeds) or len(
             set(speeds)
@@ -70,7 +80,7 @@ class AugmentConfig:
     @property
     def per_batch(self) -> bool:
         """Whether any augmentation is applied to batches (mirror, scale or rotate)."""
-        return self.mirror or self.scale > 0 or self.rotate_deg > 0
+        return self.mirror or self.scale > 0 or self.rotate_deg > 0 or self.sway_m > 0 or self.lean_deg > 0
 
     @classmethod
     def from_any(cls, value: Any) -> AugmentConfig:
@@ -85,6 +95,65 @@ class AugmentConfig:
                 raise ValueError(f"AugmentConfig: unknown field {unknown[0]!r} in {value!r}")
             return cls(**{k: tuple(v) if k == "speeds" else v for k, v in value.items()})
         raise ValueError(f"augment: expected an AugmentConfig or a mapping of its fields (got {value!r})")
+
+
+#: Frequencies of the whole-body sway, Hz (a body rocking or shifting its weight), and the model's rate.
+SWAY_HZ: tuple[float, float] = (0.5, 2.0)
+_RATE_HZ = 25.0
+
+
+def _sway(
+    b: int, frames: int, t_hist: int, amplitude_m: float, generator: torch.Generator, device: Any, dtype: Any
+) -> torch.Tensor:
+    """``(B, T, 1, 3)`` whole-body sway: a sinusoid of random amplitude, frequency, phase and direction.
+
+    Zero at the last observed frame (the waist stays the origin there).
+    """
+
+    def uniform(lo: float, hi: float, *shape: int) -> torch.Tensor:
+        return lo + (hi - lo) * torch.rand(*shape, generator=generator, device=device, dtype=dtype)
+
+    amp = uniform(0.0, amplitude_m, b, 1)
+    freq = uniform(*SWAY_HZ, b, 1)
+    phase = uniform(0.0, 2 * math.pi, b, 1)
+    direction = torch.nn.functional.normalize(
+        torch.randn(b, 3, generator=generator, device=device, dtype=dtype)
+        * torch.tensor([1.0, 1.0, 0.5], device=device, dtype=dtype),
+        dim=-1,
+    )
+    t = (
+        torch.arange(frames, device=device, dtype=dtype) - (t_hist - 1)
+    ) / _RATE_HZ  # (T,) s, 0 at last observed
+    wave = amp * (torch.sin(2 * math.pi * freq * t + phase) - torch.sin(phase))  # (B, T)
+    return (wave[:, :, None] * direction[:, None, :])[:, :, None, :]
+
+
+def _lean(both: torch.Tensor, t_hist: int, amplitude_rad: float, generator: torch.Generator) -> torch.Tensor:
+    """Rock every window about a random horizontal axis through the origin (the waist).
+
+    The angle is a sinusoid of random amplitude (up to ``amplitude_rad``), frequency (:data:`SWAY_HZ`)
+    and phase, zero at the last observed frame: a bow, a lean back or a weight shift that reverses,
+    without the body travelling.
+    """
+    b, frames = both.shape[:2]
+    device, dtype = both.device, both.dtype
+
+    def uniform(lo: float, hi: float) -> torch.Tensor:
+        return lo + (hi - lo) * torch.rand(b, 1, generator=generator, device=device, dtype=dtype)
+
+    amp, freq, phase, heading = (
+        uniform(0.0, amplitude_rad),
+        uniform(*SWAY_HZ),
+        uniform(0.0, 2 * math.pi),
+        uniform(0.0, 2 * math.pi),
+    )
+    t = (torch.arange(frames, device=device, dtype=dtype) - (t_hist - 1)) / _RATE_HZ
+    angle = amp * (torch.sin(2 * math.pi * freq * t + phase) - torch.sin(phase))  # (B, T)
+    axis = torch.cat([torch.cos(heading), torch.sin(heading), torch.zeros_like(heading)], dim=1)  # (B, 3)
+    k = axis[:, None, None, :].expand_as(both)
+    cos, sin = torch.cos(angle)[:, :, None, None], torch.sin(angle)[:, :, None, None]
+    # Rodrigues: p cos + (k x p) sin + k (k . p)(1 - cos)
+    return both * cos + torch.cross(k, both, dim=-1) * sin + k * (k * both).sum(-1, keepdim=True) * (1 - cos)
 
 
 def mirror_permutation(joints: tuple[str, ...] = FORECAST_JOINTS) -> list[int]:
@@ -146,4 +215,8 @@ def augment_batch(
         cc, ss = c[:, None, None], s[:, None, None]
         both = torch.stack([cc * x - ss * y, ss * x + cc * y, both[..., 2]], dim=-1)
     t_hist = history.shape[1]
+    if config.sway_m > 0:
+        both = both + _sway(b, both.shape[1], t_hist, config.sway_m, generator, device, dtype)
+    if config.lean_deg > 0:
+        both = _lean(both, t_hist, math.radians(config.lean_deg), generator)
     return both[:, :t_hist].contiguous(), both[:, t_hist:].contiguous()

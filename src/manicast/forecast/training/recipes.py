@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from manicast.forecast.checkpoint import architecture_for_config, get_architecture
+from manicast.forecast.mlp import MLPConfig
+from manicast.forecast.training.augment import AugmentConfig
 from manicast.forecast.training.config import PAPER_ARCHITECTURE, PAPER_EPOCHS, RECIPE_NAMES, TrainConfig
 
 #: Paper defaults of every recipe.
@@ -77,11 +79,28 @@ RECIPES: dict[str, TrainConfig] = {
 #: annotated-transition wrist ADE FineTuned 61.94, ManiCast 60.98, ManiCast-T 61.07, ManiCast-W 60.93.
 #: CPU seconds per run, data preparation and validation included (shared load): Base 49, Scratch 17,
 #: fine-tunes 12-22.
+#:
+#: **Base, for real people** (issue 21 part 3; ``benchmarks/real_motion_transfer.py``, docs/real_motion.md):
+#: the quick Base's MLP takes the last observed pose as input as well as the history's offsets from it
+#: (``pose_input``), has dropout 0.5 after each hidden layer, and trains on windows mirrored left-right
+#: (joints swapped, half of each batch) and scaled by a body-size factor in [0.9, 1.1]
+#: (:class:`~manicast.forecast.training.augment.AugmentConfig`). Chosen on validation data only (train
+#: on Bandai Namco 2, score on Bandai Namco 1, seed 0, in-place all-joints error at 1 s vs CUR;
+#: locomotion had to stay >= 50 % below CUR): the former profile +27.5 % (locomotion -61.6 %); dropout
+#: 0.5 +21.4 % (-69.8 %); with mirror and scale +23.4 % (-73.3 %); with mirror, scale and the pose
+#: +16.7 % (-63.3 %); the pose without dropout and augmentation +32.3 %; 16,000 iterations without
+#: dropout +39.4 %. Fine-tunes inherit the Base network (its dropout included).
 _QUICK_COMMON: dict[str, Any] = {"batch_size": 128, "val_stride": 5, "architecture": "mlp"}
 _QUICK_PRETRAIN: dict[str, Any] = {**_QUICK_COMMON, "epochs": 4, "milestones": (3,), "lr": 1e-3}
 _QUICK_FINETUNE: dict[str, Any] = {**_QUICK_COMMON, "max_iterations": 1000, "epochs": 4, "lr": 3e-4}
 QUICK: dict[str, dict[str, Any]] = {
-    "base": {**_QUICK_PRETRAIN, "max_iterations": 4000, "stride": 2},
+    "base": {
+        **_QUICK_PRETRAIN,
+        "max_iterations": 4000,
+        "stride": 2,
+        "model": MLPConfig(dropout=0.5, pose_input=True),
+        "augment": AugmentConfig(mirror=True, scale=0.1),
+    },
     "scratch": {**_QUICK_PRETRAIN, "max_iterations": 1000},
     "finetuned": dict(_QUICK_FINETUNE),
     "manicast": dict(_QUICK_FINETUNE),
@@ -130,6 +149,8 @@ def recipe_config(recipe: str, quick: bool = False, **overrides: Any) -> TrainCo
     unknown = sorted(set(given) - names)
     if unknown:
         raise ValueError(f"TrainConfig: unknown field {unknown[0]!r}")
+    if "architecture" in given and "model" not in given:
+        profile.pop("model", None)  # another architecture: its defaults, not the profile's network
     if "steps_per_epoch" in given and "max_iterations" not in given:
         profile.pop("max_iterations", None)  # an explicit epoch length replaces the profile's budget
     if "epochs" in given and "max_iterations" in profile and "max_iterations" not in given:
