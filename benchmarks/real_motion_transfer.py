@@ -4,7 +4,7 @@ Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/real_motion_transfer.py \\
         --bandai BANDAI/Bandai-Namco-Research-Motiondataset-{1,2}/data \\
-        --cmu ../shared/data/cmu_mocap/asfamc [--stage val|test|all] [--variants before,chosen,...] \\
+        --cmu ../shared/data/cmu_mocap/asfamc [--stage val|test|done|all] [--variants before,chosen,...] \\
         [--cache DIR] [--out DIR] [--json]
 
 Issue 21 part 3 ("learning that transfers"). Every number is the all-joints error (mean over the 7
@@ -28,7 +28,7 @@ forecast joints of the L2 distance, mm) at 40 / 120 / 280 / 520 ms / 1 s (25 Hz 
 * **Test** (leave one CMU subject out; reported as measured, nothing chosen on it): train on Bandai 1 +
   Bandai 2 + CMU 01, score CMU 03; train on Bandai 1 + Bandai 2 + CMU 03, score CMU 01 (internal
   validation: every 20th recording, bookkeeping only). The "Done when" run (all four sources) is timed
-  on its own (``--stage all``).
+  on its own (``--stage done``; ``all`` runs every stage).
 * **Regimes.** A window is *locomotion* when the waist's horizontal travel from its first observed
   frame to its last future frame, divided by that time (1.36 s), is at least 0.35 m/s, else
   *in-place*. 0.35 m/s is the threshold that best separates Bandai 1's locomotion contents (walk*,
@@ -223,7 +223,7 @@ def run(
         for held in sorted(subjects):
             others = [ep for s, eps in sorted(subjects.items()) if s != held for ep in eps]
             plans[f"test_cmu{held}"] = (b1 + b2 + others, {f"cmu{held}": subjects[held]})
-    if stage == "all":
+    if stage in ("done", "all"):
         plans["done_when"] = (b1 + b2 + [ep for s in sorted(subjects) for ep in subjects[s]], {})
     for plan, (train_eps, eval_eps) in plans.items():
         evals = {k: eval_windows(v, HEADING, stride=1) for k, v in eval_eps.items()}
@@ -248,7 +248,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bandai", type=Path, nargs=2, required=True, help="Bandai 1 and 2 data dirs")
     parser.add_argument("--cmu", type=Path, required=True, help="CMU ASF/AMC directory (subjects 01, 03)")
-    parser.add_argument("--stage", choices=("val", "test", "all"), default="val")
+    parser.add_argument("--stage", choices=("val", "test", "done", "all"), default="val")
     parser.add_argument("--variants", default="before,chosen", help=f"comma-separated, of {list(VARIANTS)}")
     parser.add_argument("--cache", type=Path, default=None, help="cache the parsed BVH and corpus here")
     parser.add_argument("--out", type=Path, default=None, help="keep runs and results.json here")

@@ -81,6 +81,20 @@ def test_rotation_keeps_heights_and_distances():
     assert float(turn.abs().max()) > np.radians(5.0)
 
 
+def test_sway_and_lean_move_the_body_but_not_the_last_observed_pose():
+    history, future = _batch()
+    for config in (AugmentConfig(sway_m=0.05), AugmentConfig(lean_deg=10.0)):
+        h1, f1 = augment_batch(history, future, config, torch.Generator().manual_seed(0))
+        torch.testing.assert_close(h1[:, -1], history[:, -1])  # zero at the last observed frame
+        assert float((f1 - future).abs().max()) > 1e-3
+        # one rigid motion per frame: distances between the joints of a frame are kept
+        d0 = torch.cdist(future.flatten(0, 1), future.flatten(0, 1))
+        d1 = torch.cdist(f1.flatten(0, 1), f1.flatten(0, 1))
+        torch.testing.assert_close(d1, d0, atol=1e-4, rtol=1e-4)
+    sway = augment_batch(history, future, AugmentConfig(sway_m=0.05), torch.Generator().manual_seed(0))[1]
+    assert float((sway - future).norm(dim=-1).max()) <= 2 * 0.05 + 1e-5  # amplitude 5 cm, peak to peak 10
+
+
 def test_no_augmentation_returns_the_batch_untouched():
     history, future = _batch()
     h1, f1 = augment_batch(history, future, AugmentConfig(), torch.Generator())
@@ -96,6 +110,8 @@ def test_no_augmentation_returns_the_batch_untouched():
         ({"speeds": (0.8, 0.8)}, "speeds must be distinct"),
         ({"speeds": (3.0,)}, "speeds must be distinct"),
         ({"mirror": 1}, "mirror must be a bool"),
+        ({"sway_m": 0.6}, "sway_m must be in"),
+        ({"lean_deg": 50.0}, "lean_deg must be in"),
     ],
 )
 def test_augment_config_rejects_bad_values(fields, match):
@@ -111,6 +127,8 @@ def test_train_config_takes_augment_as_a_mapping_and_records_it():
         "scale": 0.0,
         "rotate_deg": 0.0,
         "speeds": [0.8, 1.25],
+        "sway_m": 0.0,
+        "lean_deg": 0.0,
     }
     assert recipe_config("base").augment == AugmentConfig()
     with pytest.raises(ValueError, match="TrainConfig.AugmentConfig: unknown field 'flip'"):
