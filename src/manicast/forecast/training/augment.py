@@ -30,6 +30,7 @@ from typing import Any
 
 import torch
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.skeleton import FORECAST_JOINTS
 
 
@@ -93,13 +94,15 @@ class AugmentConfig:
             unknown = sorted(set(value) - set(cls.__dataclass_fields__))
             if unknown:
                 raise ValueError(f"AugmentConfig: unknown field {unknown[0]!r} in {value!r}")
-            return cls(**{k: tuple(v) if k == "speeds" else v for k, v in value.items()})
+            fields: dict[str, Any] = {k: tuple(v) if k == "speeds" else v for k, v in value.items()}
+            return cls(**fields)
         raise ValueError(f"augment: expected an AugmentConfig or a mapping of its fields (got {value!r})")
 
 
-#: Frequencies of the whole-body sway, Hz (a body rocking or shifting its weight), and the model's rate.
+#: Frequencies of the whole-body sway and lean, Hz (a body rocking or shifting its weight).
 SWAY_HZ: tuple[float, float] = (0.5, 2.0)
-_RATE_HZ = 25.0
+#: Rate of the windows the augmentation is applied to (the model's), Hz.
+_RATE_HZ = MODEL_RATE_HZ
 
 
 def _sway(
