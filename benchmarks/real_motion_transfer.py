@@ -58,6 +58,7 @@ import torch
 from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
 from manicast.forecast.training import recipe_config, train
+from manicast.forecast.training.recipes import REAL_MOTION_BASE
 from manicast.rundirs import new_run_dir
 from transfer_data import (
     HORIZON_FRAMES,
@@ -97,8 +98,8 @@ def _mlp(
 
 
 _MS = {"mirror": True, "scale": 0.1}
-#: The variants measured on validation (docs/real_motion.md); ``before`` is the quick profile as it was
-#: (issue 21's baseline), ``chosen`` the quick profile as it is now.
+#: The variants measured on validation (docs/real_motion.md); ``before`` is the quick profile (issue 21's
+#: baseline), ``chosen`` the validation choice (:data:`~manicast.forecast.training.recipes.REAL_MOTION_BASE`).
 VARIANTS: dict[str, Variant] = {
     "before": Variant(_mlp()),
     "iters16000": Variant(_mlp(max_iterations=16000)),
@@ -122,7 +123,7 @@ VARIANTS: dict[str, Variant] = {
     "corpus2_dropout05_sway5cm": Variant(_mlp(0.5, augment={"sway_m": 0.05}), 2.0),
     "corpus2_dropout05_linear": Variant(_mlp(0.5), 2.0, linear_bandai=True),
     "corpus2_dropout05_ms_pose": Variant(_mlp(0.5, True, _MS), 2.0),
-    "chosen": Variant({}),
+    "chosen": Variant(dict(REAL_MOTION_BASE)),
 }
 
 

@@ -11,6 +11,7 @@ from manicast.forecast.mlp import MLPConfig, ResidualMLP
 from manicast.forecast.registry import load_forecaster
 from manicast.forecast.training import deviations, prepare_data, read_log, recipe_config, train
 from manicast.forecast.training.loss import joint_weights, weighted_mpjpe
+from manicast.forecast.training.recipes import REAL_MOTION_BASE
 
 SMALL = MLPConfig(hidden=32)
 FAST = {"architecture": "mlp", "model": SMALL, "batch_size": 64, "eval_batch_size": 512}
@@ -144,11 +145,11 @@ def test_pose_input_mlp_exports_and_round_trips(tmp_path):
 
 
 def test_quick_profile_trains_the_mlp_for_every_recipe():
-    base = recipe_config("base", quick=True)
-    # issue 21 part 3: the quick Base sees the pose, has dropout 0.5, trains on mirrored and scaled windows
-    assert base.model == MLPConfig(dropout=0.5, pose_input=True)
-    assert (base.augment.mirror, base.augment.scale) == (True, 0.1)
-    assert deviations(base)["augment"][1] == {
+    # issue 21 part 3's validation choice, kept as overrides (not the profile): pose, dropout, augmentation
+    real = recipe_config("base", quick=True, **REAL_MOTION_BASE)
+    assert real.model == MLPConfig(dropout=0.5, pose_input=True)
+    assert (real.augment.mirror, real.augment.scale) == (True, 0.1)
+    assert deviations(real)["augment"][1] == {
         "mirror": False,
         "scale": 0.0,
         "rotate_deg": 0.0,
@@ -156,10 +157,10 @@ def test_quick_profile_trains_the_mlp_for_every_recipe():
         "sway_m": 0.0,
         "lean_deg": 0.0,
     }
-    assert recipe_config("base", quick=True, architecture="stsgcn").model == recipe_config("base").model
+    assert recipe_config("base", quick=True, model=real.model, architecture="mlp").model == real.model
     for recipe in ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w"):
         cfg = recipe_config(recipe, quick=True)
-        assert cfg.architecture == "mlp" and cfg.model == (base.model if recipe == "base" else MLPConfig())
+        assert cfg.architecture == "mlp" and cfg.model == MLPConfig()
         assert deviations(cfg)["architecture"] == ["mlp", "stsgcn"]
         assert recipe_config(recipe).architecture == "stsgcn"  # the paper's network without --quick
     control = recipe_config("manicast", quick=True, seed=1, transitions="random")

@@ -80,32 +80,31 @@ RECIPES: dict[str, TrainConfig] = {
 #: CPU seconds per run, data preparation and validation included (shared load): Base 49, Scratch 17,
 #: fine-tunes 12-22.
 #:
-#: **Base, for real people** (issue 21 part 3; ``benchmarks/real_motion_transfer.py``, docs/real_motion.md):
-#: the quick Base's MLP takes the last observed pose as input as well as the history's offsets from it
-#: (``pose_input``), has dropout 0.5 after each hidden layer, and trains on windows mirrored left-right
-#: (joints swapped, half of each batch) and scaled by a body-size factor in [0.9, 1.1]
-#: (:class:`~manicast.forecast.training.augment.AugmentConfig`). Chosen on validation data only (train
-#: on Bandai Namco 2, score on Bandai Namco 1, seed 0, in-place all-joints error at 1 s vs CUR;
-#: locomotion had to stay >= 50 % below CUR): the former profile +27.5 % (locomotion -61.6 %); dropout
-#: 0.5 +21.4 % (-69.8 %); with mirror and scale +23.4 % (-73.3 %); with mirror, scale and the pose
-#: +16.7 % (-63.3 %); the pose without dropout and augmentation +32.3 %; 16,000 iterations without
-#: dropout +39.4 %. Fine-tunes inherit the Base network (its dropout included).
 _QUICK_COMMON: dict[str, Any] = {"batch_size": 128, "val_stride": 5, "architecture": "mlp"}
 _QUICK_PRETRAIN: dict[str, Any] = {**_QUICK_COMMON, "epochs": 4, "milestones": (3,), "lr": 1e-3}
 _QUICK_FINETUNE: dict[str, Any] = {**_QUICK_COMMON, "max_iterations": 1000, "epochs": 4, "lr": 3e-4}
 QUICK: dict[str, dict[str, Any]] = {
-    "base": {
-        **_QUICK_PRETRAIN,
-        "max_iterations": 4000,
-        "stride": 2,
-        "model": MLPConfig(dropout=0.5, pose_input=True),
-        "augment": AugmentConfig(mirror=True, scale=0.1),
-    },
+    "base": {**_QUICK_PRETRAIN, "max_iterations": 4000, "stride": 2},
     "scratch": {**_QUICK_PRETRAIN, "max_iterations": 1000},
     "finetuned": dict(_QUICK_FINETUNE),
     "manicast": dict(_QUICK_FINETUNE),
     "manicast-t": dict(_QUICK_FINETUNE),
     "manicast-w": dict(_QUICK_FINETUNE),
+}
+
+#: **Base for real people, chosen on validation and not adopted** (issue 21 part 3;
+#: ``benchmarks/real_motion_transfer.py``, docs/real_motion.md): overrides of the quick Base with which
+#: the MLP takes the last observed pose as input as well as the history's offsets from it
+#: (``pose_input``), has dropout 0.5, and trains on windows mirrored left-right and scaled by a
+#: body-size factor in [0.9, 1.1]. Chosen on validation data only (train on Bandai Namco 2, score on
+#: Bandai Namco 1; in-place all-joints error at 1 s vs CUR, seeds 0 / 1): the quick profile +27.5 /
+#: +24.5 %, these overrides +16.7 / +17.8 % (locomotion -63 % both). On held-out people (leave one CMU
+#: subject out, the KTH handover) they were no better than the quick profile (CMU 01 in-place +31.0 vs
+#: +30.5 %, KTH at 280 ms 29-31 vs 20-21 mm), so the quick profile keeps its network;
+#: ``recipe_config("base", quick=True, **REAL_MOTION_BASE)`` trains them.
+REAL_MOTION_BASE: dict[str, Any] = {
+    "model": MLPConfig(dropout=0.5, pose_input=True),
+    "augment": AugmentConfig(mirror=True, scale=0.1),
 }
 
 
