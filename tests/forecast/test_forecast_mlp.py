@@ -11,6 +11,7 @@ from manicast.forecast.mlp import MLPConfig, ResidualMLP
 from manicast.forecast.registry import load_forecaster
 from manicast.forecast.training import deviations, prepare_data, read_log, recipe_config, train
 from manicast.forecast.training.loss import joint_weights, weighted_mpjpe
+from manicast.forecast.training.recipes import REAL_MOTION_BASE
 
 SMALL = MLPConfig(hidden=32)
 FAST = {"architecture": "mlp", "model": SMALL, "batch_size": 64, "eval_batch_size": 512}
@@ -115,7 +116,48 @@ def test_training_the_mlp_lowers_the_validation_loss_and_fine_tunes_inherit_it(t
     assert ft_meta.extra["deviations"]["architecture"] == ["mlp", "stsgcn"]
 
 
+def test_pose_input_sees_where_the_body_is_and_starts_as_cur():
+    config = MLPConfig(hidden=32, pose_input=True)
+    history = _history()
+    fresh = ResidualMLP(config)
+    assert torch.equal(fresh(history), history[:, -1:].expand(-1, 25, -1, -1))
+    model = _trained_weights(ResidualMLP(config)).eval()
+    shift = torch.tensor([0.3, -0.2, 0.1])
+    with torch.no_grad():
+        moved, here = model(history + shift), model(history) + shift
+    # The same motion somewhere else in the waist frame (a raised arm, a lowered one) is forecast otherwise.
+    assert not torch.allclose(moved, here, atol=1e-4)
+    assert model.hidden[0].in_features == 11 * 7 * 3
+    with pytest.raises(ValueError, match="MLPConfig.pose_input must be a bool"):
+        MLPConfig(pose_input=1)
+
+
+def test_pose_input_mlp_exports_and_round_trips(tmp_path):
+    config = MLPConfig(hidden=32, pose_input=True, dropout=0.5)
+    model = _trained_weights(ResidualMLP(config)).eval()
+    path = save_checkpoint(tmp_path / "mlp.pt", model, {"recipe": "base", "seed": 0, "heading": "canonical"})
+    loaded, _ = load_checkpoint(path)
+    assert loaded.config == config
+    probe = _history().numpy()
+    np.testing.assert_allclose(
+        load_forecaster(path, fast=True).forecast(probe), load_forecaster(path).forecast(probe), atol=1e-5
+    )
+
+
 def test_quick_profile_trains_the_mlp_for_every_recipe():
+    # issue 21 part 3's validation choice, kept as overrides (not the profile): pose, dropout, augmentation
+    real = recipe_config("base", quick=True, **REAL_MOTION_BASE)
+    assert real.model == MLPConfig(dropout=0.5, pose_input=True)
+    assert (real.augment.mirror, real.augment.scale) == (True, 0.1)
+    assert deviations(real)["augment"][1] == {
+        "mirror": False,
+        "scale": 0.0,
+        "rotate_deg": 0.0,
+        "speeds": [],
+        "sway_m": 0.0,
+        "lean_deg": 0.0,
+    }
+    assert recipe_config("base", quick=True, model=real.model, architecture="mlp").model == real.model
     for recipe in ("base", "scratch", "finetuned", "manicast", "manicast-t", "manicast-w"):
         cfg = recipe_config(recipe, quick=True)
         assert cfg.architecture == "mlp" and cfg.model == MLPConfig()

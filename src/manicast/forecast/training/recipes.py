@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from manicast.forecast.checkpoint import architecture_for_config, get_architecture
+from manicast.forecast.mlp import MLPConfig
+from manicast.forecast.training.augment import AugmentConfig
 from manicast.forecast.training.config import PAPER_ARCHITECTURE, PAPER_EPOCHS, RECIPE_NAMES, TrainConfig
 
 #: Paper defaults of every recipe.
@@ -77,6 +79,7 @@ RECIPES: dict[str, TrainConfig] = {
 #: annotated-transition wrist ADE FineTuned 61.94, ManiCast 60.98, ManiCast-T 61.07, ManiCast-W 60.93.
 #: CPU seconds per run, data preparation and validation included (shared load): Base 49, Scratch 17,
 #: fine-tunes 12-22.
+#:
 _QUICK_COMMON: dict[str, Any] = {"batch_size": 128, "val_stride": 5, "architecture": "mlp"}
 _QUICK_PRETRAIN: dict[str, Any] = {**_QUICK_COMMON, "epochs": 4, "milestones": (3,), "lr": 1e-3}
 _QUICK_FINETUNE: dict[str, Any] = {**_QUICK_COMMON, "max_iterations": 1000, "epochs": 4, "lr": 3e-4}
@@ -87,6 +90,21 @@ QUICK: dict[str, dict[str, Any]] = {
     "manicast": dict(_QUICK_FINETUNE),
     "manicast-t": dict(_QUICK_FINETUNE),
     "manicast-w": dict(_QUICK_FINETUNE),
+}
+
+#: **Base for real people, chosen on validation and not adopted** (issue 21 part 3;
+#: ``benchmarks/real_motion_transfer.py``, docs/real_motion.md): overrides of the quick Base with which
+#: the MLP takes the last observed pose as input as well as the history's offsets from it
+#: (``pose_input``), has dropout 0.5, and trains on windows mirrored left-right and scaled by a
+#: body-size factor in [0.9, 1.1]. Chosen on validation data only (train on Bandai Namco 2, score on
+#: Bandai Namco 1; in-place all-joints error at 1 s vs CUR, seeds 0 / 1): the quick profile +27.5 /
+#: +24.5 %, these overrides +16.7 / +17.8 % (locomotion -63 % both). On held-out people (leave one CMU
+#: subject out, the KTH handover) they were no better than the quick profile (CMU 01 in-place +31.0 vs
+#: +30.5 %, KTH at 280 ms 29-31 vs 20-21 mm), so the quick profile keeps its network;
+#: ``recipe_config("base", quick=True, **REAL_MOTION_BASE)`` trains them.
+REAL_MOTION_BASE: dict[str, Any] = {
+    "model": MLPConfig(dropout=0.5, pose_input=True),
+    "augment": AugmentConfig(mirror=True, scale=0.1),
 }
 
 
@@ -130,6 +148,8 @@ def recipe_config(recipe: str, quick: bool = False, **overrides: Any) -> TrainCo
     unknown = sorted(set(given) - names)
     if unknown:
         raise ValueError(f"TrainConfig: unknown field {unknown[0]!r}")
+    if "architecture" in given and "model" not in given:
+        profile.pop("model", None)  # another architecture: its defaults, not the profile's network
     if "steps_per_epoch" in given and "max_iterations" not in given:
         profile.pop("max_iterations", None)  # an explicit epoch length replaces the profile's budget
     if "epochs" in given and "max_iterations" in profile and "max_iterations" not in given:
