@@ -71,12 +71,17 @@ def write_cmu(tmp: Path, asf: str = TOY_ASF, amc: str | bytes = TOY_AMC) -> Path
 
 @functools.lru_cache(maxsize=1)
 def bvh_base_text() -> str:
-    """A valid BVH: the BVH reader tests' CMU-named upper body (CMU units), 4 frames of slow motion."""
+    """A valid BVH: the BVH reader tests' CMU-named upper body in cm, 4 frames of slow motion.
+
+    In cm (the toy's 0.1 m units times 10) the reader detects the unit from the arm's length (55 cm),
+    as it does for a user's file given without ``--length-unit``.
+    """
+    import dataclasses
     import tempfile
 
-    joints = _toy_bvh._toy_joints()
+    joints = [dataclasses.replace(j, offset=j.offset * 10.0) for j in _toy_bvh._toy_joints()]
     values = np.zeros((4, sum(len(j.channels) for j in joints)))
-    values[:, 0] = np.arange(4) * 0.001  # the root drifts 1 mm per frame
+    values[:, 0] = np.arange(4) * 0.1  # the root drifts 1 mm per frame
     with tempfile.TemporaryDirectory() as tmp:
         return write_bvh(Path(tmp) / "toy.bvh", joints, values, 1 / 120).read_text()
 
@@ -453,7 +458,8 @@ BVH_CASES: dict[str, Build] = {
     "bvh:needed-joint-absent": bvh(
         lambda t: t.replace("JOINT LeftForeArm", "JOINT LeftElbow"), "LeftForeArm"
     ),
-    "bvh:upper-arm-2-m": bvh(lambda t: _replace_offset(t, "40.0 0 0", k=7), "bone"),
+    # The shoulder 2 m beside the back top; the arm (whose length gives the unit) stays as it is.
+    "bvh:shoulder-2-m": bvh(lambda t: _replace_offset(t, "200.0 0 0", k=6), "bone"),
     "bvh:truncated-half": bvh(lambda t: t[: len(t) // 2]),
     "bvh:binary": bvh(lambda t: bytes(range(256)) * 3),
     "bvh:utf16": bvh(lambda t: t.encode("utf-16")),
