@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.joint_maps import choose_joint_map, detect_up_axis
+from manicast.data.joint_maps import detect_up_axis, fit_joint_map
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import UP_AXES, up_axis_rotation
 from manicast.errors import DataError
@@ -186,20 +186,6 @@ def _check_frame_count(path: Path, params: Mapping[str, Any], frames: int) -> No
         )
 
 
-def _fit_map(
-    joint_map: Mapping[str, str] | str | None, by_subject: Mapping[str, Mapping[str, int]], path: Path
-) -> tuple[str, dict[str, str]]:
-    """The joint map fitted on the first subject (most labels first) it fits."""
-    first_error: DataError | None = None
-    for subject in sorted(by_subject, key=lambda s: -len(by_subject[s])):
-        try:
-            return choose_joint_map(joint_map, set(by_subject[subject]), path, C3D_PRESETS)
-        except DataError as err:
-            first_error = first_error or err
-    assert first_error is not None  # read_c3d_points returns at least one label
-    raise first_error
-
-
 def read_c3d(
     path: str | Path,
     *,
@@ -233,7 +219,9 @@ def read_c3d(
     for index, label in enumerate(points.labels):
         subject, name = _split_label(label)
         by_subject.setdefault(subject, {}).setdefault(name, index)
-    map_name, mapping = _fit_map(joint_map, by_subject, path)
+    order = sorted(by_subject, key=lambda subject: -len(by_subject[subject]))  # most labels first
+    groups = [(subject, set(by_subject[subject])) for subject in order]
+    map_name, mapping = fit_joint_map(joint_map, groups, path, C3D_PRESETS)
     persons = [s for s, names in by_subject.items() if all(src in names for src in mapping.values())]
     ignored = sorted(s for s in by_subject if s not in persons)
     if ignored:

@@ -33,7 +33,7 @@ back top sits above the waist.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -195,6 +195,30 @@ def choose_joint_map(
             )
     ordered = [*REQUIRED_JOINTS, *(j for j in mapping if j not in REQUIRED_JOINTS)]
     return label, {j: mapping[j] for j in ordered if mapping[j] in names}
+
+
+def fit_joint_map(
+    spec: Mapping[str, str] | str | None,
+    groups: Sequence[tuple[str, set[str]]],
+    where: str | Path,
+    presets: tuple[str, ...],
+) -> tuple[str, dict[str, str]]:
+    """:func:`choose_joint_map` on the first of ``groups`` (name, source names) it fits, in order.
+
+    A file with several subjects or assets is fitted on the first that the map fits.
+
+    Raises:
+        DataError: the first group's error when the map fits none (``groups`` must not be empty).
+    """
+    first_error: DataError | None = None
+    for _, names in groups:
+        try:
+            return choose_joint_map(spec, names, where, presets)
+        except DataError as err:
+            first_error = first_error or err
+    if first_error is None:
+        raise ValueError(f"fit_joint_map: no names to fit a joint map on ({where})")
+    raise first_error
 
 
 def detect_up_axis(

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from manicast.data.episode import Episode, PersonTrack
-from manicast.data.joint_maps import choose_joint_map, detect_up_axis
+from manicast.data.joint_maps import detect_up_axis, fit_joint_map
 from manicast.data.plausibility import check_episode
 from manicast.data.rotations import UP_AXES, up_axis_rotation
 from manicast.errors import DataError
@@ -297,21 +297,6 @@ def _rate(path: Path, info: dict[str, str], data: list[tuple[int, list[str]]]) -
     return rate
 
 
-def _fit_map(
-    joint_map: Mapping[str, str] | str | None, by_asset: Mapping[str, Mapping[str, object]], path: Path
-) -> tuple[str, dict[str, str]]:
-    """The joint map fitted on the first asset (most names first, named before unnamed) it fits."""
-    order = sorted(by_asset, key=lambda a: (a == "", -len(by_asset[a]), a))
-    first_error: DataError | None = None
-    for asset in order:
-        try:
-            return choose_joint_map(joint_map, set(by_asset[asset]), path, MOTIVE_PRESETS)
-        except DataError as err:
-            first_error = first_error or err
-    assert first_error is not None  # parse_motive_csv returns at least one trackable
-    raise first_error
-
-
 def read_motive_csv(
     path: str | Path,
     *,
@@ -348,7 +333,9 @@ def read_motive_csv(
         for t in take.trackables:
             if t.type == kind:
                 by_asset.setdefault(t.asset, {}).setdefault(t.name, t)
-    map_name, mapping = _fit_map(joint_map, by_asset, path)
+    order = sorted(by_asset, key=lambda a: (a == "", -len(by_asset[a]), a))  # named, most names first
+    groups = [(asset, set(by_asset[asset])) for asset in order]
+    map_name, mapping = fit_joint_map(joint_map, groups, path, MOTIVE_PRESETS)
     persons = [a for a, names in by_asset.items() if all(src in names for src in mapping.values())]
     joint_names = tuple(mapping)
     raw: dict[str, tuple[np.ndarray, np.ndarray]] = {}
