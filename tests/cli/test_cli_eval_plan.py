@@ -45,6 +45,14 @@ def test_flags_are_sugar_over_the_nested_fields_and_set_comes_last():
     assert default.mpc.device == "cpu" and default.aci_gamma == 0.05
 
 
+def test_the_mpc_rate_sets_the_planner_step_and_the_step_itself_is_refused(capsys):
+    config = closed_loop_config(plan_args("--set", "clock.mpc_rate_hz=25"))
+    assert config.clock.mpc_rate_hz == 25 and config.mpc.time.dt == pytest.approx(0.04, abs=0)
+    assert closed_loop_config(plan_args()).mpc.time.dt == 0.02
+    with pytest.raises(ValueError, match="derived from clock.mpc_rate_hz"):
+        closed_loop_config(plan_args("--set", "mpc.time.dt=0.04"))
+
+
 def test_a_bad_set_is_one_error_line_naming_the_key(capsys):
     args = ["eval", "plan", "--data", "missing", "--task", "handover", "--forecasters", "cur"]
     assert main(args + ["--set", "mpc.costs.human_colision.weight=1"]) == 1

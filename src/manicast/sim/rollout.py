@@ -72,7 +72,8 @@ class ClosedLoopConfig:
     """How a closed-loop run is simulated (paper defaults).
 
     Attributes:
-        clock: human/forecast and MPC rates (120 Hz, 50 Hz).
+        clock: human/forecast and MPC rates (120 Hz, 50 Hz). The planner's step
+            ``mpc.time.dt`` is derived from ``clock.mpc_rate_hz`` (one rate, as in a live run).
         mpc: the planner, every field (:func:`closed_loop_mpc`: 500 particles, horizon 30 at
             20 ms, seed 0, the planner's own human-collision term off, device ``"cpu"``); its
             ``robot.base_position``/``base_rotation`` are replaced by the episode's robot base.
@@ -133,6 +134,10 @@ class ClosedLoopConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "calibrations", tuple(str(c) for c in self.calibrations))
+        period = 1.0 / self.clock.mpc_rate_hz
+        if self.mpc.time.dt != period:  # one rate: the planner's step is the MPC period
+            mpc = replace(self.mpc, time=replace(self.mpc.time, dt=period))
+            object.__setattr__(self, "mpc", mpc)
         if self.alpha is not None and not 0.0 < self.alpha < 1.0:
             raise ValueError(f"ClosedLoopConfig.alpha must lie in (0, 1) or be None (got {self.alpha!r})")
         if self.alpha is not None and not self.calibrations:
