@@ -10,7 +10,9 @@ Both record what they wrote in ``DIR/.manicast-manifest`` and only ever replace 
 directory with other files is refused unless ``--force`` (which still never deletes or overwrites them).
 * ``data compare A B [--json] [--task T] [--transitions-only]`` prints realism statistics of two datasets
   (any supported format) side by side, then their forecastability statistics (onset AUC, trunk and
-  shoulder lead, still-history share, CUR/CVM error at 1 s) for all episodes and per task.
+  shoulder lead, still-history share, CUR/CVM error at 1 s) for all episodes and per task, then their
+  persistence of motion per regime (locomotion / in place) and in-place wrist speeds, strokes and
+  reversals (:func:`~manicast.data.synth.forecastability.persistence_statistics`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,12 @@ import sys
 from pathlib import Path
 
 from manicast.data.io import read_episodes
-from manicast.data.synth.forecastability import PoseForecaster, forecastability_statistics, format_groups
+from manicast.data.synth.forecastability import (
+    PoseForecaster,
+    forecastability_statistics,
+    format_groups,
+    persistence_statistics,
+)
 from manicast.data.synth.generate import generate_corpus, generate_dataset
 from manicast.data.synth.realism import compare_table, format_table, realism_statistics, transition_segments
 
@@ -143,6 +150,7 @@ def run_compare(args: argparse.Namespace) -> int:
         names[0]: forecastability_statistics(episodes_a, baselines=baselines),
         names[1]: forecastability_statistics(episodes_b, baselines=baselines),
     }
+    persistence = {names[0]: persistence_statistics(episodes_a), names[1]: persistence_statistics(episodes_b)}
     if args.json:
 
         def clean(v: object) -> object:
@@ -157,6 +165,9 @@ def run_compare(args: argparse.Namespace) -> int:
                 name: {g: {k: clean(v) for k, v in st.values.items()} for g, st in groups.items()}
                 for name, groups in forecastability.items()
             },
+            "persistence": {
+                name: {k: clean(v) for k, v in st.values.items()} for name, st in persistence.items()
+            },
         }
         print(json.dumps(out, indent=2))
     else:
@@ -164,4 +175,6 @@ def run_compare(args: argparse.Namespace) -> int:
         print()
         columns = {f"{name}:{g}": st for name, groups in forecastability.items() for g, st in groups.items()}
         print(format_groups(columns))
+        print()
+        print(format_groups(persistence))
     return 0

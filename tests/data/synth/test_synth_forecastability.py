@@ -12,6 +12,8 @@ from manicast.data.synth.forecastability import (
     forecastability_statistics,
     lead_times,
     onset_auc,
+    persistence_ratio,
+    persistence_statistics,
     rank_auc,
 )
 from manicast.forecast.baselines import ConstantVelocity, CurrentPose
@@ -114,3 +116,72 @@ def test_cur_and_cvm_errors_of_a_constant_velocity_motion():
     assert s["move_coming_share"] == 1.0 and s["still_history_share"] == 0.0
     with pytest.raises(ValueError, match="no window"):
         forecastability_statistics([_episode(pos[:60])])
+
+
+# --- persistence of motion -------------------------------------------------------------------------------
+
+_P_RATE = 25.0  # the model rate: windows take every frame, no resampling jitter
+
+
+def _still_body(seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(int(seconds * _P_RATE)) / _P_RATE
+    return t, np.repeat(_BASE[None], t.size, axis=0)
+
+
+def _p_episode(pos: np.ndarray) -> Episode:
+    return Episode(
+        persons={"p": PersonTrack.from_positions(pos)}, joint_names=REQUIRED_JOINTS, rate_hz=_P_RATE
+    )
+
+
+def test_persistence_ratio_of_constant_velocity_is_one():
+    t = np.arange(35)[:, None, None] * 0.04
+    x = np.zeros((35, 2, 3)) + t * np.array([0.5, -0.2, 0.1])  # (T, J, 3) metres
+    ratios, speed = persistence_ratio(x[None, :10], x[None, 10:], (1, 3, 25))
+    np.testing.assert_allclose(ratios, 1.0, rtol=1e-12)
+    np.testing.assert_allclose(speed, np.linalg.norm([0.5, -0.2, 0.1]) * 0.04)
+    with pytest.raises(ValueError, match="frames"):
+        persistence_ratio(x[None, :10], x[None, 10:], (26,))
+    with pytest.raises(ValueError, match="not"):
+        persistence_ratio(x[None, :2], x[None, 10:], (1,))
+
+
+def test_in_place_constant_velocity_and_locomotion():
+    t, pos = _still_body(12.0)
+    pos[:, _J["RWristOut"], 0] += 0.5 * t  # a wrist at 0.5 m/s, the waist still: in place
+    s = persistence_statistics([_p_episode(pos)])
+    for ms in (120, 280, 520, 1000):
+        assert s[f"persistence_in_place_{ms}ms"] == pytest.approx(1.0, abs=2e-3)  # float32 positions
+        assert s[f"persistence_in_place_body_{ms}ms"] == pytest.approx(1.0, abs=2e-3)  # float32 positions
+    assert math.isnan(s["persistence_locomotion_1000ms"]) and s["persistence_locomotion_samples"] == 0
+    assert s["in_place_wrist_speed_p99"] == pytest.approx(0.5, rel=1e-3)
+    t, walk = _still_body(12.0)
+    walk[:, :, 0] += 1.2 * t[:, None]  # the whole body at 1.2 m/s: locomotion, every joint persistent
+    s = persistence_statistics([_p_episode(walk)])
+    assert s["persistence_locomotion_1000ms"] == pytest.approx(1.0, abs=2e-3)  # float32 positions
+    assert s["persistence_in_place_samples"] == 0 and s["in_place_strokes"] == 0
+
+
+@pytest.mark.parametrize("freq_hz", [0.7, 1.3])
+def test_persistence_of_a_sinusoid_is_analytic(freq_hz):
+    """A wrist oscillating at ``freq_hz``: persistence, stroke duration and reversals have closed forms."""
+    t, pos = _still_body(60.0)
+    pos[:, _J["RWristOut"], 1] += 0.12 * np.sin(2 * math.pi * freq_hz * t)
+    s = persistence_statistics([_p_episode(pos)])
+    w, dt = 2 * math.pi * freq_hz, 0.04
+
+    def sinc(x: float) -> float:
+        return math.sin(x) / x
+
+    for k in (3, 7, 13, 25):
+        expected = sinc(w * k * dt / 2) * math.cos(w * (k * dt / 2 + dt)) / sinc(w * dt)
+        assert s[f"persistence_in_place_{round(40 * k)}ms"] == pytest.approx(expected, abs=0.02), k
+    assert s["in_place_stroke_s_p50"] == pytest.approx(0.5 / freq_hz, abs=1.01 / _P_RATE)  # half a period
+    assert s["in_place_reversal_share"] == 1.0
+    assert 0.1 < s["in_place_wrist_moving_share"] < 0.5  # one wrist of two moves, part of each period
+
+
+def test_persistence_needs_a_window():
+    _, pos = _still_body(1.0)
+    with pytest.raises(ValueError, match="no window"):
+        persistence_statistics([_p_episode(pos)])

@@ -111,8 +111,14 @@ def test_generate_corpus_and_compare_commands(tmp_path, kth_handover, capsys):
     assert set(fc[report["names"][0]]) == {"all", "corpus"}  # all episodes, then per task
     kth = fc[report["names"][1]]["all"]
     assert 0.0 <= kth["onset_auc_all"] <= 1.0 and kth["cur_ade_all_mm"] > 0
+    persistence = report["persistence"]
+    assert set(persistence) == set(report["names"])
+    kth_p = persistence[report["names"][1]]
+    assert kth_p["persistence_locomotion_samples"] == 0 and kth_p["persistence_locomotion_1000ms"] is None
+    assert -1.0 < kth_p["persistence_in_place_1000ms"] < 1.0 and kth_p["persistence_in_place_samples"] > 0
     assert main(["data", "compare", str(tmp_path / "corpus"), str(kth_handover)]) == 0
     out = capsys.readouterr().out
     assert "wrist_speed_body_p50" in out and "onset_auc_trunk_still" in out and "cvm_fde_wrists_mm" in out
+    assert "persistence_in_place_280ms" in out and "in_place_reversal_share" in out
     assert main(["data", "compare", str(tmp_path / "corpus"), str(kth_handover), "--task", "cooking"]) == 1
     assert "no episodes of this task" in capsys.readouterr().err

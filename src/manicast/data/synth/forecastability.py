@@ -47,13 +47,22 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import find_peaks, savgol_filter
 from scipy.stats import rankdata
 
+from manicast.conventions import MODEL_RATE_HZ
 from manicast.data.episode import Episode
+from manicast.data.regimes import LOCOMOTION_MIN_SPEED_M_S, window_waist_speed
 from manicast.data.synth.realism import RealismStats
-from manicast.data.windows import WindowConfig, make_windows
-from manicast.skeleton import FORECAST_JOINT_INDEX, REQUIRED_JOINTS, SHOULDER_INDICES, WRIST_INDICES
+from manicast.data.windows import WindowConfig, make_windows, resample_indices
+from manicast.skeleton import (
+    FORECAST_JOINT_INDEX,
+    FORECAST_JOINTS,
+    REQUIRED_JOINTS,
+    SHOULDER_INDICES,
+    WAIST_JOINT,
+    WRIST_INDICES,
+)
 
 #: Wrist displacement within the next second that makes a window positive, metres.
 ONSET_DISPLACEMENT_M: float = 0.15
@@ -349,3 +358,227 @@ def format_groups(columns: dict[str, RealismStats]) -> str:
             cells.append(f"{v:>{width}.4g}")
         lines.append(f"{k:<24} {units[k]:<6} " + " ".join(cells))
     return "\n".join(lines)
+
+
+#: Horizons of :func:`persistence_statistics`, model frames at 25 Hz (120 ms, 280 ms, 520 ms, 1 s).
+PERSISTENCE_FRAMES: tuple[int, ...] = (3, 7, 13, 25)
+#: Joint speed (m/s, last 3 history frames) from which a joint's window enters the persistence mean.
+PERSISTENCE_MIN_SPEED: float = 0.3
+#: Height (m/s) of a wrist speed peak that makes an in-place stroke, and its least prominence as a
+#: fraction of its height (the speed falls to at most half of the peak between two strokes).
+STROKE_MIN_PEAK: float = 0.3
+STROKE_MIN_PROMINENCE: float = 0.5
+
+
+def persistence_ratio(
+    history: np.ndarray, future: np.ndarray, frames: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint-window persistence of motion: how much of the coming displacement keeps the last velocity.
+
+    ``v = (x[-1] - x[-3]) / (2 dt)`` is the velocity of the last 3 history frames; for a horizon of
+    ``k`` model frames, ``r_k = (x(t+k) - x(t)) . v / (|v|^2 k dt)``: the displacement along the last
+    direction of motion over what constant velocity would travel. Constant velocity gives 1, holding
+    still 0, a reversal < 0; a sinusoid of angular frequency ``w`` averaged over its phases gives
+    ``sinc(w k dt / 2) cos(w (k dt / 2 + dt)) / sinc(w dt)`` (``sinc(x) = sin(x) / x``), which is
+    ``sin(w k dt) / (w k dt)`` as ``dt -> 0``.
+
+    Args:
+        history: ``(N, T_hist >= 3, J, 3)`` positions, metres, at ``dt`` steps (any rigid frame per window).
+        future: ``(N, T_fut, J, 3)`` positions.
+        frames: horizons, 1-based future frames.
+
+    Returns:
+        ``(ratios (N, J, len(frames)), speed (N, J) in metres per frame)``; the caller selects the moving
+        joints (speed is per frame: multiply by the rate for m/s).
+    """
+    h = np.asarray(history, np.float64)
+    f = np.asarray(future, np.float64)
+    if h.ndim != 4 or h.shape[1] < 3 or f.ndim != 4 or f.shape[0] != h.shape[0] or f.shape[2:] != h.shape[2:]:
+        raise ValueError(
+            f"persistence_ratio: history {h.shape} / future {f.shape} are not (N, T>=3, J, 3) alike"
+        )
+    if max(frames) > f.shape[1] or min(frames) < 1:
+        raise ValueError(f"persistence_ratio: frames {tuple(frames)} outside 1..{f.shape[1]}")
+    v = 0.5 * (h[:, -1] - h[:, -3])  # (N, J, 3) metres per frame
+    v2 = np.maximum((v * v).sum(axis=-1), 1e-300)
+    disp = f[:, [k - 1 for k in frames]] - h[:, -1:]  # (N, K, J, 3)
+    along = np.einsum("nkjc,njc->njk", disp, v)
+    ratios = along / (v2[:, :, None] * np.asarray(frames, np.float64)[None, None, :])
+    return ratios, np.sqrt((v * v).sum(axis=-1))
+
+
+def _strokes(wrist: np.ndarray, in_place: np.ndarray, rate_hz: float) -> tuple[list[float], list[bool]]:
+    """Stroke durations (s) and reversals of one wrist track ``(T, 3)`` at ``rate_hz``, in-place frames only.
+
+    Velocity: cubic Savitzky-Golay derivative over :data:`DERIVATIVE_WINDOW_S`.
+    A stroke is a wrist speed peak of at least :data:`STROKE_MIN_PEAK` m/s whose prominence is at least
+    :data:`STROKE_MIN_PROMINENCE` of its height; it lasts from the speed minimum before it to the one after it
+    (between it and its neighbouring peaks). Two consecutive strokes in one in-place stretch
+    *reverse* when their peak velocities point more than 90 degrees apart.
+    """
+    n = max(5, int(round(DERIVATIVE_WINDOW_S * rate_hz)))
+    n = n if n % 2 == 1 else n + 1
+    if wrist.shape[0] < n:
+        return [], []
+    vel = savgol_filter(wrist, n, 3, deriv=1, delta=1.0 / rate_hz, axis=0)  # (T, 3) m/s
+    speed = np.linalg.norm(vel, axis=-1)
+    peaks, props = find_peaks(speed, height=STROKE_MIN_PEAK, prominence=0.0)
+    peaks = peaks[props["prominences"] >= STROKE_MIN_PROMINENCE * props["peak_heights"]]
+    peaks = peaks[in_place[peaks]]
+    durations: list[float] = []
+    reversals: list[bool] = []
+    run = np.cumsum(~in_place)  # equal on a stretch of in-place frames
+    for i in range(1, len(peaks) - 1):
+        a, p, b = peaks[i - 1], peaks[i], peaks[i + 1]
+        if not (run[a] == run[p] == run[b]):
+            continue
+        lo = a + int(np.argmin(speed[a : p + 1]))
+        hi = p + int(np.argmin(speed[p : b + 1]))
+        durations.append((hi - lo) / rate_hz)
+    for a, b in zip(peaks[:-1], peaks[1:], strict=True):
+        if run[a] == run[b]:
+            reversals.append(bool(vel[a] @ vel[b] < 0.0))
+    return durations, reversals
+
+
+def _episode_strokes(ep: Episode, threshold: float) -> tuple[list[float], list[bool]]:
+    """In-place wrist strokes of every person of ``ep`` (:func:`_strokes`), at the data's own rate.
+
+    A frame is in place when the model frame nearest to it ends the history of a complete window whose
+    waist speed is below ``threshold`` m/s.
+    """
+    rate = MODEL_RATE_HZ
+    durations: list[float] = []
+    reversals: list[bool] = []
+    dw = make_windows(ep, WindowConfig(stride=1))
+    if len(dw) == 0:
+        return durations, reversals
+    waist_d = window_waist_speed(dw, [ep])
+    idx = resample_indices(ep.num_frames, ep.rate_hz, rate)
+    model_of = np.clip(
+        np.round(np.arange(ep.num_frames) * rate / ep.rate_hz).astype(np.int64), 0, idx.size - 1
+    )
+    for person in np.unique(dw.person):
+        sel = np.flatnonzero(dw.person == person)
+        frame = np.round(dw.time_s[sel] * rate).astype(np.int64)
+        ok = frame < idx.size
+        in_model = np.zeros(idx.size, bool)
+        in_model[frame[ok]] = waist_d[sel][ok] < threshold
+        pos, missing = ep.joints(str(person), ("LWristOut", "RWristOut"))
+        in_place = in_model[model_of] & ~missing.any(axis=1)
+        for w in range(2):
+            d, rv = _strokes(pos[:, w].astype(np.float64), in_place, ep.rate_hz)
+            durations += d
+            reversals += rv
+    return durations, reversals
+
+
+def persistence_statistics(
+    episodes: Sequence[Episode], stride: int = 1, threshold_m_s: float | None = None
+) -> RealismStats:
+    """Persistence of motion per regime, and the in-place wrist statistics that drive it.
+
+    Windows of the paper's protocol (10 in / 25 out at 25 Hz, heading "none", every ``stride`` model
+    frames) are split into locomotion and in-place by the waist speed over the window
+    (:func:`manicast.data.regimes.window_waist_speed`, threshold
+    :data:`~manicast.data.regimes.LOCOMOTION_MIN_SPEED_M_S` unless given). Statistics:
+
+    * ``persistence_<regime>_<ms>ms``: the mean of :func:`persistence_ratio` over the forecast joints
+      of the regime's windows moving faster than :data:`PERSISTENCE_MIN_SPEED` (last 3 history frames),
+      at 120 / 280 / 520 / 1000 ms; ``persistence_<regime>_samples`` counts those joint-windows.
+      ``persistence_in_place_body_<ms>ms``: the same for in-place windows with every frame's joints taken
+      relative to the waist at that frame (limb and trunk motion without the whole body's sway, rise
+      or climb).
+    * ``in_place_wrist_speed_p50/p90/p99`` (m/s): wrist speed of the last 3 history frames, every
+      in-place window; ``in_place_wrist_moving_share``: the share above :data:`PERSISTENCE_MIN_SPEED`.
+    * ``in_place_stroke_s_p25/p50/p75`` (s): durations of in-place wrist strokes (:func:`_strokes`; a
+      frame is in place when the window whose last observed frame it is, is); ``in_place_reversal_share``:
+      the share of consecutive strokes that reverse; ``in_place_strokes``: their count.
+
+    Args:
+        episodes: episodes with the forecast joints and the waist reference, any rate.
+        stride: window stride, model frames.
+        threshold_m_s: locomotion threshold of the waist speed, m/s.
+
+    Returns:
+        :class:`~manicast.data.synth.realism.RealismStats` (NaN where a regime has no moving joint).
+
+    Raises:
+        ValueError: if no episode has a complete window.
+    """
+    threshold = LOCOMOTION_MIN_SPEED_M_S if threshold_m_s is None else float(threshold_m_s)
+    config = WindowConfig(stride=stride, joints=(*FORECAST_JOINTS, WAIST_JOINT))
+    rate = config.model_rate_hz
+    ratios: dict[str, list[np.ndarray]] = {"locomotion": [], "in_place": [], "in_place_body": []}
+    wrist_speed: list[np.ndarray] = []
+    durations: list[float] = []
+    reversals: list[bool] = []
+    windows = 0
+    wrist_cols = [config.joints.index(n) for n in ("LWristOut", "RWristOut")]
+    joints = len(FORECAST_JOINTS)
+    for ep in episodes:
+        ws = make_windows(ep, config)
+        if len(ws):
+            windows += len(ws)
+            waist = window_waist_speed(ws, [ep])
+            hist, fut = ws.history[:, :, :joints], ws.future[:, :, :joints]
+            r, sp = persistence_ratio(hist, fut, PERSISTENCE_FRAMES)
+            sp = sp * rate
+            for regime, mask in (("locomotion", waist >= threshold), ("in_place", waist < threshold)):
+                moving = sp[mask] > PERSISTENCE_MIN_SPEED  # (n, J)
+                ratios[regime].append(r[mask][moving])  # (m, K)
+            still = waist < threshold
+            rb, sb = persistence_ratio(
+                hist[still] - ws.history[still, :, joints:],
+                fut[still] - ws.future[still, :, joints:],
+                PERSISTENCE_FRAMES,
+            )
+            ratios["in_place_body"].append(rb[sb * rate > PERSISTENCE_MIN_SPEED])
+            wrist_speed.append(sp[waist < threshold][:, wrist_cols].ravel())
+        d, rv = _episode_strokes(ep, threshold)
+        durations += d
+        reversals += rv
+    if windows == 0:
+        raise ValueError("persistence_statistics: no window of 0.4 s + 1 s without missing joints")
+    return _persistence_values(ratios, wrist_speed, durations, reversals, windows)
+
+
+def _persistence_values(
+    ratios: dict[str, list[np.ndarray]],
+    wrist_speed: list[np.ndarray],
+    durations: list[float],
+    reversals: list[bool],
+    windows: int,
+) -> RealismStats:
+    """The :func:`persistence_statistics` table from its collected parts."""
+    values: dict[str, float] = {}
+    units: dict[str, str] = {}
+    for regime, parts in ratios.items():
+        arr = np.concatenate(parts) if parts else np.zeros((0, len(PERSISTENCE_FRAMES)))
+        for j, k in enumerate(PERSISTENCE_FRAMES):
+            key = f"persistence_{regime}_{round(1000 * k / MODEL_RATE_HZ)}ms"
+            values[key] = float(arr[:, j].mean()) if arr.shape[0] else math.nan
+            units[key] = ""
+        values[f"persistence_{regime}_samples"], units[f"persistence_{regime}_samples"] = (
+            float(arr.shape[0]),
+            "count",
+        )
+    speeds = np.concatenate(wrist_speed) if wrist_speed else np.zeros(0)
+    for q in (50, 90, 99):
+        key = f"in_place_wrist_speed_p{q}"
+        values[key] = float(np.percentile(speeds, q)) if speeds.size else math.nan
+        units[key] = "m/s"
+    values["in_place_wrist_moving_share"] = (
+        float((speeds > PERSISTENCE_MIN_SPEED).mean()) if speeds.size else math.nan
+    )
+    units["in_place_wrist_moving_share"] = ""
+    dur = np.asarray(durations)
+    for q in (25, 50, 75):
+        key = f"in_place_stroke_s_p{q}"
+        values[key] = float(np.percentile(dur, q)) if dur.size else math.nan
+        units[key] = "s"
+    values["in_place_reversal_share"] = float(np.mean(reversals)) if reversals else math.nan
+    units["in_place_reversal_share"] = ""
+    values["in_place_strokes"], units["in_place_strokes"] = float(dur.size), "count"
+    values["windows"], units["windows"] = float(windows), "count"
+    return RealismStats(values=values, units=units)
