@@ -11,7 +11,9 @@ Part 1 prints :func:`manicast.data.synth.forecastability.persistence_statistics`
 source given: Bandai Namco 1 and 2 (read as ``transfer_data.py`` reads them; all files, then each
 in-place content: every content that is not a walk, run or dash), CMU subjects 01 and 03, the KTH
 handover, ``--corpus-hours`` of generated corpus (seed 0, in memory), and with ``--tasks`` the episode
-generator's three tasks (``generate_episodes(0, quick=True)``).
+generator's three tasks (``generate_episodes(0, quick=True)``); the corpus's in-place persistence is
+also printed per activity (``metadata["activities"]``: the activity the window's last observed frame
+lies in).
 
 Part 2 (``--checkpoints``): each Base on the stride-1 windows of CMU 01 + 03 and of KTH (heading
 canonical), split by :func:`manicast.data.regimes.window_waist_speed` (0.30 m/s): the all-joints error
@@ -132,6 +134,30 @@ def model_part(checkpoint: Path, sets: dict[str, list[Episode]]) -> dict[str, An
     return out
 
 
+def corpus_by_activity(episodes: Sequence[Episode]) -> dict[str, list[float]]:
+    """In-place persistence of corpus windows per activity (the one the last observed frame lies in).
+
+    Returns activity -> ``[persistence at 120, 280, 520, 1000 ms, moving joint-windows]``.
+    """
+    acc: dict[str, list[np.ndarray]] = {}
+    for ep in episodes:
+        ws = make_window_set([ep], WindowConfig())
+        still = window_waist_speed(ws, [ep]) < LOCOMOTION_MIN_SPEED_M_S
+        ratios, speed = persistence_ratio(ws.history, ws.future, PERSISTENCE_FRAMES)
+        moving = speed * WindowConfig().model_rate_hz > PERSISTENCE_MIN_SPEED
+        spans = ep.metadata["activities"]
+        for i in np.flatnonzero(still):
+            kind = next((k for k, a, b in spans if a <= ws.time_s[i] < b), "none")
+            acc.setdefault(kind, []).append(ratios[i][moving[i]])
+    out: dict[str, list[float]] = {}
+    for kind, parts in sorted(acc.items()):
+        arr = np.concatenate(parts)
+        if arr.shape[0]:
+            out[kind] = [round(float(x), 3) for x in arr.mean(axis=0)] + [float(arr.shape[0])]
+            print(f"  corpus in place, {kind:12s} {out[kind]}", flush=True)
+    return out
+
+
 def bandai_sources(directories: Sequence[Path], cache: Path | None) -> dict[str, list[Episode]]:
     """Each Bandai release, then each of its in-place contents (not a walk, run or dash)."""
     sources: dict[str, list[Episode]] = {}
@@ -187,6 +213,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         for task in sorted({ep.task for ep in generated if ep.task}):
             sources[f"generated {task}"] = [ep for ep in generated if ep.task == task]
     res: dict[str, Any] = {"data": data_part(sources), "models": {}}
+    corpus = [eps for name, eps in sources.items() if name.startswith("corpus")]
+    if corpus:
+        res["corpus_by_activity"] = corpus_by_activity(corpus[0])
     for checkpoint in args.checkpoints:
         res["models"][str(checkpoint)] = model_part(checkpoint, sets)
     if args.json:
