@@ -86,6 +86,37 @@ def data_part(sources: dict[str, list[Episode]]) -> dict[str, dict[str, float]]:
     return out
 
 
+def _per_trial(
+    ws: Any,
+    mask: np.ndarray,
+    moving: np.ndarray,
+    err: np.ndarray,
+    cur: np.ndarray,
+    truth_r: np.ndarray,
+    pred_r: np.ndarray,
+) -> dict[str, dict[str, float]]:
+    """In-place rows per recording: windows, 1 s vs CUR, 1 s persistence of truth and forecast."""
+    rows: dict[str, dict[str, float]] = {}
+    for e, trial in enumerate(ws.episode_names):
+        sel = mask & (ws.episode == e)
+        if sel.sum() < 25:
+            continue
+        m = moving & sel[:, None]
+        rows[trial] = {
+            "windows": int(sel.sum()),
+            "fde_vs_cur_pct": round(100.0 * (err[sel, -1].mean() / cur[sel, -1].mean() - 1.0), 1),
+            "persistence_truth_1s": round(float(truth_r[m][:, -1].mean()), 3) if m.any() else math.nan,
+            "persistence_forecast_1s": round(float(pred_r[m][:, -1].mean()), 3) if m.any() else math.nan,
+        }
+        r = rows[trial]
+        print(
+            f"      {trial:8s} in place n={r['windows']:5d} 1 s vs CUR {r['fde_vs_cur_pct']:+6.1f} %  "
+            f"persistence at 1 s truth {r['persistence_truth_1s']:.2f} "
+            f"forecast {r['persistence_forecast_1s']:.2f}"
+        )
+    return rows
+
+
 def model_part(checkpoint: Path, sets: dict[str, list[Episode]]) -> dict[str, Any]:
     """Per-regime, per-horizon errors and forecast persistence of one checkpoint on each set."""
     model, _ = load_checkpoint(checkpoint)
@@ -123,6 +154,8 @@ def model_part(checkpoint: Path, sets: dict[str, list[Episode]]) -> dict[str, An
                 "moving_joint_windows": int(m.sum()),
             }
             row = out[f"{name}:{regime}"]
+            if regime == "in_place" and name == "cmu":
+                row["per_trial"] = _per_trial(ws, mask, moving, err, cur, truth_r, pred_r)
             print(
                 f"{checkpoint.parent.name:>12s} {name:12s} {regime:10s} n={row['windows']:6d} "
                 f"model {'/'.join(f'{x:.0f}' for x in model_h)} cur {'/'.join(f'{x:.0f}' for x in cur_h)} "
