@@ -37,6 +37,12 @@ whether a learned forecaster can beat holding the current pose:
   FDE (at 1 s) and wrist FDE, millimetres, of :class:`~manicast.forecast.baselines.CurrentPose` and
   :class:`~manicast.forecast.baselines.ConstantVelocity` on the same windows (the caller hands the
   forecasters in, ``baselines=``: the data layer does not import the forecast layer).
+* **Persistence of motion** per regime (:func:`persistence_statistics`, :func:`persistence_ratio`): how
+  much of the coming displacement keeps the direction and speed of the last 3 history frames (1 =
+  constant velocity, 0 = holding still, < 0 = turning back), for locomotion and in-place windows
+  (:mod:`manicast.data.regimes`), with the in-place wrist speeds, stroke durations and reversal share
+  that drive it. A forecaster that beats holding still must carry motion on about as far as the data
+  do (issue 21; ``docs/corpus.md`` tables it for real and generated data).
 """
 
 from __future__ import annotations
