@@ -355,14 +355,15 @@ def format_groups(columns: dict[str, RealismStats]) -> str:
         keys += [k for k in st.values if k not in keys]
     units = {k: u for st in columns.values() for k, u in st.units.items()}
     width = max(12, *(len(c) for c in columns))
-    header = f"{'statistic':<24} {'unit':<6} " + " ".join(f"{c:>{width}}" for c in columns)
+    name_width = max(24, *(len(k) for k in keys))
+    header = f"{'statistic':<{name_width}} {'unit':<6} " + " ".join(f"{c:>{width}}" for c in columns)
     lines = [header, "-" * len(header)]
     for k in keys:
         cells = []
         for st in columns.values():
             v = st.values.get(k, math.nan)
             cells.append(f"{v:>{width}.4g}")
-        lines.append(f"{k:<24} {units[k]:<6} " + " ".join(cells))
+        lines.append(f"{k:<{name_width}} {units[k]:<6} " + " ".join(cells))
     return "\n".join(lines)
 
 
