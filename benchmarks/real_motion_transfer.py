@@ -90,10 +90,17 @@ class Variant:
 
 
 def _mlp(
-    dropout: float = 0.0, pose: bool = False, augment: dict[str, Any] | None = None, **kw: Any
+    dropout: float = 0.0,
+    pose: bool = False,
+    augment: dict[str, Any] | None = None,
+    waist: bool = False,
+    per_frame: bool = False,
+    **kw: Any,
 ) -> dict[str, Any]:
-    """Overrides of an MLP Base: the quick profile's size, this dropout, pose input and augmentation."""
+    """Overrides of an MLP Base: the quick size, this dropout, pose and waist input, augmentation."""
     model = {"hidden": 512, "layers": 2, "dropout": dropout, "pose_input": pose}
+    if waist:
+        model.update(waist_input=True, per_frame_waist=per_frame)
     return {"model": model, "augment": augment, "max_iterations": 4000, **kw}
 
 
@@ -124,6 +131,14 @@ VARIANTS: dict[str, Variant] = {
     "corpus2_dropout05_linear": Variant(_mlp(0.5), 2.0, linear_bandai=True),
     "corpus2_dropout05_ms_pose": Variant(_mlp(0.5, True, _MS), 2.0),
     "chosen": Variant(dict(REAL_MOTION_BASE)),
+    # The waist's own history as an input (MLPConfig.waist_input; 2026-12-24, docs/real_motion.md).
+    "waist": Variant(_mlp(waist=True)),
+    "waist_frame": Variant(_mlp(waist=True, per_frame=True)),
+    "waist_linear": Variant(_mlp(waist=True), linear_bandai=True),
+    "dropout05_waist": Variant(_mlp(0.5, waist=True)),
+    "dropout05_ms_waist": Variant(_mlp(0.5, augment=_MS, waist=True)),
+    "dropout05_ms_pose_waist": Variant(_mlp(0.5, True, _MS, waist=True)),
+    "dropout05_ms_pose_waist_frame": Variant(_mlp(0.5, True, _MS, waist=True, per_frame=True)),
 }
 
 
@@ -137,12 +152,20 @@ def split_tag(episodes: Sequence[Episode], every: int = 20) -> list[Episode]:
 
 def score(model: torch.nn.Module, ew: EvalWindows) -> dict[str, Any]:
     """Per-regime, per-horizon all-joints errors (mm) of the model and CUR, and the 1 s ratio."""
-    history = ew.windows.history
+    history, waist = ew.windows.history, ew.windows.waist
+    takes_waist = bool(getattr(model, "needs_waist", False))
+    if takes_waist and waist is None:
+        raise ValueError("score: the model takes the waist's history, the eval windows carry none")
+
+    def forward(i: int) -> np.ndarray:
+        chunk = torch.from_numpy(history[i : i + 4096])
+        if takes_waist:
+            return model(chunk, torch.from_numpy(waist[i : i + 4096])).numpy()  # type: ignore[index]
+        return model(chunk).numpy()
+
     with torch.no_grad():
         model.eval()
-        pred = np.concatenate(
-            [model(torch.from_numpy(history[i : i + 4096])).numpy() for i in range(0, len(history), 4096)]
-        )
+        pred = np.concatenate([forward(i) for i in range(0, len(history), 4096)])
     err = horizon_errors_mm(pred, ew.windows.future)
     cur = horizon_errors_mm(np.repeat(history[:, -1:], pred.shape[1], axis=1), ew.windows.future)
     out: dict[str, Any] = {}

@@ -189,6 +189,10 @@ class WindowSet:
         episode_names: names of the episodes the windows come from.
         dropped_missing: windows dropped because a joint was missing in one of their frames.
         config: the :class:`WindowConfig` that made them.
+        waist: ``(N, T_hist, 3)`` float32 positions in metres of the waist reference
+            (``config.waist``) over the observed frames, in the same local frame as ``history`` (so
+            its last frame is the origin, ``0``); ``None`` for sets built without it. Forecasters
+            whose config asks for the waist's own history (``MLPConfig.waist_input``) read it.
     """
 
     history: np.ndarray
@@ -203,6 +207,13 @@ class WindowSet:
     episode_names: list[str] = field(default_factory=list)
     dropped_missing: int = 0
     config: WindowConfig = field(default_factory=WindowConfig)
+    waist: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.waist is not None:
+            expected = (self.history.shape[0], self.history.shape[1], 3)
+            if self.waist.shape != expected:
+                raise ValueError(f"WindowSet.waist must be {expected} metres (got shape {self.waist.shape})")
 
     def __len__(self) -> int:
         return int(self.history.shape[0])
@@ -228,7 +239,18 @@ class WindowSet:
             episode_names=list(self.episode_names),
             dropped_missing=self.dropped_missing,
             config=self.config,
+            waist=None if self.waist is None else self.waist[idx],
         )
+
+    def waist_world(self) -> np.ndarray:
+        """World positions ``(N, T_hist, 3)`` of the waist over the observed part.
+
+        Raises:
+            ValueError: when the set was built without the waist (``waist`` is ``None``).
+        """
+        if self.waist is None:
+            raise ValueError("WindowSet.waist_world: this set has no waist history (waist is None)")
+        return to_world(self.waist[:, :, None, :], self.origin, self.rotation)[:, :, 0]
 
     def future_world(self, local_future: np.ndarray | None = None) -> np.ndarray:
         """World positions ``(N, T, J, 3)`` of ``local_future`` (default: the recorded future)."""
@@ -248,6 +270,7 @@ class WindowSet:
             raise ValueError("WindowSet.concat: all parts must share one WindowConfig")
         names: list[str] = []
         episodes = []
+        waists = [p.waist for p in parts]
         for p in parts:
             episodes.append(p.episode + len(names))
             names.extend(p.episode_names)
@@ -264,6 +287,8 @@ class WindowSet:
             episode_names=names,
             dropped_missing=sum(p.dropped_missing for p in parts),
             config=config,
+            # The waist only when every part has it: a set is one type or the other.
+            waist=None if any(w is None for w in waists) else np.concatenate(waists),  # type: ignore[arg-type]
         )
 
     @staticmethod
@@ -282,6 +307,7 @@ class WindowSet:
             person=np.zeros(0, dtype="<U1"),
             task=np.zeros(0, dtype="<U1"),
             config=config,
+            waist=np.zeros((0, config.history, 3), np.float32),
         )
 
 
@@ -341,8 +367,10 @@ def make_windows(
         waist = seq[:, last, -1]
         history, origin, rotation = to_local(history_world, waist, config.heading)
         future = seq[:, config.history :, :-1] - origin[:, None, None, :]
+        waist_hist = seq[:, : config.history, -1] - origin[:, None, :]  # (N, T_hist, 3)
         if config.heading != "none":
             future = np.einsum("btjk,bkl->btjl", future, rotation)
+            waist_hist = np.einsum("btk,bkl->btl", waist_hist, rotation)
         n = starts.size
         parts.append(
             WindowSet(
@@ -358,6 +386,7 @@ def make_windows(
                 episode_names=[episode.name],
                 dropped_missing=dropped,
                 config=config,
+                waist=waist_hist.astype(np.float32),
             )
         )
     if not parts:

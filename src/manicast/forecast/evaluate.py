@@ -45,7 +45,7 @@ from manicast.forecast.metrics import (
     per_window,
     summarize,
 )
-from manicast.forecast.protocol import Forecaster, WorldForecaster
+from manicast.forecast.protocol import Forecaster, WorldForecaster, needs_waist
 from manicast.skeleton import WRIST_INDICES
 
 logger = logging.getLogger(__name__)
@@ -118,15 +118,26 @@ def predict(forecaster: Forecaster, windows: WindowSet, batch_size: int = 4096) 
     heading = getattr(forecaster, "heading", "none")
     same_frame = heading == windows.config.heading
     world = None if same_frame else WorldForecaster(forecaster, heading)
+    takes_waist = needs_waist(forecaster)
+    if takes_waist and windows.waist is None:
+        raise ValueError(
+            f"forecaster {forecaster.name!r} takes the waist's history, but these windows carry none "
+            "(WindowSet.waist is None)"
+        )
     out = np.empty(windows.future.shape, np.float32)
     for start in range(0, len(windows), batch_size):
         part = slice(start, start + batch_size)
         if world is None:
-            local = forecaster.forecast(windows.history[part])
+            if takes_waist:
+                local = forecaster.forecast(windows.history[part], waist=windows.waist[part])  # type: ignore[call-arg,index]
+            else:
+                local = forecaster.forecast(windows.history[part])
         else:
             origin, rotation = windows.origin[part], windows.rotation[part]
-            hist_world = windows.subset(np.arange(len(windows))[part]).history_world()
-            world_future = world.forecast(hist_world, origin)
+            chunk = windows.subset(np.arange(len(windows))[part])
+            hist_world = chunk.history_world()
+            waist_world = chunk.waist_world() if takes_waist else None
+            world_future = world.forecast(hist_world, origin, waist_world)
             local = np.einsum("btjk,bkl->btjl", world_future - origin[:, None, None, :], rotation)
         if local.shape != out[part].shape:
             raise ValueError(

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from manicast.forecast.checkpoint import network_shape
-from manicast.forecast.protocol import check_history
+from manicast.forecast.protocol import check_history, check_waist
 
 logger = logging.getLogger(__name__)
 
@@ -35,6 +35,11 @@ def _frozen_copy(model: nn.Module) -> nn.Module:
     for p in out.parameters():
         p.requires_grad_(False)
     return out
+
+
+def _model_needs_waist(model: nn.Module) -> bool:
+    """Whether the network's forward takes the waist's history (``MLPConfig.waist_input``)."""
+    return bool(getattr(model, "needs_waist", False))
 
 
 class ModelForecaster:
@@ -59,34 +64,61 @@ class ModelForecaster:
         self.heading = heading
         self.batch_size = batch_size
 
-    def forecast(self, history: np.ndarray) -> np.ndarray:
-        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
+    @property
+    def needs_waist(self) -> bool:
+        """Whether :meth:`forecast` needs ``waist`` (a network trained with the waist's history)."""
+        return _model_needs_waist(self.model)
+
+    def forecast(self, history: np.ndarray, waist: np.ndarray | None = None) -> np.ndarray:
+        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32).
+
+        ``waist``: ``(B, T_hist, 3)`` metres, the waist's history in the same frame; needed when
+        :attr:`needs_waist`, ignored otherwise.
+        """
         c = network_shape(self.model)
         history = check_history(history, c.history, c.joints)
+        track = check_waist(waist, history) if self.needs_waist else None
         out = np.empty((history.shape[0], c.horizon, c.joints, 3), np.float32)
         with torch.inference_mode():
             for start in range(0, history.shape[0], self.batch_size):
                 chunk = torch.from_numpy(history[start : start + self.batch_size])
-                out[start : start + chunk.shape[0]] = self.model(chunk).numpy()
+                if track is None:
+                    pred = self.model(chunk)
+                else:
+                    pred = self.model(chunk, torch.from_numpy(track[start : start + self.batch_size]))
+                out[start : start + chunk.shape[0]] = pred.numpy()
         return out
 
 
-def export_onnx(model: nn.Module) -> bytes:
-    """The network as an ONNX model (opset 17) with a dynamic batch axis, in memory."""
-    model = _frozen_copy(model)
+def _example_inputs(model: nn.Module) -> tuple[torch.Tensor, ...]:
+    """Zero inputs of one window: the history, and the waist's history when the network takes it."""
     c = network_shape(model)
     example = torch.zeros(1, c.history, c.joints, 3)
+    if _model_needs_waist(model):
+        return example, torch.zeros(1, c.history, 3)
+    return (example,)
+
+
+def export_onnx(model: nn.Module) -> bytes:
+    """The network as an ONNX model (opset 17) with a dynamic batch axis, in memory.
+
+    Inputs ``history`` ``(B, T_hist, J, 3)`` and, for a network that takes it, ``waist``
+    ``(B, T_hist, 3)``; output ``future``.
+    """
+    model = _frozen_copy(model)
+    inputs = _example_inputs(model)
+    names = ["history", "waist"][: len(inputs)]
     buffer = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript-based exporter announces its deprecation
         torch.onnx.export(
             model,
-            (example,),
+            inputs,
             buffer,  # type: ignore[arg-type]  # torch's stub omits the file objects export accepts
             dynamo=False,
-            input_names=["history"],
+            input_names=names,
             output_names=["future"],
-            dynamic_axes={"history": {0: "batch"}, "future": {0: "batch"}},
+            dynamic_axes={**{n: {0: "batch"} for n in names}, "future": {0: "batch"}},
             opset_version=17,
         )
     return buffer.getvalue()
@@ -155,6 +187,7 @@ class FastForecaster:
         self.heading = heading
         self.backend = backend
         self.config = network_shape(model)
+        self.needs_waist = _model_needs_waist(model)
         eager = _frozen_copy(model)
         if backend == "onnxruntime":
             import onnxruntime as ort
@@ -169,20 +202,22 @@ class FastForecaster:
             )
             self._run = self._run_onnx
         else:
-            example = torch.zeros(1, self.config.history, self.config.joints, 3)
             with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                self._module = torch.jit.freeze(torch.jit.trace(eager, (example,)))
+                self._module = torch.jit.freeze(torch.jit.trace(eager, _example_inputs(eager)))
             self._run = self._run_torchscript
         self.max_abs_diff_m = self._verify(eager, atol)
         logger.debug("fast %s forecaster ready (max |fast - eager| = %.2e m)", backend, self.max_abs_diff_m)
 
-    def _run_onnx(self, history: np.ndarray) -> np.ndarray:
-        return self._session.run(None, {"history": history})[0]
+    def _run_onnx(self, history: np.ndarray, waist: np.ndarray | None = None) -> np.ndarray:
+        feeds = {"history": history} if waist is None else {"history": history, "waist": waist}
+        return self._session.run(None, feeds)[0]
 
-    def _run_torchscript(self, history: np.ndarray) -> np.ndarray:
+    def _run_torchscript(self, history: np.ndarray, waist: np.ndarray | None = None) -> np.ndarray:
         with torch.no_grad():
-            return self._module(torch.from_numpy(history)).numpy()
+            if waist is None:
+                return self._module(torch.from_numpy(history)).numpy()
+            return self._module(torch.from_numpy(history), torch.from_numpy(waist)).numpy()
 
     def _verify(self, eager: nn.Module, atol: float) -> float:
         """Max ``|fast - eager|`` in metres on pose-like probes; raises if above the allowed difference.
@@ -194,10 +229,18 @@ class FastForecaster:
         """
         c = self.config
         probe = _pose_like_probe(c.history, c.joints)
+        # The waist probe: a body drifting at up to ~0.5 m/s, at the origin at the last frame.
+        steps = np.arange(c.history, dtype=np.float32)[None, :, None] - (c.history - 1)
+        drift = np.random.default_rng(1).uniform(-0.5, 0.5, (probe.shape[0], 1, 3)) / 25.0
+        waist = (drift * steps).astype(np.float32) if self.needs_waist else None
+        inputs = [torch.from_numpy(probe)] + ([] if waist is None else [torch.from_numpy(waist)])
         with torch.inference_mode():
-            expected = eager(torch.from_numpy(probe)).numpy()
-            exact = copy.deepcopy(eager).double()(torch.from_numpy(probe).double()).numpy()
-        got = np.concatenate([self._run(probe[:1]), self._run(probe[1:])])
+            expected = eager(*inputs).numpy()
+            exact = copy.deepcopy(eager).double()(*(x.double() for x in inputs)).numpy()
+        if waist is None:
+            got = np.concatenate([self._run(probe[:1]), self._run(probe[1:])])
+        else:
+            got = np.concatenate([self._run(probe[:1], waist[:1]), self._run(probe[1:], waist[1:])])
         diff = float(np.abs(got - expected).max())
         rounding = float(np.abs(expected - exact).max())
         allowed = atol + 2.0 * rounding
@@ -208,10 +251,17 @@ class FastForecaster:
             )
         return diff
 
-    def forecast(self, history: np.ndarray) -> np.ndarray:
-        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32)."""
+    def forecast(self, history: np.ndarray, waist: np.ndarray | None = None) -> np.ndarray:
+        """``(B, T_hist, J, 3)`` metres -> ``(B, T_fut, J, 3)`` metres (float32).
+
+        ``waist``: ``(B, T_hist, 3)`` metres, the waist's history in the same frame; needed when
+        :attr:`needs_waist`, ignored otherwise.
+        """
         c = self.config
         history = check_history(history, c.history, c.joints)
+        track = check_waist(waist, history) if self.needs_waist else None
         if history.shape[0] == 0:  # ONNX Runtime refuses a batch of 0; eager returns an empty array
             return np.empty((0, c.horizon, c.joints, 3), np.float32)
-        return self._run(np.ascontiguousarray(history))
+        if track is None:
+            return self._run(np.ascontiguousarray(history))
+        return self._run(np.ascontiguousarray(history), np.ascontiguousarray(track))

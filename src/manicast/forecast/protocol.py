@@ -4,6 +4,14 @@ A forecaster maps an observed history ``(B, T_hist, J, 3)`` (25 Hz, waist-relati
 of :func:`manicast.data.windows.to_local`) to a future ``(B, T_fut, J, 3)`` in the same frame. NumPy
 float32 in and out, so that the planner never needs to import torch. :class:`WorldForecaster`
 adds the frame change for callers that hold world-frame positions (the closed loop).
+
+**The waist's own history** (optional). A forecaster whose ``needs_waist`` attribute is True (a
+network trained with ``MLPConfig.waist_input``) also takes the waist reference's observed track,
+``forecast(history, waist=...)`` with ``waist`` ``(B, T_hist, 3)`` metres in the same local frame
+(:attr:`manicast.data.windows.WindowSet.waist`). Every other forecaster keeps the one-argument
+``forecast(history)``; callers ask :func:`needs_waist` and pass the track only where it is wanted.
+:class:`WorldForecaster` takes the world-frame waist track beside the history and does the frame
+change for it too.
 """
 
 from __future__ import annotations
@@ -39,6 +47,35 @@ class Forecaster(Protocol):
             ``(B, T_fut, J, 3)`` float32 forecast positions in metres, same frame.
         """
         ...
+
+
+def needs_waist(forecaster: object) -> bool:
+    """Whether ``forecaster`` takes the waist's history (``forecast(history, waist=...)``).
+
+    True when it has a true ``needs_waist`` attribute; every forecaster without one takes the history
+    alone (the :class:`Forecaster` protocol).
+    """
+    return bool(getattr(forecaster, "needs_waist", False))
+
+
+def check_waist(waist: np.ndarray | None, history: np.ndarray, name: str = "waist") -> np.ndarray:
+    """Validate the ``(B, T_hist, 3)`` waist track of a ``(B, T_hist, J, 3)`` history; float32.
+
+    Raises:
+        ValueError: ``waist`` is None, has another shape, or a non-finite or implausible coordinate.
+    """
+    if waist is None:
+        raise ValueError(
+            f"{name}: this forecaster takes the waist's history, (B, T_hist, 3) metres; none was given"
+        )
+    arr = np.asarray(waist, dtype=np.float32)
+    expected = (*np.shape(history)[:2], 3)
+    if arr.shape != expected:
+        raise ValueError(
+            f"{name} must be {expected} metres, the waist over the history (got shape {arr.shape})"
+        )
+    check_positions(arr, name)
+    return arr
 
 
 def check_positions(values: np.ndarray, name: str) -> None:
@@ -106,7 +143,17 @@ class WorldForecaster:
         self.heading = heading
         self.name = forecaster.name
 
-    def forecast(self, history_world: np.ndarray, waist_world: np.ndarray) -> np.ndarray:
+    @property
+    def needs_waist(self) -> bool:
+        """Whether :meth:`forecast` needs ``waist_history_world`` (the wrapped forecaster's)."""
+        return needs_waist(self.forecaster)
+
+    def forecast(
+        self,
+        history_world: np.ndarray,
+        waist_world: np.ndarray,
+        waist_history_world: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Forecast in the world frame.
 
         Args:
@@ -114,15 +161,25 @@ class WorldForecaster:
                 :data:`manicast.skeleton.FORECAST_JOINTS`).
             waist_world: ``(B, 3)`` world position in metres of the waist reference at the last
                 observed frame.
+            waist_history_world: ``(B, T_hist, 3)`` world positions in metres of the waist reference
+                over the history (its last frame is ``waist_world``); needed when the forecaster
+                takes the waist's history (:attr:`needs_waist`), ignored otherwise.
 
         Returns:
             ``(B, T_fut, J, 3)`` float32 world positions in metres.
 
         Raises:
-            ValueError: for a non-finite or implausible coordinate (see :func:`check_positions`).
+            ValueError: for a non-finite or implausible coordinate (see :func:`check_positions`), or
+                a missing or misshapen ``waist_history_world`` when it is needed.
         """
         # In world coordinates: 1e30 m minus a waist of 1e30 m would look like a person in the local frame.
         check_positions(history_world, "history_world")
         check_positions(waist_world, "waist_world")
         local, origin, rotation = to_local(history_world, waist_world, self.heading)
-        return to_world(self.forecaster.forecast(local), origin, rotation)
+        if not self.needs_waist:
+            return to_world(self.forecaster.forecast(local), origin, rotation)
+        track = check_waist(waist_history_world, history_world, "waist_history_world")
+        # The history's frame (its shoulders fix the rotation): local = (world - origin) @ R.
+        centred = track - np.asarray(origin, np.float32)[:, None, :]
+        local_waist = np.einsum("btk,bkl->btl", centred, rotation).astype(np.float32)
+        return to_world(self.forecaster.forecast(local, waist=local_waist), origin, rotation)  # type: ignore[call-arg]

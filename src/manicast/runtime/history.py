@@ -85,6 +85,9 @@ class StreamHistory:
         frame: stream frame number of the newest frame.
         frames: ``(T_hist, 2)`` int64 stream frame numbers each model frame interpolates between.
         weights: ``(T_hist,)`` float32 weight of the second of them.
+        waist_world: ``(T_hist, 3)`` float32 world positions in metres of the waist over the
+            history (its last row is ``waist``), for a forecaster that takes the waist's own history
+            (:class:`~manicast.forecast.protocol.WorldForecaster`'s ``waist_history_world``).
     """
 
     world: np.ndarray
@@ -96,6 +99,7 @@ class StreamHistory:
     frame: int
     frames: np.ndarray
     weights: np.ndarray
+    waist_world: np.ndarray | None = None
 
 
 class HistoryBuffer:
@@ -204,4 +208,5 @@ class HistoryBuffer:
             frame=int(self._frames[-1][2]),
             frames=np.stack([numbers[lo], numbers[hi]], axis=1),
             weights=w,
+            waist_world=seq[:, -1].astype(np.float32),
         )

@@ -329,7 +329,12 @@ def forecast_now(
         joints = np.repeat(history.world[-1:], HORIZON_FRAMES, axis=0)
         return WorstOccupancy(centres, np.full(centres.shape[0], radius, np.float32)), joints
     world = WorldForecaster(forecaster)
-    joints = np.asarray(world.forecast(history.world[None], history.waist[None]), np.float32)[0]
+    track = None
+    if world.needs_waist:
+        if history.waist_world is None:
+            raise ValueError(f"forecaster {forecaster.name!r} takes the waist's history; the stream has none")
+        track = history.waist_world[None]
+    joints = np.asarray(world.forecast(history.world[None], history.waist[None], track), np.float32)[0]
     if joints.ndim != 3 or joints.shape[1:] != history.world.shape[1:]:
         raise ValueError(f"forecaster {forecaster.name!r} returned shape {joints.shape} for one history")
     if not np.isfinite(joints).all():

@@ -361,7 +361,8 @@ def forecast_track(playback: Playback, forecaster: Forecaster | Any, batch_size:
         world = WorldForecaster(forecaster)
         for s in range(0, n, batch_size):
             chunk = frames[s : s + batch_size]
-            out = np.asarray(world.forecast(playback.histories(chunk), waist[chunk]), np.float32)
+            track = playback.waist_histories(chunk) if world.needs_waist else None
+            out = np.asarray(world.forecast(playback.histories(chunk), waist[chunk], track), np.float32)
             if out.shape != (chunk.size, *joints.shape[1:]):
                 raise ValueError(
                     f"forecaster {name!r} returned shape {out.shape}, "

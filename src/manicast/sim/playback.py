@@ -128,6 +128,16 @@ class Playback:
         """Waist reference ``(B, 3)`` world metres at each frame."""
         return self.waist[self._frames(frames)].copy()
 
+    def waist_histories(self, frames: np.ndarray | list[int]) -> np.ndarray:
+        """The waist reference's histories ``(B, T_hist, 3)`` world metres at the model rate.
+
+        Sampled at the times of :meth:`histories`, so its last frame is :meth:`waists` (for a
+        forecaster that takes the waist's own history, ``needs_waist``).
+        """
+        k = self._frames(frames)
+        times = k[:, None] / self.rate_hz + history_offsets_s(self.history, self.model_rate_hz)[None, :]
+        return self._sample(self.waist, times).astype(np.float32)
+
     def current(self, frames: np.ndarray | list[int]) -> np.ndarray:
         """Current pose ``(B, J, 3)`` world metres at each frame."""
         return self.joints[self._frames(frames)].copy()

@@ -194,15 +194,49 @@ def augment_batch(
     Returns:
         The augmented ``(history, future)``, same shapes and dtype.
     """
+    history, future, _ = augment_windows(history, future, None, config, generator, joints)
+    return history, future
+
+
+def augment_windows(
+    history: torch.Tensor,
+    future: torch.Tensor,
+    waist: torch.Tensor | None,
+    config: AugmentConfig,
+    generator: torch.Generator,
+    joints: tuple[str, ...] = FORECAST_JOINTS,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """:func:`augment_batch` that also moves the waist's history with its window.
+
+    The waist is transformed as one more (unpaired, middle) joint of the observed frames, so a
+    mirrored, scaled, rotated, swayed or leaning window keeps its waist where its body is. With
+    ``waist=None`` the draws, hence the augmented joints, are those of :func:`augment_batch`.
+
+    Args:
+        history: ``(B, T_hist, J, 3)`` local positions in metres.
+        future: ``(B, T_fut, J, 3)`` local positions in metres.
+        waist: ``(B, T_hist, 3)`` the waist's local positions in metres, or ``None``.
+        config: what to apply.
+        generator: the random stream (on the batch's device).
+        joints: the ``J`` joint names (for the left-right swap).
+
+    Returns:
+        The augmented ``(history, future, waist)``, same shapes and dtype (``waist`` None if given None).
+    """
     if not config.per_batch:
-        return history, future
+        return history, future, waist
     both = torch.cat([history, future], dim=1)  # (B, T, J, 3)
+    t_hist, n_joints = history.shape[1], history.shape[2]
+    permutation = mirror_permutation(joints) if config.mirror else []
+    if waist is not None:
+        # One more joint: the waist over the observed frames (the future part is padding, dropped).
+        track = torch.cat([waist, torch.zeros_like(future[:, :, 0])], dim=1)  # (B, T, 3)
+        both = torch.cat([both, track[:, :, None, :]], dim=2)  # (B, T, J + 1, 3)
+        permutation = [*permutation, n_joints] if config.mirror else []
     b, device, dtype = both.shape[0], both.device, both.dtype
     if config.mirror:
         flip = torch.rand(b, generator=generator, device=device) < 0.5
-        mirrored = both[:, :, mirror_permutation(joints)] * torch.tensor(
-            [1.0, -1.0, 1.0], device=device, dtype=dtype
-        )
+        mirrored = both[:, :, permutation] * torch.tensor([1.0, -1.0, 1.0], device=device, dtype=dtype)
         both = torch.where(flip[:, None, None, None], mirrored, both)
     if config.scale > 0:
         factor = 1.0 + config.scale * (
@@ -217,9 +251,10 @@ def augment_batch(
         x, y = both[..., 0], both[..., 1]
         cc, ss = c[:, None, None], s[:, None, None]
         both = torch.stack([cc * x - ss * y, ss * x + cc * y, both[..., 2]], dim=-1)
-    t_hist = history.shape[1]
     if config.sway_m > 0:
         both = both + _sway(b, both.shape[1], t_hist, config.sway_m, generator, device, dtype)
     if config.lean_deg > 0:
         both = _lean(both, t_hist, math.radians(config.lean_deg), generator)
-    return both[:, :t_hist].contiguous(), both[:, t_hist:].contiguous()
+    out_waist = None if waist is None else both[:, :t_hist, n_joints].contiguous()
+    joints_part = both[:, :, :n_joints]
+    return joints_part[:, :t_hist].contiguous(), joints_part[:, t_hist:].contiguous(), out_waist

@@ -30,7 +30,7 @@ from manicast.forecast.checkpoint import (
     save_checkpoint,
     unwrap_model,
 )
-from manicast.forecast.training.augment import augment_batch
+from manicast.forecast.training.augment import augment_windows
 from manicast.forecast.training.config import RECIPE_NAMES, TrainConfig
 from manicast.forecast.training.data import TrainingData, prepare_data
 from manicast.forecast.training.distributed import (
@@ -154,6 +154,8 @@ class _Tensors:
     val_fut: torch.Tensor
     val_transition: torch.Tensor
     weights: torch.Tensor
+    train_waist: torch.Tensor | None = None
+    val_waist: torch.Tensor | None = None
 
 
 @dataclass
@@ -242,7 +244,7 @@ def _start_run(
     # Same initial weights on every rank (DDP also broadcasts them), different dropout masks per rank.
     torch.manual_seed(config.seed * 1000 + ctx.rank + 1)
     net = wrap_for_ddp(model, ctx)
-    tensors = _device_tensors(bundle, config.wrist_weight, ctx.device)
+    tensors = _device_tensors(bundle, config.wrist_weight, ctx.device, model_needs_waist(model))
     iterations = config.iterations_per_epoch(len(bundle.train))
     if config.batch_size < ctx.world_size:
         raise ValueError(f"batch_size: expected >= world size {ctx.world_size}, found {config.batch_size}")
@@ -303,11 +305,33 @@ def make_optimizer(
     return optimizer, scheduler
 
 
-def _device_tensors(bundle: TrainingData, wrist_weight: float, device: torch.device) -> _Tensors:
+def model_needs_waist(model: nn.Module) -> bool:
+    """Whether ``model`` (or the module a DDP wrapper holds) takes the waist's history."""
+    return bool(getattr(unwrap_model(model), "needs_waist", False))
+
+
+def _device_tensors(
+    bundle: TrainingData, wrist_weight: float, device: torch.device, waist: bool = False
+) -> _Tensors:
+    """The run's windows as tensors on ``device``; with ``waist``, their waist histories too.
+
+    Raises:
+        ValueError: ``waist`` is asked for and a split's windows were built without it.
+    """
+
     def stack(a: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32)).to(device)
 
+    def waist_of(windows: Any, split: str) -> torch.Tensor | None:
+        if not waist:
+            return None
+        if windows.waist is None:
+            raise ValueError(f"the model takes the waist's history, but the {split} windows carry none")
+        return stack(windows.waist)
+
     return _Tensors(
+        train_waist=waist_of(bundle.train, "train"),
+        val_waist=waist_of(bundle.val, "val"),
         train_hist=stack(bundle.train.history),
         train_fut=stack(bundle.train.future),
         val_hist=stack(bundle.val.history),
@@ -345,10 +369,13 @@ def _train_epoch(run: _Run, epoch: int, show: bool) -> tuple[float, float]:
         batches, total=len(sampler), desc=f"epoch {epoch + 1}", unit="step", leave=False, disable=not show
     )
     for step, idx in enumerate(bar):
-        history, future = augment_batch(
-            tensors.train_hist[idx], tensors.train_fut[idx], run.config.augment, run.generator
+        waist = None if tensors.train_waist is None else tensors.train_waist[idx]
+        history, future, waist = augment_windows(
+            tensors.train_hist[idx], tensors.train_fut[idx], waist, run.config.augment, run.generator
         )
-        loss = train_step(run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm)
+        loss = train_step(
+            run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm, waist
+        )
         total += loss.to(torch.float64) * idx.numel()
         count += idx.numel()
         run.seen[stream_of(sampler, step)] += idx.numel() * run.ctx.world_size
@@ -372,6 +399,7 @@ def _finish_epoch(
         tensors.weights,
         config.eval_batch_size,
         run.ctx,
+        tensors.val_waist,
     )
     val_loss = objective(val, config.transition_fraction)
     if not math.isfinite(val_loss) or not math.isfinite(train_sum):

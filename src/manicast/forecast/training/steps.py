@@ -27,6 +27,7 @@ def train_step(
     future: torch.Tensor,
     weights: torch.Tensor,
     clip_grad_norm: float | None,
+    waist: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """One optimizer step on a batch (the step ``train`` and ``measure_train_throughput`` run).
 
@@ -37,11 +38,13 @@ def train_step(
         future: ``(B, T_fut, J, 3)`` recorded future positions in metres.
         weights: ``(J,)`` joint weights.
         clip_grad_norm: max gradient norm, or None.
+        waist: ``(B, T_hist, 3)`` the waist's observed positions in metres, for a model that takes
+            them (``needs_waist``); ``None``: the model is called on the history alone.
 
     Returns:
         The detached scalar loss in millimetres.
     """
-    loss = weighted_mpjpe(model(history), future, weights) * _MM
+    loss = weighted_mpjpe(_forward(model, history, waist), future, weights) * _MM
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if clip_grad_norm is not None:
@@ -59,6 +62,7 @@ def validate(
     weights: torch.Tensor,
     batch_size: int,
     ctx: DistContext,
+    waist: torch.Tensor | None = None,
 ) -> dict[str, float]:
     """Mean errors in mm over all and over transition windows (this rank's shard, summed over ranks).
 
@@ -73,6 +77,8 @@ def validate(
         weights: ``(J,)`` the run's joint weights.
         batch_size: windows per forward pass.
         ctx: the distributed context.
+        waist: ``(N, T_hist, 3)`` the validation windows' waist histories in metres, for a model
+            that takes them; ``None``: the history alone.
 
     Returns:
         ``n``, ``n_transition`` and, in mm, ``loss_all``, ``mpjpe``, ``wrist`` and their
@@ -85,7 +91,7 @@ def validate(
     wrist[list(WRIST_INDICES)] = 1.0
     sums = torch.zeros(8, dtype=torch.float64, device=history.device)
     for chunk in index.split(batch_size):
-        pred = model(history[chunk])
+        pred = _forward(model, history[chunk], None if waist is None else waist[chunk])
         target = future[chunk]
         tr = is_transition[chunk].to(torch.float64)
         errors = [
@@ -109,6 +115,11 @@ def validate(
     }
     model.train()
     return out
+
+
+def _forward(model: nn.Module, history: torch.Tensor, waist: torch.Tensor | None) -> torch.Tensor:
+    """``model(history)``, or ``model(history, waist)`` when a waist history is given."""
+    return model(history) if waist is None else model(history, waist)
 
 
 def objective(val: Mapping[str, float], transition_fraction: float) -> float:

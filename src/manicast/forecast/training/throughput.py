@@ -56,6 +56,12 @@ def measure_train_throughput(
     j = config.joints
     history = (torch.randn(num_windows, config.history, j, 3, generator=generator) * 0.3).to(device)
     future = (torch.randn(num_windows, config.horizon, j, 3, generator=generator) * 0.3).to(device)
+    # A network that takes the waist's history (MLPConfig.waist_input) gets a random one too.
+    waist = (
+        (torch.randn(num_windows, config.history, 3, generator=generator) * 0.1).to(device)
+        if getattr(model, "needs_waist", False)
+        else None
+    )
     weights = joint_weights(1.0, FORECAST_JOINTS if j == len(FORECAST_JOINTS) else tuple(map(str, range(j))))
     weights = weights.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=1e-5)
@@ -63,7 +69,9 @@ def measure_train_throughput(
 
     def run(k: int) -> None:
         idx = batches[k]
-        train_step(model, optimizer, history[idx], future[idx], weights, None)
+        train_step(
+            model, optimizer, history[idx], future[idx], weights, None, None if waist is None else waist[idx]
+        )
 
     for k in range(warmup):
         run(k)
