@@ -139,6 +139,15 @@ VARIANTS: dict[str, Variant] = {
     "dropout05_ms_waist": Variant(_mlp(0.5, augment=_MS, waist=True)),
     "dropout05_ms_pose_waist": Variant(_mlp(0.5, True, _MS, waist=True)),
     "dropout05_ms_pose_waist_frame": Variant(_mlp(0.5, True, _MS, waist=True, per_frame=True)),
+    # Fast in-place motion that reverses (Bandai 2's waves played 1.5x and 2x), with and without the waist.
+    "fast": Variant(_mlp(augment={"speeds": (1.5, 2.0)})),
+    "waist_fast": Variant(_mlp(augment={"speeds": (1.5, 2.0)}, waist=True)),
+    "dropout05_ms_pose_waist_fast": Variant(_mlp(0.5, True, {**_MS, "speeds": (1.5, 2.0)}, waist=True)),
+    # Second seeds of the two best (the tie on validation).
+    "dropout05_ms_pose_waist_seed1": Variant(_mlp(0.5, True, _MS, waist=True, seed=1)),
+    "dropout05_ms_pose_waist_fast_seed1": Variant(
+        _mlp(0.5, True, {**_MS, "speeds": (1.5, 2.0)}, waist=True, seed=1)
+    ),
 }
 
 
