@@ -373,9 +373,9 @@ def _train_epoch(run: _Run, epoch: int, show: bool) -> tuple[float, float]:
         history, future, waist = augment_windows(
             tensors.train_hist[idx], tensors.train_fut[idx], waist, run.config.augment, run.generator
         )
-        loss = train_step(
-            run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm, waist
-        )
+        step_args = (run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm)
+        # The waist only for a network that takes it: other runs call the step exactly as before.
+        loss = train_step(*step_args) if waist is None else train_step(*step_args, waist=waist)
         total += loss.to(torch.float64) * idx.numel()
         count += idx.numel()
         run.seen[stream_of(sampler, step)] += idx.numel() * run.ctx.world_size
