@@ -8,7 +8,7 @@ Modules:
 * :mod:`~manicast.data.synth.body`: posture, arm IK and the 25 markers;
 * :mod:`~manicast.data.synth.mocap`: marker noise and dropouts;
 * :mod:`~manicast.data.synth.actor`: scripted people;
-* :mod:`~manicast.data.synth.tasks`: the three CoMaD tasks;
+* :mod:`~manicast.data.synth.tasks`: the three CoMaD tasks, one episode-script module each;
 * :mod:`~manicast.data.synth.corpus`: the single-person pre-training corpus;
 * :mod:`~manicast.data.synth.generate`: the top-level generators;
 * :mod:`~manicast.data.synth.realism`: the realism statistics of ``manicast data compare``;
