@@ -62,6 +62,24 @@ class _Stirrer:
     breaks: list[tuple[float, float]] = field(default_factory=list)
 
 
+def _stirrer_at_pot(actor: Actor) -> _Stirrer:
+    """The partner at the pot: the dominant hand stirs, the other one's handle is on its side (m)."""
+    pot = np.asarray(scene.POT_CENTER)
+    stir_hand = dominant_hand(actor)
+    free_hand = other_hand(stir_hand)
+    handle = pot + np.array([0.0, 0.17 if free_hand == "R" else -0.17, 0.12])
+    return _Stirrer(actor, stir_hand, free_hand, handle)
+
+
+def _start_stirring(stirrer: _Stirrer, rng: np.random.Generator) -> None:
+    """The stirrer starts stirring at once; its other hand holds the pot handle or rests."""
+    actor = stirrer.actor
+    actor.start_at(stirrer.hand, np.asarray(scene.STIR_CENTER))
+    actor.gaze_start(np.asarray(scene.POT_CENTER) + np.array([0, 0, 0.1]))
+    if rng.random() < 0.6:
+        actor.start_at(stirrer.free_hand, stirrer.handle)
+
+
 def _stirring_plan(rng: np.random.Generator, quick: bool) -> tuple[int, list[float], list[float]]:
     """``(long_reach, dwell, starts)``: which reach is long (-1: none), each dwell and start (s)."""
     # How many reaches and which are long (annotated as two windows: arrival and departure).
@@ -199,17 +217,9 @@ def stirring_episode(
     """
     reacher, stirrer_actor = place_actors(people, human_index, rng)
     solo = SoloWork(reacher, "human", rng, head_of(stirrer_actor))
-    pot = np.asarray(scene.POT_CENTER)
-    stir_hand = dominant_hand(stirrer_actor)
-    free_hand = other_hand(stir_hand)
-    handle = pot + np.array([0.0, 0.17 if free_hand == "R" else -0.17, 0.12])
-    stirrer = _Stirrer(stirrer_actor, stir_hand, free_hand, handle)
+    stirrer = _stirrer_at_pot(stirrer_actor)
     long_reach, dwell, starts = _stirring_plan(rng, quick)
-    # The stirrer starts stirring at once; its other hand holds the pot handle or rests.
-    stirrer_actor.start_at(stir_hand, np.asarray(scene.STIR_CENTER))
-    stirrer_actor.gaze_start(pot + np.array([0, 0, 0.1]))
-    if rng.random() < 0.6:
-        stirrer_actor.start_at(free_hand, handle)
+    _start_stirring(stirrer, rng)
     solo.to_work_pose(0.0)
     events: list[dict[str, Any]] = []
     windows: list[TransitionWindow] = []
@@ -228,9 +238,7 @@ def stirring_episode(
     duration = max(30.0 if not quick else 15.0, t + rng.uniform(3.0, 12.0))
     duration = min(duration, 60.0)
     solo.fill(t, duration)
-    _stirring_background(
-        stirrer_actor, rng, stir_hand, free_hand, handle, duration, stirrer.breaks, pot, head_of(reacher)
-    )
+    _stirring_background(stirrer, rng, duration, head_of(reacher))
     return render_episode(
         "reactive_stirring",
         name,
@@ -347,18 +355,12 @@ def _pour(reacher: Actor, hands: list[str], arrive: float, dwell: float, rng: np
 
 
 def _stirring_background(
-    stirrer: Actor,
-    rng: np.random.Generator,
-    stir_hand: str,
-    free_hand: str,
-    handle: np.ndarray,
-    duration: float,
-    breaks: list[tuple[float, float]],
-    pot: np.ndarray,
-    partner_head: np.ndarray,
+    at_pot: _Stirrer, rng: np.random.Generator, duration: float, partner_head: np.ndarray
 ) -> None:
-    """Stirring overlays between the reaction breaks, with the stirrer's own variations."""
-    breaks = sorted(breaks)
+    """Stirring overlays between the reaction breaks (``at_pot.breaks``), with the stirrer's variations."""
+    stirrer, stir_hand, free_hand, handle = at_pot.actor, at_pot.hand, at_pot.free_hand, at_pot.handle
+    pot = np.asarray(scene.POT_CENTER)
+    breaks = sorted(at_pot.breaks)
     intervals, t = [], 0.0
     for b0, b1 in breaks:
         if b0 > t:
