@@ -158,13 +158,16 @@ def test_run_refuses_a_record_directory_that_holds_files(stirring, tmp_path, cap
     assert saved["live"]["planner"]["mpc"]["mppi"]["num_particles"] == 48
 
 
-def test_run_names_a_missing_marker_set_and_lists_the_streams(stirring, capsys):
+@pytest.mark.parametrize("content", ["markers", "skeleton"])
+def test_run_names_a_missing_marker_set_and_lists_the_streams(stirring, capsys, content):
     episode, path = stirring
-    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+    with NatNetServer(episode, StreamConfig(command_port=0, content=content)) as server:
         source = f"natnet:127.0.0.1:{server.port}"
         args = ["run", "--source", source, "--task", "stirring", "--episode", str(path), *SMALL]
         assert main([*args, "--person", "Nobody", "--duration", "1"]) == 1
     err = capsys.readouterr().err
-    assert "no marker set 'Nobody'" in err and "no frame from the source" not in err
-    for name in episode.persons:  # every marker set the stream has, by name
-        assert repr(name) in err, (name, err)
+    assert "no marker set or skeleton 'Nobody'" in err and "no frame from the source" not in err
+    assert "no model definition" not in err  # a skeleton-only stream has one too
+    size = f"({len(episode.joint_names)} markers)" if content == "markers" else "(13 bones)"
+    for name in episode.persons:  # every asset the stream has, by name and size
+        assert f"{name!r} {size}" in err, (name, err)

@@ -55,6 +55,18 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         metavar="GROUP",
         help="receive frames by multicast (from GROUP; default group 239.255.42.99)",
     )
+    natnet.add_argument(
+        "--skeleton-coordinates",
+        choices=("global", "local"),
+        default=None,
+        help="a Motive skeleton's bone poses: global (default) or local (Motive's streaming setting)",
+    )
+    natnet.add_argument(
+        "--track",
+        choices=("auto", "marker_set", "skeleton"),
+        default=None,
+        help="what to track: a marker set, else a skeleton (auto, default), or only one of them",
+    )
     p.add_argument("--task", required=True, choices=TASK_CLI_NAMES, help="the task")
     p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: the stream's end)")
@@ -226,8 +238,11 @@ def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def source_settings(args: argparse.Namespace) -> tuple[tuple[str, Any], ...]:
-    """The source's settings of ``--up-axis``, ``--local`` and ``--multicast`` (those given)."""
+    """The NatNet source's settings of the flags given (``--up-axis``, ``--local``, ``--multicast``, ...)."""
     settings: list[tuple[str, Any]] = []
+    for name in ("skeleton_coordinates", "track"):
+        if getattr(args, name, None) is not None:
+            settings.append((name, getattr(args, name)))
     if args.up_axis is not None:
         settings.append(("up_axis", args.up_axis))
     if args.local is not None:

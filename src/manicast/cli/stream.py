@@ -11,6 +11,11 @@ on with ``--loop``), after ``--duration`` seconds, or on Ctrl-C.
 Conventional Upper Body template, named ``<person>_<bone>``, posed from the recorded joints as
 :func:`manicast.runtime.natnet_skeleton.bone_poses` states; ``--skeleton-coordinates local`` sends
 them relative to their parent bones, as Motive's local setting does).
+
+The recording is read as every command reads motion data (:mod:`manicast.cli.data_options`): a
+C3D file or a Motive CSV export with a lab's own labels takes ``--joint-map FILE|PRESET`` (the
+JSON map or preset of ``manicast data info``), a BVH file ``--length-unit`` / ``--up-axis``
+(the *source's* up axis, for reading it: the stream itself is always z up).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import gc
 import time
 from pathlib import Path
 
+from manicast.cli.data_options import add_read_options, read_options
 from manicast.data.io import FORMATS, read_episodes
 from manicast.runtime.natnet_packets import SUPPORTED_VERSIONS
 from manicast.runtime.natnet_server import NatNetServer, StreamConfig
@@ -64,12 +70,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default="global",
         help="with --as skeleton: bone poses in world (default) or parent-bone coordinates",
     )
+    add_read_options(parser)
     parser.set_defaults(handler=run_stream)
 
 
 def run_stream(args: argparse.Namespace) -> int:
     """Handler of ``stream``."""
-    episodes = read_episodes(args.source, format=args.format)
+    episodes = read_episodes(args.source, format=args.format, **read_options(args))
     if args.episode is None:
         episode = episodes[0]
     else:

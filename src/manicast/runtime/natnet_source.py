@@ -259,6 +259,11 @@ class NatNetHumanSource:
         dropped_unmapped: frames without the tracked marker set (or with a wrong marker count).
         dropped_late: frames that arrived later than ``max_lateness_s`` behind the stream's clock.
         dropped_early: frames whose stream time is more than ``max_lateness_s`` ahead of it.
+        marker_sets: the newest model definition's marker sets, name -> marker names.
+        skeletons: its skeletons, name -> bone names (prefix stripped).
+        described: set once a model definition has been read.
+        tracking: ``("marker set" | "skeleton", name)`` of the asset the newest model definition
+            gave the source to track, or None (nothing in it fits the map).
     """
 
     def __init__(self, config: NatNetSourceConfig | None = None) -> None:
@@ -291,6 +296,8 @@ class NatNetHumanSource:
         self._lateness = None if c.max_lateness_s is None else LatenessFilter(c.max_lateness_s)
         self.marker_sets: dict[str, tuple[str, ...]] = {}
         self.skeletons: dict[str, tuple[str, ...]] = {}
+        self.described = threading.Event()  # set when a model definition has been read
+        self.tracking: tuple[str, str] | None = None  # ("marker set" | "skeleton", name) tracked
 
     # -- life cycle -------------------------------------------------------------------------
     def connect(self) -> NatNetHumanSource:
@@ -435,10 +442,11 @@ class NatNetHumanSource:
         self.marker_sets = sets
         self.skeletons = {name: tuple(b for b, _, _ in bones) for name, (_, bones) in skeletons.items()}
         c = self.config
+        self.tracking = None
         if c.track != "skeleton" and self._track_marker_set(sets):
-            pass
+            self.tracking = ("marker set", str(self._set_name))
         elif c.track != "marker_set" and self._track_skeleton(skeletons):
-            pass
+            self.tracking = ("skeleton", str(self._set_name))
         else:
             logger.warning(
                 "NatNet model has no %s%s holding %s (marker sets: %s; skeletons: %s)",
@@ -452,7 +460,9 @@ class NatNetHumanSource:
                 sorted(sets),
                 {n: list(b) for n, b in self.skeletons.items()},
             )
+            self.described.set()
             return
+        self.described.set()
         while self._pending:
             self._on_frame(*self._pending.popleft())
 

@@ -19,7 +19,6 @@ needs to know of an arm it reads from the arm's declared
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -184,7 +183,12 @@ def source_names() -> tuple[str, ...]:
 
 # ---------------------------------------------------------------------------- built-in kinds
 def check_marker_set(source: Any, address: str, timeout_s: float) -> None:
-    """Wait up to ``timeout_s`` s for the stream's model definition; refuse a person it does not hold.
+    """Wait up to ``timeout_s`` s for the stream's model definition; refuse it when nothing fits.
+
+    The source decides what it tracks from the model definition (a marker set holding the mapped
+    markers, else a Motive skeleton holding the mapped bones, named by ``marker_set`` or the
+    first that fits: :class:`~manicast.runtime.natnet_source.NatNetHumanSource`); this only waits
+    for that decision and turns "nothing fits" into an error that lists the stream's assets.
 
     Args:
         source: a connected :class:`~manicast.runtime.natnet_source.NatNetHumanSource`.
@@ -192,31 +196,32 @@ def check_marker_set(source: Any, address: str, timeout_s: float) -> None:
         timeout_s: seconds to wait for the model definition.
 
     Raises:
-        ValueError: the model has no marker set of the configured name (or, without a name, none
-            holding every tracked marker), naming it and listing the stream's sets.
+        ValueError: nothing in the model fits: no marker set or skeleton of the configured name
+            (``--person``), or, without a name, none holding every mapped marker or bone; the
+            message lists the stream's marker sets and skeletons.
         TimeoutError: no model definition came in time.
     """
-    deadline = time.monotonic() + timeout_s
-    while not source.marker_sets:
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"{address}: no model definition from the NatNet server in {timeout_s:g} s")
-        time.sleep(0.01)
-    sets: dict[str, tuple[str, ...]] = dict(source.marker_sets)
-    wanted = set(source.config.markers)
-    name = source.config.marker_set
-    listing = ", ".join(f"{n!r} ({len(m)} markers)" for n, m in sorted(sets.items())) or "none"
-    if name is not None and name not in sets:
-        raise ValueError(
-            f"{address}: --person {name}: the stream has no marker set {name!r} (it has: {listing})"
-        )
-    if name is not None and not wanted <= set(sets[name]):
-        missing = sorted(wanted - set(sets[name]))
-        raise ValueError(f"{address}: --person {name}: marker set {name!r} lacks the markers {missing}")
-    if name is None and not any(wanted <= set(m) for m in sets.values()):
-        raise ValueError(
-            f"{address}: no marker set of the stream holds the tracked markers {sorted(wanted)} "
-            f"(it has: {listing}); name one with --person"
-        )
+    if not source.described.wait(timeout_s):
+        raise TimeoutError(f"{address}: no model definition from the NatNet server in {timeout_s:g} s")
+    if source.tracking is not None:
+        return
+    config = source.config
+    sets = ", ".join(f"{n!r} ({len(m)} markers)" for n, m in sorted(source.marker_sets.items())) or "none"
+    skeletons = ", ".join(f"{n!r} ({len(b)} bones)" for n, b in sorted(source.skeletons.items())) or "none"
+    listing = f"marker sets: {sets}; skeletons: {skeletons}"
+    name = config.marker_set
+    if name is not None:
+        if name in source.marker_sets:
+            lacks = f"marker set {name!r} lacks markers of {sorted(config.markers)}"
+        elif name in source.skeletons:
+            lacks = f"skeleton {name!r} lacks bones of {sorted(set(config.bones))}"
+        else:
+            lacks = f"the stream has no marker set or skeleton {name!r}"
+        raise ValueError(f"{address}: --person {name}: {lacks} (it has {listing})")
+    raise ValueError(
+        f"{address}: no marker set of the stream holds the tracked markers {sorted(config.markers)} "
+        f"and no skeleton the bones {sorted(set(config.bones))} (it has {listing}); name one with --person"
+    )
 
 
 def _open_sim(address: str, context: ArmContext) -> Arm:
@@ -277,6 +282,15 @@ register_source(
         "natnet",
         _open_natnet,
         "natnet:HOST[:PORT]",
-        settings=("local", "data_port", "multicast", "multicast_group", "up_axis", "max_lateness_s"),
+        settings=(
+            "local",
+            "data_port",
+            "multicast",
+            "multicast_group",
+            "up_axis",
+            "max_lateness_s",
+            "skeleton_coordinates",
+            "track",
+        ),
     )
 )
