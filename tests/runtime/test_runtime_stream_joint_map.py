@@ -55,6 +55,11 @@ def test_stream_reads_the_recording_with_the_joint_map(tmp_path, capsys):
     result: list[int] = []
     stream = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
     stream.start()
+    printed, deadline = "", time.monotonic() + 120.0
+    while "waiting for a client" not in printed:  # its sockets are bound: a ping now reaches it
+        assert stream.is_alive() and time.monotonic() < deadline, printed
+        printed += capsys.readouterr().out
+        time.sleep(0.05)
     got: dict[int, HumanObservation] = {}
     config = NatNetSourceConfig(
         command_port=port, marker_set=person, max_lateness_s=None, connect_timeout_s=60.0
@@ -67,7 +72,7 @@ def test_stream_reads_the_recording_with_the_joint_map(tmp_path, capsys):
         got.update((round(o.time_s * episode.rate_hz), o) for o in source.poll())
     stream.join(10.0)
     assert result == [0]
-    assert f"streaming {episode.name}: 1 persons ({person})" in capsys.readouterr().out
+    assert f"streaming {episode.name}: 1 persons ({person})" in printed
     assert len(got) > 30  # of 323 frames at 120 Hz (a loaded machine may drop some on loopback)
     for k, obs in got.items():
         want = track.positions[k][columns]
