@@ -5,6 +5,7 @@
 * :mod:`~manicast.forecast.baselines`: CUR, CVM, FUT (oracle), WORST (arm-length spheres).
 * :mod:`~manicast.forecast.inference`: trained networks as forecasters, eager or fast (ONNX Runtime).
 * :mod:`~manicast.forecast.registry`: forecasters by name or checkpoint file.
+* :mod:`~manicast.forecast.ensemble`: the mean forecast of several (a deep ensemble), with its spread.
 * :mod:`~manicast.forecast.metrics` and :mod:`~manicast.forecast.evaluate`: the paper's Table 1.
 * :mod:`~manicast.forecast.checkpoint` and :mod:`~manicast.forecast.training`: training recipes.
 """
@@ -17,6 +18,7 @@ from manicast.forecast.baselines import (
     WorstCase,
     worst_case_spheres,
 )
+from manicast.forecast.ensemble import EnsembleForecast, EnsembleForecaster, load_ensemble
 from manicast.forecast.inference import FastForecaster, ModelForecaster
 from manicast.forecast.protocol import Forecaster, WorldForecaster
 from manicast.forecast.registry import forecaster_names, load_forecaster, make_forecaster, register_forecaster
@@ -28,6 +30,8 @@ __all__ = [
     "STSGCN",
     "ConstantVelocity",
     "CurrentPose",
+    "EnsembleForecast",
+    "EnsembleForecaster",
     "FastForecaster",
     "Forecaster",
     "ModelForecaster",
@@ -37,6 +41,7 @@ __all__ = [
     "WorstCase",
     "count_parameters",
     "forecaster_names",
+    "load_ensemble",
     "load_forecaster",
     "make_forecaster",
     "register_forecaster",

@@ -364,7 +364,8 @@ def save_checkpoint(
         path: file to write (parent directories are created; written atomically via a temporary file).
         model: a registered forecaster (wrappers such as DDP are unwrapped).
         metadata: a :class:`CheckpointMetadata` or a mapping of its fields; ``architecture`` and
-            ``model_config`` are filled from the model when absent and must agree with it when given.
+            ``model_config`` are filled from the model when absent and must agree with it when given;
+            so are ``history`` and ``horizon`` (frames; the model's ``config``).
 
     Returns:
         The path written.
@@ -379,6 +380,17 @@ def save_checkpoint(
             f"{path}: metadata describes architecture {fields['architecture']!r} {fields['model_config']!r} "
             f"but the model is {arch_name!r} {arch_config!r}"
         )
+    shape = getattr(unwrap_model(model), "config", None)
+    for name in ("history", "horizon"):  # the window the network takes: what inference must build
+        frames = getattr(shape, name, None)
+        if not isinstance(frames, int):
+            continue
+        fields.setdefault(name, frames)
+        if int(fields[name]) != frames:
+            raise ValueError(
+                f"{path}: metadata.{name}: {fields[name]!r} frames, but the model's config takes "
+                f"{frames!r} (inference builds its windows from the checkpoint's {name})"
+            )
     if not fields.get("created_utc"):
         fields["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     meta = CheckpointMetadata(**_plain(fields))
