@@ -65,12 +65,30 @@ def test_eval_forecast_heading_override_is_recorded(comad_dir, checkpoint, tmp_p
     assert config["headings"] == {"finetuned": "none"}
 
 
+def test_eval_forecast_ensemble_of_identical_members_scores_as_the_member(
+    comad_dir, checkpoint, tmp_path, capsys
+):
+    out = tmp_path / "eval"
+    args = ["eval", "forecast", "--data", str(comad_dir), "--checkpoints", str(checkpoint), "--out", str(out)]
+    code = main(
+        [*args, "--ensemble", str(checkpoint), str(checkpoint), "--baselines", "", "--stride", "5", "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"finetuned", "ensemble2:finetuned"}
+    for metric in ("all_joints_ade", "all_joints_fde", "wrists_fde"):
+        assert summary["ensemble2:finetuned"][metric] == pytest.approx(summary["finetuned"][metric], abs=1e-3)
+    config = json.loads((out / "config.json").read_text())
+    assert config["ensembles"] == [[str(checkpoint), str(checkpoint)]]
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
         (["--baselines", "worst"], "occupancy"),
         (["--baselines", "kalman"], "unknown forecaster"),
         (["--checkpoints", "missing.pt"], "no such checkpoint"),
+        (["--ensemble", "gone.pt"], "gone.pt: no such checkpoint"),
         (["--tasks", "cooking"], "not in the data"),
     ],
 )

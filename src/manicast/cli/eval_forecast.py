@@ -3,7 +3,7 @@
 Usage::
 
     manicast eval forecast --data DIR [DIR ...] [--checkpoints CKPT ...] [--baselines cur,cvm] [--out DIR]
-        [--by recording regime] [--json]
+        [--ensemble CKPT CKPT ...] [--by recording regime] [--json]
 
 ``--data`` is a CoMaD-format directory (its ``test`` split is evaluated, per task) or a motion corpus
 (CMU ASF/AMC, AMASS, BVH as it comes; all windows), or several of them read as one. Writes
@@ -63,6 +63,15 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "--checkpoints", nargs="*", default=[], type=Path, metavar="CKPT", help="trained checkpoints"
     )
     p.add_argument(
+        "--ensemble",
+        nargs="+",
+        action="append",
+        default=[],
+        type=Path,
+        metavar="CKPT",
+        help="checkpoints forecasting as one model, their mean (a deep ensemble; repeat for another)",
+    )
+    p.add_argument(
         "--baselines", default="cur,cvm", type=_names, help="comma-separated: cur, cvm, fut ('' for none)"
     )
     p.add_argument(
@@ -100,6 +109,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def run(args: argparse.Namespace) -> int:
     """Evaluate and write the report; returns the exit code."""
     from manicast.forecast.checkpoint import expected_for_windows
+    from manicast.forecast.ensemble import load_ensemble
     from manicast.forecast.evaluate import ALL, evaluate, load_eval_data, regime_groups, write_report
     from manicast.forecast.metrics import BootstrapConfig
     from manicast.forecast.registry import load_forecaster, make_forecaster
@@ -110,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--coverage needs --calibration DIR (a manicast calibrate output)")
     if args.bootstrap < 0:
         raise ValueError(f"--bootstrap must be >= 0 (got {args.bootstrap})")
-    if not args.baselines and not args.checkpoints:
+    if not args.baselines and not args.checkpoints and not args.ensemble:
         raise ValueError("nothing to evaluate: give --baselines and/or --checkpoints")
     if "worst" in args.baselines:
         raise ValueError(
@@ -119,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.out is not None:
         check_run_dir(args.out)
-    for ckpt in args.checkpoints:
+    for ckpt in [*args.checkpoints, *(c for group in args.ensemble for c in group)]:
         if not ckpt.is_file():
             raise FileNotFoundError(f"{ckpt}: no such checkpoint file")
     data = load_eval_data(
@@ -132,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
     forecasters += [
         load_forecaster(ckpt, fast=args.fast, heading=args.heading, expected=expected)
         for ckpt in args.checkpoints
+    ]
+    forecasters += [
+        load_ensemble(group, fast=args.fast, heading=args.heading, expected=expected)
+        for group in args.ensemble
     ]
     result = evaluate(
         forecasters,
@@ -171,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
         "heading_override": args.heading,
         "baselines": args.baselines,
         "checkpoints": [str(c) for c in args.checkpoints],
+        "ensembles": [[str(c) for c in group] for group in args.ensemble],
         "headings": {f.name: getattr(f, "heading", "none") for f in forecasters},
         "fast": args.fast,
         "bootstrap_resamples": args.bootstrap,
