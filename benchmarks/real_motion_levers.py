@@ -38,6 +38,7 @@ import torch
 from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
 from manicast.data.windows import WindowConfig, make_window_set
+from manicast.forecast.checkpoint import network_shape
 from manicast.forecast.training import recipe_config, train
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 from real_motion_transfer import _MS, HEADING, LOCOMOTION_MPS, VARIANTS, Variant, _mlp, score, split_tag
@@ -99,7 +100,7 @@ def long_windows(episodes: Sequence[Episode]) -> LongWindows:
 
 def predict(model: torch.nn.Module, lw: LongWindows) -> np.ndarray:
     """``(N, 25, 7, 3)`` forecasts of ``model`` from the last ``model.config.history`` frames of a window."""
-    frames = int(model.config.history)  # type: ignore[union-attr]
+    frames = network_shape(model).history
     history = np.ascontiguousarray(lw.history[:, -frames:])
     with torch.no_grad():
         model.eval()
@@ -179,7 +180,7 @@ def run(
                 np.save(run_dir / f"pred-{k}.npy", pred)
                 row["common"][k] = score_pred(pred, lw)
             _print(plan, name, row["common"], seconds)
-            if int(result.model.config.history) == REGIME_HISTORY:  # type: ignore[union-attr]
+            if network_shape(result.model).history == REGIME_HISTORY:
                 row["full"] = {f"{k}(full)": score(result.model, ew) for k, ew in fulls.items()}
                 _print(plan, name, row["full"])
             (run_dir / "levers.json").write_text(json.dumps(row, indent=2) + "\n", encoding="utf-8")
