@@ -89,3 +89,21 @@ def test_report_on_a_tiny_run(tiny_stirring, tmp_path):
         o.startswith(f"O{i + 1} ") for i, o in enumerate(observations({"reactive_stirring": table}, None))
     )
     assert np.isfinite(fut_stop)
+
+
+def test_the_timings_show_the_mpc_step_of_the_planning_recordings(tiny_stirring, tmp_path):
+    recs, table = tiny_stirring
+    steps = []
+    for model, runs in recs.items():
+        for i, rec in enumerate(runs):
+            rec.save(tmp_path / "plan" / "reactive_stirring" / "recordings" / "ep" / f"{i}_{model}.npz")
+            steps.append(rec.compute_ms)
+    ms = np.concatenate(steps)
+    inputs = ReportInputs(title="t", profile="test", command="pytest", timings_s={"evaluate planning": 2.0})
+    text = build_report(tmp_path, inputs).read_text(encoding="utf-8")
+    row = f"| 16 x 8 | 1 | {ms.size} | {np.median(ms):.1f} | {np.percentile(ms, 99):.1f} |"
+    assert row in text
+    # after the stage table, whose numbers stay as they were
+    assert text.index("| evaluate planning | 2.0 |") < text.index(row)
+    assert "| total | 2.0 |" in text
+    assert "MPC step" not in build_report(tmp_path / "none", inputs).read_text(encoding="utf-8")

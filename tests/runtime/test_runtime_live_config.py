@@ -64,7 +64,12 @@ _OTHER_TEXT = {
 
 
 #: Keys whose text value another key shares with a different choice of values.
-_OTHER_TEXT_BY_KEY = {"planner.mpc.rollout": "torch", "planner.mpc.transfers": "packed"}
+_OTHER_TEXT_BY_KEY = {
+    "planner.mpc.rollout": "torch",
+    "planner.mpc.transfers": "packed",
+    "sizing.mode": "check",  # measures the (small default) size once
+    "sizing.ladder": "200x20,48x10",
+}
 
 
 def _changed(key: str, value: Any) -> str:
@@ -107,8 +112,9 @@ def _consumed(run: Any, key: str) -> Any:
 
 
 def _config(*sets: str, extra: list[str] | None = None) -> LiveConfig:
+    """The CLI's config of ``--set`` items, not sized at start (a sizing.mode item still wins)."""
     argv = ["run", "--source", "replay:x.json", "--task", "stirring", *(extra or [])]
-    for item in sets:
+    for item in ("sizing.mode=off", *sets):
         argv += ["--set", item]
     return live_config(build_parser().parse_args(argv), None)
 

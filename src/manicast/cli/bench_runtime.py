@@ -6,7 +6,9 @@ runs the live loop (stream, forecaster, MPC threads) with the kinematic arm for 
 seconds. Reports the deadline-miss rates of the 120 Hz forecaster and the 50 Hz MPC, the latency
 from a mocap frame's arrival to the command planned with its forecast (p50/p99, ms) and the
 process's CPU share (CPU seconds per wall second, all threads), the planner's step time (p50/p99,
-ms) and the share of the run (from the watchdog's first resume) the watchdog kept the arm braking
+ms), the planner's size (``particles``, ``horizon``: sized at start unless given,
+``planner_sizing``: what was measured and why that size, :mod:`manicast.runtime.sizing`) and the
+share of the run (from the watchdog's first resume) the watchdog kept the arm braking
 or holding (``safety_stopped_percent``). ``latency_parts_ms`` splits the latency (p50/p99 of each
 part, ms): ``frame_to_ready`` (frame arrival -> its forecast offered), ``ready_to_tick`` (offered
 -> the step started, after the tick's bounded wait), ``tick_to_command`` (the step, command sent)
@@ -26,7 +28,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from manicast.cli.run import add_planner_arguments, live_config
+from manicast.cli.run import add_planner_arguments, live_config, print_sizing
 
 #: How long the stream's child process may take to start serving (it imports manicast), seconds.
 STREAM_START_TIMEOUT_S = 120.0
@@ -113,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
             live=config,
         )
         live, _ = open_run(spec)
+        print_sizing(live)
         cpu0, wall0 = os.times(), time.perf_counter()
         watchdog = live.safety if isinstance(live.safety, SafetyWatchdog) else None
         try:
@@ -122,12 +125,12 @@ def run(args: argparse.Namespace) -> int:
         finally:
             close_run(live)
         cpu1, wall = os.times(), time.perf_counter() - wall0
-    summary = live.stats.summary()
+    summary = live.record.summary()
     stopped = None if watchdog is None else watchdog.stopped_share(end_s)
     summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
-    mppi = config.planner.mpc.mppi
+    mppi = live.config.planner.mpc.mppi
     summary["particles"], summary["horizon"] = mppi.num_particles, mppi.horizon
     if args.json:
         print(json.dumps(summary, indent=1))
@@ -140,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
             f"MPC deadline misses {s['mpc_deadline_miss_percent']:.2f}% of {s['mpc_ticks']} ticks; "
             f"forecast deadline misses {s['forecast_deadline_miss_percent']:.2f}% of {s['frames']} frames; "
             f"frame->command p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms ({parts} ms); "
-            f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores"
+            f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores; planner {s['particles']} x "
+            f"{s['horizon']}, step p50 {s['mpc_step_ms']['p50']:.1f} ms, p99 {s['mpc_step_ms']['p99']:.1f} ms"
         )
     return 0

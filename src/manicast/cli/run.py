@@ -104,10 +104,16 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     """The planner's flags of ``run`` and ``bench runtime`` (``--set`` as in ``eval plan``)."""
     p.add_argument(
-        "--particles", type=int, default=None, help="MPPI particles K (live default 48; the paper: 500)"
+        "--particles",
+        type=int,
+        default=None,
+        help="MPPI particles K (default: sized at start, the paper's 500 first; see --set sizing.*)",
     )
     p.add_argument(
-        "--horizon", type=int, default=None, help="MPC horizon steps H of 20 ms (live default 10; paper: 30)"
+        "--horizon",
+        type=int,
+        default=None,
+        help="MPC horizon steps H (default: sized at start, the paper's 30 first; a given size is checked)",
     )
     p.add_argument("--seed", type=int, default=None, help="seed of the MPPI sampling (default 0)")
     p.add_argument("--threads", type=int, default=None, help="torch intra-op threads in the run (default 1)")
@@ -132,7 +138,8 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help=(
             "set any field of the live run's config (LiveConfig): e.g. await_frame_s=0.003, "
-            "safety.stale_after_s=0.1, or a planner field as in eval plan (planner. may be left out): "
+            "safety.stale_after_s=0.1, sizing.margin=0.4, sizing.ladder=500x30,250x30,48x10, "
+            "sizing.mode=off, or a planner field as in eval plan (planner. may be left out): "
             "mpc.costs.human_collision.weight=5000, clock.mpc_rate_hz=25; a field a live run does not "
             "read is refused (repeatable)"
         ),
@@ -176,11 +183,14 @@ def live_config(
 ) -> LiveConfig:
     """The live run's config of the flags: the live defaults, the sugar flags, then every ``--set``.
 
-    The planner has the live size without ``--particles`` / ``--horizon`` (or a ``--set`` of
-    them) (:func:`manicast.runtime.live.live_planner`: 48 particles, horizon 10, one torch
-    thread), not the paper's 500 particles and horizon 30 (docs/live.md: too slow for 50 Hz on
-    2 CPU cores). ``extra``: more sugar (dotted :class:`LiveConfig` key -> value, None: not
-    given), e.g. :func:`risk_flags`.
+    Without ``--particles`` / ``--horizon`` (or a ``--set`` of them) the planner is sized at the
+    run's start (``sizing.mode`` ``ladder``: the largest particles x horizon of
+    ``sizing.ladder``, the paper's 500 x 30 first, whose measured step fits the MPC period,
+    :mod:`manicast.runtime.sizing`); with them the size given is kept and checked
+    (``sizing.mode`` ``check``: a warning when it does not fit). ``--set sizing.mode=off``
+    plans with the configured size unmeasured (:func:`manicast.runtime.live.live_planner`: 48
+    particles, horizon 10 unless given). One torch thread. ``extra``: more sugar (dotted
+    :class:`LiveConfig` key -> value, None: not given), e.g. :func:`risk_flags`.
 
     Raises:
         ValueError: for an unknown key, a field a live run does not read, or a bad value (named).
@@ -200,11 +210,28 @@ def live_config(
         **(extra or {}),
     }
     items = []
+    sized_by_user = args.particles is not None or args.horizon is not None
     for item in args.set:
         key, value = parse_override(item)
         refuse_unused(key)
         items.append(f"{live_key(key)}={value}")
+        sized_by_user |= live_key(key) in SIZE_KEYS
+    sugar["sizing.mode"] = "check" if sized_by_user else "ladder"  # a --set sizing.mode wins
     return apply_flags(LiveConfig(duration_s=duration_s), sugar, items)
+
+
+#: The :class:`~manicast.runtime.live.LiveConfig` keys of the planner's size: one given by the
+#: user is kept (and checked) instead of sized.
+SIZE_KEYS = ("planner.mpc.mppi.num_particles", "planner.mpc.mppi.horizon")
+
+
+def print_sizing(live: Any) -> None:
+    """Say on stderr what the planner's sizing at start chose and why (nothing when not sized)."""
+    import sys
+
+    if live.sizing is not None:
+        warn = "" if live.sizing.fits else "warning: "
+        print(f"{warn}{live.sizing.describe()}", file=sys.stderr, flush=True)
 
 
 def risk_flags(args: argparse.Namespace) -> dict[str, Any]:
@@ -258,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
         source_settings=source_settings(args),
     )
     live, meta = open_run(spec, view_port=args.view)
+    print_sizing(live)
     if live.view is not None:
         print(f"live view at {live.view.url}", flush=True)  # type: ignore[attr-defined]
     try:

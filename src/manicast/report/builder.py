@@ -132,7 +132,7 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lines = _head_lines(inputs)
+    lines = _head_lines(inputs, mpc_step_markdown(out))
     lines += _forecast_lines(inputs, out)
     if inputs.real_motion_markdown:
         lines += [inputs.real_motion_markdown.strip(), ""]
@@ -145,14 +145,60 @@ def build_report(out_dir: str | Path, inputs: ReportInputs) -> Path:
     return path
 
 
-def _head_lines(inputs: ReportInputs) -> list[str]:
-    """Title, timings, deviations, data and statistics sections of the report."""
+def mpc_step_markdown(out: Path) -> str | None:
+    """The planner's step time in the run's closed loops, as a markdown table (None: no recording).
+
+    Read from the planning recordings the run wrote (``out/plan/<task>/recordings/**/*.npz``:
+    each step's :attr:`~manicast.sim.recording.Recording.compute_ms`, the wall time of one MPC
+    command), per planner size (particles x horizon of the recording's config): steps, median
+    and p99, milliseconds. The closed loops run on the offline clock (not against a deadline),
+    so these are the step's times on this machine under the run's own load.
+    """
+    import numpy as np
+
+    steps: dict[tuple[int, int, Any], list[np.ndarray]] = {}
+    for path in sorted((out / "plan").glob("*/recordings/**/*.npz")):
+        with np.load(path) as data:
+            if "compute_ms" not in data.files or "meta" not in data.files:
+                continue
+            config = json.loads(str(data["meta"])).get("config", {})
+            mppi = config.get("mpc", {}).get("mppi", {})
+            key = (mppi.get("num_particles"), mppi.get("horizon"), config.get("threads"))
+            steps.setdefault(key, []).append(np.asarray(data["compute_ms"], dtype=np.float64))
+    rows = []
+    for (k, h, threads), parts in steps.items():
+        ms = np.concatenate(parts)
+        if ms.size:
+            thread_text = "torch's default" if threads is None else str(threads)
+            median, p99 = np.median(ms), np.percentile(ms, 99)
+            rows.append(f"| {k} x {h} | {thread_text} | {ms.size} | {median:.1f} | {p99:.1f} |")
+    if not rows:
+        return None
+    head = [
+        "| MPC step: particles x horizon | threads | steps | median (ms) | p99 (ms) |",
+        "|---|---|---:|---:|---:|",
+    ]
+    return "\n".join([*head, *rows])
+
+
+def _head_lines(inputs: ReportInputs, mpc_steps: str | None = None) -> list[str]:
+    """Title, timings (and the MPC step's, :func:`mpc_step_markdown`), deviations, data and statistics."""
     lines = [f"# {inputs.title}", "", f"Profile: {inputs.profile}", "", f"Command: `{inputs.command}`", ""]
     if inputs.timings_s:
         total = sum(inputs.timings_s.values())
         lines += ["## Timings", "", "| stage | wall time (s) |", "|---|---:|"]
         lines += [f"| {k} | {v:.1f} |" for k, v in inputs.timings_s.items()]
         lines += [f"| total | {total:.1f} |", ""]
+    if mpc_steps:
+        if not inputs.timings_s:
+            lines += ["## Timings", ""]
+        lines += [
+            "The planner's step in the closed loops of the planning evaluation (wall time of one MPC "
+            "command, every recorded step):",
+            "",
+            mpc_steps,
+            "",
+        ]
     if inputs.deviations:
         lines += ["## Deviations from the paper", "", *[f"- {d}" for d in inputs.deviations], ""]
     if inputs.data or inputs.data_table:

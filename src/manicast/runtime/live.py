@@ -54,6 +54,7 @@ from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSo
 from manicast.runtime.live_record import RunRecorder, RunStats
 from manicast.runtime.live_risk import LiveRiskBound
 from manicast.runtime.safety import SafetyConfig, mpc_step_late
+from manicast.runtime.sizing import SizingConfig, SizingResult
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -162,6 +163,10 @@ class LiveConfig:
             than the step's end, so waiting costs no latency; otherwise the forecast takes the
             interpreter from the step for its length. Below one frame interval (8.3 ms) minus a
             forecast's time, so that the forecast is still done within its frame's deadline.
+        sizing: how the planner is sized to the MPC period at start, before the arm moves
+            (:class:`~manicast.runtime.sizing.SizingConfig`: off by default here; ``manicast
+            run`` and ``bench runtime`` pick the largest particles x horizon of its ladder whose
+            step p99 fits, or check the size the user gave: :mod:`manicast.runtime.sizing`).
     """
 
     planner: ClosedLoopConfig = field(default_factory=live_planner)
@@ -176,6 +181,7 @@ class LiveConfig:
     await_frame_s: float = 0.004
     await_forecast_s: float = 0.002
     forecast_yield_s: float = 0.006
+    sizing: SizingConfig = field(default_factory=SizingConfig)
 
     def __post_init__(self) -> None:
         period = 1.0 / self.planner.clock.mpc_rate_hz
@@ -407,6 +413,9 @@ class LiveRun:
         history: the streaming history buffer (default: the paper's window protocol).
         risk: calibrated radii for each forecast (:func:`~manicast.runtime.live_risk.live_risk_bound`),
             or None (plain point forecasts).
+        sizing: what the planner's sizing at start chose and measured
+            (:func:`~manicast.runtime.sizing.probe_and_size`), or None (not sized); recorded
+            in the timing summary (``live.json``'s ``planner_sizing``).
     """
 
     def __init__(
@@ -420,13 +429,15 @@ class LiveRun:
         view: ViewHook | None = None,
         history: HistoryBuffer | None = None,
         risk: LiveRiskBound | None = None,
+        sizing: SizingResult | None = None,
     ) -> None:
         self.loop, self.source, self.arm, self.forecaster = loop, source, arm, forecaster
         self.risk = risk
         self.config = config or LiveConfig()
         self.safety, self.view = safety, view
         self.history = history or HistoryBuffer(stream_rate_hz=self.config.stream_rate_hz)
-        self.record = RunRecorder()
+        self.sizing = sizing
+        self.record = RunRecorder(None if sizing is None else sizing.summary())
         self.plan = PlanState(self.config)
         self._lock = threading.Lock()
         self._pending: tuple[StreamHistory, float] | None = None

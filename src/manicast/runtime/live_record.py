@@ -83,9 +83,15 @@ class RunRecorder:
     """A live run's statistics, recorded steps and received frames; every write under one lock.
 
     Times in are ``time.perf_counter()`` seconds; the statistics keep milliseconds.
+
+    Args:
+        sizing: the planner's sizing at start (:meth:`~manicast.runtime.sizing.SizingResult.summary`:
+            the size chosen, why, and the step times measured), or None; :meth:`summary` carries
+            it as ``planner_sizing``.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, sizing: dict[str, Any] | None = None) -> None:
+        self.sizing = sizing
         self._lock = threading.Lock()
         self._stats = RunStats()
         self.steps = StepRecorder()
@@ -98,9 +104,12 @@ class RunRecorder:
         return self._stats
 
     def summary(self) -> dict[str, Any]:
-        """:meth:`RunStats.summary` of the statistics so far, taken under the lock."""
+        """:meth:`RunStats.summary` so far, taken under the lock, and the sizing (if any)."""
         with self._lock:
-            return self._stats.summary()
+            summary = self._stats.summary()
+        if self.sizing is not None:
+            summary["planner_sizing"] = self.sizing
+        return summary
 
     def restart_stats(self) -> None:
         """Start the statistics afresh (after the settle: its frames were not meant to be timed)."""

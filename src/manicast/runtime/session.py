@@ -32,8 +32,9 @@ from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
 from manicast.runtime.registry import ArmContext, SourceContext, arm_kind, source_kind
 from manicast.runtime.safety import SafetyWatchdog
+from manicast.runtime.sizing import probe_and_size, sized_config
 from manicast.sim.forecasts import resolve_forecaster
-from manicast.sim.rollout import start_arm
+from manicast.sim.rollout import robot_config, start_arm
 from manicast.tasks.base import CollaborativeTask
 from manicast.tasks.registry import make_task
 from manicast.tasks.spec import TaskInputs
@@ -155,27 +156,37 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
     (:func:`~manicast.runtime.live_risk.live_risk_bound`; its summary goes into the recording's
     metadata under ``"risk"``).
 
+    With ``spec.live.sizing`` not ``off`` the planner is sized first, before the arm is opened
+    (and moved to its start): :func:`~manicast.runtime.sizing.probe_and_size`; the run plans
+    at the chosen size (``run.sizing``: the choice and its measured step times).
+
     A Franka gets no settling steps (its start configuration was reached for real) and is planned
     from its previous command while it tracks it (:attr:`LiveConfig.plan_from_command`).
     """
     task, partner, episode = build_task(spec)
     forecaster = resolve_forecaster(spec.forecaster)
     risk = live_risk_bound(spec.live.planner, forecaster, spec.live.stream_rate_hz)
-    loop, robot = build_loop(task, spec.live.planner)
-    arm = open_arm(spec, task, robot, spec.live.period_s)
+    config, sizing = spec.live, None
+    if config.sizing.mode == "off":
+        loop, robot = build_loop(task, config.planner)
+    else:  # timed on this machine before the arm moves (manicast.runtime.sizing)
+        robot = robot_config(task.scene.robot_base, config.planner.mpc.robot)
+        sizing, loop = probe_and_size(task, config, robot)
+        config = sized_config(config, sizing)
+    arm = open_arm(spec, task, robot, config.period_s)
     try:
-        source = open_source(spec, partner, episode, spec.live.first_frame_timeout_s)
+        source = open_source(spec, partner, episode, config.first_frame_timeout_s)
     except BaseException:
         arm.close()
         raise
-    live = adapted_to(spec.live, arm)
+    live = adapted_to(config, arm)
     watchdog = SafetyWatchdog(arm, live.safety, robot=robot, period_s=live.period_s).start()
     view = None
     if view_port is not None:
         from manicast.runtime.view import LiveView, ViewConfig
 
         view = LiveView(ViewConfig(port=view_port, robot=robot)).start()
-    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view, risk=risk)
+    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view, risk=risk, sizing=sizing)
     meta = {
         "task": task.name,
         "modes": list(task.modes),
@@ -184,7 +195,7 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
         "source": spec.source,
         "robot": spec.robot,
         "partner": partner,
-        "seed": spec.live.planner.mpc.mppi.seed,
+        "seed": config.planner.mpc.mppi.seed,
         "robot_base": list(robot.base_position),
         "task_description": task.describe(),
         "start_q": np.asarray(arm.state().q).tolist(),

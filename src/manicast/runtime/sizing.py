@@ -1,0 +1,426 @@
+"""The live planner sized to the MPC period at start: the largest particles x horizon whose step fits.
+
+Before the arm moves, ``manicast run`` and ``manicast bench runtime`` time the planner's step on
+this machine (:class:`StepProbe`: the run's own task, costs and planner, planning a reach with a
+person reaching towards the gripper, :func:`~manicast.planner.bench.reaching_person_joints`, from
+the task's start configuration in closed loop, under the run's thread and garbage-collector
+settings) and pick the first rung of a ladder (the paper's 500 x 30 first, then smaller,
+:data:`DEFAULT_LADDER`) whose step p99 is within the budget: the MPC period less a stated margin
+(:attr:`SizingConfig.margin`, a fraction of the period left to the stream and forecaster threads,
+the watchdog and the arm). A size the user gave (``--particles`` / ``--horizon`` or a ``--set`` of
+them) is measured the same way and kept, with a warning when it does not fit
+(:attr:`SizingConfig.mode` ``"check"``).
+
+The choice itself is a pure function of the measured step times (:func:`size_planner`), so it is
+tested with injected times; the probe measures and :func:`probe_and_size` ties the two.
+
+The step is timed alone: in the run it shares the interpreter and the cores with the stream and
+forecaster threads, which is what the margin is for.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from manicast.robot.config import FrankaConfig
+    from manicast.runtime.live import LiveConfig
+    from manicast.sim.loop import ControlLoop
+    from manicast.tasks.base import CollaborativeTask
+
+logger = logging.getLogger(__name__)
+
+#: The sizes a live run tries, largest first: the paper's 500 particles x 30 horizon steps, then
+#: fewer particles at the paper's horizon, then shorter horizons, down to the old live default.
+DEFAULT_LADDER: tuple[str, ...] = ("500x30", "350x30", "250x30", "150x25", "100x20", "48x10")
+#: Sizing modes: ``off`` (plan with the configured size, unmeasured), ``ladder`` (pick from the
+#: ladder), ``check`` (measure the configured size, warn when it does not fit).
+MODES = ("off", "ladder", "check")
+
+
+def parse_rung(text: str) -> tuple[int, int]:
+    """``"500x30"`` -> ``(500, 30)``: particles K and horizon steps H, both >= 1.
+
+    Raises:
+        ValueError: naming the text when it is not ``KxH`` with positive integers.
+    """
+    k, sep, h = str(text).strip().lower().partition("x")
+    try:
+        size = (int(k), int(h))
+    except ValueError:
+        size = (0, 0)
+    if not sep or min(size) < 1:
+        raise ValueError(f"planner size {text!r}: expected PARTICLESxHORIZON, e.g. 500x30")
+    return size
+
+
+@dataclass(frozen=True)
+class SizingConfig:
+    """How a live run sizes its planner at start (see the module docstring).
+
+    Attributes:
+        mode: ``"off"`` (the configured size, not measured: the library's default),
+            ``"ladder"`` (pick from :attr:`ladder`: ``manicast run`` and ``bench runtime``
+            without a size) or ``"check"`` (measure the configured size and warn when it does
+            not fit: those commands with ``--particles`` / ``--horizon``).
+        ladder: sizes ``"KxH"`` (particles x horizon steps), tried in this order; the first that
+            fits is chosen, the last when none does (with a warning).
+        margin: fraction of the MPC period the step's p99 must leave free (0.3: at 50 Hz the
+            p99 must be <= 14 ms of the 20 ms period).
+        steps: timed steps per size (the p99 of 100 steps is their second largest, interpolated);
+            a size is given up as soon as its p99 can no longer fit (:func:`exceedances_allowed`).
+        warmup_steps: untimed steps first per size (the first steps allocate and load kernels).
+    """
+
+    mode: str = "off"
+    ladder: tuple[str, ...] = DEFAULT_LADDER
+    margin: float = 0.3
+    steps: int = 100
+    warmup_steps: int = 10
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"SizingConfig.mode must be one of {', '.join(MODES)} (got {self.mode!r})")
+        if not self.ladder:
+            raise ValueError("SizingConfig.ladder must name at least one size, e.g. 500x30")
+        object.__setattr__(self, "ladder", tuple(str(r) for r in self.ladder))
+        for rung in self.ladder:
+            try:
+                parse_rung(rung)
+            except ValueError as err:
+                raise ValueError(f"SizingConfig.ladder: {err}") from None
+        if not (isinstance(self.margin, (int, float)) and 0 <= self.margin < 1):
+            raise ValueError(f"SizingConfig.margin must be in [0, 1) of the period (got {self.margin!r})")
+        if not (isinstance(self.steps, int) and self.steps >= 2):
+            raise ValueError(f"SizingConfig.steps must be an int >= 2 (got {self.steps!r})")
+        if not (isinstance(self.warmup_steps, int) and self.warmup_steps >= 0):
+            raise ValueError(f"SizingConfig.warmup_steps must be an int >= 0 (got {self.warmup_steps!r})")
+
+    @property
+    def sizes(self) -> tuple[tuple[int, int], ...]:
+        """The ladder as ``(particles, horizon)`` pairs."""
+        return tuple(parse_rung(r) for r in self.ladder)
+
+
+def p99_ms(times_s: Sequence[float]) -> float:
+    """The 99th percentile of step times in seconds, as milliseconds (numpy's linear interpolation)."""
+    return float(np.percentile(np.asarray(times_s, dtype=np.float64), 99) * 1000.0)
+
+
+def exceedances_allowed(steps: int) -> int:
+    """How many of ``steps`` times may exceed a budget with their p99 still within it.
+
+    With linear interpolation the p99 of ``n`` sorted times lies between the values at
+    ``floor(0.99 (n - 1))`` and the next; it is within the budget only if the lower one is, so
+    at most ``n - 1 - floor(0.99 (n - 1))`` times may exceed it (1 for 100 steps). A probe stops
+    timing a size once more than this many of its steps exceeded the budget: the p99 of the
+    times taken so far exceeds it too, so the choice is the one all ``steps`` would give.
+    """
+    return steps - 1 - math.floor(0.99 * (steps - 1))
+
+
+@dataclass(frozen=True)
+class SizeTiming:
+    """The measured step of one size.
+
+    Attributes:
+        particles: K.
+        horizon: H.
+        steps: timed steps (fewer than asked when the probe gave the size up early).
+        median_ms: median step, ms.
+        p99_ms: 99th-percentile step, ms.
+        max_ms: longest step, ms.
+        fits: ``p99_ms <= `` the budget.
+    """
+
+    particles: int
+    horizon: int
+    steps: int
+    median_ms: float
+    p99_ms: float
+    max_ms: float
+    fits: bool
+
+    @property
+    def size(self) -> str:
+        """``"KxH"``."""
+        return f"{self.particles}x{self.horizon}"
+
+
+@dataclass(frozen=True)
+class SizingResult:
+    """What the sizing chose and why.
+
+    Attributes:
+        mode: ``"ladder"`` or ``"check"``.
+        particles: the chosen K.
+        horizon: the chosen H.
+        fits: whether the chosen size's p99 is within the budget.
+        period_ms: the MPC period, ms.
+        margin: the fraction of it left free.
+        budget_ms: ``(1 - margin) * period_ms``: the most a step's p99 may take.
+        timings: every size measured, in the order measured.
+        ladder: the sizes that could be chosen (``mode`` check: the configured one).
+    """
+
+    mode: str
+    particles: int
+    horizon: int
+    fits: bool
+    period_ms: float
+    margin: float
+    budget_ms: float
+    timings: tuple[SizeTiming, ...] = field(default_factory=tuple)
+    ladder: tuple[str, ...] = ()
+
+    @property
+    def size(self) -> str:
+        """``"KxH"`` of the choice."""
+        return f"{self.particles}x{self.horizon}"
+
+    def describe(self) -> str:
+        """One line: what was chosen and why (every size measured, its p99 against the budget)."""
+        measured = "; ".join(
+            f"{t.size}: p99 {t.p99_ms:.1f} ms {'<=' if t.fits else '>'} {self.budget_ms:.1f} ms "
+            f"(median {t.median_ms:.1f}, {t.steps} steps)"
+            for t in self.timings
+        )
+        budget = (
+            f"budget {self.budget_ms:.1f} ms = {100 * (1 - self.margin):.0f} % of the "
+            f"{self.period_ms:.0f} ms MPC period"
+        )
+        if self.mode == "check":
+            verdict = "fits" if self.fits else "does NOT fit: expect missed MPC deadlines"
+            return f"planner {self.size} (as given) {verdict}; {budget}; {measured}"
+        ladder = ",".join(self.ladder)
+        if self.fits:
+            return f"planner sized {self.size}, the largest of {ladder} that fits; {budget}; {measured}"
+        return f"planner {self.size}: NO size of {ladder} fits, the smallest is used; {budget}; {measured}"
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready (``live.json``'s ``planner_sizing``)."""
+        return {
+            "mode": self.mode,
+            "particles": self.particles,
+            "horizon": self.horizon,
+            "fits": self.fits,
+            "period_ms": self.period_ms,
+            "margin": self.margin,
+            "budget_ms": self.budget_ms,
+            "ladder": list(self.ladder),
+            "measured": [
+                {
+                    "size": t.size,
+                    "steps": t.steps,
+                    "median_ms": t.median_ms,
+                    "p99_ms": t.p99_ms,
+                    "max_ms": t.max_ms,
+                    "fits": t.fits,
+                }
+                for t in self.timings
+            ],
+            "reason": self.describe(),
+        }
+
+
+#: Rounding allowance of the budget comparison, ms (seconds -> ms and ``(1 - margin) * period``
+#: round differently: a p99 of exactly the budget fits).
+_ROUNDING_MS = 1e-9
+#: A step-time measurement: ``(particles, horizon) -> step times in seconds``.
+Measure = Callable[[int, int], Sequence[float]]
+
+
+def _timing(particles: int, horizon: int, times_s: Sequence[float], budget_ms: float) -> SizeTiming:
+    arr = np.asarray(times_s, dtype=np.float64) * 1000.0
+    if arr.size == 0:
+        raise ValueError(f"planner size {particles}x{horizon}: no step time measured")
+    p99 = p99_ms(times_s)
+    return SizeTiming(
+        particles,
+        horizon,
+        int(arr.size),
+        float(np.median(arr)),
+        p99,
+        float(arr.max()),
+        p99 <= budget_ms + _ROUNDING_MS,
+    )
+
+
+def size_planner(
+    sizes: Sequence[tuple[int, int]], measure: Measure, period_s: float, margin: float, mode: str = "ladder"
+) -> SizingResult:
+    """The first of ``sizes`` whose measured step p99 is within ``(1 - margin) * period_s``.
+
+    Pure over ``measure``: each size is measured once, in order, until one fits (the sizes after
+    it are not measured); when none fits, the last (smallest) is chosen with ``fits`` False.
+    With ``mode`` ``"check"``, ``sizes`` is the one configured size, kept whether it fits or not.
+
+    Args:
+        sizes: ``(particles, horizon)`` pairs, largest first.
+        measure: step times (seconds) of a size.
+        period_s: the MPC period, seconds.
+        margin: the fraction of the period the p99 must leave free, in [0, 1).
+        mode: ``"ladder"`` or ``"check"``.
+
+    Raises:
+        ValueError: for no size, a bad period or margin, or a size with no measured time.
+    """
+    if not sizes:
+        raise ValueError("size_planner: no size to choose from")
+    if not period_s > 0 or not 0 <= margin < 1:
+        raise ValueError(f"size_planner: period {period_s!r} s must be > 0 and margin {margin!r} in [0, 1)")
+    if mode not in ("ladder", "check"):
+        raise ValueError(f"size_planner: mode must be ladder or check (got {mode!r})")
+    budget_ms = (1.0 - margin) * period_s * 1000.0
+    timings: list[SizeTiming] = []
+    for k, h in sizes:
+        timings.append(_timing(k, h, measure(k, h), budget_ms))
+        if timings[-1].fits:
+            break
+    chosen = timings[-1]
+    return SizingResult(
+        mode,
+        chosen.particles,
+        chosen.horizon,
+        chosen.fits,
+        period_s * 1000.0,
+        float(margin),
+        budget_ms,
+        tuple(timings),
+        tuple(f"{k}x{h}" for k, h in sizes),
+    )
+
+
+class StepProbe:
+    """Times the live loop's step for a size: the run's task, costs and planner, before the arm moves.
+
+    For each size a planner is built as the run builds it (:func:`~manicast.runtime.live.build_loop`
+    with the run's planner config at that size), reset, and stepped in closed loop from the task's
+    start configuration at rest, planning from its own previous command (as on a position-
+    controlled arm) with a person reaching towards the gripper
+    (:func:`~manicast.planner.bench.reaching_person_joints`, 0.6 m in front of it; with calibrated
+    radii :data:`~manicast.planner.bench.BENCH_RADII` when the run is risk-bounded). Each
+    :meth:`~manicast.sim.loop.ControlLoop.step` is timed whole (task, kinematics, planner), as the
+    MPC thread runs it. The loops built are kept: :meth:`loop` hands the chosen one to the run.
+
+    Args:
+        task: the run's task.
+        config: the run's config (its planner, rate and thread settings).
+        robot: the arm's placement and limits.
+        budget_s: a size is given up once more steps exceeded this than its p99 allows.
+        steps: timed steps per size.
+        warmup_steps: untimed steps first.
+    """
+
+    def __init__(
+        self,
+        task: CollaborativeTask,
+        config: LiveConfig,
+        robot: FrankaConfig,
+        budget_s: float,
+        steps: int,
+        warmup_steps: int,
+    ) -> None:
+        from manicast.sim.rollout import start_arm
+
+        self.task, self.config, self.robot = task, config, robot
+        self.budget_s, self.steps, self.warmup_steps = budget_s, steps, warmup_steps
+        arm, _ = start_arm(task, robot, config.period_s)
+        self.q0 = np.asarray(arm.q, dtype=np.float64).copy()
+        self._loops: dict[tuple[int, int], ControlLoop] = {}
+
+    def loop(self, particles: int, horizon: int) -> ControlLoop:
+        """The run's control loop at this size (built once, reset)."""
+        from manicast.config_overrides import apply_values
+        from manicast.runtime.live import build_loop
+
+        key = (particles, horizon)
+        if key not in self._loops:
+            planner = apply_values(
+                self.config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
+            )
+            self._loops[key], _ = build_loop(self.task, planner)
+        loop = self._loops[key]
+        loop.reset()
+        return loop
+
+    def _person(self, loop: ControlLoop) -> Any:
+        from manicast.planner.bench import BENCH_RADII, calibrated_person, reaching_person_joints
+        from manicast.planner.human import HumanForecast
+
+        joints, waist = reaching_person_joints(loop.end_effector(self.q0), 0.6)
+        person = HumanForecast(joints, waist, radius_segments=self.config.radius_segments)
+        if self.config.planner.alpha is not None:
+            person = replace(calibrated_person(person, BENCH_RADII), radius_segments=person.radius_segments)
+        return person
+
+    def __call__(self, particles: int, horizon: int) -> list[float]:
+        """Step times (seconds) of this size; fewer than :attr:`steps` once it cannot fit."""
+        from manicast.runtime.live import live_threading
+        from manicast.sim.loop import HandedForecast
+
+        loop = self.loop(particles, horizon)
+        forecast = HandedForecast(0, 0.0, self._person(loop))
+        state = np.stack([self.q0, np.zeros_like(self.q0), np.zeros_like(self.q0)])
+        dt = self.config.period_s
+        allowed = exceedances_allowed(self.steps)
+        times: list[float] = []
+        over = 0
+        with live_threading(self.config):
+            for i in range(self.warmup_steps + self.steps):
+                start = time.perf_counter()
+                step = loop.step(i * dt, state, forecast)
+                took = time.perf_counter() - start
+                c = step.command
+                state = np.stack([c.position, c.velocity, c.acceleration]).astype(np.float64)
+                if i < self.warmup_steps:
+                    continue
+                times.append(took)
+                over += took > self.budget_s
+                if over > allowed:
+                    break
+        loop.reset()
+        return times
+
+
+def probe_and_size(
+    task: CollaborativeTask, config: LiveConfig, robot: FrankaConfig
+) -> tuple[SizingResult, ControlLoop]:
+    """Size the planner of ``config`` for ``task`` on this machine (``config.sizing``; not ``off``).
+
+    Returns:
+        ``(result, loop)``: the choice and the run's control loop at that size (reset).
+
+    Raises:
+        ValueError: when ``config.sizing.mode`` is ``off``.
+    """
+    sizing = config.sizing
+    if sizing.mode == "off":
+        raise ValueError("probe_and_size: LiveConfig.sizing.mode is off")
+    budget_s = (1.0 - sizing.margin) * config.period_s
+    probe = StepProbe(task, config, robot, budget_s, sizing.steps, sizing.warmup_steps)
+    mppi = config.planner.mpc.mppi
+    sizes = sizing.sizes if sizing.mode == "ladder" else ((mppi.num_particles, mppi.horizon),)
+    result = size_planner(sizes, probe, config.period_s, sizing.margin, sizing.mode)
+    if result.fits:
+        logger.info("%s", result.describe())
+    else:
+        logger.warning("%s", result.describe())
+    return result, probe.loop(result.particles, result.horizon)
+
+
+def sized_config(config: LiveConfig, result: SizingResult) -> LiveConfig:
+    """``config`` with the planner at the size ``result`` chose."""
+    from manicast.config_overrides import apply_values
+
+    planner = apply_values(
+        config.planner, {"mpc.mppi.num_particles": result.particles, "mpc.mppi.horizon": result.horizon}
+    )
+    return replace(config, planner=planner)

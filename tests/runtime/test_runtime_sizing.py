@@ -1,0 +1,179 @@
+"""The live planner sized to the MPC period at start (issue 22 part 2).
+
+The choice is a pure function of measured step times (:func:`size_planner`), tested here with
+injected times; one real short sizing through ``manicast run`` checks only the structure (the
+choice is a rung of the ladder, the run plans at it, ``live.json`` records it), never a time.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from manicast.cli import build_parser, main
+from manicast.cli.run import live_config
+from manicast.data.comad import write_comad_episode
+from manicast.data.synth.generate import generate_episode, participants
+from manicast.runtime.session import RunSpec, close_run, open_run
+from manicast.runtime.sizing import (
+    DEFAULT_LADDER,
+    SizingConfig,
+    exceedances_allowed,
+    p99_ms,
+    parse_rung,
+    size_planner,
+)
+
+PERIOD_S = 0.02  # 50 Hz
+SIZES = [parse_rung(r) for r in DEFAULT_LADDER]
+
+
+def _times(p99_target_ms: float, n: int = 100) -> list[float]:
+    """``n`` step times (s) whose p99 is exactly ``p99_target_ms``: all equal to it."""
+    return [p99_target_ms / 1000.0] * n
+
+
+def _measure(table: dict[tuple[int, int], list[float]], calls: list[tuple[int, int]]):
+    def measure(k: int, h: int) -> list[float]:
+        calls.append((k, h))
+        return table[(k, h)]
+
+    return measure
+
+
+def test_the_largest_size_whose_p99_leaves_the_margin_is_chosen_and_smaller_ones_are_not_measured():
+    # budget: 70 % of 20 ms = 14 ms. 500x30 and 350x30 take longer, 250x30 fits exactly.
+    table = {s: _times(t) for s, t in zip(SIZES, [19.0, 14.5, 14.0, 9.0, 6.0, 2.0], strict=True)}
+    calls: list[tuple[int, int]] = []
+    result = size_planner(SIZES, _measure(table, calls), PERIOD_S, 0.3)
+    assert (result.particles, result.horizon) == (250, 30) and result.fits
+    assert calls == SIZES[:3]  # measured largest first, stopped at the first that fits
+    assert result.budget_ms == pytest.approx(14.0)
+    assert [t.fits for t in result.timings] == [False, False, True]
+    summary = result.summary()
+    assert summary["particles"] == 250 and summary["ladder"] == list(DEFAULT_LADDER)
+    assert [m["size"] for m in summary["measured"]] == ["500x30", "350x30", "250x30"]
+    assert "250x30" in summary["reason"] and "14.0 ms" in summary["reason"]
+    json.dumps(summary)  # JSON-ready
+
+
+def test_the_paper_size_is_chosen_when_it_fits_and_a_larger_margin_moves_the_choice_down():
+    table = {s: _times(t) for s, t in zip(SIZES, [11.0, 8.0, 6.0, 4.0, 3.0, 1.0], strict=True)}
+    assert size_planner(SIZES, _measure(table, []), PERIOD_S, 0.3).size == "500x30"
+    # margin 0.5: budget 10 ms
+    assert size_planner(SIZES, _measure(table, []), PERIOD_S, 0.5).size == "350x30"
+    # a slower rate (25 Hz, 40 ms) leaves room for the paper's size even at margin 0.7 (12 ms)
+    assert size_planner(SIZES, _measure(table, []), 0.04, 0.7).size == "500x30"
+
+
+def test_one_slow_step_in_a_hundred_is_the_p99_tail_two_are_not():
+    base = [0.005] * 100
+    one = base[:99] + [0.030]
+    two = base[:98] + [0.030, 0.030]
+    assert exceedances_allowed(100) == 1
+    table = {(500, 30): two, (350, 30): one, (48, 10): base}
+    result = size_planner([(500, 30), (350, 30), (48, 10)], _measure(table, []), PERIOD_S, 0.3)
+    # one 30 ms step lifts the interpolated p99 to 5 + 0.01 * 25 = 5.25 ms: fits
+    assert result.size == "350x30" and result.timings[-1].p99_ms == pytest.approx(5.25)
+    assert result.timings[0].p99_ms > 14.0 and result.timings[0].max_ms == pytest.approx(30.0)
+
+
+def test_an_early_stop_decides_as_the_full_measurement_would():
+    # Any prefix with more exceedances than the full count allows has its p99 over the budget too.
+    rng = np.random.default_rng(0)
+    for steps in (2, 10, 50, 100, 101, 300):
+        allowed = exceedances_allowed(steps)
+        for _ in range(50):
+            n = int(rng.integers(allowed + 1, steps + 1))
+            times = rng.uniform(0.0, 0.01, n)
+            over = rng.choice(n, allowed + 1, replace=False)
+            times[over] = 0.02
+            assert p99_ms(times) > 10.0, (steps, n)
+
+
+def test_when_nothing_fits_the_smallest_is_used_and_said_not_to_fit():
+    table = {s: _times(30.0) for s in SIZES}
+    result = size_planner(SIZES, _measure(table, []), PERIOD_S, 0.3)
+    assert result.size == "48x10" and not result.fits and len(result.timings) == len(SIZES)
+    assert "NO size" in result.describe()
+
+
+def test_check_mode_keeps_the_given_size_and_says_when_it_does_not_fit():
+    result = size_planner([(500, 30)], _measure({(500, 30): _times(18.0)}, []), PERIOD_S, 0.3, "check")
+    assert result.size == "500x30" and not result.fits
+    assert "as given" in result.describe() and "NOT fit" in result.describe()
+    ok = size_planner([(32, 10)], _measure({(32, 10): _times(2.0)}, []), PERIOD_S, 0.3, "check")
+    assert ok.fits and "fits" in ok.describe()
+
+
+def test_bad_sizing_settings_are_refused_by_name():
+    with pytest.raises(ValueError, match=r"SizingConfig\.ladder: planner size '500by30'"):
+        SizingConfig(ladder=("500by30",))
+    with pytest.raises(ValueError, match=r"SizingConfig\.mode"):
+        SizingConfig(mode="auto")
+    with pytest.raises(ValueError, match=r"SizingConfig\.margin"):
+        SizingConfig(margin=1.0)
+    with pytest.raises(ValueError, match="no step time"):
+        size_planner([(5, 5)], lambda k, h: [], PERIOD_S, 0.3)
+
+
+def _cli_config(*argv: str):
+    return live_config(
+        build_parser().parse_args(["run", "--source", "replay:x", "--task", "stirring", *argv]), None
+    )
+
+
+def test_the_cli_sizes_unless_the_user_gave_a_size_and_a_set_of_the_mode_wins():
+    assert _cli_config().sizing.mode == "ladder"
+    assert _cli_config("--particles", "500").sizing.mode == "check"
+    assert _cli_config("--horizon", "20").sizing.mode == "check"
+    assert _cli_config("--set", "mpc.mppi.num_particles=64").sizing.mode == "check"
+    assert _cli_config("--set", "planner.mpc.mppi.horizon=12").sizing.mode == "check"
+    assert _cli_config("--particles", "500", "--set", "sizing.mode=off").sizing.mode == "off"
+    ladder = _cli_config("--set", "sizing.ladder=200x20,48x10").sizing
+    assert ladder.sizes == ((200, 20), (48, 10)) and ladder.mode == "ladder"
+
+
+@pytest.fixture(scope="module")
+def stirring(tmp_path_factory):
+    episode = generate_episode("reactive_stirring", 0, participants(0), 0, quick=True).episode
+    return write_comad_episode(episode, tmp_path_factory.mktemp("sizing") / "stirring_0.json")
+
+
+def test_a_real_short_sizing_picks_a_rung_of_the_ladder_and_the_run_plans_at_it(stirring):
+    config = _cli_config("--set", "sizing.steps=20", "--set", "sizing.warmup_steps=3")
+    assert config.sizing.mode == "ladder"
+    run, _ = open_run(RunSpec(source=f"replay:{stirring}", live=config))
+    try:
+        sizing = run.sizing
+        assert sizing is not None and sizing.mode == "ladder" and sizing.size in DEFAULT_LADDER
+        measured = [t.size for t in sizing.timings]
+        assert measured == list(DEFAULT_LADDER[: len(measured)]) and measured[-1] == sizing.size
+        assert all(1 <= t.steps <= 20 for t in sizing.timings)
+        assert all(t.fits == (t.p99_ms <= sizing.budget_ms + 1e-9) for t in sizing.timings)
+        assert sizing.fits == sizing.timings[-1].fits
+        assert sizing.budget_ms == pytest.approx(14.0) and sizing.period_ms == pytest.approx(20.0)
+        size = (sizing.particles, sizing.horizon)
+        mppi = run.loop.mpc.config.mppi  # the planner the run steps
+        assert (mppi.num_particles, mppi.horizon) == size
+        assert (run.config.planner.mpc.mppi.num_particles, run.config.planner.mpc.mppi.horizon) == size
+        assert run.record.summary()["planner_sizing"] == sizing.summary()
+    finally:
+        close_run(run)
+
+
+def test_run_checks_a_given_size_says_so_and_records_it_in_live_json(stirring, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "--source", f"replay:{stirring}", "--task", "stirring", "--duration", "2"]
+    sets = ["--particles", "32", "--horizon", "10", "--set", "settle_s=0", "--set", "sizing.steps=10"]
+    assert main([*args, *sets, "--record", str(out)]) == 0
+    said = capsys.readouterr().err
+    sizing = json.loads((out / "live.json").read_text())["planner_sizing"]
+    assert sizing["mode"] == "check" and (sizing["particles"], sizing["horizon"]) == (32, 10)
+    assert [m["size"] for m in sizing["measured"]] == ["32x10"] and sizing["ladder"] == ["32x10"]
+    assert sizing["reason"] in said and "(as given)" in said
+    assert said.startswith("warning: ") != sizing["fits"]
+    config = json.loads((out / "config.json").read_text())["live"]
+    assert config["sizing"]["mode"] == "check" and config["planner"]["mpc"]["mppi"]["num_particles"] == 32
