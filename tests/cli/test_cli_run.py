@@ -12,6 +12,7 @@ from manicast.config_overrides import apply_values
 from manicast.data.comad import write_comad_episode
 from manicast.data.synth.generate import generate_episode, participants
 from manicast.forecast.baselines import ConstantVelocity
+from manicast.runtime.sizing import DEFAULT_LADDER
 from manicast.sim.recording import Recording
 from manicast.sim.rollout import ClosedLoopConfig, run_episode
 from manicast.tasks.registry import make_task
@@ -20,7 +21,9 @@ from manicast.tasks.stirring.metrics import reference_events
 pytest.importorskip("natnet", reason="the NatNet source needs the natnet package (extra 'live')")
 from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E402
 
-SMALL = ["--particles", "48", "--horizon", "10", "--threads", "1"]
+#: A small planner, not timed at start (checking a given size measures it for about 110 steps
+#: first, seconds under load, while a test's stream already plays; see test_runtime_sizing.py).
+SMALL = ["--particles", "48", "--horizon", "10", "--threads", "1", "--set", "sizing.mode=off"]
 
 
 @pytest.fixture(scope="module")
@@ -112,14 +115,23 @@ def test_run_with_the_live_view(stirring, capsys):
 
 def test_bench_runtime_json(stirring, capsys):
     _, path = stirring
-    assert main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json"]) == 0
+    short_sizing = ["--set", "sizing.steps=20", "--set", "sizing.warmup_steps=3"]
+    assert (
+        main(["bench", "runtime", "--source", str(path), "--duration", "1.5", "--json", *short_sizing]) == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert 0.0 <= out["mpc_deadline_miss_percent"] <= 100.0
     assert 0.0 <= out["forecast_deadline_miss_percent"] <= 100.0
     assert out["frame_to_command_ms"]["p50"] <= out["frame_to_command_ms"]["p99"]
     assert out["mpc_ticks"] > 0 and out["cpu_share"] > 0
     assert out["mpc_step_ms"]["p50"] <= out["mpc_step_ms"]["p99"]
-    assert out["particles"] == 48 and out["horizon"] == 10  # the live planner size (no flags)
+    # no size given: sized at start, from the ladder (which size depends on the machine's load)
+    sizing = out["planner_sizing"]
+    assert sizing["mode"] == "ladder" and (out["particles"], out["horizon"]) == (
+        sizing["particles"],
+        sizing["horizon"],
+    )
+    assert f"{out['particles']}x{out['horizon']}" in DEFAULT_LADDER
     assert out["safety_stopped_percent"] is None or 0.0 <= out["safety_stopped_percent"] <= 100.0
     parts = out["latency_parts_ms"]
     assert set(parts) == {"frame_to_ready", "ready_to_tick", "tick_to_command", "tick_late"}

@@ -27,7 +27,16 @@ from manicast.sim.recording import Recording
 from manicast.skeleton import WRIST_INDICES
 from manicast.tasks.registry import make_task
 
-SMALL = ["--particles", "48", "--horizon", "10", "--threads", "1"]
+SMALL = [
+    "--particles",
+    "48",
+    "--horizon",
+    "10",
+    "--threads",
+    "1",
+    "--set",
+    "sizing.mode=off",
+]  # not timed at start
 
 
 @pytest.fixture(scope="module")

@@ -26,9 +26,15 @@ def test_bench_mpc_json_has_the_three_timings_and_the_ratios(capsys):
     args = ["bench", "mpc", "--json", "--particles", "16", "--horizon", "8", "--steps", "3"]
     assert main([*args, "--warmup", "1", "--converge-seconds", "0.1", "--threads", "1"]) == 0
     result = json.loads(capsys.readouterr().out)
-    for key in ("mpc_step_ms", "pytorch_kinematics_fk_ms", "pytorch_mppi_step_ms"):
+    for key in ("mpc_step_ms", "mpc_step_alone_ms", "pytorch_kinematics_fk_ms", "pytorch_mppi_step_ms"):
         assert set(result[key]) >= {"median", "p99"}
         assert 0.0 < result[key]["median"] <= result[key]["p99"]
+    for key in ("mpc_step_ms", "mpc_step_alone_ms"):  # collections inside our steps, counted
+        assert (
+            isinstance(result[key]["gc_collections_in_steps"], int)
+            and result[key]["gc_collections_in_steps"] >= 0
+        )
+    assert result["mpc_step_alone_ms"]["n"] == 3
     assert result["ratio_to_pytorch_mppi"] == pytest.approx(
         result["mpc_step_ms"]["median"] / result["pytorch_mppi_step_ms"]["median"]
     )

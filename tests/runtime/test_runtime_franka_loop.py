@@ -50,7 +50,8 @@ from manicast.runtime.natnet_server import NatNetServer, StreamConfig  # noqa: E
 logger = logging.getLogger(__name__)
 
 PLANNER = {"mpc.mppi.num_particles": 32, "mpc.mppi.horizon": 10}
-CLI_PLANNER = ["--particles", "32", "--horizon", "10", "--threads", "1"]
+#: Not timed at start (the stream is killed a fixed number of frames after it starts).
+CLI_PLANNER = ["--particles", "32", "--horizon", "10", "--threads", "1", "--set", "sizing.mode=off"]
 STALE_AFTER_S = 0.05  # the watchdog's default
 MPC_PERIOD_S = 0.02
 

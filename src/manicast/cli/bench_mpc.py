@@ -93,6 +93,24 @@ def missing_baseline_packages() -> list[str]:
     return missing
 
 
+def _print_timings(result: dict) -> None:
+    """The step timings of a :func:`~manicast.planner.bench.bench_mpc` result, one line each."""
+    k, h = result["particles"], result["horizon"]
+    print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
+    if "mpc_step_alone_ms" in result:
+        print(f"ours, its own steps in a row           {_ms(result['mpc_step_alone_ms'])}")
+    if "mpc_step_reference_ms" in result:
+        print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
+        print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
+    if "pytorch_kinematics_fk_ms" in result:
+        print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
+        print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
+        print(
+            f"ratios (median): ours / pk FK = {result['ratio_to_pytorch_kinematics_fk']:.2f}   "
+            f"ours / pytorch_mppi = {result['ratio_to_pytorch_mppi']:.2f}"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; returns the exit code."""
     from manicast.planner.bench import BenchConfig, bench_mpc
@@ -133,17 +151,7 @@ def run(args: argparse.Namespace) -> int:
         f"MPC step, K={k} particles x H={h} steps = {k * h} configurations, {human} the human "
         f"term, {result['threads']} torch thread(s), {result['device']}, {result['rollout']}"
     )
-    print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
-    if "mpc_step_reference_ms" in result:
-        print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
-        print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
-    if "pytorch_kinematics_fk_ms" in result:
-        print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
-        print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
-        print(
-            f"ratios (median): ours / pk FK = {result['ratio_to_pytorch_kinematics_fk']:.2f}   "
-            f"ours / pytorch_mppi = {result['ratio_to_pytorch_mppi']:.2f}"
-        )
+    _print_timings(result)
     print(
         "profile of one step (median ms): "
         + ", ".join(f"{name} {ms:.2f}" for name, ms in result["profile_ms"].items())

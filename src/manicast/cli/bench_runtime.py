@@ -95,11 +95,13 @@ def stream_process(source: Path) -> Iterator[tuple[int, float]]:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench runtime``."""
     from manicast.runtime.safety import SafetyWatchdog
-    from manicast.runtime.session import RunSpec, close_run, load_episode, open_run
+    from manicast.runtime.session import RunSpec, close_run, load_episode, open_run, size_run
 
     config = live_config(args, args.duration)
     source = args.source
     load_episode(source)  # a bad file fails here, with its own message
+    # Sized before the stream starts (the recording streams once; the sizing takes seconds).
+    sizing = size_run(RunSpec(source="natnet:127.0.0.1", task="stirring", episode=str(source), live=config))
     with stream_process(source) as (port, length_s):
         if args.duration + config.settle_s > length_s:
             raise ValueError(
@@ -114,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
             episode=str(source),
             live=config,
         )
-        live, _ = open_run(spec)
+        live, _ = open_run(spec, sizing=sizing)
         print_sizing(live)
         cpu0, wall0 = os.times(), time.perf_counter()
         watchdog = live.safety if isinstance(live.safety, SafetyWatchdog) else None

@@ -7,6 +7,13 @@ load from other processes hits all alike):
   every cost term including the human collision against a 7-joint forecast of a person reaching
   towards the gripper, update, the limited command), inside a closed-loop reach so the particle
   distribution is a realistic one;
+* ``mpc_step_alone_ms``: the same step again, timed in a run of its own steps right after (when
+  something else was interleaved): interleaved, each step starts after the others' rollouts have
+  moved their own memory through the caches (measured at load 12: median 11.5 ms interleaved,
+  7.5 ms alone); alone is how the live MPC thread runs it. Both carry
+  ``gc_collections_in_steps``, the garbage collections that ran inside our steps (warm-up
+  included): measured 0 in 300 interleaved steps while the baselines' steps took 277, four of
+  them full (up to 248 ms under load), so the GC is not the tail of ours;
 * ``mpc_step_reference_ms``: the same step with the reference torch rollout
   (``ArmMPCConfig.rollout="torch"``: :class:`~manicast.planner.rollout.ArmRollout`), in its own
   closed loop, when ours runs the fused one (``rollout``; ``ratio_to_reference``);
@@ -27,6 +34,7 @@ pytorch_kinematics and pytorch_mppi are development dependencies, imported here 
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import math
 import os
@@ -303,6 +311,34 @@ def time_calls(fns: dict[str, Callable[[], None]], warmup: int, steps: int) -> d
     return {name: summary(values) for name, values in times.items()}
 
 
+@contextlib.contextmanager
+def collections_in(fn: Callable[[], None]) -> Iterator[tuple[Callable[[], None], list[int]]]:
+    """``fn`` wrapped to count the garbage collections that run inside its calls, and that count.
+
+    Yields ``(wrapped, collected)``: ``collected`` gets the generation of every collection that
+    started during a call of ``wrapped`` (clear it between phases). The callback is removed after.
+    """
+    collected: list[int] = []
+    inside = [False]
+
+    def callback(phase: str, info: dict[str, Any]) -> None:
+        if phase == "start" and inside[0]:
+            collected.append(int(info["generation"]))
+
+    def wrapped() -> None:
+        inside[0] = True
+        try:
+            fn()
+        finally:
+            inside[0] = False
+
+    gc.callbacks.append(callback)
+    try:
+        yield wrapped, collected
+    finally:
+        gc.callbacks.remove(callback)
+
+
 def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     """Run the benchmark (see the module docstring) and return its numbers as a dict."""
     if config.threads > 0:
@@ -355,8 +391,14 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
 
         fns["pytorch_mppi_step_ms"] = theirs
 
-    with torch.no_grad():
+    with torch.no_grad(), collections_in(fns["mpc_step_ms"]) as (ours_timed, collected):
+        fns["mpc_step_ms"] = ours_timed
         result.update(time_calls(fns, config.warmup, config.steps))
+        result["mpc_step_ms"]["gc_collections_in_steps"] = len(collected)
+        if len(fns) > 1:  # ours again, in a run of its own steps (the others' memory out of its caches)
+            collected.clear()
+            result["mpc_step_alone_ms"] = time_calls({"ours": ours_timed}, 3, config.steps)["ours"]
+            result["mpc_step_alone_ms"]["gc_collections_in_steps"] = len(collected)
         result["profile_ms"] = profile_step(mpc, q0, person, goal)
         if reference is not None:
             result["profile_reference_ms"] = profile_step(reference, q0, person, goal)

@@ -32,7 +32,7 @@ from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
 from manicast.runtime.registry import ArmContext, SourceContext, arm_kind, source_kind
 from manicast.runtime.safety import SafetyWatchdog
-from manicast.runtime.sizing import probe_and_size, sized_config
+from manicast.runtime.sizing import SizingResult, probe_and_size, sized_config
 from manicast.sim.forecasts import resolve_forecaster
 from manicast.sim.rollout import robot_config, start_arm
 from manicast.tasks.base import CollaborativeTask
@@ -144,7 +144,22 @@ def open_arm(spec: RunSpec, task: CollaborativeTask, robot: Any, dt: float) -> A
     return kind.open(address, ArmContext(task, robot, dt, np.asarray(sim.q, dtype=np.float64).copy()))
 
 
-def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict[str, Any]]:
+def size_run(spec: RunSpec) -> SizingResult | None:
+    """Size the planner of ``spec`` on this machine now (None when ``spec.live.sizing.mode`` is off).
+
+    For a caller that must size before something else starts (``bench runtime``: before its
+    stream); hand the result to :func:`open_run`, which then plans at that size unmeasured.
+    """
+    if spec.live.sizing.mode == "off":
+        return None
+    task, _, _ = build_task(spec)
+    robot = robot_config(task.scene.robot_base, spec.live.planner.mpc.robot)
+    return probe_and_size(task, spec.live, robot)[0]
+
+
+def open_run(
+    spec: RunSpec, view_port: int | None = None, sizing: SizingResult | None = None
+) -> tuple[LiveRun, dict[str, Any]]:
     """A ready :class:`LiveRun` for ``spec`` and the recording's metadata (call ``run()``, then close).
 
     Every run has a :class:`~manicast.runtime.safety.SafetyWatchdog` between the loop and the arm
@@ -158,7 +173,8 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
 
     With ``spec.live.sizing`` not ``off`` the planner is sized first, before the arm is opened
     (and moved to its start): :func:`~manicast.runtime.sizing.probe_and_size`; the run plans
-    at the chosen size (``run.sizing``: the choice and its measured step times).
+    at the chosen size (``run.sizing``: the choice and its measured step times). A ``sizing``
+    result given (:func:`size_run`, done earlier) is used instead of measuring again.
 
     A Franka gets no settling steps (its start configuration was reached for real) and is planned
     from its previous command while it tracks it (:attr:`LiveConfig.plan_from_command`).
@@ -166,8 +182,10 @@ def open_run(spec: RunSpec, view_port: int | None = None) -> tuple[LiveRun, dict
     task, partner, episode = build_task(spec)
     forecaster = resolve_forecaster(spec.forecaster)
     risk = live_risk_bound(spec.live.planner, forecaster, spec.live.stream_rate_hz)
-    config, sizing = spec.live, None
-    if config.sizing.mode == "off":
+    config = spec.live
+    if sizing is not None:  # sized already (size_run)
+        config = sized_config(config, sizing)
+    if sizing is not None or config.sizing.mode == "off":
         loop, robot = build_loop(task, config.planner)
     else:  # timed on this machine before the arm moves (manicast.runtime.sizing)
         robot = robot_config(task.scene.robot_base, config.planner.mpc.robot)
