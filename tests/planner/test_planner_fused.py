@@ -184,3 +184,34 @@ def test_fused_rollout_says_where_it_cannot_run():
     assert type(planner("auto", dtype="float64").rollout) is ArmRollout
     with pytest.raises(ValueError, match="rollout"):
         ArmMPCConfig(rollout="fast")
+
+
+def test_reused_rollout_outputs_give_the_same_commands_and_leave_batches_alone():
+    def commands(reuse: bool) -> np.ndarray:
+        mpc = planner("fused", mppi=replace(ArmMPCConfig().mppi, num_particles=64, horizon=12))
+        mpc.rollout.reuse_outputs = reuse
+        q0 = np.asarray(READY_POSE, dtype=np.float64)
+        goal, person = scene(mpc, q0, 0.5)
+        state, out = JointState(q0, np.zeros(7)), []
+        for _ in range(8):
+            c = mpc.command(state, forecast=person, goal=goal)
+            state = JointState(c.position, c.velocity)
+            out.append(c.position.copy())
+        return np.array(out)
+
+    np.testing.assert_array_equal(commands(True), commands(False))
+    # batch() and plan() outputs are fresh: a later controller rollout does not overwrite them
+    mpc = planner("fused", mppi=replace(ArmMPCConfig().mppi, num_particles=16, horizon=6))
+    q0 = np.asarray(READY_POSE, dtype=np.float64)
+    goal, person = scene(mpc, q0, 0.5)
+    mpc.command(JointState(q0, np.zeros(7)), forecast=person, goal=goal)
+    rollout, arm = mpc.rollout, mpc._state(JointState(q0, np.zeros(7)))
+    actions = mpc.controller.sample()
+    batch = rollout.batch(arm, actions)
+    kept = batch.q.clone()
+    applied = rollout(arm, actions)[1]  # the controller's rollout: its outputs are reused
+    first = applied.clone()
+    rollout(arm, 0.5 * actions)
+    assert torch.equal(batch.q, kept)
+    assert not torch.equal(applied, first)  # overwritten by the next controller rollout, as documented
+    np.testing.assert_array_equal(rollout(arm, actions)[1].numpy(), first.numpy())

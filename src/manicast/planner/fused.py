@@ -150,6 +150,10 @@ class FusedArmRollout(ArmRollout):
             self._weights[slot] = term.weight
         self._constants()
         self._buffers: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+        self._reused: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
+        #: Whether the controller's rollout (:meth:`__call__`) writes into the same output
+        #: tensors every call (:meth:`_outputs`); False: fresh ones each call (as before).
+        self.reuse_outputs = True
         #: Seconds spent in each stage by the last call (integrate, sincos, kernel, generic).
         self.last_timing: dict[str, float] = {}
 
@@ -334,8 +338,41 @@ class FusedArmRollout(ArmRollout):
         order = [s for s in self._order if weights[s] != 0.0]
         return weights, np.asarray(order, dtype=np.int64)
 
-    def run(self, state: ArmState, actions: torch.Tensor, with_spheres: bool = False) -> dict[str, Any]:
+    def _outputs(self, k: int, h: int, write: bool, reuse: bool) -> dict[str, torch.Tensor | None]:
+        """The kernels' output tensors for ``K x H``: fresh, or (``reuse``) the same ones every call.
+
+        Reused outputs live with the scratch (one set per shape), so a call overwrites the last
+        call's: only for a caller that is done with them before the next call (the controller's
+        rollout, :meth:`__call__`). Fresh ones cost about 2.5 MB of new memory per call at
+        500 x 30 (more with the spheres), first touched by the kernels each step.
+        """
+        shapes = {
+            "q": (h, NUM_JOINTS, k),
+            "qd": (h, NUM_JOINTS, k),
+            "qdd": (h, NUM_JOINTS, k),
+            "costs": (kernels.NUM_SLOTS + 1, h, k),
+            "ee": (h, 12, k),
+            "spheres": (self._hc.frames.size, 3, h, k),
+        }
+        if not write:
+            del shapes["spheres"]
+        if not reuse:
+            return {name: torch.empty(shape) for name, shape in shapes.items()} | (
+                {} if write else {"spheres": None}
+            )
+        kept = self._reused.setdefault((k, h), {})
+        for name, shape in shapes.items():
+            if name not in kept:
+                kept[name] = torch.empty(shape)
+        return {name: kept[name] for name in shapes} | ({} if write else {"spheres": None})
+
+    def run(
+        self, state: ArmState, actions: torch.Tensor, with_spheres: bool = False, reuse: bool = False
+    ) -> dict[str, Any]:
         """Integrate and score ``actions (K, H, D)``; the raw outputs as torch views.
+
+        ``reuse``: write into this shape's kept outputs (:meth:`_outputs`): the returned tensors
+        are overwritten by the next call with ``reuse``.
 
         Returns:
             ``q``, ``qd``, ``qdd`` ``(K, H, D)``; ``costs`` ``(slots, H, K)`` weighted per-step
@@ -358,19 +395,16 @@ class FusedArmRollout(ArmRollout):
         buf = self._scratch(k, h)
         acts = buf["actions"]
         np.copyto(acts, actions.detach().to(torch.float32).numpy().transpose(1, 2, 0))
-        q = torch.empty(h, NUM_JOINTS, k)
-        qd = torch.empty(h, NUM_JOINTS, k)
-        qdd = torch.empty(h, NUM_JOINTS, k)
+        write = with_spheres or bool(self.generic)
+        outputs = self._outputs(k, h, write, reuse and self.reuse_outputs)
+        q, qd, qdd, costs, ee = (cast(torch.Tensor, outputs[n]) for n in ("q", "qd", "qdd", "costs", "ee"))
+        spheres = outputs["spheres"]
         qn, qdn, qddn = q.numpy(), qd.numpy(), qdd.numpy()
         kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, qn, qdn, qddn)
         t1 = time.perf_counter()
         np.sin(qn, out=buf["sin"])
         np.cos(qn, out=buf["cos"])
         t2 = time.perf_counter()
-        costs = torch.empty(kernels.NUM_SLOTS + 1, h, k)
-        ee = torch.empty(h, 12, k)
-        write = with_spheres or bool(self.generic)
-        spheres = torch.empty(self._hc.frames.size, 3, h, k) if write else None
         self._params[4] = 1.0 if write else 0.0
         goal = self._goal()
         weights, order = self._active_slots()
@@ -438,7 +472,7 @@ class FusedArmRollout(ArmRollout):
 
     def __call__(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The controller's rollout: per-step costs ``(K, H)`` and the applied accelerations."""
-        out = self.run(state, actions)
+        out = self.run(state, actions, reuse=True)  # MPPI is done with them before its next rollout
         t0 = time.perf_counter()
         batch = self._batch_from(out, self.generic) if self.generic else None
         slot_of = {id(t): s for s, t in self.fused.items()}
