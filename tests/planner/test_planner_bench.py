@@ -30,9 +30,9 @@ def test_bench_mpc_json_has_the_three_timings_and_the_ratios(capsys):
         assert set(result[key]) >= {"median", "p99"}
         assert 0.0 < result[key]["median"] <= result[key]["p99"]
     for key in ("mpc_step_ms", "mpc_step_alone_ms"):  # collections inside our steps, counted
+        gc_in = result[key]["gc_in_steps"]
         assert (
-            isinstance(result[key]["gc_collections_in_steps"], int)
-            and result[key]["gc_collections_in_steps"] >= 0
+            0 <= gc_in["full"] <= gc_in["collections"] and 0.0 <= gc_in["max_ms"] <= gc_in["total_ms"] + 1e-9
         )
     assert result["mpc_step_alone_ms"]["n"] == 3
     assert result["ratio_to_pytorch_mppi"] == pytest.approx(

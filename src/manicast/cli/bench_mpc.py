@@ -4,7 +4,7 @@ Usage::
 
     manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
         [--no-human] [--no-baselines] [--converge-seconds 4] [--threads 1] [--seed 0]
-        [--rollout auto|fused|torch] [--no-reference]
+        [--rollout auto|fused|torch] [--no-reference] [--full-gc]
 
 The baselines need pytorch_kinematics, pytorch_mppi and pybullet (the ``bench`` extra, also in
 ``dev``); on a plain install without them the command says what to install and times ours only.
@@ -52,6 +52,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default="auto",
         help="our rollout: fused numba kernels, the reference torch one, or auto (fused on the "
         "CPU when numba is installed; default)",
+    )
+    p.add_argument(
+        "--full-gc",
+        action="store_true",
+        help="time under Python's default garbage collection (default: as the live runtime, the "
+        "objects frozen at the start and full collections deferred to the end)",
     )
     p.add_argument(
         "--no-reference",
@@ -140,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
         threads=max(0, args.threads),
         rollout=args.rollout,
         reference=not args.no_reference,
+        defer_full_gc=not args.full_gc,
     )
     result = bench_mpc(config)
     if args.json:

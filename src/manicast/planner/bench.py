@@ -10,10 +10,9 @@ load from other processes hits all alike):
 * ``mpc_step_alone_ms``: the same step again, timed in a run of its own steps right after (when
   something else was interleaved): interleaved, each step starts after the others' rollouts have
   moved their own memory through the caches (measured at load 12: median 11.5 ms interleaved,
-  7.5 ms alone); alone is how the live MPC thread runs it. Both carry
-  ``gc_collections_in_steps``, the garbage collections that ran inside our steps (warm-up
-  included): measured 0 in 300 interleaved steps while the baselines' steps took 277, four of
-  them full (up to 248 ms under load), so the GC is not the tail of ours;
+  7.5 ms alone); alone is how the live MPC thread runs it. Both carry ``gc_in_steps``, the
+  garbage collections that ran inside our steps, warm-up included (count, full ones, total and
+  longest ms: :func:`gc_summary`): interleaved, the others' garbage is collected in ours;
 * ``mpc_step_reference_ms``: the same step with the reference torch rollout
   (``ArmMPCConfig.rollout="torch"``: :class:`~manicast.planner.rollout.ArmRollout`), in its own
   closed loop, when ours runs the fused one (``rollout``; ``ratio_to_reference``);
@@ -83,6 +82,11 @@ class BenchConfig:
         threads: torch CPU threads (0 keeps torch's default).
         rollout: our rollout, ``ArmMPCConfig.rollout`` (``"auto"``: fused on the CPU).
         reference: also time the reference torch rollout when ours is another one.
+        defer_full_gc: time under the live runtime's garbage-collector policy
+            (``LiveConfig.defer_full_gc``): the objects that exist when the timing starts are
+            frozen and full (generation 2) collections wait until it ends; young collections
+            still run. False: Python's defaults, under which a full collection (measured 333 ms
+            under load) lands in some timed call, ours included (:func:`gc_summary`).
     """
 
     particles: int = 500
@@ -96,6 +100,7 @@ class BenchConfig:
     threads: int = 1
     rollout: str = "auto"
     reference: bool = True
+    defer_full_gc: bool = True
 
 
 def summary(times_s: list[float]) -> dict[str, float]:
@@ -312,18 +317,24 @@ def time_calls(fns: dict[str, Callable[[], None]], warmup: int, steps: int) -> d
 
 
 @contextlib.contextmanager
-def collections_in(fn: Callable[[], None]) -> Iterator[tuple[Callable[[], None], list[int]]]:
-    """``fn`` wrapped to count the garbage collections that run inside its calls, and that count.
+def collections_in(fn: Callable[[], None]) -> Iterator[tuple[Callable[[], None], list[tuple[int, float]]]]:
+    """``fn`` wrapped to record the garbage collections that run inside its calls.
 
-    Yields ``(wrapped, collected)``: ``collected`` gets the generation of every collection that
-    started during a call of ``wrapped`` (clear it between phases). The callback is removed after.
+    Yields ``(wrapped, collected)``: ``collected`` gets ``(generation, seconds)`` of every
+    collection that started during a call of ``wrapped`` (clear it between phases). The callback
+    is removed after.
     """
-    collected: list[int] = []
+    collected: list[tuple[int, float]] = []
     inside = [False]
+    started = [0.0]
 
     def callback(phase: str, info: dict[str, Any]) -> None:
-        if phase == "start" and inside[0]:
-            collected.append(int(info["generation"]))
+        if not inside[0]:
+            return
+        if phase == "start":
+            started[0] = time.perf_counter()
+        else:
+            collected.append((int(info["generation"]), time.perf_counter() - started[0]))
 
     def wrapped() -> None:
         inside[0] = True
@@ -339,6 +350,35 @@ def collections_in(fn: Callable[[], None]) -> Iterator[tuple[Callable[[], None],
         gc.callbacks.remove(callback)
 
 
+@contextlib.contextmanager
+def deferred_full_gc() -> Iterator[None]:
+    """The live runtime's collector policy for a block: existing objects frozen, no full collections.
+
+    As ``manicast.runtime.live.live_threading`` with ``defer_full_gc``: ``gc.collect()``, then
+    ``gc.freeze()`` and a generation-2 threshold no block reaches; restored (and unfrozen) after.
+    """
+    old = gc.get_threshold()
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(old[0], old[1], 2**30)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
+
+
+def gc_summary(collected: list[tuple[int, float]]) -> dict[str, Any]:
+    """Count, full (generation 2) count, total and longest time (ms) of recorded collections."""
+    ms = [d * 1000.0 for _, d in collected]
+    return {
+        "collections": len(collected),
+        "full": sum(1 for g, _ in collected if g == 2),
+        "total_ms": float(sum(ms)),
+        "max_ms": float(max(ms, default=0.0)),
+    }
+
+
 def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     """Run the benchmark (see the module docstring) and return its numbers as a dict."""
     if config.threads > 0:
@@ -352,6 +392,7 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     q0, goal = reach_goal(mpc)
     person = reaching_person(mpc, q0) if config.human else None
     result: dict[str, Any] = {
+        "defer_full_gc": config.defer_full_gc,
         "particles": config.particles,
         "horizon": config.horizon,
         "human": config.human,
@@ -391,14 +432,15 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
 
         fns["pytorch_mppi_step_ms"] = theirs
 
-    with torch.no_grad(), collections_in(fns["mpc_step_ms"]) as (ours_timed, collected):
+    gc_policy = deferred_full_gc() if config.defer_full_gc else contextlib.nullcontext()
+    with torch.no_grad(), gc_policy, collections_in(fns["mpc_step_ms"]) as (ours_timed, collected):
         fns["mpc_step_ms"] = ours_timed
         result.update(time_calls(fns, config.warmup, config.steps))
-        result["mpc_step_ms"]["gc_collections_in_steps"] = len(collected)
+        result["mpc_step_ms"]["gc_in_steps"] = gc_summary(collected)
         if len(fns) > 1:  # ours again, in a run of its own steps (the others' memory out of its caches)
             collected.clear()
             result["mpc_step_alone_ms"] = time_calls({"ours": ours_timed}, 3, config.steps)["ours"]
-            result["mpc_step_alone_ms"]["gc_collections_in_steps"] = len(collected)
+            result["mpc_step_alone_ms"]["gc_in_steps"] = gc_summary(collected)
         result["profile_ms"] = profile_step(mpc, q0, person, goal)
         if reference is not None:
             result["profile_reference_ms"] = profile_step(reference, q0, person, goal)
