@@ -4,7 +4,7 @@ Usage::
 
     manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
         [--no-human] [--no-baselines] [--converge-seconds 4] [--threads 1] [--seed 0]
-        [--rollout auto|fused|torch] [--no-reference]
+        [--rollout auto|fused|torch] [--no-reference] [--full-gc]
 
 The baselines need pytorch_kinematics, pytorch_mppi and pybullet (the ``bench`` extra, also in
 ``dev``); on a plain install without them the command says what to install and times ours only.
@@ -54,6 +54,12 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         "CPU when numba is installed; default)",
     )
     p.add_argument(
+        "--full-gc",
+        action="store_true",
+        help="time under Python's default garbage collection (default: as the live runtime, the "
+        "objects frozen at the start and full collections deferred to the end)",
+    )
+    p.add_argument(
         "--no-reference",
         action="store_true",
         help="do not also time the reference torch rollout (timed by default when ours is fused)",
@@ -93,6 +99,24 @@ def missing_baseline_packages() -> list[str]:
     return missing
 
 
+def _print_timings(result: dict) -> None:
+    """The step timings of a :func:`~manicast.planner.bench.bench_mpc` result, one line each."""
+    k, h = result["particles"], result["horizon"]
+    print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
+    if "mpc_step_alone_ms" in result:
+        print(f"ours, its own steps in a row           {_ms(result['mpc_step_alone_ms'])}")
+    if "mpc_step_reference_ms" in result:
+        print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
+        print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
+    if "pytorch_kinematics_fk_ms" in result:
+        print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
+        print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
+        print(
+            f"ratios (median): ours / pk FK = {result['ratio_to_pytorch_kinematics_fk']:.2f}   "
+            f"ours / pytorch_mppi = {result['ratio_to_pytorch_mppi']:.2f}"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print it; returns the exit code."""
     from manicast.planner.bench import BenchConfig, bench_mpc
@@ -122,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
         threads=max(0, args.threads),
         rollout=args.rollout,
         reference=not args.no_reference,
+        defer_full_gc=not args.full_gc,
     )
     result = bench_mpc(config)
     if args.json:
@@ -133,17 +158,7 @@ def run(args: argparse.Namespace) -> int:
         f"MPC step, K={k} particles x H={h} steps = {k * h} configurations, {human} the human "
         f"term, {result['threads']} torch thread(s), {result['device']}, {result['rollout']}"
     )
-    print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
-    if "mpc_step_reference_ms" in result:
-        print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
-        print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
-    if "pytorch_kinematics_fk_ms" in result:
-        print(f"pytorch_kinematics FK alone ({k * h:6d})   {_ms(result['pytorch_kinematics_fk_ms'])}")
-        print(f"pytorch_mppi command() + pk FK         {_ms(result['pytorch_mppi_step_ms'])}")
-        print(
-            f"ratios (median): ours / pk FK = {result['ratio_to_pytorch_kinematics_fk']:.2f}   "
-            f"ours / pytorch_mppi = {result['ratio_to_pytorch_mppi']:.2f}"
-        )
+    _print_timings(result)
     print(
         "profile of one step (median ms): "
         + ", ".join(f"{name} {ms:.2f}" for name, ms in result["profile_ms"].items())
