@@ -51,7 +51,7 @@ FORBIDDEN: frozenset[tuple[str, str]] = frozenset({("planner", "forecast")})
 SIBLINGS: frozenset[tuple[str, str]] = frozenset({("sim", "runtime"), ("runtime", "sim")})
 GENERATOR = "manicast.data.synth"
 #: Modules outside the generator allowed to import it (tests are not under src and may).
-GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce", "manicast.cli.data_synth"})
+GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce.data", "manicast.cli.data_synth"})
 
 #: Known violations, (importer module, imported module) -> why it is still here.
 KNOWN: dict[tuple[str, str], str] = {
@@ -148,7 +148,7 @@ def test_every_part_has_a_layer():
         ("manicast.planner.mpc", "manicast.forecast.registry", "planner never imports forecast"),
         ("manicast.forecast.training.loop", "manicast.robot.kinematics", "imports go only downward"),
         ("manicast.sim.rollout", "manicast.data.synth.generate", "imports the generator"),
-        ("manicast.reproduce", "manicast.data.synth.generate", None),
+        ("manicast.reproduce.data", "manicast.data.synth.generate", None),
         ("manicast.data.synth.tasks", "manicast.data.episode", None),
         ("manicast.data.windows", "manicast.device", None),
         ("manicast.device", "manicast.data.windows", "imports go only downward"),

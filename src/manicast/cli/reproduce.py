@@ -8,6 +8,7 @@ Usage::
     manicast reproduce --quick --set mpc.costs.human_collision.weight=5000   # any closed-loop field
     manicast reproduce --quick --alpha 0.1     # + conformal coverage and risk-bounded planning
     manicast reproduce --quick --corpus bandai/dataset-1 bandai/dataset-2 cmu/01 --real-eval cmu/03
+    manicast reproduce --from plan --out OUT   # rerun closed loops, figures, report on OUT's checkpoints
 
 See :mod:`manicast.reproduce` for the stages and what each profile means. ``--set KEY=VALUE``
 (repeatable) sets any field of the closed loops' :class:`~manicast.sim.rollout.ClosedLoopConfig`
@@ -21,6 +22,11 @@ ASF/AMC, AMASS, ...) instead of the generated corpus (``--with-generated``: on b
 ``--real-eval DIR ...`` adds the report's real-motion section on those held-out recordings (per
 regime and per recording, CUR and CVM beside the family and, with ``--base``, the given family).
 Without them the run is the embedded one, unchanged.
+``--from STAGE --out OUT`` reruns an earlier run ``OUT`` from that stage (``data``, ``train``,
+``forecast``, ``plan``, ``risk``, ``figures``, ``report``): the stages before it are read back from
+``OUT/stages/`` (the profile, ``--base`` and real motion are the run's own; ``--set`` may change
+from ``plan`` on, ``--alpha`` from ``risk`` on), the outputs of the stages rerun are moved to
+``OUT/superseded/<k>/``, and the report says which stages were reused (``docs/reproduce.md``).
 """
 
 from __future__ import annotations
@@ -118,6 +124,15 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         metavar="DIR",
         help="held-out real recordings: the report's real-motion section (per regime and recording)",
     )
+    p.add_argument(
+        "--from",
+        dest="start",
+        choices=("data", "train", "forecast", "plan", "risk", "figures", "report"),
+        default=None,
+        metavar="STAGE",
+        help="rerun the run in --out from this stage (data, train, forecast, plan, risk, figures, report), "
+        "reusing the earlier stages' outputs (e.g. --from plan reuses the trained checkpoints)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler=run)
 
@@ -126,6 +141,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the pipeline; returns the exit code."""
     from manicast.reproduce import PROFILES, RealMotion, reproduce
 
+    if args.start not in (None, "data"):
+        return _rerun(args)
     profile = PROFILES["quick" if args.quick else "full"]
     changes = {
         k: v for k, v in (("jobs", args.jobs), ("seed", args.seed), ("seeds", args.seeds)) if v is not None
@@ -165,4 +182,40 @@ def run(args: argparse.Namespace) -> int:
     )
     total = sum(result.timings_s.values())
     print(f"report: {result.report}; results: {result.results} ({total / 60:.1f} min)")
+    return 0
+
+
+def _rerun(args: argparse.Namespace) -> int:
+    """``--from STAGE``: continue the run in ``--out`` from that stage."""
+    from manicast.reproduce import reproduce
+
+    if args.out is None:
+        raise ValueError(f"--from {args.start} needs --out: the run directory to rerun")
+    fixed = [
+        name
+        for name in ("quick", "base", "corpus", "with_generated", "real_eval", "no_controls")
+        if getattr(args, name)
+    ]
+    fixed += [
+        name for name in ("jobs", "seed", "seeds", "conformal_score") if getattr(args, name) is not None
+    ]
+    if fixed:
+        raise ValueError(
+            f"--from {args.start}: --{', --'.join(n.replace('_', '-') for n in fixed)} are the run's own "
+            f"(read from {args.out}/stages/inputs.json): leave them out"
+        )
+    print(f"manicast reproduce --from {args.start} -> {args.out}")
+    result = reproduce(
+        args.out,
+        None,
+        progress=not args.no_progress,
+        overrides=args.set,
+        alphas=args.alpha,
+        adaptive=args.adaptive,
+        start=args.start,
+    )
+    total = sum(result.timings_s.values())
+    print(
+        f"report: {result.report}; results: {result.results} ({total / 60:.1f} min, reused stages included)"
+    )
     return 0

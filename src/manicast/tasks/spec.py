@@ -78,6 +78,8 @@ class TaskSpec:
             from a recording's span (default: the roles only).
         cmax: the task's ``C_max`` factory (config -> windows -> ``(N,)``), or None when the task
             has none.
+        recordings: the data task whose test recordings ``reproduce`` plays this task on (None:
+            the task's own name; a task the generator does not make, e.g. a toy one, names one).
     """
 
     name: str
@@ -88,6 +90,7 @@ class TaskSpec:
     table: Callable[[Recordings, Any, TableSettings], PlanningTable]
     recorded_inputs: Callable[[Episode, Roles, Any, float, float | None], TaskInputs] = roles_inputs
     cmax: CmaxFactory | None = None
+    recordings: str | None = None
 
     def __post_init__(self) -> None:
         if not _NAME.match(str(self.name)):
