@@ -19,19 +19,24 @@ from manicast.tasks.metrics.table import PlanningTable
 #: Metrics shown in the report's paired-comparison tables (results.json has all of them).
 PAIRED_COLUMNS: tuple[str, ...] = ("all_joints_ade", "wrists_fde", "t_all_joints_ade", "t_wrists_fde")
 
-#: The figures the report knows, in order, with their captions.
+#: The figures of no one task, with their captions (each task's are its ``TaskSpec.report.figures``).
 FIGURE_CAPTIONS: dict[str, str] = {
-    "wrist_x": "Wrist x of the partner over a stirring test episode and each model's forecast final wrist x "
-    "(x >= 0.4 m: near the pot; the paper's Fig. 4).",
     "forecast_errors": "Forecasting errors with standard-error bars (the paper's Fig. 3).",
-    "handover_paths": "End-effector paths during one handover, top and side views (the paper's Fig. 5).",
-    "min_distance": "Human-robot distance over a table-setting episode (5 cm line).",
     "event_aligned": "Forecast error vs time since reach onset (the start of each annotated transition "
     "window; a window's time is its last observed frame, when the forecast is made), averaged over the "
     "onsets of the test split, per forecaster (learned models: seed-averaged errors).",
     "animation": "One closed-loop episode: the partner's skeleton (black), the forecast (dashed) with both "
     "wrists' forecast paths, and the arm (blue).",
 }
+
+
+def figure_captions() -> dict[str, str]:
+    """Every figure the report knows, in order, with its caption: Fig. 3, each registered task's, the rest."""
+    from manicast.tasks.registry import TASK_SPECS
+
+    first, *rest = FIGURE_CAPTIONS.items()
+    tasks = {key: caption for spec in TASK_SPECS.values() for key, caption in spec.report.figures}
+    return {first[0]: first[1], **tasks, **dict(rest)}
 
 
 @dataclass
@@ -225,7 +230,7 @@ def _tail_lines(inputs: ReportInputs, out: Path) -> list[str]:
     lines: list[str] = []
     if inputs.figures:
         lines += ["## Figures", ""]
-        for key, caption in FIGURE_CAPTIONS.items():
+        for key, caption in figure_captions().items():
             if key in inputs.figures and key != "event_aligned":
                 lines += [f"![{key}]({_rel(inputs.figures[key], out)})", "", f"*{caption}*", ""]
     if inputs.notes:

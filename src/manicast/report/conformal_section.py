@@ -23,59 +23,18 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from manicast.report.tables import model_label, task_title
-from manicast.tasks.metrics.common import Rate, Summary
 from manicast.tasks.metrics.table import PlanningTable
+from manicast.tasks.reporting import fmt
 
 #: The setting key of the plain (point-forecast) runs in ``conformal.summary``.
 PLAIN = "plain"
 
 
-def _summary_cells(table: PlanningTable, key: str, models: Sequence[str]) -> list[Summary]:
-    row = next((r for r in table.rows if r.key == key), None)
-    if row is None:
-        return []
-    return [c for m in models if isinstance(c := row.cells.get(m), Summary)]
+def _risk_reports() -> dict[str, Any]:
+    """Task -> its ``RiskReport`` (:mod:`manicast.tasks.reporting`), for the tasks that declare one."""
+    from manicast.tasks.registry import TASK_SPECS
 
-
-def _mean(values: Sequence[float]) -> float | None:
-    return float(sum(values) / len(values)) if values else None
-
-
-def _table_setting_numbers(table: PlanningTable, models: Sequence[str]) -> dict[str, Any]:
-    """Pooled table-setting numbers over the runs of ``models`` (every episode of each)."""
-    dist = _summary_cells(table, "min_distance_mm", models)
-    contacts = _summary_cells(table, "contacts", models)
-    done = _summary_cells(table, "completion_time_s", models)
-    goals = _summary_cells(table, "goals_reached_pct", models)
-    all_done = [v for c in done for v in c.values]
-    return {
-        "runs": sum(c.n + c.missing for c in done),
-        "contacts": int(round(sum(v for c in contacts for v in c.values))),
-        "min_distance_mm": min((v for c in dist for v in c.values), default=None),
-        "mean_min_distance_mm": _mean([v for c in dist for v in c.values]),
-        "completed": len(all_done),
-        "completion_time_s": _mean(all_done),
-        "goals_reached_pct": _mean([v for c in goals for v in c.values]),
-    }
-
-
-def _stirring_numbers(table: PlanningTable, models: Sequence[str]) -> dict[str, Any]:
-    """Pooled stirring numbers: gains averaged over the reaches of every model, detections summed."""
-    stop = _summary_cells(table, "stop_time_ms", models)
-    restart = _summary_cells(table, "restart_time_ms", models)
-    rest = _summary_cells(table, "rest_share_pct", models)
-    fdr_row = next((r for r in table.rows if r.key == "fdr"), None)
-    rates = [c for m in models if fdr_row is not None and isinstance(c := fdr_row.cells.get(m), Rate)]
-    return {
-        "stop_time_gain_ms": _mean([v for c in stop for v in c.values]),
-        "restart_time_gain_ms": _mean([v for c in restart for v in c.values]),
-        "false_detections": sum(r.hits for r in rates),
-        "detections": sum(r.total for r in rates),
-        "rest_share_pct": _mean([v for c in rest for v in c.values]),
-    }
-
-
-POOLERS = {"table_setting": _table_setting_numbers, "reactive_stirring": _stirring_numbers}
+    return {name: spec.report.risk for name, spec in TASK_SPECS.items() if spec.report.risk is not None}
 
 
 def risk_summary(
@@ -90,12 +49,14 @@ def risk_summary(
     of the runs' minima), ``completed`` runs, ``completion_time_s`` (mean over those completed),
     ``goals_reached_pct`` (mean over the runs). Stirring: ``stop_time_gain_ms`` and
     ``restart_time_gain_ms`` (mean over the reaches of every model), ``false_detections`` of
-    ``detections`` (summed), ``rest_share_pct``. Values are None where no run defines them.
+    ``detections`` (summed), ``rest_share_pct``. Values are None where no run defines them. The
+    pooling is each task's ``TaskSpec.report.risk.pool`` (:mod:`manicast.tasks.reporting`).
     """
     out: dict[str, dict[str, dict[str, Any]]] = {}
-    tasks = [t for t in POOLERS if any(t in by_task for by_task in risk.values())]
+    reports = _risk_reports()
+    tasks = [t for t in reports if any(t in by_task for by_task in risk.values())]
     for task in tasks:
-        pool = POOLERS[task]
+        pool = reports[task].pool
         by_setting: dict[str, dict[str, Any]] = {}
         if task in plain:
             by_setting[PLAIN] = pool(plain[task], models)
@@ -107,19 +68,15 @@ def risk_summary(
 
 
 def conformal_checks(summary: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[dict[str, Any]]:
-    """The issue's closed-loop criterion per level: no table-setting contact below 5 cm in any run."""
+    """Each task's closed-loop criterion per level (table setting: no contact below 5 cm in any run)."""
+    reports = _risk_reports()
     checks = []
-    for key, numbers in summary.get("table_setting", {}).items():
-        if key == PLAIN:
+    for task, by_setting in summary.items():
+        check = reports[task].check if task in reports else None
+        if check is None:
             continue
-        checks.append(
-            {
-                "check": f"Table setting, alpha {key}: no contact below 5 cm in the evaluated runs",
-                "holds": numbers["contacts"] == 0,
-                "why": f"{numbers['contacts']} contact(s) in {numbers['runs']} run(s) "
-                f"(plain: {summary['table_setting'].get(PLAIN, {}).get('contacts', 'not run')})",
-            }
-        )
+        plain = by_setting.get(PLAIN, {})
+        checks += [check(key, plain, numbers) for key, numbers in by_setting.items() if key != PLAIN]
     return checks
 
 
@@ -150,13 +107,6 @@ def conformal_results(
     }
 
 
-def fmt(value: Any, unit: str = "", digits: int = 1) -> str:
-    """A number as the section prints it (``"–"`` for None)."""
-    if value is None:
-        return "–"
-    return f"{value:.{digits}f}{(' ' + unit) if unit else ''}"
-
-
 def _coverage_lines(results: Mapping[str, Any]) -> list[str]:
     """The coverage table: split conformal and ACI per model and level, in %."""
     lines = [
@@ -182,40 +132,15 @@ def _coverage_lines(results: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def _table_setting_sentence(key: str, plain: Mapping[str, Any], risk: Mapping[str, Any]) -> str:
-    def pair(name: str, unit: str = "", digits: int = 1) -> str:
-        return f"{fmt(plain.get(name), unit, digits)} → {fmt(risk[name], unit, digits)}"
-
-    return (
-        f"Table setting, alpha {key} vs plain ({risk['runs']} runs): contacts below 5 cm "
-        f"{plain.get('contacts', '–')} → {risk['contacts']}; smallest human-robot distance "
-        f"{pair('min_distance_mm', 'mm')} (mean of the runs' minima {pair('mean_min_distance_mm', 'mm')}); "
-        f"runs completed {plain.get('completed', '–')} → {risk['completed']} of {risk['runs']}, mean "
-        f"completion time of those {pair('completion_time_s', 's', 2)}; goals reached "
-        f"{pair('goals_reached_pct', '%')}."
-    )
-
-
-def _stirring_sentence(key: str, plain: Mapping[str, Any], risk: Mapping[str, Any]) -> str:
-    return (
-        f"Stirring, alpha {key} with the inflated trigger vs plain: stop-time gain "
-        f"{fmt(plain.get('stop_time_gain_ms'), 'ms')} → {fmt(risk['stop_time_gain_ms'], 'ms')}; restart-time "
-        f"gain {fmt(plain.get('restart_time_gain_ms'), 'ms')} → {fmt(risk['restart_time_gain_ms'], 'ms')}; "
-        f"false detections {plain.get('false_detections', '–')}/{plain.get('detections', '–')} → "
-        f"{risk['false_detections']}/{risk['detections']}; time in rest mode "
-        f"{fmt(plain.get('rest_share_pct'), '%')} → {fmt(risk['rest_share_pct'], '%')}."
-    )
-
-
 def tradeoff_sentences(summary: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[str]:
     """What each level costs and buys, one sentence per (task, level), from ``conformal.summary``."""
-    sentences = {"table_setting": _table_setting_sentence, "reactive_stirring": _stirring_sentence}
+    reports = _risk_reports()
     lines = []
     for task, by_setting in summary.items():
         plain = by_setting.get(PLAIN, {})
         for key, numbers in by_setting.items():
             if key != PLAIN:
-                lines.append(sentences[task](key, plain, numbers))
+                lines.append(reports[task].sentence(key, plain, numbers))
     return lines
 
 
@@ -234,23 +159,6 @@ def _per_model_table(results: Mapping[str, Any], task: str, rows: Sequence[tuple
             name = key if key == PLAIN else f"alpha {key}"
             lines.append(f"| {model_label(model)} | {name} | " + " | ".join(cells) + " |")
     return lines
-
-
-#: Columns of the per-model planning tables of the section.
-SECTION_ROWS: dict[str, tuple[tuple[str, str], ...]] = {
-    "table_setting": (
-        ("min_distance_mm", "min distance (mm)"),
-        ("contacts", "contacts < 5 cm (per run)"),
-        ("completion_time_s", "completion time (s)"),
-        ("goals_reached_pct", "goals reached (%)"),
-    ),
-    "reactive_stirring": (
-        ("stop_time_ms", "stop-time gain (ms)"),
-        ("restart_time_ms", "restart-time gain (ms)"),
-        ("fdr", "false detection rate"),
-        ("rest_share_pct", "time in rest (%)"),
-    ),
-}
 
 
 def conformal_markdown(
@@ -287,7 +195,8 @@ def conformal_markdown(
         f"- {c['check']}: {'holds' if c['holds'] else 'does not hold'} ({c['why']})." for c in conf["checks"]
     ]
     lines.append("")
-    for task, rows in SECTION_ROWS.items():
+    for task, report in _risk_reports().items():
+        rows = report.rows
         if not any(task in by_task for by_task in results["planning_alpha"].values()):
             continue
         lines += [

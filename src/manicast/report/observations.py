@@ -1,5 +1,11 @@
 """Sanity rows and the paper's observations O1-O5, checked against the numbers of this run.
 
+The planning numbers come from what the registered tasks declare (``TaskSpec.report``,
+:mod:`manicast.tasks.reporting`): each task's sanity rows, its evidence for each observation and
+how it is checked, whether its paired T-metric comparisons count (``transitions``), its planning
+claims. The forecasting parts (all tasks pooled, and the paired intervals of the tasks with
+transitions) are checked here.
+
 Every sentence here is computed from the tables it is given: a check says "holds", "does not
 hold" or "cannot be checked" (a model or metric is missing), followed by the numbers it compared.
 Nothing is asserted: the report prints what was measured.
@@ -10,20 +16,12 @@ from __future__ import annotations
 from typing import Any
 
 from manicast.report.tables import format_cell, model_label
-from manicast.tasks.metrics.common import Rate
 from manicast.tasks.metrics.table import PlanningTable
+from manicast.tasks.reporting import cell_value
 
 
 def _value(table: PlanningTable | None, key: str, model: str) -> float | None:
-    if table is None:
-        return None
-    try:
-        cell = table.row(key).cells.get(model)
-    except KeyError:
-        return None
-    if cell is None:
-        return None
-    return cell.value if isinstance(cell, Rate) else cell.mean
+    return cell_value(table, key, model)
 
 
 def _fmt(v: float | None, unit: str = "") -> str:
@@ -34,39 +32,49 @@ def _verdict(ok: bool | None) -> str:
     return {True: "holds", False: "does not hold", None: "cannot be checked"}[ok]
 
 
+def _specs() -> dict[str, Any]:
+    from manicast.tasks.registry import TASK_SPECS
+
+    return TASK_SPECS
+
+
 def sanity_rows(tables: dict[str, PlanningTable]) -> list[str]:
-    """The issue's sanity rows, measured: FUT's and CUR's stop gains, WORST retracted."""
-    stir = tables.get("reactive_stirring")
-    out = []
-    fut = _value(stir, "stop_time_ms", "fut")
-    cur = _value(stir, "stop_time_ms", "cur")
-    out.append(
-        f"FUT's stop-time gain is {_fmt(fut, ' ms')} (1000 ms by construction of the 1 s horizon); "
-        f"CUR's is {_fmt(cur, ' ms')} (0 by definition)."
-    )
-    fut_r = _value(stir, "restart_time_ms", "fut")
-    out.append(
-        f"FUT's restart-time gain is {_fmt(fut_r, ' ms')}: with the rest mode held while any forecast "
-        "step is "
-        "near the pot, a restart can be anticipated by at most one forecast step (40 ms); the paper's "
-        "1000 ms corresponds to the final-step signal of the offline evaluation "
-        f"(measured offline here: {_fmt(_value(stir, 'restart_time_offline_ms', 'fut'), ' ms')}; the "
-        "release's open window cs - 1 < fs < cs leaves out a gain of exactly 1 s)."
-    )
-    rest = _value(stir, "rest_share_pct", "worst")
-    off = _value(stir, "off_circle_share_pct", "worst")
-    out.append(
-        f"WORST keeps the task in rest mode {_fmt(rest, ' %')} of the time and the arm off the stirring "
-        f"circle {_fmt(off, ' %')} of the time."
-    )
-    hand = tables.get("handover")
-    worst_goal = _value(hand, "correct_goal_rate", "worst")
-    if hand is not None:
-        out.append(
-            "WORST's correct goal rate in handovers is "
-            f"{'n/a' if worst_goal is None else f'{100 * worst_goal:.0f} %'} (it forecasts no wrist)."
-        )
+    """The sanity rows each registered task declares (``TaskReport.sanity``), measured on its table."""
+    out: list[str] = []
+    for name, spec in _specs().items():
+        if spec.report.sanity is not None and name in tables:
+            out += spec.report.sanity(tables[name])
     return out
+
+
+def planning_evidence(tables: dict[str, PlanningTable], observation: str) -> tuple[list[bool], list[str]]:
+    """The registered tasks' planning evidence for one observation: the checks' verdicts and the texts.
+
+    Evidence whose numbers are missing (a model not planned, a task not run) is quoted as ``n/a``
+    and not checked.
+    """
+    parts, texts = [], []
+    for name, spec in _specs().items():
+        for ev in spec.report.evidence:
+            if ev.observation != observation:
+                continue
+            values = ev.values(tables.get(name))
+            ok = ev.holds(values)
+            if ok is not None:
+                parts.append(ok)
+            if name in tables:
+                texts.append(ev.text(values, model_label))
+    return parts, texts
+
+
+def transition_tasks() -> list[str]:
+    """Registered tasks whose paired T-metric comparisons are checked (``TaskReport.transitions``)."""
+    return [name for name, spec in _specs().items() if spec.report.transitions]
+
+
+def forecast_tasks() -> list[str]:
+    """Registered tasks with test windows of their own (a task played on another's recordings has none)."""
+    return [name for name, spec in _specs().items() if spec.recordings is None]
 
 
 def manicast_vs_finetuned(tables: dict[str, PlanningTable], forecast: dict[str, Any] | None) -> list[str]:
@@ -154,138 +162,96 @@ def observation_verdicts(
 def _observations(
     tables: dict[str, PlanningTable], forecast: dict[str, Any] | None, paired: dict[str, Any] | None
 ) -> list[dict[str, Any]]:
-    stir, hand = tables.get("reactive_stirring"), tables.get("handover")
-    checks = [
-        _o1(stir, hand),
-        _o2(stir, hand),
-        _o3(stir, forecast),
-        _o4(stir, hand, forecast, paired),
-        _o5(stir, forecast, paired),
-    ]
+    checks = [_o1(tables), _o2(tables), _o3(tables, forecast), _o4(tables, forecast, paired)]
+    checks.append(_o5(tables, forecast, paired))
     return [{"ok": ok, "sentence": sentence} for ok, sentence in checks]
 
 
-def _o1(stir: PlanningTable | None, hand: PlanningTable | None) -> tuple[bool | None, str]:
-    """O1: ManiCast beats current-pose tracking in planning."""
-    stop = _value(stir, "stop_time_ms", "manicast")
-    gain = _value(hand, "goal_detection_ms", "manicast")
-    path_m, path_c = _value(hand, "path_length_mm", "manicast"), _value(hand, "path_length_mm", "cur")
-    checks = [v for v in (stop, gain) if v is not None]
-    ok = None if not checks else all(v > 0 for v in checks)
-    sentence = (
-        f"O1 (ManiCast forecasts outperform current pose tracking) {_verdict(ok)}: stop-time gain "
-        f"{_fmt(stop, ' ms')}, goal-detection gain {_fmt(gain, ' ms')}; handover path {_fmt(path_m, ' mm')} "
-        f"vs CUR {_fmt(path_c, ' mm')}."
-    )
-    return ok, sentence
+def _sentence(head: str, ok: bool | None, texts: list[str]) -> str:
+    return f"{head} {_verdict(ok)}: " + "; ".join(texts) + "."
 
 
-def _o2(stir: PlanningTable | None, hand: PlanningTable | None) -> tuple[bool | None, str]:
-    """O2: CVM / WORST suboptimal."""
-    fdr_cvm, fdr_m = _value(stir, "fdr", "cvm"), _value(stir, "fdr", "manicast")
-    cg_cvm, cg_m = _value(hand, "correct_goal_rate", "cvm"), _value(hand, "correct_goal_rate", "manicast")
-    rest_w = _value(stir, "rest_share_pct", "worst")
-    parts = []
-    if fdr_cvm is not None and fdr_m is not None:
-        parts.append(fdr_cvm >= fdr_m)
-    if cg_cvm is not None and cg_m is not None:
-        parts.append(cg_cvm <= cg_m)
-    if rest_w is not None:
-        parts.append(rest_w > 90.0)
+def _o1(tables: dict[str, PlanningTable]) -> tuple[bool | None, str]:
+    """O1: ManiCast beats current-pose tracking in planning (the tasks' O1 evidence)."""
+    parts, texts = planning_evidence(tables, "O1")
     ok = None if not parts else all(parts)
-    sentence = (
-        f"O2 (baselines plan worse: CVM over-predicts, WORST stays retracted) {_verdict(ok)}: FDR CVM "
-        f"{_fmt(None if fdr_cvm is None else 100 * fdr_cvm, ' %')} vs ManiCast "
-        f"{_fmt(None if fdr_m is None else 100 * fdr_m, ' %')}; correct goal CVM "
-        f"{_fmt(None if cg_cvm is None else 100 * cg_cvm, ' %')} vs ManiCast "
-        f"{_fmt(None if cg_m is None else 100 * cg_m, ' %')}; WORST at rest {_fmt(rest_w, ' %')}."
+    return ok, _sentence(
+        "O1 (ManiCast forecasts outperform current pose tracking)", ok, texts or ["no evidence"]
     )
-    return ok, sentence
 
 
-def _o3(stir: PlanningTable | None, forecast: dict[str, Any] | None) -> tuple[bool | None, str]:
-    """O3: Base and Scratch alone are not enough (worse than CUR)."""
+def _o2(tables: dict[str, PlanningTable]) -> tuple[bool | None, str]:
+    """O2: CVM / WORST suboptimal (the tasks' O2 evidence)."""
+    parts, texts = planning_evidence(tables, "O2")
+    ok = None if not parts else all(parts)
+    head = "O2 (baselines plan worse: CVM over-predicts, WORST stays retracted)"
+    return ok, _sentence(head, ok, texts or ["no evidence"])
+
+
+def _o3(tables: dict[str, PlanningTable], forecast: dict[str, Any] | None) -> tuple[bool | None, str]:
+    """O3: Base and Scratch alone are not enough (all-joints FDE above FineTuned's)."""
     fde = {m: _fde(forecast, m, "all_joints_fde") for m in ("cur", "base", "scratch", "finetuned")}
-    stops = {m: _value(stir, "stop_time_ms", m) for m in ("base", "scratch")}
     parts = []
     reference = fde["finetuned"]
     for m in ("base", "scratch"):
         value = fde[m]
         if value is not None and reference is not None:
             parts.append(value > reference)
+    more, texts = planning_evidence(tables, "O3")
+    parts += more
     ok = None if not parts else all(parts)
-    sentence = (
-        f"O3 (training on the corpus or on CoMaD alone is not enough) {_verdict(ok)}: all-joints FDE Base "
-        f"{_fmt(fde['base'], ' mm')}, Scratch {_fmt(fde['scratch'], ' mm')}, FineTuned "
-        f"{_fmt(fde['finetuned'], ' mm')}, CUR {_fmt(fde['cur'], ' mm')}; stop-time gain Base "
-        f"{_fmt(stops['base'], ' ms')}, Scratch {_fmt(stops['scratch'], ' ms')}."
+    texts.insert(
+        0,
+        f"all-joints FDE Base {_fmt(fde['base'], ' mm')}, Scratch {_fmt(fde['scratch'], ' mm')}, FineTuned "
+        f"{_fmt(fde['finetuned'], ' mm')}, CUR {_fmt(fde['cur'], ' mm')}",
     )
-    return ok, sentence
+    return ok, _sentence("O3 (training on the corpus or on CoMaD alone is not enough)", ok, texts)
+
+
+def _paired_parts(paired: dict[str, Any] | None, key: str, metric: str) -> tuple[list[bool], str]:
+    """Per transition task, whether the paired interval of ``key`` on ``metric`` lies below 0; the text."""
+    pair = {t: _paired_cell(paired, t, key, metric) for t in transition_tasks()}
+    text = ", ".join(f"{t} {_fmt_paired(c)}" for t, c in pair.items())
+    return [c is not None and c[2] < 0.0 for c in pair.values()], text
 
 
 def _o4(
-    stir: PlanningTable | None,
-    hand: PlanningTable | None,
-    forecast: dict[str, Any] | None,
-    paired: dict[str, Any] | None,
+    tables: dict[str, PlanningTable], forecast: dict[str, Any] | None, paired: dict[str, Any] | None
 ) -> tuple[bool | None, str]:
-    """O4: ManiCast vs FineTuned: transitions better (T-wrist FDE, stop time, goal detection)."""
+    """O4: ManiCast vs FineTuned: transitions better (T-wrist FDE, and the tasks' O4 evidence)."""
     t_m, t_f = _fde(forecast, "manicast", "t_wrists_fde"), _fde(forecast, "finetuned", "t_wrists_fde")
-    s_m, s_f = _value(stir, "stop_time_ms", "manicast"), _value(stir, "stop_time_ms", "finetuned")
-    g_m, g_f = _value(hand, "goal_detection_ms", "manicast"), _value(hand, "goal_detection_ms", "finetuned")
-    pair = {
-        t: _paired_cell(paired, t, "manicast_vs_finetuned", "t_wrists_fde")
-        for t in ("reactive_stirring", "handover")
-    }
-    parts = []
-    if paired:  # the paired intervals decide; a task without one (e.g. 1 test episode) does not hold
-        parts += [c is not None and c[2] < 0.0 for c in pair.values()]
-    elif t_m is not None and t_f is not None:
-        parts.append(t_m < t_f)
-    if s_m is not None and s_f is not None:
-        parts.append(s_m > s_f)
-    if g_m is not None and g_f is not None:
-        parts.append(g_m > g_f)
+    parts, pair_text = _paired_parts(paired, "manicast_vs_finetuned", "t_wrists_fde")
+    if not paired:  # the paired intervals decide; a task without one (e.g. 1 test episode) does not hold
+        parts = [t_m < t_f] if t_m is not None and t_f is not None else []
+    more, texts = planning_evidence(tables, "O4")
+    parts += more
     ok = None if not parts else all(parts)
-    sentence = (
-        f"O4 (upsampling transitions helps where it matters) {_verdict(ok)}: T-wrists FDE ManiCast "
-        f"{_fmt(t_m, ' mm')} vs FineTuned {_fmt(t_f, ' mm')} (all tasks); paired ManiCast - FineTuned "
-        f"T-wrists FDE, 95 % CI: stirring {_fmt_paired(pair['reactive_stirring'])}, handover "
-        f"{_fmt_paired(pair['handover'])} (holds only if both intervals lie below 0); stop-time gain "
-        f"{_fmt(s_m, ' ms')} vs {_fmt(s_f, ' ms')}; goal-detection gain {_fmt(g_m, ' ms')} vs "
-        f"{_fmt(g_f, ' ms')}."
-    )
-    return ok, sentence
+    texts[:0] = [
+        f"T-wrists FDE ManiCast {_fmt(t_m, ' mm')} vs FineTuned {_fmt(t_f, ' mm')} (all tasks)",
+        f"paired ManiCast - FineTuned T-wrists FDE, 95 % CI: {pair_text} (holds only if every interval lies "
+        "below 0)",
+    ]
+    return ok, _sentence("O4 (upsampling transitions helps where it matters)", ok, texts)
 
 
 def _o5(
-    stir: PlanningTable | None, forecast: dict[str, Any] | None, paired: dict[str, Any] | None
+    tables: dict[str, PlanningTable], forecast: dict[str, Any] | None, paired: dict[str, Any] | None
 ) -> tuple[bool | None, str]:
-    """O5: wrist weighting: lowest wrist error, good planning."""
-    s_m = _value(stir, "stop_time_ms", "manicast")
+    """O5: wrist weighting: lowest wrist error, good planning (and the tasks' O5 evidence)."""
     w = {m: _fde(forecast, m, "wrists_fde") for m in ("manicast-w", "manicast", "finetuned")}
     w_w, w_m, w_f = w["manicast-w"], w["manicast"], w["finetuned"]
-    s_w = _value(stir, "stop_time_ms", "manicast-w")
-    pw = {
-        t: _paired_cell(paired, t, "manicast-w_vs_finetuned", "wrists_fde")
-        for t in ("reactive_stirring", "handover")
-    }
-    parts = []
-    if paired:
-        parts += [c is not None and c[2] < 0.0 for c in pw.values()]
-    elif w_w is not None and w_m is not None and w_f is not None:
-        parts.append(w_w <= min(w_m, w_f))
-    if s_w is not None and s_m is not None:
-        parts.append(s_w >= s_m)
+    parts, pair_text = _paired_parts(paired, "manicast-w_vs_finetuned", "wrists_fde")
+    if not paired:
+        parts = [w_w <= min(w_m, w_f)] if w_w is not None and w_m is not None and w_f is not None else []
+    more, texts = planning_evidence(tables, "O5")
+    parts += more
     ok = None if not parts else all(parts)
-    sentence = (
-        f"O5 (up-weighting wrists helps planning) {_verdict(ok)}: wrists FDE ManiCast-W "
-        f"{_fmt(w['manicast-w'], ' mm')} vs ManiCast {_fmt(w['manicast'], ' mm')} and FineTuned "
-        f"{_fmt(w['finetuned'], ' mm')} (all tasks); paired ManiCast-W - FineTuned wrists FDE, 95 % CI: "
-        f"stirring {_fmt_paired(pw['reactive_stirring'])}, handover {_fmt_paired(pw['handover'])}; "
-        f"stop-time gain ManiCast-W {_fmt(s_w, ' ms')} vs ManiCast {_fmt(s_m, ' ms')}."
-    )
-    return ok, sentence
+    texts[:0] = [
+        f"wrists FDE ManiCast-W {_fmt(w_w, ' mm')} vs ManiCast {_fmt(w_m, ' mm')} and FineTuned "
+        f"{_fmt(w_f, ' mm')} (all tasks)",
+        f"paired ManiCast-W - FineTuned wrists FDE, 95 % CI: {pair_text}",
+    ]
+    return ok, _sentence("O5 (up-weighting wrists helps planning)", ok, texts)
 
 
 def label_models(models: list[str]) -> str:
@@ -309,22 +275,24 @@ def acceptance_checks(
     tables: dict[str, PlanningTable],
     forecasting: dict[str, Any],
     paired: dict[str, Any],
-    tasks: tuple[str, ...] = ("reactive_stirring", "handover", "table_setting"),
+    tasks: tuple[str, ...] | None = None,
 ) -> list[dict[str, Any]]:
     """The method's claims as checks on this run: ``[{"check", "holds", "why"}, ...]``.
 
     * per task, FineTuned beats CUR and Base on all-joints ADE (paired interval below 0);
-    * ManiCast or ManiCast-W beats FineTuned on T-wrists FDE for stirring and for handover
-      (paired interval below 0);
+    * ManiCast or ManiCast-W beats FineTuned on T-wrists FDE for every task with transitions
+      (``TaskReport.transitions``: stirring and handover; paired interval below 0);
     * ManiCast's all-joints ADE is within 5 % of FineTuned's (every task);
-    * planning: ManiCast's stirring stop-time gain and handover goal-detection gain exceed FineTuned's.
+    * planning: ManiCast's gains that the tasks declare as claims (``Evidence.claim``: stirring's
+      stop-time gain, handover's goal-detection gain) exceed FineTuned's.
 
     Args:
         tables: task -> planning table.
         forecasting: results.json's ``forecasting`` (task -> model -> metric -> mm).
         paired: results.json's ``paired``.
-        tasks: the tasks checked per task.
+        tasks: the tasks checked per task (None: every registered task with test windows of its own).
     """
+    tasks = tuple(forecast_tasks()) if tasks is None else tasks
     out: list[dict[str, Any]] = []
     for task in tasks:
         by = paired.get(task, {})
@@ -337,7 +305,7 @@ def acceptance_checks(
                 "why": f"FineTuned - CUR {_cell_text(cur)}; FineTuned - Base {_cell_text(base)}.",
             }
         )
-    for task in ("reactive_stirring", "handover"):
+    for task in transition_tasks():
         by = paired.get(task, {})
         m = by.get("manicast_vs_finetuned", {}).get("t_wrists_fde")
         w = by.get("manicast-w_vs_finetuned", {}).get("t_wrists_fde")
@@ -361,16 +329,21 @@ def acceptance_checks(
             "why": "; ".join(f"{t}: {100 * r:+.1f} %" for t, r in ratios) or "n/a",
         }
     )
-    stir, hand = tables.get("reactive_stirring"), tables.get("handover")
-    s_m, s_f = _value(stir, "stop_time_ms", "manicast"), _value(stir, "stop_time_ms", "finetuned")
-    g_m, g_f = _value(hand, "goal_detection_ms", "manicast"), _value(hand, "goal_detection_ms", "finetuned")
-    out.append(
-        {
-            "check": "Planning: ManiCast's stirring stop-time gain and handover goal-detection gain exceed "
-            "FineTuned's",
-            "holds": None not in (s_m, s_f, g_m, g_f) and s_m > s_f and g_m > g_f,  # type: ignore[operator]
-            "why": f"stop-time gain {_fmt(s_m, ' ms')} vs {_fmt(s_f, ' ms')}; goal-detection gain "
-            f"{_fmt(g_m, ' ms')} vs {_fmt(g_f, ' ms')}.",
-        }
-    )
+    out.append(_planning_claim(tables))
     return out
+
+
+def _planning_claim(tables: dict[str, PlanningTable]) -> dict[str, Any]:
+    """The tasks' planning claims (``Evidence.claim``) as one check: every one holds."""
+    claims = [(name, ev) for name, spec in _specs().items() for ev in spec.report.evidence if ev.claim]
+    values = [ev.values(tables.get(name)) for name, ev in claims]
+    verdicts = [ev.holds(v) for (_, ev), v in zip(claims, values, strict=True)]
+    return {
+        "check": "Planning: ManiCast's " + " and ".join(ev.label for _, ev in claims) + " exceed FineTuned's",
+        "holds": bool(claims) and all(v is True for v in verdicts),
+        "why": "; ".join(
+            f"{ev.label} " + " vs ".join(_fmt(x, ev.unit) for x in v)
+            for (_, ev), v in zip(claims, values, strict=True)
+        )
+        + ".",
+    }

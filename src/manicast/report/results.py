@@ -7,7 +7,8 @@ The fixed part of its schema (more keys may be added, these never change)::
     planning     -> task -> model -> metric -> value (the planning table's unit; rates as fractions)
     observations -> "O1".."O5" -> {"holds": bool, "why": text}
 
-Tasks are ``reactive_stirring``, ``handover`` and ``table_setting``; metrics are
+Tasks are the registered ones with test windows (CoMaD's ``reactive_stirring``, ``handover`` and
+``table_setting``, in the registry's order); metrics are
 :data:`~manicast.forecast.metrics.METRICS`. ``diff`` is ``a - b`` averaged over the same windows
 (negative: ``a`` is better), its interval an episode-level bootstrap. Table setting is annotated as
 one transition window per episode, so its ``t_`` values equal the plain ones (every window is a
@@ -21,7 +22,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from manicast.conventions import TASK_NAMES
 from manicast.forecast.evaluate import EvaluationResult
 from manicast.forecast.metrics import BASE_METRICS, METRICS, TRANSITION_PREFIX, PairedDifference
 from manicast.report.tables import cell_value
@@ -99,8 +99,18 @@ def _round(v: float | None, nd: int = 3) -> float | None:
     return None if v is None else round(float(v), nd)
 
 
-def forecasting_section(result: EvaluationResult, tasks: Sequence[str] = TASK_NAMES) -> dict[str, Any]:
-    """``forecasting``, ``forecasting_ci95``, ``counts``, ``members`` and ``seed_means`` of results.json."""
+def _registered() -> list[str]:
+    from manicast.tasks.registry import TASK_SPECS
+
+    return list(TASK_SPECS)
+
+
+def forecasting_section(result: EvaluationResult, tasks: Sequence[str] | None = None) -> dict[str, Any]:
+    """``forecasting``, ``forecasting_ci95``, ``counts``, ``members`` and ``seed_means`` of results.json.
+
+    ``tasks``: the groups reported, in order (None: every registered task the result has a group of).
+    """
+    tasks = _registered() if tasks is None else tasks
     values: dict[str, Any] = {}
     cis: dict[str, Any] = {}
     seed_means: dict[str, Any] = {}
@@ -132,9 +142,13 @@ def forecasting_section(result: EvaluationResult, tasks: Sequence[str] = TASK_NA
 
 
 def paired_section(
-    result: EvaluationResult, tasks: Sequence[str] = TASK_NAMES, pairs: Sequence[tuple[str, str]] = PAIRS
+    result: EvaluationResult, tasks: Sequence[str] | None = None, pairs: Sequence[tuple[str, str]] = PAIRS
 ) -> dict[str, Any]:
-    """``paired`` of results.json (every metric; ``t_`` of table setting over all its windows)."""
+    """``paired`` of results.json (every metric; ``t_`` of table setting over all its windows).
+
+    ``tasks``: the groups compared (None: every registered task the result has a group of).
+    """
+    tasks = _registered() if tasks is None else tasks
     groups = [t for t in tasks if t in result.group_masks] or list(result.groups)[:1]
     comparisons = paired_comparisons(result, pairs, groups)
     return {

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,59 @@ logger = logging.getLogger(__name__)
 TIMING = "figures"
 
 
+def _stirring_figures(
+    recs: dict[str, list[Recording]], config: PlanEvalConfig, fig_dir: Path, profile: ReproduceProfile
+) -> dict[str, Path]:
+    """Stirring: the wrist-x figure (Fig. 4) and the animation of one closed loop."""
+    from manicast.report.animation import animate_run
+    from manicast.report.figures import wrist_x_figure
+
+    first = {m: r[0] for m, r in recs.items() if r}
+    pick = next((m for m in ("manicast", "manicast-w", "finetuned", "cur") if m in first), next(iter(first)))
+    return {
+        "wrist_x": wrist_x_figure(first, fig_dir / "stirring_wrist_x.png"),
+        "animation": animate_run(first[pick], fig_dir / "closed_loop.gif", max_seconds=profile.animation_s),
+    }
+
+
+def _handover_figures(
+    recs: dict[str, list[Recording]], config: PlanEvalConfig, fig_dir: Path, profile: ReproduceProfile
+) -> dict[str, Path]:
+    """Handover: the end-effector paths during the first recorded handover (Fig. 5)."""
+    from manicast.report.figures import handover_paths_figure
+    from manicast.tasks.handover.table import recorded_handovers
+
+    for i, rec in enumerate(next(iter(recs.values()))):
+        events = recorded_handovers(rec)
+        if events:
+            ev = events[0]
+            chosen = {m: r[i] for m, r in recs.items() if m != "worst"}
+            grasp = config.scene("handover").grasp_position(np.asarray(ev.location))
+            return {
+                "handover_paths": handover_paths_figure(chosen, ev, grasp, fig_dir / "handover_paths.png")
+            }
+    return {}
+
+
+def _table_setting_figures(
+    recs: dict[str, list[Recording]], config: PlanEvalConfig, fig_dir: Path, profile: ReproduceProfile
+) -> dict[str, Path]:
+    """Table setting: the human-robot distance over the first test episode."""
+    from manicast.report.figures import min_distance_figure
+
+    first = {m: r[0] for m, r in recs.items() if r}
+    threshold = config.scene("table_setting").contact_threshold
+    return {"min_distance": min_distance_figure(first, fig_dir / "table_setting_distance.png", threshold)}
+
+
+#: Task -> the drawing of its figures (the keys and captions are the task's ``TaskSpec.report.figures``).
+TASK_FIGURES: dict[str, Callable[..., dict[str, Path]]] = {
+    "reactive_stirring": _stirring_figures,
+    "handover": _handover_figures,
+    "table_setting": _table_setting_figures,
+}
+
+
 def _figures(
     out: Path,
     forecast: dict[str, Any] | None,
@@ -33,47 +87,17 @@ def _figures(
     config: PlanEvalConfig,
     profile: ReproduceProfile,
 ) -> dict[str, Path]:
-    from manicast.report.animation import animate_run
-    from manicast.report.figures import (
-        forecast_error_figure,
-        handover_paths_figure,
-        min_distance_figure,
-        wrist_x_figure,
-    )
-    from manicast.tasks.handover.table import recorded_handovers
+    """The forecasting figure, then each registered task's that has recordings and a drawing."""
+    from manicast.report.figures import forecast_error_figure
+    from manicast.tasks.registry import TASK_SPECS
 
     fig_dir = out / "figures"
     figures: dict[str, Path] = {}
     if forecast is not None:
         figures["forecast_errors"] = forecast_error_figure(forecast, fig_dir / "forecast_errors.png")
-    stir = recordings.get("reactive_stirring")
-    if stir:
-        first = {m: recs[0] for m, recs in stir.items() if recs}
-        figures["wrist_x"] = wrist_x_figure(first, fig_dir / "stirring_wrist_x.png")
-        pick = next(
-            (m for m in ("manicast", "manicast-w", "finetuned", "cur") if m in first), next(iter(first))
-        )
-        figures["animation"] = animate_run(
-            first[pick], fig_dir / "closed_loop.gif", max_seconds=profile.animation_s
-        )
-    hand = recordings.get("handover")
-    if hand:
-        for i, rec in enumerate(next(iter(hand.values()))):
-            events = recorded_handovers(rec)
-            if events:
-                ev = events[0]
-                chosen = {m: recs[i] for m, recs in hand.items() if m != "worst"}
-                grasp = config.scene("handover").grasp_position(np.asarray(ev.location))
-                figures["handover_paths"] = handover_paths_figure(
-                    chosen, ev, grasp, fig_dir / "handover_paths.png"
-                )
-                break
-    table = recordings.get("table_setting")
-    if table:
-        first = {m: recs[0] for m, recs in table.items() if recs}
-        figures["min_distance"] = min_distance_figure(
-            first, fig_dir / "table_setting_distance.png", config.scene("table_setting").contact_threshold
-        )
+    for name in TASK_SPECS:
+        if recordings.get(name) and name in TASK_FIGURES:
+            figures.update(TASK_FIGURES[name](recordings[name], config, fig_dir, profile))
     return figures
 
 
@@ -97,7 +121,9 @@ def run_figures(
 
     t0 = time.perf_counter()
     figures = _figures(out, forecast, recordings, config, inputs.profile)
-    event = event_aligned_figure(forecast, out / "figures" / "event_aligned.png")
+    event = (
+        None if forecast is None else event_aligned_figure(forecast, out / "figures" / "event_aligned.png")
+    )
     if event is not None:
         figures["event_aligned"] = event
     rel = {

@@ -99,8 +99,9 @@ def reproduce(
             with the generated corpus) and the report's real-motion section on held-out real
             recordings (``real.evaluate``; results.json ``real_motion``). None: neither.
         start: the first stage run (:data:`~manicast.reproduce.records.STAGES`); the earlier ones are
-            read back from ``out``'s records. ``overrides`` apply from ``plan`` on, ``alphas`` and
-            ``adaptive`` from ``risk`` on; ``base`` and ``real`` are the run's own.
+            read back from ``out``'s records. ``overrides`` given replace the run's own from ``plan``
+            on, ``alphas`` and ``adaptive`` from ``risk`` on (not given: the run's own); ``base`` and
+            ``real`` are the run's own.
 
     Returns:
         The report and results.json paths, the planning tables, the forecasting results and the timings.
@@ -181,11 +182,11 @@ def _continued_run(
     later = STAGES.index(start)
     for name, value, stage in (
         ("overrides", tuple(overrides), "plan"),
-        ("alphas", check_alphas(alphas, adaptive), "risk"),
+        ("alphas", check_alphas(alphas, adaptive and not stored.alphas), "risk"),
         ("adaptive", adaptive, "risk"),
     ):
-        if value == getattr(stored, name):
-            continue
+        if not value or value == getattr(stored, name):
+            continue  # not given (the run's own) or the same
         if later > STAGES.index(stage):
             raise ValueError(
                 f"--from {start}: {name} changes stage {stage}, which this rerun reuses: --from {stage}"
@@ -231,7 +232,7 @@ def _stage(name: str, timings: dict[str, float], fn: Any, *args: Any) -> Any:
     """Run one stage's entry function, log it and add its record's wall times to ``timings``."""
     logger.info("stage %s ...", name)
     t0 = time.perf_counter()
-    record = fn(*args)
+    record: Any = fn(*args)
     timings.update(record.seconds)
     logger.info("stage %s done in %.1f s", name, time.perf_counter() - t0)
     return record
@@ -258,7 +259,7 @@ def _run_stages(
         return record
 
     def reuse(stage: str, kind: type) -> Any:
-        record = read_record(out, stage, kind)
+        record: Any = read_record(out, stage, kind)
         timings.update(record.seconds)
         return record
 

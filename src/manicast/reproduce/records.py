@@ -258,7 +258,11 @@ def read_inputs(out: Path) -> RunInputs:
         overrides=tuple(data["overrides"]),
         alphas=tuple(float(a) for a in data["alphas"]),
         adaptive=bool(data["adaptive"]),
-        real=RealMotion(**{k: tuple(v) if isinstance(v, list) else v for k, v in data["real"].items()}),
+        real=RealMotion(
+            corpus=tuple(data["real"]["corpus"]),
+            with_generated=bool(data["real"]["with_generated"]),
+            evaluate=tuple(data["real"]["evaluate"]),
+        ),
         supported=dict(data["supported"]),
     )
 

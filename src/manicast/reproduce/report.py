@@ -108,7 +108,9 @@ def _control_lines(paired: dict[str, Any], supported: dict[str, bool]) -> list[s
             lines.append(
                 f"{name}: not trained; the training code has no transitions={CONTROLS[name]!r} source yet."
             )
-    for task in ("reactive_stirring", "handover"):
+    from manicast.report.observations import transition_tasks
+
+    for task in transition_tasks():
         for name in CONTROLS:
             cell = paired.get(task, {}).get(f"{name}_vs_finetuned", {}).get("t_wrists_fde")
             vs = paired.get(task, {}).get(f"manicast_vs_{name}", {}).get("t_wrists_fde")

@@ -25,6 +25,7 @@ from manicast.forecast.transition_costs import CmaxFactory
 from manicast.tasks.base import CollaborativeTask
 from manicast.tasks.metrics.table import PlanningTable, Recordings, TableSettings
 from manicast.tasks.recording import Roles, assign_roles
+from manicast.tasks.reporting import TaskReport
 from manicast.tasks.segments import Segment, SegmentSettings
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -80,6 +81,9 @@ class TaskSpec:
             has none.
         recordings: the data task whose test recordings ``reproduce`` plays this task on (None:
             the task's own name; a task the generator does not make, e.g. a toy one, names one).
+        report: what the task declares to the report (:class:`~manicast.tasks.reporting.TaskReport`:
+            its metric names, its evidence for the paper's observations and how it is checked, its
+            sanity rows, how its risk-bounded runs are pooled); default: nothing beyond its table.
     """
 
     name: str
@@ -91,6 +95,7 @@ class TaskSpec:
     recorded_inputs: Callable[[Episode, Roles, Any, float, float | None], TaskInputs] = roles_inputs
     cmax: CmaxFactory | None = None
     recordings: str | None = None
+    report: TaskReport = TaskReport()
 
     def __post_init__(self) -> None:
         if not _NAME.match(str(self.name)):

@@ -11,6 +11,7 @@
 from manicast.forecast.transition_costs import handover_cmax_of
 from manicast.tasks.handover.cost import HandoverTask
 from manicast.tasks.handover.events import handover_segments, recorded_inputs
+from manicast.tasks.handover.report import REPORT
 from manicast.tasks.handover.scene import HandoverScene
 from manicast.tasks.handover.table import handover_table
 from manicast.tasks.spec import TaskInputs, TaskSpec
@@ -30,6 +31,7 @@ SPEC = TaskSpec(
     table=handover_table,
     recorded_inputs=recorded_inputs,
     cmax=handover_cmax_of,
+    report=REPORT,
 )
 
 __all__ = ["SPEC", "HandoverScene", "HandoverTask"]

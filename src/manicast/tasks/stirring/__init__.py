@@ -10,6 +10,7 @@
 from manicast.forecast.transition_costs import stirring_cmax_of
 from manicast.tasks.spec import TaskInputs, TaskSpec
 from manicast.tasks.stirring.cost import StirringTask
+from manicast.tasks.stirring.report import REPORT
 from manicast.tasks.stirring.scene import StirringScene
 from manicast.tasks.stirring.segments import stirring_segments
 from manicast.tasks.stirring.table import stirring_table
@@ -28,6 +29,7 @@ SPEC = TaskSpec(
     segments=stirring_segments,
     table=stirring_table,
     cmax=stirring_cmax_of,
+    report=REPORT,
 )
 
 __all__ = ["SPEC", "StirringScene", "StirringTask"]

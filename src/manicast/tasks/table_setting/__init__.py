@@ -12,6 +12,7 @@ from manicast.forecast.transition_costs import table_setting_cmax_of
 from manicast.tasks.spec import TaskInputs, TaskSpec
 from manicast.tasks.table_setting.cost import TableSettingTask
 from manicast.tasks.table_setting.goals import recorded_inputs, table_setting_segments
+from manicast.tasks.table_setting.report import REPORT
 from manicast.tasks.table_setting.scene import TableSettingScene
 from manicast.tasks.table_setting.table import table_setting_table
 
@@ -30,6 +31,7 @@ SPEC = TaskSpec(
     table=table_setting_table,
     recorded_inputs=recorded_inputs,
     cmax=table_setting_cmax_of,
+    report=REPORT,
 )
 
 __all__ = ["SPEC", "TableSettingScene", "TableSettingTask"]
