@@ -32,3 +32,12 @@ def test_a_bad_set_fails_before_the_run_directory_is_made(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--out", str(out), "--set", "mpc.costs.stop.weight=-1"]) == 1
     assert "mpc.costs.stop.weight: StopCostConfig.weight=-1.0: must be >= 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_from_needs_a_run_and_takes_its_settings_from_it(tmp_path, capsys):
+    assert main(["reproduce", "--from", "plan"]) == 1
+    assert "--from plan needs --out" in capsys.readouterr().err
+    assert main(["reproduce", "--from", "plan", "--out", str(tmp_path)]) == 1
+    assert "holds no reproduce run" in capsys.readouterr().err
+    assert main(["reproduce", "--from", "plan", "--quick", "--seed", "3", "--out", str(tmp_path)]) == 1
+    assert "--quick, --seed are the run's own" in capsys.readouterr().err
