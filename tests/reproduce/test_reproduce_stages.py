@@ -28,6 +28,7 @@ PROFILE = dataclasses.replace(TINY, plan_models=("cur", "fut", "manicast"), seed
 
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
+    """The tiny run with the toy task registered (until every test of this module has run)."""
     register_task(TOY)
     try:
         out = tmp_path_factory.mktemp("stages") / "run"
@@ -69,11 +70,7 @@ def test_the_fourth_task_reaches_the_report(toy_run):
 def test_rerun_from_figures_reads_the_plan_stage_back(toy_run):
     out, first = toy_run
     before = _results(out)
-    register_task(TOY)
-    try:
-        result = reproduce(out, None, progress=False, start="figures")
-    finally:
-        unregister_task(TOY.name)
+    result = reproduce(out, None, progress=False, start="figures")  # the toy task: still registered
     data = _results(out)
     assert data["rerun"]["from"] == "figures" and data["rerun"]["reused"] == list(STAGES[:5])
     assert data["planning"] == before["planning"] and data["forecasting"] == before["forecasting"]
@@ -88,11 +85,7 @@ def test_rerun_from_plan_reuses_the_checkpoints(toy_run):
     stamps = {
         p: (out / p).stat().st_mtime_ns for by_seed in train.checkpoints.values() for p in by_seed.values()
     }
-    register_task(TOY)
-    try:
-        result = reproduce(out, None, progress=False, start="plan", overrides=("mpc.mppi.num_particles=6",))
-    finally:
-        unregister_task(TOY.name)
+    result = reproduce(out, None, progress=False, start="plan", overrides=("mpc.mppi.num_particles=6",))
     data = _results(out)
     assert data["rerun"]["recomputed"] == list(STAGES[3:])
     assert data["forecasting"] == before["forecasting"]  # read back, not recomputed

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ from manicast.reproduce.records import (
     FiguresOutput,
     ForecastOutput,
     PlanOutput,
+    ReportOutput,
     RiskOutput,
     RunInputs,
     TrainOutput,
@@ -50,10 +51,12 @@ logger = logging.getLogger(__name__)
 
 #: Outputs of each stage moved aside before it is rerun (paths relative to the run directory).
 STAGE_OUTPUTS: dict[str, tuple[str, ...]] = {
+    "train": ("runs",),
+    "forecast": ("forecast", "forecast-real"),
     "plan": ("plan",),
     "risk": ("conformal",),
     "figures": ("figures",),
-    "report": ("report.md", "results.json", "timings.json", "config.json"),
+    "report": ("report.md", "results.json", "timings.json", "config.json", "planning_*.csv"),
 }
 
 
@@ -207,127 +210,57 @@ def _move_aside(out: Path, start: str) -> dict[str, Any]:
     target = out / "superseded" / str(k)
     for stage in recomputed:
         for rel in STAGE_OUTPUTS.get(stage, ()):
-            if stage == "figures" and start != "figures":
-                continue  # moved with the risk stage's (its figures are written there too)
-            src = out / rel
-            if src.exists():
-                (target / rel).parent.mkdir(parents=True, exist_ok=True)
-                shutil.move(str(src), str(target / rel))
-                moved.append(rel)
+            if stage == "figures" and start == "figures":
+                continue  # the risk stage's figures are there too, and reused: redrawn in place
+            for src in sorted(out.glob(rel)):
+                (target / src.name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.move(str(src), str(target / src.name))
+                moved.append(src.name)
         record = out / RECORDS_DIR / f"{stage}.json"
         if record.is_file():
             (target / RECORDS_DIR).mkdir(parents=True, exist_ok=True)
             shutil.move(str(record), str(target / RECORDS_DIR / record.name))
-    if start in ("plan", "risk"):  # the risk stage writes into figures/ too: both are rerun
-        src = out / "figures"
-        if src.exists():
-            target.mkdir(parents=True, exist_ok=True)
-            shutil.move(str(src), str(target / "figures"))
-            moved.append("figures")
     superseded = f"moved to {target.relative_to(out)}/ ({', '.join(moved)})" if moved else ""
     return {"from": start, "reused": list(STAGES[:index]), "recomputed": recomputed, "superseded": superseded}
-
-
-def _stage(name: str, timings: dict[str, float], fn: Any, *args: Any) -> Any:
-    """Run one stage's entry function, log it and add its record's wall times to ``timings``."""
-    logger.info("stage %s ...", name)
-    t0 = time.perf_counter()
-    record: Any = fn(*args)
-    timings.update(record.seconds)
-    logger.info("stage %s done in %.1f s", name, time.perf_counter() - t0)
-    return record
 
 
 def _run_stages(
     out: Path, inputs: RunInputs, start: str, progress: bool, rerun: dict[str, Any] | None
 ) -> ReproduceResult:
-    """Run (or read back) every stage in order into ``out``; the report stage last.
-
-    Kept as one function of about 70 lines: it is the pipeline's one screen, each stage's
-    ``run or read back`` written out in order.
-    """
-    from manicast.reproduce import data, figures, forecast, plan, report, risk
+    """Run (or read back) every stage in order into ``out``; the report stage last."""
+    from manicast.reproduce import data, figures, forecast, plan, report, risk, train
 
     first = STAGES.index(start)
     timings: dict[str, float] = {}
 
-    def runs(stage: str) -> bool:
-        return STAGES.index(stage) >= first
-
-    def done(stage: str, record: Any) -> Any:
-        write_record(out, stage, record)
-        return record
-
-    def reuse(stage: str, kind: type) -> Any:
-        record: Any = read_record(out, stage, kind)
+    def stage(name: str, kind: type, run: Callable[[], Any]) -> Any:
+        """The stage's record: run it (and write the record), or read it back from ``out``."""
+        record: Any
+        if STAGES.index(name) < first:
+            record = read_record(out, name, kind)
+        else:
+            logger.info("stage %s ...", name)
+            t0 = time.perf_counter()
+            record = run()
+            write_record(out, name, record)
+            logger.info("stage %s done in %.1f s", name, time.perf_counter() - t0)
         timings.update(record.seconds)
         return record
 
-    d: DataOutput = (
-        done("data", _stage("data", timings, data.run_data, out, inputs, progress))
-        if runs("data")
-        else reuse("data", DataOutput)
-    )
-    t: TrainOutput = (
-        done("train", _stage("train", timings, train_stage(), out, inputs, progress))
-        if runs("train")
-        else reuse("train", TrainOutput)
-    )
+    d = stage("data", DataOutput, lambda: data.run_data(out, inputs, progress))
+    t = stage("train", TrainOutput, lambda: train.run_train(out, inputs, progress))
     checkpoints = t.paths(out)
-    f: ForecastOutput = (
-        done(
-            "forecast", _stage("forecast", timings, forecast.run_forecast, out, inputs, checkpoints, progress)
-        )
-        if runs("forecast")
-        else reuse("forecast", ForecastOutput)
-    )
+    f = stage("forecast", ForecastOutput, lambda: forecast.run_forecast(out, inputs, checkpoints, progress))
     evaluation = f.result if f.result is not None else load_object(out, f.evaluation)
     plan_eval = plan_config(inputs.profile, inputs.overrides)
-    p: PlanOutput = (
-        done("plan", _stage("plan", timings, plan.run_plan, out, inputs, checkpoints, plan_eval, progress))
-        if runs("plan")
-        else reuse("plan", PlanOutput)
+    p = stage("plan", PlanOutput, lambda: plan.run_plan(out, inputs, checkpoints, plan_eval, progress))
+    tables, recordings, config = p.loaded if p.loaded is not None else plan.read_back(out, p)
+    r = stage(
+        "risk", RiskOutput, lambda: risk.run_risk(out, inputs, checkpoints, plan_eval, tables, progress)
     )
-    if p.loaded is not None:
-        tables, recordings, config = p.loaded
-    else:
-        tables, config = load_object(out, p.tables), load_object(out, p.config)
-        recordings = plan.load_recordings(out, p.recordings)
-    r: RiskOutput = (
-        done(
-            "risk",
-            _stage("risk", timings, risk.run_risk, out, inputs, checkpoints, plan_eval, tables, progress),
-        )
-        if runs("risk")
-        else reuse("risk", RiskOutput)
-    )
-    forecast_dict = evaluation.to_dict()
-    g: FiguresOutput = (
-        done(
-            "figures",
-            _stage("figures", timings, figures.run_figures, out, inputs, forecast_dict, recordings, config),
-        )
-        if runs("figures")
-        else reuse("figures", FiguresOutput)
-    )
-    stages = report.StageResults(
-        d,
-        t,
-        checkpoints,
-        f,
-        evaluation,
-        tables,
-        recordings,
-        config,
-        r,
-        {k: out / v for k, v in g.figures.items()},
-    )
-    written = done("report", _stage("report", {}, report.run_report, out, inputs, stages, timings, rerun))
-    return ReproduceResult(out / written.report, tables, forecast_dict, timings, out / written.results)
-
-
-def train_stage() -> Any:
-    """The train stage's entry function (imported here: it pulls in the training code)."""
-    from manicast.reproduce.train import run_train
-
-    return run_train
+    as_dict = evaluation.to_dict()
+    g = stage("figures", FiguresOutput, lambda: figures.run_figures(out, inputs, as_dict, recordings, config))
+    figs = {k: out / v for k, v in g.figures.items()}
+    stages = report.StageResults(d, t, checkpoints, f, evaluation, tables, recordings, config, r, figs)
+    written = stage("report", ReportOutput, lambda: report.run_report(out, inputs, stages, timings, rerun))
+    return ReproduceResult(out / written.report, tables, as_dict, timings, out / written.results)

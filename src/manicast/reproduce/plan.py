@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from manicast.reproduce.profile import BASELINES, FAMILY, ReproduceProfile
-from manicast.reproduce.records import PlanOutput, RunInputs, dump_object
+from manicast.reproduce.records import PlanOutput, RunInputs, dump_object, load_object
 from manicast.sim.evaluate import PlanEvalConfig, planning_table, run_planning
 from manicast.sim.recording import Recording
 from manicast.tasks.metrics.table import PlanningTable
@@ -96,6 +96,14 @@ def load_recordings(
         task: {model: [Recording.load(out / f) for f in paths] for model, paths in by_model.items()}
         for task, by_model in files.items()
     }
+
+
+def read_back(
+    out: Path, record: PlanOutput
+) -> tuple[dict[str, PlanningTable], dict[str, Any], PlanEvalConfig]:
+    """The tables, recordings and settings a plan record names, read back from ``out``."""
+    tables, config = load_object(out, record.tables), load_object(out, record.config)
+    return tables, load_recordings(out, record.recordings), config
 
 
 def plan_tasks(
