@@ -226,12 +226,12 @@ def read_record(out: Path, stage: str, kind: type[R]) -> R:
     data = json.loads(path.read_text(encoding="utf-8"))
     if data.pop("version", None) != RECORDS_VERSION or data.pop("stage", None) != stage:
         raise ValueError(f"{path}: not a version-{RECORDS_VERSION} record of stage {stage!r}")
-    if kind is TrainOutput:
-        data["checkpoints"] = {m: {int(s): p for s, p in v.items()} for m, v in data["checkpoints"].items()}
     names = {f.name for f in dataclasses.fields(kind) if not f.metadata.get("transient")}  # type: ignore[arg-type]
     missing = sorted(n for n in names if n not in data and n != "seconds")
     if missing:
         raise ValueError(f"{path}: record of stage {stage!r} lacks field(s) {missing}")
+    if kind is TrainOutput:  # JSON keys are strings: seeds back to integers
+        data["checkpoints"] = {m: {int(s): p for s, p in v.items()} for m, v in data["checkpoints"].items()}
     return kind(**{k: v for k, v in data.items() if k in names})
 
 
