@@ -85,22 +85,22 @@ def test_rerun_from_plan_reuses_the_checkpoints(toy_run):
     stamps = {
         p: (out / p).stat().st_mtime_ns for by_seed in train.checkpoints.values() for p in by_seed.values()
     }
-    result = reproduce(out, None, progress=False, start="plan", overrides=("mpc.mppi.num_particles=6",))
+    result = reproduce(out, None, progress=False, start="plan", overrides=("mpc.mppi.num_particles=12",))
     data = _results(out)
     assert data["rerun"]["recomputed"] == list(STAGES[3:])
     assert data["forecasting"] == before["forecasting"]  # read back, not recomputed
     assert set(data["planning"]) == set(before["planning"])
     assert {p: (out / p).stat().st_mtime_ns for p in stamps} == stamps  # not retrained
     text = result.report.read_text(encoding="utf-8")
-    assert "Rerun with --from plan" in text and "MPPI particles: 6 (paper 500)" in text
+    assert "Rerun with --from plan" in text and "MPPI particles: 12 (paper 500)" in text
     assert list((out / "superseded").iterdir())  # the earlier closed loops moved aside, not deleted
-    assert read_inputs(out).overrides == ("mpc.mppi.num_particles=6",)
+    assert read_inputs(out).overrides == ("mpc.mppi.num_particles=12",)
 
 
 def test_a_rerun_refuses_what_it_cannot_change(toy_run, tmp_path):
     out, _ = toy_run
     with pytest.raises(ValueError, match="changes stage plan"):
-        reproduce(out, None, progress=False, start="figures", overrides=("mpc.mppi.num_particles=7",))
+        reproduce(out, None, progress=False, start="figures", overrides=("mpc.mppi.num_particles=16",))
     with pytest.raises(ValueError, match="holds no reproduce run"):
         reproduce(tmp_path, None, progress=False, start="plan")
     with pytest.raises(ValueError, match="unknown stage"):
