@@ -376,7 +376,7 @@ def rerun_lines(rerun: dict[str, Any] | None) -> list[str]:
         f"Rerun with --from {rerun['from']}: stages {', '.join(rerun['reused'])} reused from this run "
         f"directory's records (OUT/stages/*.json, the trained checkpoints included); stages "
         f"{', '.join(rerun['recomputed'])} recomputed. Earlier outputs of the recomputed stages: "
-        f"{rerun['superseded'] or 'overwritten in place'}."
+        f"{rerun['superseded'] or 'none to move'}."
     ]
 
 
