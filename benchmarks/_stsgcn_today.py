@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from manicast.forecast.stsgcn import STSGCN, STGCNLayer
+from manicast.forecast.stsgcn import STSGCN, STGCNLayer, TemporalCNNLayer
 
 
 def _batch_norm(norm: nn.BatchNorm2d, rows: torch.Tensor) -> torch.Tensor:
@@ -55,11 +55,19 @@ def _today_layer(layer: STGCNLayer, x: torch.Tensor) -> torch.Tensor:
     return F.prelu(h + res, layer.act.weight).reshape(nodes, batch, -1)
 
 
+def _today_tcn(layer: TemporalCNNLayer, x: torch.Tensor) -> torch.Tensor:
+    """Today's :class:`TemporalCNNLayer` forward (``nn.PReLU``): ``(B, T_in, C, J)`` -> ``(B, T_out, C, J)``.
+
+    Kept here because the module's own now runs :func:`~manicast.forecast.stsgcn._prelu`.
+    """
+    return layer.act(layer.block(x))
+
+
 def _decode(model: STSGCN, x: torch.Tensor, history: torch.Tensor) -> torch.Tensor:
     """The temporal CNN and the output: ``(B, T_hist, C, J)`` -> ``(B, T_fut, J, 3)``."""
-    x = model.decoder[0](x)
+    x = _today_tcn(model.decoder[0], x)
     for layer in model.decoder[1:]:
-        x = layer(x) + x
+        x = _today_tcn(layer, x) + x
     future = x.permute(0, 1, 3, 2)
     if model.config.predict_offsets:
         future = future + history[:, -1:]

@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_stsgcn.py [--batch 128] [--steps 40] [--threads 2 1] [--compile] [--fused-adam]
-        [--json]
+        [--mlp] [--json]
 
 "today" is the forward :class:`~manicast.forecast.stsgcn.STSGCN` had before the fast one (kept in
 ``benchmarks/_stsgcn_today.py`` as :func:`today_forward`, also the reference of the tests); "fast" is
@@ -14,10 +14,10 @@ Every variant runs on its own copy of the same initial weights, with the same ba
 turn, so load from other processes hits all alike. Times are medians in ms over ``--steps`` steps
 after 5 warm-up steps, wall clock and this process's CPU time (the latter less sensitive to other
 processes on a loaded machine; with several threads it counts each thread's time); ratios are
-today / variant (above 1: faster than today). ``--fused-adam`` adds the fast module stepped by
-``Adam(fused=True)`` (the optimizer's one-kernel step; the others use the default, as training
-does). The loss is the training loss of :func:`~manicast.forecast.training.steps.train_step`
-(joint-weighted MPJPE).
+today / variant (above 1: faster than today). ``--mlp`` adds the quick profile's residual MLP (default
+config) for scale. ``--fused-adam`` adds the fast module stepped by ``Adam(fused=True)`` (the
+optimizer's one-kernel step; the others use the default, as training does). The loss is the training
+loss of :func:`~manicast.forecast.training.steps.train_step` (joint-weighted MPJPE).
 """
 
 from __future__ import annotations
@@ -32,9 +32,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _stsgcn_today import today_forward  # noqa: E402
+from manicast.forecast.mlp import ResidualMLP  # noqa: E402
 from manicast.forecast.stsgcn import STSGCN  # noqa: E402
 from manicast.forecast.training.loss import joint_weights, weighted_mpjpe  # noqa: E402
 
@@ -42,7 +44,7 @@ Forward = Callable[[torch.Tensor], torch.Tensor]
 
 
 def _stepper(
-    model: STSGCN, forward: Forward, x: torch.Tensor, y: torch.Tensor, fused: bool = False
+    model: nn.Module, forward: Forward, x: torch.Tensor, y: torch.Tensor, fused: bool = False
 ) -> Callable[[], tuple[float, float]]:
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, weight_decay=1e-5, fused=fused or None)
     weights = joint_weights(1.0)
@@ -59,7 +61,13 @@ def _stepper(
 
 
 def compare(
-    batch: int, steps: int, threads: int, compile_too: bool = False, fused_adam: bool = False, seed: int = 0
+    batch: int,
+    steps: int,
+    threads: int,
+    compile_too: bool = False,
+    fused_adam: bool = False,
+    seed: int = 0,
+    mlp: bool = False,
 ) -> dict[str, float]:
     """Median train-step times (ms) of today's and the fast forward (and compiled), and the ratios."""
     torch.set_num_threads(threads)
@@ -76,6 +84,9 @@ def compare(
     if fused_adam:
         fused = copy.deepcopy(fast)
         runs["fused"] = _stepper(fused, fused, x, y, fused=True)
+    if mlp:
+        net = ResidualMLP().train()
+        runs["mlp"] = _stepper(net, net, x, y)
     out: dict[str, float] = {"batch": batch, "threads": threads}
     if compile_too:
         compiled = copy.deepcopy(fast)
@@ -91,7 +102,7 @@ def compare(
         out[f"{name}_ms"] = 1e3 * statistics.median(t[0] for t in v)
         out[f"{name}_cpu_ms"] = 1e3 * statistics.median(t[1] for t in v)
     for name in runs:
-        if name != "today":
+        if name not in ("today", "mlp"):
             out[f"ratio_{name}"] = out["today_ms"] / out[f"{name}_ms"]
             out[f"cpu_ratio_{name}"] = out["today_cpu_ms"] / out[f"{name}_cpu_ms"]
     return out
@@ -106,9 +117,12 @@ def main() -> None:
     parser.add_argument(
         "--fused-adam", action="store_true", help="also time the fast module with Adam(fused=True)"
     )
+    parser.add_argument("--mlp", action="store_true", help="also time the quick profile's residual MLP")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    rows = [compare(args.batch, args.steps, t, args.compile, args.fused_adam) for t in args.threads]
+    rows = [
+        compare(args.batch, args.steps, t, args.compile, args.fused_adam, mlp=args.mlp) for t in args.threads
+    ]
     if args.json:
         print(json.dumps(rows, indent=1))
         return
@@ -118,6 +132,8 @@ def main() -> None:
             if f"{name}_ms" in r:
                 line += f", {label} {_ms(r, name)}"
                 line += f" = {r[f'ratio_{name}']:.2f}x ({r[f'cpu_ratio_{name}']:.2f}x)"
+        if "mlp_ms" in r:
+            line += f"; residual MLP {_ms(r, 'mlp')}"
         if "compile_s" in r:
             line += f"; compile {r['compile_s']:.0f} s"
         print(line)

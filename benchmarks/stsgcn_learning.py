@@ -33,7 +33,8 @@ the right choice, and no other norm is needed. Per step STS-GCN with ``predict_o
 fast as the MLP at the same lr; both gain from a higher lr than the quick profile's 1e-3.
 
 Variant fields: ``arch`` (``"stsgcn"`` or ``"mlp"``), ``lr``, ``model`` (fields of the architecture's
-config), ``decay_last_quarter`` (default true), ``bn_momentum`` (STS-GCN's BatchNorm momentum).
+config), ``decay_last_quarter`` (default true), ``bn_momentum`` (STS-GCN's BatchNorm momentum), ``steps``
+(this variant's budget, default ``--steps``: e.g. the STS-GCN steps that cost the MLP's CPU time).
 """
 
 from __future__ import annotations
@@ -97,6 +98,7 @@ def _precise_bn_ade(
 def run_variant(
     spec: dict[str, Any], data: dict[str, torch.Tensor], steps: int, batch: int, seed: int
 ) -> dict[str, Any]:
+    steps = int(spec.get("steps", steps))
     torch.manual_seed(seed)
     arch = get_architecture(spec.get("arch", "stsgcn"))
     model = arch.build(arch.config_from(spec.get("model", {})))
@@ -110,7 +112,7 @@ def run_variant(
     gen = torch.Generator().manual_seed(seed)
     th, tf = data["train_h"], data["train_f"]
     model.train()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     curve = []
     for step in range(steps):
         if spec.get("decay_last_quarter", True) and step == (3 * steps) // 4:
@@ -124,13 +126,15 @@ def run_variant(
         if (step + 1) % max(1, steps // 4) == 0 and step + 1 < steps:
             curve.append(round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2))
             model.train()
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     out: dict[str, Any] = {"val_ade_mm": round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2)}
     out["curve_mm"] = curve
     if any(isinstance(m, nn.BatchNorm2d) for m in model.modules()):
         out["val_batch_stats"] = round(_batch_stat_ade(model, data["val_h"], data["val_f"]), 2)
         out["val_precise_bn"] = round(_precise_bn_ade(model, th, data["val_h"], data["val_f"], gen), 2)
     out["train_s"] = round(seconds, 1)
+    out["train_cpu_s"] = round(cpu_seconds, 1)  # training steps and the curve's validations
+    out["steps"] = steps
     return out
 
 

@@ -19,7 +19,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from manicast.forecast.stsgcn import STSGCN, STSGCNConfig, _keep_mask, _prelu
+from manicast.forecast.stsgcn import STSGCN, STSGCNConfig, _keep_mask, _prelu, keep_probability
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from _stsgcn_today import reference_forward, today_forward  # noqa: E402
@@ -104,17 +104,25 @@ def test_the_comparisons_are_not_vacuous():
         assert (fast.eval()(history) - today_forward(other.eval(), history)).abs().max() > 1e-3
 
 
-def test_dropout_keeps_each_element_with_the_configured_probability():
-    p = 0.1
+@pytest.mark.parametrize("p", [0.1, 0.5, 0.9])
+def test_dropout_keeps_each_element_with_the_configured_probability(p):
+    keep = keep_probability(p)
+    assert abs(keep - (1 - p)) <= 0.5 / 65536 and keep * 65536 == round(keep * 65536)
     like = torch.empty(200_000)
     torch.manual_seed(0)
     mask = _keep_mask(p, like)
-    assert torch.unique(mask).tolist() == [0.0, pytest.approx(1.0 / (1.0 - p), rel=1e-7)]
+    assert mask.shape == like.shape and mask.dtype == like.dtype
+    assert torch.unique(mask).tolist() == [0.0, pytest.approx(1.0 / keep, rel=1e-7)]  # mean 1
     kept = float((mask > 0).float().mean())
-    assert abs(kept - (1 - p)) < 5 * math.sqrt(p * (1 - p) / like.numel())  # 5 sigma of a binomial
+    assert abs(kept - keep) < 5 * math.sqrt(keep * (1 - keep) / like.numel())  # 5 sigma of a binomial
+    # independent elements: neighbours (the four 16-bit draws of one random word) are uncorrelated
+    pairs = (mask[:-1] > 0).float() * (mask[1:] > 0).float()
+    assert abs(float(pairs.mean()) - keep**2) < 5 * math.sqrt(keep**2 * (1 - keep**2) / like.numel())
     torch.manual_seed(0)
     torch.testing.assert_close(_keep_mask(p, like), mask, atol=0, rtol=0)  # seeded: the same mask
     assert (_keep_mask(p, like) != mask).any()  # and the next draw another
+    odd = torch.empty(3, 5, 7, dtype=torch.float64)  # not a multiple of four elements, float64
+    assert _keep_mask(p, odd).shape == odd.shape and _keep_mask(p, odd).dtype == torch.float64
 
 
 def test_dropout_is_on_in_training_only():

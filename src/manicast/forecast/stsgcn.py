@@ -11,8 +11,10 @@ The modules and parameter names are the original code's, whose tensors are ``(B,
 (coordinates as channels). The ST-GCN layers run them in a node-major ``(T*J, B, C)`` layout and
 compute the same function with fewer operations: the graph convolution as the paper's two products
 (temporal, then spatial) on strided views instead of one ``(T*J)^2`` product, applied on the narrower
-side of each 1x1 convolution (the two commute), and PReLU with a faster backward. Dropout draws its
-masks from uniform numbers (the same distribution, not the same masks as ``nn.Dropout``).
+side of each 1x1 convolution (the two commute), and PReLU with a faster backward (the temporal CNN's
+too). Dropout draws its masks as 16-bit integers, four per 64-bit random word (``nn.Dropout``'s
+distribution with ``p`` rounded to 1/65536, not its masks), and the forecast comes out contiguous
+(the loss's norm over the last axis of a permuted view cost more than the model's last layers).
 ``benchmarks/bench_stsgcn.py`` times the training step against the implementation before (kept as
 the reference of ``tests/forecast/test_forecast_stsgcn.py``: same outputs and gradients to rounding).
 The public interface is the project's ``(B, T, J, 3)`` in metres.
@@ -242,15 +244,36 @@ def _prelu(x: torch.Tensor, slope: torch.Tensor) -> torch.Tensor:
     return F.prelu(x, slope)
 
 
-def _keep_mask(p: float, like: torch.Tensor) -> torch.Tensor:
-    """Dropout's scaled keep-mask for ``like``: each element kept with probability ``1 - p``.
+#: Dropout's keep decisions are drawn as 16-bit integers (four from each 64-bit random word).
+KEEP_LEVELS = 1 << 16
 
-    ``1 / (1 - p)`` where kept, 0 where dropped, drawn independently per element, as ``nn.Dropout``
-    draws it (from uniform numbers, about twice as fast on a CPU as its ``bernoulli_``; the masks
-    are the same in distribution, not element for element).
+
+def keep_probability(p: float) -> float:
+    """The keep probability :func:`_keep_mask` realises for dropout ``p``: ``1 - p`` in 1/65536 steps.
+
+    ``round((1 - p) * 65536) / 65536`` (at least one step), within ``7.7e-6`` of ``1 - p`` (0.1 ->
+    0.89999390).
     """
-    keep = 1.0 - p
-    return torch.rand_like(like).lt_(keep).mul_(1.0 / keep)
+    return max(1, round((1.0 - p) * KEEP_LEVELS)) / KEEP_LEVELS
+
+
+def _keep_mask(p: float, like: torch.Tensor) -> torch.Tensor:
+    """Dropout's scaled keep-mask for ``like``: each element kept with :func:`keep_probability`.
+
+    ``1 / q`` where kept, 0 where dropped (``q`` the keep probability, so the mask's mean is 1, as
+    ``nn.Dropout``'s), independently per element. The decisions are 16-bit uniform integers, four
+    from each 64-bit word of the seeded generator, compared with a threshold: about three times
+    cheaper on a CPU than one float32 uniform number per element (``nn.Dropout``'s ``bernoulli_`` is
+    slower still). The masks are ``nn.Dropout``'s in distribution with ``p`` rounded to 1/65536, not
+    element for element.
+    """
+    keep = keep_probability(p)
+    count = like.numel()
+    words = torch.empty((count + 3) // 4, dtype=torch.int64, device=like.device)
+    words.random_(-(1 << 63), None)  # every bit uniform (the default range leaves the top bit 0)
+    draws = words.view(torch.int16)[:count].view(like.shape)  # uniform in [-32768, 32767]
+    threshold = round(keep * KEEP_LEVELS) - KEEP_LEVELS // 2
+    return draws.lt(threshold).to(like.dtype).mul_(1.0 / keep)
 
 
 _M = TypeVar("_M", bound=nn.Module)
@@ -280,8 +303,8 @@ class TemporalCNNLayer(nn.Module):
         self.act = nn.PReLU()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, T_in, C, J)`` -> ``(B, T_out, C, J)``."""
-        return self.act(self.block(x))
+        """``(B, T_in, C, J)`` -> ``(B, T_out, C, J)`` (PReLU with :func:`_prelu`'s faster backward)."""
+        return _prelu(self.block(x), self.act.weight)
 
 
 def check_history_shape(history: torch.Tensor, frames: int, joints: int, model: str) -> None:
@@ -343,7 +366,9 @@ class STSGCN(nn.Module):
         x = self.decoder[0](x)
         for layer in self.decoder[1:]:
             x = layer(x) + x
-        future = x.permute(0, 1, 3, 2)  # (B, T_fut, C, J) -> (B, T_fut, J, C)
+        # (B, T_fut, C, J) -> (B, T_fut, J, C), contiguous: a loss over the last axis of the permuted
+        # view (an L2 norm over 3 strided numbers) costs ~4x more, forward and backward, than the copy.
+        future = x.permute(0, 1, 3, 2).contiguous()
         if c.predict_offsets:
             future = future + history[:, -1:]
         return future
