@@ -160,3 +160,64 @@ def test_momentum_none_keeps_a_cumulative_average_like_batchnorm():
         today_forward(today.train(), history * scale)
     for (name, a), b in zip(fast.named_buffers(), today.buffers(), strict=True):
         torch.testing.assert_close(a, b, atol=1e-12, rtol=0, msg=name)
+
+
+def _norm_layout(prefix: str, channels: int) -> dict[str, tuple[int, ...]]:
+    names = ("weight", "bias", "running_mean", "running_var")
+    return {**{f"{prefix}.{n}": (channels,) for n in names}, f"{prefix}.num_batches_tracked": ()}
+
+
+def test_state_dict_layout_is_the_checkpoints_and_the_releases():
+    # Existing checkpoints (ours and the imported release's, via manicast.forecast.release) store these
+    # names and shapes; the fast forward reads the same parameters, so they must not change.
+    t, j, t_out = 10, 7, 25
+    want: dict[str, tuple[int, ...]] = {}
+    for i, (c_in, c_out) in enumerate(zip((3, 64, 32, 64), (64, 32, 64, 3), strict=True)):
+        p = f"encoder.{i}"
+        want[f"{p}.graph.temporal"] = (j, t, t)
+        want[f"{p}.graph.spatial"] = (t, j, j)
+        want[f"{p}.mix.0.weight"], want[f"{p}.mix.0.bias"] = (c_out, c_in, 1, 1), (c_out,)
+        want.update(_norm_layout(f"{p}.mix.1", c_out))
+        want[f"{p}.residual.0.weight"], want[f"{p}.residual.0.bias"] = (c_out, c_in, 1, 1), (c_out,)
+        want.update(_norm_layout(f"{p}.residual.1", c_out))
+        want[f"{p}.act.weight"] = (1,)
+    for i, f_in in enumerate((t, t_out, t_out, t_out)):
+        p = f"decoder.{i}"
+        want[f"{p}.block.0.weight"], want[f"{p}.block.0.bias"] = (t_out, f_in, 3, 3), (t_out,)
+        want.update(_norm_layout(f"{p}.block.1", t_out))
+        want[f"{p}.act.weight"] = (1,)
+    got = {name: tuple(v.shape) for name, v in STSGCN().state_dict().items()}
+    assert got == want
+    assert got == {
+        name: tuple(v.shape) for name, v in STSGCN(STSGCNConfig(predict_offsets=True)).state_dict().items()
+    }
+
+
+def test_decoder_prelu_gradients_equal_nn_prelu():
+    # The temporal CNN layers run _prelu (the faster backward) on their nn.PReLU's slope.
+    torch.manual_seed(10)
+    model = STSGCN(STSGCNConfig(dropout=0.0)).double().train()
+    layer = model.decoder[1]
+    x = torch.randn(6, 25, 3, 7, dtype=torch.float64, requires_grad=True)
+    grad = torch.randn(6, 25, 3, 7, dtype=torch.float64)
+    got = torch.autograd.grad(layer(x), (x, layer.act.weight), grad)
+    want = torch.autograd.grad(layer.act(layer.block(x)), (x, layer.act.weight), grad)
+    for a, b in zip(got, want, strict=True):
+        torch.testing.assert_close(a, b, atol=1e-12, rtol=1e-10)
+
+
+def test_forecast_is_contiguous_and_gradcheck_of_a_small_network():
+    # Numerical against analytic gradients of every parameter through the fast forward (training
+    # mode: BatchNorm on batch statistics, which the running averages it updates do not change).
+    config = STSGCNConfig(joints=3, history=4, horizon=5, channels=(3, 4, 3), tcn_layers=2, dropout=0.0)
+    torch.manual_seed(11)
+    model = STSGCN(config).double().train()
+    history = torch.randn(3, 4, 3, 3, dtype=torch.float64) * 0.3
+    assert model(history).is_contiguous()
+    names = [name for name, _ in model.named_parameters()]
+
+    def forward(*values: torch.Tensor) -> torch.Tensor:
+        return torch.func.functional_call(model, dict(zip(names, values, strict=True)), (history,))
+
+    leaves = tuple(p.detach().clone().requires_grad_() for p in model.parameters())
+    assert torch.autograd.gradcheck(forward, leaves)
