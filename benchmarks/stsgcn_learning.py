@@ -42,6 +42,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import sys
 import time
 from typing import Any
 
@@ -125,6 +126,7 @@ def run_variant(
         opt.step()
         if (step + 1) % max(1, steps // 4) == 0 and step + 1 < steps:
             curve.append(round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2))
+            print(f"step {step + 1}: val {curve[-1]} mm", file=sys.stderr, flush=True)  # progress
             model.train()
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     out: dict[str, Any] = {"val_ade_mm": round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2)}

@@ -914,6 +914,10 @@ def _deviations(
         f"Training seeds: {profile.seeds} per learned model (the paper reports one training); Base once"
         + (f"; the fine-tunes also from the given Base {base}." if base is not None else "."),
     ]
+    if profile.quick_train:
+        from manicast.forecast.training.recipes import QUICK_ARCHITECTURE_NOTE
+
+        out.append(QUICK_ARCHITECTURE_NOTE)
     if base is not None:
         out.append(_budget_line(profile, records))
     if overrides:

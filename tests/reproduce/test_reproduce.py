@@ -178,3 +178,17 @@ def test_numbers_unchanged(tiny_run):
         assert_close(got[key], want[key], f"reproduce_tiny.{key}", 0.0, LEARNED_TOLERANCE_MM)
     assert _shape(got["planning"]) == _shape(want["planning"])
     assert [c["check"] for c in got["checks"]] == [c["check"] for c in want["checks"]]
+
+
+def test_the_quick_profile_states_why_it_trains_the_mlp():
+    # issue 21 part 4: the report's deviations give the MLP's and STS-GCN's measured numbers.
+    import dataclasses
+
+    from manicast.forecast.training.recipes import QUICK_ARCHITECTURE_NOTE
+    from manicast.reproduce import _deviations
+    from manicast.sim.evaluate import PlanEvalConfig
+
+    assert "STS-GCN" in QUICK_ARCHITECTURE_NOTE and "MLP" in QUICK_ARCHITECTURE_NOTE
+    assert QUICK_ARCHITECTURE_NOTE in _deviations(TINY, {}, None, PlanEvalConfig(), ())
+    paper = dataclasses.replace(TINY, quick_train=False)
+    assert QUICK_ARCHITECTURE_NOTE not in _deviations(paper, {}, None, PlanEvalConfig(), ())

@@ -54,10 +54,9 @@ RECIPES: dict[str, TrainConfig] = {
 #:
 #: * ``architecture`` ``"mlp"`` for every learned model (Base, Scratch, and the fine-tuned family and
 #:   the controls, which inherit it from Base): the residual MLP of :mod:`manicast.forecast.mlp`, which
-#:   starts as CUR, instead of the paper's STS-GCN. On this budget the residual STS-GCN barely left
-#:   CUR (validation all-joints ADE ~35.2 mm vs CUR 34.9 after 200-300 iterations, lead's measurement)
-#:   and its eval-mode BatchNorm statistics lagged its train mode; the MLP has no normalisation.
-#:   Without ``--quick`` (and for the release checkpoints) the paper's STS-GCN is trained.
+#:   starts as CUR, instead of the paper's STS-GCN. Why, measured: :data:`QUICK_ARCHITECTURE_NOTE`
+#:   (the report states it among the deviations). Without ``--quick`` (and for the release
+#:   checkpoints) the paper's STS-GCN is trained.
 #: * batch 128 (more updates for the same compute), validation on every 5th window (``val_stride``).
 #: * Adam at lr 1e-3 for Base and Scratch (x0.1 for the last of 4 rounds): Base 4000 iterations on the
 #:   corpus windowed at stride 2 (neighbouring 25 Hz windows are nearly the same example), Scratch
@@ -80,6 +79,22 @@ RECIPES: dict[str, TrainConfig] = {
 #: CPU seconds per run, data preparation and validation included (shared load): Base 49, Scratch 17,
 #: fine-tunes 12-22.
 #:
+#: Why the quick profile trains the residual MLP, not STS-GCN (issue 21 part 4; a deviation line of the
+#: report). ``benchmarks/stsgcn_learning.py`` on the quick 0.3 h corpus (seed 0, the quick Base's
+#: windowing and schedule, batch 128, one thread; validation all-joints ADE) and
+#: ``benchmarks/bench_stsgcn.py`` (training step, 1 thread), 2-core AMD EPYC under load 12-19.
+QUICK_ARCHITECTURE_NOTE = (
+    "Architecture (quick profile): the residual MLP instead of the paper's STS-GCN for every learned "
+    "model. Measured on the quick 0.3 h corpus (seed 0, batch 128, validation all-joints ADE; CUR "
+    "168.7 mm): the MLP after the quick Base's 4,000 steps (lr 1e-3) 88.7 mm in 61 CPU s; STS-GCN "
+    "(with predict_offsets, lr 3e-3) on the same CPU time (700 steps, 52 CPU s) 92.4 mm. A training "
+    "step costs STS-GCN 70 ms of CPU against the MLP's 14 ms (1 thread, shared load; 1.54x less than "
+    "the STS-GCN step before issue 21, 107 ms). Per step STS-GCN with predict_offsets learns as fast "
+    "(800 steps: 90.8 vs 97.7 mm); the paper's STS-GCN without it starts ~1 m off and learns slower "
+    "(108.8 mm at 800 steps, lr 1e-2); BatchNorm's running statistics are not the cause (eval mode "
+    "within 0.6 mm of re-estimated statistics)."
+)
+
 _QUICK_COMMON: dict[str, Any] = {"batch_size": 128, "val_stride": 5, "architecture": "mlp"}
 _QUICK_PRETRAIN: dict[str, Any] = {**_QUICK_COMMON, "epochs": 4, "milestones": (3,), "lr": 1e-3}
 _QUICK_FINETUNE: dict[str, Any] = {**_QUICK_COMMON, "max_iterations": 1000, "epochs": 4, "lr": 3e-4}
