@@ -18,6 +18,21 @@ today / variant (above 1: faster than today). ``--mlp`` adds the quick profile's
 config) for scale. ``--fused-adam`` adds the fast module stepped by ``Adam(fused=True)`` (the
 optimizer's one-kernel step; the others use the default, as training does). The loss is the training
 loss of :func:`~manicast.forecast.training.steps.train_step` (joint-weighted MPJPE).
+
+Measured (issue 21 part 4, 2026-12-24, 2-core AMD EPYC, torch 2.13.0, batch 128, under shared load
+12-19; ms per step, wall (CPU)): 1 thread, ``--steps 25``: today 1109.5 (107.5), fast 712.8 (69.9) =
+1.56x (1.54x), fast + fused Adam 660.7 (67.4) = 1.68x (1.60x), residual MLP 130.1 (14.3); 2 threads,
+``--steps 8``: today 6852 (1788), fast 4527 (1095) = 1.51x (1.63x), fast + fused Adam 1.25x (1.33x),
+MLP 928 (227) (two threads on two oversubscribed cores mostly wait). Not the 4x asked: the fast step's
+CPU time at 1 thread is encoder forward 20.5 ms, temporal CNN forward + loss 6.4, backward 37.6, Adam
+3.4; its matrix products and convolutions alone (``aten::mm``/``addmm``/``bmm``, mkldnn convolution
+forward and backward) take ~44 % of it (torch.profiler), i.e. ~31 ms, above the 27 ms a 4x needs, and
+the rest is ~25 elementwise passes over ``(8960, C)`` activations that eager PyTorch cannot fuse. The
+temporal CNN's 3x3 convolutions over the ``(3, 7)`` coordinate-joint map measured fastest as they are
+(mkldnn, fwd + bwd 1.8 / 3.1 ms for 10 / 25 input frames; as ``unfold`` + matmul 3.6 / 9.3, as one
+dense ``(T_in*21, T_out*21)`` operator 2.7 / 5.6, channels-last 1.8 / 2.9). ``torch.compile``
+(inductor, g++ present) took 507 s to compile under load 20 and then ran 1.05x of the fast eager step
+(the previous measurement of this file): more than a quick Base's whole 4,000-step budget.
 """
 
 from __future__ import annotations
