@@ -31,8 +31,9 @@ the rest is ~25 elementwise passes over ``(8960, C)`` activations that eager PyT
 temporal CNN's 3x3 convolutions over the ``(3, 7)`` coordinate-joint map measured fastest as they are
 (mkldnn, fwd + bwd 1.8 / 3.1 ms for 10 / 25 input frames; as ``unfold`` + matmul 3.6 / 9.3, as one
 dense ``(T_in*21, T_out*21)`` operator 2.7 / 5.6, channels-last 1.8 / 2.9). ``torch.compile``
-(inductor, g++ present) took 507 s to compile under load 20 and then ran 1.05x of the fast eager step
-(the previous measurement of this file): more than a quick Base's whole 4,000-step budget.
+(inductor, g++ present) took 507 s to compile under load 20, then stepped 1.05x faster than today
+(the eager fast step 1.17x, same run; an earlier measurement with this file): the compile alone costs
+more than a quick Base's whole 4,000-step budget.
 """
 
 from __future__ import annotations
