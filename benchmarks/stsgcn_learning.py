@@ -30,7 +30,8 @@ steps, batch 128, seed 0; val all-joints ADE mm, eval mode / precise BN / batch 
 At the quick Base's budget (issue 21 part 4, same corpus, load 12-19): MLP lr 1e-3, 4,000 steps
 88.69 (61 CPU s; curve 96.98 / 91.51 / 89.53 at 1,000 / 2,000 / 3,000); STS-GCN ``predict_offsets`` on
 about the MLP's CPU time, 700 steps: lr 3e-3 92.37 (51.6 CPU s), lr 1e-2 91.77 (54.8 CPU s);
-STS-GCN ``predict_offsets`` lr 3e-3 over the same 4,000 steps: 92.29 at 1,000 (not finished here).
+STS-GCN ``predict_offsets`` lr 3e-3 over the same 4,000 steps: 80.56 (335.0 CPU s; curve 92.29 /
+88.25 / 86.37; precise BN 80.87).
 
 Eval mode equals precise BN to 0.4 mm everywhere: the running statistics do not lag. Batch statistics
 of a validation batch (128 consecutive windows of one recording) are 20-65 mm worse: eval mode is
