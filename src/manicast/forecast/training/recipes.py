@@ -91,7 +91,7 @@ QUICK_ARCHITECTURE_NOTE = (
     "3e-3 / 1e-2; over the same 4,000 steps (lr 3e-3) 80.6 mm in 335 CPU s (the MLP at its own better "
     "lr not measured at this budget). Kept: on equal compute the MLP is better. A training "
     "step costs STS-GCN 70 ms of CPU against the MLP's 14 ms (1 thread, shared load; 1.54x less than "
-    "the STS-GCN step before issue 21, 107 ms). Per step STS-GCN with predict_offsets learns as fast "
+    "the STS-GCN step before issue 21, 107 ms). Per step STS-GCN with predict_offsets learns faster "
     "(800 steps: 90.8 vs 97.7 mm); the paper's STS-GCN without it starts ~1 m off and learns slower "
     "(108.8 mm at 800 steps, lr 1e-2); BatchNorm's running statistics are not the cause (eval mode "
     "within 0.6 mm of re-estimated statistics)."
