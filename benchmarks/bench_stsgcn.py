@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_stsgcn.py [--batch 128] [--steps 40] [--threads 2 1] [--compile] [--fused-adam]
-        [--json]
+        [--mlp] [--json]
 
 "today" is the forward :class:`~manicast.forecast.stsgcn.STSGCN` had before the fast one (kept in
 ``benchmarks/_stsgcn_today.py`` as :func:`today_forward`, also the reference of the tests); "fast" is
@@ -14,10 +14,26 @@ Every variant runs on its own copy of the same initial weights, with the same ba
 turn, so load from other processes hits all alike. Times are medians in ms over ``--steps`` steps
 after 5 warm-up steps, wall clock and this process's CPU time (the latter less sensitive to other
 processes on a loaded machine; with several threads it counts each thread's time); ratios are
-today / variant (above 1: faster than today). ``--fused-adam`` adds the fast module stepped by
-``Adam(fused=True)`` (the optimizer's one-kernel step; the others use the default, as training
-does). The loss is the training loss of :func:`~manicast.forecast.training.steps.train_step`
-(joint-weighted MPJPE).
+today / variant (above 1: faster than today). ``--mlp`` adds the quick profile's residual MLP (default
+config) for scale. ``--fused-adam`` adds the fast module stepped by ``Adam(fused=True)`` (the
+optimizer's one-kernel step; the others use the default, as training does). The loss is the training
+loss of :func:`~manicast.forecast.training.steps.train_step` (joint-weighted MPJPE).
+
+Measured (issue 21 part 4, 2026-12-24, 2-core AMD EPYC, torch 2.13.0, batch 128, under shared load
+12-19; ms per step, wall (CPU)): 1 thread, ``--steps 25``: today 1109.5 (107.5), fast 712.8 (69.9) =
+1.56x (1.54x), fast + fused Adam 660.7 (67.4) = 1.68x (1.60x), residual MLP 130.1 (14.3); 2 threads,
+``--steps 8``: today 6852 (1788), fast 4527 (1095) = 1.51x (1.63x), fast + fused Adam 1.25x (1.33x),
+MLP 928 (227) (two threads on two oversubscribed cores mostly wait). Not the 4x asked: the fast step's
+CPU time at 1 thread is encoder forward 20.5 ms, temporal CNN forward + loss 6.4, backward 37.6, Adam
+3.4; its matrix products and convolutions alone (``aten::mm``/``addmm``/``bmm``, mkldnn convolution
+forward and backward) take ~44 % of it (torch.profiler), i.e. ~31 ms, above the 27 ms a 4x needs, and
+the rest is ~25 elementwise passes over ``(8960, C)`` activations that eager PyTorch cannot fuse. The
+temporal CNN's 3x3 convolutions over the ``(3, 7)`` coordinate-joint map measured fastest as they are
+(mkldnn, fwd + bwd 1.8 / 3.1 ms for 10 / 25 input frames; as ``unfold`` + matmul 3.6 / 9.3, as one
+dense ``(T_in*21, T_out*21)`` operator 2.7 / 5.6, channels-last 1.8 / 2.9). ``torch.compile``
+(inductor, g++ present) took 507 s to compile under load 20, then stepped 1.05x faster than today
+(the eager fast step 1.17x, same run; an earlier measurement with this file): the compile alone costs
+more than a quick Base's whole 4,000-step budget.
 """
 
 from __future__ import annotations
@@ -32,9 +48,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _stsgcn_today import today_forward  # noqa: E402
+from manicast.forecast.mlp import ResidualMLP  # noqa: E402
 from manicast.forecast.stsgcn import STSGCN  # noqa: E402
 from manicast.forecast.training.loss import joint_weights, weighted_mpjpe  # noqa: E402
 
@@ -42,7 +60,7 @@ Forward = Callable[[torch.Tensor], torch.Tensor]
 
 
 def _stepper(
-    model: STSGCN, forward: Forward, x: torch.Tensor, y: torch.Tensor, fused: bool = False
+    model: nn.Module, forward: Forward, x: torch.Tensor, y: torch.Tensor, fused: bool = False
 ) -> Callable[[], tuple[float, float]]:
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, weight_decay=1e-5, fused=fused or None)
     weights = joint_weights(1.0)
@@ -59,7 +77,13 @@ def _stepper(
 
 
 def compare(
-    batch: int, steps: int, threads: int, compile_too: bool = False, fused_adam: bool = False, seed: int = 0
+    batch: int,
+    steps: int,
+    threads: int,
+    compile_too: bool = False,
+    fused_adam: bool = False,
+    seed: int = 0,
+    mlp: bool = False,
 ) -> dict[str, float]:
     """Median train-step times (ms) of today's and the fast forward (and compiled), and the ratios."""
     torch.set_num_threads(threads)
@@ -76,6 +100,9 @@ def compare(
     if fused_adam:
         fused = copy.deepcopy(fast)
         runs["fused"] = _stepper(fused, fused, x, y, fused=True)
+    if mlp:
+        net = ResidualMLP().train()
+        runs["mlp"] = _stepper(net, net, x, y)
     out: dict[str, float] = {"batch": batch, "threads": threads}
     if compile_too:
         compiled = copy.deepcopy(fast)
@@ -91,7 +118,7 @@ def compare(
         out[f"{name}_ms"] = 1e3 * statistics.median(t[0] for t in v)
         out[f"{name}_cpu_ms"] = 1e3 * statistics.median(t[1] for t in v)
     for name in runs:
-        if name != "today":
+        if name not in ("today", "mlp"):
             out[f"ratio_{name}"] = out["today_ms"] / out[f"{name}_ms"]
             out[f"cpu_ratio_{name}"] = out["today_cpu_ms"] / out[f"{name}_cpu_ms"]
     return out
@@ -106,9 +133,12 @@ def main() -> None:
     parser.add_argument(
         "--fused-adam", action="store_true", help="also time the fast module with Adam(fused=True)"
     )
+    parser.add_argument("--mlp", action="store_true", help="also time the quick profile's residual MLP")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    rows = [compare(args.batch, args.steps, t, args.compile, args.fused_adam) for t in args.threads]
+    rows = [
+        compare(args.batch, args.steps, t, args.compile, args.fused_adam, mlp=args.mlp) for t in args.threads
+    ]
     if args.json:
         print(json.dumps(rows, indent=1))
         return
@@ -118,6 +148,8 @@ def main() -> None:
             if f"{name}_ms" in r:
                 line += f", {label} {_ms(r, name)}"
                 line += f" = {r[f'ratio_{name}']:.2f}x ({r[f'cpu_ratio_{name}']:.2f}x)"
+        if "mlp_ms" in r:
+            line += f"; residual MLP {_ms(r, 'mlp')}"
         if "compile_s" in r:
             line += f"; compile {r['compile_s']:.0f} s"
         print(line)

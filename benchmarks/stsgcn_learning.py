@@ -27,13 +27,20 @@ steps, batch 128, seed 0; val all-joints ADE mm, eval mode / precise BN / batch 
 * CMU subjects 01 + 03 (ASF/AMC, the loader's split: 5,105 train, 360 val windows, CUR 282.05):
   MLP lr 1e-3 / 3e-3: 141.20 / 137.12; STS-GCN ``predict_offsets`` lr 1e-3 / 3e-3: 141.84 / 136.42.
 
+At the quick Base's budget (issue 21 part 4, same corpus, load 12-19): MLP lr 1e-3, 4,000 steps
+88.69 (61 CPU s; curve 96.98 / 91.51 / 89.53 at 1,000 / 2,000 / 3,000); STS-GCN ``predict_offsets`` on
+about the MLP's CPU time, 700 steps: lr 3e-3 92.37 (51.6 CPU s), lr 1e-2 91.77 (54.8 CPU s);
+STS-GCN ``predict_offsets`` lr 3e-3 over the same 4,000 steps: 80.56 (335.0 CPU s; curve 92.29 /
+88.25 / 86.37; precise BN 80.87).
+
 Eval mode equals precise BN to 0.4 mm everywhere: the running statistics do not lag. Batch statistics
 of a validation batch (128 consecutive windows of one recording) are 20-65 mm worse: eval mode is
 the right choice, and no other norm is needed. Per step STS-GCN with ``predict_offsets`` learns as
 fast as the MLP at the same lr; both gain from a higher lr than the quick profile's 1e-3.
 
 Variant fields: ``arch`` (``"stsgcn"`` or ``"mlp"``), ``lr``, ``model`` (fields of the architecture's
-config), ``decay_last_quarter`` (default true), ``bn_momentum`` (STS-GCN's BatchNorm momentum).
+config), ``decay_last_quarter`` (default true), ``bn_momentum`` (STS-GCN's BatchNorm momentum), ``steps``
+(this variant's budget, default ``--steps``: e.g. the STS-GCN steps that cost the MLP's CPU time).
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import sys
 import time
 from typing import Any
 
@@ -97,6 +105,7 @@ def _precise_bn_ade(
 def run_variant(
     spec: dict[str, Any], data: dict[str, torch.Tensor], steps: int, batch: int, seed: int
 ) -> dict[str, Any]:
+    steps = int(spec.get("steps", steps))
     torch.manual_seed(seed)
     arch = get_architecture(spec.get("arch", "stsgcn"))
     model = arch.build(arch.config_from(spec.get("model", {})))
@@ -110,7 +119,7 @@ def run_variant(
     gen = torch.Generator().manual_seed(seed)
     th, tf = data["train_h"], data["train_f"]
     model.train()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     curve = []
     for step in range(steps):
         if spec.get("decay_last_quarter", True) and step == (3 * steps) // 4:
@@ -123,14 +132,17 @@ def run_variant(
         opt.step()
         if (step + 1) % max(1, steps // 4) == 0 and step + 1 < steps:
             curve.append(round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2))
+            print(f"step {step + 1}: val {curve[-1]} mm", file=sys.stderr, flush=True)  # progress
             model.train()
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     out: dict[str, Any] = {"val_ade_mm": round(_ade_mm(model.eval(), data["val_h"], data["val_f"]), 2)}
     out["curve_mm"] = curve
     if any(isinstance(m, nn.BatchNorm2d) for m in model.modules()):
         out["val_batch_stats"] = round(_batch_stat_ade(model, data["val_h"], data["val_f"]), 2)
         out["val_precise_bn"] = round(_precise_bn_ade(model, th, data["val_h"], data["val_f"], gen), 2)
     out["train_s"] = round(seconds, 1)
+    out["train_cpu_s"] = round(cpu_seconds, 1)  # training steps and the curve's validations
+    out["steps"] = steps
     return out
 
 
