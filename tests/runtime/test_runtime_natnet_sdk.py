@@ -228,7 +228,7 @@ def _start_stream(path: Path, log: Path, *args: str) -> tuple[subprocess.Popen, 
         stdout=subprocess.PIPE,
         stderr=log.open("w"),
         text=True,
-        env=dict(os.environ),
+        env={**os.environ, "PYTHONFAULTHANDLER": "1"},
     )
     assert process.stdout is not None
     line = process.stdout.readline()
@@ -239,9 +239,18 @@ def _start_stream(path: Path, log: Path, *args: str) -> tuple[subprocess.Popen, 
     return process, int(found.group(1))
 
 
-def _stop_stream(process: subprocess.Popen) -> str:
+def _stop_stream(process: subprocess.Popen, log: Path) -> str:
+    """Ctrl-C the stream; if it has not exited 20 s later, abort it so that its faulthandler
+    (``PYTHONFAULTHANDLER``) writes every thread's stack to the log, and fail with that stack."""
     process.send_signal(signal.SIGINT)
-    out, _ = process.communicate(timeout=20)
+    try:
+        out, _ = process.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+        process.communicate(timeout=10)
+        raise AssertionError(
+            f"manicast stream did not exit within 20 s of SIGINT; its threads:\n{log.read_text()[-6000:]}"
+        ) from None
     return out
 
 
@@ -313,7 +322,16 @@ def test_sdk_client_receives_30_s_unicast_and_multicast(recording, tmp_path):
         for client in clients.values():
             if client.command_socket is not None:
                 client.stop()
-        outputs = {"unicast": _stop_stream(unicast), "multicast": _stop_stream(multicast)}
+        try:
+            outputs = {
+                "unicast": _stop_stream(unicast, tmp_path / "unicast.log"),
+                "multicast": _stop_stream(multicast, tmp_path / "multicast.log"),
+            }
+        finally:
+            for process in (unicast, multicast):
+                if process.poll() is None:
+                    process.kill()
+                    process.wait()
     for label, client in clients.items():
         log = (tmp_path / f"{label}.log").read_text()
         assert "malformed" not in log, log[-2000:]
