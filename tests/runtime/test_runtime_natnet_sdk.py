@@ -220,6 +220,13 @@ def test_parse_request_accepts_sdk_framing_and_refuses_garbage():
             packets.parse_request(bad)
 
 
+def _default_sigint() -> None:
+    # A pytest started in the background by a non-interactive shell (`nohup pytest &`) has SIGINT
+    # ignored and its children inherit that: the stream then ignored the SIGINT that stops it (its
+    # main thread was still waiting, found with the faulthandler below). Reset it in the child.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_stream(path: Path, log: Path, *args: str) -> tuple[subprocess.Popen, int]:
     """``manicast -v stream`` in its own process; returns it and its command port."""
     command = [sys.executable, "-m", "manicast.cli", "-v", "stream", "--source", str(path), "--port", "0"]
@@ -229,6 +236,7 @@ def _start_stream(path: Path, log: Path, *args: str) -> tuple[subprocess.Popen, 
         stderr=log.open("w"),
         text=True,
         env={**os.environ, "PYTHONFAULTHANDLER": "1"},
+        preexec_fn=_default_sigint,
     )
     assert process.stdout is not None
     line = process.stdout.readline()
