@@ -27,7 +27,11 @@ stream's (the frame suffix's timestamp, seconds); natnet 0.3.0 reads the 4.1 suf
 field early, which shifts only the suffix ``params`` it reports, not the timestamp used here.
 
 Robustness: after the client's handshake (ping, server info), packets are read on the source's own
-thread and decoded with natnet's decoders on a strict buffer (a read past the end raises; natnet's
+thread. Frames of protocol 3.0 and later are decoded by :func:`~manicast.runtime.natnet_frames.
+decode_frame` (struct and numpy views of the parts a run reads: a tenth of natnet's time, which
+held Python's GIL for 0.5-1 ms a frame beside the planner; natnet stays its reference in the
+tests); older frames and model definitions by natnet's decoders on a strict buffer (a read past
+the end raises; natnet's
 own buffer would return empty strings forever on a count larger than the packet, and a corrupt
 float-array count of ~2^32 would take it about 30 s to end in a MemoryError); any packet whose
 header size disagrees with its length, or that cannot be decoded (corrupt, truncated, unknown), is
@@ -53,6 +57,7 @@ import numpy as np
 
 from manicast.data.rotations import up_axis_rotation
 from manicast.runtime.interfaces import OBSERVATION_JOINTS, HumanObservation
+from manicast.runtime.natnet_frames import FrameData, decodable, decode_frame, from_natnet
 from manicast.runtime.natnet_packets import NAT_FRAMEOFDATA, NAT_MODELDEF, NatNetPacketError, parse_header
 from manicast.runtime.natnet_skeleton import (
     MOTIVE_JOINT_BONES,
@@ -420,6 +425,9 @@ class NatNetHumanSource:
         if message_id not in (NAT_FRAMEOFDATA, NAT_MODELDEF):
             return
         version = self._client.protocol_version
+        if message_id == NAT_FRAMEOFDATA and decodable((version.major, version.minor)):
+            self._on_frame(decode_frame(data, (version.major, version.minor)), arrival_s)
+            return
         buffer = self._buffer_type(data)
         buffer.pointer = 4
         if message_id == NAT_FRAMEOFDATA:
@@ -515,39 +523,44 @@ class NatNetHumanSource:
         )
         return True
 
-    def _skeleton_points(self, frame: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    def _skeleton_points(self, frame: FrameData) -> tuple[np.ndarray, np.ndarray] | None:
         """``(B, 3)`` bone positions in the stream's frame and ``(B,)`` missing of the tracked skeleton."""
-        skeleton = next((s for s in frame.skeletons or () if s.id_num == self._skeleton_id), None)
+        assert self._skeleton_id is not None
+        skeleton = frame.skeleton(self._skeleton_id)
         if skeleton is None:
             return None
         pos = np.zeros((self._set_size, 3), np.float64)
         rot = np.zeros((self._set_size, 4), np.float64)
         rot[:, 3] = 1.0
         missing = np.ones(self._set_size, bool)
-        for body in skeleton.rigid_bodies:
-            b = self._bone_ids.get(body.id_num & 0xFFFF)
+        for k, bone_id in enumerate(skeleton.bone_ids.tolist()):
+            b = self._bone_ids.get(bone_id & 0xFFFF)
             if b is None:
                 continue
-            pos[b], rot[b] = body.pos, body.rot
-            missing[b] = body.tracking_valid is False
+            pos[b], rot[b] = skeleton.positions[k], skeleton.orientations[k]
+            missing[b] = not skeleton.valid[k]
         if self.config.skeleton_coordinates == "local":
             pos = local_to_global(pos, rot, self._bone_parents)
         points = pos.astype(np.float32)
         missing |= ~np.isfinite(points).all(axis=1) | (points == 0.0).all(axis=1)
         return points, missing
 
-    def _on_frame(self, frame: Any, arrival_s: float | None = None) -> None:
+    def _on_frame(self, frame: FrameData | Any, arrival_s: float | None = None) -> None:
+        """Take one decoded frame (ours, or the ``natnet`` package's: its client's callback)."""
         self.received += 1
         arrival_s = time.monotonic() if arrival_s is None else arrival_s
+        if not isinstance(frame, FrameData):
+            frame = from_natnet(frame)
         if self._set_index is None:
             self._pending.append((frame, arrival_s))
             return
         if self._skeleton_id is None:
-            marker_set = next((m for m in frame.marker_sets or () if m.model_name == self._set_name), None)
-            if marker_set is None or len(marker_set.marker_pos_list) != self._set_size:
+            assert self._set_name is not None
+            positions = frame.marker_set(self._set_name)
+            if positions is None or positions.shape[0] != self._set_size:
                 self.dropped_unmapped += 1
                 return
-            markers = np.asarray(marker_set.marker_pos_list, dtype=np.float32).reshape(-1, 3)
+            markers = np.asarray(positions, dtype=np.float32)
             missing_markers = ~np.isfinite(markers).all(axis=1) | (markers == 0.0).all(axis=1)
         else:
             points = self._skeleton_points(frame)
@@ -555,7 +568,7 @@ class NatNetHumanSource:
                 self.dropped_unmapped += 1
                 return
             markers, missing_markers = points
-        t = float(frame.suffix.timestamp)
+        t = frame.timestamp_s
         if not math.isfinite(t) or t <= self._last_time:
             self.dropped_out_of_order += 1
             return
@@ -568,7 +581,7 @@ class NatNetHumanSource:
         joints = markers[self._set_index]
         observation = HumanObservation(
             time_s=t,
-            frame=int(frame.prefix.frame_number),
+            frame=frame.frame_number,
             joints=joints.astype(np.float32),
             missing=missing_markers[self._set_index],
             markers=markers.astype(np.float32),
