@@ -205,3 +205,18 @@ def test_step_times_never_go_back_when_a_frame_is_stamped_late(stirring):
     second = live.step_time(100.031)
     assert second == pytest.approx(first + MIN_STEP_ADVANCE_S)
     assert live.step_time(100.06) == pytest.approx(0.1 + 1 / 120 + 0.03)  # ahead again: the stream clock
+
+
+def test_a_run_that_ended_before_its_first_step_saves_an_empty_recording(stirring, tmp_path):
+    # A stream that ends (or a Ctrl-C) before the MPC's first step: nothing planned, nothing
+    # sent. The recording is still written and read back, every step array empty in its shape.
+    from manicast.sim.recording import STEP_ARRAYS, Recording
+
+    live, task = _live(stirring, ManualClock())
+    rec = live.recording({"task": task.name, "modes": list(task.modes)})
+    assert rec.num_steps == 0 and rec.meta["live"]["mpc_ticks"] == 0
+    rec.save(tmp_path / "run.npz")
+    back = Recording.load(tmp_path / "run.npz")
+    for name, shape in STEP_ARRAYS.items():
+        assert getattr(back, name).shape == (0, *shape), name
+    assert back.meta["live"]["frame_to_command_ms"]["p50"] is None

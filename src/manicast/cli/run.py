@@ -319,10 +319,11 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=1))
     else:
         stopped = int(rec.mode_mask("rest").sum()) if "rest" in rec.modes else 0
+        latency = summary["frame_to_command_ms"]["p50"]
         print(
             f"{rec.num_steps} MPC steps, {summary['frames']} frames, {summary['forecasts']} forecasts; "
             f"missed MPC deadlines {summary['mpc_deadline_miss_percent']:.1f}%, "
-            f"frame->command p50 {summary['frame_to_command_ms']['p50']:.1f} ms; rest steps {stopped}"
+            f"frame->command p50 {'n/a' if latency is None else f'{latency:.1f} ms'}; rest steps {stopped}"
             + (f"; recorded to {args.record}" if args.record is not None else "")
         )
     return 0

@@ -212,8 +212,9 @@ class StepRecorder:
 
     def arrays(self, distance: np.ndarray) -> dict[str, np.ndarray]:
         """The step arrays with the ``(N,)`` human-robot ``distance`` (metres) added."""
-        out = {k: np.asarray(v) for k, v in self.rows.items()}
-        out["distance"] = np.asarray(distance)
+        # Shaped by STEP_ARRAYS even with no row (a live run that ended before its first step).
+        out = {k: np.asarray(v).reshape(len(v), *STEP_ARRAYS[k]) for k, v in self.rows.items()}
+        out["distance"] = np.asarray(distance).reshape(-1)
         return {k: out[k] for k in STEP_ARRAYS}
 
 

@@ -199,6 +199,8 @@ def human_robot_distance(
     Returns:
         ``(N,)`` signed distances in metres (negative: overlap).
     """
+    if len(q) == 0:  # no step (a live run that ended before its first one)
+        return np.zeros(0, dtype=np.float64)
     fk = kinematics.forward(torch.from_numpy(np.asarray(q, dtype=np.float64)))
     moving = list(kinematics.sphere_model.moving)
     centres = fk.spheres[:, moving]  # (N, S, 3)
