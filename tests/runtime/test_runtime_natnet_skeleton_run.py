@@ -135,3 +135,45 @@ def test_skeleton_stream_runs_reach_the_marker_set_stream_forecasts(recording, f
     for name in ("global", "local"):
         for k in set(by_frame["markers"]) & set(by_frame[name]):
             np.testing.assert_allclose(by_frame[name][k], by_frame["markers"][k], rtol=0, atol=1e-5)
+
+
+def test_run_takes_a_joint_map_for_the_stream(recording, tmp_path, capsys):
+    # A lab's own marker names: a map that reads each wrist from the other side's marker. The run
+    # must track the set by those names and record the wrists swapped (the map reached the source).
+    import json
+
+    from manicast.runtime.interfaces import OBSERVATION_JOINTS
+
+    path, _ = recording
+    swapped = {j: j for j in OBSERVATION_JOINTS} | {"LWristOut": "RWristOut", "RWristOut": "LWristOut"}
+    (tmp_path / "map.json").write_text(json.dumps(swapped), encoding="utf-8")
+    (tmp_path / "bad.json").write_text(json.dumps({"LWristOut": "X"}), encoding="utf-8")
+    episode = load_episode(path)
+    with NatNetServer(episode, StreamConfig(command_port=0)) as server:
+        argv = [
+            "run",
+            "--source",
+            f"natnet:127.0.0.1:{server.port}",
+            "--task",
+            "stirring",
+            "--episode",
+            str(path),
+        ]
+        assert main([*argv, "--joint-map", str(tmp_path / "bad.json"), *SMALL]) != 0
+        assert "bad.json: joint map: lacks required joint 'BackTop'" in capsys.readouterr().err
+        argv += [
+            "--duration",
+            "1.0",
+            "--joint-map",
+            str(tmp_path / "map.json"),
+            "--record",
+            str(tmp_path / "run"),
+        ]
+        assert main([*argv, *SMALL]) == 0
+    rec = Recording.load(tmp_path / "run" / "run.npz")
+    _, roles = make_task("stirring", episode)
+    playback = PlaybackSource(Playback(episode, roles.partner))
+    frames = np.rint(rec.frame_times * 120).astype(int)
+    assert len(frames) > 0
+    truth = np.array([playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames])
+    np.testing.assert_array_equal(rec.frame_wrists, truth[:, ::-1])

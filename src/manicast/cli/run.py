@@ -67,6 +67,14 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default=None,
         help="what to track: a marker set, else a skeleton (auto, default), or only one of them",
     )
+    natnet.add_argument(
+        "--joint-map",
+        default=None,
+        metavar="FILE|PRESET",
+        help="JSON object joint -> the stream's marker (marker set) or bone (skeleton) name, for "
+        "the 7 forecast joints and WaistLBack, or a preset (comad, plug-in-gait, motive-skeleton); "
+        "default: CoMaD's marker names, Motive's skeleton bones",
+    )
     p.add_argument("--task", required=True, choices=TASK_CLI_NAMES, help="the task")
     p.add_argument("--forecaster", default="cvm", help="a checkpoint, cur, cvm or worst")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: the stream's end)")
@@ -278,7 +286,29 @@ def source_settings(args: argparse.Namespace) -> tuple[tuple[str, Any], ...]:
         settings.append(("multicast", True))
         if args.multicast:
             settings.append(("multicast_group", args.multicast))
+    if getattr(args, "joint_map", None) is not None:
+        pairs = natnet_joint_pairs(args.joint_map)
+        settings += [("joint_markers", pairs), ("joint_bones", pairs)]
     return tuple(settings)
+
+
+def natnet_joint_pairs(spec: str) -> tuple[tuple[str, str], ...]:
+    """``(joint, stream name)`` for each observation joint, from ``--joint-map FILE|PRESET``.
+
+    One map serves both assets: the marker set's markers and the skeleton's bones are looked up by
+    the same names (whichever the stream has; ``--track`` narrows it). Joints beyond the
+    observation joints (a preset's ``Head``) are not streamed and are left out.
+
+    Raises:
+        DataError: for a file that is not a joint map or a map without a required joint.
+    """
+    from manicast.data.joint_maps import JOINT_MAP_PRESETS, resolve_joint_map
+    from manicast.runtime.interfaces import OBSERVATION_JOINTS
+
+    resolved = resolve_joint_map(spec)
+    mapping = JOINT_MAP_PRESETS[resolved] if isinstance(resolved, str) else resolved
+    assert mapping is not None  # resolve_joint_map returns None only for None
+    return tuple((joint, mapping[joint]) for joint in OBSERVATION_JOINTS)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -291,6 +291,8 @@ register_source(
             "max_lateness_s",
             "skeleton_coordinates",
             "track",
+            "joint_markers",
+            "joint_bones",
         ),
     )
 )
