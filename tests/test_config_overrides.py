@@ -143,11 +143,52 @@ def test_closed_loop_errors_name_the_key(item, message):
 
 def test_a_registered_term_missing_from_the_objective_is_added_with_its_defaults():
     costs = ClosedLoopConfig().mpc.costs.updated("task", weight=0.0)
-    short = dataclasses.replace(
-        ClosedLoopConfig().mpc, costs={k: v for k, v in costs.items() if k != "task"}
-    )
+    short = dataclasses.replace(ClosedLoopConfig().mpc, costs={k: v for k, v in costs.items() if k != "task"})
     config = ClosedLoopConfig(mpc=short)
     assert "task" not in config.mpc.costs
     back = apply_overrides(config, ["mpc.costs.task.weight=3"])
     assert back.mpc.costs["task"] == TaskTermsConfig(weight=3.0)
     assert list(back.mpc.costs)[-1] == "task"
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A config whose ``period_s`` is derived from ``inner.rate_hz``: the layer refuses setting it."""
+
+    NOT_SETTABLE = {"period_s": "derived from inner.rate_hz", "inner.name": "fixed"}  # noqa: RUF012
+
+    inner: Inner = field(default_factory=Inner)
+    period_s: float = 0.04
+
+
+@dataclass(frozen=True)
+class Holder:
+    NOT_SETTABLE = {"derived.inner.steps": "the holder fixes it"}  # noqa: RUF012
+
+    derived: Derived = field(default_factory=Derived)
+    other: float = 0.0
+
+
+def test_not_settable_keys_are_refused_at_any_depth_with_their_reason():
+    with pytest.raises(ValueError, match=r"^period_s: Derived\.period_s cannot be set: derived from inner"):
+        apply_values(Derived(), {"period_s": 0.02})
+    with pytest.raises(ValueError, match=r"^derived\.period_s: Derived\.period_s cannot be set"):
+        apply_overrides(Holder(), ["derived.period_s=0.02"])
+    with pytest.raises(ValueError, match=r"^derived\.inner\.name: Derived\.inner\.name cannot be set: fixed"):
+        apply_overrides(Holder(), ["derived.inner.name=b"])
+    with pytest.raises(
+        ValueError, match=r"^derived\.inner\.steps: Holder\.derived\.inner\.steps cannot be set"
+    ):
+        apply_overrides(Holder(), ["derived.inner.steps=4"])
+    # A section that holds a refused key is refused as a whole only where it is refused as a whole.
+    assert apply_overrides(Holder(), ["derived.inner.rate_hz=50", "other=1"]).derived.inner.rate_hz == 50
+    assert apply_values(Inner(), {"steps": 4}).steps == 4  # Inner alone refuses nothing
+
+
+def test_the_planner_step_is_refused_for_every_caller():
+    # Derived from clock.mpc_rate_hz (one rate): the library refuses it as the CLIs do.
+    with pytest.raises(ValueError, match=r"mpc\.time\.dt.*derived from clock\.mpc_rate_hz"):
+        apply_values(ClosedLoopConfig(), {"mpc.time.dt": 0.04})
+    assert apply_values(ClosedLoopConfig(), {"clock.mpc_rate_hz": 25}).mpc.time.dt == pytest.approx(
+        0.04, abs=0
+    )

@@ -12,6 +12,11 @@ Values are parsed to the field's annotated type: ``int``, ``float``, ``bool`` (`
 (comma-separated, brackets optional: ``-1.2,0.9,0.85``). A key names a field of a dataclass or an
 entry of a mapping; a mapping that defines ``default_entry(key)`` (the cost terms) adds a missing
 entry with its defaults. Errors name the key, the value and what was expected.
+
+A config class may refuse some of its keys: a class attribute ``NOT_SETTABLE``, a mapping from a
+dotted path relative to the class (``"mpc.time.dt"``, or a whole section) to the reason, refuses
+every key under it wherever the class is nested (a field derived from another, one its user never
+reads). So the library, every CLI and every nesting refuse the same keys with the same reason.
 """
 
 from __future__ import annotations
@@ -116,8 +121,19 @@ def _unknown(key: str, owner: str, known: Sequence[str]) -> ValueError:
     return ValueError(f"unknown key {key!r}: {owner} has no {name!r} (known: {', '.join(known)}){hint}")
 
 
+def _refuse_not_settable(cls: type, tree: dict[str, Any], prefix: str) -> None:
+    """Raise for a key of ``tree`` under one of ``cls.NOT_SETTABLE`` (see the module docstring)."""
+    refused: Mapping[str, str] = getattr(cls, "NOT_SETTABLE", {})
+    for key in _leaf_keys(tree) if refused else ():
+        relative = key[len(prefix) :]
+        for path, why in refused.items():
+            if relative == path or relative.startswith(path + "."):
+                raise ValueError(f"{key}: {cls.__name__}.{path} cannot be set: {why}")
+
+
 def _rebuild_dataclass(obj: Any, tree: dict[str, Any], prefix: str) -> Any:
     cls = type(obj)
+    _refuse_not_settable(cls, tree, prefix)
     names = [f.name for f in dataclasses.fields(obj) if f.init]
     hints = typing.get_type_hints(cls)
     changes: dict[str, Any] = {}

@@ -153,7 +153,8 @@ def test_every_set_key_of_a_live_run_takes_effect_or_is_refused(stirring):
 
 
 def test_refusals_name_the_key_and_unknown_keys_list_the_known_ones():
-    with pytest.raises(ValueError, match=r"--set start_s: a live run does not use planner\.start_s"):
+    refused = r"planner\.start_s: LiveConfig\.planner\.start_s cannot be set: a live run does not read it"
+    with pytest.raises(ValueError, match=refused):
         _config("start_s=1.0")
     with pytest.raises(ValueError, match=r"mpc\.time\.dt.*clock\.mpc_rate_hz"):
         _config("planner.mpc.time.dt=0.04")

@@ -119,12 +119,6 @@ def closed_loop_config(args: argparse.Namespace) -> ClosedLoopConfig:
         "adaptive": args.adaptive,
         "aci_gamma": args.aci_gamma,
     }
-    for text in args.set:
-        if text.partition("=")[0].strip() == "mpc.time.dt":
-            raise ValueError(
-                f"--set {text}: the MPC period is derived from clock.mpc_rate_hz (set the rate, "
-                "e.g. clock.mpc_rate_hz=25)"
-            )
     return apply_flags(ClosedLoopConfig(), sugar, args.set)
 
 

@@ -184,20 +184,6 @@ def live_key(key: str) -> str:
     return key if head in live_fields or head not in planner_fields else f"planner.{key}"
 
 
-def refuse_unused(key: str) -> None:
-    """Refuse a ``--set`` of a field a live run does not read (:data:`~manicast.runtime.live.LIVE_UNUSED`).
-
-    Raises:
-        ValueError: naming the key and why.
-    """
-    from manicast.runtime.live import LIVE_UNUSED
-
-    full = live_key(key)
-    for unused, why in LIVE_UNUSED.items():
-        if full == unused or full.startswith(unused + "."):
-            raise ValueError(f"--set {key}: a live run does not use {unused}: {why}")
-
-
 def live_config(
     args: argparse.Namespace, duration_s: float | None, extra: dict[str, Any] | None = None
 ) -> LiveConfig:
@@ -232,8 +218,7 @@ def live_config(
     items = []
     sized_by_user = args.particles is not None or args.horizon is not None
     for item in args.set:
-        key, value = parse_override(item)
-        refuse_unused(key)
+        key, value = parse_override(item)  # a key a live run does not read: LiveConfig.NOT_SETTABLE
         items.append(f"{live_key(key)}={value}")
         sized_by_user |= live_key(key) in SIZE_KEYS
     sugar["sizing.mode"] = "check" if sized_by_user else "ladder"  # a --set sizing.mode wins

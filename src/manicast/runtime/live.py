@@ -38,7 +38,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import torch
@@ -168,6 +168,11 @@ class LiveConfig:
             run`` and ``bench runtime`` pick the largest particles x horizon of its ladder whose
             step p99 fits, or check the size the user gave: :mod:`manicast.runtime.sizing`).
     """
+
+    #: Keys the override layer refuses (:mod:`manicast.config_overrides`): :data:`LIVE_UNUSED`.
+    NOT_SETTABLE: ClassVar[dict[str, str]] = {
+        key: f"a live run does not read it: {why}" for key, why in LIVE_UNUSED.items()
+    }
 
     planner: ClosedLoopConfig = field(default_factory=live_planner)
     safety: SafetyConfig = field(default_factory=SafetyConfig)

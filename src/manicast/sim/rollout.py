@@ -23,7 +23,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -98,6 +98,12 @@ class ClosedLoopConfig:
         risk_variant: ``"marginal"`` (per step and joint) or ``"whole_horizon"`` radii.
         radius_segments: time segments of the inflated capsules (see :mod:`manicast.planner.human`).
     """
+
+    #: Keys the override layer refuses (:mod:`manicast.config_overrides`): derived, never set.
+    NOT_SETTABLE: ClassVar[dict[str, str]] = {
+        "mpc.time.dt": "the MPC period is derived from clock.mpc_rate_hz (set the rate, e.g. "
+        "clock.mpc_rate_hz=25)"
+    }
 
     clock: ClockConfig = field(default_factory=ClockConfig)
     mpc: ArmMPCConfig = field(default_factory=closed_loop_mpc)
