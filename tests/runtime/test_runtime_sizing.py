@@ -177,3 +177,66 @@ def test_run_checks_a_given_size_says_so_and_records_it_in_live_json(stirring, t
     assert said.startswith("warning: ") != sizing["fits"]
     config = json.loads((out / "config.json").read_text())["live"]
     assert config["sizing"]["mode"] == "check" and config["planner"]["mpc"]["mppi"]["num_particles"] == 32
+
+
+def test_the_probe_times_the_steps_beside_the_runs_forecaster(stirring):
+    # The load: the run's forecaster on a streamed history at the stream's rate. What is checked
+    # is the mechanism (it ran, never above its rate, on the history the run's buffer gives), not
+    # a time.
+    import time
+
+    from manicast.forecast.baselines import ConstantVelocity
+    from manicast.planner.bench import reaching_person_joints
+    from manicast.runtime.live import LiveConfig, build_loop
+    from manicast.runtime.session import load_episode
+    from manicast.runtime.sizing import ProbeLoad, StepProbe, forecaster_load
+    from manicast.tasks.registry import make_task
+
+    config = LiveConfig()
+    task, _ = make_task("stirring", load_episode(stirring))
+    _, robot = build_loop(task, config.planner)
+    probe = StepProbe(task, config, robot, budget_s=1.0, steps=30, warmup_steps=2)
+    joints, waist = reaching_person_joints(probe.loop(48, 10).end_effector(probe.q0), 0.6)
+    load = forecaster_load(ConstantVelocity(), config, joints[0], waist)
+    assert load.rate_hz == config.stream_rate_hz and load.yield_s == config.forecast_yield_s
+    _, forecast = load.work()  # the standing person, forecast as the run forecasts it
+    assert forecast.shape == (25, 7, 3)
+    np.testing.assert_allclose(forecast, np.repeat(joints[:1], 25, axis=0), atol=1e-6)
+
+    started: list[float] = []
+
+    def work() -> None:
+        started.append(time.perf_counter())
+        load.work()
+
+    probe.load = ProbeLoad(work, 120.0, config.forecast_yield_s)
+    start = time.perf_counter()
+    times = probe(48, 10)
+    wall = time.perf_counter() - start
+    assert len(times) == 30 and probe.load_calls == len(started) > 0
+    assert len(started) <= 120.0 * wall + 2  # never above its rate
+    probe.load = None  # alone: nothing runs beside it
+    probe(48, 10)
+    assert probe.load_calls == len(started)
+
+
+def test_a_load_unit_due_during_a_step_waits_for_its_end_up_to_its_yield():
+    # Deterministic lower bounds only: a unit due while a step runs (idle cleared) starts no
+    # earlier than its yield after it was due; once the step ends (idle set) units run again.
+    import time
+
+    from manicast.runtime.sizing import ProbeLoad, _LoadThread
+
+    started: list[float] = []
+    thread = _LoadThread(ProbeLoad(lambda: started.append(time.perf_counter()), 100.0, yield_s=0.2))
+    thread.idle.clear()  # a step runs
+    t0 = time.perf_counter()
+    with thread:
+        while not started:
+            time.sleep(0.005)
+        first = started[0] - t0
+        thread.idle.set()  # the step ended
+        while len(started) < 4:
+            time.sleep(0.005)
+    assert first >= 0.01 + 0.2 - 1e-3  # due after one period, then its whole yield
+    assert thread.calls == len(started) >= 4

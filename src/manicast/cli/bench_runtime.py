@@ -101,7 +101,15 @@ def run(args: argparse.Namespace) -> int:
     source = args.source
     load_episode(source)  # a bad file fails here, with its own message
     # Sized before the stream starts (the recording streams once; the sizing takes seconds).
-    sizing = size_run(RunSpec(source="natnet:127.0.0.1", task="stirring", episode=str(source), live=config))
+    sizing = size_run(
+        RunSpec(
+            source="natnet:127.0.0.1",
+            task="stirring",
+            forecaster=args.forecaster,
+            episode=str(source),
+            live=config,
+        )
+    )
     with stream_process(source) as (port, length_s):
         if args.duration + config.settle_s > length_s:
             raise ValueError(

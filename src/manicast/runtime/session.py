@@ -148,13 +148,14 @@ def size_run(spec: RunSpec) -> SizingResult | None:
     """Size the planner of ``spec`` on this machine now (None when ``spec.live.sizing.mode`` is off).
 
     For a caller that must size before something else starts (``bench runtime``: before its
-    stream); hand the result to :func:`open_run`, which then plans at that size unmeasured.
+    stream); hand the result to :func:`open_run`, which then plans at that size unmeasured. The
+    step is timed beside the spec's forecaster forecasting at the stream's rate.
     """
     if spec.live.sizing.mode == "off":
         return None
     task, _, _ = build_task(spec)
     robot = robot_config(task.scene.robot_base, spec.live.planner.mpc.robot)
-    return probe_and_size(task, spec.live, robot)[0]
+    return probe_and_size(task, spec.live, robot, resolve_forecaster(spec.forecaster))[0]
 
 
 def open_run(
@@ -189,7 +190,7 @@ def open_run(
         loop, robot = build_loop(task, config.planner)
     else:  # timed on this machine before the arm moves (manicast.runtime.sizing)
         robot = robot_config(task.scene.robot_base, config.planner.mpc.robot)
-        sizing, loop = probe_and_size(task, config, robot)
+        sizing, loop = probe_and_size(task, config, robot, forecaster)
         config = sized_config(config, sizing)
     arm = open_arm(spec, task, robot, config.period_s)
     try:

@@ -14,14 +14,20 @@ them) is measured the same way and kept, with a warning when it does not fit
 The choice itself is a pure function of the measured step times (:func:`size_planner`), so it is
 tested with injected times; the probe measures and :func:`probe_and_size` ties the two.
 
-The step is timed alone: in the run it shares the interpreter and the cores with the stream and
-forecaster threads, which is what the margin is for.
+The step is timed beside the run's forecaster: a thread forecasts a streamed history with the
+run's own forecaster at the stream's rate meanwhile (:class:`ProbeLoad`, yielding to a running
+step as the run's forecaster thread does, :attr:`~manicast.runtime.live.LiveConfig.
+forecast_yield_s`), so a network forecaster's cost is in the measurement; a CVM forecast is 0.03
+ms, an STS-GCN's about 1 ms, 120 times a second. The margin is left for the rest: the stream's
+decoding, the watchdog, the arm.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -298,6 +304,85 @@ def size_planner(
     )
 
 
+@dataclass(frozen=True)
+class ProbeLoad:
+    """The run's other work, done beside the probe's steps: ``work()`` at ``rate_hz``.
+
+    Attributes:
+        work: one unit of it (one forecast of a streamed history).
+        rate_hz: how often, Hz (the stream's frame rate).
+        yield_s: a unit due while a step runs waits for the step's end, at most this long after
+            it was due, seconds (:attr:`~manicast.runtime.live.LiveConfig.forecast_yield_s`).
+    """
+
+    work: Callable[[], Any]
+    rate_hz: float
+    yield_s: float = 0.0
+
+
+class _LoadThread:
+    """Runs a :class:`ProbeLoad` on its own thread until stopped; ``calls`` counts the units done."""
+
+    def __init__(self, load: ProbeLoad) -> None:
+        self.load = load
+        self.calls = 0
+        self.idle = threading.Event()  # set while no probe step runs
+        self.idle.set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sizing-load", daemon=True)
+
+    def __enter__(self) -> _LoadThread:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        period = 1.0 / self.load.rate_hz
+        due = time.perf_counter()
+        while not self._stop.is_set():
+            due += period
+            if (wait := due - time.perf_counter()) > 0 and self._stop.wait(wait):
+                return
+            if self.load.yield_s > 0:
+                self.idle.wait(max(0.0, due + self.load.yield_s - time.perf_counter()))
+            self.load.work()
+            self.calls += 1
+            due = max(due, time.perf_counter() - period)  # late: no burst to catch up
+
+
+def forecaster_load(forecaster: Any, config: LiveConfig, joints: np.ndarray, waist: np.ndarray) -> ProbeLoad:
+    """The run's forecaster thread as a :class:`ProbeLoad`: one forecast of a streamed history per frame.
+
+    The history is a person standing in ``joints`` (``(J, 3)`` metres, forecast joints) over
+    ``waist`` (``(3,)``), pushed through the run's streaming history buffer (its window protocol
+    and rate): a forecast's cost does not depend on the motion, only on the forecaster.
+
+    Raises:
+        ValueError: when the forecaster cannot forecast that history (the run would fail alike).
+    """
+    from manicast.runtime.history import HistoryBuffer
+    from manicast.runtime.interfaces import HumanObservation
+    from manicast.runtime.live import forecast_now
+
+    buffer = HistoryBuffer(stream_rate_hz=config.stream_rate_hz)
+    pose = np.concatenate([np.asarray(joints, np.float32), np.asarray(waist, np.float32)[None]])
+    missing = np.zeros(len(pose), bool)
+    for k in range(int(config.stream_rate_hz) + 1):  # one second of frames: a full history
+        buffer.push(HumanObservation(k / config.stream_rate_hz, k, pose, missing))
+    history = buffer.latest()
+    if history is None:
+        raise ValueError("forecaster_load: the history buffer gave no history of a standing person")
+    forecast_now(forecaster, history, config.radius_segments)  # fails here, not on the thread
+    return ProbeLoad(
+        lambda: forecast_now(forecaster, history, config.radius_segments),
+        config.stream_rate_hz,
+        config.forecast_yield_s,
+    )
+
+
 class StepProbe:
     """Times the live loop's step for a size: the run's task, costs and planner, before the arm moves.
 
@@ -317,6 +402,8 @@ class StepProbe:
         budget_s: a size is given up once more steps exceeded this than its p99 allows.
         steps: timed steps per size.
         warmup_steps: untimed steps first.
+        load: the run's other work, done beside the steps while they are timed (None: alone);
+            ``load_calls`` counts its units done.
     """
 
     def __init__(
@@ -327,11 +414,14 @@ class StepProbe:
         budget_s: float,
         steps: int,
         warmup_steps: int,
+        load: ProbeLoad | None = None,
     ) -> None:
         from manicast.sim.rollout import start_arm
 
         self.task, self.config, self.robot = task, config, robot
         self.budget_s, self.steps, self.warmup_steps = budget_s, steps, warmup_steps
+        self.load = load
+        self.load_calls = 0
         arm, _ = start_arm(task, robot, config.period_s)
         self.q0 = np.asarray(arm.q, dtype=np.float64).copy()
         self._loops: dict[tuple[int, int], ControlLoop] = {}
@@ -373,11 +463,16 @@ class StepProbe:
         allowed = exceedances_allowed(self.steps)
         times: list[float] = []
         over = 0
-        with live_threading(self.config):
+        load = _LoadThread(self.load) if self.load is not None else None
+        with live_threading(self.config), load or contextlib.nullcontext():
             for i in range(self.warmup_steps + self.steps):
+                if load is not None:
+                    load.idle.clear()
                 start = time.perf_counter()
                 step = loop.step(i * dt, state, forecast)
                 took = time.perf_counter() - start
+                if load is not None:
+                    load.idle.set()
                 c = step.command
                 state = np.stack([c.position, c.velocity, c.acceleration]).astype(np.float64)
                 if i < self.warmup_steps:
@@ -386,14 +481,19 @@ class StepProbe:
                 over += took > self.budget_s
                 if over > allowed:
                     break
+        if load is not None:
+            self.load_calls += load.calls
         loop.reset()
         return times
 
 
 def probe_and_size(
-    task: CollaborativeTask, config: LiveConfig, robot: FrankaConfig
+    task: CollaborativeTask, config: LiveConfig, robot: FrankaConfig, forecaster: Any = None
 ) -> tuple[SizingResult, ControlLoop]:
     """Size the planner of ``config`` for ``task`` on this machine (``config.sizing``; not ``off``).
+
+    With ``forecaster`` (the run's), each size is timed beside it forecasting at the stream's rate
+    (:func:`forecaster_load`); None times the step alone.
 
     Returns:
         ``(result, loop)``: the choice and the run's control loop at that size (reset).
@@ -406,6 +506,11 @@ def probe_and_size(
         raise ValueError("probe_and_size: LiveConfig.sizing.mode is off")
     budget_s = (1.0 - sizing.margin) * config.period_s
     probe = StepProbe(task, config, robot, budget_s, sizing.steps, sizing.warmup_steps)
+    if forecaster is not None:
+        from manicast.planner.bench import reaching_person_joints
+
+        joints, waist = reaching_person_joints(probe.loop(*_first(config)).end_effector(probe.q0), 0.6)
+        probe.load = forecaster_load(forecaster, config, joints[0], waist)
     mppi = config.planner.mpc.mppi
     sizes = sizing.sizes if sizing.mode == "ladder" else ((mppi.num_particles, mppi.horizon),)
     result = size_planner(sizes, probe, config.period_s, sizing.margin, sizing.mode)
@@ -414,6 +519,12 @@ def probe_and_size(
     else:
         logger.warning("%s", result.describe())
     return result, probe.loop(result.particles, result.horizon)
+
+
+def _first(config: LiveConfig) -> tuple[int, int]:
+    """The first size the probe measures (the ladder's first, or the configured one)."""
+    mppi = config.planner.mpc.mppi
+    return config.sizing.sizes[0] if config.sizing.mode == "ladder" else (mppi.num_particles, mppi.horizon)
 
 
 def sized_config(config: LiveConfig, result: SizingResult) -> LiveConfig:
