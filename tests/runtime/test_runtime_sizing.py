@@ -159,7 +159,7 @@ def test_a_real_short_sizing_picks_a_rung_of_the_ladder_and_the_run_plans_at_it(
         mppi = run.loop.mpc.config.mppi  # the planner the run steps
         assert (mppi.num_particles, mppi.horizon) == size
         assert (run.config.planner.mpc.mppi.num_particles, run.config.planner.mpc.mppi.horizon) == size
-        assert run.record.summary()["planner_sizing"] == sizing.summary()
+        assert run.record.summary()["planner_sizing"] == {**sizing.summary(), "steps_down": []}
     finally:
         close_run(run)
 
@@ -240,3 +240,113 @@ def test_a_load_unit_due_during_a_step_waits_for_its_end_up_to_its_yield():
             time.sleep(0.005)
     assert first >= 0.01 + 0.2 - 1e-3  # due after one period, then its whole yield
     assert thread.calls == len(started) >= 4
+
+
+def test_a_step_down_is_due_when_the_runs_deadlines_miss_more_than_a_p99_allows():
+    from manicast.runtime.sizing import should_step_down, smaller_rungs
+
+    assert not should_step_down([True] * 99, 100)  # not a full window yet
+    assert not should_step_down([False] * 99 + [True], 100)  # one in a hundred: the p99 tail
+    assert should_step_down([True] + [False] * 98 + [True], 100)  # two: over it
+    assert not should_step_down([True, True] + [False] * 100, 100)  # only the last 100 count
+    config = SizingConfig(mode="ladder")
+    assert smaller_rungs(config, (500, 30)) == SIZES[1:]
+    assert smaller_rungs(config, (48, 10)) == [] and smaller_rungs(config, (64, 12)) == []
+    with pytest.raises(ValueError, match="adapt_window"):
+        SizingConfig(adapt_window=1)
+
+
+def test_the_controller_continues_another_sizes_plan():
+    import torch
+
+    from manicast.planner.config import MPPIConfig
+    from manicast.planner.mpc import ArmMPC, ArmMPCConfig
+
+    def planner(k: int, h: int) -> ArmMPC:
+        return ArmMPC(ArmMPCConfig(mppi=MPPIConfig(num_particles=k, horizon=h, seed=1)))
+
+    big, small, longer = planner(64, 12), planner(32, 8), planner(32, 16)
+    rng = torch.Generator().manual_seed(0)
+    for name in ("mean_actions", "best_actions"):
+        plan = getattr(big.controller, name)
+        setattr(big.controller, name, (0.1 * torch.randn(plan.shape, generator=rng)).to(plan.dtype))
+    big.controller.std = big.controller.std * 0.5
+    big.controller.num_steps = 7
+    big._steps_since_plan = 2
+    small.continue_from(big)
+    c, b = small.controller, big.controller
+    assert torch.equal(c.mean_actions, b.mean_actions[:8].clamp(c.action_low, c.action_high))
+    assert torch.equal(c.best_actions, b.best_actions[:8].clamp(c.action_low, c.action_high))
+    assert torch.equal(c.std, b.std) and c.num_steps == 7 and small._steps_since_plan == 2
+    longer.continue_from(big)  # a longer horizon: extended as a shift extends the plan
+    held = longer.controller.mean_actions
+    assert held.shape == (16, 7) and torch.equal(held[:12], b.mean_actions.clamp(c.action_low, c.action_high))
+    tail = held[11:12] if longer.config.mppi.base_action == "repeat" else torch.zeros_like(held[11:12])
+    assert torch.equal(held[12:], tail.expand(4, -1))
+
+
+def test_a_run_sized_by_the_ladder_steps_down_when_its_deadlines_slip(stirring):
+    # The sizing result is injected (150x25 fits, the larger sizes do not): no time is measured.
+    config = _cli_config()
+    table = {size: _times(30.0) for size in SIZES[:3]} | {size: _times(10.0) for size in SIZES[3:]}
+    sizing = size_planner(SIZES, _measure(table, []), PERIOD_S, config.sizing.margin)
+    run, _ = open_run(RunSpec(source=f"replay:{stirring}", live=config), sizing=sizing)
+    try:
+        chosen = (sizing.particles, sizing.horizon)
+        assert chosen == (150, 25)
+        rungs = SIZES[SIZES.index(chosen) + 1 :]
+        assert [(k, h) for k, h, _ in run.fallbacks] == rungs == [(100, 20), (48, 10)]
+        assert all(loop.task is run.loop.task for _, _, loop in run.fallbacks)
+        before = run.loop
+        window = config.sizing.adapt_window
+        assert not any(run.adapt_size(False) for _ in range(window))
+        assert not run.adapt_size(True)  # one miss in the window: the p99 tail
+        stepped = [run.adapt_size(i == 50) for i in range(window)]
+        assert stepped.count(True) == 1  # the second miss within 100 ticks
+        assert run.loop is not before and run.loop.task is before.task
+        mppi = run.config.planner.mpc.mppi
+        assert (
+            (mppi.num_particles, mppi.horizon)
+            == rungs[0]
+            == (
+                run.loop.mpc.config.mppi.num_particles,
+                run.loop.mpc.config.mppi.horizon,
+            )
+        )
+        (event,) = run.record.summary()["planner_sizing"]["steps_down"]
+        assert event["from"] == f"{chosen[0]}x{chosen[1]}" and event["to"] == f"{rungs[0][0]}x{rungs[0][1]}"
+        assert event["missed_in_window"] == 2 and event["window"] == window
+        assert len(run.fallbacks) == len(rungs) - 1
+    finally:
+        close_run(run)
+    given = _cli_config("--particles", "48", "--horizon", "10", "--set", "sizing.steps=5")
+    run, _ = open_run(RunSpec(source=f"replay:{stirring}", live=given))
+    try:
+        assert run.fallbacks == []  # a size the user gave stays
+    finally:
+        close_run(run)
+
+
+def test_a_threaded_run_steps_down_on_its_mpc_thread_and_keeps_planning(stirring, monkeypatch):
+    # Every tick is counted as late (the deadline test replaced), so the MPC thread steps down
+    # twice within 3 s of wall clock; the run must go on planning with each smaller loop.
+    from manicast.runtime import live
+
+    monkeypatch.setattr(live, "mpc_step_late", lambda elapsed_s, period_s: True)
+    from dataclasses import replace
+
+    config = replace(_cli_config("--set", "sizing.adapt_window=40", "--set", "settle_s=0.2"), duration_s=3.0)
+    table = {size: _times(30.0) for size in SIZES[:3]} | {size: _times(10.0) for size in SIZES[3:]}
+    sizing = size_planner(SIZES, _measure(table, []), PERIOD_S, config.sizing.margin)
+    run, meta = open_run(RunSpec(source=f"replay:{stirring}", live=config), sizing=sizing)
+    try:
+        run.run()
+    finally:
+        close_run(run)
+    downs = run.record.summary()["planner_sizing"]["steps_down"]
+    assert [(d["from"], d["to"]) for d in downs] == [("150x25", "100x20"), ("100x20", "48x10")]
+    assert downs[0]["tick"] >= 40 and downs[1]["tick"] >= downs[0]["tick"] + 40
+    assert run.fallbacks == [] and run.loop.mpc.config.mppi.num_particles == 48
+    rec = run.recording(meta)
+    assert rec.num_steps > downs[1]["tick"]  # it planned on after the last step down
+    assert np.isfinite(rec.q).all() and np.isfinite(rec.cost).all()

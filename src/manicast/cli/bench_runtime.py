@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     summary["safety_stopped_percent"] = None if stopped is None else 100.0 * stopped
     summary["cpu_share"] = ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
     summary["cores"] = os.cpu_count()
-    mppi = live.config.planner.mpc.mppi
+    mppi = live.config.planner.mpc.mppi  # the size at the end (a run sized by the ladder may step down)
     summary["particles"], summary["horizon"] = mppi.num_particles, mppi.horizon
     if args.json:
         print(json.dumps(summary, indent=1))
@@ -156,4 +156,9 @@ def run(args: argparse.Namespace) -> int:
             f"CPU share {s['cpu_share']:.2f} of {s['cores']} cores; planner {s['particles']} x "
             f"{s['horizon']}, step p50 {s['mpc_step_ms']['p50']:.1f} ms, p99 {s['mpc_step_ms']['p99']:.1f} ms"
         )
+        for down in (s.get("planner_sizing") or {}).get("steps_down", []):
+            print(
+                f"stepped down {down['from']} -> {down['to']} at tick {down['tick']} "
+                f"({down['missed_in_window']} of {down['window']} deadlines missed)"
+            )
     return 0

@@ -297,6 +297,18 @@ class ArmMPC:
         self._steps_since_plan = 0
         self.last_step: MPPIStep | None = None
 
+    def continue_from(self, other: ArmMPC) -> None:
+        """Plan on from where ``other`` (another size of this planner) stopped, mid-run.
+
+        Its goal, the steps since its last plan and its controller's warm start
+        (:meth:`~manicast.planner.mppi.MPPI.continue_from`): the next command continues the plan
+        ``other`` was following (a live run stepping down its planner size, :mod:`manicast.runtime.sizing`).
+        """
+        self.controller.continue_from(other.controller)
+        self.goal = other.goal
+        self._steps_since_plan = other._steps_since_plan
+        self.last_step = None
+
     def set_goal(self, goal: PoseGoal | np.ndarray | Sequence[float] | None) -> None:
         """Set (or with None clear) the end-effector goal used until the next change.
 

@@ -145,6 +145,28 @@ class MPPI:
         self.sampler.reset()
         self.last: MPPIStep | None = None
 
+    def continue_from(self, other: MPPI) -> None:
+        """Take over ``other``'s warm start: another size of the same controller, mid-run.
+
+        The mean and best plans (cut to this horizon, or held / zero-extended as :meth:`shift`
+        extends them), the sampling spread and the step count; the sampler keeps its own stream.
+
+        Raises:
+            ValueError: when the two control different numbers of joints.
+        """
+        if other.dof != self.dof:
+            raise ValueError(f"MPPI.continue_from: {other.dof} joints, this controller has {self.dof}")
+        for name in ("mean_actions", "best_actions"):
+            seq = getattr(other, name).to(device=self.device, dtype=self.dtype)[: self.horizon]
+            if seq.shape[0] < self.horizon:
+                pad = self.horizon - seq.shape[0]
+                tail = seq[-1:] if self.config.base_action == "repeat" else torch.zeros_like(seq[-1:])
+                seq = torch.cat([seq, tail.expand(pad, -1)], dim=0)
+            setattr(self, name, seq.clamp(self.action_low, self.action_high).clone())
+        self.std = other.std.to(device=self.device, dtype=self.dtype).clone()
+        self.num_steps = other.num_steps
+        self.last = None
+
     def shift(self, steps: int = 1) -> None:
         """Move the plan ``steps`` control steps ahead (warm start of the next step)."""
         if steps <= 0:

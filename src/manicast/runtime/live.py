@@ -35,7 +35,8 @@ import logging
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Protocol
@@ -54,7 +55,7 @@ from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSo
 from manicast.runtime.live_record import RunRecorder, RunStats
 from manicast.runtime.live_risk import LiveRiskBound
 from manicast.runtime.safety import SafetyConfig, mpc_step_late
-from manicast.runtime.sizing import SizingConfig, SizingResult
+from manicast.runtime.sizing import SizingConfig, SizingResult, should_step_down
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -426,6 +427,9 @@ class LiveRun:
         sizing: what the planner's sizing at start chose and measured
             (:func:`~manicast.runtime.sizing.probe_and_size`), or None (not sized); recorded
             in the timing summary (``live.json``'s ``planner_sizing``).
+        fallbacks: ``(particles, horizon, loop)`` of the smaller sizes the MPC thread may step
+            down to, in order (:attr:`~manicast.runtime.sizing.SizingConfig.adapt`; each loop
+            built on the same task and warmed up); empty: the size stays.
     """
 
     def __init__(
@@ -440,6 +444,7 @@ class LiveRun:
         history: HistoryBuffer | None = None,
         risk: LiveRiskBound | None = None,
         sizing: SizingResult | None = None,
+        fallbacks: Sequence[tuple[int, int, ControlLoop]] = (),
     ) -> None:
         self.loop, self.source, self.arm, self.forecaster = loop, source, arm, forecaster
         self.risk = risk
@@ -448,6 +453,8 @@ class LiveRun:
         self.history = history or HistoryBuffer(stream_rate_hz=self.config.stream_rate_hz)
         self.sizing = sizing
         self.record = RunRecorder(None if sizing is None else sizing.summary())
+        self.fallbacks = list(fallbacks)
+        self._recent_missed: deque[bool] = deque(maxlen=self.config.sizing.adapt_window)
         self.plan = PlanState(self.config)
         self._lock = threading.Lock()
         self._pending: tuple[StreamHistory, float] | None = None
@@ -623,6 +630,45 @@ class LiveRun:
             self.view.update(Snapshot(step, obs, forecast.extra, state))
         return step
 
+    def adapt_size(self, missed: bool) -> bool:
+        """After a tick (``missed``: its deadline): step down to the next fallback size when due.
+
+        Due when the last ``sizing.adapt_window`` ticks missed more deadlines than a p99 allows
+        (:func:`~manicast.runtime.sizing.should_step_down`). The next loop continues the plan
+        (:meth:`~manicast.sim.loop.ControlLoop.continue_from`), the config's planner size follows,
+        and the step is logged and recorded (``planner_sizing["steps_down"]``). True if it stepped.
+        """
+        self._recent_missed.append(missed)
+        if not self.fallbacks or not should_step_down(self._recent_missed, self.config.sizing.adapt_window):
+            return False
+        mppi = self.config.planner.mpc.mppi
+        before = f"{mppi.num_particles}x{mppi.horizon}"
+        particles, horizon, loop = self.fallbacks.pop(0)
+        loop.continue_from(self.loop)
+        self.loop = loop
+        planner = apply_values(
+            self.config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
+        )
+        self.config = replace(self.config, planner=planner)
+        window = self.config.sizing.adapt_window
+        event = {
+            "tick": self.record.stats.mpc_ticks,
+            "from": before,
+            "to": f"{particles}x{horizon}",
+            "missed_in_window": int(sum(self._recent_missed)),
+            "window": window,
+        }
+        self._recent_missed.clear()
+        self.record.resized(event)
+        logger.warning(
+            "planner stepped down %s -> %s: %d of the last %d MPC deadlines missed",
+            event["from"],
+            event["to"],
+            event["missed_in_window"],
+            window,
+        )
+        return True
+
     def _arm_call(self, call: Any, *args: Any) -> Any:
         """``call(*args)`` on the arm; an error is the watchdog's ``arm_error`` fault, then raised."""
         try:
@@ -645,13 +691,14 @@ class LiveRun:
             self.control_tick(time_s, record=False)
 
     def _warm_up(self) -> None:
-        """One planner step that is not sent (no person known yet), then the loop reset.
+        """One planner step that is not sent (no person known yet), then the loop reset; each fallback's too.
 
         A process's first planner step allocates (measured 153 ms, against 8 ms for the next at
         load 1): done before the stream is read, it is no late step of the run and no stream gap.
         """
-        self.loop.step(0.0, self.arm.state(), None)
-        self.loop.reset()
+        for loop in [self.loop, *(fallback for _, _, fallback in self.fallbacks)]:
+            loop.step(0.0, self.arm.state(), None)
+            loop.reset()
 
     @property
     def stats(self) -> RunStats:
@@ -815,7 +862,9 @@ class LiveRun:
             finally:
                 self._set_mpc_busy(False)
             done = time.perf_counter()
-            self.record.tick(missed=mpc_step_late(self.last_elapsed_s, period))
+            missed = mpc_step_late(self.last_elapsed_s, period)
+            self.record.tick(missed=missed)
+            self.adapt_size(missed)
             if done > scheduled + period:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:

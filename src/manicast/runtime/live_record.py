@@ -87,11 +87,13 @@ class RunRecorder:
     Args:
         sizing: the planner's sizing at start (:meth:`~manicast.runtime.sizing.SizingResult.summary`:
             the size chosen, why, and the step times measured), or None; :meth:`summary` carries
-            it as ``planner_sizing``.
+            it as ``planner_sizing``, with the run's step-downs (:meth:`resized`) under
+            ``planner_sizing["steps_down"]``.
     """
 
     def __init__(self, sizing: dict[str, Any] | None = None) -> None:
         self.sizing = sizing
+        self.steps_down: list[dict[str, Any]] = []
         self._lock = threading.Lock()
         self._stats = RunStats()
         self.steps = StepRecorder()
@@ -108,8 +110,13 @@ class RunRecorder:
         with self._lock:
             summary = self._stats.summary()
         if self.sizing is not None:
-            summary["planner_sizing"] = self.sizing
+            summary["planner_sizing"] = {**self.sizing, "steps_down": list(self.steps_down)}
         return summary
+
+    def resized(self, event: dict[str, Any]) -> None:
+        """The run stepped its planner down (``event``: when, from, to, why; JSON-ready)."""
+        with self._lock:
+            self.steps_down.append(dict(event))
 
     def restart_stats(self) -> None:
         """Start the statistics afresh (after the settle: its frames were not meant to be timed)."""

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from manicast.config_overrides import apply_values
 from manicast.conventions import canonical_task
 from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
@@ -32,8 +33,9 @@ from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
 from manicast.runtime.registry import ArmContext, SourceContext, arm_kind, source_kind
 from manicast.runtime.safety import SafetyWatchdog
-from manicast.runtime.sizing import SizingResult, probe_and_size, sized_config
+from manicast.runtime.sizing import SizingResult, probe_and_size, sized_config, smaller_rungs
 from manicast.sim.forecasts import resolve_forecaster
+from manicast.sim.loop import ControlLoop
 from manicast.sim.rollout import robot_config, start_arm
 from manicast.tasks.base import CollaborativeTask
 from manicast.tasks.registry import make_task
@@ -199,13 +201,25 @@ def open_run(
         arm.close()
         raise
     live = adapted_to(config, arm)
+    fallbacks = fallback_loops(task, live, sizing)
     watchdog = SafetyWatchdog(arm, live.safety, robot=robot, period_s=live.period_s).start()
     view = None
     if view_port is not None:
         from manicast.runtime.view import LiveView, ViewConfig
 
         view = LiveView(ViewConfig(port=view_port, robot=robot)).start()
-    run = LiveRun(loop, source, arm, forecaster, live, safety=watchdog, view=view, risk=risk, sizing=sizing)
+    run = LiveRun(
+        loop,
+        source,
+        arm,
+        forecaster,
+        live,
+        safety=watchdog,
+        view=view,
+        risk=risk,
+        sizing=sizing,
+        fallbacks=fallbacks,
+    )
     meta = {
         "task": task.name,
         "modes": list(task.modes),
@@ -220,6 +234,24 @@ def open_run(
         "start_q": np.asarray(arm.state().q).tolist(),
     }
     return run, meta
+
+
+def fallback_loops(
+    task: CollaborativeTask, config: LiveConfig, sizing: SizingResult | None
+) -> list[tuple[int, int, ControlLoop]]:
+    """The smaller ladder sizes a run sized by the ladder may step down to, each loop built on ``task``.
+
+    Empty unless ``config.sizing`` is ``ladder`` mode with ``adapt`` (a size the user gave stays).
+    """
+    if sizing is None or config.sizing.mode != "ladder" or not config.sizing.adapt:
+        return []
+    out = []
+    for particles, horizon in smaller_rungs(config.sizing, (sizing.particles, sizing.horizon)):
+        planner = apply_values(
+            config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
+        )
+        out.append((particles, horizon, build_loop(task, planner)[0]))
+    return out
 
 
 def adapted_to(config: LiveConfig, arm: Arm) -> LiveConfig:

@@ -83,6 +83,12 @@ class SizingConfig:
         steps: timed steps per size (the p99 of 100 steps is their second largest, interpolated);
             a size is given up as soon as its p99 can no longer fit (:func:`exceedances_allowed`).
         warmup_steps: untimed steps first per size (the first steps allocate and load kernels).
+        adapt: in ``"ladder"`` mode, step down the ladder during the run when the run's own MPC
+            deadlines are missed more often than a p99 allows (:func:`should_step_down`): a
+            machine that slows down after the start (other load, a lower clock) gets a smaller
+            planner instead of a stream of late commands. Only down, never back up.
+        adapt_window: the MPC ticks that decide a step down (100: 2 s at 50 Hz; more than one
+            missed deadline among them is over the p99, as in the probe).
     """
 
     mode: str = "off"
@@ -90,6 +96,8 @@ class SizingConfig:
     margin: float = 0.3
     steps: int = 100
     warmup_steps: int = 10
+    adapt: bool = True
+    adapt_window: int = 100
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -108,6 +116,8 @@ class SizingConfig:
             raise ValueError(f"SizingConfig.steps must be an int >= 2 (got {self.steps!r})")
         if not (isinstance(self.warmup_steps, int) and self.warmup_steps >= 0):
             raise ValueError(f"SizingConfig.warmup_steps must be an int >= 0 (got {self.warmup_steps!r})")
+        if not (isinstance(self.adapt_window, int) and self.adapt_window >= 2):
+            raise ValueError(f"SizingConfig.adapt_window must be an int >= 2 (got {self.adapt_window!r})")
 
     @property
     def sizes(self) -> tuple[tuple[int, int], ...]:
@@ -130,6 +140,22 @@ def exceedances_allowed(steps: int) -> int:
     times taken so far exceeds it too, so the choice is the one all ``steps`` would give.
     """
     return steps - 1 - math.floor(0.99 * (steps - 1))
+
+
+def should_step_down(missed: Sequence[bool], window: int) -> bool:
+    """Whether the last ``window`` ticks (``missed``: their deadlines, oldest first) need a smaller planner.
+
+    True once ``window`` ticks are in and more of them missed their deadline than their p99 may
+    (:func:`exceedances_allowed`: 1 of 100), i.e. the step's p99 no longer fits the period.
+    """
+    recent = list(missed)[-window:]
+    return len(recent) == window and sum(bool(m) for m in recent) > exceedances_allowed(window)
+
+
+def smaller_rungs(config: SizingConfig, chosen: tuple[int, int]) -> list[tuple[int, int]]:
+    """The ladder's sizes after ``chosen``, in order: where a run in ``ladder`` mode may step down to."""
+    sizes = list(config.sizes)
+    return sizes[sizes.index(chosen) + 1 :] if chosen in sizes else []
 
 
 @dataclass(frozen=True)

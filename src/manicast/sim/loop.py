@@ -101,6 +101,22 @@ class ControlLoop:
         self._last_acceleration = np.zeros(NUM_JOINTS)
         self.steps = 0
 
+    def continue_from(self, other: ControlLoop) -> None:
+        """Go on from ``other`` (the same task, another planner size) mid-run.
+
+        Its planner's warm start, its newest forecast, its last acceleration and step count.
+
+        Raises:
+            ValueError: when ``other`` runs another task object (a task's mode is its own state).
+        """
+        if other.task is not self.task:
+            raise ValueError("ControlLoop.continue_from: the loops must share one task (its mode is state)")
+        self.mpc.continue_from(other.mpc)
+        with self._lock:
+            self._forecast = other.newest()
+        self._last_acceleration = other._last_acceleration.copy()
+        self.steps = other.steps
+
     def offer(self, forecast: HandedForecast) -> None:
         """Hand over a forecast; it replaces an older one (a stale one, by frame, is ignored)."""
         with self._lock:
