@@ -127,10 +127,12 @@ def test_bench_runtime_json(stirring, capsys):
     assert out["mpc_step_ms"]["p50"] <= out["mpc_step_ms"]["p99"]
     # no size given: sized at start, from the ladder (which size depends on the machine's load)
     sizing = out["planner_sizing"]
-    assert sizing["mode"] == "ladder" and (out["particles"], out["horizon"]) == (
-        sizing["particles"],
-        sizing["horizon"],
+    final = (
+        sizing["steps_down"][-1]["to"]
+        if sizing["steps_down"]
+        else f"{sizing['particles']}x{sizing['horizon']}"
     )
+    assert sizing["mode"] == "ladder" and f"{out['particles']}x{out['horizon']}" == final
     assert f"{out['particles']}x{out['horizon']}" in DEFAULT_LADDER
     assert out["safety_stopped_percent"] is None or 0.0 <= out["safety_stopped_percent"] <= 100.0
     parts = out["latency_parts_ms"]
