@@ -242,18 +242,22 @@ def test_a_load_unit_due_during_a_step_waits_for_its_end_up_to_its_yield():
     assert thread.calls == len(started) >= 4
 
 
-def test_a_step_down_is_due_when_the_runs_deadlines_miss_more_than_a_p99_allows():
+def test_a_step_down_is_due_when_the_runs_steps_no_longer_fit_the_budget_at_their_quantile():
     from manicast.runtime.sizing import should_step_down, smaller_rungs
 
-    assert not should_step_down([True] * 99, 100)  # not a full window yet
-    assert not should_step_down([False] * 99 + [True], 100)  # one in a hundred: the p99 tail
-    assert should_step_down([True] + [False] * 98 + [True], 100)  # two: over it
-    assert not should_step_down([True, True] + [False] * 100, 100)  # only the last 100 count
+    assert not should_step_down([True] * 99, 100, 0.9)  # not a full window yet
+    assert not should_step_down([True] * 10 + [False] * 90, 100, 0.9)  # the p90's tail
+    assert should_step_down([True] * 11 + [False] * 89, 100, 0.9)  # the p90 is over the budget
+    assert should_step_down([True] * 2 + [False] * 98, 100, 0.99)  # the probe's p99 rule
+    assert not should_step_down([True] * 20 + [False] * 100, 100, 0.9)  # only the last 100 count
     config = SizingConfig(mode="ladder")
+    assert config.adapt and config.adapt_window == 100 and config.adapt_quantile == 0.9
     assert smaller_rungs(config, (500, 30)) == SIZES[1:]
     assert smaller_rungs(config, (48, 10)) == [] and smaller_rungs(config, (64, 12)) == []
     with pytest.raises(ValueError, match="adapt_window"):
         SizingConfig(adapt_window=1)
+    with pytest.raises(ValueError, match="adapt_quantile"):
+        SizingConfig(adapt_quantile=1.0)
 
 
 def test_the_controller_continues_another_sizes_plan():
@@ -298,11 +302,14 @@ def test_a_run_sized_by_the_ladder_steps_down_when_its_deadlines_slip(stirring):
         assert [(k, h) for k, h, _ in run.fallbacks] == rungs == [(100, 20), (48, 10)]
         assert all(loop.task is run.loop.task for _, _, loop in run.fallbacks)
         before = run.loop
-        window = config.sizing.adapt_window
-        assert not any(run.adapt_size(False) for _ in range(window))
-        assert not run.adapt_size(True)  # one miss in the window: the p99 tail
-        stepped = [run.adapt_size(i == 50) for i in range(window)]
-        assert stepped.count(True) == 1  # the second miss within 100 ticks
+        window, budget_s = config.sizing.adapt_window, (1 - config.sizing.margin) * config.period_s
+        fast, slow = 0.5 * budget_s, 1.5 * budget_s
+        assert not any(run.adapt_size(slow if i < 10 else fast) for i in range(window))  # the p90's tail
+        stepped = [run.adapt_size(slow) for _ in range(window)]
+        # The window slides: the first 10 slow steps leave it as 10 new ones come in; the 11th
+        # pushes out a fast one: 11 of the last 100 over the budget.
+        assert stepped.index(True) == 10
+        assert stepped.count(True) == 1  # then the window starts afresh (89 ticks: not full again)
         assert run.loop is not before and run.loop.task is before.task
         mppi = run.config.planner.mpc.mppi
         assert (
@@ -315,7 +322,8 @@ def test_a_run_sized_by_the_ladder_steps_down_when_its_deadlines_slip(stirring):
         )
         (event,) = run.record.summary()["planner_sizing"]["steps_down"]
         assert event["from"] == f"{chosen[0]}x{chosen[1]}" and event["to"] == f"{rungs[0][0]}x{rungs[0][1]}"
-        assert event["missed_in_window"] == 2 and event["window"] == window
+        assert event["over_budget_in_window"] == 11 and event["window"] == window
+        assert event["budget_ms"] == pytest.approx(1000 * budget_s)
         assert len(run.fallbacks) == len(rungs) - 1
     finally:
         close_run(run)
@@ -327,17 +335,15 @@ def test_a_run_sized_by_the_ladder_steps_down_when_its_deadlines_slip(stirring):
         close_run(run)
 
 
-def test_a_threaded_run_steps_down_on_its_mpc_thread_and_keeps_planning(stirring, monkeypatch):
-    # Every tick is counted as late (the deadline test replaced), so the MPC thread steps down
-    # twice within 3 s of wall clock; the run must go on planning with each smaller loop.
-    from manicast.runtime import live
-
-    monkeypatch.setattr(live, "mpc_step_late", lambda elapsed_s, period_s: True)
+def test_a_threaded_run_steps_down_on_its_mpc_thread_and_keeps_planning(stirring):
+    # A budget of 0.2 ms (margin 0.99): every step is over it, so the MPC thread steps down twice
+    # within 3 s of wall clock; the run must go on planning with each smaller loop.
     from dataclasses import replace
 
-    config = replace(_cli_config("--set", "sizing.adapt_window=40", "--set", "settle_s=0.2"), duration_s=3.0)
+    sets = ["--set", "sizing.adapt_window=40", "--set", "sizing.margin=0.99", "--set", "settle_s=0.2"]
+    config = replace(_cli_config(*sets), duration_s=3.0)
     table = {size: _times(30.0) for size in SIZES[:3]} | {size: _times(10.0) for size in SIZES[3:]}
-    sizing = size_planner(SIZES, _measure(table, []), PERIOD_S, config.sizing.margin)
+    sizing = size_planner(SIZES, _measure(table, []), PERIOD_S, 0.3)
     run, meta = open_run(RunSpec(source=f"replay:{stirring}", live=config), sizing=sizing)
     try:
         run.run()

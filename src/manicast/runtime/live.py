@@ -454,7 +454,7 @@ class LiveRun:
         self.sizing = sizing
         self.record = RunRecorder(None if sizing is None else sizing.summary())
         self.fallbacks = list(fallbacks)
-        self._recent_missed: deque[bool] = deque(maxlen=self.config.sizing.adapt_window)
+        self._recent_over: deque[bool] = deque(maxlen=self.config.sizing.adapt_window)
         self.plan = PlanState(self.config)
         self._lock = threading.Lock()
         self._pending: tuple[StreamHistory, float] | None = None
@@ -630,16 +630,21 @@ class LiveRun:
             self.view.update(Snapshot(step, obs, forecast.extra, state))
         return step
 
-    def adapt_size(self, missed: bool) -> bool:
-        """After a tick (``missed``: its deadline): step down to the next fallback size when due.
+    def adapt_size(self, step_s: float) -> bool:
+        """After a tick whose step took ``step_s`` seconds: step down to the next fallback size when due.
 
-        Due when the last ``sizing.adapt_window`` ticks missed more deadlines than a p99 allows
-        (:func:`~manicast.runtime.sizing.should_step_down`). The next loop continues the plan
+        Due when the quantile ``sizing.adapt_quantile`` of the last ``sizing.adapt_window`` steps
+        exceeds the sizing budget (``1 - sizing.margin`` of the period, the probe's;
+        :func:`~manicast.runtime.sizing.should_step_down`). The next loop continues the plan
         (:meth:`~manicast.sim.loop.ControlLoop.continue_from`), the config's planner size follows,
         and the step is logged and recorded (``planner_sizing["steps_down"]``). True if it stepped.
         """
-        self._recent_missed.append(missed)
-        if not self.fallbacks or not should_step_down(self._recent_missed, self.config.sizing.adapt_window):
+        sizing = self.config.sizing
+        budget_s = (1.0 - sizing.margin) * self.config.period_s
+        self._recent_over.append(step_s > budget_s)
+        if not self.fallbacks or not should_step_down(
+            self._recent_over, sizing.adapt_window, sizing.adapt_quantile
+        ):
             return False
         mppi = self.config.planner.mpc.mppi
         before = f"{mppi.num_particles}x{mppi.horizon}"
@@ -650,22 +655,23 @@ class LiveRun:
             self.config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
         )
         self.config = replace(self.config, planner=planner)
-        window = self.config.sizing.adapt_window
         event = {
             "tick": self.record.stats.mpc_ticks,
             "from": before,
             "to": f"{particles}x{horizon}",
-            "missed_in_window": int(sum(self._recent_missed)),
-            "window": window,
+            "over_budget_in_window": int(sum(self._recent_over)),
+            "window": sizing.adapt_window,
+            "budget_ms": 1000.0 * budget_s,
         }
-        self._recent_missed.clear()
+        self._recent_over.clear()
         self.record.resized(event)
         logger.warning(
-            "planner stepped down %s -> %s: %d of the last %d MPC deadlines missed",
+            "planner stepped down %s -> %s: %d of the last %d steps took over %.1f ms",
             event["from"],
             event["to"],
-            event["missed_in_window"],
-            window,
+            event["over_budget_in_window"],
+            sizing.adapt_window,
+            event["budget_ms"],
         )
         return True
 
@@ -857,14 +863,14 @@ class LiveRun:
             self.await_forecast(scheduled)
             self.record.tick(late_s=time.perf_counter() - scheduled)
             self._set_mpc_busy(True)
+            started = time.perf_counter()
             try:
-                self.control_tick(self.step_time(time.perf_counter()), scheduled_s=scheduled)
+                self.control_tick(self.step_time(started), scheduled_s=scheduled)
             finally:
                 self._set_mpc_busy(False)
             done = time.perf_counter()
-            missed = mpc_step_late(self.last_elapsed_s, period)
-            self.record.tick(missed=missed)
-            self.adapt_size(missed)
+            self.record.tick(missed=mpc_step_late(self.last_elapsed_s, period))
+            self.adapt_size(done - started)
             if done > scheduled + period:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:

@@ -83,12 +83,16 @@ class SizingConfig:
         steps: timed steps per size (the p99 of 100 steps is their second largest, interpolated);
             a size is given up as soon as its p99 can no longer fit (:func:`exceedances_allowed`).
         warmup_steps: untimed steps first per size (the first steps allocate and load kernels).
-        adapt: in ``"ladder"`` mode, step down the ladder during the run when the run's own MPC
-            deadlines are missed more often than a p99 allows (:func:`should_step_down`): a
-            machine that slows down after the start (other load, a lower clock) gets a smaller
-            planner instead of a stream of late commands. Only down, never back up.
-        adapt_window: the MPC ticks that decide a step down (100: 2 s at 50 Hz; more than one
-            missed deadline among them is over the p99, as in the probe).
+        adapt: in ``"ladder"`` mode, step down the ladder during the run when the run's own
+            steps no longer fit the budget (:func:`should_step_down`): a machine that slows
+            down after the start (other load, a lower clock) gets a smaller planner instead of
+            a stream of late commands. Only down, never back up.
+        adapt_window: the MPC ticks that decide a step down (100: 2 s at 50 Hz).
+        adapt_quantile: the quantile of the run's step times over the window that must stay
+            within the budget (the probe's is the p99). 0.9, not 0.99: a stall of the whole
+            machine (measured here: steps of 20-30 ms at 48 x 10, whose median is 6-8 ms) makes
+            a step of any size late, and a smaller planner does not help against it; a machine
+            that got slower moves the body of the distribution, which a p90 sees.
     """
 
     mode: str = "off"
@@ -98,6 +102,7 @@ class SizingConfig:
     warmup_steps: int = 10
     adapt: bool = True
     adapt_window: int = 100
+    adapt_quantile: float = 0.9
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -118,6 +123,8 @@ class SizingConfig:
             raise ValueError(f"SizingConfig.warmup_steps must be an int >= 0 (got {self.warmup_steps!r})")
         if not (isinstance(self.adapt_window, int) and self.adapt_window >= 2):
             raise ValueError(f"SizingConfig.adapt_window must be an int >= 2 (got {self.adapt_window!r})")
+        if not (isinstance(self.adapt_quantile, (int, float)) and 0.5 <= self.adapt_quantile < 1):
+            raise ValueError(f"SizingConfig.adapt_quantile must be in [0.5, 1) (got {self.adapt_quantile!r})")
 
     @property
     def sizes(self) -> tuple[tuple[int, int], ...]:
@@ -142,14 +149,16 @@ def exceedances_allowed(steps: int) -> int:
     return steps - 1 - math.floor(0.99 * (steps - 1))
 
 
-def should_step_down(missed: Sequence[bool], window: int) -> bool:
-    """Whether the last ``window`` ticks (``missed``: their deadlines, oldest first) need a smaller planner.
+def should_step_down(over_budget: Sequence[bool], window: int, quantile: float) -> bool:
+    """Whether the last ``window`` steps (``over_budget``: each over the budget) need a smaller planner.
 
-    True once ``window`` ticks are in and more of them missed their deadline than their p99 may
-    (:func:`exceedances_allowed`: 1 of 100), i.e. the step's p99 no longer fits the period.
+    True once ``window`` steps are in and more of them exceeded the budget than their
+    ``quantile`` allows (the quantile of the window's step times is then over the budget; with
+    linear interpolation, as :func:`exceedances_allowed` for the p99).
     """
-    recent = list(missed)[-window:]
-    return len(recent) == window and sum(bool(m) for m in recent) > exceedances_allowed(window)
+    recent = list(over_budget)[-window:]
+    allowed = window - 1 - math.floor(quantile * (window - 1))
+    return len(recent) == window and sum(bool(m) for m in recent) > allowed
 
 
 def smaller_rungs(config: SizingConfig, chosen: tuple[int, int]) -> list[tuple[int, int]]:
