@@ -148,6 +148,15 @@ VARIANTS: dict[str, Variant] = {
     "dropout05_ms_pose_waist_fast_seed1": Variant(
         _mlp(0.5, True, {**_MS, "speeds": (1.5, 2.0)}, waist=True, seed=1)
     ),
+    # The training loss (TrainConfig.velocity_weight, step_ramp; 2026-12-24 (later), docs/real_motion.md):
+    # a displacement-error term, and per-step weights ramping towards the horizon's end or start.
+    "vel05": Variant(_mlp(velocity_weight=0.5)),
+    "vel1": Variant(_mlp(velocity_weight=1.0)),
+    "vel2": Variant(_mlp(velocity_weight=2.0)),
+    "ramp_late": Variant(_mlp(step_ramp=0.5)),
+    "ramp_late1": Variant(_mlp(step_ramp=1.0)),
+    "ramp_early": Variant(_mlp(step_ramp=-0.5)),
+    "ramp_early1": Variant(_mlp(step_ramp=-1.0)),
 }
 
 

@@ -33,7 +33,14 @@ from manicast.forecast.training import (
     train,
 )
 from manicast.forecast.training.config import PAPER_MILESTONES
-from manicast.forecast.training.loss import joint_weights, per_window_weighted_error, weighted_mpjpe
+from manicast.forecast.training.loss import (
+    forecast_loss,
+    joint_weights,
+    per_window_forecast_loss,
+    per_window_weighted_error,
+    step_weights,
+    weighted_mpjpe,
+)
 from manicast.forecast.transition_costs import (
     TransitionCostConfig,
     cost_transitions,
@@ -201,6 +208,109 @@ def test_weighted_loss_is_normalised_by_the_sum_of_weights():
     assert math.isclose(float(weighted_mpjpe(pred, target, joint_weights(1.0))), 1.5 * d.mean(), rel_tol=1e-6)
 
 
+def test_forecast_loss_without_options_is_the_weighted_mpjpe_bit_for_bit():
+    gen = torch.Generator().manual_seed(3)
+    pred, target = torch.randn(4, 25, 7, 3, generator=gen), torch.randn(4, 25, 7, 3, generator=gen)
+    w = joint_weights(5.0)
+    assert torch.equal(forecast_loss(pred, target, w), weighted_mpjpe(pred, target, w))
+    assert torch.equal(per_window_forecast_loss(pred, target, w), per_window_weighted_error(pred, target, w))
+    # With an option the loss changes (and grows: both options add or reweigh non-negative terms).
+    assert float(forecast_loss(pred, target, w, velocity_weight=0.5)) > float(weighted_mpjpe(pred, target, w))
+
+
+def test_velocity_term_of_a_constant_offset_is_the_first_step_only():
+    # Every frame 3 m off along x: position error 3 at each of T frames; the displacements agree
+    # except the first (from the last observed frame, common to both), which is 3 m off.
+    T = 25
+    target = torch.zeros(2, T, 7, 3)
+    pred = target.clone()
+    pred[..., 0] = 3.0
+    w = joint_weights(1.0)
+    for lam in (0.0, 0.5, 2.0):
+        expected = 3.0 + lam * 3.0 / T
+        np.testing.assert_allclose(
+            per_window_forecast_loss(pred, target, w, velocity_weight=lam).numpy(), [expected] * 2, rtol=1e-6
+        )
+
+
+def test_velocity_term_of_a_linear_drift_is_the_drift_per_frame():
+    # Frame t (0-based) off by (t + 1) * v, |v| = 0.5 m: position errors 0.5 (t + 1), mean 0.5 (T + 1) / 2;
+    # every displacement (the first included) is v off: velocity error 0.5 at each frame.
+    T, v = 25, torch.tensor([0.3, 0.0, 0.4])
+    target = torch.randn(1, T, 7, 3, generator=torch.Generator().manual_seed(0))
+    pred = target + (torch.arange(1, T + 1, dtype=torch.float32)[:, None, None] * v)[None]
+    w = joint_weights(5.0)  # the same error at every joint: joint weights do not matter
+    expected = 0.5 * (T + 1) / 2 + 1.5 * 0.5
+    loss = forecast_loss(pred, target, w, velocity_weight=1.5)
+    np.testing.assert_allclose(float(loss), expected, rtol=1e-5)
+
+
+def test_step_weights_are_a_linear_ramp_of_mean_one():
+    np.testing.assert_allclose(step_weights(5, 1.0).numpy(), [0.0, 0.5, 1.0, 1.5, 2.0], atol=1e-7)
+    np.testing.assert_allclose(step_weights(5, -0.5).numpy(), [1.5, 1.25, 1.0, 0.75, 0.5], atol=1e-7)
+    assert step_weights(5, 0.0).tolist() == [1.0] * 5
+    assert step_weights(1, 1.0).tolist() == [1.0]
+    for ramp in (-1.0, -0.3, 0.7):
+        assert math.isclose(float(step_weights(25, ramp).mean()), 1.0, rel_tol=1e-6)
+    for bad in (1.5, -1.01, math.nan):
+        with pytest.raises(ValueError, match="ramp must be in"):
+            step_weights(25, bad)
+    with pytest.raises(ValueError, match="horizon must be >= 1"):
+        step_weights(0, 0.5)
+
+
+def test_step_ramp_reweighs_the_horizon_and_keeps_a_mean_distance():
+    T = 25
+    target = torch.zeros(1, T, 7, 3)
+    pred = target.clone()
+    pred[..., 0] = torch.arange(T, dtype=torch.float32)[:, None]  # frame t is t metres off
+    w = joint_weights(1.0)
+    # Uniform: mean t = 12. Ramp 1 (w_t = 2 t / 24): mean(w_t t) = (2 / 24) mean(t^2) = 49 / 3.
+    # Ramp -1 (w_t = 2 - 2 t / 24): 2 * 12 - 49 / 3 = 23 / 3.
+    cases = ((0.0, 12.0), (1.0, 49.0 / 3.0), (-1.0, 23.0 / 3.0), (0.5, 12.0 + 0.5 * (49.0 / 3.0 - 12.0)))
+    for ramp, expected in cases:
+        np.testing.assert_allclose(float(forecast_loss(pred, target, w, step_ramp=ramp)), expected, rtol=1e-6)
+    # The same error at every frame: the mean weight is 1, so the ramp changes nothing.
+    pred[..., 0] = 2.0
+    for ramp in (-1.0, 0.4, 1.0):
+        np.testing.assert_allclose(float(forecast_loss(pred, target, w, step_ramp=ramp)), 2.0, rtol=1e-6)
+
+
+def test_both_loss_options_together():
+    # Constant 3 m offset with ramp 1 over T = 5 frames (weights 0, .5, 1, 1.5, 2), velocity weight 1:
+    # per-frame loss 3 + (3 at the first frame only); the first frame's weight is 0, so the mean is 3.
+    T = 5
+    target = torch.zeros(1, T, 7, 3)
+    pred = target.clone()
+    pred[..., 2] = 3.0
+    w = joint_weights(1.0)
+    np.testing.assert_allclose(float(forecast_loss(pred, target, w, 1.0, 1.0)), 3.0, rtol=1e-6)
+    early = forecast_loss(pred, target, w, 1.0, -1.0)  # weights 2, 1.5, 1, .5, 0
+    np.testing.assert_allclose(float(early), 3.0 + 2.0 * 3.0 / T, rtol=1e-6)
+    for kwargs, match in (({"velocity_weight": -0.1}, "velocity_weight"), ({"step_ramp": 2.0}, "step_ramp")):
+        with pytest.raises(ValueError, match=match):
+            forecast_loss(pred, target, w, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("field", "bad"),
+    [("velocity_weight", -0.5), ("velocity_weight", math.inf), ("step_ramp", 1.5), ("step_ramp", math.nan)],
+)
+def test_train_config_refuses_bad_loss_options(field, bad):
+    with pytest.raises(ValueError, match=f"TrainConfig.{field} must be"):
+        TrainConfig(**{field: bad})
+
+
+def test_train_config_loss_options_default_to_the_paper_and_are_recorded():
+    cfg = recipe_config("base", quick=True)
+    assert (cfg.velocity_weight, cfg.step_ramp) == (0.0, 0.0)
+    assert "velocity_weight" not in deviations(cfg) and "step_ramp" not in deviations(cfg)
+    changed = recipe_config("base", quick=True, velocity_weight=1, step_ramp=-0.5)
+    assert changed.to_dict()["velocity_weight"] == 1.0 and changed.to_dict()["step_ramp"] == -0.5
+    assert deviations(changed)["velocity_weight"] == [1.0, 0.0]
+    assert deviations(changed)["step_ramp"] == [-0.5, 0.0]
+
+
 # ----------------------------------------------------------------------------------------------
 # Runs
 
@@ -225,6 +335,26 @@ def test_base_run_writes_config_log_and_checkpoints(base_run):
     model, _ = load_checkpoint(out / "last.pt")
     for key, value in base_run.model.state_dict().items():
         assert torch.equal(model.state_dict()[key], value), key
+
+
+def test_a_run_with_loss_options_trains_on_them_and_records_them(tmp_path):
+    runs = {}
+    for name, options in (("plain", {}), ("vel_ramp", {"velocity_weight": 1.0, "step_ramp": 0.5})):
+        cfg = recipe_config("base", epochs=1, steps_per_epoch=4, **FAST, **options)
+        runs[name] = train(cfg, corpus_episodes(), tmp_path / name)
+    plain, vel = runs["plain"], runs["vel_ramp"]
+    config = json.loads((vel.out_dir / "config.json").read_text())["train_config"]
+    assert (config["velocity_weight"], config["step_ramp"]) == (1.0, 0.5)
+    meta = read_metadata(vel.out_dir / "last.pt")
+    assert (meta.train_config["velocity_weight"], meta.train_config["step_ramp"]) == (1.0, 0.5)
+    assert meta.extra["deviations"]["velocity_weight"] == [1.0, 0.0]
+    assert read_metadata(plain.out_dir / "last.pt").train_config["velocity_weight"] == 0.0
+    # Same seed, same batches: the loss (hence the logged training loss and the weights) differ.
+    assert vel.history[0]["train_loss_mm"] != plain.history[0]["train_loss_mm"]
+    assert any(
+        not torch.equal(a, b)
+        for a, b in zip(plain.model.state_dict().values(), vel.model.state_dict().values(), strict=True)
+    )
 
 
 def test_a_directory_holding_a_run_is_not_overwritten(base_run):

@@ -83,6 +83,14 @@ class TrainConfig:
         clip_grad_norm: max gradient norm, or None for no clipping (the release's default).
         transition_fraction: share ``f`` of each batch from the transition windows.
         wrist_weight: loss weight of each wrist joint (others 1).
+        velocity_weight: weight (>= 0) of the training loss's velocity term: the weighted mean L2
+            distance between forecast and true frame-to-frame displacements (metres per 40 ms model
+            frame, the first from the last observed frame), added to the position error
+            (:mod:`~manicast.forecast.training.loss`); 0: none (the paper).
+        step_ramp: per-step weights of the training loss, a linear ramp of mean 1 over the horizon's
+            frames, in ``[-1, 1]``: ``> 0`` weighs the horizon's end more (1: weight 0 at the first
+            frame, 2 at the last), ``< 0`` its start; 0: uniform (the paper). Validation and the
+            best epoch stay on the position error.
         transitions: how the transition windows ``P_T`` are defined: ``"annotated"``, ``"cost"``, or one
             of the two controls ``"random"`` (as many windows as the annotated ``P_T``, drawn at random
             from the same tasks and eligible persons) and ``"shuffled"`` (the annotated runs moved to
@@ -137,6 +145,8 @@ class TrainConfig:
     clip_grad_norm: float | None = None
     transition_fraction: float = 0.0
     wrist_weight: float = 1.0
+    velocity_weight: float = 0.0
+    step_ramp: float = 0.0
     transitions: str = "annotated"
     delta_percent: float = 10.0
     pot_position_m: tuple[float, float, float] | None = None
@@ -254,7 +264,7 @@ def _check_optimiser(config: TrainConfig) -> None:
 
 
 def _check_sampling(config: TrainConfig) -> None:
-    """The transition share, the schedule and the loss weights."""
+    """The transition share, the schedule and the loss's weights and terms."""
     if not 0.0 <= config.transition_fraction <= 1.0:
         raise ValueError(
             f"TrainConfig.transition_fraction must be in [0, 1] (got {config.transition_fraction!r})"
@@ -273,6 +283,20 @@ def _check_sampling(config: TrainConfig) -> None:
         )
     if not (math.isfinite(config.wrist_weight) and config.wrist_weight > 0):
         raise ValueError(f"TrainConfig.wrist_weight must be > 0 (got {config.wrist_weight!r})")
+    if not (
+        isinstance(config.velocity_weight, int | float)
+        and math.isfinite(config.velocity_weight)
+        and config.velocity_weight >= 0
+    ):
+        raise ValueError(f"TrainConfig.velocity_weight must be >= 0 (got {config.velocity_weight!r})")
+    if not (
+        isinstance(config.step_ramp, int | float)
+        and math.isfinite(config.step_ramp)
+        and -1.0 <= config.step_ramp <= 1.0
+    ):
+        raise ValueError(f"TrainConfig.step_ramp must be in [-1, 1] (got {config.step_ramp!r})")
+    object.__setattr__(config, "velocity_weight", float(config.velocity_weight))
+    object.__setattr__(config, "step_ramp", float(config.step_ramp))
 
 
 def _check_data(config: TrainConfig) -> None:

@@ -374,8 +374,14 @@ def _train_epoch(run: _Run, epoch: int, show: bool) -> tuple[float, float]:
             tensors.train_hist[idx], tensors.train_fut[idx], waist, run.config.augment, run.generator
         )
         step_args = (run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm)
-        # The waist only for a network that takes it: other runs call the step exactly as before.
-        loss = train_step(*step_args) if waist is None else train_step(*step_args, waist=waist)
+        # The waist only for a network that takes it (None: the model is called on the history alone);
+        # both loss options 0 is the weighted mean per-joint error, the same operations as before.
+        loss = train_step(
+            *step_args,
+            waist=waist,
+            velocity_weight=run.config.velocity_weight,
+            step_ramp=run.config.step_ramp,
+        )
         total += loss.to(torch.float64) * idx.numel()
         count += idx.numel()
         run.seen[stream_of(sampler, step)] += idx.numel() * run.ctx.world_size

@@ -3,6 +3,9 @@
 **Validation** (best checkpoint). The same objective on the validation split, under the same mixture:
 ``(1 - f) L(val) + f L(val transitions)`` (:func:`objective`); the release validated fine-tuning on
 all plus transition windows. The best epoch by this loss is ``best.pt``; ``last.pt`` is the final epoch.
+Validation measures positions only (the weighted mean per-joint distance), whatever velocity term or
+per-step weights the training loss has (``TrainConfig.velocity_weight``, ``step_ramp``): epochs are
+compared on the forecast's error, not on the training objective.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import torch
 from torch import nn
 
 from manicast.forecast.training.distributed import DistContext, all_sum
-from manicast.forecast.training.loss import per_window_weighted_error, weighted_mpjpe
+from manicast.forecast.training.loss import forecast_loss, per_window_weighted_error
 from manicast.skeleton import WRIST_INDICES
 
 _MM = 1000.0
@@ -28,6 +31,8 @@ def train_step(
     weights: torch.Tensor,
     clip_grad_norm: float | None,
     waist: torch.Tensor | None = None,
+    velocity_weight: float = 0.0,
+    step_ramp: float = 0.0,
 ) -> torch.Tensor:
     """One optimizer step on a batch (the step ``train`` and ``measure_train_throughput`` run).
 
@@ -40,11 +45,15 @@ def train_step(
         clip_grad_norm: max gradient norm, or None.
         waist: ``(B, T_hist, 3)`` the waist's observed positions in metres, for a model that takes
             them (``needs_waist``); ``None``: the model is called on the history alone.
+        velocity_weight: weight of the loss's displacement-error term
+            (:func:`~manicast.forecast.training.loss.forecast_loss`); 0: none.
+        step_ramp: slope of the loss's per-step weights in ``[-1, 1]``; 0: uniform.
 
     Returns:
-        The detached scalar loss in millimetres.
+        The detached scalar loss in millimetres (both options 0: the weighted mean per-joint error).
     """
-    loss = weighted_mpjpe(_forward(model, history, waist), future, weights) * _MM
+    pred = _forward(model, history, waist)
+    loss = forecast_loss(pred, future, weights, velocity_weight, step_ramp) * _MM
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if clip_grad_norm is not None:
