@@ -374,14 +374,12 @@ def _train_epoch(run: _Run, epoch: int, show: bool) -> tuple[float, float]:
             tensors.train_hist[idx], tensors.train_fut[idx], waist, run.config.augment, run.generator
         )
         step_args = (run.net, run.optimizer, history, future, tensors.weights, run.config.clip_grad_norm)
-        # The waist only for a network that takes it (None: the model is called on the history alone);
-        # both loss options 0 is the weighted mean per-joint error, the same operations as before.
-        loss = train_step(
-            *step_args,
-            waist=waist,
-            velocity_weight=run.config.velocity_weight,
-            step_ramp=run.config.step_ramp,
-        )
+        # The waist only for a network that takes it, the loss options only when set: other runs call
+        # the step exactly as before.
+        options: dict[str, Any] = {} if waist is None else {"waist": waist}
+        if run.config.velocity_weight or run.config.step_ramp:
+            options.update(velocity_weight=run.config.velocity_weight, step_ramp=run.config.step_ramp)
+        loss = train_step(*step_args, **options)
         total += loss.to(torch.float64) * idx.numel()
         count += idx.numel()
         run.seen[stream_of(sampler, step)] += idx.numel() * run.ctx.world_size
