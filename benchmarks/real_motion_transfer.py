@@ -161,12 +161,16 @@ VARIANTS: dict[str, Variant] = {
     "vel1_seed1": Variant(_mlp(velocity_weight=1.0, seed=1)),
     "vel2_seed1": Variant(_mlp(velocity_weight=2.0, seed=1)),
     "vel4_seed1": Variant(_mlp(velocity_weight=4.0, seed=1)),
+    "vel4_seed2": Variant(_mlp(velocity_weight=4.0, seed=2)),
+    "vel8": Variant(_mlp(velocity_weight=8.0)),
     "ramp_late1_seed1": Variant(_mlp(step_ramp=1.0, seed=1)),
     "before_seed1": Variant(_mlp(seed=1)),
+    "before_seed2": Variant(_mlp(seed=2)),
     "dropout05_ms_pose_vel1": Variant(_mlp(0.5, True, _MS, velocity_weight=1.0)),
     "dropout05_ms_pose_vel2": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0)),
     "dropout05_ms_pose_vel4": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0)),
     "dropout05_ms_pose_vel2_seed1": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0, seed=1)),
+    "dropout05_ms_pose_vel4_seed1": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0, seed=1)),
     "dropout05_ms_pose_seed1": Variant(_mlp(0.5, True, _MS, seed=1)),
 }
 
