@@ -169,9 +169,6 @@ VARIANTS: dict[str, Variant] = {
     "dropout05_ms_pose_vel1": Variant(_mlp(0.5, True, _MS, velocity_weight=1.0)),
     "dropout05_ms_pose_vel2": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0)),
     "dropout05_ms_pose_vel4": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0)),
-    "dropout05_ms_pose_vel2_seed1": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0, seed=1)),
-    "dropout05_ms_pose_vel4_seed1": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0, seed=1)),
-    "dropout05_ms_pose_seed1": Variant(_mlp(0.5, True, _MS, seed=1)),
 }
 
 

@@ -6,7 +6,8 @@ One concept per module:
   architecture chosen by name from the checkpoint registry).
 * :mod:`~manicast.forecast.training.recipes`: :data:`RECIPES`, the quick profile :data:`QUICK`,
   :func:`recipe_config`, :func:`deviations`.
-* :mod:`~manicast.forecast.training.loss`: joint weights and the weighted per-joint error.
+* :mod:`~manicast.forecast.training.loss`: joint weights, the weighted per-joint error, and the loss
+  options (a velocity term, per-step weights: ``TrainConfig.velocity_weight``, ``step_ramp``).
 * :mod:`~manicast.forecast.training.data`: :class:`TrainingData` and :func:`prepare_data` (splits,
   windows, transition masks, the in-process window cache).
 * :mod:`~manicast.forecast.training.sampling`: the batch samplers of the two schedules.
