@@ -148,6 +148,29 @@ VARIANTS: dict[str, Variant] = {
     "dropout05_ms_pose_waist_fast_seed1": Variant(
         _mlp(0.5, True, {**_MS, "speeds": (1.5, 2.0)}, waist=True, seed=1)
     ),
+    # The training loss (TrainConfig.velocity_weight, step_ramp; 2026-12-24 (later), docs/real_motion.md):
+    # a displacement-error term, and per-step weights ramping towards the horizon's end or start.
+    "vel05": Variant(_mlp(velocity_weight=0.5)),
+    "vel1": Variant(_mlp(velocity_weight=1.0)),
+    "vel2": Variant(_mlp(velocity_weight=2.0)),
+    "ramp_late": Variant(_mlp(step_ramp=0.5)),
+    "ramp_late1": Variant(_mlp(step_ramp=1.0)),
+    "ramp_early": Variant(_mlp(step_ramp=-0.5)),
+    "ramp_early1": Variant(_mlp(step_ramp=-1.0)),
+    "vel4": Variant(_mlp(velocity_weight=4.0)),
+    "vel1_seed1": Variant(_mlp(velocity_weight=1.0, seed=1)),
+    "vel2_seed1": Variant(_mlp(velocity_weight=2.0, seed=1)),
+    "vel4_seed1": Variant(_mlp(velocity_weight=4.0, seed=1)),
+    "vel4_seed2": Variant(_mlp(velocity_weight=4.0, seed=2)),
+    "vel4_seed3": Variant(_mlp(velocity_weight=4.0, seed=3)),
+    "vel8": Variant(_mlp(velocity_weight=8.0)),
+    "ramp_late1_seed1": Variant(_mlp(step_ramp=1.0, seed=1)),
+    "before_seed1": Variant(_mlp(seed=1)),
+    "before_seed2": Variant(_mlp(seed=2)),
+    "before_seed3": Variant(_mlp(seed=3)),
+    "dropout05_ms_pose_vel1": Variant(_mlp(0.5, True, _MS, velocity_weight=1.0)),
+    "dropout05_ms_pose_vel2": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0)),
+    "dropout05_ms_pose_vel4": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0)),
 }
 
 
