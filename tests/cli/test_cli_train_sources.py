@@ -20,11 +20,13 @@ def test_train_base_on_two_bvh_studios(tmp_path, capsys):
         write_style_bvh(b / f"{name}.bvh", "smpl", unit_m=UNITS["m"], up="z", frames=150)
     out = tmp_path / "run"
     argv = ["train", "base", "--data", str(a), str(b), "--quick", "--max-iterations", "4", "--epochs", "1"]
-    assert main([*argv, "--batch-size", "8", "--out", str(out), "--no-progress"]) == 0
+    loss = ["--velocity-weight", "4", "--step-ramp", "0.5"]  # the loss options reach the run's config
+    assert main([*argv, "--batch-size", "8", "--out", str(out), "--no-progress", *loss]) == 0
     text = capsys.readouterr().out
     assert "data: 4 episodes from 2 sources" in text and (out / "best.pt").is_file()
     record = json.loads((out / "data_sources.json").read_text())
     assert record["sources"] == [str(a), str(b)]
     assert record["episodes"] == {str(a): {"train": 1, "val": 1}, str(b): {"train": 1, "test": 1}}
     config = json.loads((out / "config.json").read_text())
+    assert config["train_config"]["velocity_weight"] == 4.0 and config["train_config"]["step_ramp"] == 0.5
     assert config["data"]["path"] == "<4 episodes in memory>"  # the sources are in data_sources.json

@@ -119,6 +119,19 @@ def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:
         "--device", type=check_device, default="auto", help="auto (CUDA when present), cpu, cuda or cuda:N"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--velocity-weight",
+        type=float,
+        metavar="W",
+        help="weight of the loss's velocity term (frame-to-frame displacement error; default 0: "
+        "the paper's MPJPE)",
+    )
+    p.add_argument(
+        "--step-ramp",
+        type=float,
+        metavar="R",
+        help="per-step loss weights 1 + R (2t/(T-1) - 1), R in [-1, 1] (default 0: equal)",
+    )
     if defaults.source == "comad":
         p.add_argument(
             "--tasks",
@@ -177,6 +190,8 @@ def _run(args: argparse.Namespace) -> int:
         delta_percent=getattr(args, "delta", None),
         pot_position_m=getattr(args, "pot", None),
         wrist_weight=getattr(args, "wrist_weight", None),
+        velocity_weight=args.velocity_weight,
+        step_ramp=args.step_ramp,
     )
     options = read_options(args)
     if args.out is not None:
