@@ -177,3 +177,35 @@ def test_run_takes_a_joint_map_for_the_stream(recording, tmp_path, capsys):
     assert len(frames) > 0
     truth = np.array([playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames])
     np.testing.assert_array_equal(rec.frame_wrists, truth[:, ::-1])
+
+
+def test_run_receives_a_multicast_only_stream(recording, tmp_path):
+    # Motive in multicast mode: frames only to the group's data port (none unicast). A real
+    # `manicast run --multicast GROUP --data-port PORT` must receive them and plan.
+    import socket
+
+    path, _ = recording
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        data_port = int(probe.getsockname()[1])
+    episode = load_episode(path)
+    config = StreamConfig(command_port=0, data_port=data_port, multicast_group="239.255.42.99", unicast=False)
+    with NatNetServer(episode, config) as server:
+        argv = [
+            "run",
+            "--source",
+            f"natnet:127.0.0.1:{server.port}",
+            "--task",
+            "stirring",
+            "--episode",
+            str(path),
+        ]
+        argv += ["--multicast", "239.255.42.99", "--data-port", str(data_port), "--duration", "1.0"]
+        assert main([*argv, "--record", str(tmp_path / "run"), *SMALL]) == 0
+    rec = Recording.load(tmp_path / "run" / "run.npz")
+    assert rec.num_steps >= 1 and len(rec.frame_times) > 60  # about 1.2 s of 120 Hz frames
+    _, roles = make_task("stirring", episode)
+    playback = PlaybackSource(Playback(episode, roles.partner))
+    frames = np.rint(rec.frame_times * 120).astype(int)
+    truth = np.array([playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames])
+    np.testing.assert_array_equal(rec.frame_wrists, truth)

@@ -56,6 +56,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         help="receive frames by multicast (from GROUP; default group 239.255.42.99)",
     )
     natnet.add_argument(
+        "--data-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="the multicast data port (Motive's default 1511)",
+    )
+    natnet.add_argument(
         "--skeleton-coordinates",
         choices=("global", "local"),
         default=None,
@@ -267,6 +274,8 @@ def source_settings(args: argparse.Namespace) -> tuple[tuple[str, Any], ...]:
         settings.append(("up_axis", args.up_axis))
     if args.local is not None:
         settings.append(("local", args.local))
+    if getattr(args, "data_port", None) is not None:
+        settings.append(("data_port", args.data_port))
     if args.multicast is not None:
         settings.append(("multicast", True))
         if args.multicast:
