@@ -870,7 +870,8 @@ class LiveRun:
                 self._set_mpc_busy(False)
             done = time.perf_counter()
             self.record.tick(missed=mpc_step_late(self.last_elapsed_s, period))
-            self.adapt_size(done - started)
+            if self.last_elapsed_s > 0:  # a step planned: its time from its start to its command, as probed
+                self.adapt_size(self.last_elapsed_s - (started - scheduled))
             if done > scheduled + period:
                 scheduled = done  # late: re-phase instead of bursting to catch up
             else:
