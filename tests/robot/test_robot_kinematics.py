@@ -187,3 +187,16 @@ def test_bad_configs_and_inputs_raise_clear_errors():
         q = torch.zeros(2, 7)
         q[1, 3] = float("nan")
         FrankaKinematics().forward(q)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_the_tcp_alone_is_forwards_tcp_bit_for_bit(dtype):
+    kin = FrankaKinematics(spheres=FRANKA_COARSE_SPHERES, dtype=dtype)
+    for q in (random_q(1, seed=1), random_q(12, seed=2), random_q(4 * 6, seed=4).reshape(4, 6, 7)):
+        q = q.to(dtype)
+        fk = kin.forward(q)
+        pos, rot = kin.tcp(q)
+        assert pos.shape == fk.ee_pos.shape and rot.shape == fk.ee_rot.shape
+        assert torch.equal(pos, fk.ee_pos) and torch.equal(rot, fk.ee_rot)
+    with pytest.raises(ValueError, match="non-finite"):
+        kin.tcp(torch.full((1, 7), float("nan"), dtype=dtype))

@@ -614,7 +614,7 @@ class ArmMPC:
         assert first is not None  # horizon >= 1 (MPPIConfig)
         qdd1, qd1, q1 = first
         with torch.no_grad():
-            plan_ee = self.kinematics.forward(plan.to(self.device, self.dtype)).ee_pos
+            plan_ee = self.kinematics.tcp(plan.to(self.device, self.dtype))[0]
 
         def out(t: torch.Tensor) -> np.ndarray:
             return t.detach().cpu().numpy().astype(np.float64)
@@ -646,7 +646,7 @@ class ArmMPC:
             return self.rollout.plan(arm, actions)
         plan_q = self.rollout.integrate(arm, actions.unsqueeze(0))[0][0]
         # clamped integrals of finite actions: no check (on a GPU it would synchronise)
-        return plan_q, self.kinematics.forward(plan_q, validate=False).ee_pos
+        return plan_q, self.kinematics.tcp(plan_q, validate=False)[0]
 
     def _command(
         self,
@@ -682,5 +682,5 @@ class ArmMPC:
     def end_effector(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP position ``(3,)`` (m) and rotation ``(3, 3)`` of a joint vector ``(D,)``."""
         qt = torch.as_tensor(np.asarray(q, dtype=np.float64), dtype=self.dtype, device=self.device)
-        fk = self.kinematics.forward(qt.reshape(1, -1))
-        return (fk.ee_pos[0].cpu().numpy().astype(np.float64), fk.ee_rot[0].cpu().numpy().astype(np.float64))
+        pos, rot = self.kinematics.tcp(qt.reshape(1, -1))
+        return (pos[0].cpu().numpy().astype(np.float64), rot[0].cpu().numpy().astype(np.float64))

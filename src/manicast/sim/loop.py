@@ -131,7 +131,7 @@ class ControlLoop:
     def end_effector(self, q: np.ndarray) -> np.ndarray:
         """Tool centre point ``(3,)`` world metres at joints ``q (D,)`` rad."""
         qt = torch.from_numpy(np.asarray(q, dtype=np.float64)).reshape(1, -1)
-        return self.kinematics.forward(qt).ee_pos[0].numpy()
+        return self.kinematics.tcp(qt)[0][0].numpy()
 
     def state_array(self, state: ArmState | np.ndarray) -> np.ndarray:
         """``(3, D)`` planner state from an :class:`ArmState` (no ``qdd``: the last commanded) or array."""
