@@ -99,6 +99,16 @@ def _reference(path: Path, forecaster: str, rec: Recording) -> dict[int, np.ndar
     return out
 
 
+def _received_wrists(episode, rec: Recording) -> np.ndarray:
+    """``(F, 2, 3)`` the partner's recorded wrists at every frame ``rec`` received (float64)."""
+    _, roles = make_task("stirring", episode)
+    playback = PlaybackSource(Playback(episode, roles.partner))
+    frames = np.rint(rec.frame_times * 120).astype(int)
+    return np.array(
+        [playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames], dtype=np.float64
+    )
+
+
 @pytest.mark.parametrize("forecaster", ["cvm", "stsgcn"])
 def test_skeleton_stream_runs_reach_the_marker_set_stream_forecasts(recording, forecaster, tmp_path):
     path, checkpoint = recording
@@ -109,15 +119,12 @@ def test_skeleton_stream_runs_reach_the_marker_set_stream_forecasts(recording, f
             path, model, tmp_path / coordinates, content="skeleton", skeleton_coordinates=coordinates
         )
     episode = load_episode(path)
-    _, roles = make_task("stirring", episode)
-    playback = PlaybackSource(Playback(episode, roles.partner))
     wrists = list(WRIST_INDICES)
     by_frame = {}
     for name, rec in runs.items():
         assert rec.num_steps >= 1 and rec.meta["live"]["forecast_failures"] == 0, name
         # Every received frame: the partner's recorded wrists (the skeleton's Hand bones).
-        frames = np.rint(rec.frame_times * 120).astype(int)
-        truth = np.array([playback.observation(int(k)).joints[wrists] for k in frames], dtype=np.float64)
+        truth = _received_wrists(episode, rec)
         # Every recorded step: the forecast the marker-set stream gives at that step's frame.
         reference = _reference(path, model, rec)
         final = np.array([reference[int(k)][-1] for k in rec.frame], dtype=np.float64)
@@ -171,11 +178,8 @@ def test_run_takes_a_joint_map_for_the_stream(recording, tmp_path, capsys):
         ]
         assert main([*argv, *SMALL]) == 0
     rec = Recording.load(tmp_path / "run" / "run.npz")
-    _, roles = make_task("stirring", episode)
-    playback = PlaybackSource(Playback(episode, roles.partner))
-    frames = np.rint(rec.frame_times * 120).astype(int)
-    assert len(frames) > 0
-    truth = np.array([playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames])
+    truth = _received_wrists(episode, rec)
+    assert len(truth) > 0
     np.testing.assert_array_equal(rec.frame_wrists, truth[:, ::-1])
 
 
@@ -204,8 +208,4 @@ def test_run_receives_a_multicast_only_stream(recording, tmp_path):
         assert main([*argv, "--record", str(tmp_path / "run"), *SMALL]) == 0
     rec = Recording.load(tmp_path / "run" / "run.npz")
     assert rec.num_steps >= 1 and len(rec.frame_times) > 60  # about 1.2 s of 120 Hz frames
-    _, roles = make_task("stirring", episode)
-    playback = PlaybackSource(Playback(episode, roles.partner))
-    frames = np.rint(rec.frame_times * 120).astype(int)
-    truth = np.array([playback.observation(int(k)).joints[list(WRIST_INDICES)] for k in frames])
-    np.testing.assert_array_equal(rec.frame_wrists, truth)
+    np.testing.assert_array_equal(rec.frame_wrists, _received_wrists(episode, rec))

@@ -55,7 +55,7 @@ from manicast.runtime.interfaces import Arm, ArmState, HumanObservation, HumanSo
 from manicast.runtime.live_record import RunRecorder, RunStats
 from manicast.runtime.live_risk import LiveRiskBound
 from manicast.runtime.safety import SafetyConfig, mpc_step_late
-from manicast.runtime.sizing import SizingConfig, SizingResult, should_step_down
+from manicast.runtime.sizing import SizingConfig, SizingResult, should_step_down, sized_config
 from manicast.sim.clock import HUMAN_FRAME, SimClock
 from manicast.sim.forecasts import is_occupancy
 from manicast.sim.loop import ControlLoop, HandedForecast, LoopStep
@@ -651,10 +651,7 @@ class LiveRun:
         particles, horizon, loop = self.fallbacks.pop(0)
         loop.continue_from(self.loop)
         self.loop = loop
-        planner = apply_values(
-            self.config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
-        )
-        self.config = replace(self.config, planner=planner)
+        self.config = sized_config(self.config, particles, horizon)
         event = {
             "tick": self.record.stats.mpc_ticks,
             "from": before,

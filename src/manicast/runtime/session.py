@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 
-from manicast.config_overrides import apply_values
 from manicast.conventions import canonical_task
 from manicast.data.episode import Episode
 from manicast.data.io import read_episodes
@@ -33,7 +32,7 @@ from manicast.runtime.live import LiveConfig, LiveRun, build_loop
 from manicast.runtime.live_risk import live_risk_bound
 from manicast.runtime.registry import ArmContext, SourceContext, arm_kind, source_kind
 from manicast.runtime.safety import SafetyWatchdog
-from manicast.runtime.sizing import SizingResult, probe_and_size, sized_config, smaller_rungs
+from manicast.runtime.sizing import SizingResult, probe_and_size, sized_config, sized_planner, smaller_rungs
 from manicast.sim.forecasts import resolve_forecaster
 from manicast.sim.loop import ControlLoop
 from manicast.sim.rollout import robot_config, start_arm
@@ -187,13 +186,13 @@ def open_run(
     risk = live_risk_bound(spec.live.planner, forecaster, spec.live.stream_rate_hz)
     config = spec.live
     if sizing is not None:  # sized already (size_run)
-        config = sized_config(config, sizing)
+        config = sized_config(config, sizing.particles, sizing.horizon)
     if sizing is not None or config.sizing.mode == "off":
         loop, robot = build_loop(task, config.planner)
     else:  # timed on this machine before the arm moves (manicast.runtime.sizing)
         robot = robot_config(task.scene.robot_base, config.planner.mpc.robot)
         sizing, loop = probe_and_size(task, config, robot, forecaster)
-        config = sized_config(config, sizing)
+        config = sized_config(config, sizing.particles, sizing.horizon)
     arm = open_arm(spec, task, robot, config.period_s)
     try:
         source = open_source(spec, partner, episode, config.first_frame_timeout_s)
@@ -247,10 +246,9 @@ def fallback_loops(
         return []
     out = []
     for particles, horizon in smaller_rungs(config.sizing, (sizing.particles, sizing.horizon)):
-        planner = apply_values(
-            config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
+        out.append(
+            (particles, horizon, build_loop(task, sized_planner(config.planner, particles, horizon))[0])
         )
-        out.append((particles, horizon, build_loop(task, planner)[0]))
     return out
 
 

@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from manicast.robot.config import FrankaConfig
     from manicast.runtime.live import LiveConfig
     from manicast.sim.loop import ControlLoop
+    from manicast.sim.rollout import ClosedLoopConfig
     from manicast.tasks.base import CollaborativeTask
 
 logger = logging.getLogger(__name__)
@@ -137,28 +138,28 @@ def p99_ms(times_s: Sequence[float]) -> float:
     return float(np.percentile(np.asarray(times_s, dtype=np.float64), 99) * 1000.0)
 
 
-def exceedances_allowed(steps: int) -> int:
-    """How many of ``steps`` times may exceed a budget with their p99 still within it.
+def exceedances_allowed(steps: int, quantile: float = 0.99) -> int:
+    """How many of ``steps`` times may exceed a budget with their ``quantile`` still within it.
 
     With linear interpolation the p99 of ``n`` sorted times lies between the values at
     ``floor(0.99 (n - 1))`` and the next; it is within the budget only if the lower one is, so
-    at most ``n - 1 - floor(0.99 (n - 1))`` times may exceed it (1 for 100 steps). A probe stops
-    timing a size once more than this many of its steps exceeded the budget: the p99 of the
-    times taken so far exceeds it too, so the choice is the one all ``steps`` would give.
+    at most ``n - 1 - floor(0.99 (n - 1))`` times may exceed it (1 for 100 steps; any quantile
+    alike). A probe stops timing a size once more than this many of its steps exceeded the
+    budget: the p99 of the times taken so far exceeds it too, so the choice is the one all
+    ``steps`` would give.
     """
-    return steps - 1 - math.floor(0.99 * (steps - 1))
+    return steps - 1 - math.floor(quantile * (steps - 1))
 
 
 def should_step_down(over_budget: Sequence[bool], window: int, quantile: float) -> bool:
     """Whether the last ``window`` steps (``over_budget``: each over the budget) need a smaller planner.
 
     True once ``window`` steps are in and more of them exceeded the budget than their
-    ``quantile`` allows (the quantile of the window's step times is then over the budget; with
-    linear interpolation, as :func:`exceedances_allowed` for the p99).
+    ``quantile`` allows (:func:`exceedances_allowed`: the quantile of the window's step times is
+    then over the budget).
     """
     recent = list(over_budget)[-window:]
-    allowed = window - 1 - math.floor(quantile * (window - 1))
-    return len(recent) == window and sum(bool(m) for m in recent) > allowed
+    return len(recent) == window and sum(bool(m) for m in recent) > exceedances_allowed(window, quantile)
 
 
 def smaller_rungs(config: SizingConfig, chosen: tuple[int, int]) -> list[tuple[int, int]]:
@@ -451,6 +452,7 @@ class StepProbe:
         warmup_steps: int,
         load: ProbeLoad | None = None,
     ) -> None:
+        from manicast.planner.bench import reaching_person_joints
         from manicast.sim.rollout import start_arm
 
         self.task, self.config, self.robot = task, config, robot
@@ -459,29 +461,28 @@ class StepProbe:
         self.load_calls = 0
         arm, _ = start_arm(task, robot, config.period_s)
         self.q0 = np.asarray(arm.q, dtype=np.float64).copy()
+        #: ``(joints (25, J, 3), waist (3,))``: the person reaching towards the gripper at ``q0``.
+        self.person = reaching_person_joints(arm.end_effector(self.q0), 0.6)
         self._loops: dict[tuple[int, int], ControlLoop] = {}
 
     def loop(self, particles: int, horizon: int) -> ControlLoop:
         """The run's control loop at this size (built once, reset)."""
-        from manicast.config_overrides import apply_values
         from manicast.runtime.live import build_loop
 
         key = (particles, horizon)
         if key not in self._loops:
-            planner = apply_values(
-                self.config.planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon}
+            self._loops[key], _ = build_loop(
+                self.task, sized_planner(self.config.planner, particles, horizon)
             )
-            self._loops[key], _ = build_loop(self.task, planner)
         loop = self._loops[key]
         loop.reset()
         return loop
 
-    def _person(self, loop: ControlLoop) -> Any:
-        from manicast.planner.bench import BENCH_RADII, calibrated_person, reaching_person_joints
+    def _forecast(self) -> Any:
+        from manicast.planner.bench import BENCH_RADII, calibrated_person
         from manicast.planner.human import HumanForecast
 
-        joints, waist = reaching_person_joints(loop.end_effector(self.q0), 0.6)
-        person = HumanForecast(joints, waist, radius_segments=self.config.radius_segments)
+        person = HumanForecast(*self.person, radius_segments=self.config.radius_segments)
         if self.config.planner.alpha is not None:
             person = replace(calibrated_person(person, BENCH_RADII), radius_segments=person.radius_segments)
         return person
@@ -492,7 +493,7 @@ class StepProbe:
         from manicast.sim.loop import HandedForecast
 
         loop = self.loop(particles, horizon)
-        forecast = HandedForecast(0, 0.0, self._person(loop))
+        forecast = HandedForecast(0, 0.0, self._forecast())
         state = np.stack([self.q0, np.zeros_like(self.q0), np.zeros_like(self.q0)])
         dt = self.config.period_s
         allowed = exceedances_allowed(self.steps)
@@ -542,9 +543,7 @@ def probe_and_size(
     budget_s = (1.0 - sizing.margin) * config.period_s
     probe = StepProbe(task, config, robot, budget_s, sizing.steps, sizing.warmup_steps)
     if forecaster is not None:
-        from manicast.planner.bench import reaching_person_joints
-
-        joints, waist = reaching_person_joints(probe.loop(*_first(config)).end_effector(probe.q0), 0.6)
+        joints, waist = probe.person
         probe.load = forecaster_load(forecaster, config, joints[0], waist)
     mppi = config.planner.mpc.mppi
     sizes = sizing.sizes if sizing.mode == "ladder" else ((mppi.num_particles, mppi.horizon),)
@@ -556,17 +555,13 @@ def probe_and_size(
     return result, probe.loop(result.particles, result.horizon)
 
 
-def _first(config: LiveConfig) -> tuple[int, int]:
-    """The first size the probe measures (the ladder's first, or the configured one)."""
-    mppi = config.planner.mpc.mppi
-    return config.sizing.sizes[0] if config.sizing.mode == "ladder" else (mppi.num_particles, mppi.horizon)
-
-
-def sized_config(config: LiveConfig, result: SizingResult) -> LiveConfig:
-    """``config`` with the planner at the size ``result`` chose."""
+def sized_planner(planner: ClosedLoopConfig, particles: int, horizon: int) -> ClosedLoopConfig:
+    """``planner`` at ``particles`` x ``horizon`` (the one place a size is applied to a planner)."""
     from manicast.config_overrides import apply_values
 
-    planner = apply_values(
-        config.planner, {"mpc.mppi.num_particles": result.particles, "mpc.mppi.horizon": result.horizon}
-    )
-    return replace(config, planner=planner)
+    return apply_values(planner, {"mpc.mppi.num_particles": particles, "mpc.mppi.horizon": horizon})
+
+
+def sized_config(config: LiveConfig, particles: int, horizon: int) -> LiveConfig:
+    """``config`` with its planner at ``particles`` x ``horizon``."""
+    return replace(config, planner=sized_planner(config.planner, particles, horizon))
