@@ -59,12 +59,16 @@ def recording(tmp_path_factory):
     return path, checkpoint
 
 
+def _run_argv(port: int, path: Path) -> list[str]:
+    """``manicast run`` of the stirring task against the stream on ``port``, the scene of ``path``."""
+    return ["run", "--source", f"natnet:127.0.0.1:{port}", "--task", "stirring", "--episode", str(path)]
+
+
 def _stream_and_run(path: Path, forecaster: str, out: Path, **stream: str) -> Recording:
     """``manicast stream``'s server on ``path`` (``StreamConfig(**stream)``), ``manicast run`` against it."""
     episode = load_episode(path)
     with NatNetServer(episode, StreamConfig(command_port=0, **stream)) as server:
-        argv = ["run", "--source", f"natnet:127.0.0.1:{server.port}", "--task", "stirring"]
-        argv += ["--episode", str(path), "--forecaster", forecaster, "--duration", DURATION_S]
+        argv = [*_run_argv(server.port, path), "--forecaster", forecaster, "--duration", DURATION_S]
         if "skeleton_coordinates" in stream:  # as a lab sets it to Motive's streaming setting
             argv += ["--skeleton-coordinates", stream["skeleton_coordinates"], "--track", "skeleton"]
         assert main([*argv, "--record", str(out), *SMALL]) == 0
@@ -157,15 +161,7 @@ def test_run_takes_a_joint_map_for_the_stream(recording, tmp_path, capsys):
     (tmp_path / "bad.json").write_text(json.dumps({"LWristOut": "X"}), encoding="utf-8")
     episode = load_episode(path)
     with NatNetServer(episode, StreamConfig(command_port=0)) as server:
-        argv = [
-            "run",
-            "--source",
-            f"natnet:127.0.0.1:{server.port}",
-            "--task",
-            "stirring",
-            "--episode",
-            str(path),
-        ]
+        argv = _run_argv(server.port, path)
         assert main([*argv, "--joint-map", str(tmp_path / "bad.json"), *SMALL]) != 0
         assert "bad.json: joint map: lacks required joint 'BackTop'" in capsys.readouterr().err
         argv += [
@@ -195,15 +191,7 @@ def test_run_receives_a_multicast_only_stream(recording, tmp_path):
     episode = load_episode(path)
     config = StreamConfig(command_port=0, data_port=data_port, multicast_group="239.255.42.99", unicast=False)
     with NatNetServer(episode, config) as server:
-        argv = [
-            "run",
-            "--source",
-            f"natnet:127.0.0.1:{server.port}",
-            "--task",
-            "stirring",
-            "--episode",
-            str(path),
-        ]
+        argv = _run_argv(server.port, path)
         argv += ["--multicast", "239.255.42.99", "--data-port", str(data_port), "--duration", "1.0"]
         assert main([*argv, "--record", str(tmp_path / "run"), *SMALL]) == 0
     rec = Recording.load(tmp_path / "run" / "run.npz")
