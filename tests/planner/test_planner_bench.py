@@ -49,6 +49,26 @@ def test_bench_mpc_json_has_the_three_timings_and_the_ratios(capsys):
         )
 
 
+def test_bench_mpc_times_a_split_rollout_beside_one_thread(capsys):
+    args = ["bench", "mpc", "--json", "--particles", "70", "--horizon", "6", "--steps", "3", "--warmup", "1"]
+    assert (
+        main([*args, "--converge-seconds", "0", "--no-baselines", "--no-reference", "--rollout-threads", "2"])
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    if result["rollout"] != "FusedArmRollout":
+        pytest.skip("numba is not installed: no fused rollout to split")
+    assert result["rollout_threads"] == 2
+    for key in ("mpc_step_serial_ms", "mpc_step_serial_alone_ms"):
+        assert 0.0 < result[key]["median"] <= result[key]["p99"] and result[key]["n"] == 3
+    assert result["ratio_to_serial"] == pytest.approx(
+        result["mpc_step_ms"]["median"] / result["mpc_step_serial_ms"]["median"]
+    )
+    assert result["ratio_alone_to_serial"] == pytest.approx(
+        result["mpc_step_alone_ms"]["median"] / result["mpc_step_serial_alone_ms"]["median"]
+    )
+
+
 def test_bench_mpc_rejects_bad_sizes(capsys):
     assert main(["bench", "mpc", "--particles", "0"]) == 1
     assert "--particles" in capsys.readouterr().err

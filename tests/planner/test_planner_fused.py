@@ -215,3 +215,54 @@ def test_reused_rollout_outputs_give_the_same_commands_and_leave_batches_alone()
     assert torch.equal(batch.q, kept)
     assert not torch.equal(applied, first)  # overwritten by the next controller rollout, as documented
     np.testing.assert_array_equal(rollout(arm, actions)[1].numpy(), first.numpy())
+
+
+@pytest.mark.parametrize("threads", [2, 3, 30, 31])
+def test_a_rollout_split_over_threads_gives_the_same_bits(threads):
+    """Each horizon step is the same compiled code on the same inputs in any range: equality is exact."""
+    q = FOLDED
+    mpc, ref, one, arm = both_rollouts(q, 0.3 * np.ones(7), distance=0.25)
+    split = FusedArmRollout(ref.kinematics, ref.limits, ref.durations, ref.costs, threads=threads)
+    split.set_scene(ref.human, ref.goal, ref.forecast)
+    actions = fixed_samples(mpc, 3.0)
+    with torch.no_grad():
+        a = one.run(arm, actions, with_spheres=True)
+        b = split.run(arm, actions, with_spheres=True)
+        total_a, applied_a = one(arm, actions)
+        total_b, applied_b = split(arm, actions)
+    for name in ("q", "qd", "qdd", "costs", "ee", "spheres"):
+        np.testing.assert_array_equal(b[name].numpy(), a[name].numpy(), err_msg=name)
+    assert float(a["costs"][_fused_kernels.HUMAN_COLLISION].abs().sum()) > 0  # the human term is live
+    assert float(a["costs"][_fused_kernels.SELF_COLLISION].abs().sum()) > 0  # and the folded arm's
+    np.testing.assert_array_equal(total_b.numpy(), total_a.numpy())
+    np.testing.assert_array_equal(applied_b.numpy(), applied_a.numpy())
+
+
+def test_planners_with_split_rollouts_give_the_same_commands():
+    def commands(threads: int) -> np.ndarray:
+        mpc = planner("fused", rollout_threads=threads)
+        assert mpc.rollout.threads == threads
+        q0 = np.asarray(READY_POSE, dtype=np.float64)
+        goal, person = scene(mpc, q0, 0.4)
+        state, out = JointState(q0, np.zeros(7)), []
+        for _ in range(6):
+            c = mpc.command(state, forecast=person, goal=goal)
+            state = JointState(c.position, c.velocity)
+            out.append(np.concatenate([c.position, c.plan.ravel(), [c.cost]]))
+        return np.array(out)
+
+    np.testing.assert_array_equal(commands(2), commands(1))
+
+
+def test_horizon_chunks_cover_the_horizon_once():
+    from manicast.planner.fused import horizon_chunks
+
+    assert horizon_chunks(30, 1) == [(0, 30)]
+    assert horizon_chunks(30, 2) == [(0, 15), (15, 30)]
+    assert horizon_chunks(7, 3) == [(0, 3), (3, 5), (5, 7)]
+    assert horizon_chunks(2, 5) == [(0, 1), (1, 2)]
+    with pytest.raises(ValueError, match="rollout_threads"):
+        ArmMPCConfig(rollout_threads=0)
+    ref = planner("torch")
+    with pytest.raises(ValueError, match="threads"):
+        FusedArmRollout(ref.kinematics, ref.limits, ref.durations, [], threads=0)

@@ -4,7 +4,7 @@ Usage::
 
     manicast bench mpc [--json] [--particles 500] [--horizon 30] [--steps 40] [--warmup 10]
         [--no-human] [--no-baselines] [--converge-seconds 4] [--threads 1] [--seed 0]
-        [--rollout auto|fused|torch] [--no-reference] [--full-gc]
+        [--rollout auto|fused|torch] [--rollout-threads 1] [--no-reference] [--full-gc]
 
 The baselines need pytorch_kinematics, pytorch_mppi and pybullet (the ``bench`` extra, also in
 ``dev``); on a plain install without them the command says what to install and times ours only.
@@ -52,6 +52,13 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         default="auto",
         help="our rollout: fused numba kernels, the reference torch one, or auto (fused on the "
         "CPU when numba is installed; default)",
+    )
+    p.add_argument(
+        "--rollout-threads",
+        type=int,
+        default=1,
+        help="threads the fused rollout splits a step's kinematics and costs over (same results; "
+        "above 1, one thread is timed beside it; default 1)",
     )
     p.add_argument(
         "--full-gc",
@@ -105,6 +112,12 @@ def _print_timings(result: dict) -> None:
     print(f"ours: full ArmMPC.command()            {_ms(result['mpc_step_ms'])}")
     if "mpc_step_alone_ms" in result:
         print(f"ours, its own steps in a row           {_ms(result['mpc_step_alone_ms'])}")
+    if "mpc_step_serial_ms" in result:
+        print(f"ours, one rollout thread               {_ms(result['mpc_step_serial_ms'])}")
+        threads = result["rollout_threads"]
+        print(f"ratio (median): ours ({threads} rollout threads) / one = {result['ratio_to_serial']:.2f}")
+        print(f"one rollout thread, its own steps      {_ms(result['mpc_step_serial_alone_ms'])}")
+        print(f"ratio (median), each alone: ours / one = {result['ratio_alone_to_serial']:.2f}")
     if "mpc_step_reference_ms" in result:
         print(f"ours, reference torch rollout          {_ms(result['mpc_step_reference_ms'])}")
         print(f"ratio (median): ours / reference = {result['ratio_to_reference']:.2f}")
@@ -145,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         threads=max(0, args.threads),
         rollout=args.rollout,
+        rollout_threads=args.rollout_threads,
         reference=not args.no_reference,
         defer_full_gc=not args.full_gc,
     )
@@ -156,7 +170,8 @@ def run(args: argparse.Namespace) -> int:
     human = "with" if result["human"] else "without"
     print(
         f"MPC step, K={k} particles x H={h} steps = {k * h} configurations, {human} the human "
-        f"term, {result['threads']} torch thread(s), {result['device']}, {result['rollout']}"
+        f"term, {result['threads']} torch thread(s), {result['rollout_threads']} rollout thread(s), "
+        f"{result['device']}, {result['rollout']}"
     )
     _print_timings(result)
     print(

@@ -469,8 +469,12 @@ if numba is not None:
         return np.sqrt(gx * gx + gy * gy + gz * gz)
 
     @_jit
-    def step_costs(q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out, scratch):  # noqa: C901, D103
-        # q, qd, sin_q, cos_q (H, D, K).
+    def step_costs(  # noqa: C901, D103
+        q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out, scratch, h_start, h_stop
+    ):
+        # q, qd, sin_q, cos_q (H, D, K); computes horizon steps h_start..h_stop-1 only (each step
+        #   reads its own inputs and writes its own outputs, so disjoint ranges can run at once on
+        #   their own scratch, with the same results as one call over all steps).
         # robot = (base (12,): base frame x, y, z axes, origin; dh_a, dh_d (D + 1,); swap
         #   (D + 1, 4): RotX(alpha) as (y, z) -> (yy y + yz z, zy y + zz z); hand (3,): cos and
         #   sin of the hand yaw, TCP offset).
@@ -511,7 +515,7 @@ if numba is not None:
         for c in range(3):
             fball_c[0, c] = base[9 + c]
         pp = work[6 * n_d + 23 : 6 * n_d + 25]
-        for h in range(n_h):
+        for h in range(max(h_start, 0), min(h_stop, n_h)):
             _forward(fr, sin_q[h], cos_q[h], dh_a, dh_d, swap, hand, n_k)
             _pose(fr[n_d + 3], ee[h], goal, weights[5], params[0], params[1], has_rot, costs[5, h], n_k)
             _joint_terms(

@@ -13,6 +13,9 @@ load from other processes hits all alike):
   7.5 ms alone); alone is how the live MPC thread runs it. Both carry ``gc_in_steps``, the
   garbage collections that ran inside our steps, warm-up included (count, full ones, total and
   longest ms: :func:`gc_summary`): interleaved, the others' garbage is collected in ours;
+* ``mpc_step_serial_ms`` (with ``rollout_threads`` > 1): the same planner with one rollout thread,
+  in its own closed loop, interleaved (``ratio_to_serial``), and ``mpc_step_serial_alone_ms``,
+  its own steps in a row after ours alone (``ratio_alone_to_serial``: ours alone over it);
 * ``mpc_step_reference_ms``: the same step with the reference torch rollout
   (``ArmMPCConfig.rollout="torch"``: :class:`~manicast.planner.rollout.ArmRollout`), in its own
   closed loop, when ours runs the fused one (``rollout``; ``ratio_to_reference``);
@@ -81,6 +84,9 @@ class BenchConfig:
         seed: sampling seed.
         threads: torch CPU threads (0 keeps torch's default).
         rollout: our rollout, ``ArmMPCConfig.rollout`` (``"auto"``: fused on the CPU).
+        rollout_threads: ``ArmMPCConfig.rollout_threads`` of ours (the fused rollout's kernel split
+            over this many threads); above 1, the same planner with one rollout thread is timed too,
+            interleaved (``mpc_step_serial_ms``, ``ratio_to_serial``).
         reference: also time the reference torch rollout when ours is another one.
         defer_full_gc: time under the live runtime's garbage-collector policy
             (``LiveConfig.defer_full_gc``): the objects that exist when the timing starts are
@@ -99,6 +105,7 @@ class BenchConfig:
     seed: int = 0
     threads: int = 1
     rollout: str = "auto"
+    rollout_threads: int = 1
     reference: bool = True
     defer_full_gc: bool = True
 
@@ -379,6 +386,40 @@ def gc_summary(collected: list[tuple[int, float]]) -> dict[str, Any]:
     }
 
 
+def _baseline_calls(
+    torch_mppi: PytorchMPPIReacher, q0: np.ndarray, config: BenchConfig
+) -> dict[str, Callable[[], None]]:
+    """The baselines' timed calls: pytorch_kinematics FK of ``K*H`` configurations, a pytorch_mppi step."""
+    chain = panda_chain()
+    q_fk = torch.as_tensor(q0, dtype=torch.float32) + 0.3 * torch.randn(
+        config.particles * config.horizon, 7, generator=torch.Generator().manual_seed(0)
+    )
+    state = {"q": q0.copy(), "qd": np.zeros(7)}
+
+    def theirs() -> None:
+        state["q"], state["qd"] = torch_mppi.command(state["q"], state["qd"])
+
+    return {
+        "pytorch_kinematics_fk_ms": lambda: chain.forward_kinematics(q_fk).get_matrix(),
+        "pytorch_mppi_step_ms": theirs,
+    }
+
+
+#: Ratio name -> the timing ours is divided by (medians), where that timing was taken.
+_RATIOS: dict[str, str] = {
+    "ratio_to_serial": "mpc_step_serial_ms",
+    "ratio_to_reference": "mpc_step_reference_ms",
+    "ratio_to_pytorch_kinematics_fk": "pytorch_kinematics_fk_ms",
+    "ratio_to_pytorch_mppi": "pytorch_mppi_step_ms",
+}
+
+
+def _ratios(result: dict[str, Any]) -> dict[str, float]:
+    """Our step's median over each other timing's median that was taken (:data:`_RATIOS`)."""
+    ours = result["mpc_step_ms"]["median"]
+    return {name: ours / result[other]["median"] for name, other in _RATIOS.items() if other in result}
+
+
 def bench_mpc(config: BenchConfig) -> dict[str, Any]:
     """Run the benchmark (see the module docstring) and return its numbers as a dict."""
     if config.threads > 0:
@@ -387,6 +428,7 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
         mppi=MPPIConfig(num_particles=config.particles, horizon=config.horizon, seed=config.seed),
         device="cpu",
         rollout=config.rollout,
+        rollout_threads=config.rollout_threads,
     )
     mpc = ArmMPC(mpc_cfg)
     q0, goal = reach_goal(mpc)
@@ -399,6 +441,7 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
         "threads": torch.get_num_threads(),
         "device": str(mpc.device),
         "rollout": type(mpc.rollout).__name__,
+        "rollout_threads": config.rollout_threads,
         "config": asdict(replace(config)),
     }
 
@@ -413,24 +456,16 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
         return step
 
     fns: dict[str, Callable[[], None]] = {"mpc_step_ms": closed_loop(mpc)}
+    if config.rollout_threads > 1:
+        fns["mpc_step_serial_ms"] = closed_loop(ArmMPC(replace(mpc_cfg, rollout_threads=1)))
     reference = None
     if config.reference and type(mpc.rollout) is not ArmRollout:
         reference = ArmMPC(replace(mpc_cfg, rollout="torch"))
         fns["mpc_step_reference_ms"] = closed_loop(reference)
     torch_mppi = None
     if config.baselines:
-        chain = panda_chain()
-        q_fk = torch.as_tensor(q0, dtype=torch.float32) + 0.3 * torch.randn(
-            config.particles * config.horizon, 7, generator=torch.Generator().manual_seed(0)
-        )
-        fns["pytorch_kinematics_fk_ms"] = lambda: chain.forward_kinematics(q_fk).get_matrix()
         torch_mppi = PytorchMPPIReacher(mpc, goal, config.particles, config.horizon, config.seed)
-        base_state = {"q": q0.copy(), "qd": np.zeros(7)}
-
-        def theirs() -> None:
-            base_state["q"], base_state["qd"] = torch_mppi.command(base_state["q"], base_state["qd"])
-
-        fns["pytorch_mppi_step_ms"] = theirs
+        fns.update(_baseline_calls(torch_mppi, q0, config))
 
     gc_policy = deferred_full_gc() if config.defer_full_gc else contextlib.nullcontext()
     with torch.no_grad(), gc_policy, collections_in(fns["mpc_step_ms"]) as (ours_timed, collected):
@@ -441,18 +476,17 @@ def bench_mpc(config: BenchConfig) -> dict[str, Any]:
             collected.clear()
             result["mpc_step_alone_ms"] = time_calls({"ours": ours_timed}, 3, config.steps)["ours"]
             result["mpc_step_alone_ms"]["gc_in_steps"] = gc_summary(collected)
+        if "mpc_step_serial_ms" in fns:
+            serial = {"serial": fns["mpc_step_serial_ms"]}
+            result["mpc_step_serial_alone_ms"] = time_calls(serial, 3, config.steps)["serial"]
+            alone = result["mpc_step_alone_ms"]["median"]
+            result["ratio_alone_to_serial"] = alone / result["mpc_step_serial_alone_ms"]["median"]
         result["profile_ms"] = profile_step(mpc, q0, person, goal)
         if reference is not None:
             result["profile_reference_ms"] = profile_step(reference, q0, person, goal)
-            result["ratio_to_reference"] = (
-                result["mpc_step_ms"]["median"] / result["mpc_step_reference_ms"]["median"]
-            )
         if person is not None:
             result["risk_bounded"] = human_term_ratio(mpc, q0, person, goal, repeats=max(20, config.steps))
-        if config.baselines:
-            ours_ms = result["mpc_step_ms"]["median"]
-            result["ratio_to_pytorch_kinematics_fk"] = ours_ms / result["pytorch_kinematics_fk_ms"]["median"]
-            result["ratio_to_pytorch_mppi"] = ours_ms / result["pytorch_mppi_step_ms"]["median"]
+        result.update(_ratios(result))
         if config.converge_seconds > 0:
             result["converge"] = converge_both(mpc, torch_mppi, q0, goal, config)
     return result

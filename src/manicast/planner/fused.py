@@ -12,6 +12,9 @@ calls per control step instead of a few hundred small tensor operations:
    bounds, manipulability, self collision, human collision, goal pose, joint velocity), the
    collision hinges with the per-step culling of link pairs described in that module.
 
+Steps 2 and 3 can be split over threads by ranges of horizon steps (``threads``; bit for bit the
+same results, see :class:`FusedArmRollout`).
+
 Terms it does not know (the task terms, any registered extension, subclasses of the built-in
 terms) are evaluated by their own ``forward`` on a :class:`~manicast.planner.costs.RolloutBatch`
 built from the kernel's outputs (joint states, end-effector pose, the rollout's sphere centres),
@@ -23,8 +26,10 @@ Everything is float32; scratch memory is allocated once per ``(K, H)`` and reuse
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, cast
 
 import numpy as np
@@ -55,6 +60,38 @@ FUSED_TERMS: dict[type[CostTerm], int] = {
     GoalPoseCost: kernels.GOAL_POSE,
     JointVelocityCost: kernels.JOINT_VELOCITY,
 }
+
+
+#: Fewest particles for which :class:`FusedArmRollout` splits a call over its threads (below it,
+#: handing work to another thread costs more than the work: one plan's kinematics is K = 1).
+PARALLEL_MIN_PARTICLES: int = 64
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The process's pool of ``workers`` rollout threads, shared by every rollout (created once)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(workers)
+        if pool is None:
+            pool = _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="manicast-rollout")
+        return pool
+
+
+def horizon_chunks(horizon: int, threads: int) -> list[tuple[int, int]]:
+    """Contiguous ``[start, stop)`` ranges of the ``horizon`` steps, one per thread, sizes within 1.
+
+    ``min(threads, horizon)`` ranges (at least one); the first ``horizon % n`` are one step longer.
+    """
+    n = max(1, min(threads, horizon))
+    size, extra = divmod(horizon, n)
+    out, start = [], 0
+    for i in range(n):
+        stop = start + size + (1 if i < extra else 0)
+        out.append((start, stop))
+        start = stop
+    return out
 
 
 def fused_unavailable(kinematics: Any, device: torch.device, dtype: torch.dtype) -> str | None:
@@ -117,8 +154,17 @@ class FusedArmRollout(ArmRollout):
     Same constructor, same call contract (``(costs (K, H), applied accelerations (K, H, D))``),
     same ``last_terms``; see the module docstring.
 
+    ``threads`` > 1 splits the sines, cosines and the kinematics-and-costs kernel of a call into
+    contiguous ranges of horizon steps (:func:`horizon_chunks`), one per thread: the calling thread
+    computes the last range, threads of a shared pool the others (the kernels hold no interpreter
+    lock). Each step is computed by the same compiled code from the same inputs whichever range
+    it falls in, so the results are bit for bit those of one thread
+    (``tests/planner/test_planner_fused.py``). Calls of fewer than :data:`PARALLEL_MIN_PARTICLES`
+    particles stay on the calling thread. The integration (0.4 ms at 500 x 30) stays serial.
+
     Raises:
-        ValueError: when the fused kernels cannot run here (:func:`fused_unavailable`).
+        ValueError: when the fused kernels cannot run here (:func:`fused_unavailable`), or
+            ``threads`` is not a positive int.
     """
 
     def __init__(
@@ -127,11 +173,16 @@ class FusedArmRollout(ArmRollout):
         limits: Limits,
         durations: torch.Tensor,
         costs: Sequence[CostTerm],
+        threads: int = 1,
     ):
         super().__init__(kinematics, limits, durations, costs)
         why = fused_unavailable(kinematics, durations.device, durations.dtype)
         if why is not None:
             raise ValueError(f"FusedArmRollout: {why}")
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"FusedArmRollout: threads must be a positive int (got {threads!r})")
+        #: Threads a call's kernel is split over (see the class docstring).
+        self.threads = threads
         self.dt_np = _numpy(durations)
         self.limits_np = tuple(_numpy(t) for t in (limits.q_min, limits.q_max, limits.v_max, limits.a_max))
         #: Terms computed by the kernel, slot -> term, and the others (evaluated on a batch).
@@ -150,11 +201,13 @@ class FusedArmRollout(ArmRollout):
             self._weights[slot] = term.weight
         self._constants()
         self._buffers: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+        self._kernel_buffers: dict[tuple[int, int, int], tuple[np.ndarray, ...]] = {}
         self._reused: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
         #: Whether the controller's rollout (:meth:`__call__`) writes into the same output
         #: tensors every call (:meth:`_outputs`); False: fresh ones each call (as before).
         self.reuse_outputs = True
-        #: Seconds spent in each stage by the last call (integrate, sincos, kernel, generic).
+        #: Seconds spent in each stage by the last call: integrate, kernel (the sines and cosines
+        #: with the kinematics and costs, over all threads), generic_and_sum.
         self.last_timing: dict[str, float] = {}
 
     def _fusable(self, term: CostTerm) -> bool:
@@ -286,13 +339,25 @@ class FusedArmRollout(ArmRollout):
                 "actions": np.empty((h, d, k), np.float32),
                 "sin": np.empty((h, d, k), np.float32),
                 "cos": np.empty((h, d, k), np.float32),
-                "frames": np.empty((kernels.NUM_FRAMES, 12, k), np.float32),
-                "scratch": np.empty((6 * d + 26, k), np.float32),
-                "sc_buf": np.empty((self._sc.frames.size, 3, k), np.float32),
-                "hc_buf": np.empty((self._hc.frames.size, 3, k), np.float32),
                 "no_spheres": np.empty((0, 3, h, k), np.float32),
             }
         return self._buffers[(k, h)]
+
+    def _kernel_scratch(self, k: int, h: int, chunk: int) -> tuple[np.ndarray, ...]:
+        """The kernel's scratch for ``K`` particles (frames, work rows, the two sphere buffers).
+
+        One set per horizon range (``chunk``) of a split call, so ranges computed at once never
+        share it; allocated once per shape and range.
+        """
+        key = (k, h, chunk)
+        if key not in self._kernel_buffers:
+            self._kernel_buffers[key] = (
+                np.empty((kernels.NUM_FRAMES, 12, k), np.float32),
+                np.empty((6 * NUM_JOINTS + 26, k), np.float32),
+                np.empty((self._sc.frames.size, 3, k), np.float32),
+                np.empty((self._hc.frames.size, 3, k), np.float32),
+            )
+        return self._kernel_buffers[key]
 
     def plan(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint positions ``(H, D)`` and TCP positions ``(H, 3)`` of one plan ``actions (H, D)``.
@@ -402,27 +467,36 @@ class FusedArmRollout(ArmRollout):
         qn, qdn, qddn = q.numpy(), qd.numpy(), qdd.numpy()
         kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, qn, qdn, qddn)
         t1 = time.perf_counter()
-        np.sin(qn, out=buf["sin"])
-        np.cos(qn, out=buf["cos"])
-        t2 = time.perf_counter()
         self._params[4] = 1.0 if write else 0.0
         goal = self._goal()
         weights, order = self._active_slots()
-        kernels.step_costs(
-            qn,
-            qdn,
-            buf["sin"],
-            buf["cos"],
-            self._robot,
-            (weights, order, self._params, self._allowed, self._q_low, self._q_high, self._v_high, goal),
-            self._self_model,
-            self._human_model,
-            self._capsules(),
-            (costs.numpy(), ee.numpy(), buf["no_spheres"] if spheres is None else spheres.numpy()),
-            (buf["frames"], buf["scratch"], buf["sc_buf"], buf["hc_buf"]),
-        )
-        t3 = time.perf_counter()
-        self.last_timing = {"integrate": t1 - t0, "sincos": t2 - t1, "kernel": t3 - t2}
+        terms = (weights, order, self._params, self._allowed, self._q_low, self._q_high, self._v_high, goal)
+        caps = self._capsules()
+        outs = (costs.numpy(), ee.numpy(), buf["no_spheres"] if spheres is None else spheres.numpy())
+        sin, cos = buf["sin"], buf["cos"]
+
+        def steps(chunk: int, start: int, stop: int) -> None:
+            # the sines and cosines of these steps, then their kinematics and costs
+            np.sin(qn[start:stop], out=sin[start:stop])
+            np.cos(qn[start:stop], out=cos[start:stop])
+            scratch = self._kernel_scratch(k, h, chunk)
+            kernels.step_costs(
+                qn, qdn, sin, cos, self._robot, terms, self._self_model, self._human_model, caps, outs,
+                scratch, start, stop,
+            )  # fmt: skip
+
+        chunks = horizon_chunks(h, self.threads if k >= PARALLEL_MIN_PARTICLES else 1)
+        others: list[Future[None]] = []
+        try:
+            if len(chunks) > 1:
+                pool = _pool(self.threads - 1)
+                others = [pool.submit(steps, i, *r) for i, r in enumerate(chunks[:-1])]
+            steps(len(chunks) - 1, *chunks[-1])
+        finally:
+            for other in others:  # the others write into this call's outputs: always wait for them
+                other.result()
+        t2 = time.perf_counter()
+        self.last_timing = {"integrate": t1 - t0, "kernel": t2 - t1}
         return {
             "q": q.permute(2, 0, 1),
             "qd": qd.permute(2, 0, 1),

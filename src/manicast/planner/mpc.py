@@ -103,6 +103,10 @@ class ArmMPCConfig:
             kernels of :class:`~manicast.planner.fused.FusedArmRollout`: CPU, float32, numba
             installed), ``"torch"`` (:class:`~manicast.planner.rollout.ArmRollout`, the
             reference; any device) or ``"auto"`` (fused where it can run, else torch).
+        rollout_threads: threads the fused rollout splits a step's kinematics and costs over (by
+            ranges of horizon steps; bit for bit the results of 1, see
+            :class:`~manicast.planner.fused.FusedArmRollout`). 1 (default): the calling thread
+            alone. The torch rollout ignores it (its threads are torch's).
         transfers: how a planning step moves data (one of :data:`TRANSFER_MODES`): ``"packed"``
             (one upload of the state and scene, one download of the command; everything between
             stays on the device, with no host synchronisation), ``"direct"`` (tensors move where
@@ -122,6 +126,7 @@ class ArmMPCConfig:
     device: str = "auto"
     dtype: str = "float32"
     rollout: str = "auto"
+    rollout_threads: int = 1
     transfers: str = "auto"
 
     def __post_init__(self) -> None:
@@ -146,6 +151,9 @@ class ArmMPCConfig:
             raise ValueError(f"ArmMPCConfig.transfers={self.transfers!r}: expected one of {TRANSFER_MODES}")
         if self.rollout not in ROLLOUT_BACKENDS:
             raise ValueError(f"ArmMPCConfig.rollout={self.rollout!r}: expected one of {ROLLOUT_BACKENDS}")
+        threads = self.rollout_threads
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"ArmMPCConfig.rollout_threads={threads!r}: must be a positive int")
 
 
 @dataclass(frozen=True)
@@ -261,7 +269,7 @@ class ArmMPC:
             return ArmRollout(*args)
         why = fused_unavailable(self.kinematics, self.device, self.dtype)
         if why is None:
-            return FusedArmRollout(*args)
+            return FusedArmRollout(*args, threads=self.config.rollout_threads)
         if choice == "fused":
             raise ValueError(f"ArmMPCConfig.rollout='fused': {why}")
         logger.debug("ArmMPC: torch rollout (%s)", why)

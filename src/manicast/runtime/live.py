@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import os
 import sys
 import threading
 import time
@@ -72,6 +73,10 @@ logger = logging.getLogger(__name__)
 LIVE_NUM_PARTICLES = 48
 #: MPC horizon steps of a live run by default (the paper: 30); see :data:`LIVE_NUM_PARTICLES`.
 LIVE_HORIZON = 10
+#: Threads the live planner's fused rollout splits a step over (``mpc.rollout_threads``; capped at
+#: the machine's CPUs). Same commands as one thread, bit for bit; on the 2-core AMD EPYC of
+#: docs/live.md ("2026-12-24, rollout threads") it cut the 500 x 30 step by about a sixth.
+LIVE_ROLLOUT_THREADS = 2
 _NEVER = 2**30  # a generation-2 threshold no run reaches
 #: Longest sleep of the stream thread on a source that wakes it (the stop flag is checked between), s.
 STREAM_WAIT_S = 0.05
@@ -82,14 +87,20 @@ MIN_STEP_ADVANCE_S = 1e-3
 
 
 def live_planner(config: ClosedLoopConfig | None = None, **fields: Any) -> ClosedLoopConfig:
-    """``config`` (default: the paper's) with the live planner size and one torch thread.
+    """``config`` (default: the paper's) with the live planner size, one torch thread, two rollout threads.
 
     :data:`LIVE_NUM_PARTICLES` particles and :data:`LIVE_HORIZON` horizon steps: what
     ``manicast run`` and ``manicast bench runtime`` plan with unless told otherwise; ``threads``
-    1 (see :attr:`LiveConfig.planner`). ``fields``: more :class:`ClosedLoopConfig` fields to set
-    (e.g. ``settle_s=0.2``).
+    1 (see :attr:`LiveConfig.planner`); ``mpc.rollout_threads`` :data:`LIVE_ROLLOUT_THREADS` (at
+    most the CPUs there are). ``fields``: more :class:`ClosedLoopConfig` fields to set (e.g.
+    ``settle_s=0.2``).
     """
-    size = {"mpc.mppi.num_particles": LIVE_NUM_PARTICLES, "mpc.mppi.horizon": LIVE_HORIZON, "threads": 1}
+    size = {
+        "mpc.mppi.num_particles": LIVE_NUM_PARTICLES,
+        "mpc.mppi.horizon": LIVE_HORIZON,
+        "threads": 1,
+        "mpc.rollout_threads": max(1, min(LIVE_ROLLOUT_THREADS, os.cpu_count() or 1)),
+    }
     return apply_values(config or ClosedLoopConfig(), {**size, **fields})
 
 
