@@ -75,7 +75,7 @@ LIVE_NUM_PARTICLES = 48
 LIVE_HORIZON = 10
 #: Threads the live planner's fused rollout splits a step over (``mpc.rollout_threads``; capped at
 #: the machine's CPUs). Same commands as one thread, bit for bit; on the 2-core AMD EPYC of
-#: docs/live.md ("2026-12-24, rollout threads") it cut the 500 x 30 step by about a sixth.
+#: docs/live.md ("2026-12-24 (session 3)"): 0.73-0.87x one thread's 500 x 30 step, steps in a row.
 LIVE_ROLLOUT_THREADS = 2
 _NEVER = 2**30  # a generation-2 threshold no run reaches
 #: Longest sleep of the stream thread on a source that wakes it (the stop flag is checked between), s.
