@@ -216,8 +216,15 @@ class HumanCapsules:
                 f"HumanCapsules.moved: expected shapes {tuple(self.a.shape)}, {tuple(self.b.shape)}, "
                 f"{tuple(self.radii.shape)} (got {tuple(a.shape)}, {tuple(b.shape)}, {tuple(radii.shape)})"
             )
-        out = object.__new__(HumanCapsules)
-        for name, value in (("a", a), ("b", b), ("radii", radii), ("names", self.names)):
+        return HumanCapsules._unchecked(a, b, radii, self.names)
+
+    @classmethod
+    def _unchecked(
+        cls, a: torch.Tensor, b: torch.Tensor, radii: torch.Tensor, names: tuple[str, ...]
+    ) -> HumanCapsules:
+        """Capsules of values that are valid by construction, without ``__post_init__``'s checks."""
+        out = object.__new__(cls)
+        for name, value in (("a", a), ("b", b), ("radii", radii), ("names", names)):
             object.__setattr__(out, name, value)
         return out
 
@@ -265,7 +272,9 @@ class HumanCapsules:
             device=joints.device,
             dtype=joints.dtype,
         )
-        return cls(a=a, b=b, radii=radii, names=CAPSULE_NAMES)
+        # Not checked again: a and b are the checked joints and waist (the hand's end a unit step
+        # from the wrist), the radii a validated HumanBodyConfig's, the names the fixed ones.
+        return cls._unchecked(a, b, radii, CAPSULE_NAMES)
 
     @classmethod
     def from_forecast(
