@@ -266,3 +266,35 @@ def test_horizon_chunks_cover_the_horizon_once():
     ref = planner("torch")
     with pytest.raises(ValueError, match="threads"):
         FusedArmRollout(ref.kinematics, ref.limits, ref.durations, [], threads=0)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork on this platform")
+def test_a_forked_child_splits_its_rollout_on_its_own_threads():
+    """The pool's threads do not survive a fork: a child reusing its parent's pool would hang."""
+    import multiprocessing as mp
+
+    q = np.asarray(READY_POSE)
+    mpc, ref, _, arm = both_rollouts(q, np.zeros(7), distance=0.4)
+    split = FusedArmRollout(ref.kinematics, ref.limits, ref.durations, ref.costs, threads=2)
+    split.set_scene(ref.human, ref.goal, ref.forecast)
+    actions = fixed_samples(mpc, 1.0)
+    with torch.no_grad():
+        expected = split(arm, actions)[0].numpy().copy()  # the parent's pool exists now
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+
+    def child() -> None:
+        with torch.no_grad():
+            queue.put(split(arm, actions)[0].numpy().copy())
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    try:
+        got = queue.get(timeout=60)
+        proc.join(timeout=60)
+    finally:
+        if proc.is_alive():  # a hung child must not outlive the test
+            proc.kill()
+            proc.join()
+    assert proc.exitcode == 0
+    np.testing.assert_array_equal(got, expected)

@@ -26,6 +26,7 @@ Everything is float32; scratch memory is allocated once per ``(K, H)`` and reuse
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections.abc import Sequence
@@ -66,16 +67,21 @@ FUSED_TERMS: dict[type[CostTerm], int] = {
 #: handing work to another thread costs more than the work: one plan's kinematics is K = 1).
 PARALLEL_MIN_PARTICLES: int = 64
 
-_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
 
 def _pool(workers: int) -> ThreadPoolExecutor:
-    """The process's pool of ``workers`` rollout threads, shared by every rollout (created once)."""
+    """The process's pool of ``workers`` rollout threads, shared by every rollout (created once).
+
+    Keyed by the process id too: a forked child has its parent's pool objects but not their
+    threads, so it makes its own.
+    """
+    key = (os.getpid(), workers)
     with _POOLS_LOCK:
-        pool = _POOLS.get(workers)
+        pool = _POOLS.get(key)
         if pool is None:
-            pool = _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="manicast-rollout")
+            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="manicast-rollout")
         return pool
 
 
