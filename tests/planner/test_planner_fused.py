@@ -186,18 +186,23 @@ def test_fused_rollout_says_where_it_cannot_run():
         ArmMPCConfig(rollout="fast")
 
 
+def closed_loop_commands(mpc: ArmMPC, distance: float, steps: int) -> np.ndarray:
+    """``(steps, ...)`` each command's position, plan and cost, in closed loop from the ready pose."""
+    q0 = np.asarray(READY_POSE, dtype=np.float64)
+    goal, person = scene(mpc, q0, distance)
+    state, out = JointState(q0, np.zeros(7)), []
+    for _ in range(steps):
+        c = mpc.command(state, forecast=person, goal=goal)
+        state = JointState(c.position, c.velocity)
+        out.append(np.concatenate([c.position, c.plan.ravel(), [c.cost]]))
+    return np.array(out)
+
+
 def test_reused_rollout_outputs_give_the_same_commands_and_leave_batches_alone():
     def commands(reuse: bool) -> np.ndarray:
         mpc = planner("fused", mppi=replace(ArmMPCConfig().mppi, num_particles=64, horizon=12))
         mpc.rollout.reuse_outputs = reuse
-        q0 = np.asarray(READY_POSE, dtype=np.float64)
-        goal, person = scene(mpc, q0, 0.5)
-        state, out = JointState(q0, np.zeros(7)), []
-        for _ in range(8):
-            c = mpc.command(state, forecast=person, goal=goal)
-            state = JointState(c.position, c.velocity)
-            out.append(c.position.copy())
-        return np.array(out)
+        return closed_loop_commands(mpc, 0.5, 8)
 
     np.testing.assert_array_equal(commands(True), commands(False))
     # batch() and plan() outputs are fresh: a later controller rollout does not overwrite them
@@ -242,14 +247,7 @@ def test_planners_with_split_rollouts_give_the_same_commands():
     def commands(threads: int) -> np.ndarray:
         mpc = planner("fused", rollout_threads=threads)
         assert mpc.rollout.threads == threads
-        q0 = np.asarray(READY_POSE, dtype=np.float64)
-        goal, person = scene(mpc, q0, 0.4)
-        state, out = JointState(q0, np.zeros(7)), []
-        for _ in range(6):
-            c = mpc.command(state, forecast=person, goal=goal)
-            state = JointState(c.position, c.velocity)
-            out.append(np.concatenate([c.position, c.plan.ravel(), [c.cost]]))
-        return np.array(out)
+        return closed_loop_commands(mpc, 0.4, 6)
 
     np.testing.assert_array_equal(commands(2), commands(1))
 
