@@ -34,6 +34,12 @@ dense ``(T_in*21, T_out*21)`` operator 2.7 / 5.6, channels-last 1.8 / 2.9). ``to
 (inductor, g++ present) took 507 s to compile under load 20, then stepped 1.05x faster than today
 (the eager fast step 1.17x, same run; an earlier measurement with this file): the compile alone costs
 more than a quick Base's whole 4,000-step budget.
+
+Measured again idle (2026-12-24, 09:35-09:37, same machine, load 0.5-0.9, no other job): ``--steps 30
+--threads 2 1 --mlp --fused-adam``: 2 threads today 64.0 ms, fast 41.6 = 1.54x, fast + fused Adam 39.6 =
+1.62x, MLP 7.7; 1 thread today 95.0, fast 64.4 = 1.48x, fused Adam 60.8 = 1.56x, MLP 12.7. ``--compile
+--threads 2``: compile 49 s, then fast + compile 43.8 ms = 1.49x against the eager fast step's 1.53x
+(42.8 ms) in the same run: idle, the compile is ten times quicker and still gains nothing.
 """
 
 from __future__ import annotations
