@@ -13,24 +13,13 @@ import time
 
 import numpy as np
 import pytest
+from test_runtime_natnet_layouts import seeded_body, trailing_data
 
 from manicast.runtime import natnet_packets as packets
 from manicast.runtime.natnet_frames import FrameData, decodable, decode_frame, from_natnet
 
 natnet = pytest.importorskip("natnet")
 from natnet.packet_buffer import PacketBuffer  # noqa: E402
-
-
-def _body(body_id: int, seed: int, valid: bool = True) -> packets.RigidBodyFrame:
-    rng = np.random.default_rng(seed)
-    q = rng.normal(size=4)
-    return packets.RigidBodyFrame(
-        body_id,
-        rng.normal(size=3).astype(np.float32),
-        (q / np.linalg.norm(q)).astype(np.float32),
-        0.0005,
-        tracking_valid=valid,
-    )
 
 
 def frame(version: tuple[int, int], k: int = 41, t: float = 12.375, seed: int = 0) -> bytes:
@@ -43,8 +32,8 @@ def frame(version: tuple[int, int], k: int = 41, t: float = 12.375, seed: int = 
         packets.MarkerSetFrame("Alex", rng.normal(size=(25, 3)).astype(np.float32), occluded),
     ]
     skeletons = [
-        packets.SkeletonFrame(3, [_body(3 << 16 | b, 10 + b, valid=b != 4) for b in range(1, 22)]),
-        packets.SkeletonFrame(5, [_body(5 << 16 | b, 40 + b) for b in range(1, 4)]),
+        packets.SkeletonFrame(3, [seeded_body(3 << 16 | b, 10 + b, valid=b != 4) for b in range(1, 22)]),
+        packets.SkeletonFrame(5, [seeded_body(5 << 16 | b, 40 + b) for b in range(1, 4)]),
     ]
     return packets.frame_of_data(
         k,
@@ -53,14 +42,9 @@ def frame(version: tuple[int, int], k: int = 41, t: float = 12.375, seed: int = 
         version,
         stamp_ticks=123456789,
         unlabeled=rng.normal(size=(4, 3)),
-        rigid_bodies=[_body(7, 1), _body(8, 2, valid=False)],
+        rigid_bodies=[seeded_body(7, 1), seeded_body(8, 2, valid=False)],
         skeletons=skeletons,
-        assets=[packets.AssetFrame(9, [_body(9 << 16 | 1, 30)], [packets.LabeledMarkerFrame(5, (1, 2, 3))])]
-        if version >= (4, 1)
-        else (),
-        labeled_markers=[packets.LabeledMarkerFrame(0x7F << 16 | 2, (0.5, 0.25, 0.125), params=0x10)],
-        force_plates=[packets.AnalogFrame(1, [[float(c), c + 0.5, c + 0.25] for c in range(9)])],
-        devices=[packets.AnalogFrame(2, [[0.5] * 10, [0.25] * 10])],
+        **trailing_data(version),
     )
 
 

@@ -33,12 +33,31 @@ POS = RNG.normal(size=(8, 3)).astype(np.float32)
 OTHER = RNG.normal(size=(3, 3)).astype(np.float32)
 
 
-def _body(body_id: int, seed: int) -> packets.RigidBodyFrame:
+def seeded_body(body_id: int, seed: int, valid: bool = True) -> packets.RigidBodyFrame:
+    """A rigid body with a random position and unit quaternion drawn from ``seed``."""
     rng = np.random.default_rng(seed)
     q = rng.normal(size=4)
     return packets.RigidBodyFrame(
-        body_id, rng.normal(size=3).astype(np.float32), (q / np.linalg.norm(q)).astype(np.float32), 0.0005
+        body_id,
+        rng.normal(size=3).astype(np.float32),
+        (q / np.linalg.norm(q)).astype(np.float32),
+        0.0005,
+        tracking_valid=valid,
     )
+
+
+def trailing_data(version: tuple[int, int]) -> dict:
+    """The frame's data after its skeletons: assets (4.1 on), labeled markers, force plates, devices."""
+    return {
+        "assets": [
+            packets.AssetFrame(9, [seeded_body(9 << 16 | 1, 30)], [packets.LabeledMarkerFrame(5, (1, 2, 3))])
+        ]
+        if version >= (4, 1)
+        else (),
+        "labeled_markers": [packets.LabeledMarkerFrame(0x7F << 16 | 2, (0.5, 0.25, 0.125), params=0x10)],
+        "force_plates": [packets.AnalogFrame(1, [[float(c), c + 0.5, c + 0.25] for c in range(9)])],
+        "devices": [packets.AnalogFrame(2, [[0.5] * 10, [0.25] * 10])],
+    }
 
 
 def full_frame(k: int, t: float, version: tuple[int, int], pos: np.ndarray = POS) -> bytes:
@@ -54,14 +73,9 @@ def full_frame(k: int, t: float, version: tuple[int, int], pos: np.ndarray = POS
         version,
         stamp_ticks=123456789,
         unlabeled=RNG.normal(size=(4, 3)),
-        rigid_bodies=[_body(7, 1), _body(8, 2)],
-        skeletons=[packets.SkeletonFrame(3, [_body(3 << 16 | b, 10 + b) for b in range(1, 6)])],
-        assets=[packets.AssetFrame(9, [_body(9 << 16 | 1, 30)], [packets.LabeledMarkerFrame(5, (1, 2, 3))])]
-        if version >= (4, 1)
-        else (),
-        labeled_markers=[packets.LabeledMarkerFrame(0x7F << 16 | 2, (0.5, 0.25, 0.125), params=0x10)],
-        force_plates=[packets.AnalogFrame(1, [[float(c), c + 0.5, c + 0.25] for c in range(9)])],
-        devices=[packets.AnalogFrame(2, [[0.5] * 10, [0.25] * 10])],
+        rigid_bodies=[seeded_body(7, 1), seeded_body(8, 2)],
+        skeletons=[packets.SkeletonFrame(3, [seeded_body(3 << 16 | b, 10 + b) for b in range(1, 6)])],
+        **trailing_data(version),
     )
 
 
@@ -81,7 +95,7 @@ def test_the_sdk_decodes_every_field_of_a_full_frame(version):
     assert len(mocap.marker_set_data.unlabeled_markers.marker_pos_list) == 4
     bodies = mocap.rigid_body_data.rigid_body_list
     assert [b.id_num for b in bodies] == [7, 8] and all(b.tracking_valid for b in bodies)
-    expected = _body(7, 1)
+    expected = seeded_body(7, 1)
     assert np.array_equal(np.float32(bodies[0].pos), expected.position)
     assert np.array_equal(np.float32(bodies[0].rot), expected.orientation)
     (skeleton,) = mocap.skeleton_data.skeleton_list
