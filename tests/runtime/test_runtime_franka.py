@@ -8,6 +8,7 @@ franka-sim lives in its own virtual environment (it pins numpy 1.26 and mujoco <
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import re
@@ -15,7 +16,7 @@ import signal
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
@@ -112,6 +113,89 @@ REALTIME = pytest.mark.skipif(
 )
 
 
+#: A wait in ``readOnce`` this long (ms) means franka-sim published no state for five 1 ms cycles
+#: (the loop's waits are 1-3 ms otherwise; the reflexes traced followed stalls of 6-32 ms): the
+#: robot never does that (it publishes every 1 ms; the FR3 aborts with
+#: ``communication_constraints_violation`` after 20 lost cycles rather than stall and burst).
+SIM_STALL_MS = 5.0
+
+
+def sim_stall_before_reflex(error: str) -> float | None:
+    """The longest ``readOnce`` wait (ms) in the 1 kHz trace of a reflex abort, or None.
+
+    ``FrankaArm``'s error carries the trace of the last cycles (``_Trace.describe``: time, elapsed,
+    success rate, read wait, work, ...). None when ``error`` is not a reflex abort with a trace.
+    """
+    if "aborted by reflex" not in error or "last cycles:" not in error:
+        return None
+    tail = error.split("last cycles:", 1)[1].split("max|qdd| joint", 1)[-1].split("(inputs:")[0]
+    values = tail.split()
+    rows = [values[i : i + 10] for i in range(0, len(values) - 9, 10)]
+    waits = [float(row[3]) for row in rows]
+    return max(waits) if waits else None
+
+
+def skip_if_sim_stalled(error: str) -> None:
+    """Skip the test when ``error`` is a reflex abort after a franka-sim stall of SIM_STALL_MS or more.
+
+    franka-sim 1.1.7 stalled and then sent the missed states in one burst: its rewind of a late
+    answer then differences our next command over the whole run of lost cycles, which no client
+    can satisfy (docs/live.md, "The arm"; test_runtime_franka_motion_resync.py).
+    """
+    stall = sim_stall_before_reflex(error)
+    if stall is not None and stall >= SIM_STALL_MS:
+        pytest.skip(f"franka-sim published no state for {stall:.1f} ms before the reflex (its burst bug)")
+
+
+def test_the_stall_before_a_reflex_is_read_from_the_arms_trace():
+    # The rule above reads the trace FrankaArm's error carries; a trace written by the arm's own
+    # _Trace, with one 6.5 ms wait in readOnce among 1 ms ones.
+    from types import SimpleNamespace
+
+    from manicast.robot.config import READY_POSE
+    from manicast.runtime.franka_arm import _Trace
+    from manicast.runtime.franka_motion import JointMotionGenerator, MotionProfileConfig
+
+    generator = JointMotionGenerator(np.array(READY_POSE), MotionProfileConfig())
+    trace = _Trace()
+    for k, wait_ms in enumerate([0.7, 0.8, 6.5, 0.7]):
+        state = SimpleNamespace(
+            time=SimpleNamespace(to_sec=lambda k=k: k * 1e-3),
+            control_command_success_rate=1.0,
+            q_d=np.zeros(7),
+            dq_d=np.zeros(7),
+            ddq_d=np.zeros(7),
+        )
+        trace.record(state, 1.0, (wait_ms, 0.2), generator)
+    reflex = 'libfranka: motion aborted by reflex! ["joint_motion_generator_velocity_discontinuity"]'
+    error = f"Franka at 127.0.0.1: control loop stopped: {reflex}\nlast cycles:\n{trace.describe()}"
+    assert sim_stall_before_reflex(error) == pytest.approx(6.5)
+    assert sim_stall_before_reflex(error.replace("aborted by reflex", "stopped")) is None
+    with pytest.raises(pytest.skip.Exception, match="6.5 ms"):
+        skip_if_sim_stalled(error)
+    skip_if_sim_stalled(error.replace("6.50", "4.90"))  # a short wait: no skip, the test fails
+
+
+def skips_on_sim_stall(test):
+    """Skip ``test`` when the arm aborted on a reflex that followed a franka-sim stall (the reason says so).
+
+    The same rule as the closed-loop tests (``test_runtime_franka_loop.py``): franka-sim 1.1.7,
+    stalled for :data:`SIM_STALL_MS` or more, sends the missed states in a burst and then judges
+    our next command over the whole run of lost cycles, which no client can satisfy; the robot
+    never stalls so. Any other reflex, and every check of a run without one, fails the test.
+    """
+
+    @functools.wraps(test)
+    def run(*args: Any, **kwargs: Any) -> None:
+        try:
+            test(*args, **kwargs)
+        except RuntimeError as err:
+            skip_if_sim_stalled(str(err))
+            raise
+
+    return run
+
+
 @pytest.fixture(scope="module")
 def franka_sim(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("franka")
@@ -146,6 +230,7 @@ def test_arm_reads_state_and_reaches_a_target(franka_sim):
 
 
 @REALTIME
+@skips_on_sim_stall
 def test_a_target_every_20_ms_is_followed_within_the_limits(franka_sim):
     # The 50 Hz MPC's pattern: a new target every 20 ms (a 0.2 rad, 0.5 Hz sine on joints 1 and
     # 4) for 3 s. Before the arm's own motion generator this blew franka-sim's state up within
@@ -198,8 +283,9 @@ def _stop_on_franka_sim(host: str, stop) -> tuple[Any, str, np.ndarray, np.ndarr
     Everything runs on the robot's clock (its state's time, seconds): franka-sim on a loaded
     machine runs slower than the wall clock, and the stop is a motion in the robot's time.
     Returns the watchdog's stop (:class:`~manicast.runtime.safety.BrakeProfile`), its braking
-    event's detail, and from the fault on the measured ``(N, 7)`` positions, ``(N, 7)``
-    velocities and their ``(N,)`` robot times. ``stop``: the limits the watchdog plans
+    event's detail, and from the fault on the measured ``(N, 7)`` positions, the ``(N, 7)``
+    commands the arm's generator sent and their ``(N,)`` robot times. The arm then goes back to
+    where it started. ``stop``: the limits the watchdog plans
     the stop with (None: the arm's own, ``arm.capabilities.stop``).
     """
     direction = np.array([1.0, 0, 0, -0.5, 0, 0, 0])
@@ -213,7 +299,7 @@ def _stop_on_franka_sim(host: str, stop) -> tuple[Any, str, np.ndarray, np.ndarr
         dog.guard.reset(q0)
         dog.mode = SafetyState.RUNNING  # driven by hand: no stream here, and no thread ticking
         start = next_command = clock()
-        times, q, qd = [], [], []
+        times, q, qd, q_c = [], [], [], []
         fault_s = None
         while (now := clock()) - start < 2.3:
             t = now - start
@@ -231,10 +317,13 @@ def _stop_on_franka_sim(host: str, stop) -> tuple[Any, str, np.ndarray, np.ndarr
                 times.append(state.time_s)
                 q.append(state.q.copy())
                 qd.append(state.qd.copy())
+                q_c.append(arm.commanded().copy())
             time.sleep(0.001)
         detail = next(e.detail for e in reversed(dog.events) if e.kind == "braking")
+        arm.command(q0)  # back where it started: the next stop starts from the same pose
+        assert arm.wait_until(q0, 0.01, timeout_s=20.0), (arm.state().q - q0).round(3)
     assert fault_s is not None and dog.brake_profile is not None
-    return dog.brake_profile, detail, np.array(q), np.array(qd), np.array(times)
+    return dog.brake_profile, detail, np.array(q), np.array(q_c), np.array(times)
 
 
 def _settled(q: np.ndarray, times: np.ndarray, rest: np.ndarray, within_rad: float = 1e-3) -> float:
@@ -243,59 +332,84 @@ def _settled(q: np.ndarray, times: np.ndarray, rest: np.ndarray, within_rad: flo
     return float(times[min(away[-1] + 1, len(times) - 1)]) if away.size else float(times[0])
 
 
-#: Tolerances of the logged stop against franka-sim's (measured at load 16-19 on 2 cores, robot
-#: time, 1 rad/s: rest 0.3-0.4 mrad off the logged rest; settled within 1 mrad of it 0.085-0.115 s
-#: after the logged stop does, the generator's linear tail near rest, about 6 / bandwidth = 60 ms,
-#: plus its lag; planned with the datasheet's limits the log's rest is 5 cm off;
-#: docs/live.md "The stop"): the arm rests within REST_TOL_RAD of the logged rest on every
-#: joint and settles there (every joint within 1 mrad from then on) no earlier than 20 ms before
-#: and no later than SETTLE_LATE_S after the logged stop. The Franka brakes itself
-#: (FrankaArm.brake: its 1 kHz generator stops from its
-#: own state within its motion limits, which the watchdog plans the logged stop with).
+#: Tolerances of the logged stop against franka-sim's (robot time, 1 rad/s; docs/live.md "The
+#: stop"). Two claims, measured apart because they have different owners:
+#:
+#: * The log is the stop the arm is *told* to make: the Franka brakes itself (FrankaArm.brake: its
+#:   1 kHz generator stops from its own commanded state within the stop limits the watchdog plans
+#:   the logged stop with). Measured idle, 8 stops: the command settled (every joint within 1 mrad
+#:   of the logged rest from then on) 5-6 ms after the logged profile did, and rested 0.33-0.40 mrad
+#:   from the logged rest (the brake starts a cycle or few after the state brake() returns). So:
+#:   the command settles within COMMAND_SETTLE_S of the log, and rests within REST_TOL_RAD of it.
+#: * The arm follows its command: franka-sim's joint-impedance servo overshoots the rest by 1.4-5.4
+#:   mrad after the command stops and decays with ~80 ms, by an amount that changes from run to
+#:   run from the same pose (q - q_c during the stop 1.4-9.0 mrad). An earlier check that the
+#:   *measured* arm settle within 1 mrad at most 0.15 s after the log measured that overshoot
+#:   (0.06-0.16 s here, 0.174 s in a CI run) and failed on it. Now: the measured arm is within
+#:   REST_TOL_RAD of the logged rest from SETTLE_LATE_S after the logged stop on (measured
+#:   0.125-0.189 s after the fault, i.e. at most 27 ms after the log; 0.109-0.183 s with two
+#:   CPU-bound processes beside it), and rests within REST_TOL_RAD of it at the end. |q - q_c| is
+#:   logged, not checked (9-15 mrad with those two processes): the 20 ms-target test bounds it.
+#:
+#: Planned with the datasheet's limits the log's rest is 4 cm off the arm's (the next test).
 REST_TOL_RAD = 0.005
+COMMAND_SETTLE_S = 0.02
 SETTLE_LATE_S = 0.15
 
 
-def _compare(profile: Any, q: np.ndarray, times: np.ndarray) -> tuple[float, float, float]:
-    """``(logged s, measured s, |rest - logged rest| max rad)``: each stop's settling time from its start."""
+class _StopComparison(NamedTuple):
+    """A logged stop against franka-sim's: settling times in s from the stop's start, offsets in rad."""
+
+    logged_s: float  # the logged profile within 1 mrad of its rest from then on
+    commanded_s: float  # the generator's command within 1 mrad of the logged rest from then on
+    measured_s: float  # the measured arm within REST_TOL_RAD of the logged rest from then on
+    command_off: float  # |last command - logged rest| max over the joints
+    off: float  # |last measured q - logged rest| max over the joints
+    tracking: float  # |q - q_c| max over the samples and joints
+
+
+def _compare(profile: Any, q: np.ndarray, q_c: np.ndarray, times: np.ndarray) -> _StopComparison:
+    """Compare a logged stop with the measured ``(N, 7)`` positions and commands at ``(N,)`` robot times."""
     logged_t = profile.t0 + np.linspace(0.0, profile.duration_s + 0.1, 2001)
     logged_q = np.array([profile.sample(t)[0] for t in logged_t])
-    return (
-        _settled(logged_q, logged_t, profile.q_end) - profile.t0,
-        _settled(q, times, profile.q_end) - profile.t0,
-        float(np.abs(q[-1] - profile.q_end).max()),
+    return _StopComparison(
+        logged_s=_settled(logged_q, logged_t, profile.q_end) - profile.t0,
+        commanded_s=_settled(q_c, times, profile.q_end) - profile.t0,
+        measured_s=_settled(q, times, profile.q_end, within_rad=REST_TOL_RAD) - profile.t0,
+        command_off=float(np.abs(q_c[-1] - profile.q_end).max()),
+        off=float(np.abs(q[-1] - profile.q_end).max()),
+        tracking=float(np.abs(q - q_c).max()),
     )
 
 
 @REALTIME
+@skips_on_sim_stall
 def test_the_stop_the_watchdog_logs_is_the_stop_the_arm_makes(franka_sim):
     host, workdir = franka_sim
     start_log = log_size(workdir)
-    profile, detail, q, _, times = _stop_on_franka_sim(host, None)
+    profile, detail, q, q_c, times = _stop_on_franka_sim(host, None)
     duration, _, rest = _logged_stop(detail)
     assert duration == pytest.approx(profile.duration_s, abs=1e-3)  # the log says what it planned
     np.testing.assert_allclose(rest, profile.q_end, atol=1e-4)
-    logged_s, measured_s, off = _compare(profile, q, times)
-    logging.getLogger(__name__).info(
-        "stop: logged %.3f s (settled %.3f s); measured settled %.3f s, rest %.4f rad off",
-        duration,
-        logged_s,
-        measured_s,
-        off,
-    )
-    assert off <= REST_TOL_RAD
-    assert -0.02 <= measured_s - logged_s <= SETTLE_LATE_S
+    c = _compare(profile, q, q_c, times)
+    logging.getLogger(__name__).info("stop: logged %.3f s; %s", duration, c)
+    # What the arm is told: the logged stop.
+    assert abs(c.commanded_s - c.logged_s) <= COMMAND_SETTLE_S, c
+    assert c.command_off <= REST_TOL_RAD, c
+    # What the arm does: follows it to the logged rest.
+    assert c.measured_s - c.logged_s <= SETTLE_LATE_S, c
+    assert c.off <= REST_TOL_RAD, c
     assert limit_violations(workdir, start_log) == []
 
 
 @REALTIME
+@skips_on_sim_stall
 def test_a_stop_planned_with_the_datasheet_limits_is_not_the_arms(franka_sim):
     # The check above can fail: logged with the FR3 datasheet's acceleration and jerk (what the
     # watchdog planned with before), the stop the log describes is far shorter than the arm's.
     host, _ = franka_sim
-    profile, _, q, _, times = _stop_on_franka_sim(host, FrankaConfig().limits)
-    logged_s, measured_s, off = _compare(profile, q, times)
-    logging.getLogger(__name__).info(
-        "datasheet stop: logged settled %.3f s, measured %.3f s, rest %.4f rad off", logged_s, measured_s, off
-    )
-    assert off > 5 * REST_TOL_RAD  # the arm does not rest where this log says
+    profile, _, q, q_c, times = _stop_on_franka_sim(host, FrankaConfig().limits)
+    c = _compare(profile, q, q_c, times)
+    logging.getLogger(__name__).info("datasheet stop: %s", c)
+    assert c.commanded_s - c.logged_s > COMMAND_SETTLE_S  # told to stop later than this log says
+    assert c.off > 5 * REST_TOL_RAD  # and the arm does not rest where this log says

@@ -30,6 +30,7 @@ from test_runtime_franka import (
     franka_sim_server,
     limit_violations,
     log_size,
+    skip_if_sim_stalled,
 )  # skips without franka-sim
 
 from manicast.cli import main
@@ -92,28 +93,6 @@ def _kill_at(server: NatNetServer, frames: int, done: threading.Event) -> thread
     return thread
 
 
-#: A wait in ``readOnce`` this long (ms) means franka-sim published no state for five 1 ms cycles
-#: (the loop's waits are 1-3 ms otherwise; the reflexes traced followed stalls of 6-32 ms): the
-#: robot never does that (it publishes every 1 ms; the FR3 aborts with
-#: ``communication_constraints_violation`` after 20 lost cycles rather than stall and burst).
-SIM_STALL_MS = 5.0
-
-
-def sim_stall_before_reflex(error: str) -> float | None:
-    """The longest ``readOnce`` wait (ms) in the 1 kHz trace of a reflex abort, or None.
-
-    ``FrankaArm``'s error carries the trace of the last cycles (``_Trace.describe``: time, elapsed,
-    success rate, read wait, work, ...). None when ``error`` is not a reflex abort with a trace.
-    """
-    if "aborted by reflex" not in error or "last cycles:" not in error:
-        return None
-    tail = error.split("last cycles:", 1)[1].split("max|qdd| joint", 1)[-1].split("(inputs:")[0]
-    values = tail.split()
-    rows = [values[i : i + 10] for i in range(0, len(values) - 9, 10)]
-    waits = [float(row[3]) for row in rows]
-    return max(waits) if waits else None
-
-
 def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path, kill_frames: int | None):
     done = threading.Event()
     errors = io.StringIO()
@@ -127,12 +106,8 @@ def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path
         if watcher is not None:
             watcher.join()
     sys.stderr.write(errors.getvalue())
-    stall = sim_stall_before_reflex(errors.getvalue()) if code else None
-    if stall is not None and stall >= SIM_STALL_MS:
-        # franka-sim 1.1.7 stalled and then sent the missed states in one burst: its rewind of a
-        # late answer then differences our next command over the whole run of lost cycles, which
-        # no client can satisfy (docs/live.md, "The arm"; test_runtime_franka_motion_resync.py).
-        pytest.skip(f"franka-sim published no state for {stall:.1f} ms before the reflex (its burst bug)")
+    if code:
+        skip_if_sim_stalled(errors.getvalue())
     assert code == 0, errors.getvalue()
     return Recording.load(out / "run.npz")
 
