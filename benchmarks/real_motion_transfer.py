@@ -171,6 +171,9 @@ VARIANTS: dict[str, Variant] = {
     "dropout05_ms_pose_vel1": Variant(_mlp(0.5, True, _MS, velocity_weight=1.0)),
     "dropout05_ms_pose_vel2": Variant(_mlp(0.5, True, _MS, velocity_weight=2.0)),
     "dropout05_ms_pose_vel4": Variant(_mlp(0.5, True, _MS, velocity_weight=4.0)),
+    # The library's linear resampling to 25 Hz (TrainConfig.resample; every source, 2026-12-24 session 4).
+    "linear": Variant(_mlp(resample="linear")),
+    "linear_seed1": Variant(_mlp(resample="linear", seed=1)),
 }
 
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from bvh_styles import UNITS, write_style_bvh
 from test_data_sources import _names_for
 
 from manicast.cli import main
+from manicast.forecast.training import recipe_config
 
 
 def test_train_base_on_two_bvh_studios(tmp_path, capsys):
@@ -20,7 +22,8 @@ def test_train_base_on_two_bvh_studios(tmp_path, capsys):
         write_style_bvh(b / f"{name}.bvh", "smpl", unit_m=UNITS["m"], up="z", frames=150)
     out = tmp_path / "run"
     argv = ["train", "base", "--data", str(a), str(b), "--quick", "--max-iterations", "4", "--epochs", "1"]
-    loss = ["--velocity-weight", "4", "--step-ramp", "0.5"]  # the loss options reach the run's config
+    # the loss and resampling options reach the run's config
+    loss = ["--velocity-weight", "4", "--step-ramp", "0.5", "--resample", "linear"]
     assert main([*argv, "--batch-size", "8", "--out", str(out), "--no-progress", *loss]) == 0
     text = capsys.readouterr().out
     assert "data: 4 episodes from 2 sources" in text and (out / "best.pt").is_file()
@@ -29,4 +32,12 @@ def test_train_base_on_two_bvh_studios(tmp_path, capsys):
     assert record["episodes"] == {str(a): {"train": 1, "val": 1}, str(b): {"train": 1, "test": 1}}
     config = json.loads((out / "config.json").read_text())
     assert config["train_config"]["velocity_weight"] == 4.0 and config["train_config"]["step_ramp"] == 0.5
+    assert config["train_config"]["resample"] == "linear"
     assert config["data"]["path"] == "<4 episodes in memory>"  # the sources are in data_sources.json
+
+
+def test_an_unknown_resampling_is_refused_by_name():
+    assert recipe_config("base", quick=True, resample="linear").window_config().resample == "linear"
+    assert recipe_config("base", quick=True).val_window_config().resample == "nearest"  # the paper's
+    with pytest.raises(ValueError, match=r"TrainConfig.resample must be one of \('nearest', 'linear'\)"):
+        recipe_config("base", quick=True, resample="cubic")

@@ -11,11 +11,12 @@ from manicast.data.regimes import LOCOMOTION_MIN_SPEED_M_S, regime_masks, window
 from manicast.data.windows import WindowConfig, make_window_set
 
 
-def test_waist_speed_is_the_net_horizontal_speed_over_the_window(tmp_path):
+@pytest.mark.parametrize("resample", ["nearest", "linear"])
+def test_waist_speed_is_the_net_horizontal_speed_over_the_window(tmp_path, resample):
     for name, speed in (("walk", 1.2), ("still", 0.0), ("slow", 0.2)):
         write_style_bvh(tmp_path / f"{name}.bvh", "lafan1", unit_m=UNITS["cm"], frames=90, walk_m_s=speed)
     episodes = read_episodes(tmp_path)  # sorted: slow, still, walk
-    windows = make_window_set(episodes, WindowConfig(stride=3))
+    windows = make_window_set(episodes, WindowConfig(stride=3, resample=resample))
     got = window_waist_speed(windows, episodes)
     expected = np.array([0.2, 0.0, 1.2])[windows.episode]
     np.testing.assert_allclose(got, expected, atol=2e-3)  # the turning root does not move the waist

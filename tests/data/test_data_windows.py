@@ -10,6 +10,7 @@ from manicast.data.windows import (
     make_windows,
     reaching_person_mask,
     resample_indices,
+    resample_linear,
     split_episodes,
     to_local,
     to_world,
@@ -162,7 +163,53 @@ def test_window_set_concat_and_split():
     assert eps[0] in split_episodes(eps, seed=1)["test"]
 
 
+def _ramp(rate: float, seconds: float = 3.0, speed: float = 0.5) -> Episode:
+    """Every joint moving along +x at ``speed`` m/s, recorded at ``rate`` Hz (a 30 fps BVH's case)."""
+    f = int(seconds * rate)
+    t = np.arange(f) / rate
+    pos = _episode(seconds=seconds, rate=rate).persons["A"].positions[:1].repeat(f, axis=0)
+    pos[..., 0] += (speed * t)[:, None].astype(np.float32)
+    return Episode(persons={"A": PersonTrack.from_positions(pos)}, joint_names=REQUIRED_JOINTS, rate_hz=rate)
+
+
+def test_linear_resampling_puts_30_fps_frames_at_exact_40_ms_steps():
+    ep = _ramp(30.0)
+    nearest = make_windows(ep, WindowConfig(stride=1))
+    linear = make_windows(ep, WindowConfig(stride=1, resample="linear"))
+    # the history's steps along x, in m: 0.5 m/s x 40 ms = 20 mm each with "linear"
+    steps_nearest = np.diff(nearest.history[:, :, 0, 0], axis=1)
+    steps_linear = np.diff(linear.history[:, :, 0, 0], axis=1)
+    np.testing.assert_allclose(steps_linear, 0.02, atol=2e-6)
+    # the release's nearest frames step one or two 33 ms frames: 16.7 or 33.3 mm
+    assert (
+        np.isclose(steps_nearest, 0.5 / 30, atol=2e-6).any()
+        and np.isclose(steps_nearest, 1 / 30, atol=2e-6).any()
+    )
+    np.testing.assert_allclose(linear.time_s, (np.arange(len(linear)) + 9) / 25.0)
+    np.testing.assert_allclose(linear.future[:, -1, 0, 0], 0.5 * 25 / 25.0, atol=2e-6)  # 1 s ahead: 0.5 m
+
+
+def test_linear_resampling_marks_what_it_interpolates_from_a_missing_frame():
+    positions = np.arange(13, dtype=np.float32)[:, None, None].repeat(3, axis=2)  # (13, 1, 3)
+    missing = np.zeros((13, 1), bool)
+    missing[7] = True
+    positions[7] = np.nan  # what a reader may leave in a missing joint
+    out, gone, times = resample_linear(positions, missing, 30.0, 25.0)
+    # model frames at 0, 40, 80, ... ms = source frames 0, 1.2, 2.4, 3.6, 4.8, 6.0, 7.2, 8.4, 9.6, 10.8, 12.0
+    assert out.shape == (11, 1, 3) and np.allclose(times, np.arange(11) / 25.0)
+    assert gone[:, 0].tolist() == [False] * 5 + [False, True] + [False] * 4  # 6.0 is frame 6 alone
+    np.testing.assert_allclose(out[~gone[:, 0], 0, 0], (np.arange(11) * 1.2)[~gone[:, 0]], atol=1e-5)
+    assert np.isfinite(out[~gone[:, 0]]).all()
+    # 120 Hz -> 25 Hz: every fifth model frame falls on a source frame and copies it
+    idx_out, _, _ = resample_linear(
+        np.arange(121, dtype=np.float32)[:, None, None], np.zeros((121, 1), bool), 120.0, 25.0
+    )
+    assert idx_out[5, 0, 0] == 24.0 and np.isclose(idx_out[1, 0, 0], 4.8)
+
+
 def test_config_validation():
+    with pytest.raises(ValueError, match="resample"):
+        WindowConfig(resample="cubic")
     with pytest.raises(ValueError, match="heading"):
         WindowConfig(heading="north")
     with pytest.raises(ValueError, match="history"):

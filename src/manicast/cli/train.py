@@ -28,7 +28,7 @@ from manicast.cli import check_device
 from manicast.cli.data_options import add_read_options, read_options
 from manicast.conventions import canonical_task
 from manicast.data.sources import read_sources, split_counts
-from manicast.data.windows import HEADINGS
+from manicast.data.windows import HEADINGS, RESAMPLE_METHODS
 from manicast.forecast.training import QUICK, RECIPE_NAMES, RECIPES, TRANSITION_SOURCES, recipe_config, train
 from manicast.rundirs import check_run_dir
 
@@ -112,6 +112,13 @@ def _add_recipe(sub: argparse._SubParsersAction, recipe: str) -> None:
         help="window heading convention (recorded in checkpoints)",
     )
     p.add_argument(
+        "--resample",
+        choices=RESAMPLE_METHODS,
+        default=None,
+        help="how recordings reach 25 Hz: nearest frames (default, the paper's protocol) or linear "
+        "interpolation at exact 40 ms steps (for 30 fps sources, where the nearest frame steps 33 or 67 ms)",
+    )
+    p.add_argument(
         "--stride", type=int, metavar="N", help="model frames between training windows (default 1)"
     )
     p.add_argument("--steps-per-epoch", type=int, metavar="N", help="iterations per epoch")
@@ -180,6 +187,7 @@ def _run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         lr=args.lr,
         heading=args.heading,
+        resample=args.resample,
         stride=args.stride,
         steps_per_epoch=args.steps_per_epoch,
         max_iterations=args.max_iterations,

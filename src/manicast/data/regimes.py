@@ -61,11 +61,21 @@ def window_waist_speed(windows: WindowSet, episodes: Sequence[Episode]) -> np.nd
         if cfg.waist not in ep.joint_names:
             raise ValueError(f"{ep.source or ep.name}: person {person!r} has no {cfg.waist} joint")
         waist = ep.persons[person].positions[:, ep.joint_names.index(cfg.waist), :2].astype(np.float64)
-        idx = resample_indices(ep.num_frames, ep.rate_hz, cfg.model_rate_hz)
-        # the model frame of each window's last observed frame, from its time (exact: time = idx / rate)
-        last = np.searchsorted(idx, np.round(windows.time_s[sel] * ep.rate_hz).astype(np.int64))
-        first = idx[np.maximum(last - (cfg.history - 1), 0)]  # (a source slower than 25 Hz repeats frames)
-        end = idx[np.minimum(last + cfg.horizon, idx.size - 1)]
+        if cfg.resample == "linear":
+            # model frames at exact times: the source frames nearest the window's first and last
+            t_last = windows.time_s[sel]
+            t_first = np.maximum(t_last - (cfg.history - 1) / cfg.model_rate_hz, 0.0)
+            t_end = t_last + cfg.horizon / cfg.model_rate_hz
+            first = np.clip(np.round(t_first * ep.rate_hz).astype(np.int64), 0, ep.num_frames - 1)
+            end = np.clip(np.round(t_end * ep.rate_hz).astype(np.int64), 0, ep.num_frames - 1)
+        else:
+            idx = resample_indices(ep.num_frames, ep.rate_hz, cfg.model_rate_hz)
+            # the model frame of each window's last observed frame, from its time (exact: time = idx / rate)
+            last = np.searchsorted(idx, np.round(windows.time_s[sel] * ep.rate_hz).astype(np.int64))
+            first = idx[
+                np.maximum(last - (cfg.history - 1), 0)
+            ]  # (a source slower than 25 Hz repeats frames)
+            end = idx[np.minimum(last + cfg.horizon, idx.size - 1)]
         dt = (end - first) / ep.rate_hz
         speed[sel] = np.linalg.norm(waist[end] - waist[first], axis=-1) / np.maximum(dt, 1e-9)
     return speed

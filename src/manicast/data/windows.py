@@ -5,7 +5,11 @@ Protocol (paper, Sec. 5 and appendix):
 * **Resampling** 120 Hz -> 25 Hz with frame indices ``round(linspace(0, n - 1, round(n * 25 / 120)))``,
   as the released CoMaD loader does. That is true 25 Hz (a spacing of about 4.8 source frames); taking
   every 5th frame, as some of the release's evaluation scripts do, would be 24 Hz. We use the former
-  everywhere (:func:`resample_indices`).
+  by default (:func:`resample_indices`, ``resample="nearest"``). From 120 Hz the nearest frame is
+  at most 4.2 ms off the 40 ms grid; from a 30 fps source (BVH corpora such as Bandai Namco's,
+  LaFAN1, Mixamo) it steps 33 or 67 ms where the model assumes 40 ms. ``resample="linear"``
+  interpolates the positions at exactly ``k / 25`` s instead (:func:`resample_linear`), as the
+  live history does (:mod:`manicast.runtime.history`).
 * **Windows** of ``history = 10`` observed + ``horizon = 25`` future frames (0.4 s in, 1 s out), sliding by
   ``stride`` model frames.
 * **Local frame**: positions relative to the waist reference (``WaistLBack``) at the last observed frame.
@@ -36,6 +40,8 @@ from manicast.skeleton import FORECAST_JOINTS, SHOULDER_INDICES, WAIST_JOINT
 logger = logging.getLogger(__name__)
 
 HEADINGS = ("none", "canonical")
+#: How a recording is brought to the model rate: the release's nearest frames, or linear interpolation.
+RESAMPLE_METHODS = ("nearest", "linear")
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,8 @@ class WindowConfig:
         waist: the reference joint subtracted at the last observed frame.
         transition_lead: model frames before an annotated window's start that still count as
             transition; ``None`` means ``history`` (the released loader's choice).
+        resample: ``"nearest"`` (the release's frame indices, :func:`resample_indices`) or
+            ``"linear"`` (positions interpolated at exact model-frame times, :func:`resample_linear`).
     """
 
     model_rate_hz: float = MODEL_RATE_HZ
@@ -62,6 +70,7 @@ class WindowConfig:
     joints: tuple[str, ...] = FORECAST_JOINTS
     waist: str = WAIST_JOINT
     transition_lead: int | None = None
+    resample: str = "nearest"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.model_rate_hz) and self.model_rate_hz > 0):
@@ -72,6 +81,10 @@ class WindowConfig:
                 raise ValueError(f"WindowConfig.{name} must be a positive int (got {value!r})")
         if self.heading not in HEADINGS:
             raise ValueError(f"WindowConfig.heading must be one of {HEADINGS} (got {self.heading!r})")
+        if self.resample not in RESAMPLE_METHODS:
+            raise ValueError(
+                f"WindowConfig.resample must be one of {RESAMPLE_METHODS} (got {self.resample!r})"
+            )
         if self.transition_lead is not None and self.transition_lead < 0:
             raise ValueError(f"WindowConfig.transition_lead must be >= 0 (got {self.transition_lead!r})")
         if self.heading == "canonical" and not {"LShoulderBack", "RShoulderBack"} <= set(self.joints):
@@ -106,6 +119,48 @@ def resample_indices(num_frames: int, source_rate_hz: float, target_rate_hz: flo
         raise ValueError(f"rates must be > 0 Hz (got {source_rate_hz}, {target_rate_hz})")
     count = int(round(num_frames * target_rate_hz / source_rate_hz))
     return np.round(np.linspace(0, max(num_frames - 1, 0), count)).astype(np.int64)
+
+
+def resample_linear(
+    positions: np.ndarray, missing: np.ndarray, source_rate_hz: float, target_rate_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A recording at ``target_rate_hz`` by linear interpolation between its frames.
+
+    Model frame ``k`` is at exactly ``k / target_rate_hz`` seconds, between the source frames around
+    it; it is missing where a frame it takes weight from is missing (a frame that falls on a source
+    frame takes only that one).
+
+    Args:
+        positions: ``(F, J, 3)`` metres at ``source_rate_hz``.
+        missing: ``(F, J)`` bool, True where a joint was not seen.
+        source_rate_hz: the recording's rate in Hz.
+        target_rate_hz: the wanted rate in Hz (25).
+
+    Returns:
+        ``(positions (F', J, 3), missing (F', J), times (F',) s)`` with
+        ``F' = floor((F - 1) * target / source) + 1`` frames (none for an empty recording).
+    """
+    if source_rate_hz <= 0 or target_rate_hz <= 0:
+        raise ValueError(f"rates must be > 0 Hz (got {source_rate_hz}, {target_rate_hz})")
+    n = positions.shape[0]
+    if n == 0:
+        return positions[:0], missing[:0], np.zeros(0)
+    count = int(np.floor((n - 1) * target_rate_hz / source_rate_hz + 1e-9)) + 1
+    times = np.arange(count, dtype=np.float64) / target_rate_hz
+    source = times * source_rate_hz
+    lower = np.clip(np.floor(source + 1e-9).astype(np.int64), 0, n - 1)
+    upper = np.minimum(lower + 1, n - 1)
+    frac = np.clip(source - lower, 0.0, 1.0)
+    frac[frac < 1e-9] = 0.0
+    takes_upper = frac > 0.0
+    weight = frac[:, None, None]
+    # A frame on a source frame copies it (no 0 * NaN from a missing neighbour).
+    mixed = (1.0 - weight) * positions[lower] + weight * np.where(
+        takes_upper[:, None, None], positions[upper], 0.0
+    )
+    out = np.where(takes_upper[:, None, None], mixed, positions[lower]).astype(positions.dtype, copy=False)
+    gone = missing[lower] | (missing[upper] & takes_upper[:, None])
+    return out, gone, times
 
 
 def heading_rotation(left_shoulder: np.ndarray, right_shoulder: np.ndarray) -> np.ndarray:
@@ -346,15 +401,21 @@ def make_windows(
     wanted = (*config.joints, config.waist)
     for person in names:
         positions, missing = episode.joints(person, wanted)
-        idx = resample_indices(episode.num_frames, episode.rate_hz, config.model_rate_hz)
-        if idx.size < config.length:
+        if config.resample == "linear":
+            pos, miss_joint, frame_times = resample_linear(
+                positions, missing, episode.rate_hz, config.model_rate_hz
+            )
+        else:
+            idx = resample_indices(episode.num_frames, episode.rate_hz, config.model_rate_hz)
+            pos, miss_joint = positions[idx], missing[idx]  # (F25, J+1, 3), (F25, J+1)
+            frame_times = idx.astype(np.float64) / episode.rate_hz
+        if pos.shape[0] < config.length:
             parts.append(WindowSet.empty(config))
             continue
-        pos = positions[idx]  # (F25, J+1, 3)
-        miss = missing[idx].any(axis=1)  # (F25,)
+        miss = miss_joint.any(axis=1)  # (F25,)
         if not np.isfinite(pos[~miss]).all():
             raise DataError(episode.source, f"persons[{person!r}]", "non-finite position", "nan/inf")
-        starts = np.arange(0, idx.size - config.length + 1, config.stride, dtype=np.int64)
+        starts = np.arange(0, pos.shape[0] - config.length + 1, config.stride, dtype=np.int64)
         # A window is valid when none of its frames has a missing joint: sliding sum of the mask.
         csum = np.concatenate([[0], np.cumsum(miss.astype(np.int64))])
         bad = (csum[starts + config.length] - csum[starts]) > 0
@@ -379,7 +440,7 @@ def make_windows(
                 origin=origin,
                 rotation=rotation,
                 is_transition=_transition_starts(episode, starts, config),
-                time_s=idx[starts + last].astype(np.float64) / episode.rate_hz,
+                time_s=frame_times[starts + last],
                 episode=np.zeros(n, np.int64),
                 person=np.full(n, person),
                 task=np.full(n, episode.task or ""),

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from manicast.conventions import TASK_NAMES, canonical_task
-from manicast.data.windows import HEADINGS, WindowConfig
+from manicast.data.windows import HEADINGS, RESAMPLE_METHODS, WindowConfig
 from manicast.device import parse_device
 from manicast.forecast.checkpoint import architecture_for_config, architecture_names, get_architecture
 from manicast.forecast.training.augment import AugmentConfig
@@ -103,6 +103,9 @@ class TrainConfig:
             (annotated or cost-defined).
         tasks: CoMaD tasks to train on (directory names); ignored for a corpus.
         heading: window heading convention, ``"none"`` (the paper) or ``"canonical"``.
+        resample: how recordings are brought to 25 Hz: ``"nearest"`` (the release's frame indices)
+            or ``"linear"`` (interpolated at exact 40 ms steps; for 30 fps sources, where the
+            nearest frame steps 33 or 67 ms); see :mod:`manicast.data.windows`.
         stride: model frames between consecutive training windows.
         split_seed: seed of the 8:1:1 episode split of data without splits.
         seed: seed of initialisation, dropout and batch order.
@@ -154,6 +157,7 @@ class TrainConfig:
     stirring_reaching_only: bool = True
     tasks: tuple[str, ...] = TASK_NAMES
     heading: str = "none"
+    resample: str = "nearest"
     stride: int = 1
     split_seed: int = 0
     seed: int = 0
@@ -206,7 +210,11 @@ class TrainConfig:
     def window_config(self) -> WindowConfig:
         """How the training data are cut into windows for this run (the model's history and horizon)."""
         return WindowConfig(
-            history=self.model.history, horizon=self.model.horizon, stride=self.stride, heading=self.heading
+            history=self.model.history,
+            horizon=self.model.horizon,
+            stride=self.stride,
+            heading=self.heading,
+            resample=self.resample,
         )
 
     def val_window_config(self) -> WindowConfig:
@@ -307,6 +315,8 @@ def _check_data(config: TrainConfig) -> None:
         )
     if config.heading not in HEADINGS:
         raise ValueError(f"TrainConfig.heading must be one of {HEADINGS} (got {config.heading!r})")
+    if config.resample not in RESAMPLE_METHODS:
+        raise ValueError(f"TrainConfig.resample must be one of {RESAMPLE_METHODS} (got {config.resample!r})")
     tasks = tuple(canonical_task(t) for t in config.tasks)
     if not tasks or len(set(tasks)) != len(tasks):
         raise ValueError(f"TrainConfig.tasks must be distinct tasks of {TASK_NAMES} (got {config.tasks!r})")
