@@ -4,8 +4,8 @@ Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/real_motion_transfer.py \\
         --bandai BANDAI/Bandai-Namco-Research-Motiondataset-{1,2}/data \\
-        --cmu ../shared/data/cmu_mocap/asfamc [--stage val|test|done|all] [--variants before,chosen,...] \\
-        [--cache DIR] [--out DIR] [--json]
+        --cmu ../shared/data/cmu_mocap/asfamc [--stage val|val_linear|test|done|all] \\
+        [--variants before,chosen,...] [--cache DIR] [--out DIR] [--json]
 
 Issue 21 part 3 ("learning that transfers"). Every number is the all-joints error (mean over the 7
 forecast joints of the L2 distance, mm) at 40 / 120 / 280 / 520 ms / 1 s (25 Hz model frames 1, 3, 7,
@@ -33,6 +33,9 @@ forecast joints of the L2 distance, mm) at 40 / 120 / 280 / 520 ms / 1 s (25 Hz 
   frame to its last future frame, divided by that time (1.36 s), is at least 0.35 m/s, else
   *in-place*. 0.35 m/s is the threshold that best separates Bandai 1's locomotion contents (walk*,
   run, dash) from its in-place ones (3.5 % of windows misclassified; 0.30: 3.7 %, 0.40: 3.8 %).
+* ``--stage val_linear`` (added 2026-12-24, session 4): validation with Bandai 1 brought to 25 Hz by
+  linear interpolation first, so that its truth lies at exact 40 ms steps (the release's nearest
+  frames of a 30 fps file step 33 or 67 ms); for choosing ``TrainConfig.resample``.
 
 Variants (:data:`VARIANTS`): ``before`` is the quick profile as it was (issue 21's baseline); the
 others change one thing or combine what validation kept (see ``docs/real_motion.md`` for the table).
@@ -278,6 +281,8 @@ def run(
     plans: dict[str, tuple[list[Episode], dict[str, list[Episode]]]] = {}
     if stage in ("val", "all"):
         plans["val"] = (b2, {"bandai1": b1})
+    if stage == "val_linear":  # the validation truth at exact 40 ms steps (30 fps -> 25 Hz linearly)
+        plans["val_linear"] = (b2, {"bandai1_linear": [resample_linear(ep) for ep in b1]})
     if stage in ("test", "all"):
         for held in sorted(subjects):
             others = [ep for s, eps in sorted(subjects.items()) if s != held for ep in eps]
@@ -307,7 +312,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bandai", type=Path, nargs=2, required=True, help="Bandai 1 and 2 data dirs")
     parser.add_argument("--cmu", type=Path, required=True, help="CMU ASF/AMC directory (subjects 01, 03)")
-    parser.add_argument("--stage", choices=("val", "test", "done", "all"), default="val")
+    parser.add_argument("--stage", choices=("val", "val_linear", "test", "done", "all"), default="val")
     parser.add_argument("--variants", default="before,chosen", help=f"comma-separated, of {list(VARIANTS)}")
     parser.add_argument("--cache", type=Path, default=None, help="cache the parsed BVH and corpus here")
     parser.add_argument("--out", type=Path, default=None, help="keep runs and results.json here")

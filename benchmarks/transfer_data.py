@@ -26,6 +26,7 @@ from manicast.data.bvh import POSITION_CHANNELS, bvh_forward_kinematics, parse_b
 from manicast.data.episode import Episode, PersonTrack
 from manicast.data.rotations import up_axis_rotation
 from manicast.data.windows import WindowConfig, WindowSet, make_window_set
+from manicast.data.windows import resample_linear as windows_resample_linear
 from manicast.skeleton import FORECAST_JOINTS, WAIST_JOINT
 
 BANDAI_JOINTS: dict[str, str] = {
@@ -133,19 +134,13 @@ def resample_linear(episode: Episode, rate_hz: float = 25.0) -> Episode:
     """The episode at ``rate_hz`` by linear interpolation between its frames (no missing joints).
 
     :func:`manicast.data.windows.resample_indices` takes the nearest frame: 30 fps -> 25 Hz then steps
-    33 or 67 ms where the model assumes 40 ms.
+    33 or 67 ms where the model assumes 40 ms. The interpolation is the library's
+    (:func:`manicast.data.windows.resample_linear`, ``WindowConfig.resample="linear"``).
     """
-    n = episode.num_frames
-    duration = (n - 1) / episode.rate_hz
-    t = np.arange(int(np.floor(duration * rate_hz + 1e-9)) + 1) / rate_hz
-    src = t * episode.rate_hz
-    i0 = np.clip(np.floor(src).astype(np.int64), 0, n - 1)
-    i1 = np.clip(i0 + 1, 0, n - 1)
-    w = (src - i0)[:, None, None].astype(np.float32)
     persons = {}
     for name, track in episode.persons.items():
         if track.missing.any():
             raise ValueError(f"{episode.source}: resample_linear needs complete tracks")
-        p = track.positions
-        persons[name] = PersonTrack.from_positions((1 - w) * p[i0] + w * p[i1])
+        positions, _, _ = windows_resample_linear(track.positions, track.missing, episode.rate_hz, rate_hz)
+        persons[name] = PersonTrack.from_positions(positions)
     return dataclasses.replace(episode, persons=persons, rate_hz=rate_hz)
