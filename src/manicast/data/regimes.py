@@ -72,9 +72,8 @@ def window_waist_speed(windows: WindowSet, episodes: Sequence[Episode]) -> np.nd
             idx = resample_indices(ep.num_frames, ep.rate_hz, cfg.model_rate_hz)
             # the model frame of each window's last observed frame, from its time (exact: time = idx / rate)
             last = np.searchsorted(idx, np.round(windows.time_s[sel] * ep.rate_hz).astype(np.int64))
-            first = idx[
-                np.maximum(last - (cfg.history - 1), 0)
-            ]  # (a source slower than 25 Hz repeats frames)
+            # (a source slower than 25 Hz repeats frames)
+            first = idx[np.maximum(last - (cfg.history - 1), 0)]
             end = idx[np.minimum(last + cfg.horizon, idx.size - 1)]
         dt = (end - first) / ep.rate_hz
         speed[sel] = np.linalg.norm(waist[end] - waist[first], axis=-1) / np.maximum(dt, 1e-9)
