@@ -135,7 +135,7 @@ def sim_stall_before_reflex(error: str) -> float | None:
     return max(waits) if waits else None
 
 
-def skip_if_sim_stalled(error: str) -> None:
+def skip_if_sim_stalled(error: str, test: str = "") -> None:
     """Skip the test when ``error`` is a reflex abort after a franka-sim stall of SIM_STALL_MS or more.
 
     franka-sim 1.1.7 stalled and then sent the missed states in one burst: its rewind of a late
@@ -144,7 +144,9 @@ def skip_if_sim_stalled(error: str) -> None:
     """
     stall = sim_stall_before_reflex(error)
     if stall is not None and stall >= SIM_STALL_MS:
-        pytest.skip(f"franka-sim published no state for {stall:.1f} ms before the reflex (its burst bug)")
+        where = f"{test}: " if test else ""  # a skip reports the wrapper's line, not the test's
+        reason = f"franka-sim published no state for {stall:.1f} ms before the reflex (its burst bug)"
+        pytest.skip(where + reason)
 
 
 def test_the_stall_before_a_reflex_is_read_from_the_arms_trace():
@@ -171,8 +173,8 @@ def test_the_stall_before_a_reflex_is_read_from_the_arms_trace():
     error = f"Franka at 127.0.0.1: control loop stopped: {reflex}\nlast cycles:\n{trace.describe()}"
     assert sim_stall_before_reflex(error) == pytest.approx(6.5)
     assert sim_stall_before_reflex(error.replace("aborted by reflex", "stopped")) is None
-    with pytest.raises(pytest.skip.Exception, match="6.5 ms"):
-        skip_if_sim_stalled(error)
+    with pytest.raises(pytest.skip.Exception, match="^a_test: franka-sim published no state for 6.5 ms"):
+        skip_if_sim_stalled(error, "a_test")
     skip_if_sim_stalled(error.replace("6.50", "4.90"))  # a short wait: no skip, the test fails
 
 
@@ -190,7 +192,7 @@ def skips_on_sim_stall(test):
         try:
             test(*args, **kwargs)
         except RuntimeError as err:
-            skip_if_sim_stalled(str(err))
+            skip_if_sim_stalled(str(err), test.__name__)
             raise
 
     return run

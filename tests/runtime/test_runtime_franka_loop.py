@@ -107,7 +107,7 @@ def _run(host: str, episode, path: Path, task: str, duration_s: float, out: Path
             watcher.join()
     sys.stderr.write(errors.getvalue())
     if code:
-        skip_if_sim_stalled(errors.getvalue())
+        skip_if_sim_stalled(errors.getvalue(), f"the {task} closed loop")
     assert code == 0, errors.getvalue()
     return Recording.load(out / "run.npz")
 
