@@ -148,7 +148,11 @@ def test_garbage_truncated_and_out_of_order_packets_never_stop_the_source():
     server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     server.bind(("127.0.0.1", 0))
     server.settimeout(5.0)
-    config = NatNetSourceConfig(command_port=server.getsockname()[1], connect_timeout_s=5.0)
+    # No lateness filter: the frames below go out at once with stream times 0.1 s apart, exactly its
+    # default bound, so two read within 0.1 ms of each other count as early and one is dropped (a CI
+    # run lost frame 7 so). Lateness has its own tests (test_runtime_natnet_source.py).
+    port = server.getsockname()[1]
+    config = NatNetSourceConfig(command_port=port, connect_timeout_s=5.0, max_lateness_s=None)
     source = NatNetHumanSource(config)
     import threading
 
