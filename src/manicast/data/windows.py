@@ -154,10 +154,8 @@ def resample_linear(
     frac[frac < 1e-9] = 0.0
     takes_upper = frac > 0.0
     weight = frac[:, None, None]
-    # A frame on a source frame copies it (no 0 * NaN from a missing neighbour).
-    mixed = (1.0 - weight) * positions[lower] + weight * np.where(
-        takes_upper[:, None, None], positions[upper], 0.0
-    )
+    # A frame on a source frame copies it (a missing neighbour's NaN must not reach it as 0 * NaN).
+    mixed = (1.0 - weight) * positions[lower] + weight * positions[upper]
     out = np.where(takes_upper[:, None, None], mixed, positions[lower]).astype(positions.dtype, copy=False)
     gone = missing[lower] | (missing[upper] & takes_upper[:, None])
     return out, gone, times
