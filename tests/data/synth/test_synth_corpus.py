@@ -11,24 +11,12 @@ import numpy as np
 import pytest
 
 from manicast.conventions import MOCAP_RATE_HZ as RATE_HZ
-from manicast.data.episode import Episode, PersonTrack
 from manicast.data.io import read_episodes
 from manicast.data.synth.anthropometry import Person
-from manicast.data.synth.corpus import (
-    ACTIVITIES,
-    STRIKE_CHORD_M,
-    STRIKE_LEG_S,
-    _activity,
-    _Subject,
-    corpus_episode,
-)
-from manicast.data.synth.corpus_stats import (
-    fast_submovement_statistics,
-    whole_body_statistics,
-)
+from manicast.data.synth.corpus import ACTIVITIES, _activity, _Subject, corpus_episode
+from manicast.data.synth.corpus_stats import whole_body_statistics
 from manicast.data.synth.forecastability import forecastability_statistics
 from manicast.data.synth.realism import realism_statistics
-from manicast.skeleton import COMAD_MARKER_INDEX
 
 #: Real reference values (docs/corpus.md): CMU 01+03 pooled unless named, KTH = the handover sample.
 REAL = {
@@ -66,50 +54,6 @@ def test_every_activity_moves_the_body(kind):
     assert np.isfinite(markers).all()
     travel = np.linalg.norm(markers - markers[:1], axis=-1).max()
     assert travel > (0.02 if kind == "pause" else 0.08), (kind, travel)
-
-
-def _wrist_episode(wrist: np.ndarray, rate_hz: float) -> Episode:
-    """One person whose right wrist follows ``wrist`` ``(T, 3)`` m, the rest still, the waist at 0."""
-    names = ("LWristOut", "RWristOut", "WaistLBack")
-    pos = np.zeros((len(wrist), 3, 3))
-    pos[:, 0] = [0.2, 0.2, 0.0]
-    pos[:, 1] = wrist
-    return Episode({"p": PersonTrack.from_positions(pos)}, names, rate_hz, name="synthetic")
-
-
-def test_fast_submovements_of_a_known_signal():
-    t = np.arange(0, 10, 1 / 120)
-    # Out and back along x every 0.8 s, 0.4 m peak to peak: fast (peak ~1.6 m/s), 0.4 s legs, reversing.
-    swing = np.stack([0.2 * np.sin(2 * np.pi * t / 0.8), 0 * t, 0 * t], axis=-1)
-    s = fast_submovement_statistics([_wrist_episode(swing, 120.0)]).values
-    assert s["fast_submove_reversal_share"] > 0.95
-    assert s["fast_submove_duration_p50"] == pytest.approx(0.4, abs=0.04)
-    assert s["fast_submove_chord_p50"] == pytest.approx(0.4, abs=0.03)
-    assert s["fast_submove_peak_p50"] == pytest.approx(2 * np.pi * 0.2 / 0.8, rel=0.1)
-    assert s["fast_submoves_per_min"] == pytest.approx(150, rel=0.05)  # 2 per 0.8 s
-    # The same at 30 Hz (resampled to the common rate first): the same sub-movements.
-    s30 = fast_submovement_statistics([_wrist_episode(swing[::4], 30.0)]).values
-    assert s30["fast_submove_duration_p50"] == pytest.approx(s["fast_submove_duration_p50"], abs=0.034)
-    # Slow motion has no fast sub-movement.
-    slow = swing * 0.2
-    with pytest.raises(ValueError, match="no fast wrist sub-movement"):
-        fast_submovement_statistics([_wrist_episode(slow, 120.0)])
-
-
-def test_strikes_are_fast_and_turn_back():
-    rng = np.random.default_rng([3, 1])
-    subject = _Subject(Person.sample("S", rng), rng)
-    end = _activity(subject, "strike", 0.5)
-    rendered = subject.actor.render(int((end + 1.0) * RATE_HZ), RATE_HZ)
-    names = ("LWristOut", "RWristOut", "WaistLBack")
-    m = rendered.markers[:, [COMAD_MARKER_INDEX[n] for n in names]]
-    ep = Episode({"p": PersonTrack.from_positions(m)}, names, RATE_HZ, name="strike")
-    s = fast_submovement_statistics([ep]).values
-    # Each stroke's legs last about what was drawn (the body's rendering smooths them a little).
-    assert STRIKE_LEG_S[0] - 0.05 < s["fast_submove_duration_p50"] < STRIKE_LEG_S[1] + 0.15
-    assert STRIKE_CHORD_M[0] - 0.1 < s["fast_submove_chord_p50"] < STRIKE_CHORD_M[1] + 0.05
-    assert s["fast_submove_reversal_share"] > 0.3  # every return turns back (the next stroke may not)
-    assert s["fast_submove_continue_share"] < 0.2
 
 
 def test_schedule_holds_the_repertoire(corpus):

@@ -81,7 +81,6 @@ ACTIVITIES: dict[str, float] = {
     "wipe": 0.03,
     "pause": 0.02,
     "exercise": 0.05,
-    "strike": 0.04,
     "turn": 0.04,
     "step": 0.03,
 }
@@ -91,18 +90,6 @@ ACTIVITIES: dict[str, float] = {
 TRUNK_LEAD_S: tuple[float, float] = (0.05, 0.4)
 #: Largest anticipatory trunk lean before a reach to a far, low target, radians.
 TRUNK_LEAD_RAD: float = 0.25
-#: Duration of one leg (out, or back) of a strike, seconds, log-uniform. Measured on the Bandai Namco
-#: Research Motion Dataset 1's in-place contents (wrists relative to the waist at 30 Hz, sub-movements
-#: between speed minima whose peak exceeds 1 m/s): median 0.40 s over all of them (punch p10-p90
-#: 0.33-0.67 s, bye and byebye medians 0.27 s).
-STRIKE_LEG_S: tuple[float, float] = (0.25, 0.55)
-#: Straight-line length of one leg of a strike, metres, uniform: the same sub-movements' chord,
-#: median 0.46 m (punch p10-p90 0.24-0.47 m, bye 0.31-0.62 m).
-STRIKE_CHORD_M: tuple[float, float] = (0.25, 0.55)
-#: Strokes per strike bout (inclusive range); Bandai 1's punch and bye files hold 2-8.
-STRIKE_STROKES: tuple[int, int] = (2, 6)
-#: Longest pause between a stroke's return and the next stroke, seconds (uniform from 0).
-STRIKE_PAUSE_S: float = 0.25
 #: Cruising walking speed, m/s: from the measured pelvis speed of CMU subject 03 walking on uneven
 #: terrain (p10 0.39, p50 0.65, p90 0.96 m/s) up to comfortable adult gait on level ground
 #: (1.27-1.46 m/s, Bohannon 1997, Age Ageing 26:15-19).
@@ -427,11 +414,6 @@ def _do_exercise(subject: _Subject, kind: str, side: str, other: str, t: float, 
     return _exercise(subject, t)
 
 
-def _do_strike(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
-    """Strikes (see :func:`_strike`)."""
-    return _strike(subject, side, t)
-
-
 def _do_pause(subject: _Subject, kind: str, side: str, other: str, t: float, speed: float) -> float:
     """Stand still for 0.3-2 s, now and then letting both hands rest."""
     a, rng = subject.actor, subject.rng
@@ -464,7 +446,6 @@ ACTIVITY_SCRIPTS: dict[str, ActivityScript] = {
     "overhead": _do_overhead,
     "climb": _do_climb,
     "exercise": _do_exercise,
-    "strike": _do_strike,
 }
 
 
@@ -543,54 +524,6 @@ def _exercise(subject: _Subject, t: float) -> float:
         )
     end = start + length
     return max(a.reach(h, subject.rest(h), end, tolerance=0.08, look=False) for h in ("L", "R"))
-
-
-def _strike(subject: _Subject, side: str, t: float) -> float:
-    """A bout of quick out-and-back strokes from a guard in front of the chest: punches, chops, swipes.
-
-    Each stroke goes out along a random direction in front of the body (forward, down or across) and
-    straight back, with no hold, one or the other hand (alternating half the time). Fast in-place
-    motion that reverses within half a second: real gesturing, sports and play hold much of it (the
-    Bandai Namco data's punches, waves and slashes reverse after 82 % of their fast sub-movements,
-    see :data:`STRIKE_LEG_S`), a reach to a target does not.
-    """
-    a, rng = subject.actor, subject.rng
-    b = a.person.body
-    guard = {
-        h: subject.world(
-            rng.uniform(0.2, 0.32),
-            SIDE_SIGN[h] * rng.uniform(0.08, 0.2),
-            b.trunk_length * rng.uniform(0.55, 0.8),
-        )
-        for h in ("L", "R")
-    }
-    start = max(a.reach(h, guard[h], t, tolerance=0.08) for h in ("L", "R"))
-    yaw = float(a.yaw.planned[0])
-    forward = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    up = np.array([0.0, 0.0, 1.0])
-    hand = side
-    for _ in range(int(rng.integers(STRIKE_STROKES[0], STRIKE_STROKES[1] + 1))):
-        if rng.random() < 0.5:
-            hand = "L" if hand == "R" else "R"
-        kind = rng.random()
-        if kind < 0.5:  # forward: a punch or a push
-            direction = forward + rng.uniform(-0.3, 0.3) * left + rng.uniform(-0.2, 0.3) * up
-        elif kind < 0.75:  # down: a chop
-            direction = -up + rng.uniform(0.1, 0.6) * forward + rng.uniform(-0.3, 0.3) * left
-        else:  # across the body: a swipe
-            direction = (
-                -SIDE_SIGN[hand] * left + rng.uniform(0.0, 0.5) * forward + rng.uniform(-0.4, 0.4) * up
-            )
-        direction = direction / np.linalg.norm(direction)
-        chord = rng.uniform(*STRIKE_CHORD_M)
-        out_s = math.exp(rng.uniform(math.log(STRIKE_LEG_S[0]), math.log(STRIKE_LEG_S[1])))
-        back_s = out_s * rng.uniform(0.9, 1.4)
-        hit = a.reach(hand, guard[hand] + chord * direction, start, duration=out_s, look=False)
-        start = a.reach(hand, guard[hand], hit, duration=back_s, look=False) + rng.uniform(
-            0.0, STRIKE_PAUSE_S
-        )
-    return max(a.reach(h, subject.rest(h), start, tolerance=0.08, look=False) for h in ("L", "R"))
 
 
 def _arm_cycle(
