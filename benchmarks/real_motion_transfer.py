@@ -33,6 +33,11 @@ forecast joints of the L2 distance, mm) at 40 / 120 / 280 / 520 ms / 1 s (25 Hz 
   frame to its last future frame, divided by that time (1.36 s), is at least 0.35 m/s, else
   *in-place*. 0.35 m/s is the threshold that best separates Bandai 1's locomotion contents (walk*,
   run, dash) from its in-place ones (3.5 % of windows misclassified; 0.30: 3.7 %, 0.40: 3.8 %).
+* ``--stage corpus`` (added 2026-12-24, session 5): the Base of a generated corpus alone (the role
+  AMASS plays; what ``reproduce`` pre-trains by default), for changes of the generator. Variants
+  ``corpus_only*`` (0.5 h of corpus, corpus seed 0 / 1 / 2, the corpus's own val split for the
+  bookkeeping) are scored on Bandai 1 (validation: a generator calibrated on Bandai 1 is not
+  validated by it) and on CMU 01, CMU 03 and, with ``--kth``, the KTH handover sample (test).
 * ``--stage val_linear`` (added 2026-12-24, session 4): validation with Bandai 1 brought to 25 Hz by
   linear interpolation first, so that its truth lies at exact 40 ms steps (the release's nearest
   frames of a 30 fps file step 33 or 67 ms); for choosing ``TrainConfig.resample``.
@@ -83,13 +88,15 @@ class Variant:
 
     Attributes:
         overrides: :func:`~manicast.forecast.training.recipe_config` overrides.
-        corpus_hours: hours of generated corpus (seed 0) added to the training data.
+        corpus_hours: hours of generated corpus added to the training data.
         linear_bandai: resample the Bandai training files to 25 Hz by linear interpolation first.
+        corpus_seed: the generated corpus's seed.
     """
 
     overrides: dict[str, Any]
     corpus_hours: float = 0.0
     linear_bandai: bool = False
+    corpus_seed: int = 0
 
 
 def _mlp(
@@ -177,6 +184,10 @@ VARIANTS: dict[str, Variant] = {
     # The library's linear resampling to 25 Hz (TrainConfig.resample; every source, 2026-12-24 session 4).
     "linear": Variant(_mlp(resample="linear")),
     "linear_seed1": Variant(_mlp(resample="linear", seed=1)),
+    # The generated corpus alone (--stage corpus; 2026-12-24 session 5), three corpus seeds.
+    "corpus_only": Variant(_mlp(), corpus_hours=0.5),
+    "corpus_only_c1": Variant(_mlp(), corpus_hours=0.5, corpus_seed=1),
+    "corpus_only_c2": Variant(_mlp(), corpus_hours=0.5, corpus_seed=2),
 }
 
 
@@ -225,17 +236,32 @@ def score(model: torch.nn.Module, ew: EvalWindows) -> dict[str, Any]:
     return out
 
 
-def corpus_episodes(hours: float, cache: Path | None) -> list[Episode]:
-    """``hours`` of generated corpus (seed 0) in memory, cached as a pickle under ``cache``."""
+def corpus_episodes(hours: float, cache: Path | None, seed: int = 0) -> list[Episode]:
+    """``hours`` of generated corpus (``seed``) in memory, cached as a pickle under ``cache``.
+
+    Each episode carries its split of :func:`~manicast.data.synth.corpus.corpus_splits` (as
+    ``manicast data generate-corpus`` writes it); a cache names the generator's source hash, so a
+    changed generator is not read from an old cache.
+    """
+    import hashlib
     import math
 
-    from manicast.data.synth.corpus import EPISODE_S, corpus_episode
+    import manicast.data.synth as synth
+    from manicast.data.synth.corpus import EPISODE_S, corpus_episode, corpus_splits
 
-    path = None if cache is None else cache / f"corpus-{hours}.pkl"
+    sources = sorted(Path(synth.__file__).parent.glob("*.py"))
+    code = hashlib.blake2b(b"".join(f.read_bytes() for f in sources), digest_size=6).hexdigest()
+    path = None if cache is None else cache / f"corpus-{hours}-seed{seed}-{code}.pkl"
     if path is not None and path.exists():
         with path.open("rb") as fh:
             return pickle.load(fh)  # noqa: S301 - our own cache
-    episodes = [corpus_episode(i, 0, EPISODE_S) for i in range(math.ceil(hours * 3600 / EPISODE_S))]
+    count = math.ceil(hours * 3600 / EPISODE_S)
+    episodes = [
+        dataclasses.replace(ep, metadata={**ep.metadata, "split": split})
+        for ep, split in zip(
+            (corpus_episode(i, seed, EPISODE_S) for i in range(count)), corpus_splits(count), strict=True
+        )
+    ]
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("wb") as fh:
@@ -255,10 +281,10 @@ def run_variant(
         ]
     data = split_tag(train_episodes)
     if variant.corpus_hours > 0:
-        data += [
-            dataclasses.replace(ep, metadata={**ep.metadata, "split": "train"})
-            for ep in corpus_episodes(variant.corpus_hours, cache)
-        ]
+        corpus = corpus_episodes(variant.corpus_hours, cache, variant.corpus_seed)
+        if data:  # beside real data the whole corpus trains (the real files validate)
+            corpus = [dataclasses.replace(ep, metadata={**ep.metadata, "split": "train"}) for ep in corpus]
+        data += corpus
     t0 = time.perf_counter()
     result = train(config, data, out=out)
     seconds = time.perf_counter() - t0
@@ -269,16 +295,19 @@ def run_variant(
     }
 
 
-def run(
-    bandai: Sequence[Path], cmu: Path, stage: str, variants: Sequence[str], out: Path, cache: Path | None
-) -> dict[str, Any]:
-    """The stages of the protocol for each variant; see the module docstring."""
-    b1, b2 = (read_bandai(d, cache) for d in bandai)
-    subjects: dict[str, list[Episode]] = {}
-    for ep in read_episodes(cmu):
-        subjects.setdefault(ep.name.split("_")[0], []).append(ep)
-    res: dict[str, Any] = {"locomotion_mps": LOCOMOTION_MPS, "heading": HEADING, "stages": {}}
-    plans: dict[str, tuple[list[Episode], dict[str, list[Episode]]]] = {}
+#: A stage's training episodes and its scored sets (name -> episodes).
+Plan = tuple[list[Episode], dict[str, list[Episode]]]
+
+
+def plans_of(
+    stage: str,
+    b1: list[Episode],
+    b2: list[Episode],
+    subjects: dict[str, list[Episode]],
+    kth: Path | None = None,
+) -> dict[str, Plan]:
+    """What each stage trains on and scores (module docstring), by stage name."""
+    plans: dict[str, Plan] = {}
     if stage in ("val", "all"):
         plans["val"] = (b2, {"bandai1": b1})
     if stage == "val_linear":  # the validation truth at exact 40 ms steps (30 fps -> 25 Hz linearly)
@@ -287,9 +316,32 @@ def run(
         for held in sorted(subjects):
             others = [ep for s, eps in sorted(subjects.items()) if s != held for ep in eps]
             plans[f"test_cmu{held}"] = (b1 + b2 + others, {f"cmu{held}": subjects[held]})
+    if stage == "corpus":  # the generated corpus alone: no real training data
+        tests = {f"cmu{s}": eps for s, eps in sorted(subjects.items())}
+        if kth is not None:
+            tests["kth"] = list(read_episodes(kth))
+        plans["corpus"] = ([], {"bandai1": b1, **tests})
     if stage in ("done", "all"):
         plans["done_when"] = (b1 + b2 + [ep for s in sorted(subjects) for ep in subjects[s]], {})
-    for plan, (train_eps, eval_eps) in plans.items():
+    return plans
+
+
+def run(
+    bandai: Sequence[Path],
+    cmu: Path,
+    stage: str,
+    variants: Sequence[str],
+    out: Path,
+    cache: Path | None,
+    kth: Path | None = None,
+) -> dict[str, Any]:
+    """The stages of the protocol for each variant; see the module docstring."""
+    b1, b2 = (read_bandai(d, cache) for d in bandai)
+    subjects: dict[str, list[Episode]] = {}
+    for ep in read_episodes(cmu):
+        subjects.setdefault(ep.name.split("_")[0], []).append(ep)
+    res: dict[str, Any] = {"locomotion_mps": LOCOMOTION_MPS, "heading": HEADING, "stages": {}}
+    for plan, (train_eps, eval_eps) in plans_of(stage, b1, b2, subjects, kth).items():
         evals = {k: eval_windows(v, HEADING, stride=1) for k, v in eval_eps.items()}
         res["stages"][plan] = {}
         for name in variants:
@@ -312,7 +364,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bandai", type=Path, nargs=2, required=True, help="Bandai 1 and 2 data dirs")
     parser.add_argument("--cmu", type=Path, required=True, help="CMU ASF/AMC directory (subjects 01, 03)")
-    parser.add_argument("--stage", choices=("val", "val_linear", "test", "done", "all"), default="val")
+    parser.add_argument(
+        "--stage", choices=("val", "val_linear", "test", "corpus", "done", "all"), default="val"
+    )
+    parser.add_argument("--kth", type=Path, default=None, help="the KTH handover sample (--stage corpus)")
     parser.add_argument("--variants", default="before,chosen", help=f"comma-separated, of {list(VARIANTS)}")
     parser.add_argument("--cache", type=Path, default=None, help="cache the parsed BVH and corpus here")
     parser.add_argument("--out", type=Path, default=None, help="keep runs and results.json here")
@@ -325,7 +380,7 @@ def main() -> None:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) if args.out is None else new_run_dir(args.out, "real_motion_transfer")
-        res = run(args.bandai, args.cmu, args.stage, variants, out, args.cache)
+        res = run(args.bandai, args.cmu, args.stage, variants, out, args.cache, args.kth)
         (out / "results.json").write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(res, indent=2))
