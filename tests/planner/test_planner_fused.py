@@ -138,6 +138,19 @@ class SphereHeight:
         return batch.spheres[..., 2].mean(dim=-1) + (1.0 - batch.ee_rotation[..., 2, 2])
 
 
+class ToolDown:
+    """A task term that says it reads nothing beyond the pose (``requires``, as the stirring task)."""
+
+    requires = frozenset()
+
+    def __init__(self) -> None:
+        self.saw_spheres: bool | None = None
+
+    def __call__(self, batch: RolloutBatch, forecast) -> torch.Tensor:
+        self.saw_spheres = batch.spheres is not None
+        return 1.0 - batch.ee_rotation[..., 2, 2] + batch.ee_position[..., 2]
+
+
 class Stop2(StopCost):
     """A subclass of a fused term: it must run its own ``forward``, not the kernel's."""
 
@@ -159,6 +172,45 @@ def test_terms_the_kernel_does_not_know_run_on_the_kernel_outputs():
     arm = mpc._state(JointState(np.asarray(READY_POSE), np.zeros(7)))
     terms_out = assert_same_costs(ref, fused, arm, fixed_samples(mpc, 2.0))
     assert {"stop", "task", "human_collision"} <= set(terms_out)
+
+
+def test_sphere_centres_are_written_only_for_a_task_term_that_reads_them():
+    mpc = planner("fused")
+    goal, person = scene(mpc, np.asarray(READY_POSE), 0.3)
+    state = JointState(np.asarray(READY_POSE), np.zeros(7))
+    reads = {"undeclared": SphereHeight(), "declared": ToolDown()}
+    planners = {name: ArmMPC(mpc.config, task_costs=[cost]) for name, cost in reads.items()}
+    assert planners["undeclared"].rollout.generic_reads_spheres  # no ``requires``: everything
+    assert not planners["declared"].rollout.generic_reads_spheres
+    from manicast.tasks.handover.cost import HandoverTask
+    from manicast.tasks.stirring.cost import StirringTask
+    from manicast.tasks.table_setting.cost import TableSettingTask
+
+    assert StirringTask.requires == HandoverTask.requires == frozenset()
+    assert "spheres" in TableSettingTask.requires  # its clearance term reads them
+    # Writing them or not changes no bit of the plan (they are an output only).
+    forced_cost = ToolDown()
+    forced = ArmMPC(mpc.config, task_costs=[forced_cost])
+    forced.rollout.generic_reads_spheres = True
+    with torch.no_grad():
+        for _ in range(3):
+            a = planners["declared"].command(state, forecast=person, goal=goal)
+            b = forced.command(state, forecast=person, goal=goal)
+            np.testing.assert_array_equal(a.acceleration, b.acceleration)
+            assert a.cost == b.cost
+    assert reads["declared"].saw_spheres is False and forced_cost.saw_spheres is True
+
+
+def test_the_pose_is_copied_particle_major_by_each_range():
+    rng = np.random.default_rng(0)
+    ee = rng.standard_normal((6, 12, 5)).astype(np.float32)  # (H, 12, K)
+    position = np.full((5, 6, 3), np.nan, np.float32)
+    rotation = np.full((5, 6, 9), np.nan, np.float32)
+    for start, stop in ((0, 2), (2, 5), (5, 6)):
+        _fused_kernels.split_pose(ee, position, rotation, start, stop)
+    view = torch.from_numpy(ee).permute(2, 0, 1)  # (K, H, 12), what _batch_from copied before
+    np.testing.assert_array_equal(position, view[..., :3].contiguous().numpy())
+    np.testing.assert_array_equal(rotation, view[..., 3:].contiguous().numpy())
 
 
 def test_fused_batch_carries_what_every_term_reads():

@@ -590,3 +590,16 @@ if numba is not None:
                 row = costs[order[t], h]
                 for k in range(n_k):
                     total[k] += row[k]
+
+    @_jit
+    def split_pose(ee, position, rotation, h_start, h_stop):  # noqa: D103
+        # ee (H, 12, K): TCP position then row-major rotation per step (step_costs' output) ->
+        # position (K, H, 3) and rotation (K, H, 9), particle-major, for steps h_start..h_stop-1.
+        # A copy: the same numbers as ``ee.permute(2, 0, 1)[..., :3 / 3:]`` made contiguous.
+        n_h, _, n_k = ee.shape
+        for h in range(max(h_start, 0), min(h_stop, n_h)):
+            for k in range(n_k):
+                for c in range(3):
+                    position[k, h, c] = ee[h, c, k]
+                for c in range(9):
+                    rotation[k, h, c] = ee[h, 3 + c, k]

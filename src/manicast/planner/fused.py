@@ -113,6 +113,13 @@ def fused_unavailable(kinematics: Any, device: torch.device, dtype: torch.dtype)
     return None
 
 
+def _reads(term: CostTerm) -> frozenset[str]:
+    """What ``term`` reads of a batch: its ``requires``, and for the task term its task terms'."""
+    if isinstance(term, TaskTerms):
+        return term.requires | term.reads()
+    return term.requires
+
+
 def _f32(values: Any) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(values, dtype=np.float32))
 
@@ -202,6 +209,9 @@ class FusedArmRollout(ArmRollout):
                 self.fused[slot] = term
             else:
                 self.generic.append(term)
+        #: Whether a term evaluated on a batch reads the sphere centres (else the controller's
+        #: rollout does not write them: 2.25 M floats per 500 x 30 call of the human model).
+        self.generic_reads_spheres = any("spheres" in _reads(term) for term in self.generic)
         self._weights = np.zeros(kernels.NUM_SLOTS, dtype=np.float32)
         for slot, term in self.fused.items():
             self._weights[slot] = term.weight
@@ -466,7 +476,7 @@ class FusedArmRollout(ArmRollout):
         buf = self._scratch(k, h)
         acts = buf["actions"]
         np.copyto(acts, actions.detach().to(torch.float32).numpy().transpose(1, 2, 0))
-        write = with_spheres or bool(self.generic)
+        write = with_spheres or self.generic_reads_spheres
         outputs = self._outputs(k, h, write, reuse and self.reuse_outputs)
         q, qd, qdd, costs, ee = (cast(torch.Tensor, outputs[n]) for n in ("q", "qd", "qdd", "costs", "ee"))
         spheres = outputs["spheres"]
@@ -480,6 +490,16 @@ class FusedArmRollout(ArmRollout):
         caps = self._capsules()
         outs = (costs.numpy(), ee.numpy(), buf["no_spheres"] if spheres is None else spheres.numpy())
         sin, cos = buf["sin"], buf["cos"]
+        # A batch is built from these outputs (with_spheres: batch(); generic terms: __call__):
+        # its particle-major pose is copied out by each range's own thread (as _batch_from would).
+        split = with_spheres or bool(self.generic)
+        position = torch.empty((k, h, 3)) if split else None
+        rotation = torch.empty((k, h, 3, 3)) if split else None
+        pose_out = (
+            None
+            if position is None or rotation is None
+            else (position.numpy(), rotation.numpy().reshape(k, h, 9))
+        )
 
         def steps(chunk: int, start: int, stop: int) -> None:
             # the sines and cosines of these steps, then their kinematics and costs
@@ -490,6 +510,8 @@ class FusedArmRollout(ArmRollout):
                 qn, qdn, sin, cos, self._robot, terms, self._self_model, self._human_model, caps, outs,
                 scratch, start, stop,
             )  # fmt: skip
+            if pose_out is not None:
+                kernels.split_pose(outs[1], pose_out[0], pose_out[1], start, stop)
 
         chunks = horizon_chunks(h, self.threads if k >= PARALLEL_MIN_PARTICLES else 1)
         others: list[Future[None]] = []
@@ -509,6 +531,8 @@ class FusedArmRollout(ArmRollout):
             "qdd": qdd.permute(2, 0, 1),
             "costs": costs,
             "ee": ee.permute(2, 0, 1),
+            "ee_position": position,
+            "ee_rotation": rotation,
             "spheres": None if spheres is None else spheres.permute(3, 2, 0, 1),
         }
 
@@ -528,8 +552,12 @@ class FusedArmRollout(ArmRollout):
             qdd=out["qdd"],
             durations=self.durations,
             times=self.times,
-            ee_position=ee[..., :3].contiguous(),
-            ee_rotation=ee[..., 3:].reshape(*ee.shape[:2], 3, 3).contiguous(),
+            ee_position=ee[..., :3].contiguous() if out.get("ee_position") is None else out["ee_position"],
+            ee_rotation=(
+                ee[..., 3:].reshape(*ee.shape[:2], 3, 3).contiguous()
+                if out.get("ee_rotation") is None
+                else out["ee_rotation"]
+            ),
             spheres=out["spheres"],
             sphere_radii=self.sphere_radii,
             manipulability=None if fk is None else fk.manipulability,

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from manicast import world
-from manicast.planner.costs.base import RolloutBatch
+from manicast.planner.costs.base import BATCH_EXTRAS, RolloutBatch
 from manicast.planner.human import HumanForecast, WorstOccupancy
 
 
@@ -91,6 +91,10 @@ class CollaborativeTask(ABC):
 
     name: ClassVar[str] = "task"
     modes: ClassVar[tuple[str, ...]] = ()
+    #: What :meth:`cost` reads of a batch beyond the joint states, end-effector pose and times
+    #: (:attr:`~manicast.planner.costs.base.CostTerm.requires`); by default everything, so that a
+    #: new task's cost finds the sphere centres without saying so.
+    requires: ClassVar[frozenset[str]] = BATCH_EXTRAS
     scene: TaskScene
 
     def __init__(self) -> None:

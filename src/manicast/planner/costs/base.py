@@ -114,11 +114,26 @@ class TaskCost(Protocol):
     ``ArmMPC.command`` (None when there is none). It returns the per-step cost ``(K, H)``; the
     objective adds the sum of the task terms as its ``task`` term, weighted by alpha_t
     (:class:`~manicast.planner.costs.task.TaskTermsConfig`).
+
+    A term may say what it reads beyond the joint states, end-effector pose and times, as a
+    ``requires`` attribute like :attr:`CostTerm.requires` (see :func:`task_cost_requires`); one that
+    does not is given everything a batch can carry (the fused rollout then writes the sphere
+    centres, about a tenth of its step at 500 x 30).
     """
 
     def __call__(self, batch: RolloutBatch, forecast: Any) -> torch.Tensor:
         """Per-step task cost ``(K, H)``."""
         ...
+
+
+#: What a :class:`RolloutBatch` can carry beyond the joint states, end-effector pose and times.
+BATCH_EXTRAS: frozenset[str] = frozenset({"spheres", "manipulability", "other_spheres", "human", "goal"})
+
+
+def task_cost_requires(cost: TaskCost) -> frozenset[str]:
+    """What a task term reads of a batch: its ``requires``, or all of :data:`BATCH_EXTRAS` if it has none."""
+    requires = getattr(cost, "requires", None)
+    return BATCH_EXTRAS if requires is None else frozenset(requires)
 
 
 @dataclass(frozen=True)

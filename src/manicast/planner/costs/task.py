@@ -14,7 +14,14 @@ from typing import ClassVar
 
 import torch
 
-from manicast.planner.costs.base import CostConfig, CostContext, CostTerm, RolloutBatch, TaskCost
+from manicast.planner.costs.base import (
+    CostConfig,
+    CostContext,
+    CostTerm,
+    RolloutBatch,
+    TaskCost,
+    task_cost_requires,
+)
 from manicast.planner.costs.registry import register_cost
 
 
@@ -52,6 +59,10 @@ class TaskTerms(CostTerm):
         super().__init__(config.weight)
         self.config = config
         self.task_costs = list(task_costs)
+
+    def reads(self) -> frozenset[str]:
+        """What the task terms read of a batch, together (see :func:`.task_cost_requires`)."""
+        return frozenset().union(*(task_cost_requires(c) for c in self.task_costs))
 
     def active(self, batch: RolloutBatch) -> bool:
         """Only when there are task terms."""

@@ -59,6 +59,7 @@ class HandoverTask(CollaborativeTask):
     """
 
     name: ClassVar[str] = "handover"
+    requires: ClassVar[frozenset[str]] = frozenset()
     modes: ClassVar[tuple[str, ...]] = ("wait", "reach", "finish")
     scene: HandoverScene
 

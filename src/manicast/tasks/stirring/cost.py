@@ -74,6 +74,7 @@ class StirringTask(CollaborativeTask):
     """
 
     name: ClassVar[str] = "stirring"
+    requires: ClassVar[frozenset[str]] = frozenset()
     modes: ClassVar[tuple[str, ...]] = ("stir", "rest")
     scene: StirringScene
 

@@ -44,6 +44,7 @@ class TableSettingTask(CollaborativeTask):
     """
 
     name: ClassVar[str] = "table_setting"
+    requires: ClassVar[frozenset[str]] = frozenset({"spheres", "human"})
     modes: ClassVar[tuple[str, ...]] = ("goal", "done")
     scene: TableSettingScene
 
