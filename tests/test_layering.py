@@ -54,8 +54,7 @@ GENERATOR = "manicast.data.synth"
 GENERATOR_USERS: frozenset[str] = frozenset({"manicast.reproduce.data", "manicast.cli.data_synth"})
 
 #: Known violations, (importer module, imported module) -> why it is still here.
-KNOWN: dict[tuple[str, str], str] = {
-}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 def module_name(path: Path) -> str:

@@ -259,4 +259,3 @@ def _coerce_number(value: Any, kind: type) -> Any:
     if kind is float and isinstance(value, (int, float)):
         return float(value)
     raise TypeError(f"expected {kind.__name__} (got {type(value).__name__})")
-

@@ -130,9 +130,7 @@ def register(groups: dict[str, argparse._SubParsersAction]) -> None:
         description=__doc__.split("\n\n")[0],
     )
     p.add_argument("--data", required=True, type=Path, help="CoMaD-format data directory")
-    p.add_argument(
-        "--task", required=True, choices=TASK_CLI_NAMES, help="the task"
-    )
+    p.add_argument("--task", required=True, choices=TASK_CLI_NAMES, help="the task")
     p.add_argument(
         "--forecasters",
         type=parse_forecasters,
