@@ -73,6 +73,7 @@ class PointHoldTask(CollaborativeTask):
 
     name: ClassVar[str] = "point_hold"
     modes: ClassVar[tuple[str, ...]] = ("hold", "yield")
+    requires: ClassVar[frozenset[str]] = frozenset()  # cost reads the pose only
 
     def __init__(self, scene: PointHoldScene) -> None:
         super().__init__()

@@ -492,14 +492,8 @@ class FusedArmRollout(ArmRollout):
         sin, cos = buf["sin"], buf["cos"]
         # A batch is built from these outputs (with_spheres: batch(); generic terms: __call__):
         # its particle-major pose is copied out by each range's own thread (as _batch_from would).
-        split = with_spheres or bool(self.generic)
-        position = torch.empty((k, h, 3)) if split else None
-        rotation = torch.empty((k, h, 3, 3)) if split else None
-        pose_out = (
-            None
-            if position is None or rotation is None
-            else (position.numpy(), rotation.numpy().reshape(k, h, 9))
-        )
+        pose = (torch.empty((k, h, 3)), torch.empty((k, h, 3, 3))) if with_spheres or self.generic else None
+        pose_out = None if pose is None else (pose[0].numpy(), pose[1].numpy().reshape(k, h, 9))
 
         def steps(chunk: int, start: int, stop: int) -> None:
             # the sines and cosines of these steps, then their kinematics and costs
@@ -531,14 +525,18 @@ class FusedArmRollout(ArmRollout):
             "qdd": qdd.permute(2, 0, 1),
             "costs": costs,
             "ee": ee.permute(2, 0, 1),
-            "ee_position": position,
-            "ee_rotation": rotation,
+            "ee_position": None if pose is None else pose[0],
+            "ee_rotation": None if pose is None else pose[1],
             "spheres": None if spheres is None else spheres.permute(3, 2, 0, 1),
         }
 
     def _batch_from(self, out: dict[str, Any], terms: Sequence[CostTerm]) -> RolloutBatch:
         """A :class:`RolloutBatch` of the kernel's outputs with what ``terms`` need beyond them."""
         ee = out["ee"]
+        position, rotation = out.get("ee_position"), out.get("ee_rotation")
+        if position is None or rotation is None:  # a run that did not copy the pose out
+            position = ee[..., :3].contiguous()
+            rotation = ee[..., 3:].reshape(*ee.shape[:2], 3, 3).contiguous()
         manipulability = any("manipulability" in t.requires for t in terms)
         # A term requiring "other_spheres" has a ``sphere_model`` (see CostTerm.requires).
         spheres = [cast(Any, t).sphere_model for t in terms if "other_spheres" in t.requires]
@@ -552,12 +550,8 @@ class FusedArmRollout(ArmRollout):
             qdd=out["qdd"],
             durations=self.durations,
             times=self.times,
-            ee_position=ee[..., :3].contiguous() if out.get("ee_position") is None else out["ee_position"],
-            ee_rotation=(
-                ee[..., 3:].reshape(*ee.shape[:2], 3, 3).contiguous()
-                if out.get("ee_rotation") is None
-                else out["ee_rotation"]
-            ),
+            ee_position=position,
+            ee_rotation=rotation,
             spheres=out["spheres"],
             sphere_radii=self.sphere_radii,
             manipulability=None if fk is None else fk.manipulability,
