@@ -230,14 +230,15 @@ def _default_sigint() -> None:
 def _start_stream(path: Path, log: Path, *args: str) -> tuple[subprocess.Popen, int]:
     """``manicast -v stream`` in its own process; returns it and its command port."""
     command = [sys.executable, "-m", "manicast.cli", "-v", "stream", "--source", str(path), "--port", "0"]
-    process = subprocess.Popen(
-        [*command, "--natnet-version", "4.0", "--loop", "--duration", "600", *args],
-        stdout=subprocess.PIPE,
-        stderr=log.open("w"),
-        text=True,
-        env={**os.environ, "PYTHONFAULTHANDLER": "1"},
-        preexec_fn=_default_sigint,
-    )
+    with log.open("w") as stderr:  # the child keeps its own descriptor of the log
+        process = subprocess.Popen(
+            [*command, "--natnet-version", "4.0", "--loop", "--duration", "600", *args],
+            stdout=subprocess.PIPE,
+            stderr=stderr,
+            text=True,
+            env={**os.environ, "PYTHONFAULTHANDLER": "1"},
+            preexec_fn=_default_sigint,
+        )
     assert process.stdout is not None
     line = process.stdout.readline()
     found = re.search(r"on 127\.0\.0\.1:(\d+)", line)
