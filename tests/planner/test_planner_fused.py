@@ -320,7 +320,7 @@ def test_horizon_chunks_cover_the_horizon_once():
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork on this platform")
 def test_a_forked_child_splits_its_rollout_on_its_own_threads():
-    """The pool's threads do not survive a fork: a child reusing its parent's pool would hang."""
+    """numba's GNU OpenMP threads do not survive a fork: a child computes its ranges in turn."""
     import multiprocessing as mp
 
     q = np.asarray(READY_POSE)
@@ -329,7 +329,7 @@ def test_a_forked_child_splits_its_rollout_on_its_own_threads():
     split.set_scene(ref.human, ref.goal, ref.forecast)
     actions = fixed_samples(mpc, 1.0)
     with torch.no_grad():
-        expected = split(arm, actions)[0].numpy().copy()  # the parent's pool exists now
+        expected = split(arm, actions)[0].numpy().copy()  # the parent's parallel threads exist now
     ctx = mp.get_context("fork")
     queue = ctx.Queue()
 

@@ -8,7 +8,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step
+from manicast.planner.rollout import ArmRollout, ArmState, Limits, limited_step, limited_step_torch
 from manicast.robot import FRANKA_COARSE_SPHERES, READY_POSE, FrankaKinematics
 
 KIN = FrankaKinematics(spheres=FRANKA_COARSE_SPHERES, dtype=torch.float64)
@@ -61,7 +61,12 @@ def stoppable(q, qd) -> bool:
 )
 def test_limited_step_always_respects_the_limits(fractions, speeds, acc):
     q, qd = state_from(fractions, speeds)
-    q1, qd1, qdd1 = limited_step(q, qd, torch.tensor(acc, dtype=torch.float64), DT, LIM)
+    for step in (limited_step, limited_step_torch):  # the compiled one (where numba is), the reference
+        check_limited_step(step, q, qd, torch.tensor(acc, dtype=torch.float64))
+
+
+def check_limited_step(step, q, qd, acc):
+    q1, qd1, qdd1 = step(q, qd, acc, DT, LIM)
     assert within(q1, qd1, qdd1)
     if stoppable(q, qd):
         # consistent semi-implicit Euler from a state that can still stop

@@ -22,6 +22,8 @@ and rounded at each step as torch's CPU ``cumsum`` does.
 
 from __future__ import annotations
 
+import os
+import threading
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,32 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 #: Whether the fused kernels can be used.
 AVAILABLE: bool = numba is not None
+
+#: Held around every call of a parallel kernel: numba's workqueue threading layer (the one it falls
+#: back to without OpenMP or TBB) must not be entered by two threads at once, it aborts the process.
+PARALLEL_LOCK = threading.Lock()
+
+#: Whether this process has run a parallel kernel (its threading layer's threads exist), and
+#: whether it is a child forked after that: GNU OpenMP, numba's usual layer on Linux, does not
+#: survive a fork (numba terminates a child that starts a parallel region), so such a child runs
+#: the ranges one after another (:func:`parallel_allowed`).
+_state = {"launched": False, "forked_after_launch": False}
+
+
+def _after_fork_in_child() -> None:
+    _state["forked_after_launch"] = _state["launched"]
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def parallel_allowed() -> bool:
+    """Whether a parallel kernel may run here (not in a child forked after one ran); marks it run."""
+    if _state["forked_after_launch"]:
+        return False
+    _state["launched"] = True
+    return True
+
 
 #: Metres added to every culling threshold so float32 rounding (of the frames' rotation, of the
 #: box) never culls a group that is closer than the threshold.
@@ -590,6 +618,30 @@ if numba is not None:
                 row = costs[order[t], h]
                 for k in range(n_k):
                     total[k] += row[k]
+
+    # The horizon ranges of one call at once on numba's own threads: one call that releases
+    # Python's lock once, where a pool of Python threads took it back for every range (in the live
+    # run, beside the stream, forecaster and watchdog threads, the tick waited for its second range
+    # longer than that range computed).
+    @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+    def step_costs_ranges(  # noqa: D103
+        q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out, scratch, bounds, pose
+    ):
+        # bounds (R + 1,): range r is steps bounds[r]..bounds[r + 1]-1; scratch: as step_costs's,
+        # each array with a leading range axis (R, ...); pose = (flag (1,), position (K, H, 3),
+        # rotation (K, H, 9)): split_pose of each range where flag[0] is set. Per range exactly
+        # step_costs (then split_pose), so the results are those of any split.
+        fr, work, sc_buf, hc_buf = scratch
+        flag, position, rotation = pose
+        for r in numba.prange(bounds.shape[0] - 1):
+            start = bounds[r]
+            stop = bounds[r + 1]
+            step_costs(
+                q, qd, sin_q, cos_q, robot, terms, self_model, human_model, caps, out,
+                (fr[r], work[r], sc_buf[r], hc_buf[r]), start, stop,
+            )  # fmt: skip
+            if flag[0] != 0:
+                split_pose(out[1], position, rotation, start, stop)
 
     @_jit
     def split_pose(ee, position, rotation, h_start, h_stop):  # noqa: D103

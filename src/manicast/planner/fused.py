@@ -12,8 +12,8 @@ calls per control step instead of a few hundred small tensor operations:
    bounds, manipulability, self collision, human collision, goal pose, joint velocity), the
    collision hinges with the per-step culling of link pairs described in that module.
 
-Steps 2 and 3 can be split over threads by ranges of horizon steps (``threads``; bit for bit the
-same results, see :class:`FusedArmRollout`).
+Step 3 can be split over threads by ranges of horizon steps (``threads``; bit for bit the same
+results, see :class:`FusedArmRollout`).
 
 Terms it does not know (the task terms, any registered extension, subclasses of the built-in
 terms) are evaluated by their own ``forward`` on a :class:`~manicast.planner.costs.RolloutBatch`
@@ -26,11 +26,8 @@ Everything is float32; scratch memory is allocated once per ``(K, H)`` and reuse
 from __future__ import annotations
 
 import math
-import os
-import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, cast
 
 import numpy as np
@@ -66,23 +63,6 @@ FUSED_TERMS: dict[type[CostTerm], int] = {
 #: Fewest particles for which :class:`FusedArmRollout` splits a call over its threads (below it,
 #: handing work to another thread costs more than the work: one plan's kinematics is K = 1).
 PARALLEL_MIN_PARTICLES: int = 64
-
-_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
-_POOLS_LOCK = threading.Lock()
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """The process's pool of ``workers`` rollout threads, shared by every rollout (created once).
-
-    Keyed by the process id too: a forked child has its parent's pool objects but not their
-    threads, so it makes its own.
-    """
-    key = (os.getpid(), workers)
-    with _POOLS_LOCK:
-        pool = _POOLS.get(key)
-        if pool is None:
-            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="manicast-rollout")
-        return pool
 
 
 def horizon_chunks(horizon: int, threads: int) -> list[tuple[int, int]]:
@@ -167,13 +147,17 @@ class FusedArmRollout(ArmRollout):
     Same constructor, same call contract (``(costs (K, H), applied accelerations (K, H, D))``),
     same ``last_terms``; see the module docstring.
 
-    ``threads`` > 1 splits the sines, cosines and the kinematics-and-costs kernel of a call into
-    contiguous ranges of horizon steps (:func:`horizon_chunks`), one per thread: the calling thread
-    computes the last range, threads of a shared pool the others (the kernels hold no interpreter
-    lock). Each step is computed by the same compiled code from the same inputs whichever range
-    it falls in, so the results are bit for bit those of one thread
-    (``tests/planner/test_planner_fused.py``). Calls of fewer than :data:`PARALLEL_MIN_PARTICLES`
-    particles stay on the calling thread. The integration (0.4 ms at 500 x 30) stays serial.
+    ``threads`` > 1 splits the kinematics-and-costs kernel of a call into contiguous ranges of
+    horizon steps (:func:`horizon_chunks`), one per thread, run at once by one parallel numba call
+    (:func:`~manicast.planner._fused_kernels.step_costs_ranges`, on numba's own threads: the
+    interpreter lock is released once per call; a pool of Python threads, used before, had to take
+    it back for every range, and in the live run beside the stream, forecaster and watchdog threads
+    the tick waited longer for its second range than that range computed; a child forked after a
+    parallel call computes its ranges in turn: :func:`~manicast.planner._fused_kernels.parallel_allowed`).
+    Each step is computed by the same compiled code from the same inputs whichever range it falls
+    in, so the results are bit for bit those of one thread (``tests/planner/test_planner_fused.py``).
+    Calls of fewer than :data:`PARALLEL_MIN_PARTICLES` particles stay on the calling thread. The
+    integration (0.4 ms at 500 x 30) stays serial.
 
     Raises:
         ValueError: when the fused kernels cannot run here (:func:`fused_unavailable`), or
@@ -218,6 +202,8 @@ class FusedArmRollout(ArmRollout):
         self._constants()
         self._buffers: dict[tuple[int, int], dict[str, np.ndarray]] = {}
         self._kernel_buffers: dict[tuple[int, int, int], tuple[np.ndarray, ...]] = {}
+        #: split_pose's outputs when no pose is asked for (never written).
+        self._no_pose = (np.empty((0, 0, 3), np.float32), np.empty((0, 0, 9), np.float32))
         self._reused: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
         #: Whether the controller's rollout (:meth:`__call__`) writes into the same output
         #: tensors every call (:meth:`_outputs`); False: fresh ones each call (as before).
@@ -359,19 +345,19 @@ class FusedArmRollout(ArmRollout):
             }
         return self._buffers[(k, h)]
 
-    def _kernel_scratch(self, k: int, h: int, chunk: int) -> tuple[np.ndarray, ...]:
+    def _kernel_scratch(self, k: int, h: int, ranges: int) -> tuple[np.ndarray, ...]:
         """The kernel's scratch for ``K`` particles (frames, work rows, the two sphere buffers).
 
-        One set per horizon range (``chunk``) of a split call, so ranges computed at once never
-        share it; allocated once per shape and range.
+        Each array has a leading axis of one set per horizon range of a split call, so ranges
+        computed at once never share it; allocated once per shape and number of ranges.
         """
-        key = (k, h, chunk)
+        key = (k, h, ranges)
         if key not in self._kernel_buffers:
             self._kernel_buffers[key] = (
-                np.empty((kernels.NUM_FRAMES, 12, k), np.float32),
-                np.empty((6 * NUM_JOINTS + 26, k), np.float32),
-                np.empty((self._sc.frames.size, 3, k), np.float32),
-                np.empty((self._hc.frames.size, 3, k), np.float32),
+                np.empty((ranges, kernels.NUM_FRAMES, 12, k), np.float32),
+                np.empty((ranges, 6 * NUM_JOINTS + 26, k), np.float32),
+                np.empty((ranges, self._sc.frames.size, 3, k), np.float32),
+                np.empty((ranges, self._hc.frames.size, 3, k), np.float32),
             )
         return self._kernel_buffers[key]
 
@@ -495,28 +481,29 @@ class FusedArmRollout(ArmRollout):
         pose = (torch.empty((k, h, 3)), torch.empty((k, h, 3, 3))) if with_spheres or self.generic else None
         pose_out = None if pose is None else (pose[0].numpy(), pose[1].numpy().reshape(k, h, 9))
 
-        def steps(chunk: int, start: int, stop: int) -> None:
-            # the sines and cosines of these steps, then their kinematics and costs
-            np.sin(qn[start:stop], out=sin[start:stop])
-            np.cos(qn[start:stop], out=cos[start:stop])
-            scratch = self._kernel_scratch(k, h, chunk)
+        chunks = horizon_chunks(h, self.threads if k >= PARALLEL_MIN_PARTICLES else 1)
+        # The sines and cosines of every step (element-wise: the numbers of any split), then the
+        # kinematics and costs of each range of steps, the ranges at once on numba's threads.
+        np.sin(qn, out=sin)
+        np.cos(qn, out=cos)
+        scratch = self._kernel_scratch(k, h, len(chunks))
+        if len(chunks) == 1 or not kernels.parallel_allowed():
             kernels.step_costs(
                 qn, qdn, sin, cos, self._robot, terms, self._self_model, self._human_model, caps, outs,
-                scratch, start, stop,
+                tuple(a[0] for a in scratch), 0, h,
             )  # fmt: skip
             if pose_out is not None:
-                kernels.split_pose(outs[1], pose_out[0], pose_out[1], start, stop)
-
-        chunks = horizon_chunks(h, self.threads if k >= PARALLEL_MIN_PARTICLES else 1)
-        others: list[Future[None]] = []
-        try:
-            if len(chunks) > 1:
-                pool = _pool(self.threads - 1)
-                others = [pool.submit(steps, i, *r) for i, r in enumerate(chunks[:-1])]
-            steps(len(chunks) - 1, *chunks[-1])
-        finally:
-            for other in others:  # the others write into this call's outputs: always wait for them
-                other.result()
+                kernels.split_pose(outs[1], pose_out[0], pose_out[1], 0, h)
+        else:
+            bounds = np.array([c[0] for c in chunks] + [h], dtype=np.int64)
+            flag = np.array([0 if pose_out is None else 1], dtype=np.int64)
+            pose_args = (flag, *(pose_out if pose_out is not None else self._no_pose))
+            with kernels.PARALLEL_LOCK:
+                kernels.numba.set_num_threads(min(len(chunks), kernels.numba.config.NUMBA_NUM_THREADS))
+                kernels.step_costs_ranges(
+                    qn, qdn, sin, cos, self._robot, terms, self._self_model, self._human_model, caps, outs,
+                    scratch, bounds, pose_args,
+                )  # fmt: skip
         t2 = time.perf_counter()
         self.last_timing = {"integrate": t1 - t0, "kernel": t2 - t1}
         return {

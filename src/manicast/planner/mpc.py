@@ -689,6 +689,4 @@ class ArmMPC:
     # ----------------------------------------------------------------------------- helpers
     def end_effector(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP position ``(3,)`` (m) and rotation ``(3, 3)`` of a joint vector ``(D,)``."""
-        qt = torch.as_tensor(np.asarray(q, dtype=np.float64), dtype=self.dtype, device=self.device)
-        pos, rot = self.kinematics.tcp(qt.reshape(1, -1))
-        return (pos[0].cpu().numpy().astype(np.float64), rot[0].cpu().numpy().astype(np.float64))
+        return self.kinematics.tcp_host(np.asarray(q, dtype=np.float64).reshape(-1))

@@ -20,8 +20,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
+import numpy as np
 import torch
 
+from manicast.planner import _limited_step_kernel
 from manicast.planner.costs.base import CostTerm, RolloutBatch
 
 logger = logging.getLogger(__name__)
@@ -49,7 +51,65 @@ class ArmState:
 def limited_step(
     q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, dt: float, limits: Limits
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """One exact semi-implicit Euler step that respects every limit.
+    """One exact semi-implicit Euler step that respects every limit (:func:`limited_step_torch`).
+
+    For one joint vector ``(D,)`` of CPU tensors (the command of a control step) it runs as one
+    compiled call where numba is installed (:mod:`manicast.planner._limited_step_kernel`: the
+    same IEEE operations, with a correctly rounded square root where PyTorch's is not: the two
+    agree to an ulp of the braking bound). Everything else goes through the torch reference.
+    Arguments and results as :func:`limited_step_torch`.
+    """
+    if _limited_step_kernel.AVAILABLE and _one_cpu_vector(q, qd, qdd, limits):
+        return _limited_step_compiled(q, qd, qdd, dt, limits)
+    return limited_step_torch(q, qd, qdd, dt, limits)
+
+
+def _one_cpu_vector(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, limits: Limits) -> bool:
+    """Whether the compiled step applies: ``(D,)`` CPU float tensors of the limits' dtype, no autograd."""
+    dtype = limits.a_max.dtype
+    if dtype not in (torch.float32, torch.float64) or limits.a_max.device.type != "cpu":
+        return False
+    shape = limits.a_max.shape
+    for t in (q, qd, qdd):
+        if t.dtype != dtype or t.device.type != "cpu" or t.shape != shape or t.requires_grad:
+            return False
+    return True
+
+
+def _limited_step_compiled(
+    q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, dt: float, limits: Limits
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`limited_step_torch` in one call of the compiled kernel (see :func:`limited_step`)."""
+    lim = _limits_numpy(limits)
+    dtype = lim[0].dtype
+    out = np.empty((3, lim[0].shape[0]), dtype=dtype)
+    _limited_step_kernel.limited_step_into(
+        q.numpy(), qd.numpy(), qdd.numpy(), _limited_step_kernel.step_scalars(dt, dtype), *lim, *out
+    )
+    t = torch.from_numpy(out)
+    return t[0], t[1], t[2]
+
+
+_LIMITS_NUMPY: dict[int, tuple[Limits, tuple[np.ndarray, ...]]] = {}
+
+
+def _limits_numpy(limits: Limits) -> tuple[np.ndarray, ...]:
+    """NumPy views ``(q_min, q_max, v_max, a_max)`` of CPU limits (made once per :class:`Limits`)."""
+    hit = _LIMITS_NUMPY.get(id(limits))
+    if hit is not None and hit[0] is limits:
+        return hit[1]
+    tensors = (limits.q_min, limits.q_max, limits.v_max, limits.a_max)
+    views = tuple(t.detach().contiguous().numpy() for t in tensors)
+    if len(_LIMITS_NUMPY) > 64:  # limits are made once per planner or arm; keep the map small
+        _LIMITS_NUMPY.clear()
+    _LIMITS_NUMPY[id(limits)] = (limits, views)
+    return views
+
+
+def limited_step_torch(
+    q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, dt: float, limits: Limits
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One exact semi-implicit Euler step that respects every limit: the reference, any device.
 
     The next velocity is the commanded one, clamped to (in this order) what still lets the joint
     stop before its position limits at full deceleration, the velocity limits, and what the

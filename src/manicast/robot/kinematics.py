@@ -14,8 +14,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 
+from manicast.robot import _tcp_kernel
 from manicast.robot.config import (
     DH_A,
     DH_ALPHA,
@@ -103,6 +105,7 @@ class FrankaKinematics:
         self.stir_pose = torch.tensor(self.config.stir_pose, **kw)
         self.sphere_radii = torch.tensor(spheres.radii, **kw)
         self._layouts: dict[SphereModel, tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]] = {}
+        self._tcp_host_constants: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def num_spheres(self) -> int:
@@ -282,6 +285,58 @@ class FrankaKinematics:
         q2, lead, swap = self._batch_order(q)
         xe, ye, ze, pe = self._frames(q2)[-1]
         return self._restore(pe, lead, swap), self._restore(torch.stack((xe, ye, ze), dim=1), lead, swap)
+
+    def tcp_host(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tcp` of host joint angles, NumPy in and out, without tensor operations.
+
+        For the few configurations of a control step (the measured state): computed in this
+        kinematics' dtype in one compiled call where numba is installed and the kinematics live on
+        the CPU (:mod:`manicast.robot._tcp_kernel`; it agrees with :meth:`tcp` to rounding),
+        through :meth:`tcp` otherwise.
+
+        Args:
+            q: joint angles ``(..., D)``, radians.
+
+        Returns:
+            ``(ee_pos (..., 3), ee_rot (..., 3, 3))`` float64, metres; columns of ``ee_rot``: the
+            TCP frame's axes in world.
+
+        Raises:
+            ValueError: ``q`` not shaped ``(..., D)`` or not finite (as :meth:`tcp`).
+        """
+        arr = np.asarray(q, dtype=np.float64)
+        if not _tcp_kernel.AVAILABLE or self.device.type != "cpu" or arr.ndim < 1:
+            pos, rot = self.tcp(torch.from_numpy(arr))
+            return pos.cpu().numpy().astype(np.float64), rot.cpu().numpy().astype(np.float64)
+        if arr.shape[-1] != NUM_JOINTS:
+            raise ValueError(
+                f"FrankaKinematics: q: expected an array of shape (..., {NUM_JOINTS}) (got {arr.shape})"
+            )
+        if not np.isfinite(arr).all():
+            bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+            raise ValueError(
+                f"FrankaKinematics: q: non-finite joint angle at index {bad} (got {arr[tuple(bad)]!r})"
+            )
+        base, chain, hand = self._tcp_constants()
+        flat = np.ascontiguousarray(arr.reshape(-1, NUM_JOINTS), dtype=base.dtype)
+        position = np.empty((flat.shape[0], 3), dtype=base.dtype)
+        rotation = np.empty((flat.shape[0], 3, 3), dtype=base.dtype)
+        _tcp_kernel.tcp_into(flat, base, chain, hand, position, rotation)
+        lead = arr.shape[:-1]
+        return position.reshape(*lead, 3).astype(np.float64), rotation.reshape(*lead, 3, 3).astype(np.float64)
+
+    def _tcp_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The chain as :func:`~manicast.robot._tcp_kernel.tcp_into` reads it, in this dtype (made once)."""
+        if self._tcp_host_constants is None:
+            dtype = np.float32 if self.dtype == torch.float32 else np.float64
+            rot = self.base_rotation.cpu().numpy().astype(np.float64)
+            base = np.concatenate([rot.T, self.base_position.cpu().numpy().astype(np.float64)[None]])
+            sign = [1.0 if al > 0.5 else (-1.0 if al < -0.5 else 0.0) for al in DH_ALPHA]
+            chain = np.array([sign, DH_A, DH_D], dtype=np.float64).T
+            hand = np.array([math.cos(HAND_YAW), math.sin(HAND_YAW), TCP_OFFSET])
+            made = [np.ascontiguousarray(a, dtype=dtype) for a in (base, chain, hand)]
+            self._tcp_host_constants = (made[0], made[1], made[2])
+        return self._tcp_host_constants
 
     def link_poses(self, q: torch.Tensor) -> torch.Tensor:
         """Homogeneous world poses of every frame of ``LINK_NAMES``: ``(..., L, 4, 4)``."""

@@ -100,8 +100,8 @@ class KinematicArm:
 
     def end_effector(self, q: np.ndarray | None = None) -> np.ndarray:
         """Tool centre point ``(3,)`` world metres at ``q`` (default: the current joints)."""
-        qt = torch.from_numpy(np.asarray(self.q if q is None else q, dtype=np.float64)).reshape(1, -1)
-        return self.kinematics.tcp(qt)[0][0].numpy()
+        joints = np.asarray(self.q if q is None else q, dtype=np.float64).reshape(-1)
+        return self.kinematics.tcp_host(joints)[0]
 
     def spheres(self, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Collision sphere centres ``(S, 3)`` and radii ``(S,)`` in metres (fine model)."""

@@ -130,8 +130,7 @@ class ControlLoop:
 
     def end_effector(self, q: np.ndarray) -> np.ndarray:
         """Tool centre point ``(3,)`` world metres at joints ``q (D,)`` rad."""
-        qt = torch.from_numpy(np.asarray(q, dtype=np.float64)).reshape(1, -1)
-        return self.kinematics.tcp(qt)[0][0].numpy()
+        return self.kinematics.tcp_host(np.asarray(q, dtype=np.float64).reshape(NUM_JOINTS))[0]
 
     def state_array(self, state: ArmState | np.ndarray) -> np.ndarray:
         """``(3, D)`` planner state from an :class:`ArmState` (no ``qdd``: the last commanded) or array."""
