@@ -348,3 +348,19 @@ def test_a_forked_child_splits_its_rollout_on_its_own_threads():
             proc.join()
     assert proc.exitcode == 0
     np.testing.assert_array_equal(got, expected)
+
+
+def test_one_plans_joints_and_tcp_are_the_rollouts():
+    """``plan`` (integration, then the TCP alone) against a whole rollout of that one particle."""
+    q = np.asarray(READY_POSE)
+    mpc, _, fused, arm = both_rollouts(q, np.full(7, 0.3), distance=0.4)
+    actions = fixed_samples(mpc, 2.0)[:3]
+    for plan_actions in actions:
+        with torch.no_grad():
+            out = fused.run(arm, plan_actions.unsqueeze(0))
+            plan_q, plan_tcp = fused.plan(arm, plan_actions)
+        assert plan_q.shape == (mpc.config.mppi.horizon, 7) and plan_tcp.shape == (mpc.config.mppi.horizon, 3)
+        assert torch.equal(plan_q, out["q"][0])  # the same integration kernel
+        torch.testing.assert_close(plan_tcp, out["ee"][0, :, :3], rtol=0.0, atol=2e-6)  # fast-math kinematics
+    with pytest.raises(ValueError, match="FusedArmRollout.plan: actions"):
+        fused.plan(arm, actions[0, :5])

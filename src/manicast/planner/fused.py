@@ -364,10 +364,22 @@ class FusedArmRollout(ArmRollout):
     def plan(self, state: ArmState, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint positions ``(H, D)`` and TCP positions ``(H, 3)`` of one plan ``actions (H, D)``.
 
-        What ``integrate`` and the kinematics give, from the kernels (one particle).
+        The integration kernel's joint positions (as :meth:`run`'s) and their TCP from
+        :meth:`~manicast.robot.kinematics.FrankaKinematics.tcp_host` (one compiled call, the
+        kinematics' float32; it agrees with the cost kernel's fast-math TCP to rounding). No cost
+        is computed: a whole :meth:`run` for this one particle was 8 % of the live tick.
         """
-        out = self.run(state, actions.unsqueeze(0))
-        return out["q"][0], out["ee"][0, :, :3]
+        h = self.durations.numel()
+        if actions.shape != (h, NUM_JOINTS):
+            raise ValueError(
+                f"FusedArmRollout.plan: actions: expected ({h}, {NUM_JOINTS}) (got {tuple(actions.shape)})"
+            )
+        acts = np.ascontiguousarray(actions.detach().to(torch.float32).numpy().T[None].transpose(2, 1, 0))
+        q, qd, qdd = (np.empty((h, NUM_JOINTS, 1), np.float32) for _ in range(3))
+        kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, q, qd, qdd)
+        plan_q = q[:, :, 0]
+        tcp = self.kinematics.tcp_host(plan_q)[0].astype(np.float32)
+        return torch.from_numpy(plan_q), torch.from_numpy(tcp)
 
     def _capsules(self) -> tuple[np.ndarray, ...]:
         """The scene's capsules as the kernel reads them: ``a``, ``b - a`` (H, C, 3), 1/|u|^2, radii."""
