@@ -6,12 +6,14 @@ beside the control tick) every such handoff is a chance to wait for another thre
 weighed 12.7 % of the run's tick against 2.4 % of the same step alone (docs/live.md, session 5).
 One compiled call takes the lock once.
 
-The same numbers as the torch reference (:func:`~manicast.planner.rollout.limited_step_torch`):
-the kernel is compiled *without* fast-math, does the reference's IEEE operations in its order
-and precision (a Python scalar of the reference is rounded once to the tensor's dtype, as
-PyTorch does; ``sqrt`` is correctly rounded in both), and takes ``minimum``/``maximum``/``clamp``
-with PyTorch's NaN propagation. ``tests/planner/test_limited_step_kernel.py`` compares the two
-on random and limit-hugging states, float32 and float64.
+The torch reference (:func:`~manicast.planner.rollout.limited_step_torch`) to rounding: the kernel
+is compiled *without* fast-math, does the reference's IEEE operations in its order and precision
+(a Python scalar of the reference is rounded once to the tensor's dtype, as PyTorch does) and takes
+``minimum``/``maximum``/``clamp`` with PyTorch's NaN propagation. The one difference: its ``sqrt``
+is correctly rounded and PyTorch's CPU ``sqrt`` is not always (torch 2.13 on an AMD EPYC: 17 % of
+float32 values an ulp off), so where the braking bound binds the two differ by an ulp of it.
+``tests/planner/test_limited_step_kernel.py`` compares them on random and limit-hugging states,
+float32 and float64.
 """
 
 from __future__ import annotations
