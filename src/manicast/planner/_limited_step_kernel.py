@@ -18,15 +18,9 @@ float32 and float64.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
-numba: Any
-try:  # numba is optional: the torch reference works without it
-    import numba
-except ImportError:  # pragma: no cover - depends on the environment
-    numba = None
+from manicast.optional_numba import numba
 
 #: Whether :func:`limited_step_into` can be used.
 AVAILABLE: bool = numba is not None

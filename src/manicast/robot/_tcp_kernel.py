@@ -17,15 +17,9 @@ and PyTorch contracts some multiply-adds into FMAs depending on the CPU's vector
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
-numba: Any
-try:  # numba is optional: the torch path works without it
-    import numba
-except ImportError:  # pragma: no cover - depends on the environment
-    numba = None
+from manicast.optional_numba import numba
 
 #: Whether :func:`tcp_into` can be used.
 AVAILABLE: bool = numba is not None
