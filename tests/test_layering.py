@@ -42,7 +42,7 @@ RANK: dict[str, int] = {
 }
 #: Modules directly under ``manicast`` that form the base layer.
 BASE_MODULES: frozenset[str] = frozenset(
-    {"conventions", "skeleton", "world", "rundirs", "device", "config_overrides", "errors"}
+    {"conventions", "skeleton", "world", "rundirs", "device", "config_overrides", "errors", "optional_numba"}
 )
 #: Pairs (importer part, imported part) refused although the ranks would allow them.
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset({("planner", "forecast")})
