@@ -364,3 +364,5 @@ def test_one_plans_joints_and_tcp_are_the_rollouts():
         torch.testing.assert_close(plan_tcp, out["ee"][0, :, :3], rtol=0.0, atol=2e-6)  # fast-math kinematics
     with pytest.raises(ValueError, match="FusedArmRollout.plan: actions"):
         fused.plan(arm, actions[0, :5])
+    with pytest.raises(ValueError, match="FusedArmRollout.plan: state"):
+        fused.plan(type(arm)(arm.q[:6], arm.qd, arm.qdd), actions[0])

@@ -374,6 +374,11 @@ class FusedArmRollout(ArmRollout):
             raise ValueError(
                 f"FusedArmRollout.plan: actions: expected ({h}, {NUM_JOINTS}) (got {tuple(actions.shape)})"
             )
+        if state.q.shape != (NUM_JOINTS,) or state.qd.shape != (NUM_JOINTS,):
+            raise ValueError(
+                f"FusedArmRollout.plan: state: expected q and qd of shape ({NUM_JOINTS},) (got "
+                f"{tuple(state.q.shape)} and {tuple(state.qd.shape)})"
+            )
         acts = np.ascontiguousarray(actions.detach().to(torch.float32).numpy().T[None].transpose(2, 1, 0))
         q, qd, qdd = (np.empty((h, NUM_JOINTS, 1), np.float32) for _ in range(3))
         kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, q, qd, qdd)
