@@ -25,7 +25,6 @@ Everything is float32; scratch memory is allocated once per ``(K, H)`` and reuse
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from typing import Any, cast
@@ -44,7 +43,7 @@ from manicast.planner.costs.self_collision import SelfCollisionCost
 from manicast.planner.costs.stop import StopCost
 from manicast.planner.costs.task import TaskTerms
 from manicast.planner.rollout import ArmRollout, ArmState, Limits
-from manicast.robot.config import DH_A, DH_ALPHA, DH_D, HAND_YAW, LINK_NAMES, NUM_JOINTS, TCP_OFFSET
+from manicast.robot.config import LINK_NAMES, NUM_JOINTS
 from manicast.robot.kinematics import FrankaKinematics
 from manicast.robot.spheres import SphereModel
 
@@ -63,6 +62,15 @@ FUSED_TERMS: dict[type[CostTerm], int] = {
 #: Fewest particles for which :class:`FusedArmRollout` splits a call over its threads (below it,
 #: handing work to another thread costs more than the work: one plan's kinematics is K = 1).
 PARALLEL_MIN_PARTICLES: int = 64
+
+
+def _check_state(state: ArmState, where: str) -> None:
+    """A ``ValueError`` naming ``where`` unless the start state's ``q`` and ``qd`` are ``(D,)``."""
+    if state.q.shape != (NUM_JOINTS,) or state.qd.shape != (NUM_JOINTS,):
+        raise ValueError(
+            f"{where}: state: expected q and qd of shape ({NUM_JOINTS},) (got "
+            f"{tuple(state.q.shape)} and {tuple(state.qd.shape)})"
+        )
 
 
 def horizon_chunks(horizon: int, threads: int) -> list[tuple[int, int]]:
@@ -220,23 +228,7 @@ class FusedArmRollout(ArmRollout):
     def _constants(self) -> None:
         """Robot and term constants in the kernel's layout (float32)."""
         kin: FrankaKinematics = self.kinematics
-        rb = kin.base_rotation.detach().cpu().double().numpy()
-        base = np.concatenate(
-            [rb[:, 0], rb[:, 1], rb[:, 2], kin.base_position.detach().cpu().double().numpy()]
-        )
-        self._base = _f32(base)
-        self._dh_a, self._dh_d = _f32(DH_A), _f32(DH_D)
-        swap = []
-        for alpha in DH_ALPHA:
-            # (y, z) -> (yy y + yz z, zy y + zz z): RotX(alpha) for alpha in {0, +-pi/2}
-            if alpha > 0.5:
-                swap.append((0.0, 1.0, -1.0, 0.0))
-            elif alpha < -0.5:
-                swap.append((0.0, -1.0, 1.0, 0.0))
-            else:
-                swap.append((1.0, 0.0, 0.0, 1.0))
-        self._swap = _f32(swap)
-        self._hand = _f32((math.cos(HAND_YAW), math.sin(HAND_YAW), TCP_OFFSET))
+        self._base, self._dh_a, self._dh_d, self._swap, self._hand = kin.host_chain(np.float32)
         stop = self.fused.get(kernels.STOP)
         remaining = torch.flip(torch.cumsum(torch.flip(self.durations, (0,)), 0), (0,))
         decel = stop.config.deceleration if isinstance(stop, StopCost) else 1.0
@@ -374,12 +366,8 @@ class FusedArmRollout(ArmRollout):
             raise ValueError(
                 f"FusedArmRollout.plan: actions: expected ({h}, {NUM_JOINTS}) (got {tuple(actions.shape)})"
             )
-        if state.q.shape != (NUM_JOINTS,) or state.qd.shape != (NUM_JOINTS,):
-            raise ValueError(
-                f"FusedArmRollout.plan: state: expected q and qd of shape ({NUM_JOINTS},) (got "
-                f"{tuple(state.q.shape)} and {tuple(state.qd.shape)})"
-            )
-        acts = np.ascontiguousarray(actions.detach().to(torch.float32).numpy().T[None].transpose(2, 1, 0))
+        _check_state(state, "FusedArmRollout.plan")
+        acts = np.ascontiguousarray(actions.detach().to(torch.float32).numpy()[:, :, None])  # (H, D, 1)
         q, qd, qdd = (np.empty((h, NUM_JOINTS, 1), np.float32) for _ in range(3))
         kernels.integrate(acts, _numpy(state.q), _numpy(state.qd), self.dt_np, *self.limits_np, q, qd, qdd)
         plan_q = q[:, :, 0]
@@ -470,11 +458,7 @@ class FusedArmRollout(ArmRollout):
                 f"FusedArmRollout: actions: expected (K, {self.durations.numel()}, {NUM_JOINTS}) "
                 f"(got {tuple(actions.shape)})"
             )
-        if state.q.shape != (NUM_JOINTS,) or state.qd.shape != (NUM_JOINTS,):
-            raise ValueError(
-                f"FusedArmRollout: state: expected q and qd of shape ({NUM_JOINTS},) (got "
-                f"{tuple(state.q.shape)} and {tuple(state.qd.shape)})"
-            )
+        _check_state(state, "FusedArmRollout")
         k, h = actions.shape[0], actions.shape[1]
         buf = self._scratch(k, h)
         acts = buf["actions"]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, cast
 
 import numpy as np
@@ -37,6 +38,13 @@ class Limits:
     q_max: torch.Tensor
     v_max: torch.Tensor
     a_max: torch.Tensor
+
+    @cached_property
+    def host(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_min, q_max, v_max, a_max)`` as NumPy arrays of the tensors' dtype (made once; CPU views)."""
+        tensors = (self.q_min, self.q_max, self.v_max, self.a_max)
+        q_min, q_max, v_max, a_max = (t.detach().cpu().contiguous().numpy() for t in tensors)
+        return q_min, q_max, v_max, a_max
 
 
 @dataclass(frozen=True)
@@ -80,7 +88,7 @@ def _limited_step_compiled(
     q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, dt: float, limits: Limits
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """:func:`limited_step_torch` in one call of the compiled kernel (see :func:`limited_step`)."""
-    lim = _limits_numpy(limits)
+    lim = limits.host
     dtype = lim[0].dtype
     out = np.empty((3, lim[0].shape[0]), dtype=dtype)
     _limited_step_kernel.limited_step_into(
@@ -88,22 +96,6 @@ def _limited_step_compiled(
     )
     t = torch.from_numpy(out)
     return t[0], t[1], t[2]
-
-
-_LIMITS_NUMPY: dict[int, tuple[Limits, tuple[np.ndarray, ...]]] = {}
-
-
-def _limits_numpy(limits: Limits) -> tuple[np.ndarray, ...]:
-    """NumPy views ``(q_min, q_max, v_max, a_max)`` of CPU limits (made once per :class:`Limits`)."""
-    hit = _LIMITS_NUMPY.get(id(limits))
-    if hit is not None and hit[0] is limits:
-        return hit[1]
-    tensors = (limits.q_min, limits.q_max, limits.v_max, limits.a_max)
-    views = tuple(t.detach().contiguous().numpy() for t in tensors)
-    if len(_LIMITS_NUMPY) > 64:  # limits are made once per planner or arm; keep the map small
-        _LIMITS_NUMPY.clear()
-    _LIMITS_NUMPY[id(limits)] = (limits, views)
-    return views
 
 
 def limited_step_torch(

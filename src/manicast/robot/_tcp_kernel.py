@@ -8,10 +8,11 @@ tick against 5.1 % of the same step alone: docs/live.md, session 5). One compile
 lock once and allocates nothing per joint.
 
 The same sweep as ``FrankaKinematics._frames`` (the modified-DH chain, the signed swaps for
-``alpha = +-pi/2``, the hand's yaw, the TCP offset), operation for operation, in the input's dtype,
-compiled without fast-math. It agrees with the torch path to rounding, not bit for bit: the
-sines and cosines come from a different library (LLVM's libm against PyTorch's vectorised ones),
-and PyTorch contracts some multiply-adds into FMAs depending on the CPU's vector width.
+``alpha = +-pi/2``, the hand's yaw, the TCP offset) on the chain constants the fused rollout reads
+(``FrankaKinematics.host_chain``), in the input's dtype, compiled without fast-math. It agrees
+with the torch path to rounding, not bit for bit: the sines and cosines come from a different
+library (LLVM's libm against PyTorch's vectorised ones), and PyTorch contracts some multiply-adds
+into FMAs depending on the CPU's vector width.
 ``tests/robot/test_robot_tcp_kernel.py`` compares the two.
 """
 
@@ -28,21 +29,16 @@ if numba is not None:
     _exact = numba.njit(cache=True, error_model="numpy")
 
     @_exact
-    def _link(f, t, sign, a, d, rotate, cq, sq):
-        # One modified-DH link on the frame f (4, 3): TransX(a), RotX(sign pi/2), RotZ, TransZ(d).
+    def _link(f, t, a, d, swap, rotate, cq, sq):
+        # One modified-DH link on the frame f (4, 3) (x, y, z axes, origin): TransX(a), RotX(alpha)
+        # as the signed swap (y, z) -> (yy y + yz z, zy y + zz z), RotZ(q), TransZ(d).
         if a != 0.0:
             for c in range(3):
                 f[3, c] = f[3, c] + a * f[0, c]
-        if sign > 0.5:  # RotX(+pi/2): y, z = z, -y
-            for c in range(3):
-                t[c] = f[1, c]
-                f[1, c] = f[2, c]
-                f[2, c] = -t[c]
-        elif sign < -0.5:  # RotX(-pi/2): y, z = -z, y
-            for c in range(3):
-                t[c] = f[1, c]
-                f[1, c] = -f[2, c]
-                f[2, c] = t[c]
+        for c in range(3):
+            t[c] = f[1, c]
+            f[1, c] = swap[0] * t[c] + swap[1] * f[2, c]
+            f[2, c] = swap[2] * t[c] + swap[3] * f[2, c]
         if rotate:
             for c in range(3):
                 x = f[0, c]
@@ -54,22 +50,22 @@ if numba is not None:
                 f[3, c] = f[3, c] + d * f[2, c]
 
     @_exact
-    def tcp_into(q, base, chain, hand, pos_out, rot_out):  # noqa: D103
-        # q (N, D) radians; base (4, 3): the base's x, y, z axes and origin (world); chain
-        # (D + 1, 3): per link alpha's sign (+1, -1, 0), DH a, DH d; hand (3,): cos and sin of
-        # the hand's yaw, the TCP offset along z. Outputs pos_out (N, 3), rot_out (N, 3, 3)
-        # (columns: the TCP frame's axes). All one float dtype.
+    def tcp_into(q, chain, pos_out, rot_out):  # noqa: D103
+        # q (N, D) radians; chain = FrankaKinematics.host_chain: (base (12,), dh_a, dh_d (D + 1,),
+        # swap (D + 1, 4), hand (3,)). Outputs pos_out (N, 3), rot_out (N, 3, 3) (columns: the
+        # TCP frame's axes). All one float dtype.
+        base, dh_a, dh_d, swap, hand = chain
         n_d = q.shape[1]
         f = np.empty((4, 3), dtype=base.dtype)  # x, y, z, p of the current frame
         t = np.empty(3, dtype=base.dtype)
-        zero = base[0, 0] - base[0, 0]  # of the dtype, for the flange (no joint)
+        zero = base[0] - base[0]  # of the dtype, for the flange (no joint)
         for n in range(q.shape[0]):
             for r in range(4):
                 for c in range(3):
-                    f[r, c] = base[r, c]
+                    f[r, c] = base[3 * r + c]
             for i in range(n_d):  # seven joints
-                _link(f, t, chain[i, 0], chain[i, 1], chain[i, 2], True, np.cos(q[n, i]), np.sin(q[n, i]))
-            _link(f, t, chain[n_d, 0], chain[n_d, 1], chain[n_d, 2], False, zero, zero)  # the flange
+                _link(f, t, dh_a[i], dh_d[i], swap[i], True, np.cos(q[n, i]), np.sin(q[n, i]))
+            _link(f, t, dh_a[n_d], dh_d[n_d], swap[n_d], False, zero, zero)  # the fixed flange
             ch = hand[0]
             sh = hand[1]
             off = hand[2]

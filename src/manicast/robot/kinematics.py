@@ -105,7 +105,7 @@ class FrankaKinematics:
         self.stir_pose = torch.tensor(self.config.stir_pose, **kw)
         self.sphere_radii = torch.tensor(spheres.radii, **kw)
         self._layouts: dict[SphereModel, tuple[torch.Tensor, tuple[tuple[int, int, int], ...]]] = {}
-        self._tcp_host_constants: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._host_chains: dict[str, tuple[np.ndarray, ...]] = {}
 
     @property
     def num_spheres(self) -> int:
@@ -317,26 +317,41 @@ class FrankaKinematics:
             raise ValueError(
                 f"FrankaKinematics: q: non-finite joint angle at index {bad} (got {arr[tuple(bad)]!r})"
             )
-        base, chain, hand = self._tcp_constants()
-        flat = np.ascontiguousarray(arr.reshape(-1, NUM_JOINTS), dtype=base.dtype)
-        position = np.empty((flat.shape[0], 3), dtype=base.dtype)
-        rotation = np.empty((flat.shape[0], 3, 3), dtype=base.dtype)
-        _tcp_kernel.tcp_into(flat, base, chain, hand, position, rotation)
+        chain = self.host_chain(np.float32 if self.dtype == torch.float32 else np.float64)
+        flat = np.ascontiguousarray(arr.reshape(-1, NUM_JOINTS), dtype=chain[0].dtype)
+        position = np.empty((flat.shape[0], 3), dtype=flat.dtype)
+        rotation = np.empty((flat.shape[0], 3, 3), dtype=flat.dtype)
+        _tcp_kernel.tcp_into(flat, chain, position, rotation)
         lead = arr.shape[:-1]
         return position.reshape(*lead, 3).astype(np.float64), rotation.reshape(*lead, 3, 3).astype(np.float64)
 
-    def _tcp_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The chain as :func:`~manicast.robot._tcp_kernel.tcp_into` reads it, in this dtype (made once)."""
-        if self._tcp_host_constants is None:
-            dtype = np.float32 if self.dtype == torch.float32 else np.float64
-            rot = self.base_rotation.cpu().numpy().astype(np.float64)
-            base = np.concatenate([rot.T, self.base_position.cpu().numpy().astype(np.float64)[None]])
-            sign = [1.0 if al > 0.5 else (-1.0 if al < -0.5 else 0.0) for al in DH_ALPHA]
-            chain = np.array([sign, DH_A, DH_D], dtype=np.float64).T
-            hand = np.array([math.cos(HAND_YAW), math.sin(HAND_YAW), TCP_OFFSET])
-            made = [np.ascontiguousarray(a, dtype=dtype) for a in (base, chain, hand)]
-            self._tcp_host_constants = (made[0], made[1], made[2])
-        return self._tcp_host_constants
+    def host_chain(self, dtype: type[np.floating]) -> tuple[np.ndarray, ...]:
+        """The kinematic chain as the compiled kernels read it, NumPy arrays of ``dtype`` (made once).
+
+        ``(base (12,): the base frame's x, y, z axes and origin in world; dh_a, dh_d (D + 1,);
+        swap (D + 1, 4): RotX(alpha) as (y, z) -> (yy y + yz z, zy y + zz z); hand (3,): cos and
+        sin of the hand's yaw, the TCP offset)``: read by :meth:`tcp_host` and by the fused
+        rollout (:mod:`manicast.planner._fused_kernels`).
+        """
+        key = np.dtype(dtype).name
+        if key not in self._host_chains:
+            rb = self.base_rotation.detach().cpu().double().numpy()
+            origin = self.base_position.detach().cpu().double().numpy()
+            base = np.concatenate([rb[:, 0], rb[:, 1], rb[:, 2], origin])
+            swap = [
+                (0.0, 1.0, -1.0, 0.0)
+                if alpha > 0.5
+                else (0.0, -1.0, 1.0, 0.0)
+                if alpha < -0.5
+                else (1.0, 0.0, 0.0, 1.0)
+                for alpha in DH_ALPHA
+            ]
+            hand = (math.cos(HAND_YAW), math.sin(HAND_YAW), TCP_OFFSET)
+            self._host_chains[key] = tuple(
+                np.ascontiguousarray(np.asarray(a, dtype=np.float64), dtype=dtype)
+                for a in (base, DH_A, DH_D, swap, hand)
+            )
+        return self._host_chains[key]
 
     def link_poses(self, q: torch.Tensor) -> torch.Tensor:
         """Homogeneous world poses of every frame of ``LINK_NAMES``: ``(..., L, 4, 4)``."""
