@@ -319,7 +319,7 @@ def test_horizon_chunks_cover_the_horizon_once():
 
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork on this platform")
-def test_a_forked_child_splits_its_rollout_on_its_own_threads():
+def test_a_forked_child_computes_its_ranges_in_turn_with_the_same_results():
     """numba's GNU OpenMP threads do not survive a fork: a child computes its ranges in turn."""
     import multiprocessing as mp
 
